@@ -1,0 +1,158 @@
+"""Command line: parse arguments, call the API, write results, map errors to exit codes.
+
+Exit status (SPEC §8): 0 success; 2 bad input (one line on stderr, no traceback);
+3 a solver did not converge (its result is still written, marked so).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from .errors import ConfigError, ConvergenceError, InputError, ModelError, SolverError
+
+EXIT_OK, EXIT_INPUT, EXIT_SOLVER = 0, 2, 3
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors and exit status 2."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        raise InputError(f"{self.prog}: {message}")
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("config", help="YAML config file")
+    p.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+        help="override a config entry by dotted key, value read as YAML (repeatable), "
+        "e.g. --set operating_point.mean_effective_pressure='6 bar'",
+    )
+
+
+def _quantity_arg(unit: str):
+    def parse(text: str) -> float:
+        from .units import to_si
+
+        try:
+            return to_si(text, unit)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    parse.__name__ = f"quantity in {unit}"
+    return parse
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="enginedyn", description="Linear and nonlinear dynamics of reciprocating engines.")
+    parser.add_argument("--version", action="version", version=f"enginedyn {_version()}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
+
+    p = sub.add_parser("validate", help="print the resolved config in SI units")
+    _add_common(p)
+    p.add_argument("--json", dest="json_out", metavar="F", help="also write the resolved config as JSON")
+
+    sub.add_parser("schema", help="print the JSON Schema of the config file")
+
+    p = sub.add_parser("simulate", help="transient simulation (CVODES)")
+    _add_common(p)
+    p.add_argument("--duration", required=True, type=_quantity_arg("s"), metavar="S", help="simulated time [s]")
+    p.add_argument("--initial-speed", type=_quantity_arg("rad/s"), default=0.0, metavar="W",
+                   help="initial speed of every coordinate [rad/s or e.g. '3000 rpm'] (default: rest)")
+    p.add_argument("--initial-angle", type=_quantity_arg("rad"), default=None, metavar="A",
+                   help="initial crank angle [rad or e.g. '30 deg'] (default 30 deg after cylinder 1's firing TDC)")
+    p.add_argument("--dt", type=_quantity_arg("s"), default=None, metavar="S", help="output sample interval [s] (default 2e-4)")
+    p.add_argument("--json", dest="json_out", metavar="F", help="write the summary JSON here")
+    p.add_argument("--out", metavar="DIR", help="write histories.csv, histories.npz and summary.json here")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("enginedyn")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _load(args):
+    from .config import load_config
+
+    return load_config(args.config, args.overrides)
+
+
+def _cmd_validate(args) -> int:
+    import yaml
+
+    from .io.files import write_json
+
+    config = _load(args)
+    resolved = config.to_dict()
+    sys.stdout.write(f"# {args.config}: valid; resolved config in SI units\n")
+    sys.stdout.write(yaml.safe_dump(resolved, sort_keys=False, default_flow_style=None))
+    if args.json_out:
+        write_json(args.json_out, resolved)
+    return EXIT_OK
+
+
+def _cmd_schema(args) -> int:
+    from .config import json_schema
+
+    sys.stdout.write(json.dumps(json_schema(), indent=2) + "\n")
+    return EXIT_OK
+
+
+def _cmd_simulate(args) -> int:
+    from .io.files import to_jsonable, write_json
+    from .solvers.simulate import DEFAULT_DT, DEFAULT_INITIAL_ANGLE, simulate
+
+    config = _load(args)
+    kwargs = dict(
+        initial_speed=args.initial_speed,
+        initial_angle=DEFAULT_INITIAL_ANGLE if args.initial_angle is None else args.initial_angle,
+        dt=DEFAULT_DT if args.dt is None else args.dt,
+        progress=False if args.no_progress else None,
+    )
+    code = EXIT_OK
+    try:
+        result = simulate(config, args.duration, **kwargs)
+    except ConvergenceError as exc:
+        result, code = exc.result, EXIT_SOLVER
+        print(f"enginedyn simulate: {exc}", file=sys.stderr)
+    summary = dict(result.summary)
+    if args.out or args.json_out:
+        directory = Path(args.out) if args.out else Path(args.json_out).with_suffix("").with_name(Path(args.json_out).stem + "_histories")
+        paths = result.save(directory, json_path=args.json_out)
+        summary["histories"] = {"csv": str(paths["csv"]), "npz": str(paths["npz"])}
+    if result.summary.get("stalled"):
+        print(f"enginedyn simulate: warning: {result.summary['message']}", file=sys.stderr)
+    sys.stdout.write(json.dumps(to_jsonable(summary), indent=2) + "\n")
+    return code
+
+
+_COMMANDS = {"validate": _cmd_validate, "schema": _cmd_schema, "simulate": _cmd_simulate}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``enginedyn`` console script; returns the exit status."""
+    try:
+        args = build_parser().parse_args(argv)
+        return _COMMANDS[args.command](args)
+    except (ConfigError, InputError, ModelError) as exc:
+        print(f"enginedyn: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except SolverError as exc:
+        print(f"enginedyn: solver failed: {exc}", file=sys.stderr)
+        return EXIT_SOLVER
+    except KeyboardInterrupt:
+        print("enginedyn: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

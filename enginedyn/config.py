@@ -1,0 +1,455 @@
+"""YAML configuration -> validated, frozen config in SI units (SPEC §7).
+
+Every number may be written plainly (SI), as ``8e5`` or as a string with units (``"8 bar"``).
+Unknown keys, missing keys, wrong types, non-finite numbers and impossible values raise
+:class:`~enginedyn.errors.ConfigError` with a one-line message naming the key.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import re
+from pathlib import Path
+from typing import Annotated, Any, Literal, Mapping, Sequence
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, WithJsonSchema, model_validator
+
+from .errors import ConfigError
+from .units import to_si
+
+# ---------------------------------------------------------------------------------------------
+# YAML reading: safe loader, numbers like 8e5, duplicate keys rejected
+
+
+class _Loader(yaml.SafeLoader):
+    """Safe loader that reads ``8e5`` as a float and rejects duplicate keys."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise ConfigError(f"duplicate key {key!r} (line {key_node.start_mark.line + 1})")
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:\d+\.?\d*|\.\d+)[eE][-+]?\d+$"),
+    list("-+0123456789."),
+)
+
+
+def parse_yaml(text: str, source: str = "<string>") -> Any:
+    """Parse YAML text with the safe loader; errors become one-line ConfigErrors."""
+    try:
+        return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader derives from SafeLoader
+    except yaml.constructor.ConstructorError as exc:
+        raise ConfigError(f"{source}: unsupported YAML ({_first_line(exc.problem)}); only plain values are allowed") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ConfigError(f"{source}: not valid YAML{where}: {_first_line(problem)}") from None
+
+
+def _first_line(text: object) -> str:
+    return str(text).strip().splitlines()[0] if str(text).strip() else "unknown problem"
+
+
+# ---------------------------------------------------------------------------------------------
+# Number types with units
+
+
+def _quantity(unit: str, description: str, **bounds: float):
+    """An SI float field that also accepts strings with units."""
+    return Annotated[
+        float,
+        BeforeValidator(lambda v: to_si(v, unit)),
+        Field(description=f"{description} [{unit}]", **bounds),
+        WithJsonSchema(
+            {
+                "anyOf": [{"type": "number"}, {"type": "string", "description": f"quantity convertible to {unit}"}],
+                "description": f"{description} [{unit}]",
+            }
+        ),
+    ]
+
+
+Length = lambda d: _quantity("m", d, gt=0)  # noqa: E731
+Mass = lambda d: _quantity("kg", d, ge=0)  # noqa: E731
+Inertia = lambda d: _quantity("kg*m**2", d, ge=0)  # noqa: E731
+Damping = lambda d: _quantity("N*m*s/rad", d, ge=0)  # noqa: E731
+Stiffness = lambda d: _quantity("N*m/rad", d, gt=0)  # noqa: E731
+Ratio = lambda d, **b: _quantity("dimensionless", d, **b)  # noqa: E731
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Engine(_Section):
+    """Engine geometry, masses and thermodynamics (SPEC §1–3)."""
+
+    firing_order: list[int] | None = Field(None, description="even firing order, a permutation of 1..N")
+    firing_angles_deg: list[Annotated[float, BeforeValidator(lambda v: to_si(v, "degree"))]] | None = Field(
+        None, description="crank angle of cylinder 1's frame at each cylinder's firing TDC [deg], in [0, 720)"
+    )
+    bore: Length("bore B")
+    crank_radius: Length("crank radius r")
+    rod_length: Length("connecting-rod length l")
+    compression_ratio: Ratio("compression ratio r_c", gt=1)
+    polytropic_index: Ratio("polytropic index k", gt=1) = 1.3
+    ambient_pressure: _quantity("Pa", "ambient pressure p_a", gt=0) = 1.0e5
+    piston_mass: Mass("piston mass m_p")
+    rod_mass: Mass("connecting-rod mass m_r")
+    rod_cg_from_crankpin: _quantity("m", "distance l_G of the rod's centre of gravity from the crank pin", ge=0)
+    rod_inertia_cg: Inertia("centroidal inertia I_G of the rod")
+    crank_inertia: Inertia("crank inertia I_c per throw")
+    valvetrain_inertia: Inertia("valve-train inertia I_V on throw 1") = 0.0
+    cylinder_damping: Damping("absolute damping c_d per throw") = 0.0
+
+    @model_validator(mode="after")
+    def _check(self) -> "Engine":
+        if (self.firing_order is None) == (self.firing_angles_deg is None):
+            raise ValueError("give exactly one of firing_order or firing_angles_deg")
+        if self.firing_order is not None:
+            n = len(self.firing_order)
+            if n == 0 or sorted(self.firing_order) != list(range(1, n + 1)):
+                raise ValueError(f"firing_order: {self.firing_order} is not a permutation of 1..{n}")
+        else:
+            if len(self.firing_angles_deg) == 0:
+                raise ValueError("firing_angles_deg: needs one angle per cylinder")
+            bad = [a for a in self.firing_angles_deg if not 0.0 <= a < 720.0]
+            if bad:
+                raise ValueError(f"firing_angles_deg: {bad} outside [0, 720)")
+        if self.crank_radius >= self.rod_length:
+            raise ValueError(
+                f"crank_radius/rod_length = {self.crank_radius / self.rod_length:.4g}: lambda = r/l must be < 1"
+            )
+        if self.rod_cg_from_crankpin > self.rod_length:
+            raise ValueError(
+                f"rod_cg_from_crankpin = {self.rod_cg_from_crankpin:g} m exceeds rod_length = {self.rod_length:g} m"
+            )
+        return self
+
+    @property
+    def cylinders(self) -> int:
+        """Number of cylinders N."""
+        return len(self.firing_order if self.firing_order is not None else self.firing_angles_deg)
+
+
+class Crankshaft(_Section):
+    """Torsional flexibility (flexible model only, SPEC §5)."""
+
+    throw_stiffness: Stiffness("stiffness k1 between neighbouring throws") | None = None
+    throw_damping_ratio: Ratio("damping ratio zeta1 of k1: c1 = 2 zeta1 sqrt(k1 I0)", ge=0) | None = None
+    throw_damping: Damping("damping c1 between neighbouring throws") | None = None
+    output_stiffness: Stiffness("stiffness k0 between the last throw and the load")
+    output_damping_ratio: Ratio("damping ratio zeta0 of k0: c0 = 2 zeta0 sqrt(k0 I0)", ge=0) | None = None
+    output_damping: Damping("damping c0 between the last throw and the load") | None = None
+
+    @model_validator(mode="after")
+    def _check(self) -> "Crankshaft":
+        for name in ("throw", "output"):
+            if getattr(self, f"{name}_damping_ratio") is not None and getattr(self, f"{name}_damping") is not None:
+                raise ValueError(f"give {name}_damping_ratio or {name}_damping, not both")
+        return self
+
+
+class Vehicle(_Section):
+    """Road vehicle in gear, reduced to the crankshaft (Eqs. 10–13)."""
+
+    mass: _quantity("kg", "vehicle mass m", gt=0)
+    wheel_radius: Length("wheel radius r_w")
+    gear_ratio: Ratio("transmission ratio n_t", gt=0)
+    final_drive: Ratio("final-drive ratio n_f", gt=0)
+    rolling_resistance: Ratio("rolling-resistance coefficient mu_r", ge=0)
+    grade: Ratio("road grade (rise over run, added to mu_r)") = 0.0
+    drag_coefficient: Ratio("aerodynamic drag coefficient c_D", ge=0)
+    frontal_area: _quantity("m**2", "frontal area A_f", ge=0)
+    air_density: _quantity("kg/m**3", "air density rho", ge=0) = 1.2
+    gravity: _quantity("m/s**2", "gravitational acceleration g", gt=0) = 9.81
+    driveline_damping: Damping("equivalent viscous damping c_m (gamma0)") = 0.0
+    transmission_inertia: Inertia("transmission inertia I_t") = 0.0
+    driveshaft_inertia: Inertia("driveshaft inertia I_d") = 0.0
+    wheel_inertia: Inertia("inertia I_w of all wheels with axle shafts") = 0.0
+
+
+class ResistingTorque(_Section):
+    """Resisting torque M_R = constant + linear w + quadratic w|w| (Eq. 9)."""
+
+    constant: _quantity("N*m", "beta0") = 0.0
+    linear: _quantity("N*m*s/rad", "gamma0", ge=0) = 0.0
+    quadratic: _quantity("N*m*s**2/rad**2", "delta0", ge=0) = 0.0
+    inertia: Inertia("load inertia added to the flywheel") = 0.0
+
+
+class Load(_Section):
+    """Flywheel and load: a vehicle, an explicit resisting torque, or none."""
+
+    flywheel_inertia: Inertia("flywheel inertia") = 0.0
+    damping: Damping("absolute damping at the load: c (rigid) or c_L (flexible)") = 0.0
+    vehicle: Vehicle | None = None
+    resisting_torque: ResistingTorque | None = None
+
+    @model_validator(mode="after")
+    def _check(self) -> "Load":
+        if self.vehicle is not None and self.resisting_torque is not None:
+            raise ValueError("give vehicle or resisting_torque, not both")
+        return self
+
+
+class OperatingPoint(_Section):
+    """Mean effective pressure and per-cylinder misfire levels."""
+
+    mean_effective_pressure: _quantity("Pa", "mean effective pressure p_eff", ge=0)
+    misfire: list[Ratio("misfire level m_j (0 healthy, 1 complete misfire)", ge=0, le=1)] | None = None
+
+
+class Solver(_Section):
+    """Numerical settings; every entry optional, defaults chosen by the solvers."""
+
+    intervals: int | None = Field(None, ge=1, description="collocation intervals per 720 deg cycle")
+    degree: int | None = Field(None, ge=1, le=9, description="collocation degree")
+    tolerance: float | None = Field(None, gt=0, description="NLP tolerance")
+    max_iterations: int | None = Field(None, ge=1, description="NLP iteration limit")
+
+
+class Config(_Section):
+    """A complete enginedyn study (SPEC §7), all values in SI units."""
+
+    name: str = ""
+    model: Literal["rigid", "flexible"]
+    inertia: Literal["exact", "constant"] = "exact"
+    engine: Engine
+    crankshaft: Crankshaft | None = None
+    load: Load
+    operating_point: OperatingPoint
+    solver: Solver = Solver()
+
+    @model_validator(mode="after")
+    def _check(self) -> "Config":
+        n = self.engine.cylinders
+        misfire = self.operating_point.misfire
+        if misfire is not None and len(misfire) != n:
+            raise ValueError(f"operating_point.misfire: {len(misfire)} levels given for {n} cylinders")
+        if self.model == "flexible":
+            if self.crankshaft is None:
+                raise ValueError("crankshaft: section required for model 'flexible'")
+            if n > 1 and self.crankshaft.throw_stiffness is None:
+                raise ValueError("crankshaft.throw_stiffness: required for a flexible engine with more than one cylinder")
+        _check_inertia_positive(self.engine)
+        return self
+
+    @property
+    def cylinders(self) -> int:
+        return self.engine.cylinders
+
+    @property
+    def misfire(self) -> list[float]:
+        """Misfire level per cylinder (zeros when not given)."""
+        m = self.operating_point.misfire
+        return list(m) if m is not None else [0.0] * self.cylinders
+
+    @property
+    def firing_angles(self) -> np.ndarray:
+        """Firing angles phi_j in rad, cylinder order 1..N (SPEC §3)."""
+        from .physics.layout import firing_angles
+
+        return firing_angles(self.engine.firing_order, self.engine.firing_angles_deg)
+
+    def to_dict(self) -> dict:
+        """Resolved config in SI, as plain Python values."""
+        return self.model_dump(mode="json", exclude_none=True)
+
+    def with_overrides(self, overrides: Mapping[str, Any]) -> "Config":
+        """A new validated config with dotted-key overrides applied (see :func:`apply_overrides`)."""
+        raw = self.model_dump(mode="python", exclude_none=True)
+        return validate(apply_overrides(raw, overrides))
+
+
+def _check_inertia_positive(engine: Engine) -> None:
+    """Reject rod data for which I_E(alpha) <= 0 somewhere (I2 may be negative)."""
+    lam = engine.crank_radius / engine.rod_length
+    m2 = engine.rod_cg_from_crankpin / engine.rod_length * engine.rod_mass
+    m1 = engine.rod_mass - m2
+    i2 = engine.rod_inertia_cg - m1 * engine.rod_cg_from_crankpin**2 - m2 * (engine.rod_length - engine.rod_cg_from_crankpin) ** 2
+    alpha = np.linspace(0.0, math.pi, 721)
+    big_lambda = lam * np.cos(alpha) / np.sqrt(1.0 - (lam * np.sin(alpha)) ** 2)
+    r = engine.crank_radius
+    i_e = engine.crank_inertia + m1 * r**2 + i2 * big_lambda**2 + (m2 + engine.piston_mass) * r**2 * np.sin(alpha) ** 2 * (1 + big_lambda) ** 2
+    if i_e.min() <= 0.0:
+        raise ValueError(
+            f"engine: equivalent inertia I_E reaches {i_e.min():.3g} kg m^2 <= 0 "
+            "(rod_inertia_cg too small for rod_mass and rod_cg_from_crankpin)"
+        )
+
+
+# ---------------------------------------------------------------------------------------------
+# Overrides, loading, validation
+
+
+def apply_overrides(raw: Any, overrides: Mapping[str, Any]) -> dict:
+    """Return a copy of the raw config mapping with dotted-key overrides applied.
+
+    ``{"operating_point.mean_effective_pressure": "6 bar"}`` sets one entry; list elements are
+    addressed by their 1-based position (``operating_point.misfire.3``, cylinder 3); a value of
+    ``None`` removes the entry.
+    """
+    data = copy.deepcopy(raw) if raw is not None else {}
+    if not isinstance(data, dict):
+        raise ConfigError("config: the top level must be a mapping of keys to values")
+    for key, value in overrides.items():
+        parts = key.split(".")
+        if not key or any(p == "" for p in parts):
+            raise ConfigError(f"--set {key!r}: not a dotted key")
+        node: Any = data
+        for depth, part in enumerate(parts):
+            last = depth == len(parts) - 1
+            where = ".".join(parts[: depth + 1])
+            if isinstance(node, list):
+                if not part.isdigit() or not 1 <= int(part) <= len(node):
+                    raise ConfigError(f"--set {key}: {where!r} is not an element 1..{len(node)} of the list")
+                index = int(part) - 1
+                if last:
+                    if value is None:
+                        raise ConfigError(f"--set {key}: cannot remove a list element")
+                    node[index] = value
+                else:
+                    node = node[index]
+            elif isinstance(node, dict):
+                if last:
+                    if value is None:
+                        node.pop(part, None)
+                    else:
+                        node[part] = value
+                else:
+                    if node.get(part) is None:
+                        node[part] = {}
+                    node = node[part]
+            else:
+                raise ConfigError(f"--set {key}: {'.'.join(parts[:depth])!r} is a value, not a section")
+    return data
+
+
+def parse_set_arguments(items: Sequence[str]) -> dict[str, Any]:
+    """``["a.b=3", "c=8 bar"]`` -> ``{"a.b": 3, "c": "8 bar"}`` (values read as YAML)."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--set {item!r}: expected KEY=VALUE")
+        out[key.strip()] = parse_yaml(text, source=f"--set {key.strip()}") if text.strip() else ""
+    return out
+
+
+def validate(raw: Any) -> Config:
+    """Validate a raw mapping (e.g. from YAML) into a :class:`Config`."""
+    if raw is None:
+        raise ConfigError("config is empty")
+    if not isinstance(raw, dict):
+        raise ConfigError(f"config: the top level must be a mapping of keys to values, got {type(raw).__name__}")
+    try:
+        return Config.model_validate(raw)
+    except ValidationError as exc:
+        raise ConfigError(_format_validation_error(exc)) from None
+
+
+def load_config(source: str | Path | Mapping, overrides: Mapping[str, Any] | Sequence[str] | None = None) -> Config:
+    """Load and validate a config from a YAML file, YAML text or a mapping.
+
+    Parameters
+    ----------
+    source
+        Path to a YAML file, or an already parsed mapping.
+    overrides
+        Dotted-key overrides, as a mapping or as ``"KEY=VALUE"`` strings (``--set``).
+    """
+    if isinstance(source, Mapping):
+        raw = copy.deepcopy(dict(source))
+        origin = "config"
+    else:
+        path = Path(source)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise ConfigError(f"{path}: no such file") from None
+        except IsADirectoryError:
+            raise ConfigError(f"{path}: is a directory, expected a YAML file") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{path}: cannot read ({exc.__class__.__name__})") from None
+        origin = str(path)
+        raw = parse_yaml(text, source=origin)
+        if raw is None:
+            raise ConfigError(f"{origin}: config is empty")
+    if overrides:
+        if not isinstance(overrides, Mapping):
+            overrides = parse_set_arguments(list(overrides))
+        raw = apply_overrides(raw, overrides)
+    try:
+        return validate(raw)
+    except ConfigError as exc:
+        raise ConfigError(f"{origin}: {exc}") from None
+
+
+def json_schema() -> dict:
+    """JSON Schema of the config file."""
+    return Config.model_json_schema()
+
+
+_MESSAGE_CLEANUP = [
+    (re.compile(r"^Value error, "), ""),
+    (re.compile(r"^Assertion failed, "), ""),
+]
+
+
+def _format_validation_error(exc: ValidationError) -> str:
+    err = exc.errors(include_url=False)[0]
+    loc = ".".join(str(p + 1) if isinstance(p, int) else str(p) for p in err["loc"])
+    msg = err["msg"]
+    for pattern, repl in _MESSAGE_CLEANUP:
+        msg = pattern.sub(repl, msg)
+    kind = err["type"]
+    if kind == "extra_forbidden":
+        return f"{loc}: unknown key{_suggest(err['loc'])}"
+    if kind == "missing":
+        return f"{loc}: missing required key"
+    if "input" in err and kind not in ("value_error",) and not isinstance(err["input"], dict):
+        msg = f"{msg}, got {err['input']!r}"
+    if err["loc"] and kind == "value_error" and msg.split(":")[0] in _FIELD_NAMES:
+        # the message of a section validator already names its key
+        prefix = ".".join(str(p) for p in err["loc"])
+        return f"{prefix + '.' if prefix else ''}{msg}"
+    return f"{loc}: {msg}" if loc else msg
+
+
+_FIELD_NAMES = {
+    name
+    for section in (Engine, Crankshaft, Vehicle, ResistingTorque, Load, OperatingPoint, Solver, Config)
+    for name in section.model_fields
+} | {"engine"}
+
+
+def _suggest(loc: tuple) -> str:
+    """' (did you mean 'bore'?)' for a misspelled key."""
+    import difflib
+
+    section: type[BaseModel] = Config
+    for part in loc[:-1]:
+        if isinstance(part, int):
+            continue
+        field = section.model_fields.get(part)
+        if field is None:
+            return ""
+        ann = field.annotation
+        candidates = [a for a in getattr(ann, "__args__", (ann,)) if isinstance(a, type) and issubclass(a, BaseModel)]
+        if not candidates:
+            return ""
+        section = candidates[0]
+    close = difflib.get_close_matches(str(loc[-1]), list(section.model_fields), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""

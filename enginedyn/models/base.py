@@ -1,0 +1,171 @@
+"""EngineModel: named states, parameter vector and CasADi functions of one engine (SPEC §5)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
+from typing import Mapping
+
+import casadi as ca
+import numpy as np
+
+from ..config import Config
+from ..errors import ModelError
+from . import flexible, rigid
+from .parameters import Structure, parameter_table, structure_of
+from .terms import build_terms
+
+
+@dataclass(frozen=True, eq=False)
+class ModelFunctions:
+    """The symbolic part of a model, shared by every config of one structure."""
+
+    structure: Structure
+    coordinate_names: tuple[str, ...]
+    velocity_names: tuple[str, ...]
+    parameter_names: tuple[str, ...]
+    rhs: ca.Function  # (x, p) -> x_dot, x = [q; v]
+    mass: ca.Function  # (x, p) -> diagonal of M(q)
+    force: ca.Function  # (x, p) -> f(q, v) with M v_dot = f
+    outputs: ca.Function  # (x, p) -> named outputs
+    derived: ca.Function  # (p) -> named derived quantities
+    x: ca.SX = field(repr=False)
+    p: ca.SX = field(repr=False)
+
+
+@dataclass(frozen=True)
+class EngineModel:
+    """An engine model: ``x_dot = rhs(x, p)`` with ``x = [angles; speeds]``.
+
+    Attributes
+    ----------
+    config
+        The validated config the parameter values come from.
+    functions
+        Structure-level CasADi functions (cached; never rebuilt for new numbers).
+    p0
+        Parameter vector of ``config`` (SI), ordered as ``parameter_names``.
+    """
+
+    config: Config
+    functions: ModelFunctions
+    p0: np.ndarray
+
+    # --- names -------------------------------------------------------------------------------
+    @property
+    def kind(self) -> str:
+        return self.functions.structure.model
+
+    @property
+    def cylinders(self) -> int:
+        return self.functions.structure.cylinders
+
+    @property
+    def coordinate_names(self) -> tuple[str, ...]:
+        """Angles [rad]: ``theta`` (rigid) or ``theta_1..theta_N, psi`` (flexible)."""
+        return self.functions.coordinate_names
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return self.functions.coordinate_names + self.functions.velocity_names
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        return self.functions.parameter_names
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        return tuple(self.functions.outputs.name_out())
+
+    @property
+    def nq(self) -> int:
+        return len(self.functions.coordinate_names)
+
+    @property
+    def nx(self) -> int:
+        return 2 * self.nq
+
+    # --- CasADi functions ------------------------------------------------------------------
+    @property
+    def rhs(self) -> ca.Function:
+        return self.functions.rhs
+
+    @property
+    def outputs(self) -> ca.Function:
+        return self.functions.outputs
+
+    # --- parameters ------------------------------------------------------------------------
+    def parameters(self, updates: Mapping[str, float] | None = None) -> np.ndarray:
+        """Parameter vector with some entries replaced by dotted key."""
+        p = self.p0.copy()
+        for key, value in (updates or {}).items():
+            p[self.parameter_index(key)] = float(value)
+        return p
+
+    def parameter_index(self, key: str) -> int:
+        try:
+            return self.functions.parameter_names.index(key)
+        except ValueError:
+            raise ModelError(f"{key!r} is not a parameter of this model; parameters: {', '.join(self.parameter_names)}") from None
+
+    def with_parameters(self, updates: Mapping[str, float]) -> "EngineModel":
+        """Same structure and functions, new numbers (the config is re-validated)."""
+        config = self.config.with_overrides(dict(updates))
+        return replace(self, config=config, p0=np.array(list(parameter_table(config).values())))
+
+    # --- numeric evaluation -----------------------------------------------------------------
+    def evaluate_rhs(self, x, p=None) -> np.ndarray:
+        return np.asarray(self.rhs(x, self.p0 if p is None else p)).ravel()
+
+    def evaluate_outputs(self, x, p=None) -> dict[str, np.ndarray]:
+        """Named outputs at one state (vector) or many states (columns of an nx-by-m array)."""
+        x = np.asarray(x, dtype=float)
+        p = self.p0 if p is None else p
+        if x.ndim == 1:
+            res = self.outputs(x=x, p=p)
+            return {k: float(v) for k, v in res.items()}
+        mapped = self.outputs.map(x.shape[1])
+        res = mapped(x=x, p=np.repeat(np.reshape(p, (-1, 1)), x.shape[1], axis=1))
+        return {k: np.asarray(v).ravel() for k, v in res.items()}
+
+    def derived(self, p=None) -> dict[str, float]:
+        """Derived quantities: mean_inertia I0, inertia_variation eps, swept_volume, peak_pressure,
+        load_constant beta0, load_linear gamma0, load_quadratic delta0, load_inertia I_L, ..."""
+        res = self.functions.derived(p=self.p0 if p is None else p)
+        return {k: float(v) for k, v in res.items()}
+
+
+@lru_cache(maxsize=64)
+def model_functions(structure: Structure, parameter_names: tuple[str, ...]) -> ModelFunctions:
+    """Build (once per structure) the SX graph and its CasADi functions."""
+    symbols = {name: ca.SX.sym(name) for name in parameter_names}
+    p_vec = ca.vertcat(*symbols.values())
+    terms = build_terms(structure, symbols, p_vec)
+    builder = rigid if structure.model == "rigid" else flexible
+    q_names, v_names, q, v, mass, force, outputs, extra = builder.equations(terms, p_vec)
+    x = ca.vertcat(q, v)
+    x_dot = ca.vertcat(v, force / mass)
+    names_in = ["x", "p"]
+    derived = {**terms.derived(), **extra}
+    return ModelFunctions(
+        structure=structure,
+        coordinate_names=tuple(q_names),
+        velocity_names=tuple(v_names),
+        parameter_names=parameter_names,
+        rhs=ca.Function("rhs", [x, p_vec], [x_dot], names_in, ["x_dot"]),
+        mass=ca.Function("mass", [x, p_vec], [mass], names_in, ["mass"]),
+        force=ca.Function("force", [x, p_vec], [force], names_in, ["force"]),
+        outputs=ca.Function("outputs", [x, p_vec], list(outputs.values()), names_in, list(outputs)),
+        derived=ca.Function("derived", [p_vec], [ca.SX(v) for v in derived.values()], ["p"], list(derived)),
+        x=x,
+        p=p_vec,
+    )
+
+
+def build_model(config: Config) -> EngineModel:
+    """The :class:`EngineModel` of a validated config (symbolic part cached per structure)."""
+    if not isinstance(config, Config):
+        raise ModelError(f"build_model expects a Config (see enginedyn.load_config), got {type(config).__name__}")
+    table = parameter_table(config)
+    functions = model_functions(structure_of(config), tuple(table))
+    return EngineModel(config=config, functions=functions, p0=np.array(list(table.values())))

@@ -1,0 +1,76 @@
+"""Torsionally flexible crankshaft (Eqs. 4, 5, 7): throws theta_1..theta_N and load psi.
+
+Throw j: [I_E(theta_j - psi_j) + delta_j1 I_V] theta_j'' + 1/2 I_E'(.) theta_j'^2 + c_d theta_j'
+    + sum_neighbours [c1 (theta_j' - theta_i') + k1 (theta_j - theta_i)]
+    + delta_jN [c0 (theta_N' - psi') + k0 (theta_N - psi)] = M_D,j(theta_j)
+Load: I_L psi'' + c0 (psi' - theta_N') + c_L psi' + k0 (psi - theta_N) = -M_R(psi')
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from .terms import Terms
+
+
+def _coupling(t: Terms, kind: str, stiffness_key: str):
+    """(stiffness, damping) of a shaft section; a damping ratio uses the mean throw inertia I0."""
+    k = t.p[f"crankshaft.{stiffness_key}"]
+    value = t.p[f"crankshaft.{kind}"]
+    c = 2 * value * ca.sqrt(k * t.I0) if kind.endswith("_ratio") else value
+    return k, c
+
+
+def equations(t: Terms, p_vec: ca.SX):
+    """Coordinates, mass diagonal, generalized force and outputs, as in :func:`rigid.equations`."""
+    s = t.structure
+    n = s.cylinders
+    theta = ca.SX.sym("theta", n)
+    omega = ca.SX.sym("omega", n)
+    psi_l = ca.SX.sym("psi")
+    omega_l = ca.SX.sym("omega_L")
+    k0, c0 = _coupling(t, s.output_damping, "output_stiffness")
+    k1, c1 = _coupling(t, s.throw_damping, "throw_stiffness") if n > 1 else (0, 0)
+    c_d = t.p["engine.cylinder_damping"]
+
+    masses, forces, m_d = [], [], []
+    for j in range(n):
+        crank_offset = s.firing_angles[j] % (2 * ca.pi)
+        i_e, di_e = t.inertia(theta[j] - crank_offset, p_vec)
+        m_j = i_e + (t.p["engine.valvetrain_inertia"] if j == 0 else 0)
+        torque = t.driving_torque(j, theta[j])
+        m_d.append(torque)
+        f_j = torque - 0.5 * di_e * omega[j] ** 2 - c_d * omega[j]
+        for i in (j - 1, j + 1):
+            if 0 <= i < n:
+                f_j -= c1 * (omega[j] - omega[i]) + k1 * (theta[j] - theta[i])
+        if j == n - 1:
+            f_j -= c0 * (omega[j] - omega_l) + k0 * (theta[j] - psi_l)
+        masses.append(m_j)
+        forces.append(f_j)
+    m_r = t.resisting_torque(omega_l)
+    f_l = -c0 * (omega_l - omega[n - 1]) - t.p["load.damping"] * omega_l - k0 * (psi_l - theta[n - 1]) - m_r
+    masses.append(t.load_inertia)
+    forces.append(f_l)
+    mass = ca.vertcat(*masses)
+    force = ca.vertcat(*forces)
+    accel = force / mass
+
+    outputs = {"speed": omega_l}
+    for j in range(n):
+        outputs[f"speed_{j + 1}"] = omega[j]
+    outputs["speed_load"] = omega_l
+    for j in range(n - 1):
+        outputs[f"twist_{j + 1}_{j + 2}"] = theta[j] - theta[j + 1]
+    outputs[f"twist_{n}_load"] = theta[n - 1] - psi_l
+    for j in range(n):
+        outputs[f"acceleration_{j + 1}"] = accel[j]
+    outputs["acceleration_load"] = accel[n]
+    outputs["driving_torque"] = sum(m_d)
+    for j in range(n):
+        outputs[f"driving_torque_{j + 1}"] = m_d[j]
+    outputs["resisting_torque"] = m_r
+    q_names = [f"theta_{j + 1}" for j in range(n)] + ["psi"]
+    v_names = [f"omega_{j + 1}" for j in range(n)] + ["omega_L"]
+    derived = {"output_damping": c0, "throw_damping": c1}
+    return q_names, v_names, ca.vertcat(theta, psi_l), ca.vertcat(omega, omega_l), mass, force, outputs, derived

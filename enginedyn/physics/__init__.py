@@ -1,0 +1,1 @@
+"""Engine physics as pure functions on CasADi SX (or floats); no solver code."""
