@@ -48,6 +48,8 @@ def parse_yaml(text: str, source: str = "<string>") -> Any:
     """Parse YAML text with the safe loader; errors become one-line ConfigErrors."""
     try:
         return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader derives from SafeLoader
+    except ConfigError as exc:  # duplicate key, raised by _Loader.construct_mapping
+        raise ConfigError(f"{source}: {exc}") from None
     except yaml.constructor.ConstructorError as exc:
         raise ConfigError(f"{source}: unsupported YAML ({_first_line(exc.problem)}); only plain values are allowed") from None
     except yaml.YAMLError as exc:
@@ -55,6 +57,8 @@ def parse_yaml(text: str, source: str = "<string>") -> Any:
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc)
         raise ConfigError(f"{source}: not valid YAML{where}: {_first_line(problem)}") from None
+    except ValueError as exc:  # e.g. an integer literal longer than Python's digit limit
+        raise ConfigError(f"{source}: not valid YAML: {_first_line(exc)}") from None
 
 
 def _first_line(text: object) -> str:
@@ -409,7 +413,10 @@ _MESSAGE_CLEANUP = [
 
 
 def _format_validation_error(exc: ValidationError) -> str:
-    err = exc.errors(include_url=False)[0]
+    errors = exc.errors(include_url=False)
+    # a misspelled key gives both "missing" (the right name) and "extra_forbidden" (the typo):
+    # report the typo, with its suggestion
+    err = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
     loc = ".".join(str(p + 1) if isinstance(p, int) else str(p) for p in err["loc"])
     msg = err["msg"]
     for pattern, repl in _MESSAGE_CLEANUP:
@@ -419,6 +426,9 @@ def _format_validation_error(exc: ValidationError) -> str:
         return f"{loc}: unknown key{_suggest(err['loc'])}"
     if kind == "missing":
         return f"{loc}: missing required key"
+    if kind == "invalid_key":
+        parent = ".".join(str(p + 1) if isinstance(p, int) else str(p) for p in err["loc"][:-1])
+        return f"{parent + ': ' if parent else ''}key {err['input']!r} is not a name (keys must be strings)"
     if "input" in err and kind not in ("value_error",) and not isinstance(err["input"], dict):
         msg = f"{msg}, got {err['input']!r}"
     if err["loc"] and kind == "value_error" and msg.split(":")[0] in _FIELD_NAMES:

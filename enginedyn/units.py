@@ -22,7 +22,10 @@ def to_si(value: object, unit: str) -> float:
     if isinstance(value, bool) or value is None:
         raise ValueError(f"expected a number in {unit}, got {value!r}")
     if isinstance(value, (int, float)):
-        number = float(value)
+        try:
+            number = float(value)
+        except OverflowError:
+            raise ValueError("number too large to be a float") from None
     elif isinstance(value, str):
         text = value.strip()
         try:
