@@ -240,7 +240,7 @@ class ReferenceModel:
         w = x[N + 1 : 2 * N + 1]
         wL = x[2 * N + 1]
         alpha = th - self.psi
-        inertia = self.I_E(alpha) + np.where(np.arange(N) == N - 1, self.I_V, 0.0)
+        inertia = self.I_E(alpha) + np.where(np.arange(N) == 0, self.I_V, 0.0)
         gyro = 0.5 * self.dI_E(alpha) * w**2
         MD = np.array([float(self.driving_torque(j, th[j])) for j in range(N)])
         elastic = np.zeros(N)
