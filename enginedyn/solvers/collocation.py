@@ -8,7 +8,6 @@ each interval, so mesh boundaries are placed on every dead centre, where ``M_D``
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -214,14 +213,3 @@ def transition_blocks_function(colloc: PeriodicCollocation) -> ca.Function:
 def default_intervals(segments: int) -> int:
     """Default number of intervals: 64 per cycle, at least 8 per kink-to-kink segment."""
     return max(64, 8 * segments)
-
-
-__all__ = [
-    "GaussLegendre",
-    "PeriodicCollocation",
-    "aligned_mesh",
-    "default_intervals",
-    "periodic_eigen_monodromy",
-    "transition_blocks_function",
-]
-_ = math  # math is used by callers through this module's namespace in docs
