@@ -59,3 +59,118 @@ class SimulationResult:
         summary = {**self.summary, "histories": {"csv": str(csv), "npz": str(npz)}}
         out = write_json(json_path or directory / "summary.json", summary)
         return {"csv": csv, "npz": npz, "json": out}
+
+
+STEADY_KEYS = (
+    "converged", "mean_speed", "period", "speed_min", "speed_max", "cyclic_irregularity",
+    "twist_max", "stable", "floquet_multipliers",
+)
+
+
+@dataclass(frozen=True)
+class PeriodicOrbit:
+    """Periodic steady state over one engine cycle (SPEC §6, §8 ``steady``).
+
+    Speeds are those of the load/flywheel (the crank in the rigid model) [rad/s]; ``period`` [s];
+    ``twist_max`` = max |theta_N - psi| [rad]; ``floquet_multipliers`` complex, largest first.
+    ``waveforms`` holds every model output vs ``crank_angle_deg`` (load angle, 0..720) and
+    ``time_s``; ``orbit_s``/``orbit_y`` the orbit states for warm starts.
+    """
+
+    converged: bool
+    mean_speed: float
+    period: float
+    speed_min: float
+    speed_max: float
+    cyclic_irregularity: float
+    twist_max: float
+    stable: bool
+    floquet_multipliers: np.ndarray
+    status: str = ""
+    iterations: int = 0
+    max_residual: float = float("nan")
+    solve_time: float = float("nan")
+    intervals: int = 0
+    degree: int = 0
+    model: str = ""
+    config_name: str = ""
+    parameters: dict[str, float] = field(default_factory=dict)
+    waveforms: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    orbit_state_names: list[str] = field(default_factory=list, repr=False)
+    orbit_s: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+    orbit_y: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
+
+    @property
+    def mean_speed_rpm(self) -> float:
+        return self.mean_speed * 30 / np.pi
+
+    def summary(self) -> dict[str, Any]:
+        """The JSON result: SPEC §8 keys first, then solver details."""
+        mult = np.asarray(self.floquet_multipliers, dtype=complex)
+        return {
+            "converged": self.converged,
+            "mean_speed": self.mean_speed,
+            "period": self.period,
+            "speed_min": self.speed_min,
+            "speed_max": self.speed_max,
+            "cyclic_irregularity": self.cyclic_irregularity,
+            "twist_max": self.twist_max,
+            "stable": self.stable,
+            "floquet_multipliers": [[float(m.real), float(m.imag)] for m in mult],
+            "mean_speed_rpm": self.mean_speed_rpm,
+            "status": self.status,
+            "iterations": self.iterations,
+            "max_residual": self.max_residual,
+            "solve_time_s": self.solve_time,
+            "intervals": self.intervals,
+            "degree": self.degree,
+            "model": self.model,
+            "config": self.config_name,
+            "parameters": self.parameters,
+        }
+
+    def to_pandas(self):
+        """Waveforms as a ``pandas.DataFrame`` indexed by crank angle [deg]."""
+        import pandas as pd
+
+        return pd.DataFrame(self.waveforms).set_index("crank_angle_deg")
+
+    def save(self, json_path: str | Path) -> dict[str, Path]:
+        """Write the JSON result and, beside it, ``<stem>_waveforms.csv`` and ``<stem>.npz``."""
+        json_path = Path(json_path)
+        csv = json_path.with_name(json_path.stem + "_waveforms.csv")
+        npz = json_path.with_suffix(".npz")
+        write_csv(csv, self.waveforms)
+        arrays = {f"waveform/{k}": np.asarray(v) for k, v in self.waveforms.items()}
+        arrays.update(orbit_s=self.orbit_s, orbit_y=self.orbit_y, orbit_state_names=np.array(self.orbit_state_names))
+        write_npz(npz, arrays)
+        write_json(json_path, {**self.summary(), "waveforms": {"csv": str(csv), "npz": str(npz)}})
+        return {"json": json_path, "csv": csv, "npz": npz}
+
+    @classmethod
+    def load(cls, json_path: str | Path) -> "PeriodicOrbit":
+        """Read a result written by :meth:`save` (for warm starts and plots)."""
+        import json
+
+        json_path = Path(json_path)
+        data = json.loads(json_path.read_text())
+        npz_path = Path(data.get("waveforms", {}).get("npz", json_path.with_suffix(".npz")))
+        if not npz_path.is_absolute() and not npz_path.exists():
+            npz_path = json_path.with_suffix(".npz")
+        with np.load(npz_path, allow_pickle=False) as z:
+            waveforms = {k.split("/", 1)[1]: z[k] for k in z.files if k.startswith("waveform/")}
+            orbit_s, orbit_y, names = z["orbit_s"], z["orbit_y"], [str(n) for n in z["orbit_state_names"]]
+        mult = np.array([complex(re, im) for re, im in data["floquet_multipliers"]])
+        nan = float("nan")
+        return cls(
+            converged=bool(data["converged"]),
+            mean_speed=data["mean_speed"] if data["mean_speed"] is not None else nan,
+            period=data["period"] if data["period"] is not None else nan,
+            speed_min=data["speed_min"], speed_max=data["speed_max"],
+            cyclic_irregularity=data["cyclic_irregularity"], twist_max=data["twist_max"],
+            stable=bool(data["stable"]), floquet_multipliers=mult,
+            status=data.get("status", ""), iterations=data.get("iterations", 0),
+            intervals=data.get("intervals", 0), degree=data.get("degree", 0), model=data.get("model", ""),
+            config_name=data.get("config", ""), parameters=data.get("parameters", {}),
+            waveforms=waveforms, orbit_state_names=names, orbit_s=orbit_s, orbit_y=orbit_y,
+        )

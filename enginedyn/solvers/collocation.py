@@ -126,41 +126,89 @@ class PeriodicCollocation:
         return self.mesh[:-1, None] + h[:, None] * tau[None, :]
 
     def interval_function(self) -> ca.Function:
-        """(Y0, Yc, s0, h, p) -> (collocation residual ny x d, end value ny, quadrature)."""
+        """One interval in scaled unknowns: (yb, s0, h, p, scale) -> (res, end, quad, J_res, J_end).
+
+        ``yb`` = [Y_0; Y_1; ..; Y_d] / scale (``ny (d + 1)``); ``res`` = h (Y'(tau_r) - f) / scale
+        at the Gauss points; ``end`` = Y(1) / scale; ``J_res``, ``J_end`` their Jacobians in ``yb``.
+        """
         ny, d = self.ny, self.degree
-        y0 = ca.SX.sym("y0", ny)
-        yc = ca.SX.sym("yc", ny, d)
-        s0 = ca.SX.sym("s0")
-        h = ca.SX.sym("h")
+        yb = ca.SX.sym("yb", ny * (d + 1))
+        s0, h = ca.SX.sym("s0"), ca.SX.sym("h")
         p = ca.SX.sym("p", self.ode.size1_in(2))
-        ys = ca.horzcat(y0, yc)
+        scale = ca.SX.sym("scale", ny)
+        ys = ca.reshape(yb, ny, d + 1) * ca.repmat(scale, 1, d + 1)
         c, dend, tau, weights = self.scheme.derivative, self.scheme.end, self.scheme.points, self.scheme.weights
         residual, quad = [], 0
         for r in range(d):
-            slope = ca.mtimes(ys, ca.DM(c[:, r])) / h
-            f, g = self.ode(s0 + h * tau[r], yc[:, r], p)
-            residual.append(slope - f)
+            f, g = self.ode(s0 + h * tau[r], ys[:, r + 1], p)
+            residual.append((ca.mtimes(ys, ca.DM(c[:, r])) - h * f) / scale)
             quad += weights[r] * h * g
-        end = ca.mtimes(ys, ca.DM(dend))
-        return ca.Function("interval", [y0, yc, s0, h, p], [ca.horzcat(*residual), end, quad],
-                           ["y0", "yc", "s0", "h", "p"], ["residual", "end", "quad"])
+        res = ca.vertcat(*residual)
+        end = ca.mtimes(ys, ca.DM(dend)) / scale
+        return ca.Function(
+            "interval", [yb, s0, h, p, scale], [res, end, quad, ca.jacobian(res, yb), ca.jacobian(end, yb)],
+            ["yb", "s0", "h", "p", "scale"], ["res", "end", "quad", "J_res", "J_end"],
+        )
 
-    def residual(self, w, p, scale):
-        """(residual vector, quadrature over the period) as SX/MX in ``w`` (scaled by ``scale``)."""
+    @cached_property
+    def _shift(self) -> ca.DM:
+        """Constant part of the continuity Jacobian: d(Y_{k+1,0}/scale)/dw."""
         ny, d, k_n = self.ny, self.degree, self.intervals
-        fn = self.interval_function()
-        blocks = ca.reshape(w, ny * (d + 1), k_n)
-        collocation, continuity = [], []
-        quad = 0
-        h = np.diff(self.mesh)
+        rows, cols = [], []
         for k in range(k_n):
-            block = ca.reshape(blocks[:, k], ny, d + 1) * ca.repmat(scale, 1, d + 1)
-            res, end, q = fn(block[:, 0], block[:, 1:], self.mesh[k], h[k], p)
-            collocation.append(ca.vec(res / ca.repmat(scale, 1, d)) * h[k])
-            nxt = ca.reshape(blocks[:, (k + 1) % k_n], ny, d + 1)[:, 0] * scale
-            continuity.append((nxt - end) / scale)
-            quad += q
-        return ca.vertcat(*collocation, *continuity), quad
+            nxt = (k + 1) % k_n
+            for i in range(ny):
+                rows.append(k * ny + i)
+                cols.append(nxt * ny * (d + 1) + i)
+        sp = ca.Sparsity.triplet(k_n * ny, self.n_unknowns, rows, cols)
+        return ca.DM(sp, 1.0)
+
+    def nlp_functions(self, n_p: int) -> dict[str, ca.Function]:
+        """Residual, its Jacobian and the period quadrature in the scaled unknowns ``w``.
+
+        Inputs ``(w, p_nlp)`` with ``p_nlp = [p (n_p); scale (ny)]``. The residual is
+        ``[collocation of every interval; continuity Y_{k+1,0} - Y_k(1)]`` (periodic wrap).
+        Built from one mapped interval function, so building is cheap and the Jacobian exact.
+        """
+        ny, d, k_n = self.ny, self.degree, self.intervals
+        w = ca.MX.sym("w", self.n_unknowns)
+        p_nlp = ca.MX.sym("p_nlp", n_p + ny)
+        p, scale = p_nlp[:n_p], p_nlp[n_p:]
+        blocks = ca.reshape(w, ny * (d + 1), k_n)
+        mapped = self.interval_function().map(k_n)
+        h = np.diff(self.mesh)
+        res, end, quad, j_res, j_end = mapped(blocks, self.mesh[:-1].reshape(1, -1), h.reshape(1, -1), p, scale)
+        starts = ca.horzcat(blocks[:ny, 1:], blocks[:ny, :1])
+        g = ca.vertcat(ca.vec(res), ca.vec(starts - end))
+        width = ny * (d + 1)
+        j_top = ca.diagcat(*ca.horzsplit(j_res, width))
+        j_bottom = self._shift - ca.diagcat(*ca.horzsplit(j_end, width))
+        jac = ca.vertcat(j_top, j_bottom)
+        period = ca.sum2(quad)
+        names = ["w", "p"]
+        return {
+            "g": ca.Function("g", [w, p_nlp], [g], names, ["g"]),
+            "jac_g": ca.Function("jac_g", [w, p_nlp], [g, jac], ["x", "p"], ["g", "jac_g_x"]),
+            "period": ca.Function("period", [w, p_nlp], [period], names, ["period"]),
+            "blocks": ca.Function("blocks", [w, p_nlp], [j_res, j_end], names, ["J_res", "J_end"]),
+        }
+
+    def monodromy_multipliers(self, j_res: np.ndarray, j_end: np.ndarray) -> np.ndarray:
+        """Multipliers of the cycle map, largest modulus first, by condensation.
+
+        Per interval the collocation values are eliminated from the linearized equations,
+        ``dY_end = (E_0 - E_c G_c^-1 G_0) dY_0``, and the transition matrices multiplied.
+        """
+        ny, d = self.ny, self.degree
+        width = ny * (d + 1)
+        monodromy = np.eye(ny)
+        for k in range(self.intervals):
+            g = j_res[:, k * width:(k + 1) * width]
+            e = j_end[:, k * width:(k + 1) * width]
+            phi = e[:, :ny] - e[:, ny:] @ np.linalg.solve(g[:, ny:], g[:, :ny])
+            monodromy = phi @ monodromy
+        mult = np.linalg.eigvals(monodromy)
+        return mult[np.argsort(-np.abs(mult))]
 
     def unknowns_from(self, values: np.ndarray) -> np.ndarray:
         """Pack node values of shape (K, d + 1, ny) into the unknown vector ``w`` (unscaled)."""
@@ -182,32 +230,6 @@ class PeriodicCollocation:
         s = (self.mesh[:-1, None] + h[:, None] * tau[None, :]).ravel()
         y = np.einsum("kjn,jm->kmn", values, basis).reshape(-1, self.ny)
         return np.append(s, self.mesh[-1]), np.vstack([y, values[0, 0]])
-
-
-def periodic_eigen_monodromy(blocks: list[np.ndarray]) -> np.ndarray:
-    """Monodromy matrix from the per-interval transition matrices (in mesh order)."""
-    m = np.eye(blocks[0].shape[0])
-    for b in blocks:
-        m = b @ m
-    return m
-
-
-def transition_blocks_function(colloc: PeriodicCollocation) -> ca.Function:
-    """(Y0, Yc, s0, h, p) -> dY_end/dY0 with the collocation values eliminated (condensation)."""
-    fn = colloc.interval_function()
-    ny, d = colloc.ny, colloc.degree
-    y0 = ca.SX.sym("y0", ny)
-    yc = ca.SX.sym("yc", ny, d)
-    s0, h = ca.SX.sym("s0"), ca.SX.sym("h")
-    p = ca.SX.sym("p", fn.size1_in(4))
-    res, end, _ = fn(y0, yc, s0, h, p)
-    res, ycv = ca.vec(res), ca.vec(yc)
-    g_c = ca.jacobian(res, ycv)
-    g_0 = ca.jacobian(res, y0)
-    e_c = ca.jacobian(end, ycv)
-    e_0 = ca.jacobian(end, y0)
-    phi = e_0 - ca.mtimes(e_c, ca.solve(g_c, g_0))
-    return ca.Function("transition", [y0, yc, s0, h, p], [phi])
 
 
 def default_intervals(segments: int) -> int:

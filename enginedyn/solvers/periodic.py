@@ -1,0 +1,380 @@
+"""Periodic steady state as a collocation boundary-value problem solved by IPOPT (SPEC §6).
+
+Independent variable: the load/flywheel angle ``s = psi`` (``theta`` for the rigid model) over
+one engine cycle ``[0, 4 pi]``. In it the period is fixed, the phase is fixed (``psi(0) = 0``),
+the kinks of ``M_D`` at every dead centre sit on mesh boundaries, and the time ``t(s)`` is a
+quadrature ``dt/ds = 1/omega_L``, so the period ``T = t(4 pi)`` and the mean speed
+``4 pi / T`` come out of the solution. The orbit states are
+``y = [theta_j - psi (j = 1..N), omega_1..omega_N, omega_L]`` (flexible) or ``y = [omega]`` (rigid).
+
+The cycle map in ``s`` has no trivial multiplier: its Floquet multipliers are the nontrivial
+ones of the autonomous system. They come from the collocation Jacobian by condensation.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from ..config import Config
+from ..errors import ConvergenceError
+from ..models import EngineModel, build_model
+from ..physics.layout import kink_angles
+from ..results import PeriodicOrbit
+from .collocation import PeriodicCollocation, aligned_mesh, default_intervals
+
+CYCLE = 4 * math.pi
+DEFAULT_DEGREE = 4
+DEFAULT_TOLERANCE = 1e-10
+SAMPLES_PER_INTERVAL = 8
+
+
+class NoSteadyState(ConvergenceError):
+    """No rotating steady state exists (the load exceeds the mean driving torque)."""
+
+
+# ------------------------------------------------------------------------------------------
+# The orbit ODE in the angle domain
+
+
+def orbit_state_names(model: EngineModel) -> list[str]:
+    if model.kind == "rigid":
+        return ["omega"]
+    n = model.cylinders
+    return [f"theta_{j + 1}-psi" for j in range(n)] + [f"omega_{j + 1}" for j in range(n)] + ["omega_L"]
+
+
+def _full_state(model: EngineModel, s, y):
+    """Model state x = [angles; speeds] from the load angle ``s`` and orbit state ``y``."""
+    if model.kind == "rigid":
+        return ca.vertcat(s, y)
+    n = model.cylinders
+    return ca.vertcat(s + y[:n], s, y[n:])
+
+
+def orbit_ode(model: EngineModel) -> ca.Function:
+    """(s, y, p) -> (dy/ds, dt/ds): the equations of motion with the load angle as variable."""
+    ny = len(orbit_state_names(model))
+    s = ca.SX.sym("s")
+    y = ca.SX.sym("y", ny)
+    p = ca.SX.sym("p", len(model.parameter_names))
+    x = _full_state(model, s, y)
+    x_dot = model.rhs(x, p)
+    nq = model.nq
+    speeds = x_dot[:nq]
+    accel = x_dot[nq:]
+    omega_l = speeds[nq - 1]
+    if model.kind == "rigid":
+        dy = accel / omega_l
+    else:
+        dy = ca.vertcat((speeds[: nq - 1] - omega_l) / omega_l, accel / omega_l)
+    return ca.Function("orbit_ode", [s, y, p], [dy, 1 / omega_l], ["s", "y", "p"], ["dy", "dt"])
+
+
+# ------------------------------------------------------------------------------------------
+# The NLP, built once per structure and mesh
+
+
+@dataclass(frozen=True, eq=False)
+class SteadySolver:
+    """Compiled transcription and IPOPT solver for one model structure and mesh."""
+
+    model_functions: object
+    colloc: PeriodicCollocation
+    solver: ca.Function
+    period: ca.Function  # (w, p_nlp) -> T
+    residual: ca.Function  # (w, p_nlp) -> scaled residual
+    blocks: ca.Function  # (w, p_nlp) -> per-interval Jacobians (J_res, J_end), for Floquet multipliers
+    speed_mask: np.ndarray  # True for speed entries of y
+    tol: float
+    build_time: float
+
+
+def _mesh(model: EngineModel, intervals: int | None) -> np.ndarray:
+    kinks = kink_angles(np.asarray(model.functions.structure.firing_angles))
+    n = intervals if intervals is not None else default_intervals(kinks.size)
+    return aligned_mesh(kinks, CYCLE, n)
+
+
+@lru_cache(maxsize=32)
+def _build_solver(model_functions, mesh_key: tuple, degree: int, tol: float, max_iter: int, ode_holder) -> SteadySolver:
+    t0 = time.perf_counter()
+    colloc = PeriodicCollocation(ode=ode_holder.ode, mesh=np.asarray(mesh_key), degree=degree)
+    n_p = ode_holder.ode.size1_in(2)
+    fns = colloc.nlp_functions(n_p)
+    w = ca.MX.sym("w", colloc.n_unknowns)
+    p_nlp = ca.MX.sym("p_nlp", n_p + colloc.ny)
+    n_g = colloc.n_unknowns
+    # a square system: the objective is zero, so is the Hessian of the Lagrangian at the solution
+    zero_hessian = ca.Function(
+        "hess_lag", [w, p_nlp, ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g)], [ca.MX(colloc.n_unknowns, colloc.n_unknowns)],
+        ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"],
+    )
+    opts = {
+        "print_time": False,
+        "jac_g": fns["jac_g"],
+        "hess_lag": zero_hessian,
+        "ipopt.print_level": 0,
+        "ipopt.sb": "yes",
+        "ipopt.tol": tol,
+        "ipopt.constr_viol_tol": tol,
+        "ipopt.max_iter": max_iter,
+        "ipopt.mu_init": 1e-8,
+        "ipopt.bound_relax_factor": 0.0,
+    }
+    solver = ca.nlpsol("steady", "ipopt", {"x": w, "p": p_nlp, "f": 0, "g": fns["g"](w, p_nlp)}, opts)
+    speed_mask = np.array([not name.startswith("theta") for name in ode_holder.state_names])
+    return SteadySolver(
+        model_functions=model_functions,
+        colloc=colloc,
+        solver=solver,
+        period=fns["period"],
+        residual=fns["g"],
+        blocks=fns["blocks"],
+        speed_mask=speed_mask,
+        tol=tol,
+        build_time=time.perf_counter() - t0,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class _OdeHolder:
+    """Hashable-by-structure wrapper so the ODE is built once per model structure."""
+
+    ode: ca.Function
+    state_names: tuple[str, ...]
+
+
+@lru_cache(maxsize=32)
+def _ode_for(model_functions) -> _OdeHolder:
+    # any model of this structure gives the same functions; the numbers do not enter
+    model = _ModelView(model_functions)
+    return _OdeHolder(orbit_ode(model), tuple(orbit_state_names(model)))
+
+
+class _ModelView:
+    """The structure-only part of EngineModel used to build the orbit ODE."""
+
+    def __init__(self, functions):
+        self.functions = functions
+        self.kind = functions.structure.model
+        self.cylinders = functions.structure.cylinders
+        self.nq = len(functions.coordinate_names)
+        self.rhs = functions.rhs
+        self.parameter_names = functions.parameter_names
+
+
+def steady_solver(model: EngineModel, intervals: int | None = None, degree: int | None = None,
+                  tol: float | None = None, max_iter: int | None = None) -> SteadySolver:
+    """The cached solver for this model's structure and the given mesh (built on first use)."""
+    cfg = model.config.solver
+    intervals = intervals if intervals is not None else cfg.intervals
+    degree = degree if degree is not None else (cfg.degree or DEFAULT_DEGREE)
+    tol = tol if tol is not None else (cfg.tolerance or DEFAULT_TOLERANCE)
+    max_iter = max_iter if max_iter is not None else (cfg.max_iterations or 200)
+    mesh = _mesh(model, intervals)
+    return _build_solver(model.functions, tuple(mesh.tolist()), int(degree), float(tol), int(max_iter), _ode_for(model.functions))
+
+
+# ------------------------------------------------------------------------------------------
+# Guesses
+
+
+def energy_balance_speed(model: EngineModel, p: np.ndarray | None = None) -> float:
+    """Mean speed at which the mean driving torque equals the mean resisting torque (Eq. 19).
+
+    sum_j p_eff (1 - m_j) V_d / (4 pi) = beta0 + (gamma0 + c + N c_d) w + delta0 w^2.
+    Raises :class:`NoSteadyState` when no positive root exists, with the minimum p_eff.
+    """
+    p = model.p0 if p is None else np.asarray(p, dtype=float)
+    d = model.derived(p)
+    get = lambda key: p[model.parameter_index(key)]  # noqa: E731
+    n = model.cylinders
+    firing = sum(1 - get(f"operating_point.misfire.{j + 1}") for j in range(n))
+    drive = get("operating_point.mean_effective_pressure") * d["swept_volume"] * firing / CYCLE
+    linear = d["load_linear"] + get("load.damping") + n * get("engine.cylinder_damping")
+    a, b, c = d["load_quadratic"], linear, d["load_constant"] - drive
+    if c >= 0:
+        p_min = CYCLE * d["load_constant"] / (d["swept_volume"] * firing) if firing > 0 else math.inf
+        raise NoSteadyState(
+            f"no rotating steady state: the mean driving torque {drive:.4g} N m does not exceed the constant "
+            f"load torque {d['load_constant']:.4g} N m; the energy balance needs p_eff > {p_min:.6g} Pa "
+            f"({p_min / 1e5:.4g} bar)"
+        )
+    if a == 0 and b == 0:
+        raise NoSteadyState("no finite steady speed: the load absorbs no power (no damping, no speed-dependent load)")
+    return float(-c / b if a == 0 else (-b + math.sqrt(b * b - 4 * a * c)) / (2 * a))
+
+
+def _static_twists(model: EngineModel, p: np.ndarray, omega: float) -> np.ndarray:
+    """theta_j - psi of the loaded, uniformly rotating shaft (mean torques through the springs)."""
+    n = model.cylinders
+    get = lambda key: p[model.parameter_index(key)]  # noqa: E731
+    d = model.derived(p)
+    k0 = get("crankshaft.output_stiffness")
+    k1 = get("crankshaft.throw_stiffness") if n > 1 else 0.0
+    c_d = get("engine.cylinder_damping")
+    vd = d["swept_volume"]
+    pe = get("operating_point.mean_effective_pressure")
+    forces = np.array([pe * (1 - get(f"operating_point.misfire.{j + 1}")) * vd / CYCLE - c_d * omega for j in range(n)])
+    stiffness = np.zeros((n, n))
+    for j in range(n - 1):
+        stiffness[j, j] += k1
+        stiffness[j + 1, j + 1] += k1
+        stiffness[j, j + 1] -= k1
+        stiffness[j + 1, j] -= k1
+    stiffness[n - 1, n - 1] += k0
+    return np.linalg.solve(stiffness, forces)
+
+
+def _guess_nodes(model: EngineModel, colloc: PeriodicCollocation, p: np.ndarray) -> np.ndarray:
+    omega = energy_balance_speed(model, p)
+    if model.kind == "rigid":
+        y = np.array([omega])
+    else:
+        y = np.concatenate([_static_twists(model, p, omega), np.full(model.cylinders + 1, omega)])
+    return np.broadcast_to(y, (colloc.intervals, colloc.degree + 1, y.size)).copy()
+
+
+def _nodes_from_orbit(orbit: PeriodicOrbit, colloc: PeriodicCollocation) -> np.ndarray:
+    s = np.asarray(orbit.orbit_s)
+    y = np.asarray(orbit.orbit_y)
+    nodes = colloc.nodes.ravel()
+    out = np.column_stack([np.interp(nodes, s, y[:, i], period=CYCLE) for i in range(y.shape[1])])
+    return out.reshape(colloc.intervals, colloc.degree + 1, -1)
+
+
+# ------------------------------------------------------------------------------------------
+# Solve
+
+
+def steady_state(
+    config: Config | EngineModel,
+    *,
+    guess: PeriodicOrbit | None = None,
+    parameters: dict[str, float] | None = None,
+    intervals: int | None = None,
+    degree: int | None = None,
+    tol: float | None = None,
+    raise_on_failure: bool = True,
+) -> PeriodicOrbit:
+    """Periodic steady state over one engine cycle (720 deg).
+
+    Parameters
+    ----------
+    config
+        Validated config or built model.
+    guess
+        A previous :class:`PeriodicOrbit` to warm-start from (any mesh); default: the
+        energy-balance speed with no fluctuation and the static twist.
+    parameters
+        ``{dotted key: value}`` replacing entries of the parameter vector (no rebuild).
+    intervals, degree, tol
+        Mesh and tolerance (default: the config's ``solver:`` section, else 64 intervals,
+        degree 4, 1e-10).
+    raise_on_failure
+        Raise :class:`ConvergenceError` (with ``.result``) when IPOPT does not converge.
+
+    Returns
+    -------
+    PeriodicOrbit
+        Mean speed [rad/s], period [s], speed extremes, twist, Floquet multipliers, waveforms.
+    """
+    model = config if isinstance(config, EngineModel) else build_model(config)
+    p = model.parameters(parameters)
+    solver = steady_solver(model, intervals, degree, tol)
+    colloc = solver.colloc
+    t0 = time.perf_counter()
+    nodes = _nodes_from_orbit(guess, colloc) if guess is not None else _guess_nodes(model, colloc, p)
+    scale = np.where(solver.speed_mask, np.maximum(np.abs(nodes[..., :].reshape(-1, colloc.ny)).mean(axis=0), 1.0),
+                     np.maximum(np.abs(nodes.reshape(-1, colloc.ny)).max(axis=0), 1e-4))
+    p_nlp = np.concatenate([p, scale])
+    w0 = (nodes / scale).ravel()
+    lbx = np.where(np.tile(solver.speed_mask, colloc.intervals * (colloc.degree + 1)), 1e-3, -np.inf)
+    sol = solver.solver(x0=w0, p=p_nlp, lbx=lbx, ubx=np.inf, lbg=0, ubg=0)
+    stats = solver.solver.stats()
+    w = np.asarray(sol["x"]).ravel()
+    residual = float(np.max(np.abs(np.asarray(sol["g"])))) if colloc.n_unknowns else 0.0
+    converged = bool(stats["success"]) and residual < 1e3 * solver.tol
+    y_nodes = (w.reshape(-1, colloc.ny) * scale).ravel()
+    orbit = _post_process(model, solver, p, y_nodes, p_nlp, w, residual, stats, converged, time.perf_counter() - t0)
+    if not converged and raise_on_failure:
+        raise ConvergenceError(f"steady state not found: IPOPT {stats['return_status']} after "
+                               f"{stats['iter_count']} iterations (max residual {residual:.3g})", orbit)
+    return orbit
+
+
+def floquet_multipliers(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray) -> np.ndarray:
+    """Multipliers of the cycle map, largest modulus first (condensed collocation Jacobian)."""
+    j_res, j_end = (np.asarray(m) for m in solver.blocks(w, p_nlp))
+    return solver.colloc.monodromy_multipliers(j_res, j_end)
+
+
+def _post_process(model, solver, p, y_nodes, p_nlp, w, residual, stats, converged, solve_time) -> PeriodicOrbit:
+    colloc = solver.colloc
+    period = float(solver.period(w, p_nlp))
+    s, y = colloc.evaluate(y_nodes, SAMPLES_PER_INTERVAL)
+    x = _full_states(model, s, y)
+    outputs = model.evaluate_outputs(x, p)
+    times = _cumulative_time(colloc, y_nodes)
+    speed = outputs["speed"]
+    twist = np.abs(outputs[f"twist_{model.cylinders}_load"]) if model.kind == "flexible" else np.zeros_like(speed)
+    mean_speed = CYCLE / period
+    try:
+        multipliers = floquet_multipliers(solver, w, p_nlp) if np.all(np.isfinite(y_nodes)) else np.array([np.nan])
+    except np.linalg.LinAlgError:
+        multipliers = np.array([np.nan])
+    stable = bool(np.all(np.abs(multipliers) < 1.0)) if np.all(np.isfinite(multipliers)) else False
+    waveforms = {"crank_angle_deg": np.degrees(s), "time_s": times}
+    waveforms.update({k: v for k, v in outputs.items()})
+    return PeriodicOrbit(
+        converged=converged,
+        mean_speed=mean_speed,
+        period=period,
+        speed_min=float(speed.min()),
+        speed_max=float(speed.max()),
+        cyclic_irregularity=float((speed.max() - speed.min()) / mean_speed),
+        twist_max=float(twist.max()),
+        stable=stable,
+        floquet_multipliers=multipliers,
+        status=str(stats["return_status"]),
+        iterations=int(stats["iter_count"]),
+        max_residual=residual,
+        solve_time=solve_time,
+        intervals=colloc.intervals,
+        degree=colloc.degree,
+        model=model.kind,
+        config_name=model.config.name,
+        parameters=dict(zip(model.parameter_names, p.tolist())),
+        waveforms=waveforms,
+        orbit_state_names=list(orbit_state_names(model)),
+        orbit_s=s,
+        orbit_y=y,
+    )
+
+
+def _full_states(model: EngineModel, s: np.ndarray, y: np.ndarray) -> np.ndarray:
+    if model.kind == "rigid":
+        return np.vstack([s, y[:, 0]])
+    n = model.cylinders
+    return np.vstack([s[None, :] + y[:, :n].T, s[None, :], y[:, n:].T])
+
+
+def _cumulative_time(colloc: PeriodicCollocation, y_nodes: np.ndarray) -> np.ndarray:
+    """t(s) at the sample points by Gauss quadrature of 1/omega_L on the collocation polynomials."""
+    omega_nodes = colloc.node_values(y_nodes)[:, :, -1]  # (K, d + 1)
+    gx, gw = np.polynomial.legendre.leggauss(8)
+    m = SAMPLES_PER_INTERVAL
+    upper = np.arange(1, m + 1) / m  # partial integrals over [0, i/m], i = 1..m
+    q = (upper[:, None] * (gx[None, :] + 1) / 2).ravel()
+    omega = omega_nodes @ colloc.scheme.interpolation(q)  # (K, m * 8)
+    partial = (gw[None, None, :] / omega.reshape(colloc.intervals, m, gx.size)).sum(axis=2) * upper[None, :] / 2
+    partial *= np.diff(colloc.mesh)[:, None]
+    starts = np.concatenate([[0.0], np.cumsum(partial[:, -1])])
+    times = np.concatenate([starts[:-1, None], starts[:-1, None] + partial[:, :-1]], axis=1).ravel()
+    return np.append(times, starts[-1])
