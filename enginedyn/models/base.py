@@ -29,6 +29,7 @@ class ModelFunctions:
     force: ca.Function  # (x, p) -> f(q, v) with M v_dot = f
     outputs: ca.Function  # (x, p) -> named outputs
     derived: ca.Function  # (p) -> named derived quantities
+    internal_accelerations: ca.Function  # ([internal angles; v], p) -> v_dot; flexible: [theta_j - psi, psi]
     x: ca.SX = field(repr=False)
     p: ca.SX = field(repr=False)
 
@@ -142,21 +143,26 @@ def model_functions(structure: Structure, parameter_names: tuple[str, ...]) -> M
     p_vec = ca.vertcat(*symbols.values())
     terms = build_terms(structure, symbols, p_vec)
     builder = rigid if structure.model == "rigid" else flexible
-    q_names, v_names, q, v, mass, force, outputs, extra = builder.equations(terms, p_vec)
-    x = ca.vertcat(q, v)
-    x_dot = ca.vertcat(v, force / mass)
+    eq = builder.equations(terms, p_vec)
+    to_abs = lambda exprs: ca.substitute(exprs, [eq.internal], [eq.internal_of_absolute])  # noqa: E731
+    out_names = list(eq.outputs)
+    mass, force, *outs = to_abs([eq.mass, eq.force, *eq.outputs.values()])
+    x = ca.vertcat(eq.absolute, eq.v)
     names_in = ["x", "p"]
-    derived = {**terms.derived(), **extra}
+    derived = {**terms.derived(), **eq.derived}
     return ModelFunctions(
         structure=structure,
-        coordinate_names=tuple(q_names),
-        velocity_names=tuple(v_names),
+        coordinate_names=tuple(eq.coordinate_names),
+        velocity_names=tuple(eq.velocity_names),
         parameter_names=parameter_names,
-        rhs=ca.Function("rhs", [x, p_vec], [x_dot], names_in, ["x_dot"]),
+        rhs=ca.Function("rhs", [x, p_vec], [ca.vertcat(eq.v, force / mass)], names_in, ["x_dot"]),
         mass=ca.Function("mass", [x, p_vec], [mass], names_in, ["mass"]),
         force=ca.Function("force", [x, p_vec], [force], names_in, ["force"]),
-        outputs=ca.Function("outputs", [x, p_vec], list(outputs.values()), names_in, list(outputs)),
+        outputs=ca.Function("outputs", [x, p_vec], outs, names_in, out_names),
         derived=ca.Function("derived", [p_vec], [ca.SX(v) for v in derived.values()], ["p"], list(derived)),
+        internal_accelerations=ca.Function(
+            "internal_accelerations", [ca.vertcat(eq.internal, eq.v), p_vec], [eq.force / eq.mass], names_in, ["v_dot"]
+        ),
         x=x,
         p=p_vec,
     )

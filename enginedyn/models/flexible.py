@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .terms import Terms
+from .terms import Equations, Terms
 
 
 def _coupling(t: Terms, kind: str, stiffness_key: str):
@@ -22,13 +22,19 @@ def _coupling(t: Terms, kind: str, stiffness_key: str):
 
 
 def equations(t: Terms, p_vec: ca.SX):
-    """Coordinates, mass diagonal, generalized force and outputs, as in :func:`rigid.equations`."""
+    """Equations of motion, as in :func:`rigid.equations`.
+
+    They are written in the relative angles ``z_j = theta_j - psi`` and the load angle, so that
+    the spring forces use differences of small numbers (exact to rounding even after many
+    revolutions); :class:`Equations` maps them to the absolute angles.
+    """
     s = t.structure
     n = s.cylinders
-    theta = ca.SX.sym("theta", n)
+    z = ca.SX.sym("z", n)
     omega = ca.SX.sym("omega", n)
     psi_l = ca.SX.sym("psi")
     omega_l = ca.SX.sym("omega_L")
+    theta = psi_l + z
     k0, c0 = _coupling(t, s.output_damping, "output_stiffness")
     k1, c1 = _coupling(t, s.throw_damping, "throw_stiffness") if n > 1 else (0, 0)
     c_d = t.p["engine.cylinder_damping"]
@@ -43,13 +49,13 @@ def equations(t: Terms, p_vec: ca.SX):
         f_j = torque - 0.5 * di_e * omega[j] ** 2 - c_d * omega[j]
         for i in (j - 1, j + 1):
             if 0 <= i < n:
-                f_j -= c1 * (omega[j] - omega[i]) + k1 * (theta[j] - theta[i])
+                f_j -= c1 * (omega[j] - omega[i]) + k1 * (z[j] - z[i])
         if j == n - 1:
-            f_j -= c0 * (omega[j] - omega_l) + k0 * (theta[j] - psi_l)
+            f_j -= c0 * (omega[j] - omega_l) + k0 * z[j]
         masses.append(m_j)
         forces.append(f_j)
     m_r = t.resisting_torque(omega_l)
-    f_l = -c0 * (omega_l - omega[n - 1]) - t.p["load.damping"] * omega_l - k0 * (psi_l - theta[n - 1]) - m_r
+    f_l = -c0 * (omega_l - omega[n - 1]) - t.p["load.damping"] * omega_l - -k0 * z[n - 1] - m_r
     masses.append(t.load_inertia)
     forces.append(f_l)
     mass = ca.vertcat(*masses)
@@ -61,8 +67,8 @@ def equations(t: Terms, p_vec: ca.SX):
         outputs[f"speed_{j + 1}"] = omega[j]
     outputs["speed_load"] = omega_l
     for j in range(n - 1):
-        outputs[f"twist_{j + 1}_{j + 2}"] = theta[j] - theta[j + 1]
-    outputs[f"twist_{n}_load"] = theta[n - 1] - psi_l
+        outputs[f"twist_{j + 1}_{j + 2}"] = z[j] - z[j + 1]
+    outputs[f"twist_{n}_load"] = z[n - 1]
     for j in range(n):
         outputs[f"acceleration_{j + 1}"] = accel[j]
     outputs["acceleration_load"] = accel[n]
@@ -73,4 +79,10 @@ def equations(t: Terms, p_vec: ca.SX):
     q_names = [f"theta_{j + 1}" for j in range(n)] + ["psi"]
     v_names = [f"omega_{j + 1}" for j in range(n)] + ["omega_L"]
     derived = {"output_damping": c0, "throw_damping": c1}
-    return q_names, v_names, ca.vertcat(theta, psi_l), ca.vertcat(omega, omega_l), mass, force, outputs, derived
+    theta_abs = ca.SX.sym("theta", n)
+    return Equations(
+        coordinate_names=q_names, velocity_names=v_names,
+        internal=ca.vertcat(z, psi_l), absolute=ca.vertcat(theta_abs, psi_l),
+        internal_of_absolute=ca.vertcat(theta_abs - psi_l, psi_l),
+        v=ca.vertcat(omega, omega_l), mass=mass, force=force, outputs=outputs, derived=derived,
+    )

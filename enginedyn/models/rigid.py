@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .terms import Terms
+from .terms import Equations, Terms
 
 
 def equations(t: Terms, p_vec: ca.SX):
-    """Coordinates, mass diagonal M(q), generalized force f(q, v) and outputs for M v_dot = f.
+    """Mass diagonal M(q), generalized force f(q, v) and outputs for M v_dot = f.
 
     [I_V + sum_j I_E(theta - psi_j) + I_L] theta'' + 1/2 sum_j I_E'(theta - psi_j) theta'^2
         + (c + N c_d) theta' = sum_j M_D,j(theta) - M_R(theta')
@@ -36,4 +36,8 @@ def equations(t: Terms, p_vec: ca.SX):
         "resisting_torque": m_r,
         "inertia": inertia,
     }
-    return ["theta"], ["omega"], ca.vertcat(theta), ca.vertcat(omega), ca.vertcat(inertia), ca.vertcat(force), outputs, {}
+    return Equations(
+        coordinate_names=["theta"], velocity_names=["omega"], internal=ca.vertcat(theta), absolute=ca.vertcat(theta),
+        internal_of_absolute=ca.vertcat(theta), v=ca.vertcat(omega), mass=ca.vertcat(inertia),
+        force=ca.vertcat(force), outputs=outputs, derived={},
+    )

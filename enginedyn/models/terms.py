@@ -11,6 +11,26 @@ from .parameters import RESISTING_TORQUE_KEYS, VEHICLE_KEYS, Structure
 
 
 @dataclass(frozen=True)
+class Equations:
+    """Equations of motion ``M(q) v_dot = f(q, v)`` of a model in its internal coordinates.
+
+    ``internal`` are the SX symbols the expressions use (e.g. relative angles);
+    ``internal_of_absolute`` expresses them in the ``absolute`` angle symbols.
+    """
+
+    coordinate_names: list
+    velocity_names: list
+    internal: ca.SX
+    absolute: ca.SX
+    internal_of_absolute: ca.SX
+    v: ca.SX
+    mass: ca.SX
+    force: ca.SX
+    outputs: dict
+    derived: dict
+
+
+@dataclass(frozen=True)
 class Terms:
     """Physics of one engine structure, expressed in the SX parameter symbols ``p``."""
 

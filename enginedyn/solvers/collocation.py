@@ -93,12 +93,14 @@ def aligned_mesh(kinks: np.ndarray, period: float, intervals: int) -> np.ndarray
 class PeriodicCollocation:
     """Periodic collocation of ``dy/ds = f(s, y, p)`` with quadrature ``dq/ds = g(s, y, p)``.
 
+    ``y = offset + scale * w``; the ODE gets ``offset`` and ``scale * w`` separately.
+
     The unknown vector is ``w = [Y_00, Y_01..Y_0d, Y_10, ...]`` (``K (d + 1) ny`` entries) and
     the residual ``[collocation; continuity]`` has as many entries; the last continuity
     condition closes the orbit (``Y_K0 = Y_00``).
     """
 
-    ode: ca.Function  # (s, y, p) -> (dy/ds, dq/ds)
+    ode: ca.Function  # (s, y_ref, y_dev, p) -> (dy/ds, dq/ds) at y = y_ref + y_dev
     mesh: np.ndarray
     degree: int
 
@@ -126,28 +128,31 @@ class PeriodicCollocation:
         return self.mesh[:-1, None] + h[:, None] * tau[None, :]
 
     def interval_function(self) -> ca.Function:
-        """One interval in scaled unknowns: (yb, s0, h, p, scale) -> (res, end, quad, J_res, J_end).
+        """One interval in scaled unknowns: (yb, s0, h, p, scale, offset) -> (res, end, quad, J_res, J_end).
 
-        ``yb`` = [Y_0; Y_1; ..; Y_d] / scale (``ny (d + 1)``); ``res`` = h (Y'(tau_r) - f) / scale
-        at the Gauss points; ``end`` = Y(1) / scale; ``J_res``, ``J_end`` their Jacobians in ``yb``.
+        ``Y_j = offset + scale * yb_j`` for ``yb`` = [yb_0; ..; yb_d] (``ny (d + 1)``), so that the
+        derivative ``sum_j C_jr Y_j`` is formed from the small deviations only (no cancellation
+        of the large mean speed). ``res`` = (Y'(tau_r) - f) / scale at the Gauss points (independent of h);
+        ``end`` = (Y(1) - offset) / scale; ``J_res``, ``J_end`` their Jacobians in ``yb``.
         """
         ny, d = self.ny, self.degree
         yb = ca.SX.sym("yb", ny * (d + 1))
         s0, h = ca.SX.sym("s0"), ca.SX.sym("h")
-        p = ca.SX.sym("p", self.ode.size1_in(2))
+        p = ca.SX.sym("p", self.ode.size1_in(3))
         scale = ca.SX.sym("scale", ny)
-        ys = ca.reshape(yb, ny, d + 1) * ca.repmat(scale, 1, d + 1)
+        offset = ca.SX.sym("offset", ny)
+        dev = ca.reshape(yb, ny, d + 1)
         c, dend, tau, weights = self.scheme.derivative, self.scheme.end, self.scheme.points, self.scheme.weights
         residual, quad = [], 0
         for r in range(d):
-            f, g = self.ode(s0 + h * tau[r], ys[:, r + 1], p)
-            residual.append((ca.mtimes(ys, ca.DM(c[:, r])) - h * f) / scale)
+            f, g = self.ode(s0 + h * tau[r], offset, scale * dev[:, r + 1], p)
+            residual.append(ca.mtimes(dev, ca.DM(c[:, r])) / h - f / scale)
             quad += weights[r] * h * g
         res = ca.vertcat(*residual)
-        end = ca.mtimes(ys, ca.DM(dend)) / scale
+        end = ca.mtimes(dev, ca.DM(dend))
         return ca.Function(
-            "interval", [yb, s0, h, p, scale], [res, end, quad, ca.jacobian(res, yb), ca.jacobian(end, yb)],
-            ["yb", "s0", "h", "p", "scale"], ["res", "end", "quad", "J_res", "J_end"],
+            "interval", [yb, s0, h, p, scale, offset], [res, end, quad, ca.jacobian(res, yb), ca.jacobian(end, yb)],
+            ["yb", "s0", "h", "p", "scale", "offset"], ["res", "end", "quad", "J_res", "J_end"],
         )
 
     @cached_property
@@ -166,18 +171,19 @@ class PeriodicCollocation:
     def nlp_functions(self, n_p: int) -> dict[str, ca.Function]:
         """Residual, its Jacobian and the period quadrature in the scaled unknowns ``w``.
 
-        Inputs ``(w, p_nlp)`` with ``p_nlp = [p (n_p); scale (ny)]``. The residual is
+        Inputs ``(w, p_nlp)`` with ``p_nlp = [p (n_p); scale (ny); offset (ny)]`` and node values
+        ``offset + scale * w``. The residual is
         ``[collocation of every interval; continuity Y_{k+1,0} - Y_k(1)]`` (periodic wrap).
         Built from one mapped interval function, so building is cheap and the Jacobian exact.
         """
         ny, d, k_n = self.ny, self.degree, self.intervals
         w = ca.MX.sym("w", self.n_unknowns)
-        p_nlp = ca.MX.sym("p_nlp", n_p + ny)
-        p, scale = p_nlp[:n_p], p_nlp[n_p:]
+        p_nlp = ca.MX.sym("p_nlp", n_p + 2 * ny)
+        p, scale, offset = p_nlp[:n_p], p_nlp[n_p:n_p + ny], p_nlp[n_p + ny:]
         blocks = ca.reshape(w, ny * (d + 1), k_n)
         mapped = self.interval_function().map(k_n)
         h = np.diff(self.mesh)
-        res, end, quad, j_res, j_end = mapped(blocks, self.mesh[:-1].reshape(1, -1), h.reshape(1, -1), p, scale)
+        res, end, quad, j_res, j_end = mapped(blocks, self.mesh[:-1].reshape(1, -1), h.reshape(1, -1), p, scale, offset)
         starts = ca.horzcat(blocks[:ny, 1:], blocks[:ny, :1])
         g = ca.vertcat(ca.vec(res), ca.vec(starts - end))
         width = ny * (d + 1)

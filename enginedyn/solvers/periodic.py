@@ -30,7 +30,7 @@ from .collocation import PeriodicCollocation, aligned_mesh, default_intervals
 
 CYCLE = 4 * math.pi
 DEFAULT_DEGREE = 4
-DEFAULT_TOLERANCE = 1e-10
+DEFAULT_TOLERANCE = 1e-12
 SAMPLES_PER_INTERVAL = 8
 
 
@@ -49,31 +49,29 @@ def orbit_state_names(model: EngineModel) -> list[str]:
     return [f"theta_{j + 1}-psi" for j in range(n)] + [f"omega_{j + 1}" for j in range(n)] + ["omega_L"]
 
 
-def _full_state(model: EngineModel, s, y):
-    """Model state x = [angles; speeds] from the load angle ``s`` and orbit state ``y``."""
-    if model.kind == "rigid":
-        return ca.vertcat(s, y)
-    n = model.cylinders
-    return ca.vertcat(s + y[:n], s, y[n:])
-
-
 def orbit_ode(model: EngineModel) -> ca.Function:
-    """(s, y, p) -> (dy/ds, dt/ds): the equations of motion with the load angle as variable."""
+    """(s, y_ref, y_dev, p) -> (dy/ds, dt/ds) at ``y = y_ref + y_dev``, with the load angle ``s``.
+
+    The speed differences ``omega_j - omega_L`` that drive the twists are formed from the
+    deviations (``y_ref`` holds one reference speed), not from the full speeds, so they keep
+    their precision (rounding in ``omega_j - omega_L`` would set an error floor on the orbit).
+    """
     ny = len(orbit_state_names(model))
     s = ca.SX.sym("s")
-    y = ca.SX.sym("y", ny)
+    y_ref = ca.SX.sym("y_ref", ny)
+    y_dev = ca.SX.sym("y_dev", ny)
     p = ca.SX.sym("p", len(model.parameter_names))
-    x = _full_state(model, s, y)
-    x_dot = model.rhs(x, p)
-    nq = model.nq
-    speeds = x_dot[:nq]
-    accel = x_dot[nq:]
-    omega_l = speeds[nq - 1]
+    y = y_ref + y_dev
     if model.kind == "rigid":
-        dy = accel / omega_l
+        omega_l = y[0]
+        dy = model.functions.internal_accelerations(ca.vertcat(s, y), p) / omega_l
     else:
-        dy = ca.vertcat((speeds[: nq - 1] - omega_l) / omega_l, accel / omega_l)
-    return ca.Function("orbit_ode", [s, y, p], [dy, 1 / omega_l], ["s", "y", "p"], ["dy", "dt"])
+        n = model.cylinders
+        omega_l = y[-1]
+        accel = model.functions.internal_accelerations(ca.vertcat(y[:n], s, y[n:]), p)
+        relative_speed = (y_ref[n:2 * n] - y_ref[-1]) + (y_dev[n:2 * n] - y_dev[-1])
+        dy = ca.vertcat(relative_speed / omega_l, accel / omega_l)
+    return ca.Function("orbit_ode", [s, y_ref, y_dev, p], [dy, 1 / omega_l], ["s", "y_ref", "y_dev", "p"], ["dy", "dt"])
 
 
 # ------------------------------------------------------------------------------------------
@@ -105,10 +103,10 @@ def _mesh(model: EngineModel, intervals: int | None) -> np.ndarray:
 def _build_solver(model_functions, mesh_key: tuple, degree: int, tol: float, max_iter: int, ode_holder) -> SteadySolver:
     t0 = time.perf_counter()
     colloc = PeriodicCollocation(ode=ode_holder.ode, mesh=np.asarray(mesh_key), degree=degree)
-    n_p = ode_holder.ode.size1_in(2)
+    n_p = ode_holder.ode.size1_in(3)
     fns = colloc.nlp_functions(n_p)
     w = ca.MX.sym("w", colloc.n_unknowns)
-    p_nlp = ca.MX.sym("p_nlp", n_p + colloc.ny)
+    p_nlp = ca.MX.sym("p_nlp", n_p + 2 * colloc.ny)
     n_g = colloc.n_unknowns
     # a square system: the objective is zero, so is the Hessian of the Lagrangian at the solution
     zero_hessian = ca.Function(
@@ -126,6 +124,9 @@ def _build_solver(model_functions, mesh_key: tuple, degree: int, tol: float, max
         "ipopt.max_iter": max_iter,
         "ipopt.mu_init": 1e-8,
         "ipopt.bound_relax_factor": 0.0,
+        "ipopt.nlp_scaling_method": "none",
+        "ipopt.acceptable_tol": 100 * tol,
+        "ipopt.acceptable_iter": 2,
     }
     solver = ca.nlpsol("steady", "ipopt", {"x": w, "p": p_nlp, "f": 0, "g": fns["g"](w, p_nlp)}, opts)
     speed_mask = np.array([not name.startswith("theta") for name in ode_holder.state_names])
@@ -165,7 +166,6 @@ class _ModelView:
         self.kind = functions.structure.model
         self.cylinders = functions.structure.cylinders
         self.nq = len(functions.coordinate_names)
-        self.rhs = functions.rhs
         self.parameter_names = functions.parameter_names
 
 
@@ -291,17 +291,20 @@ def steady_state(
     colloc = solver.colloc
     t0 = time.perf_counter()
     nodes = _nodes_from_orbit(guess, colloc) if guess is not None else _guess_nodes(model, colloc, p)
-    scale = np.where(solver.speed_mask, np.maximum(np.abs(nodes[..., :].reshape(-1, colloc.ny)).mean(axis=0), 1.0),
-                     np.maximum(np.abs(nodes.reshape(-1, colloc.ny)).max(axis=0), 1e-4))
-    p_nlp = np.concatenate([p, scale])
-    w0 = (nodes / scale).ravel()
-    lbx = np.where(np.tile(solver.speed_mask, colloc.intervals * (colloc.degree + 1)), 1e-3, -np.inf)
+    flat = nodes.reshape(-1, colloc.ny)
+    offset = flat.mean(axis=0)
+    offset[solver.speed_mask] = offset[solver.speed_mask].mean()  # one reference speed
+    scale = np.where(solver.speed_mask, np.maximum(np.abs(offset), 1.0), np.maximum(np.abs(flat).max(axis=0), 1e-4))
+    p_nlp = np.concatenate([p, scale, offset])
+    w0 = ((nodes - offset) / scale).ravel()
+    lower = np.where(solver.speed_mask, (0.001 * scale - offset) / scale, -np.inf)
+    lbx = np.tile(lower, colloc.intervals * (colloc.degree + 1))
     sol = solver.solver(x0=w0, p=p_nlp, lbx=lbx, ubx=np.inf, lbg=0, ubg=0)
     stats = solver.solver.stats()
     w = np.asarray(sol["x"]).ravel()
     residual = float(np.max(np.abs(np.asarray(sol["g"])))) if colloc.n_unknowns else 0.0
-    converged = bool(stats["success"]) and residual < 1e3 * solver.tol
-    y_nodes = (w.reshape(-1, colloc.ny) * scale).ravel()
+    converged = bool(stats["success"]) and residual <= 100 * solver.tol
+    y_nodes = (offset + w.reshape(-1, colloc.ny) * scale).ravel()
     orbit = _post_process(model, solver, p, y_nodes, p_nlp, w, residual, stats, converged, time.perf_counter() - t0)
     if not converged and raise_on_failure:
         raise ConvergenceError(f"steady state not found: IPOPT {stats['return_status']} after "
