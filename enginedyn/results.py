@@ -99,6 +99,8 @@ class PeriodicOrbit:
     orbit_state_names: list[str] = field(default_factory=list, repr=False)
     orbit_s: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
     orbit_y: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
+    mesh: np.ndarray | None = field(default=None, repr=False)  # collocation mesh in the load angle [rad]
+    node_values: np.ndarray | None = field(default=None, repr=False)  # (K, d + 1, ny) orbit states at the nodes
 
     @property
     def mean_speed_rpm(self) -> float:
@@ -143,6 +145,8 @@ class PeriodicOrbit:
         write_csv(csv, self.waveforms)
         arrays = {f"waveform/{k}": np.asarray(v) for k, v in self.waveforms.items()}
         arrays.update(orbit_s=self.orbit_s, orbit_y=self.orbit_y, orbit_state_names=np.array(self.orbit_state_names))
+        if self.mesh is not None:
+            arrays.update(mesh=np.asarray(self.mesh), node_values=np.asarray(self.node_values))
         write_npz(npz, arrays)
         write_json(json_path, {**self.summary(), "waveforms": {"csv": str(csv), "npz": str(npz)}})
         return {"json": json_path, "csv": csv, "npz": npz}
@@ -160,6 +164,8 @@ class PeriodicOrbit:
         with np.load(npz_path, allow_pickle=False) as z:
             waveforms = {k.split("/", 1)[1]: z[k] for k in z.files if k.startswith("waveform/")}
             orbit_s, orbit_y, names = z["orbit_s"], z["orbit_y"], [str(n) for n in z["orbit_state_names"]]
+            mesh = z["mesh"] if "mesh" in z.files else None
+            node_values = z["node_values"] if "node_values" in z.files else None
         mult = np.array([complex(re, im) for re, im in data["floquet_multipliers"]])
         nan = float("nan")
         return cls(
@@ -173,4 +179,5 @@ class PeriodicOrbit:
             intervals=data.get("intervals", 0), degree=data.get("degree", 0), model=data.get("model", ""),
             config_name=data.get("config", ""), parameters=data.get("parameters", {}),
             waveforms=waveforms, orbit_state_names=names, orbit_s=orbit_s, orbit_y=orbit_y,
+            mesh=mesh, node_values=node_values,
         )

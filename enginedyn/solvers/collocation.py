@@ -3,7 +3,7 @@
 The transcription of ``dy/ds = f(s, y, p)`` on a periodic mesh of ``K`` intervals: per interval
 the start value ``Y_k0`` and the values ``Y_k1..Y_kd`` at the ``d`` Gauss points are unknowns.
 Gauss collocation has order ``2d`` at the mesh points when the right-hand side is smooth inside
-each interval, so mesh boundaries are placed on every dead centre, where ``M_D`` has its kinks.
+each interval, so the mesh (see :mod:`.mesh`) puts a boundary on every kink of ``M_D``.
 """
 
 from __future__ import annotations
@@ -61,34 +61,6 @@ class GaussLegendre:
         return np.array([b(tau) for b in self._basis])
 
 
-def aligned_mesh(kinks: np.ndarray, period: float, intervals: int) -> np.ndarray:
-    """Mesh boundaries on [0, period] that contain every kink, ``intervals`` intervals in all.
-
-    The kink-to-kink segments get intervals in proportion to their length (at least one each).
-    """
-    cuts = np.unique(np.concatenate([[0.0, period], np.mod(kinks, period)]))
-    cuts = cuts[np.concatenate([[True], np.diff(cuts) > 1e-9 * period])]
-    if period - cuts[-1] > 1e-9 * period:
-        cuts = np.append(cuts, period)
-    cuts[-1] = period
-    lengths = np.diff(cuts)
-    if intervals < lengths.size:
-        raise ValueError(f"{intervals} intervals cannot resolve {lengths.size} kink-to-kink segments")
-    share = lengths / period * intervals
-    counts = np.maximum(1, np.floor(share).astype(int))
-    while counts.sum() < intervals:
-        counts[np.argmax(share - counts)] += 1
-    while counts.sum() > intervals:
-        candidates = np.where(counts > 1)[0]
-        counts[candidates[np.argmin((share - counts)[candidates])]] -= 1
-    mesh = [cuts[0]]
-    for a, b, n in zip(cuts[:-1], cuts[1:], counts):
-        mesh.extend(a + (b - a) * np.arange(1, n + 1) / n)
-    mesh = np.asarray(mesh)
-    mesh[-1] = period
-    return mesh
-
-
 @dataclass(frozen=True)
 class PeriodicCollocation:
     """Periodic collocation of ``dy/ds = f(s, y, p)`` with quadrature ``dq/ds = g(s, y, p)``.
@@ -101,16 +73,12 @@ class PeriodicCollocation:
     """
 
     ode: ca.Function  # (s, y_ref, y_dev, p) -> (dy/ds, dq/ds) at y = y_ref + y_dev
-    mesh: np.ndarray
+    intervals: int
     degree: int
 
     @property
     def ny(self) -> int:
         return self.ode.size1_in(1)
-
-    @property
-    def intervals(self) -> int:
-        return self.mesh.size - 1
 
     @property
     def n_unknowns(self) -> int:
@@ -120,14 +88,13 @@ class PeriodicCollocation:
     def scheme(self) -> GaussLegendre:
         return GaussLegendre(self.degree)
 
-    @cached_property
-    def nodes(self) -> np.ndarray:
+    def nodes(self, mesh: np.ndarray) -> np.ndarray:
         """Independent variable at every unknown, shape (K, d + 1)."""
-        h = np.diff(self.mesh)
+        h = np.diff(mesh)
         tau = np.concatenate([[0.0], self.scheme.points])
-        return self.mesh[:-1, None] + h[:, None] * tau[None, :]
+        return mesh[:-1, None] + h[:, None] * tau[None, :]
 
-    def interval_function(self) -> ca.Function:
+    def interval_function(self, jacobians: bool = True) -> ca.Function:
         """One interval in scaled unknowns: (yb, s0, h, p, scale, offset) -> (res, end, quad, J_res, J_end).
 
         ``Y_j = offset + scale * yb_j`` for ``yb`` = [yb_0; ..; yb_d] (``ny (d + 1)``), so that the
@@ -150,9 +117,12 @@ class PeriodicCollocation:
             quad += weights[r] * h * g
         res = ca.vertcat(*residual)
         end = ca.mtimes(dev, ca.DM(dend))
+        names_in = ["yb", "s0", "h", "p", "scale", "offset"]
+        if not jacobians:
+            return ca.Function("interval", [yb, s0, h, p, scale, offset], [res, end, quad], names_in, ["res", "end", "quad"])
         return ca.Function(
-            "interval", [yb, s0, h, p, scale, offset], [res, end, quad, ca.jacobian(res, yb), ca.jacobian(end, yb)],
-            ["yb", "s0", "h", "p", "scale", "offset"], ["res", "end", "quad", "J_res", "J_end"],
+            "interval_jacobian", [yb, s0, h, p, scale, offset],
+            [res, end, quad, ca.jacobian(res, yb), ca.jacobian(end, yb)], names_in, ["res", "end", "quad", "J_res", "J_end"],
         )
 
     @cached_property
@@ -171,19 +141,22 @@ class PeriodicCollocation:
     def nlp_functions(self, n_p: int) -> dict[str, ca.Function]:
         """Residual, its Jacobian and the period quadrature in the scaled unknowns ``w``.
 
-        Inputs ``(w, p_nlp)`` with ``p_nlp = [p (n_p); scale (ny); offset (ny)]`` and node values
-        ``offset + scale * w``. The residual is
+        Inputs ``(w, p_nlp)`` with ``p_nlp = [p (n_p); scale (ny); offset (ny); mesh (K + 1)]``
+        and node values ``offset + scale * w``; the mesh is a parameter, so it can follow the
+        kinks of the torque without a rebuild. The residual is
         ``[collocation of every interval; continuity Y_{k+1,0} - Y_k(1)]`` (periodic wrap).
         Built from one mapped interval function, so building is cheap and the Jacobian exact.
         """
         ny, d, k_n = self.ny, self.degree, self.intervals
         w = ca.MX.sym("w", self.n_unknowns)
-        p_nlp = ca.MX.sym("p_nlp", n_p + 2 * ny)
-        p, scale, offset = p_nlp[:n_p], p_nlp[n_p:n_p + ny], p_nlp[n_p + ny:]
+        p_nlp = ca.MX.sym("p_nlp", n_p + 2 * ny + k_n + 1)
+        p, scale, offset = p_nlp[:n_p], p_nlp[n_p:n_p + ny], p_nlp[n_p + ny:n_p + 2 * ny]
+        mesh = p_nlp[n_p + 2 * ny:]
         blocks = ca.reshape(w, ny * (d + 1), k_n)
-        mapped = self.interval_function().map(k_n)
-        h = np.diff(self.mesh)
-        res, end, quad, j_res, j_end = mapped(blocks, self.mesh[:-1].reshape(1, -1), h.reshape(1, -1), p, scale, offset)
+        h = mesh[1:] - mesh[:-1]
+        args = (blocks, mesh[:-1].T, h.T, p, scale, offset)
+        res, end, quad = self.interval_function(jacobians=False).map(k_n)(*args)
+        _, _, _, j_res, j_end = self.interval_function().map(k_n)(*args)
         starts = ca.horzcat(blocks[:ny, 1:], blocks[:ny, :1])
         g = ca.vertcat(ca.vec(res), ca.vec(starts - end))
         width = ny * (d + 1)
@@ -216,15 +189,21 @@ class PeriodicCollocation:
         mult = np.linalg.eigvals(monodromy)
         return mult[np.argsort(-np.abs(mult))]
 
-    def unknowns_from(self, values: np.ndarray) -> np.ndarray:
-        """Pack node values of shape (K, d + 1, ny) into the unknown vector ``w`` (unscaled)."""
-        return np.asarray(values, dtype=float).reshape(-1)
-
     def node_values(self, w: np.ndarray) -> np.ndarray:
         """Unpack ``w`` into node values of shape (K, d + 1, ny)."""
         return np.asarray(w, dtype=float).reshape(self.intervals, self.degree + 1, self.ny)
 
-    def evaluate(self, w: np.ndarray, per_interval: int) -> tuple[np.ndarray, np.ndarray]:
+    def interpolate(self, w: np.ndarray, mesh: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """The collocation polynomials at arbitrary ``s`` (taken modulo the period), shape (m, ny)."""
+        values = self.node_values(w)
+        period = mesh[-1] - mesh[0]
+        s = mesh[0] + np.mod(np.asarray(s, dtype=float) - mesh[0], period)
+        k = np.clip(np.searchsorted(mesh, s, side="right") - 1, 0, self.intervals - 1)
+        tau = (s - mesh[k]) / (mesh[k + 1] - mesh[k])
+        basis = self.scheme.interpolation(tau)  # (d + 1, m)
+        return np.einsum("mjn,jm->mn", values[k], basis)
+
+    def evaluate(self, w: np.ndarray, mesh: np.ndarray, per_interval: int) -> tuple[np.ndarray, np.ndarray]:
         """The collocation polynomials on ``per_interval`` points per interval (plus the end).
 
         Returns ``(s, y)`` with ``s`` of shape (m,) and ``y`` of shape (m, ny).
@@ -232,12 +211,7 @@ class PeriodicCollocation:
         values = self.node_values(w)
         tau = np.arange(per_interval) / per_interval
         basis = self.scheme.interpolation(tau)  # (d + 1, m)
-        h = np.diff(self.mesh)
-        s = (self.mesh[:-1, None] + h[:, None] * tau[None, :]).ravel()
+        h = np.diff(mesh)
+        s = (mesh[:-1, None] + h[:, None] * tau[None, :]).ravel()
         y = np.einsum("kjn,jm->kmn", values, basis).reshape(-1, self.ny)
-        return np.append(s, self.mesh[-1]), np.vstack([y, values[0, 0]])
-
-
-def default_intervals(segments: int) -> int:
-    """Default number of intervals: 64 per cycle, at least 8 per kink-to-kink segment."""
-    return max(64, 8 * segments)
+        return np.append(s, mesh[-1]), np.vstack([y, values[0, 0]])

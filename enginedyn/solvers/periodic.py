@@ -4,7 +4,8 @@ Independent variable: the load/flywheel angle ``s = psi`` (``theta`` for the rig
 one engine cycle ``[0, 4 pi]``. In it the period is fixed, the phase is fixed (``psi(0) = 0``),
 the kinks of ``M_D`` at every dead centre sit on mesh boundaries, and the time ``t(s)`` is a
 quadrature ``dt/ds = 1/omega_L``, so the period ``T = t(4 pi)`` and the mean speed
-``4 pi / T`` come out of the solution. The orbit states are
+``4 pi / T`` come out of the solution. The mesh parameters follow the
+kinks of the flexible engine, which the twist moves off the nominal angles. The orbit states are
 ``y = [theta_j - psi (j = 1..N), omega_1..omega_N, omega_L]`` (flexible) or ``y = [omega]`` (rigid).
 
 The cycle map in ``s`` has no trivial multiplier: its Floquet multipliers are the nontrivial
@@ -24,13 +25,18 @@ import numpy as np
 from ..config import Config
 from ..errors import ConvergenceError
 from ..models import EngineModel, build_model
-from ..physics.layout import kink_angles
 from ..results import PeriodicOrbit
-from .collocation import PeriodicCollocation, aligned_mesh, default_intervals
+from .collocation import PeriodicCollocation
+from .mesh import KinkMesh
 
 CYCLE = 4 * math.pi
 DEFAULT_DEGREE = 4
 DEFAULT_TOLERANCE = 1e-12
+DEFAULT_INTERVALS = 64
+DEFAULT_MAX_ITERATIONS = 200
+NO_BOUNDS = False
+MESH_PASSES = 4  # flexible: re-solves with the mesh moved onto the kinks of the new solution
+MESH_TOLERANCE = 1e-5  # [rad] kink-to-boundary distance that ends the passes (error ~ distance^2)
 SAMPLES_PER_INTERVAL = 8
 
 
@@ -75,15 +81,19 @@ def orbit_ode(model: EngineModel) -> ca.Function:
 
 
 # ------------------------------------------------------------------------------------------
-# The NLP, built once per structure and mesh
+# The NLP, built once per structure and mesh size
 
 
 @dataclass(frozen=True, eq=False)
 class SteadySolver:
-    """Compiled transcription and IPOPT solver for one model structure and mesh."""
+    """Compiled transcription and IPOPT solver for one model structure and mesh size.
 
-    model_functions: object
+    NLP parameters ``p_nlp = [p; scale; offset; mesh]``: the model parameters, the scaling of
+    the unknowns (``y = offset + scale * w``) and the mesh boundaries, which follow the kinks.
+    """
+
     colloc: PeriodicCollocation
+    kink_mesh: KinkMesh
     solver: ca.Function
     period: ca.Function  # (w, p_nlp) -> T
     residual: ca.Function  # (w, p_nlp) -> scaled residual
@@ -93,25 +103,44 @@ class SteadySolver:
     build_time: float
 
 
-def _mesh(model: EngineModel, intervals: int | None) -> np.ndarray:
-    kinks = kink_angles(np.asarray(model.functions.structure.firing_angles))
-    n = intervals if intervals is not None else default_intervals(kinks.size)
-    return aligned_mesh(kinks, CYCLE, n)
+@dataclass(frozen=True, eq=False)
+class _OrbitOde:
+    """The orbit ODE of one model structure (built once)."""
+
+    ode: ca.Function
+    state_names: tuple[str, ...]
+
+
+class _StructureView:
+    """The structure-only part of an EngineModel (what the orbit ODE depends on)."""
+
+    def __init__(self, functions):
+        self.functions = functions
+        self.kind = functions.structure.model
+        self.cylinders = functions.structure.cylinders
+        self.parameter_names = functions.parameter_names
 
 
 @lru_cache(maxsize=32)
-def _build_solver(model_functions, mesh_key: tuple, degree: int, tol: float, max_iter: int, ode_holder) -> SteadySolver:
+def _orbit_ode(model_functions) -> _OrbitOde:
+    view = _StructureView(model_functions)
+    return _OrbitOde(orbit_ode(view), tuple(orbit_state_names(view)))
+
+
+@lru_cache(maxsize=32)
+def _build_solver(model_functions, intervals: int, degree: int, tol: float, max_iter: int) -> SteadySolver:
     t0 = time.perf_counter()
-    colloc = PeriodicCollocation(ode=ode_holder.ode, mesh=np.asarray(mesh_key), degree=degree)
-    n_p = ode_holder.ode.size1_in(3)
-    fns = colloc.nlp_functions(n_p)
+    structure = model_functions.structure
+    orbit = _orbit_ode(model_functions)
+    kink_mesh = KinkMesh(structure.firing_angles, intervals, structure.model == "flexible")
+    colloc = PeriodicCollocation(ode=orbit.ode, intervals=kink_mesh.total, degree=degree)
+    fns = colloc.nlp_functions(len(model_functions.parameter_names))
     w = ca.MX.sym("w", colloc.n_unknowns)
-    p_nlp = ca.MX.sym("p_nlp", n_p + 2 * colloc.ny)
-    n_g = colloc.n_unknowns
-    # a square system: the objective is zero, so is the Hessian of the Lagrangian at the solution
+    p_nlp = ca.MX.sym("p_nlp", fns["g"].size1_in(1))
+    # a square system: the objective is zero, and so is the Hessian of the Lagrangian at the solution
     zero_hessian = ca.Function(
-        "hess_lag", [w, p_nlp, ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g)], [ca.MX(colloc.n_unknowns, colloc.n_unknowns)],
-        ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"],
+        "hess_lag", [w, p_nlp, ca.MX.sym("lam_f"), ca.MX.sym("lam_g", colloc.n_unknowns)],
+        [ca.MX(colloc.n_unknowns, colloc.n_unknowns)], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"],
     )
     opts = {
         "print_time": False,
@@ -121,64 +150,38 @@ def _build_solver(model_functions, mesh_key: tuple, degree: int, tol: float, max
         "ipopt.sb": "yes",
         "ipopt.tol": tol,
         "ipopt.constr_viol_tol": tol,
+        "ipopt.acceptable_tol": 100 * tol,
+        "ipopt.acceptable_iter": 1,
         "ipopt.max_iter": max_iter,
         "ipopt.mu_init": 1e-8,
         "ipopt.bound_relax_factor": 0.0,
         "ipopt.nlp_scaling_method": "none",
-        "ipopt.acceptable_tol": 100 * tol,
-        "ipopt.acceptable_iter": 2,
+        "ipopt.mumps_pivot_order": 0,  # AMD: about twice as fast as the default on the cyclic band
+        "ipopt.mumps_scaling": 0,
     }
     solver = ca.nlpsol("steady", "ipopt", {"x": w, "p": p_nlp, "f": 0, "g": fns["g"](w, p_nlp)}, opts)
-    speed_mask = np.array([not name.startswith("theta") for name in ode_holder.state_names])
     return SteadySolver(
-        model_functions=model_functions,
         colloc=colloc,
+        kink_mesh=kink_mesh,
         solver=solver,
         period=fns["period"],
         residual=fns["g"],
         blocks=fns["blocks"],
-        speed_mask=speed_mask,
+        speed_mask=np.array([not name.startswith("theta") for name in orbit.state_names]),
         tol=tol,
         build_time=time.perf_counter() - t0,
     )
 
 
-@dataclass(frozen=True, eq=False)
-class _OdeHolder:
-    """Hashable-by-structure wrapper so the ODE is built once per model structure."""
-
-    ode: ca.Function
-    state_names: tuple[str, ...]
-
-
-@lru_cache(maxsize=32)
-def _ode_for(model_functions) -> _OdeHolder:
-    # any model of this structure gives the same functions; the numbers do not enter
-    model = _ModelView(model_functions)
-    return _OdeHolder(orbit_ode(model), tuple(orbit_state_names(model)))
-
-
-class _ModelView:
-    """The structure-only part of EngineModel used to build the orbit ODE."""
-
-    def __init__(self, functions):
-        self.functions = functions
-        self.kind = functions.structure.model
-        self.cylinders = functions.structure.cylinders
-        self.nq = len(functions.coordinate_names)
-        self.parameter_names = functions.parameter_names
-
-
 def steady_solver(model: EngineModel, intervals: int | None = None, degree: int | None = None,
                   tol: float | None = None, max_iter: int | None = None) -> SteadySolver:
-    """The cached solver for this model's structure and the given mesh (built on first use)."""
+    """The cached solver for this model's structure and mesh size (built on first use)."""
     cfg = model.config.solver
-    intervals = intervals if intervals is not None else cfg.intervals
+    intervals = intervals if intervals is not None else (cfg.intervals or DEFAULT_INTERVALS)
     degree = degree if degree is not None else (cfg.degree or DEFAULT_DEGREE)
     tol = tol if tol is not None else (cfg.tolerance or DEFAULT_TOLERANCE)
-    max_iter = max_iter if max_iter is not None else (cfg.max_iterations or 200)
-    mesh = _mesh(model, intervals)
-    return _build_solver(model.functions, tuple(mesh.tolist()), int(degree), float(tol), int(max_iter), _ode_for(model.functions))
+    max_iter = max_iter if max_iter is not None else (cfg.max_iterations or DEFAULT_MAX_ITERATIONS)
+    return _build_solver(model.functions, int(intervals), int(degree), float(tol), int(max_iter))
 
 
 # ------------------------------------------------------------------------------------------
@@ -232,21 +235,44 @@ def _static_twists(model: EngineModel, p: np.ndarray, omega: float) -> np.ndarra
     return np.linalg.solve(stiffness, forces)
 
 
-def _guess_nodes(model: EngineModel, colloc: PeriodicCollocation, p: np.ndarray) -> np.ndarray:
+def _constant_guess(model: EngineModel, p: np.ndarray) -> np.ndarray:
+    """Orbit state of uniform rotation at the energy-balance speed with the static twist."""
     omega = energy_balance_speed(model, p)
     if model.kind == "rigid":
-        y = np.array([omega])
-    else:
-        y = np.concatenate([_static_twists(model, p, omega), np.full(model.cylinders + 1, omega)])
-    return np.broadcast_to(y, (colloc.intervals, colloc.degree + 1, y.size)).copy()
+        return np.array([omega])
+    return np.concatenate([_static_twists(model, p, omega), np.full(model.cylinders + 1, omega)])
 
 
-def _nodes_from_orbit(orbit: PeriodicOrbit, colloc: PeriodicCollocation) -> np.ndarray:
-    s = np.asarray(orbit.orbit_s)
-    y = np.asarray(orbit.orbit_y)
-    nodes = colloc.nodes.ravel()
-    out = np.column_stack([np.interp(nodes, s, y[:, i], period=CYCLE) for i in range(y.shape[1])])
-    return out.reshape(colloc.intervals, colloc.degree + 1, -1)
+class _Profile:
+    """An orbit state as a function of the load angle: a guess, or a solution on a mesh."""
+
+    def __init__(self, at):
+        self.at = at  # s (m,) -> y (m, ny)
+
+    @classmethod
+    def constant(cls, y: np.ndarray) -> "_Profile":
+        return cls(lambda s: np.broadcast_to(y, (np.size(s), y.size)))
+
+    @classmethod
+    def sampled(cls, s_grid: np.ndarray, y_grid: np.ndarray) -> "_Profile":
+        return cls(lambda s: np.column_stack(
+            [np.interp(np.mod(s, CYCLE), s_grid, y_grid[:, i], period=CYCLE) for i in range(y_grid.shape[1])]))
+
+    @classmethod
+    def collocated(cls, colloc: PeriodicCollocation, y_nodes: np.ndarray, mesh: np.ndarray) -> "_Profile":
+        return cls(lambda s: colloc.interpolate(y_nodes, mesh, s))
+
+    def twist(self, j: int, s: float) -> float:
+        return float(self.at(np.array([s]))[0, j])
+
+
+def _profile_of(orbit: PeriodicOrbit, solver: SteadySolver) -> _Profile:
+    """Warm start from a previous orbit: its polynomials if the scheme matches, else its samples."""
+    if orbit.mesh is not None and orbit.node_values is not None and orbit.degree == solver.colloc.degree \
+            and np.asarray(orbit.node_values).shape[-1] == solver.colloc.ny:
+        other = PeriodicCollocation(ode=solver.colloc.ode, intervals=np.asarray(orbit.mesh).size - 1, degree=orbit.degree)
+        return _Profile.collocated(other, np.asarray(orbit.node_values).ravel(), np.asarray(orbit.mesh))
+    return _Profile.sampled(np.asarray(orbit.orbit_s), np.asarray(orbit.orbit_y))
 
 
 # ------------------------------------------------------------------------------------------
@@ -271,12 +297,12 @@ def steady_state(
         Validated config or built model.
     guess
         A previous :class:`PeriodicOrbit` to warm-start from (any mesh); default: the
-        energy-balance speed with no fluctuation and the static twist.
+        energy-balance speed (Eq. 19) with no fluctuation and the static twist.
     parameters
         ``{dotted key: value}`` replacing entries of the parameter vector (no rebuild).
     intervals, degree, tol
         Mesh and tolerance (default: the config's ``solver:`` section, else 64 intervals,
-        degree 4, 1e-10).
+        degree 4, 1e-12).
     raise_on_failure
         Raise :class:`ConvergenceError` (with ``.result``) when IPOPT does not converge.
 
@@ -288,28 +314,55 @@ def steady_state(
     model = config if isinstance(config, EngineModel) else build_model(config)
     p = model.parameters(parameters)
     solver = steady_solver(model, intervals, degree, tol)
-    colloc = solver.colloc
     t0 = time.perf_counter()
-    nodes = _nodes_from_orbit(guess, colloc) if guess is not None else _guess_nodes(model, colloc, p)
+    profile = _profile_of(guess, solver) if guess is not None else _Profile.constant(_constant_guess(model, p))
+    passes = MESH_PASSES if model.kind == "flexible" else 1
+    mesh = solver.kink_mesh.mesh(profile.twist)
+    iterations = 0
+    for _ in range(passes):
+        sol = _solve_on_mesh(solver, p, profile, mesh)
+        iterations += sol["iterations"]
+        profile = _Profile.collocated(solver.colloc, sol["y_nodes"], mesh)
+        if passes == 1 or not sol["converged"]:
+            break
+        new_mesh = solver.kink_mesh.mesh(profile.twist)
+        # a kink a distance d off its boundary costs a relative error ~ 8 d^2 in the mean speed
+        if float(np.max(np.abs(new_mesh - mesh))) < MESH_TOLERANCE:
+            break
+        mesh = new_mesh
+    orbit = _post_process(model, solver, p, mesh, sol, iterations, time.perf_counter() - t0)
+    if not orbit.converged and raise_on_failure:
+        raise ConvergenceError(
+            f"steady state not found: IPOPT {orbit.status} after {iterations} iterations "
+            f"(max residual {orbit.max_residual:.3g})", orbit)
+    return orbit
+
+
+def _solve_on_mesh(solver: SteadySolver, p: np.ndarray, profile: _Profile, mesh: np.ndarray) -> dict:
+    """One IPOPT solve on a given mesh, from the profile as guess."""
+    colloc = solver.colloc
+    nodes = profile.at(colloc.nodes(mesh).ravel()).reshape(colloc.intervals, colloc.degree + 1, colloc.ny)
     flat = nodes.reshape(-1, colloc.ny)
     offset = flat.mean(axis=0)
     offset[solver.speed_mask] = offset[solver.speed_mask].mean()  # one reference speed
     scale = np.where(solver.speed_mask, np.maximum(np.abs(offset), 1.0), np.maximum(np.abs(flat).max(axis=0), 1e-4))
-    p_nlp = np.concatenate([p, scale, offset])
+    p_nlp = np.concatenate([p, scale, offset, mesh])
     w0 = ((nodes - offset) / scale).ravel()
     lower = np.where(solver.speed_mask, (0.001 * scale - offset) / scale, -np.inf)
     lbx = np.tile(lower, colloc.intervals * (colloc.degree + 1))
-    sol = solver.solver(x0=w0, p=p_nlp, lbx=lbx, ubx=np.inf, lbg=0, ubg=0)
+    sol = solver.solver(x0=w0, p=p_nlp, lbx=-np.inf if NO_BOUNDS else lbx, ubx=np.inf, lbg=0, ubg=0)
     stats = solver.solver.stats()
     w = np.asarray(sol["x"]).ravel()
-    residual = float(np.max(np.abs(np.asarray(sol["g"])))) if colloc.n_unknowns else 0.0
-    converged = bool(stats["success"]) and residual <= 100 * solver.tol
-    y_nodes = (offset + w.reshape(-1, colloc.ny) * scale).ravel()
-    orbit = _post_process(model, solver, p, y_nodes, p_nlp, w, residual, stats, converged, time.perf_counter() - t0)
-    if not converged and raise_on_failure:
-        raise ConvergenceError(f"steady state not found: IPOPT {stats['return_status']} after "
-                               f"{stats['iter_count']} iterations (max residual {residual:.3g})", orbit)
-    return orbit
+    residual = float(np.max(np.abs(np.asarray(sol["g"]))))
+    return {
+        "w": w,
+        "p_nlp": p_nlp,
+        "y_nodes": (offset + w.reshape(-1, colloc.ny) * scale).ravel(),
+        "residual": residual,
+        "converged": bool(stats["success"]) and residual <= 100 * solver.tol and bool(np.all(np.isfinite(w))),
+        "status": str(stats["return_status"]),
+        "iterations": int(stats["iter_count"]),
+    }
 
 
 def floquet_multipliers(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray) -> np.ndarray:
@@ -318,25 +371,24 @@ def floquet_multipliers(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray) 
     return solver.colloc.monodromy_multipliers(j_res, j_end)
 
 
-def _post_process(model, solver, p, y_nodes, p_nlp, w, residual, stats, converged, solve_time) -> PeriodicOrbit:
+def _post_process(model, solver, p, mesh, sol, iterations, solve_time) -> PeriodicOrbit:
     colloc = solver.colloc
+    w, p_nlp, y_nodes = sol["w"], sol["p_nlp"], sol["y_nodes"]
     period = float(solver.period(w, p_nlp))
-    s, y = colloc.evaluate(y_nodes, SAMPLES_PER_INTERVAL)
-    x = _full_states(model, s, y)
-    outputs = model.evaluate_outputs(x, p)
-    times = _cumulative_time(colloc, y_nodes)
+    s, y = colloc.evaluate(y_nodes, mesh, SAMPLES_PER_INTERVAL)
+    outputs = model.evaluate_outputs(_full_states(model, s, y), p)
+    times = _cumulative_time(colloc, y_nodes, mesh)
     speed = outputs["speed"]
     twist = np.abs(outputs[f"twist_{model.cylinders}_load"]) if model.kind == "flexible" else np.zeros_like(speed)
     mean_speed = CYCLE / period
     try:
-        multipliers = floquet_multipliers(solver, w, p_nlp) if np.all(np.isfinite(y_nodes)) else np.array([np.nan])
+        multipliers = floquet_multipliers(solver, w, p_nlp)
     except np.linalg.LinAlgError:
         multipliers = np.array([np.nan])
     stable = bool(np.all(np.abs(multipliers) < 1.0)) if np.all(np.isfinite(multipliers)) else False
-    waveforms = {"crank_angle_deg": np.degrees(s), "time_s": times}
-    waveforms.update({k: v for k, v in outputs.items()})
+    waveforms = {"crank_angle_deg": np.degrees(s), "time_s": times, **outputs}
     return PeriodicOrbit(
-        converged=converged,
+        converged=sol["converged"],
         mean_speed=mean_speed,
         period=period,
         speed_min=float(speed.min()),
@@ -345,9 +397,9 @@ def _post_process(model, solver, p, y_nodes, p_nlp, w, residual, stats, converge
         twist_max=float(twist.max()),
         stable=stable,
         floquet_multipliers=multipliers,
-        status=str(stats["return_status"]),
-        iterations=int(stats["iter_count"]),
-        max_residual=residual,
+        status=sol["status"],
+        iterations=iterations,
+        max_residual=sol["residual"],
         solve_time=solve_time,
         intervals=colloc.intervals,
         degree=colloc.degree,
@@ -358,6 +410,8 @@ def _post_process(model, solver, p, y_nodes, p_nlp, w, residual, stats, converge
         orbit_state_names=list(orbit_state_names(model)),
         orbit_s=s,
         orbit_y=y,
+        mesh=mesh,
+        node_values=colloc.node_values(y_nodes),
     )
 
 
@@ -368,7 +422,7 @@ def _full_states(model: EngineModel, s: np.ndarray, y: np.ndarray) -> np.ndarray
     return np.vstack([s[None, :] + y[:, :n].T, s[None, :], y[:, n:].T])
 
 
-def _cumulative_time(colloc: PeriodicCollocation, y_nodes: np.ndarray) -> np.ndarray:
+def _cumulative_time(colloc: PeriodicCollocation, y_nodes: np.ndarray, mesh: np.ndarray) -> np.ndarray:
     """t(s) at the sample points by Gauss quadrature of 1/omega_L on the collocation polynomials."""
     omega_nodes = colloc.node_values(y_nodes)[:, :, -1]  # (K, d + 1)
     gx, gw = np.polynomial.legendre.leggauss(8)
@@ -377,7 +431,7 @@ def _cumulative_time(colloc: PeriodicCollocation, y_nodes: np.ndarray) -> np.nda
     q = (upper[:, None] * (gx[None, :] + 1) / 2).ravel()
     omega = omega_nodes @ colloc.scheme.interpolation(q)  # (K, m * 8)
     partial = (gw[None, None, :] / omega.reshape(colloc.intervals, m, gx.size)).sum(axis=2) * upper[None, :] / 2
-    partial *= np.diff(colloc.mesh)[:, None]
+    partial *= np.diff(mesh)[:, None]
     starts = np.concatenate([[0.0], np.cumsum(partial[:, -1])])
     times = np.concatenate([starts[:-1, None], starts[:-1, None] + partial[:, :-1]], axis=1).ravel()
     return np.append(times, starts[-1])

@@ -1,0 +1,107 @@
+"""Collocation meshes over one engine cycle with a boundary on every kink of the gas torque.
+
+Cylinder ``j`` has its kinks (TDC and BDC) where its throw angle ``theta_j = phi_j + k pi``.
+With the load angle ``psi`` as independent variable, they lie at ``psi = phi_j + k pi - z_j``
+with the twist ``z_j = theta_j - psi`` there: for the rigid model exactly on the nominal angles,
+for the flexible model shifted by the twist, so the mesh follows the solution.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Callable
+
+import numpy as np
+
+CYCLE = 4 * math.pi
+MIN_WIDTH = 1e-10  # [rad] narrowest interval, where two kinks (nearly) coincide
+
+
+def segment_counts(lengths: np.ndarray, intervals: int) -> np.ndarray:
+    """Intervals per segment, in proportion to length, at least one each, ``intervals`` in all."""
+    if intervals < lengths.size:
+        raise ValueError(f"{intervals} intervals cannot resolve {lengths.size} kink-to-kink segments")
+    share = lengths / lengths.sum() * intervals
+    counts = np.maximum(1, np.floor(share).astype(int))
+    while counts.sum() < intervals:
+        counts[np.argmax(share - counts)] += 1
+    while counts.sum() > intervals:
+        candidates = np.where(counts > 1)[0]
+        counts[candidates[np.argmin((share - counts)[candidates])]] -= 1
+    return counts
+
+
+@dataclass(frozen=True)
+class KinkMesh:
+    """Mesh of one cycle ``[0, 4 pi]`` for firing angles ``phi`` [rad].
+
+    ``intervals`` is the number spread over the nominal kink-to-kink segments; a flexible
+    engine adds one short interval for each kink that a twist moves off a shared nominal angle
+    (``total`` intervals in all, a fixed number, so the NLP keeps its structure).
+    """
+
+    firing_angles: tuple[float, ...]
+    intervals: int
+    flexible: bool
+
+    @cached_property
+    def _kinks(self) -> tuple[np.ndarray, np.ndarray]:
+        """(nominal angle, cylinder index) of every kink in the cycle."""
+        phi = np.asarray(self.firing_angles)
+        angles = np.mod(np.add.outer(phi, np.arange(4) * math.pi), CYCLE).ravel()
+        angles[angles > CYCLE - 1e-9] = 0.0
+        owners = np.repeat(np.arange(phi.size), 4)
+        # angles that agree to 1e-9 rad are one nominal kink: use one representative value
+        order = np.argsort(angles)
+        for a, b in zip(order[:-1], order[1:]):
+            if angles[b] - angles[a] < 1e-9:
+                angles[b] = angles[a]
+        return angles, owners
+
+    @cached_property
+    def nominal(self) -> np.ndarray:
+        """Distinct nominal kink angles in [0, 4 pi), sorted."""
+        return np.unique(self._kinks[0])
+
+    @cached_property
+    def _counts(self) -> np.ndarray:
+        cuts = np.unique(np.concatenate([[0.0], self.nominal, [CYCLE]]))
+        return segment_counts(np.diff(cuts), self.intervals)
+
+    @cached_property
+    def total(self) -> int:
+        """Number of mesh intervals."""
+        return self.mesh().size - 1
+
+    def mesh(self, twist_at: Callable[[int, float], float] | None = None) -> np.ndarray:
+        """Mesh boundaries (``total + 1``, from 0 to 4 pi).
+
+        ``twist_at(j, psi)`` gives ``theta_j - psi`` near ``psi`` (flexible only); each kink is
+        placed where ``psi + z_j(psi)`` equals its nominal angle (two fixed-point steps).
+        """
+        cuts = np.unique(np.concatenate([[0.0], self.nominal, [CYCLE]]))
+        base = []
+        for a, b, n in zip(cuts[:-1], cuts[1:], self._counts):
+            base.extend(a + (b - a) * np.arange(n) / n)
+        if not self.flexible:
+            return np.append(np.asarray(base), CYCLE)
+        angles, owners = self._kinks
+        moved = []
+        for angle, j in zip(angles, owners):
+            psi = angle
+            for _ in range(3):
+                psi = angle - (twist_at(int(j), psi) if twist_at is not None else 0.0)
+            moved.append(np.mod(psi, CYCLE))
+        # each nominal kink is replaced by its moved copies; the regular points stay
+        regular = [s for s in base[1:] if not np.any(np.isclose(s, self.nominal, atol=1e-12, rtol=0))]
+        points = np.sort(np.concatenate([[0.0], regular, moved]))
+        mesh = np.append(points, CYCLE)
+        for k in range(1, mesh.size):  # keep the intervals ordered and open
+            mesh[k] = max(mesh[k], mesh[k - 1] + MIN_WIDTH)
+        if mesh[-1] > CYCLE:  # a kink right before 4 pi: squeeze the tail back
+            mesh[-1] = CYCLE
+            for k in range(mesh.size - 2, 0, -1):
+                mesh[k] = min(mesh[k], mesh[k + 1] - MIN_WIDTH)
+        return mesh
