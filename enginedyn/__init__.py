@@ -4,13 +4,15 @@ Public API::
 
     config = enginedyn.load_config("configs/four_cylinder_rigid.yaml", {"operating_point.mean_effective_pressure": "6 bar"})
     model = enginedyn.build_model(config)
+    orbit = enginedyn.steady_state(config)          # periodic steady state, Floquet multipliers
     result = enginedyn.simulate(config, duration=5.0)
 """
 
 from .config import Config, json_schema, load_config
 from .errors import ConfigError, ConvergenceError, InputError, ModelError, SolverError
 from .models import EngineModel, build_model, parameter_table
-from .results import SimulationResult
+from .results import PeriodicOrbit, SimulationResult
+from .solvers.periodic import NoSteadyState, energy_balance_speed, steady_state
 from .solvers.simulate import simulate
 
 __all__ = [
@@ -20,11 +22,15 @@ __all__ = [
     "EngineModel",
     "InputError",
     "ModelError",
+    "NoSteadyState",
+    "PeriodicOrbit",
     "SimulationResult",
     "SolverError",
     "build_model",
+    "energy_balance_speed",
     "json_schema",
     "load_config",
     "parameter_table",
     "simulate",
+    "steady_state",
 ]

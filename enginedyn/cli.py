@@ -68,6 +68,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", dest="json_out", metavar="F", help="write the summary JSON here")
     p.add_argument("--out", metavar="DIR", help="write histories.csv, histories.npz and summary.json here")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    p = sub.add_parser("steady", help="periodic steady state (collocation + IPOPT)")
+    _add_common(p)
+    p.add_argument("--json", dest="json_out", metavar="F", help="write the result JSON here (waveforms beside it)")
+    p.add_argument("--plot", metavar="F", help="plot speed vs crank angle over 720 deg to this PNG/PDF/SVG")
+    p.add_argument("--from", dest="from_result", metavar="RESULT", help="warm start from a previous steady result JSON")
     return parser
 
 
@@ -135,7 +141,44 @@ def _cmd_simulate(args) -> int:
     return code
 
 
-_COMMANDS = {"validate": _cmd_validate, "schema": _cmd_schema, "simulate": _cmd_simulate}
+def _cmd_steady(args) -> int:
+    from .io.files import to_jsonable, write_json
+    from .results import PeriodicOrbit
+    from .solvers.periodic import NoSteadyState, steady_state
+
+    config = _load(args)
+    guess = None
+    if args.from_result:
+        try:
+            guess = PeriodicOrbit.load(args.from_result)
+        except (OSError, KeyError, ValueError) as exc:
+            raise InputError(f"--from {args.from_result}: not a steady-state result ({exc.__class__.__name__}: {exc})") from None
+    code = EXIT_OK
+    try:
+        orbit = steady_state(config, guess=guess)
+    except NoSteadyState as exc:
+        print(f"enginedyn steady: {exc}", file=sys.stderr)
+        summary = {"converged": False, "message": str(exc), "minimum_mean_effective_pressure": exc.minimum_p_eff}
+        if args.json_out:
+            write_json(args.json_out, summary)
+        sys.stdout.write(json.dumps(to_jsonable(summary), indent=2) + "\n")
+        return EXIT_SOLVER
+    except ConvergenceError as exc:
+        orbit, code = exc.result, EXIT_SOLVER
+        print(f"enginedyn steady: {exc}; the unconverged result is marked converged: false", file=sys.stderr)
+    summary = orbit.summary()
+    if args.json_out:
+        paths = orbit.save(args.json_out)
+        summary["waveforms"] = {"csv": str(paths["csv"]), "npz": str(paths["npz"])}
+    if args.plot:
+        from .plotting import plot_steady_state
+
+        plot_steady_state(orbit, args.plot)
+    sys.stdout.write(json.dumps(to_jsonable(summary), indent=2) + "\n")
+    return code
+
+
+_COMMANDS = {"validate": _cmd_validate, "schema": _cmd_schema, "simulate": _cmd_simulate, "steady": _cmd_steady}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -84,6 +84,13 @@ class PeriodicCollocation:
     def n_unknowns(self) -> int:
         return self.intervals * (self.degree + 1) * self.ny
 
+    period: float = 4 * np.pi
+
+    @property
+    def nominal_width(self) -> float:
+        """Typical interval width, the scale of the collocation residuals."""
+        return self.period / self.intervals
+
     @cached_property
     def scheme(self) -> GaussLegendre:
         return GaussLegendre(self.degree)
@@ -99,7 +106,8 @@ class PeriodicCollocation:
 
         ``Y_j = offset + scale * yb_j`` for ``yb`` = [yb_0; ..; yb_d] (``ny (d + 1)``), so that the
         derivative ``sum_j C_jr Y_j`` is formed from the small deviations only (no cancellation
-        of the large mean speed). ``res`` = (Y'(tau_r) - f) / scale at the Gauss points (independent of h);
+        of the large mean speed). ``res`` = h (Y'(tau_r) - f) / (scale h_nom) at the Gauss points, with the nominal
+        width ``h_nom`` (not h: intervals squeezed between two kinks keep their precision);
         ``end`` = (Y(1) - offset) / scale; ``J_res``, ``J_end`` their Jacobians in ``yb``.
         """
         ny, d = self.ny, self.degree
@@ -113,7 +121,7 @@ class PeriodicCollocation:
         residual, quad = [], 0
         for r in range(d):
             f, g = self.ode(s0 + h * tau[r], offset, scale * dev[:, r + 1], p)
-            residual.append(ca.mtimes(dev, ca.DM(c[:, r])) / h - f / scale)
+            residual.append((ca.mtimes(dev, ca.DM(c[:, r])) - h * f / scale) / self.nominal_width)
             quad += weights[r] * h * g
         res = ca.vertcat(*residual)
         end = ca.mtimes(dev, ca.DM(dend))

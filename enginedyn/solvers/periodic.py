@@ -31,17 +31,24 @@ from .mesh import KinkMesh
 
 CYCLE = 4 * math.pi
 DEFAULT_DEGREE = 4
-DEFAULT_TOLERANCE = 1e-12
+DEFAULT_TOLERANCE = 1e-13
 DEFAULT_INTERVALS = 64
 DEFAULT_MAX_ITERATIONS = 200
-NO_BOUNDS = False
+NO_BOUNDS = True
 MESH_PASSES = 4  # flexible: re-solves with the mesh moved onto the kinks of the new solution
 MESH_TOLERANCE = 1e-5  # [rad] kink-to-boundary distance that ends the passes (error ~ distance^2)
 SAMPLES_PER_INTERVAL = 8
 
 
 class NoSteadyState(ConvergenceError):
-    """No rotating steady state exists (the load exceeds the mean driving torque)."""
+    """No rotating steady state exists (the load exceeds the mean driving torque).
+
+    ``minimum_p_eff`` [Pa] is the mean effective pressure the energy balance needs (Eq. 19).
+    """
+
+    def __init__(self, message: str, minimum_p_eff: float | None = None):
+        super().__init__(message, None)
+        self.minimum_p_eff = minimum_p_eff
 
 
 # ------------------------------------------------------------------------------------------
@@ -150,7 +157,7 @@ def _build_solver(model_functions, intervals: int, degree: int, tol: float, max_
         "ipopt.sb": "yes",
         "ipopt.tol": tol,
         "ipopt.constr_viol_tol": tol,
-        "ipopt.acceptable_tol": 100 * tol,
+        "ipopt.acceptable_tol": 10 * tol,
         "ipopt.acceptable_iter": 1,
         "ipopt.max_iter": max_iter,
         "ipopt.mu_init": 1e-8,
@@ -207,7 +214,8 @@ def energy_balance_speed(model: EngineModel, p: np.ndarray | None = None) -> flo
         raise NoSteadyState(
             f"no rotating steady state: the mean driving torque {drive:.4g} N m does not exceed the constant "
             f"load torque {d['load_constant']:.4g} N m; the energy balance needs p_eff > {p_min:.6g} Pa "
-            f"({p_min / 1e5:.4g} bar)"
+            f"({p_min / 1e5:.4g} bar)",
+            minimum_p_eff=p_min,
         )
     if a == 0 and b == 0:
         raise NoSteadyState("no finite steady speed: the load absorbs no power (no damping, no speed-dependent load)")

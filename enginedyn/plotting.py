@@ -1,0 +1,58 @@
+"""Matplotlib figures from results (imported lazily; Agg backend, files only)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: str | Path) -> Path:
+    from .io.files import atomic_write
+
+    path = Path(path)
+    fmt = path.suffix.lstrip(".") or "png"
+    atomic_write(path, lambda fh: fig.savefig(fh, format=fmt, dpi=130, bbox_inches="tight"))
+    return path
+
+
+def plot_steady_state(orbit, path: str | Path) -> Path:
+    """Speed vs crank angle over 720 deg (every coordinate), and the twist for a flexible model."""
+    plt = _pyplot()
+    wf = orbit.waveforms
+    angle = np.asarray(wf["crank_angle_deg"])
+    flexible = orbit.model == "flexible"
+    fig, axes = plt.subplots(2 if flexible else 1, 1, figsize=(8, 6 if flexible else 3.8), sharex=True, squeeze=False)
+    ax = axes[0, 0]
+    speeds = sorted(k for k in wf if k.startswith("speed_") and k != "speed_load")
+    for key in speeds:
+        ax.plot(angle, wf[key], lw=0.9, label=f"throw {key.split('_')[1]}")
+    ax.plot(angle, wf["speed"], "k", lw=1.6, label="flywheel / load" if flexible else "crank")
+    ax.axhline(orbit.mean_speed, color="0.5", ls=":", lw=0.8)
+    ax.set_ylabel("speed [rad/s]")
+    ax.set_title(f"{orbit.config_name or 'steady state'}: mean {orbit.mean_speed:.3f} rad/s "
+                 f"({orbit.mean_speed_rpm:.0f} rpm), {'stable' if orbit.stable else 'unstable'}", fontsize=9)
+    ax.legend(fontsize=7, ncol=3)
+    ax.grid(alpha=0.3)
+    if flexible:
+        tw = axes[1, 0]
+        for key in sorted(k for k in wf if k.startswith("twist_")):
+            tw.plot(angle, 1e3 * np.asarray(wf[key]), lw=0.9, label=key.replace("twist_", "").replace("_", "-"))
+        tw.set_ylabel("twist [mrad]")
+        tw.legend(fontsize=7, ncol=3)
+        tw.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("crank angle of the flywheel [deg]")
+    axes[-1, 0].set_xlim(0, 720)
+    axes[-1, 0].set_xticks(np.arange(0, 721, 90))
+    out = _save(fig, path)
+    plt.close(fig)
+    return out
