@@ -106,7 +106,7 @@ class SteadySolver:
     residual: ca.Function  # (w, p_nlp) -> scaled residual
     blocks: ca.Function  # (w, p_nlp) -> per-interval Jacobians (J_res, J_end), for Floquet multipliers
     speed_mask: np.ndarray  # True for speed entries of y
-    tol: float
+    tol: float  # residual floor: converged means max |residual| <= 100 tol
     build_time: float
 
 
@@ -141,6 +141,9 @@ def _build_solver(model_functions, intervals: int, degree: int, tol: float, max_
     orbit = _orbit_ode(model_functions)
     kink_mesh = KinkMesh(structure.firing_angles, intervals, structure.model == "flexible")
     colloc = PeriodicCollocation(ode=orbit.ode, intervals=kink_mesh.total, degree=degree)
+    # rounding in the residuals grows with the interval count and the degree (|C| / h_nom):
+    # IPOPT aims at ``tol`` but accepts, and we call converged, a residual above that floor
+    floor = tol * max(1.0, colloc.intervals / 64) * max(1.0, degree / 4) ** 2
     fns = colloc.nlp_functions(len(model_functions.parameter_names))
     w = ca.MX.sym("w", colloc.n_unknowns)
     p_nlp = ca.MX.sym("p_nlp", fns["g"].size1_in(1))
@@ -157,8 +160,8 @@ def _build_solver(model_functions, intervals: int, degree: int, tol: float, max_
         "ipopt.sb": "yes",
         "ipopt.tol": tol,
         "ipopt.constr_viol_tol": tol,
-        "ipopt.acceptable_tol": 10 * tol,
-        "ipopt.acceptable_iter": 1,
+        "ipopt.acceptable_tol": 10 * floor,
+        "ipopt.acceptable_iter": 2,
         "ipopt.max_iter": max_iter,
         "ipopt.mu_init": 1e-8,
         "ipopt.bound_relax_factor": 0.0,
@@ -175,7 +178,7 @@ def _build_solver(model_functions, intervals: int, degree: int, tol: float, max_
         residual=fns["g"],
         blocks=fns["blocks"],
         speed_mask=np.array([not name.startswith("theta") for name in orbit.state_names]),
-        tol=tol,
+        tol=floor,
         build_time=time.perf_counter() - t0,
     )
 
@@ -295,6 +298,7 @@ def steady_state(
     intervals: int | None = None,
     degree: int | None = None,
     tol: float | None = None,
+    follow_kinks: bool = True,
     raise_on_failure: bool = True,
 ) -> PeriodicOrbit:
     """Periodic steady state over one engine cycle (720 deg).
@@ -311,6 +315,9 @@ def steady_state(
     intervals, degree, tol
         Mesh and tolerance (default: the config's ``solver:`` section, else 64 intervals,
         degree 4, 1e-12).
+    follow_kinks
+        Flexible model: move the mesh onto the kinks of the solution (re-solves, default). With
+        ``False`` the boundaries stay on the nominal dead centres (for convergence studies).
     raise_on_failure
         Raise :class:`ConvergenceError` (with ``.result``) when IPOPT does not converge.
 
@@ -324,8 +331,8 @@ def steady_state(
     solver = steady_solver(model, intervals, degree, tol)
     t0 = time.perf_counter()
     profile = _profile_of(guess, solver) if guess is not None else _Profile.constant(_constant_guess(model, p))
-    passes = MESH_PASSES if model.kind == "flexible" else 1
-    mesh = solver.kink_mesh.mesh(profile.twist)
+    passes = MESH_PASSES if model.kind == "flexible" and follow_kinks else 1
+    mesh = solver.kink_mesh.mesh(profile.twist if follow_kinks else None)
     iterations = 0
     for _ in range(passes):
         sol = _solve_on_mesh(solver, p, profile, mesh)

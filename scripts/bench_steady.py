@@ -1,0 +1,84 @@
+"""Benchmark: periodic steady state by collocation vs marching CVODES from rest.
+
+For each config it measures, in one run:
+  build   - building the transcription and the IPOPT solver (first call, cold cache)
+  solve   - one steady solve after the build (median of several)
+  march   - CVODES from rest until the mean speed of a 720 deg cycle is within 1e-6
+            (relative) of the steady value and stays there (checked every 10 s simulated)
+and prints the ratio march / solve.
+
+    python scripts/bench_steady.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+import enginedyn
+from enginedyn.solvers import periodic
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def time_steady(config, repeats: int):
+    periodic._build_solver.cache_clear()
+    periodic._orbit_ode.cache_clear()
+    model = enginedyn.build_model(config)
+    t0 = time.perf_counter()
+    periodic.steady_solver(model)
+    build = time.perf_counter() - t0
+    times, orbit = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        orbit = enginedyn.steady_state(model)
+        times.append(time.perf_counter() - t0)
+    return model, orbit, build, statistics.median(times)
+
+
+def time_march(model, target: float, accuracy: float, chunk: float, limit: float, rtol: float):
+    """Wall time of CVODES from rest until the last-cycle mean speed is within ``accuracy``.
+
+    The state is marched in chunks of ``chunk`` seconds (one output each); after each chunk a
+    short finely sampled run from the current state measures the mean speed of one cycle. The
+    march counts as converged when two successive chunks are within ``accuracy`` of ``target``.
+    """
+    from enginedyn.solvers.simulate import initial_state
+
+    x = initial_state(model)
+    simulated, wall, hits = 0.0, 0.0, 0
+    while simulated < limit:
+        t0 = time.perf_counter()
+        result = enginedyn.simulate(model, chunk, x0=x, dt=chunk, rtol=rtol, atol=rtol, progress=False)
+        x = np.array([result.states[name][-1] for name in model.state_names])
+        probe = enginedyn.simulate(model, 3 * 4 * np.pi / max(x[-1], 1.0), x0=x, dt=2e-5, rtol=rtol, atol=rtol, progress=False)
+        wall += time.perf_counter() - t0
+        simulated += chunk
+        mean = probe.mean_speed
+        hits = hits + 1 if mean is not None and abs(mean - target) / target < accuracy else 0
+        if hits == 2:
+            return wall, simulated
+    return wall, float("nan")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repeats (the march is always run)")
+    parser.add_argument("--rtol", type=float, default=1e-12,
+                        help="CVODES tolerance of the march (1e-9 drifts by 3e-5 in mean speed over 300 s)")
+    args = parser.parse_args()
+    repeats = 3 if args.quick else 10
+    print(f"{'config':32s} {'build [s]':>10s} {'solve [ms]':>11s} {'march [s]':>10s} {'simulated [s]':>14s} {'ratio':>8s}")
+    for name in ("four_cylinder_rigid", "four_cylinder_flexible", "single_cylinder_2dof"):
+        config = enginedyn.load_config(ROOT / "configs" / f"{name}.yaml")
+        model, orbit, build, solve = time_steady(config, repeats)
+        march, simulated = time_march(model, orbit.mean_speed, 1e-6, chunk=10.0, limit=800.0, rtol=args.rtol)
+        print(f"{name:32s} {build:10.3f} {solve * 1e3:11.1f} {march:10.1f} {simulated:14.0f} {march / solve:8.0f}x")
+
+
+if __name__ == "__main__":
+    main()
