@@ -23,7 +23,7 @@ def _integrator(functions, dt: float, samples: int, rtol: float, atol: float) ->
     """CVODES over ``samples`` output steps of ``dt``; built once per model structure and grid."""
     dae = {"x": functions.x, "p": functions.p, "ode": functions.rhs(functions.x, functions.p)}
     grid = [dt * (k + 1) for k in range(samples)]
-    opts = {"reltol": rtol, "abstol": atol, "max_num_steps": 200000}
+    opts = {"reltol": rtol, "abstol": atol, "max_num_steps": 10_000_000}
     return ca.integrator("transient", "cvodes", dae, 0.0, grid, opts)
 
 

@@ -23,7 +23,6 @@ import pytest
 from scipy.integrate import simpson
 from scipy.interpolate import CubicHermiteSpline
 
-import enginedyn
 from enginedyn import (
     ConvergenceError,
     NoSteadyState,
@@ -318,8 +317,7 @@ def test_rigid_mesh_convergence_is_high_order():
 
 def test_flexible_default_mesh_against_fine_mesh():
     model = _model("flexible")
-    # tol=1e-12: with the default tolerance the 256-interval solve stalls (see the xfail below)
-    fine = steady_state(model, intervals=256, tol=1e-12)
+    fine = steady_state(model, intervals=256)
     assert fine.status == "Solve_Succeeded"
     default = _orbit("flexible")
     assert default.mean_speed == pytest.approx(fine.mean_speed, rel=1e-7)  # measured 1.2e-8
@@ -332,17 +330,29 @@ def test_flexible_default_mesh_against_fine_mesh():
     np.testing.assert_allclose(np.abs(fine.floquet_multipliers), np.sort(np.abs(rest))[::-1], rtol=1e-5)
 
 
+@pytest.mark.parametrize("intervals", [128, 256])
+def test_fine_meshes_converge_at_the_default_tolerance(intervals):
+    # up to f883244 the default tolerance (1e-13) lay below the rounding floor of fine meshes:
+    # the 2-DOF failed at 128 intervals (Infeasible_Problem_Detected, mean speed 2.5e-6 off)
+    orbit = steady_state(_model("2dof"), intervals=intervals)
+    assert orbit.status == "Solve_Succeeded"
+    assert orbit.mean_speed == pytest.approx(_shooting("2dof")["mean_speed"], rel=1e-10)  # measured 9e-13
+
+
 @pytest.mark.xfail(strict=True, reason=(
-    "BUG: with the default IPOPT tolerance (1e-13; the steady_state docstring says 1e-12) the "
-    "first solve from the constant guess stalls at a residual ~1e-12 and fails (2-DOF: "
-    "Infeasible_Problem_Detected at 128 intervals, 14 iterations, mean speed 2.5e-6 off; at "
-    "p_eff = 6 bar after 185 iterations); a re-solve from the stalled iterate converges in 4"))
-@pytest.mark.parametrize("case", [{"intervals": 128}, {"parameters": {P_EFF: 6e5}}], ids=["128-intervals", "6-bar"])
-def test_default_tolerance_converges_where_a_looser_one_does(case):
+    "BUG: in the resonance region (twist 2-3x that at the design point: 2-DOF at p_eff = 6 bar; "
+    "the flexible four-cylinder at 6 bar, or at 8 bar with cylinder 1 misfiring) the first IPOPT "
+    "solve from the constant "
+    "guess stalls at a residual ~1e-12 and fails (2-DOF: Infeasible_Problem_Detected after 180 "
+    "iterations, mean speed 6.9e-5 off; four-cylinder: Maximum_Iterations_Exceeded, 9 s, 4e-5 off), "
+    "while a re-solve from the stalled iterate (new offset/scale) converges in 4 iterations and "
+    "tol=1e-12 converges. Likely cause: the twist scale comes from the static twist, 30-50x below "
+    "the resonant twist, so |w| ~ 30-50 and the residual's rounding floor exceeds the tolerance"))
+def test_resonant_orbit_converges_with_the_defaults():
     model = _model("2dof")
-    reference = steady_state(model, tol=1e-12, **case)
+    reference = steady_state(model, tol=1e-12, parameters={P_EFF: 6e5})
     assert reference.status == "Solve_Succeeded"
-    orbit = steady_state(model, **case)
+    orbit = steady_state(model, parameters={P_EFF: 6e5})
     assert orbit.mean_speed == pytest.approx(reference.mean_speed, rel=1e-9)
 
 
