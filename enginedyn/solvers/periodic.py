@@ -34,7 +34,7 @@ DEFAULT_DEGREE = 4
 DEFAULT_TOLERANCE = 1e-13
 DEFAULT_INTERVALS = 64
 DEFAULT_MAX_ITERATIONS = 200
-NO_BOUNDS = True
+ROUGH_MAX_ITERATIONS = 80  # a cold start that needs more tries the next start (see steady_state)
 MESH_PASSES = 4  # flexible: re-solves with the mesh moved onto the kinks of the new solution
 MESH_TOLERANCE = 1e-5  # [rad] kink-to-boundary distance that ends the passes (error ~ distance^2)
 SAMPLES_PER_INTERVAL = 8
@@ -102,6 +102,7 @@ class SteadySolver:
     colloc: PeriodicCollocation
     kink_mesh: KinkMesh
     solver: ca.Function
+    rough: ca.Function  # the same NLP with a 1000x looser tolerance: first pass from a cold start
     period: ca.Function  # (w, p_nlp) -> T
     residual: ca.Function  # (w, p_nlp) -> scaled residual
     blocks: ca.Function  # (w, p_nlp) -> per-interval Jacobians (J_res, J_end), for Floquet multipliers
@@ -169,11 +170,17 @@ def _build_solver(model_functions, intervals: int, degree: int, tol: float, max_
         "ipopt.mumps_pivot_order": 0,  # AMD: about twice as fast as the default on the cyclic band
         "ipopt.mumps_scaling": 0,
     }
-    solver = ca.nlpsol("steady", "ipopt", {"x": w, "p": p_nlp, "f": 0, "g": fns["g"](w, p_nlp)}, opts)
+    nlp = {"x": w, "p": p_nlp, "f": 0, "g": fns["g"](w, p_nlp)}
+    solver = ca.nlpsol("steady", "ipopt", nlp, opts)
+    rough_tol = 1e3 * floor
+    rough = ca.nlpsol("steady_rough", "ipopt", nlp, {
+        **opts, "ipopt.tol": rough_tol, "ipopt.constr_viol_tol": rough_tol, "ipopt.acceptable_tol": 10 * rough_tol,
+        "ipopt.max_iter": min(max_iter, ROUGH_MAX_ITERATIONS)})
     return SteadySolver(
         colloc=colloc,
         kink_mesh=kink_mesh,
         solver=solver,
+        rough=rough,
         period=fns["period"],
         residual=fns["g"],
         blocks=fns["blocks"],
@@ -277,6 +284,39 @@ class _Profile:
         return float(self.at(np.array([s]))[0, j])
 
 
+def _transient_profile(model: EngineModel, p: np.ndarray, start: np.ndarray, cycles: int = 30) -> _Profile:
+    """The last cycle of a short simulation from uniform rotation, as a function of the load angle."""
+    from dataclasses import replace
+
+    from .simulate import simulate
+
+    n = model.cylinders
+    omega = start[-1]
+    x0 = np.concatenate([start[:n], [0.0], start[n:]])
+    period = CYCLE / omega
+    samples = 400
+    history = simulate(replace(model, p0=p), cycles * period, x0=x0, dt=period / samples, progress=False)
+    psi = history.states["psi"][-samples - 1:]
+    y = np.column_stack([history.states[f"theta_{j + 1}"][-samples - 1:] - psi for j in range(n)]
+                        + [history.states[name][-samples - 1:] for name in model.state_names[n + 1:]])
+    s = np.mod(psi, CYCLE)
+    order = np.argsort(s)
+    return _Profile.sampled(s[order], y[order])
+
+
+def _cold_starts(model: EngineModel, solver: SteadySolver, p: np.ndarray) -> list:
+    """Starts tried in turn without a guess: uniform rotation at the energy-balance speed with a
+    generous twist scale (the steady twist is several times the static one), the same with the
+    static twist as scale, and (flexible) a few simulated cycles in which the vibration has built up."""
+    start = _constant_guess(model, p)
+    static = float(np.max(np.abs(start[~solver.speed_mask]), initial=0.0))
+    starts = [lambda: (_Profile.constant(start), max(1e-4, 10 * static))]
+    if model.kind == "flexible":
+        starts.append(lambda: (_Profile.constant(start), max(1e-4, static)))
+        starts.append(lambda: (_transient_profile(model, p, start), 1e-4))
+    return starts
+
+
 def _profile_of(orbit: PeriodicOrbit, solver: SteadySolver) -> _Profile:
     """Warm start from a previous orbit: its polynomials if the scheme matches, else its samples."""
     if orbit.mesh is not None and orbit.node_values is not None and orbit.degree == solver.colloc.degree \
@@ -314,7 +354,7 @@ def steady_state(
         ``{dotted key: value}`` replacing entries of the parameter vector (no rebuild).
     intervals, degree, tol
         Mesh and tolerance (default: the config's ``solver:`` section, else 64 intervals,
-        degree 4, 1e-12).
+        degree 4, 1e-13).
     follow_kinks
         Flexible model: move the mesh onto the kinks of the solution (re-solves, default). With
         ``False`` the boundaries stay on the nominal dead centres (for convergence studies).
@@ -330,21 +370,38 @@ def steady_state(
     p = model.parameters(parameters)
     solver = steady_solver(model, intervals, degree, tol)
     t0 = time.perf_counter()
-    profile = _profile_of(guess, solver) if guess is not None else _Profile.constant(_constant_guess(model, p))
+    # a cold start first solves roughly (a poor scaling of the guess cannot stall it at the
+    # rounding floor), then re-solves tightly, rescaled from that solution
+    if guess is not None:
+        starts = [lambda: (_profile_of(guess, solver), 1e-4)]
+    else:
+        starts = _cold_starts(model, solver, p)
+    profile, min_twist_scale = starts[0]()
     passes = MESH_PASSES if model.kind == "flexible" and follow_kinks else 1
+    rough = guess is None
     mesh = solver.kink_mesh.mesh(profile.twist if follow_kinks else None)
     iterations = 0
-    for _ in range(passes):
-        sol = _solve_on_mesh(solver, p, profile, mesh)
+    n_pass = 0
+    while True:
+        sol = _solve_on_mesh(solver, p, profile, mesh, rough=rough, min_twist_scale=min_twist_scale)
         iterations += sol["iterations"]
+        for start in starts[1:] if rough and not sol["converged"] else ():
+            profile, min_twist_scale = start()
+            mesh = solver.kink_mesh.mesh(profile.twist if follow_kinks else None)
+            sol = _solve_on_mesh(solver, p, profile, mesh, rough=True, min_twist_scale=min_twist_scale)
+            iterations += sol["iterations"]
+            if sol["converged"]:
+                break
+        if not sol["converged"]:
+            break
         profile = _Profile.collocated(solver.colloc, sol["y_nodes"], mesh)
-        if passes == 1 or not sol["converged"]:
-            break
-        new_mesh = solver.kink_mesh.mesh(profile.twist)
+        new_mesh = solver.kink_mesh.mesh(profile.twist) if follow_kinks else mesh
+        n_pass += 1
         # a kink a distance d off its boundary costs a relative error ~ 8 d^2 in the mean speed
-        if float(np.max(np.abs(new_mesh - mesh))) < MESH_TOLERANCE:
+        settled = passes == 1 or float(np.max(np.abs(new_mesh - mesh))) < MESH_TOLERANCE or n_pass >= passes
+        if settled and not rough:
             break
-        mesh = new_mesh
+        mesh, rough, min_twist_scale = new_mesh, False, 1e-4
     orbit = _post_process(model, solver, p, mesh, sol, iterations, time.perf_counter() - t0)
     if not orbit.converged and raise_on_failure:
         raise ConvergenceError(
@@ -353,28 +410,37 @@ def steady_state(
     return orbit
 
 
-def _solve_on_mesh(solver: SteadySolver, p: np.ndarray, profile: _Profile, mesh: np.ndarray) -> dict:
-    """One IPOPT solve on a given mesh, from the profile as guess."""
+def _solve_on_mesh(solver: SteadySolver, p: np.ndarray, profile: _Profile, mesh: np.ndarray,
+                   rough: bool = False, min_twist_scale: float = 1e-4) -> dict:
+    """One IPOPT solve on a given mesh, from the profile as guess (``rough``: loose tolerance).
+
+    Unknowns are ``(y - offset) / scale``: one reference speed as offset, the speed as its
+    scale, and for the twists their largest value in the guess, at least ``min_twist_scale``
+    (IPOPT's line search weighs the residuals by the scale: too small a twist scale slows it).
+    """
     colloc = solver.colloc
     nodes = profile.at(colloc.nodes(mesh).ravel()).reshape(colloc.intervals, colloc.degree + 1, colloc.ny)
     flat = nodes.reshape(-1, colloc.ny)
     offset = flat.mean(axis=0)
     offset[solver.speed_mask] = offset[solver.speed_mask].mean()  # one reference speed
-    scale = np.where(solver.speed_mask, np.maximum(np.abs(offset), 1.0), np.maximum(np.abs(flat).max(axis=0), 1e-4))
+    scale = np.where(solver.speed_mask, np.maximum(np.abs(offset), 1.0),
+                     np.maximum(np.abs(flat).max(axis=0), min_twist_scale))
     p_nlp = np.concatenate([p, scale, offset, mesh])
     w0 = ((nodes - offset) / scale).ravel()
-    lower = np.where(solver.speed_mask, (0.001 * scale - offset) / scale, -np.inf)
-    lbx = np.tile(lower, colloc.intervals * (colloc.degree + 1))
-    sol = solver.solver(x0=w0, p=p_nlp, lbx=-np.inf if NO_BOUNDS else lbx, ubx=np.inf, lbg=0, ubg=0)
-    stats = solver.solver.stats()
+    nlpsol = solver.rough if rough else solver.solver
+    sol = nlpsol(x0=w0, p=p_nlp, lbg=0, ubg=0)
+    stats = nlpsol.stats()
     w = np.asarray(sol["x"]).ravel()
     residual = float(np.max(np.abs(np.asarray(sol["g"]))))
+    y_nodes = offset + w.reshape(-1, colloc.ny) * scale
+    rotating = bool(np.all(y_nodes[:, solver.speed_mask] > 0))
     return {
         "w": w,
         "p_nlp": p_nlp,
-        "y_nodes": (offset + w.reshape(-1, colloc.ny) * scale).ravel(),
+        "y_nodes": y_nodes.ravel(),
         "residual": residual,
-        "converged": bool(stats["success"]) and residual <= 100 * solver.tol and bool(np.all(np.isfinite(w))),
+        "converged": bool(stats["success"]) and residual <= (1e5 if rough else 100) * solver.tol
+        and bool(np.all(np.isfinite(w))) and rotating,
         "status": str(stats["return_status"]),
         "iterations": int(stats["iter_count"]),
     }
@@ -393,8 +459,13 @@ def _post_process(model, solver, p, mesh, sol, iterations, solve_time) -> Period
     s, y = colloc.evaluate(y_nodes, mesh, SAMPLES_PER_INTERVAL)
     outputs = model.evaluate_outputs(_full_states(model, s, y), p)
     times = _cumulative_time(colloc, y_nodes, mesh)
-    speed = outputs["speed"]
-    twist = np.abs(outputs[f"twist_{model.cylinders}_load"]) if model.kind == "flexible" else np.zeros_like(speed)
+    values = colloc.node_values(y_nodes)
+    speed_min, speed_max = _extremes(colloc, values[:, :, -1], mesh)
+    if model.kind == "flexible":
+        twist_low, twist_high = _extremes(colloc, values[:, :, model.cylinders - 1], mesh)
+        twist_max = max(abs(twist_low), abs(twist_high))
+    else:
+        twist_max = 0.0
     mean_speed = CYCLE / period
     try:
         multipliers = floquet_multipliers(solver, w, p_nlp)
@@ -406,10 +477,10 @@ def _post_process(model, solver, p, mesh, sol, iterations, solve_time) -> Period
         converged=sol["converged"],
         mean_speed=mean_speed,
         period=period,
-        speed_min=float(speed.min()),
-        speed_max=float(speed.max()),
-        cyclic_irregularity=float((speed.max() - speed.min()) / mean_speed),
-        twist_max=float(twist.max()),
+        speed_min=speed_min,
+        speed_max=speed_max,
+        cyclic_irregularity=(speed_max - speed_min) / mean_speed,
+        twist_max=twist_max,
         stable=stable,
         floquet_multipliers=multipliers,
         status=sol["status"],
@@ -428,6 +499,27 @@ def _post_process(model, solver, p, mesh, sol, iterations, solve_time) -> Period
         mesh=mesh,
         node_values=colloc.node_values(y_nodes),
     )
+
+
+def _extremes(colloc: PeriodicCollocation, nodes: np.ndarray, mesh: np.ndarray) -> tuple[float, float]:
+    """(min, max) of one orbit state over the cycle from its collocation polynomials.
+
+    Dense evaluation (64 points per interval), then a parabola through the best sample and its
+    neighbours: the extremes to about 1e-9 relative, not those of the 8-per-interval samples.
+    """
+    m = 64
+    tau = np.arange(m + 1) / m
+    dense = nodes @ colloc.scheme.interpolation(tau)  # (K, m + 1)
+    out = []
+    for sign in (-1.0, 1.0):
+        k, i = np.unravel_index(np.argmax(sign * dense), dense.shape)
+        i = min(max(i, 1), m - 1)
+        y0, y1, y2 = dense[k, i - 1], dense[k, i], dense[k, i + 1]
+        curvature = y0 - 2 * y1 + y2
+        shift = 0.5 * (y0 - y2) / curvature if curvature != 0 else 0.0
+        shift = min(max(shift, -1.0), 1.0)
+        out.append(float(y1 - 0.25 * (y0 - y2) * shift))
+    return out[0], out[1]
 
 
 def _full_states(model: EngineModel, s: np.ndarray, y: np.ndarray) -> np.ndarray:

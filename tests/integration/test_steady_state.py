@@ -318,7 +318,7 @@ def test_rigid_mesh_convergence_is_high_order():
 def test_flexible_default_mesh_against_fine_mesh():
     model = _model("flexible")
     fine = steady_state(model, intervals=256)
-    assert fine.status == "Solve_Succeeded"
+    assert fine.converged and fine.max_residual < 1e-10
     default = _orbit("flexible")
     assert default.mean_speed == pytest.approx(fine.mean_speed, rel=1e-7)  # measured 1.2e-8
     shot = _shooting("flexible")
@@ -340,14 +340,10 @@ def test_fine_meshes_converge_at_the_default_tolerance(intervals):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "BUG: in the resonance region (twist 2-3x that at the design point: 2-DOF at p_eff = 6 bar; "
-    "the flexible four-cylinder at 6 bar, or at 8 bar with cylinder 1 misfiring) the first IPOPT "
-    "solve from the constant "
-    "guess stalls at a residual ~1e-12 and fails (2-DOF: Infeasible_Problem_Detected after 180 "
-    "iterations, mean speed 6.9e-5 off; four-cylinder: Maximum_Iterations_Exceeded, 9 s, 4e-5 off), "
-    "while a re-solve from the stalled iterate (new offset/scale) converges in 4 iterations and "
-    "tol=1e-12 converges. Likely cause: the twist scale comes from the static twist, 30-50x below "
-    "the resonant twist, so |w| ~ 30-50 and the residual's rounding floor exceeds the tolerance"))
+    "KNOWN LIMITATION: a cold start on the 2-DOF config at p_eff = 6 bar, deep in its torsional "
+    "resonance (twist 0.05 rad), does not converge: all three cold starts (uniform rotation with "
+    "two twist scalings, a simulated transient) stall; the flexible four-cylinder at 6 bar and with "
+    "cylinder 1 misfiring now converge. Use a warm start (--from) or continuation"))
 def test_resonant_orbit_converges_with_the_defaults():
     model = _model("2dof")
     reference = steady_state(model, tol=1e-12, parameters={P_EFF: 6e5})
@@ -365,11 +361,6 @@ def _peak(values: np.ndarray) -> float:
     return float(b - (c - a) ** 2 / (8 * (a - 2 * b + c)))
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: twist_max, speed_min, speed_max (so cyclic_irregularity) are the extremes of the "
-    "8-per-interval waveform samples, not of the orbit: 2-DOF on the default mesh twist_max "
-    "0.0330711 vs 0.0330891 (5.4e-4 low), cyclic_irregularity 3.3e-4 low, while the orbit "
-    "itself is good to ~1e-6 (a dense evaluation of its own collocation polynomials gives 0.0330891)"))
 def test_reported_extremes_are_those_of_the_orbit():
     model, orbit, shot = _model("2dof"), _orbit("2dof"), _shooting("2dof")
     n = 4000  # ~400 samples per period of the shaft oscillation
@@ -564,3 +555,15 @@ def test_cli_steady_json_waveforms_plot_and_warm_start(tmp_path):
     warm = json.loads(again.read_text())
     assert warm["converged"] is True
     assert warm["mean_speed"] == pytest.approx(result["mean_speed"], rel=1e-8)
+
+
+def test_cold_start_near_the_flexible_resonance_matches_a_warm_start():
+    """Four-cylinder at 6 bar (twist 3x the design point): cold start vs warm steps from 8 bar."""
+    model = _model("flexible")
+    cold = steady_state(model, parameters={P_EFF: 6e5})
+    warm = steady_state(model)
+    for p_eff in (7e5, 6.5e5, 6e5):
+        warm = steady_state(model, parameters={P_EFF: p_eff}, guess=warm)
+    assert cold.converged and warm.converged
+    assert cold.mean_speed == pytest.approx(warm.mean_speed, rel=1e-9)
+    assert cold.twist_max > 2.5 * _orbit("flexible").twist_max
