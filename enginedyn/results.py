@@ -181,3 +181,73 @@ class PeriodicOrbit:
             waveforms=waveforms, orbit_state_names=names, orbit_s=orbit_s, orbit_y=orbit_y,
             mesh=mesh, node_values=node_values,
         )
+
+
+@dataclass(frozen=True)
+class SpecialPoint:
+    """A special point of a branch: ``type`` is fold, period_doubling, neimark_sacker or stall."""
+
+    type: str
+    value: float
+    mean_speed: float
+    note: str = ""
+
+
+@dataclass
+class Branch:
+    """A branch of periodic steady states against one parameter (SPEC §8 ``sweep``)."""
+
+    parameter: str
+    start: float
+    stop: float
+    config_name: str = ""
+    model: str = ""
+    points: list[dict] = field(default_factory=list)
+    special_points: list[SpecialPoint] = field(default_factory=list)
+    wall_time: float = float("nan")
+
+    def add_point(self, orbit: "PeriodicOrbit", value: float) -> None:
+        mult = np.asarray(orbit.floquet_multipliers, dtype=complex)
+        self.points.append({
+            "value": float(value),
+            "mean_speed": orbit.mean_speed,
+            "stable": orbit.stable,
+            "speed_min": orbit.speed_min,
+            "speed_max": orbit.speed_max,
+            "twist_max": orbit.twist_max,
+            "cyclic_irregularity": orbit.cyclic_irregularity,
+            "max_multiplier": float(np.max(np.abs(mult))) if mult.size else float("nan"),
+            "floquet_multipliers": [[float(m.real), float(m.imag)] for m in mult],
+        })
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "parameter": self.parameter,
+            "start": self.start,
+            "stop": self.stop,
+            "config": self.config_name,
+            "model": self.model,
+            "points": self.points,
+            "special_points": [vars(s) for s in self.special_points],
+            "wall_time_s": self.wall_time,
+        }
+
+    def columns(self) -> dict[str, np.ndarray]:
+        keys = ("value", "mean_speed", "stable", "speed_min", "speed_max", "twist_max", "cyclic_irregularity", "max_multiplier")
+        return {k: np.array([float(p[k]) for p in self.points]) for k in keys}
+
+    def save(self, json_path: str | Path, csv_path: str | Path | None = None) -> None:
+        write_json(json_path, self.summary())
+        if csv_path is not None:
+            write_csv(csv_path, self.columns())
+
+    @classmethod
+    def load(cls, json_path: str | Path) -> "Branch":
+        import json
+
+        data = json.loads(Path(json_path).read_text())
+        return cls(
+            parameter=data["parameter"], start=data["start"], stop=data["stop"], config_name=data.get("config", ""),
+            model=data.get("model", ""), points=list(data["points"]),
+            special_points=[SpecialPoint(**s) for s in data.get("special_points", [])],
+        )

@@ -1,0 +1,381 @@
+"""Branches of periodic steady states by pseudo-arclength continuation in any config number.
+
+The branch NLP extends the steady-state collocation (same mesh, same compiled interval
+functions) by the continuation parameter ``u`` and the arclength condition. The parameter
+vector is ``p = p_base + e u`` with ``e`` an NLP parameter, so any numeric config key can be
+continued without rebuilding anything. Predictor: secant of the last two points; step size
+grown after fast corrector convergence and halved on failure. Special points (folds, period
+doubling, Neimark–Sacker) are detected by a change in the number of Floquet multipliers outside
+the unit circle and located by the secant method on ``|mu| - 1`` of the crossing multiplier.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+
+from ..config import Config
+from ..errors import ConvergenceError, InputError
+from ..models import EngineModel, build_model
+from ..results import Branch, PeriodicOrbit, SpecialPoint
+from . import periodic
+
+LOCATE_TOL = 1e-6  # relative accuracy of the parameter at a special point
+MAX_LOCATE_STEPS = 12
+
+
+@dataclass(frozen=True, eq=False)
+class BranchSolver:
+    """The branch NLP of one steady solver: unknowns [w; u], parameters below."""
+
+    steady: periodic.SteadySolver
+    solver: ca.Function
+    n_p: int
+
+    def p_nlp(self, p_base, e, scale, offset, mesh, w_pred, u_pred, t_w, t_u):
+        return np.concatenate([p_base, e, scale, offset, mesh, w_pred, [u_pred], t_w, [t_u]])
+
+
+@lru_cache(maxsize=16)
+def _branch_solver(steady: periodic.SteadySolver, n_p: int) -> BranchSolver:
+    colloc = steady.colloc
+    n_w, ny = colloc.n_unknowns, colloc.ny
+    fns = colloc.nlp_functions(n_p)
+    w, u = ca.MX.sym("w", n_w), ca.MX.sym("u")
+    z = ca.vertcat(w, u)
+    sizes = [n_p, n_p, ny, ny, colloc.intervals + 1, n_w, 1, n_w, 1]
+    parts = [ca.MX.sym(name, n) for name, n in zip(("p_base", "e", "scale", "offset", "mesh", "w_pred", "u_pred", "t_w", "t_u"), sizes)]
+    q = ca.vertcat(*parts)
+    p_base, e, scale, offset, mesh, w_pred, u_pred, t_w, t_u = parts
+    p_nlp = ca.vertcat(p_base + e * u, scale, offset, mesh)
+    g, j_w = fns["jac_g"](w, p_nlp)
+    dg_du = ca.jacobian(fns["g"](w, p_nlp), u)
+    arc = ca.dot(t_w, w - w_pred) / n_w + t_u * (u - u_pred)
+    g_ext = ca.vertcat(g, arc)
+    jac = ca.vertcat(ca.horzcat(j_w, dg_du), ca.horzcat(t_w.T / n_w, t_u))
+    jac_fn = ca.Function("jac_g", [z, q], [g_ext, jac], ["x", "p"], ["g", "jac_g_x"])
+    zero_hessian = ca.Function(
+        "hess_lag", [z, q, ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_w + 1)], [ca.MX(n_w + 1, n_w + 1)],
+        ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
+    opts = {
+        "print_time": False, "jac_g": jac_fn, "hess_lag": zero_hessian,
+        "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": steady.tol, "ipopt.constr_viol_tol": steady.tol,
+        "ipopt.acceptable_tol": 10 * steady.tol, "ipopt.acceptable_iter": 2, "ipopt.max_iter": 30,
+        "ipopt.mu_init": 1e-8, "ipopt.nlp_scaling_method": "none",
+        "ipopt.mumps_pivot_order": 0, "ipopt.mumps_scaling": 0,
+    }
+    solver = ca.nlpsol("branch", "ipopt", {"x": z, "p": q, "f": 0, "g": g_ext}, opts)
+    return BranchSolver(steady=steady, solver=solver, n_p=n_p)
+
+
+@dataclass
+class _Point:
+    """A converged point in scaled unknowns, with its orbit."""
+
+    w: np.ndarray
+    u: float
+    mesh: np.ndarray
+    orbit: PeriodicOrbit
+
+
+class _Tracer:
+    """State of one continuation run: scaling, parameter direction, corrector."""
+
+    def __init__(self, model: EngineModel, key: str, start: float, stop: float):
+        self.model = model
+        self.key = key
+        self.index = model.parameter_index(key)
+        self.start, self.stop = float(start), float(stop)
+        self.lam_scale = max(abs(self.stop - self.start), 1e-12)
+        self.steady = periodic.steady_solver(model)
+        self.branch = _branch_solver(self.steady, len(model.p0))
+        self.p_base = model.p0.copy()
+        self.p_base[self.index] = self.start
+        self.e = np.zeros(len(model.p0))
+        self.e[self.index] = self.lam_scale
+        self.scale = self.offset = None
+
+    def value(self, u: float) -> float:
+        return self.start + self.lam_scale * u
+
+    def parameters(self, u: float) -> np.ndarray:
+        return self.p_base + self.e * u
+
+    def point_from_orbit(self, orbit: PeriodicOrbit, u: float) -> _Point:
+        """Scaled unknowns of a steady orbit (fixes the scaling of the run on first use)."""
+        colloc = self.steady.colloc
+        nodes = np.asarray(orbit.node_values)
+        flat = nodes.reshape(-1, colloc.ny)
+        if self.scale is None:
+            mask = self.steady.speed_mask
+            offset = flat.mean(axis=0)
+            offset[mask] = offset[mask].mean()
+            self.offset = offset
+            self.scale = np.where(mask, np.maximum(np.abs(offset), 1.0), np.maximum(np.abs(flat).max(axis=0), 1e-4))
+        w = ((nodes - self.offset) / self.scale).ravel()
+        return _Point(w=w, u=u, mesh=np.asarray(orbit.mesh), orbit=orbit)
+
+    def correct(self, pred_w, pred_u, t_w, t_u, mesh) -> tuple[dict, float] | None:
+        q = self.branch.p_nlp(self.p_base, self.e, self.scale, self.offset, mesh, pred_w, pred_u, t_w, t_u)
+        sol = self.branch.solver(x0=np.append(pred_w, pred_u), p=q, lbg=0, ubg=0)
+        stats = self.branch.solver.stats()
+        z = np.asarray(sol["x"]).ravel()
+        residual = float(np.max(np.abs(np.asarray(sol["g"]))))
+        w, u = z[:-1], float(z[-1])
+        colloc = self.steady.colloc
+        y_nodes = self.offset + w.reshape(-1, colloc.ny) * self.scale
+        ok = (bool(stats["success"]) and residual <= 100 * self.steady.tol and np.all(np.isfinite(z))
+              and bool(np.all(y_nodes[:, self.steady.speed_mask] > 0)))
+        if not ok:
+            return None
+        p = self.parameters(u)
+        p_nlp = np.concatenate([p, self.scale, self.offset, mesh])
+        return ({"w": w, "p_nlp": p_nlp, "y_nodes": y_nodes.ravel(), "residual": residual, "converged": True,
+                 "status": str(stats["return_status"]), "iterations": int(stats["iter_count"])}, u)
+
+    def step(self, prev: _Point, tangent: tuple[np.ndarray, float], ds: float) -> tuple[_Point, int] | None:
+        """Predict along the tangent by ``ds`` and correct; the mesh follows the kinks."""
+        t_w, t_u = tangent
+        pred_w, pred_u = prev.w + ds * t_w, prev.u + ds * t_u
+        mesh = prev.mesh
+        for _ in range(2 if self.model.kind == "flexible" else 1):
+            result = self.correct(pred_w, pred_u, t_w, t_u, mesh)
+            if result is None:
+                return None
+            sol, u = result
+            if self.model.kind != "flexible":
+                break
+            profile = periodic._Profile.collocated(self.steady.colloc, sol["y_nodes"], mesh)
+            new_mesh = self.steady.kink_mesh.mesh(profile.twist)
+            if float(np.max(np.abs(new_mesh - mesh))) < periodic.MESH_TOLERANCE:
+                break
+            mesh = new_mesh
+        orbit = periodic._post_process(self.model, self.steady, self.parameters(u), mesh, sol, sol["iterations"], 0.0)
+        return _Point(w=sol["w"], u=u, mesh=mesh, orbit=orbit), sol["iterations"]
+
+
+def _secant(a: _Point, b: _Point) -> tuple[np.ndarray, float]:
+    n = a.w.size
+    d_w, d_u = b.w - a.w, b.u - a.u
+    norm = math.sqrt(float(d_w @ d_w) / n + d_u * d_u)
+    return d_w / norm, d_u / norm
+
+
+def _distance(a: _Point, b: _Point) -> float:
+    d_w = b.w - a.w
+    return math.sqrt(float(d_w @ d_w) / a.w.size + (b.u - a.u) ** 2)
+
+
+def _unstable(orbit: PeriodicOrbit) -> int:
+    return int(np.sum(np.abs(orbit.floquet_multipliers) > 1.0))
+
+
+def _crossing(a: PeriodicOrbit, b: PeriodicOrbit) -> tuple[str, Callable[[PeriodicOrbit], float]]:
+    """Type of the stability change between two orbits and its test function |mu| - 1."""
+    mult = np.asarray(b.floquet_multipliers if _unstable(b) > _unstable(a) else a.floquet_multipliers)
+    outside = mult[np.abs(mult) > 1.0] if np.any(np.abs(mult) > 1.0) else mult
+    mu = outside[np.argmin(np.abs(np.abs(outside) - 1.0))]
+    if abs(mu.imag) > 1e-6 * abs(mu):
+        kind = "neimark_sacker"
+    elif mu.real < 0:
+        kind = "period_doubling"
+    else:
+        kind = "fold"
+
+    def test(orbit: PeriodicOrbit) -> float:
+        m = np.asarray(orbit.floquet_multipliers)
+        if kind == "neimark_sacker":
+            cands = m[np.abs(m.imag) > 1e-6 * np.abs(m)]
+        elif kind == "period_doubling":
+            cands = m[(np.abs(m.imag) <= 1e-6 * np.abs(m)) & (m.real < 0)]
+        else:
+            cands = m[(np.abs(m.imag) <= 1e-6 * np.abs(m)) & (m.real > 0)]
+        if cands.size == 0:
+            return float("nan")
+        return float(np.abs(cands[np.argmin(np.abs(np.abs(cands) - 1.0))]) - 1.0)
+
+    return kind, test
+
+
+def continuation(
+    config: Config | EngineModel,
+    param: str,
+    start: float,
+    stop: float,
+    *,
+    max_points: int = 200,
+    ds: float | None = None,
+    ds_min: float | None = None,
+    ds_max: float | None = None,
+    locate: bool = True,
+    checkpoint: str | Path | None = None,
+    resume: bool = False,
+    progress: bool | None = None,
+) -> Branch:
+    """Trace the branch of periodic steady states from ``param = start`` towards ``stop``.
+
+    Parameters
+    ----------
+    config
+        Validated config or built model (structure fixed; numbers from it).
+    param
+        Dotted config key of a model parameter (``model.parameter_names``), e.g.
+        ``operating_point.mean_effective_pressure`` or ``crankshaft.output_stiffness``.
+    start, stop
+        Parameter range [SI units of the key].
+    max_points
+        Upper bound on the number of branch points.
+    ds, ds_min, ds_max
+        Arclength steps in the scaled metric (parameter scaled by |stop - start|); defaults
+        0.02, 1e-5, 0.1.
+    locate
+        Locate folds, period doublings and Neimark–Sacker points (secant on |mu| - 1).
+    checkpoint, resume
+        Write the branch after every point to ``checkpoint`` (JSON + NPZ, atomic); with
+        ``resume`` continue from it instead of starting again.
+
+    Returns
+    -------
+    Branch
+        Points (value, mean_speed, stable, speed_min, speed_max, twist_max, multipliers) in
+        branch order and special points (fold, period_doubling, neimark_sacker, stall).
+    """
+    from tqdm import tqdm
+
+    model = config if isinstance(config, EngineModel) else build_model(config)
+    if param not in model.parameter_names:
+        raise InputError(f"--param {param}: not a numeric parameter of this model; one of: {', '.join(model.parameter_names)}")
+    if not (math.isfinite(start) and math.isfinite(stop)) or start == stop:
+        raise InputError(f"--start/--stop: need two different finite values, got {start!r}, {stop!r}")
+    ds = 0.02 if ds is None else ds
+    ds_min = 1e-5 if ds_min is None else ds_min
+    ds_max = 0.1 if ds_max is None else ds_max
+    tracer = _Tracer(model, param, start, stop)
+    branch = Branch(parameter=param, start=float(start), stop=float(stop), config_name=model.config.name, model=model.kind)
+    t0 = time.perf_counter()
+    points: list[_Point] = []
+    if resume and checkpoint is not None and Path(checkpoint).exists():
+        branch, points = _load_checkpoint(checkpoint, tracer)
+    if not points:
+        first = periodic.steady_state(model, parameters={param: start}, raise_on_failure=False)
+        if not first.converged:
+            raise ConvergenceError(f"no steady state at {param} = {start:g} to start the branch from ({first.status})", None)
+        points.append(tracer.point_from_orbit(first, 0.0))
+        branch.add_point(first, start)
+        second = periodic.steady_state(model, parameters={param: tracer.value(ds / 2)}, guess=first, raise_on_failure=False)
+        if second.converged:
+            points.append(tracer.point_from_orbit(second, ds / 2))
+            branch.add_point(second, tracer.value(ds / 2))
+        _save_checkpoint(checkpoint, branch, points)
+    bar = tqdm(total=max_points, initial=len(branch.points), desc="sweep", unit="pt",
+               disable=(None if progress is None else not progress), leave=False)
+    step = ds
+    try:
+        while len(branch.points) < max_points and len(points) >= 2:
+            a, b = points[-2], points[-1]
+            if b.u >= 1.0 or b.u < -1e-9 and len(points) > 2:
+                break
+            tangent = _secant(a, b)
+            result = tracer.step(b, tangent, step)
+            if result is None:
+                step /= 2
+                if step < ds_min:
+                    branch.special_points.append(SpecialPoint("stall", tracer.value(b.u), b.orbit.mean_speed,
+                                                              "the corrector fails here: the branch ends"))
+                    break
+                continue
+            c, iterations = result
+            if c.u > 1.0:  # passed the end: land exactly on stop
+                end = periodic.steady_state(model, parameters={param: stop}, guess=b.orbit, raise_on_failure=False)
+                if end.converged:
+                    c = tracer.point_from_orbit(end, 1.0)
+            if locate and _unstable(c.orbit) != _unstable(b.orbit):
+                special = _locate(tracer, b, c, tangent)
+                if special is not None:
+                    branch.special_points.append(special)
+            points.append(c)
+            branch.add_point(c.orbit, tracer.value(c.u))
+            bar.update(1)
+            _save_checkpoint(checkpoint, branch, points[-2:])
+            step = min(ds_max, step * 1.5) if iterations <= 3 else max(ds_min, step * (0.7 if iterations > 6 else 1.0))
+            if c.u >= 1.0 or c.u < 0.0 and tangent[1] < 0:
+                break
+    finally:
+        bar.close()
+    branch.wall_time = time.perf_counter() - t0
+    _save_checkpoint(checkpoint, branch, points[-2:])
+    return branch
+
+
+def _locate(tracer: _Tracer, b: _Point, c: _Point, tangent) -> SpecialPoint | None:
+    """Secant iteration in the arclength between b and c on the crossing multiplier's |mu| - 1."""
+    kind, test = _crossing(b.orbit, c.orbit)
+    s0, s1 = 0.0, _distance(b, c)
+    f0, f1 = test(b.orbit), test(c.orbit)
+    best = c
+    for _ in range(MAX_LOCATE_STEPS):
+        if not (math.isfinite(f0) and math.isfinite(f1)) or f1 == f0:
+            break
+        s = s1 - f1 * (s1 - s0) / (f1 - f0)
+        if not 0.0 < s < _distance(b, c) * 1.5:
+            s = 0.5 * (s0 + s1)
+        result = tracer.step(b, tangent, s)
+        if result is None:
+            break
+        point, _ = result
+        f = test(point.orbit)
+        previous = best.u
+        best = point
+        s0, f0, s1, f1 = s1, f1, s, f
+        if abs(tracer.value(point.u) - tracer.value(previous)) <= LOCATE_TOL * max(abs(tracer.value(point.u)), 1e-300):
+            break
+    return SpecialPoint(kind, tracer.value(best.u), best.orbit.mean_speed,
+                        f"multipliers {', '.join(f'{m:.6g}' for m in best.orbit.floquet_multipliers[:3])}")
+
+
+def _save_checkpoint(path, branch: Branch, last: list[_Point]) -> None:
+    if path is None:
+        return
+    from ..io.files import write_npz
+
+    path = Path(path)
+    branch.save(path)
+    if last:
+        arrays = {}
+        for i, pt in enumerate(last[-2:]):
+            arrays[f"w{i}"], arrays[f"u{i}"], arrays[f"mesh{i}"] = pt.w, np.array(pt.u), pt.mesh
+            arrays[f"nodes{i}"] = np.asarray(pt.orbit.node_values)
+        write_npz(path.with_suffix(".state.npz"), arrays)
+
+
+def _load_checkpoint(path, tracer: _Tracer) -> tuple[Branch, list[_Point]]:
+    path = Path(path)
+    branch = Branch.load(path)
+    if branch.parameter != tracer.key or branch.start != tracer.start or branch.stop != tracer.stop:
+        raise InputError(f"--resume: {path} holds a sweep of {branch.parameter} from {branch.start:g} to "
+                         f"{branch.stop:g}, not of {tracer.key} from {tracer.start:g} to {tracer.stop:g}")
+    state = path.with_suffix(".state.npz")
+    points: list[_Point] = []
+    if state.exists():
+        with np.load(state) as z:
+            for i in range(2):
+                if f"w{i}" not in z.files:
+                    continue
+                u = float(z[f"u{i}"])
+                orbit = periodic.steady_state(tracer.model, parameters={tracer.key: tracer.value(u)},
+                                              guess=PeriodicOrbit(converged=True, mean_speed=0, period=0, speed_min=0,
+                                                                  speed_max=0, cyclic_irregularity=0, twist_max=0,
+                                                                  stable=True, floquet_multipliers=np.zeros(0),
+                                                                  degree=tracer.steady.colloc.degree,
+                                                                  mesh=z[f"mesh{i}"], node_values=z[f"nodes{i}"]),
+                                              raise_on_failure=False)
+                if orbit.converged:
+                    points.append(tracer.point_from_orbit(orbit, u))
+    return branch, points
