@@ -76,7 +76,8 @@ class KinkMesh:
         return self.mesh().size - 1
 
     def mesh(self, twist_at: Callable[[int, float], float] | None = None) -> np.ndarray:
-        """Mesh boundaries (``total + 1``, from 0 to 4 pi).
+        """Mesh boundaries (``total + 1``) over one cycle, from 0 (rigid) or from the first kink
+        of the cylinders at 0 (flexible, a few mrad off 0) to 4 pi beyond.
 
         ``twist_at(j, psi)`` gives ``theta_j - psi`` near ``psi`` (flexible only); each kink is
         placed where ``psi + z_j(psi)`` equals its nominal angle (two fixed-point steps).
@@ -88,20 +89,28 @@ class KinkMesh:
         if not self.flexible:
             return np.append(np.asarray(base), CYCLE)
         angles, owners = self._kinks
-        moved = []
-        for angle, j in zip(angles, owners):
+        moved = np.empty(angles.size)
+        for i, (angle, j) in enumerate(zip(angles, owners)):
             psi = angle
             for _ in range(3):
                 psi = angle - (twist_at(int(j), psi) if twist_at is not None else 0.0)
-            moved.append(np.mod(psi, CYCLE))
-        # each nominal kink is replaced by its moved copies; the regular points stay
+            moved[i] = psi
+        # each nominal kink is replaced by its moved copies; the regular points stay. The mesh
+        # starts at the first kink of the cluster at 0 (not at 0), so that no kink ever wraps
+        # around from one end of the mesh to the other when the twist changes sign.
         regular = [s for s in base[1:] if not np.any(np.isclose(s, self.nominal, atol=1e-12, rtol=0))]
-        points = np.sort(np.concatenate([[0.0], regular, moved]))
-        mesh = np.append(points, CYCLE)
+        if self.nominal[0] == 0.0:
+            first = int(np.argmin(np.where(angles == 0.0, moved, np.inf)))
+            start = float(moved[first])
+            points = np.sort(np.concatenate([[start], regular, np.delete(moved, first)]))
+        else:
+            start = 0.0
+            points = np.sort(np.concatenate([[0.0], regular, moved]))
+        mesh = np.append(points, start + CYCLE)
         for k in range(1, mesh.size):  # keep the intervals ordered and open
             mesh[k] = max(mesh[k], mesh[k - 1] + MIN_WIDTH)
-        if mesh[-1] > CYCLE:  # a kink right before 4 pi: squeeze the tail back
-            mesh[-1] = CYCLE
+        if mesh[-1] > start + CYCLE:  # a kink right before the end: squeeze the tail back
+            mesh[-1] = start + CYCLE
             for k in range(mesh.size - 2, 0, -1):
                 mesh[k] = min(mesh[k], mesh[k + 1] - MIN_WIDTH)
         return mesh

@@ -457,8 +457,10 @@ def _post_process(model, solver, p, mesh, sol, iterations, solve_time) -> Period
     w, p_nlp, y_nodes = sol["w"], sol["p_nlp"], sol["y_nodes"]
     period = float(solver.period(w, p_nlp))
     s, y = colloc.evaluate(y_nodes, mesh, SAMPLES_PER_INTERVAL)
-    outputs = model.evaluate_outputs(_full_states(model, s, y), p)
     times = _cumulative_time(colloc, y_nodes, mesh)
+    if mesh[0] != 0.0:  # the flexible mesh starts at a kink a little off 0: report from 0 to 720 deg
+        s, y, times = _from_zero(colloc, y_nodes, mesh, s, y, times, period)
+    outputs = model.evaluate_outputs(_full_states(model, s, y), p)
     values = colloc.node_values(y_nodes)
     speed_min, speed_max = _extremes(colloc, values[:, :, -1], mesh)
     if model.kind == "flexible":
@@ -499,6 +501,20 @@ def _post_process(model, solver, p, mesh, sol, iterations, solve_time) -> Period
         mesh=mesh,
         node_values=colloc.node_values(y_nodes),
     )
+
+
+def _from_zero(colloc, y_nodes, mesh, s, y, times, period):
+    """Samples over [s0, s0 + 4 pi] (s0 a few mrad off 0) as samples over [0, 4 pi]: the
+    samples taken modulo 4 pi and sorted, with the orbit evaluated at exactly 0 and 4 pi."""
+    t_zero = float(np.interp(0.0, s, times)) if s[0] < 0.0 else float(np.interp(CYCLE, s, times)) - period
+    wrapped = np.mod(s[:-1], CYCLE)
+    order = np.argsort(wrapped)
+    s_new = np.concatenate([[0.0], wrapped[order], [CYCLE]])
+    y0 = colloc.interpolate(y_nodes, mesh, np.array([0.0]))
+    y_new = np.vstack([y0, y[:-1][order], y0])
+    t_new = np.concatenate([[0.0], np.mod(times[:-1][order] - t_zero, period), [period]])
+    keep = np.concatenate([[True], np.diff(s_new) > 1e-12])  # drop a sample that falls on 0 again
+    return s_new[keep], y_new[keep], t_new[keep]
 
 
 def _extremes(colloc: PeriodicCollocation, nodes: np.ndarray, mesh: np.ndarray) -> tuple[float, float]:

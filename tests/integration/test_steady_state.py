@@ -268,8 +268,14 @@ def _cycle_integral_in_load_angle(orbit, values: np.ndarray) -> float:
     mesh interval (8 samples per interval, the kinks on the interval ends)."""
     s = np.radians(orbit.waveforms["crank_angle_deg"])
     f = values / orbit.waveforms["speed"]  # dt = ds / omega_L
-    k = len(orbit.mesh) - 1
-    return sum(simpson(f[8 * i:8 * i + 9], x=s[8 * i:8 * i + 9]) for i in range(k))
+    # the flexible mesh starts a few mrad off 0: its boundaries modulo 4 pi, plus 0 and 4 pi
+    cuts = np.unique(np.concatenate([np.mod(orbit.mesh[:-1], 4 * np.pi), [0.0, 4 * np.pi]]))
+    total = 0.0
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        inside = (s >= a - 1e-12) & (s <= b + 1e-12)
+        if inside.sum() >= 2:
+            total += simpson(f[inside], x=s[inside])
+    return total
 
 
 @pytest.mark.parametrize("name", ["rigid", "flexible", "2dof"])
@@ -277,7 +283,9 @@ def test_cycle_energy_balance(name):
     model, orbit = _model(name), _orbit(name)
     wf = orbit.waveforms
     s = np.radians(wf["crank_angle_deg"])
-    np.testing.assert_allclose(s[::8], orbit.mesh, rtol=0, atol=1e-12)  # 8 samples per interval
+    assert s[0] == 0.0 and s[-1] == pytest.approx(4 * np.pi, abs=1e-12) and np.all(np.diff(s) > 0)
+    # every mesh boundary (modulo 4 pi) is a sample: the kinks sit on interval ends
+    assert np.all(np.min(np.abs(np.mod(orbit.mesh, 4 * np.pi)[:, None] - s[None, :]), axis=1) < 1e-12)
     p_in, losses = _power_terms(model, orbit)
     t = wf["time_s"]
 
