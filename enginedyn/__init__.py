@@ -11,11 +11,15 @@ Public API::
 from .config import Config, json_schema, load_config
 from .errors import ConfigError, ConvergenceError, InputError, ModelError, SolverError
 from .models import EngineModel, build_model, parameter_table
-from .results import PeriodicOrbit, SimulationResult
+from .results import Branch, PeriodicOrbit, SimulationResult, SpecialPoint
+from .solvers.continuation import continuation
 from .solvers.periodic import NoSteadyState, energy_balance_speed, steady_state
 from .solvers.simulate import simulate
 
 __all__ = [
+    "Branch",
+    "SpecialPoint",
+    "continuation",
     "Config",
     "ConfigError",
     "ConvergenceError",

@@ -74,6 +74,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", dest="json_out", metavar="F", help="write the result JSON here (waveforms beside it)")
     p.add_argument("--plot", metavar="F", help="plot speed vs crank angle over 720 deg to this PNG/PDF/SVG")
     p.add_argument("--from", dest="from_result", metavar="RESULT", help="warm start from a previous steady result JSON")
+
+    p = sub.add_parser("sweep", help="branch of steady states by pseudo-arclength continuation")
+    _add_common(p)
+    p.add_argument("--param", required=True, metavar="KEY", help="dotted config key, e.g. operating_point.mean_effective_pressure")
+    p.add_argument("--start", required=True, metavar="A", help="start value (SI, or with units: '1 bar')")
+    p.add_argument("--stop", required=True, metavar="B", help="stop value (SI, or with units: '10 bar')")
+    p.add_argument("--max-points", type=int, default=200, metavar="N", help="at most N branch points (default 200)")
+    p.add_argument("--json", dest="json_out", metavar="F", help="write the branch JSON here (also the checkpoint)")
+    p.add_argument("--csv", metavar="F", help="write the branch points as CSV")
+    p.add_argument("--plot", metavar="F", help="plot mean speed vs the parameter (stable solid, unstable dashed)")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted sweep from its --json checkpoint")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
 
@@ -178,7 +190,48 @@ def _cmd_steady(args) -> int:
     return code
 
 
-_COMMANDS = {"validate": _cmd_validate, "schema": _cmd_schema, "simulate": _cmd_simulate, "steady": _cmd_steady}
+def _parameter_value(config, key: str, text: str, flag: str) -> float:
+    """A value for ``key`` given on the command line (number or quantity with units), in SI."""
+    from .models import parameter_table
+
+    table = parameter_table(config)
+    if key not in table:
+        raise InputError(f"--param {key}: not a numeric parameter of this config; one of: {', '.join(table)}")
+    try:
+        return parameter_table(config.with_overrides({key: text}))[key]
+    except ConfigError as exc:
+        raise InputError(f"{flag} {text!r}: {exc}") from None
+
+
+def _cmd_sweep(args) -> int:
+    from .io.files import to_jsonable
+    from .solvers.continuation import continuation
+
+    config = _load(args)
+    start = _parameter_value(config, args.param, args.start, "--start")
+    stop = _parameter_value(config, args.param, args.stop, "--stop")
+    if args.max_points < 2:
+        raise InputError(f"--max-points: need at least 2, got {args.max_points}")
+    if args.resume and not args.json_out:
+        raise InputError("--resume needs --json F, the checkpoint of the interrupted sweep")
+    branch = continuation(config, args.param, start, stop, max_points=args.max_points, checkpoint=args.json_out,
+                          resume=args.resume, progress=False if args.no_progress else None)
+    if args.json_out or args.csv:
+        branch.save(args.json_out or Path(args.csv).with_suffix(".json"), args.csv)
+    if args.plot:
+        from .plotting import plot_branch
+
+        plot_branch(branch, args.plot)
+    summary = branch.summary()
+    reached = bool(branch.points) and abs(branch.points[-1]["value"] - stop) <= 1e-9 * max(abs(stop), 1.0)
+    summary["reached_stop"] = reached
+    sys.stdout.write(json.dumps(to_jsonable({k: v for k, v in summary.items() if k != "points"} |
+                                            {"n_points": len(branch.points)}), indent=2) + "\n")
+    return EXIT_OK
+
+
+_COMMANDS = {"validate": _cmd_validate, "schema": _cmd_schema, "simulate": _cmd_simulate, "steady": _cmd_steady,
+             "sweep": _cmd_sweep}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

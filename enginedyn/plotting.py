@@ -56,3 +56,28 @@ def plot_steady_state(orbit, path: str | Path) -> Path:
     out = _save(fig, path)
     plt.close(fig)
     return out
+
+
+def plot_branch(branch, path: str | Path) -> Path:
+    """Mean speed vs the parameter: stable parts solid, unstable dashed, special points marked."""
+    plt = _pyplot()
+    cols = branch.columns()
+    value, speed, stable = cols["value"], cols["mean_speed"], cols["stable"].astype(bool)
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for k in range(len(value) - 1):
+        solid = stable[k] and stable[k + 1]
+        ax.plot(value[k:k + 2], speed[k:k + 2], "k-" if solid else "k--", lw=1.4 if solid else 1.0)
+    markers = {"fold": "o", "period_doubling": "s", "neimark_sacker": "D", "stall": "x"}
+    for sp in branch.special_points:
+        ax.plot(sp.value, sp.mean_speed, markers.get(sp.type, "*"), color="C3", ms=7, label=sp.type)
+    handles, labels = ax.get_legend_handles_labels()
+    if labels:
+        unique = dict(zip(labels, handles))
+        ax.legend(unique.values(), unique.keys(), fontsize=8)
+    ax.set_xlabel(branch.parameter)
+    ax.set_ylabel("mean speed [rad/s]")
+    ax.set_title(f"{branch.config_name}: {len(value)} points (solid stable, dashed unstable)", fontsize=9)
+    ax.grid(alpha=0.3)
+    out = _save(fig, path)
+    plt.close(fig)
+    return out

@@ -65,6 +65,16 @@ def time_march(model, target: float, accuracy: float, chunk: float, limit: float
     return wall, float("nan")
 
 
+def march_lower_bound(model, seconds_needed: float, rtol: float, sample: float = 10.0):
+    """Lower bound of the march cost: wall time per simulated second (from rest, ``sample`` s at
+    ``rtol``) times the simulated time the rigid engine needed (the same load and time constant)."""
+    from enginedyn.solvers.simulate import initial_state
+
+    t0 = time.perf_counter()
+    enginedyn.simulate(model, sample, x0=initial_state(model), dt=1.0, rtol=rtol, atol=rtol, progress=False)
+    return (time.perf_counter() - t0) / sample * seconds_needed
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats (the march is always run)")
@@ -73,10 +83,18 @@ def main() -> None:
     args = parser.parse_args()
     repeats = 3 if args.quick else 10
     print(f"{'config':32s} {'build [s]':>10s} {'solve [ms]':>11s} {'march [s]':>10s} {'simulated [s]':>14s} {'ratio':>8s}")
+    needed = None
     for name in ("four_cylinder_rigid", "four_cylinder_flexible", "single_cylinder_2dof"):
         config = enginedyn.load_config(ROOT / "configs" / f"{name}.yaml")
         model, orbit, build, solve = time_steady(config, repeats)
+        if name == "four_cylinder_flexible":
+            # marching the stiff shaft at rtol 1e-12 for minutes of simulated time exceeds any
+            # reasonable budget: report a lower bound at a looser tolerance (which drifts more)
+            march = march_lower_bound(model, needed, rtol=1e-10)
+            print(f"{name:32s} {build:10.3f} {solve * 1e3:11.1f} {march:10.1f} {needed:14.0f} {march / solve:8.0f}x  (lower bound)")
+            continue
         march, simulated = time_march(model, orbit.mean_speed, 1e-6, chunk=10.0, limit=800.0, rtol=args.rtol)
+        needed = needed or simulated
         print(f"{name:32s} {build:10.3f} {solve * 1e3:11.1f} {march:10.1f} {simulated:14.0f} {march / solve:8.0f}x")
 
 

@@ -93,7 +93,7 @@ class _Tracer:
         self.key = key
         self.index = model.parameter_index(key)
         self.start, self.stop = float(start), float(stop)
-        self.lam_scale = max(abs(self.stop - self.start), 1e-12)
+        self.lam_scale = self.stop - self.start  # signed: u runs from 0 (start) to 1 (stop)
         self.steady = periodic.steady_solver(model)
         self.branch = _branch_solver(self.steady, len(model.p0))
         self.p_base = model.p0.copy()
