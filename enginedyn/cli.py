@@ -223,8 +223,6 @@ def _cmd_sweep(args) -> int:
 
         plot_branch(branch, args.plot)
     summary = branch.summary()
-    reached = bool(branch.points) and abs(branch.points[-1]["value"] - stop) <= 1e-9 * max(abs(stop), 1.0)
-    summary["reached_stop"] = reached
     sys.stdout.write(json.dumps(to_jsonable({k: v for k, v in summary.items() if k != "points"} |
                                             {"n_points": len(branch.points)}), indent=2) + "\n")
     return EXIT_OK

@@ -205,6 +205,7 @@ class Branch:
     points: list[dict] = field(default_factory=list)
     special_points: list[SpecialPoint] = field(default_factory=list)
     wall_time: float = float("nan")
+    end: str = "max points"  # why the branch ends: reached stop, returned past start, stall, ...
 
     def add_point(self, orbit: "PeriodicOrbit", value: float) -> None:
         mult = np.asarray(orbit.floquet_multipliers, dtype=complex)
@@ -229,6 +230,7 @@ class Branch:
             "model": self.model,
             "points": self.points,
             "special_points": [vars(s) for s in self.special_points],
+            "end": self.end,
             "wall_time_s": self.wall_time,
         }
 
@@ -250,4 +252,5 @@ class Branch:
             parameter=data["parameter"], start=data["start"], stop=data["stop"], config_name=data.get("config", ""),
             model=data.get("model", ""), points=list(data["points"]),
             special_points=[SpecialPoint(**s) for s in data.get("special_points", [])],
+            end=data.get("end", ""),
         )

@@ -27,6 +27,7 @@ from ..models import EngineModel, build_model
 from ..results import Branch, PeriodicOrbit, SpecialPoint
 from . import periodic
 
+STALL_RATIO = 0.2  # speed_min / mean_speed below which a lost branch counts as a stall
 LOCATE_TOL = 1e-6  # relative accuracy of the parameter at a special point
 MAX_LOCATE_STEPS = 12
 
@@ -287,8 +288,15 @@ def continuation(
             if result is None:
                 step /= 2
                 if step < ds_min:
-                    branch.special_points.append(SpecialPoint("stall", tracer.value(b.u), b.orbit.mean_speed,
-                                                              "the corrector fails here: the branch ends"))
+                    # the engine stalls when the speed dips to zero within the cycle (it can no longer
+                    # pass a compression); otherwise the corrector just gave up
+                    if b.orbit.speed_min < STALL_RATIO * b.orbit.mean_speed:
+                        branch.special_points.append(SpecialPoint(
+                            "stall", tracer.value(b.u), b.orbit.mean_speed,
+                            f"speed dips to {b.orbit.speed_min:.3g} rad/s within the cycle"))
+                        branch.end = "stall"
+                    else:
+                        branch.end = f"corrector failed at {param} = {tracer.value(b.u):.6g} (step below ds_min)"
                     break
                 continue
             c, iterations = result
@@ -296,9 +304,13 @@ def continuation(
                 end = periodic.steady_state(model, parameters={param: stop}, guess=b.orbit, raise_on_failure=False)
                 if end.converged:
                     c = tracer.point_from_orbit(end, 1.0)
+            fold = (c.u - b.u) * (b.u - a.u) < 0
+            if fold:
+                branch.special_points.append(_locate_fold(tracer, a, b, c) if locate else
+                                             SpecialPoint("fold", tracer.value(b.u), b.orbit.mean_speed))
             if locate and _unstable(c.orbit) != _unstable(b.orbit):
                 special = _locate(tracer, b, c, tangent)
-                if special is not None:
+                if special is not None and not (fold and special.type == "fold"):
                     branch.special_points.append(special)
             points.append(c)
             branch.add_point(c.orbit, tracer.value(c.u))
@@ -306,6 +318,7 @@ def continuation(
             _save_checkpoint(checkpoint, branch, points[-2:])
             step = min(ds_max, step * 1.5) if iterations <= 3 else max(ds_min, step * (0.7 if iterations > 6 else 1.0))
             if c.u >= 1.0 or c.u < 0.0 and tangent[1] < 0:
+                branch.end = "reached stop" if c.u >= 1.0 else "returned past start"
                 break
     finally:
         bar.close()
@@ -338,6 +351,39 @@ def _locate(tracer: _Tracer, b: _Point, c: _Point, tangent) -> SpecialPoint | No
             break
     return SpecialPoint(kind, tracer.value(best.u), best.orbit.mean_speed,
                         f"multipliers {', '.join(f'{m:.6g}' for m in best.orbit.floquet_multipliers[:3])}")
+
+
+def _locate_fold(tracer: _Tracer, a: _Point, b: _Point, c: _Point) -> SpecialPoint:
+    """The extremum of the parameter along the branch near b: parabolic interpolation of
+    u(sigma) through three points, new points by arclength steps from b, until u settles."""
+    tangent = _secant(a, b)
+    pts = [(-_distance(a, b), a), (0.0, b), (_distance(b, c), c)]
+    best = b
+    for _ in range(MAX_LOCATE_STEPS):
+        (s0, p0), (s1, p1), (s2, p2) = sorted(pts, key=lambda q: q[0])
+        u0, u1, u2 = p0.u, p1.u, p2.u
+        denom = (s0 - s1) * (s0 - s2) * (s1 - s2)
+        if denom == 0:
+            break
+        a2 = (s2 * (u1 - u0) + s1 * (u0 - u2) + s0 * (u2 - u1)) / denom
+        a1 = (s2 ** 2 * (u0 - u1) + s1 ** 2 * (u2 - u0) + s0 ** 2 * (u1 - u2)) / denom
+        if a2 == 0:
+            break
+        s_star = -a1 / (2 * a2)
+        if not s0 < s_star < s2:
+            s_star = s1
+        result = tracer.step(b, tangent, s_star) if s_star != 0.0 else (b, 0)
+        if result is None:
+            break
+        point = result[0]
+        change = abs(tracer.value(point.u) - tracer.value(best.u))
+        best = point
+        # keep the three points closest to the new one
+        pts = sorted(pts + [(s_star, point)], key=lambda q: abs(q[0] - s_star))[:3]
+        if change <= LOCATE_TOL * max(abs(tracer.value(point.u)), 1e-300):
+            break
+    return SpecialPoint("fold", tracer.value(best.u), best.orbit.mean_speed,
+                        f"largest multiplier {np.max(np.abs(best.orbit.floquet_multipliers)):.6g}")
 
 
 def _save_checkpoint(path, branch: Branch, last: list[_Point]) -> None:

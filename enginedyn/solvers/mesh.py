@@ -33,6 +33,18 @@ def segment_counts(lengths: np.ndarray, intervals: int) -> np.ndarray:
     return counts
 
 
+def _kink_position(twist: Callable[[float], float], angle: float) -> float:
+    """The load angle psi at which psi + z(psi) = angle, by the secant method from psi = angle - z(angle)."""
+    x0, x1 = angle, angle - twist(angle)
+    f0, f1 = x0 + twist(x0) - angle, x1 + twist(x1) - angle
+    for _ in range(30):
+        if f1 == f0 or abs(f1) < 1e-13:
+            break
+        x0, x1, f0 = x1, x1 - f1 * (x1 - x0) / (f1 - f0), f1
+        f1 = x1 + twist(x1) - angle
+    return x1
+
+
 @dataclass(frozen=True)
 class KinkMesh:
     """Mesh of one cycle ``[0, 4 pi]`` for firing angles ``phi`` [rad].
@@ -80,7 +92,7 @@ class KinkMesh:
         of the cylinders at 0 (flexible, a few mrad off 0) to 4 pi beyond.
 
         ``twist_at(j, psi)`` gives ``theta_j - psi`` near ``psi`` (flexible only); each kink is
-        placed where ``psi + z_j(psi)`` equals its nominal angle (two fixed-point steps).
+        placed where ``psi + z_j(psi)`` equals its nominal angle (secant iteration).
         """
         cuts = np.unique(np.concatenate([[0.0], self.nominal, [CYCLE]]))
         base = []
@@ -91,10 +103,7 @@ class KinkMesh:
         angles, owners = self._kinks
         moved = np.empty(angles.size)
         for i, (angle, j) in enumerate(zip(angles, owners)):
-            psi = angle
-            for _ in range(3):
-                psi = angle - (twist_at(int(j), psi) if twist_at is not None else 0.0)
-            moved[i] = psi
+            moved[i] = angle if twist_at is None else _kink_position(lambda s, j=int(j): twist_at(j, s), angle)
         # each nominal kink is replaced by its moved copies; the regular points stay. The mesh
         # starts at the first kink of the cluster at 0 (not at 0), so that no kink ever wraps
         # around from one end of the mesh to the other when the twist changes sign.
@@ -102,7 +111,9 @@ class KinkMesh:
         if self.nominal[0] == 0.0:
             first = int(np.argmin(np.where(angles == 0.0, moved, np.inf)))
             start = float(moved[first])
-            points = np.sort(np.concatenate([[start], regular, np.delete(moved, first)]))
+            others = np.concatenate([regular, np.delete(moved, first)])
+            others = start + np.mod(others - start, CYCLE)  # every point inside [start, start + 4 pi)
+            points = np.sort(np.concatenate([[start], others]))
         else:
             start = 0.0
             points = np.sort(np.concatenate([[0.0], regular, moved]))
