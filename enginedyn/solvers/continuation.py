@@ -133,7 +133,7 @@ class _Tracer:
         colloc = self.steady.colloc
         y_nodes = self.offset + w.reshape(-1, colloc.ny) * self.scale
         ok = (bool(stats["success"]) and residual <= 100 * self.steady.tol and np.all(np.isfinite(z))
-              and bool(np.all(y_nodes[:, self.steady.speed_mask] > 0)))
+              and bool(np.all(y_nodes[:, -1] > 0)))
         if not ok:
             return None
         p = self.parameters(u)

@@ -25,7 +25,8 @@ import numpy as np
 from ..config import Config
 from ..errors import ConvergenceError
 from ..models import EngineModel, build_model
-from ..results import PeriodicOrbit
+from ..errors import InputError
+from ..results import PeriodicOrbit, SimulationResult
 from .collocation import PeriodicCollocation
 from .mesh import KinkMesh
 
@@ -291,15 +292,26 @@ def _transient_profile(model: EngineModel, p: np.ndarray, start: np.ndarray, cyc
     from .simulate import simulate
 
     n = model.cylinders
-    omega = start[-1]
+    period = CYCLE / start[-1]
     x0 = np.concatenate([start[:n], [0.0], start[n:]])
-    period = CYCLE / omega
-    samples = 400
-    history = simulate(replace(model, p0=p), cycles * period, x0=x0, dt=period / samples, progress=False)
-    psi = history.states["psi"][-samples - 1:]
-    y = np.column_stack([history.states[f"theta_{j + 1}"][-samples - 1:] - psi for j in range(n)]
-                        + [history.states[name][-samples - 1:] for name in model.state_names[n + 1:]])
-    s = np.mod(psi, CYCLE)
+    history = simulate(replace(model, p0=p), cycles * period, x0=x0, dt=period / 400, progress=False)
+    return _history_profile(model, history)
+
+
+def _history_profile(model: EngineModel, history: SimulationResult) -> _Profile:
+    """The last 720 deg of the load angle of a simulation as an orbit profile (a warm start)."""
+    ref = model.coordinate_names[-1]
+    psi = np.asarray(history.states[ref])
+    last = psi >= psi[-1] - CYCLE
+    if psi[-1] - psi[0] < CYCLE or np.any(np.diff(psi[last]) <= 0):
+        raise InputError("guess: the simulation must cover at least one 720 deg cycle of steady forward rotation")
+    if model.kind == "rigid":
+        y = np.column_stack([history.states["omega"][last]])
+    else:
+        n = model.cylinders
+        y = np.column_stack([history.states[f"theta_{j + 1}"][last] - psi[last] for j in range(n)]
+                            + [history.states[name][last] for name in model.state_names[n + 1:]])
+    s = np.mod(psi[last], CYCLE)
     order = np.argsort(s)
     return _Profile.sampled(s[order], y[order])
 
@@ -333,7 +345,7 @@ def _profile_of(orbit: PeriodicOrbit, solver: SteadySolver) -> _Profile:
 def steady_state(
     config: Config | EngineModel,
     *,
-    guess: PeriodicOrbit | None = None,
+    guess: PeriodicOrbit | SimulationResult | None = None,
     parameters: dict[str, float] | None = None,
     intervals: int | None = None,
     degree: int | None = None,
@@ -348,8 +360,9 @@ def steady_state(
     config
         Validated config or built model.
     guess
-        A previous :class:`PeriodicOrbit` to warm-start from (any mesh); default: the
-        energy-balance speed (Eq. 19) with no fluctuation and the static twist.
+        A previous :class:`PeriodicOrbit` to warm-start from (any mesh), or a
+        :class:`SimulationResult` whose last 720 deg are taken; default: the energy-balance
+        speed (Eq. 19) with no fluctuation and the static twist (then fallbacks).
     parameters
         ``{dotted key: value}`` replacing entries of the parameter vector (no rebuild).
     intervals, degree, tol
@@ -372,7 +385,9 @@ def steady_state(
     t0 = time.perf_counter()
     # a cold start first solves roughly (a poor scaling of the guess cannot stall it at the
     # rounding floor), then re-solves tightly, rescaled from that solution
-    if guess is not None:
+    if isinstance(guess, SimulationResult):
+        starts = [lambda: (_history_profile(model, guess), 1e-4)]
+    elif guess is not None:
         starts = [lambda: (_profile_of(guess, solver), 1e-4)]
     else:
         starts = _cold_starts(model, solver, p)
@@ -433,7 +448,7 @@ def _solve_on_mesh(solver: SteadySolver, p: np.ndarray, profile: _Profile, mesh:
     w = np.asarray(sol["x"]).ravel()
     residual = float(np.max(np.abs(np.asarray(sol["g"]))))
     y_nodes = offset + w.reshape(-1, colloc.ny) * scale
-    rotating = bool(np.all(y_nodes[:, solver.speed_mask] > 0))
+    rotating = bool(np.all(y_nodes[:, -1] > 0))  # the load angle must advance (it is the variable)
     return {
         "w": w,
         "p_nlp": p_nlp,
