@@ -44,6 +44,11 @@ class BranchSolver:
         return np.concatenate([p_base, e, scale, offset, mesh, w_pred, [u_pred], t_w, [t_u]])
 
 
+def _tracked(colloc) -> list[int]:
+    """Indices in w of the load speed at the start of every interval (the arclength metric)."""
+    return [k * (colloc.degree + 1) * colloc.ny + colloc.ny - 1 for k in range(colloc.intervals)]
+
+
 @lru_cache(maxsize=16)
 def _branch_solver(steady: periodic.SteadySolver, n_p: int) -> BranchSolver:
     colloc = steady.colloc
@@ -58,9 +63,12 @@ def _branch_solver(steady: periodic.SteadySolver, n_p: int) -> BranchSolver:
     p_nlp = ca.vertcat(p_base + e * u, scale, offset, mesh)
     g, j_w = fns["jac_g"](w, p_nlp)
     dg_du = ca.jacobian(fns["g"](w, p_nlp), u)
-    arc = ca.dot(t_w, w - w_pred) / n_w + t_u * (u - u_pred)
+    # arclength in (u, load speed at the start of every interval): a sparse row (a dense one
+    # would fill the KKT factorization), and the speed is what a branch is drawn against
+    track = _tracked(colloc)
+    arc = ca.dot(t_w[track], w[track] - w_pred[track]) / len(track) + t_u * (u - u_pred)
     g_ext = ca.vertcat(g, arc)
-    jac = ca.vertcat(ca.horzcat(j_w, dg_du), ca.horzcat(t_w.T / n_w, t_u))
+    jac = ca.vertcat(ca.horzcat(j_w, dg_du), ca.jacobian(arc, z))
     jac_fn = ca.Function("jac_g", [z, q], [g_ext, jac], ["x", "p"], ["g", "jac_g_x"])
     zero_hessian = ca.Function(
         "hess_lag", [z, q, ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_w + 1)], [ca.MX(n_w + 1, n_w + 1)],
@@ -84,6 +92,7 @@ class _Point:
     u: float
     mesh: np.ndarray
     orbit: PeriodicOrbit
+    track: list  # indices of w in the arclength metric
 
 
 class _Tracer:
@@ -121,11 +130,13 @@ class _Tracer:
             self.offset = offset
             self.scale = np.where(mask, np.maximum(np.abs(offset), 1.0), np.maximum(np.abs(flat).max(axis=0), 1e-4))
         w = ((nodes - self.offset) / self.scale).ravel()
-        return _Point(w=w, u=u, mesh=np.asarray(orbit.mesh), orbit=orbit)
+        return _Point(w=w, u=u, mesh=np.asarray(orbit.mesh), orbit=orbit, track=_tracked(colloc))
 
-    def correct(self, pred_w, pred_u, t_w, t_u, mesh) -> tuple[dict, float] | None:
+    def correct(self, pred_w, pred_u, t_w, t_u, mesh, start=None) -> tuple[dict, float] | None:
+        """Solve the branch NLP on ``mesh`` with the predictor (and ``start`` = (w, u) as guess)."""
         q = self.branch.p_nlp(self.p_base, self.e, self.scale, self.offset, mesh, pred_w, pred_u, t_w, t_u)
-        sol = self.branch.solver(x0=np.append(pred_w, pred_u), p=q, lbg=0, ubg=0)
+        x0 = np.append(pred_w, pred_u) if start is None else np.append(*start)
+        sol = self.branch.solver(x0=x0, p=q, lbg=0, ubg=0)
         stats = self.branch.solver.stats()
         z = np.asarray(sol["x"]).ravel()
         residual = float(np.max(np.abs(np.asarray(sol["g"]))))
@@ -146,32 +157,36 @@ class _Tracer:
         t_w, t_u = tangent
         pred_w, pred_u = prev.w + ds * t_w, prev.u + ds * t_u
         mesh = prev.mesh
-        for _ in range(2 if self.model.kind == "flexible" else 1):
-            result = self.correct(pred_w, pred_u, t_w, t_u, mesh)
-            if result is None:
-                return None
-            sol, u = result
-            if self.model.kind != "flexible":
-                break
-            profile = periodic._Profile.collocated(self.steady.colloc, sol["y_nodes"], mesh)
+        result = self.correct(pred_w, pred_u, t_w, t_u, mesh)
+        if result is None:
+            return None
+        sol, u = result
+        colloc = self.steady.colloc
+        for _ in range(periodic.MESH_PASSES - 1 if self.model.kind == "flexible" else 0):
+            profile = periodic._Profile.collocated(colloc, sol["y_nodes"], mesh)
             new_mesh = self.steady.kink_mesh.mesh(profile.twist)
             if float(np.max(np.abs(new_mesh - mesh))) < periodic.MESH_TOLERANCE:
                 break
-            mesh = new_mesh
+            # re-solve on the mesh through the new kinks, from this solution moved onto it
+            nodes = profile.at(colloc.nodes(new_mesh).ravel())
+            start = (((nodes - self.offset) / self.scale).ravel(), u)
+            result = self.correct(pred_w, pred_u, t_w, t_u, new_mesh, start)
+            if result is None:
+                return None
+            (sol, u), mesh = result, new_mesh
         orbit = periodic._post_process(self.model, self.steady, self.parameters(u), mesh, sol, sol["iterations"], 0.0)
-        return _Point(w=sol["w"], u=u, mesh=mesh, orbit=orbit), sol["iterations"]
+        return _Point(w=sol["w"], u=u, mesh=mesh, orbit=orbit, track=prev.track), sol["iterations"]
 
 
 def _secant(a: _Point, b: _Point) -> tuple[np.ndarray, float]:
-    n = a.w.size
-    d_w, d_u = b.w - a.w, b.u - a.u
-    norm = math.sqrt(float(d_w @ d_w) / n + d_u * d_u)
-    return d_w / norm, d_u / norm
+    """Unit secant in the arclength metric (the parameter and the tracked load speeds)."""
+    norm = _distance(a, b)
+    return (b.w - a.w) / norm, (b.u - a.u) / norm
 
 
 def _distance(a: _Point, b: _Point) -> float:
-    d_w = b.w - a.w
-    return math.sqrt(float(d_w @ d_w) / a.w.size + (b.u - a.u) ** 2)
+    d_w = (b.w - a.w)[a.track]
+    return math.sqrt(float(d_w @ d_w) / d_w.size + (b.u - a.u) ** 2)
 
 
 def _unstable(orbit: PeriodicOrbit) -> int:
@@ -262,8 +277,9 @@ def continuation(
     branch = Branch(parameter=param, start=float(start), stop=float(stop), config_name=model.config.name, model=model.kind)
     t0 = time.perf_counter()
     points: list[_Point] = []
+    step = ds
     if resume and checkpoint is not None and Path(checkpoint).exists():
-        branch, points = _load_checkpoint(checkpoint, tracer)
+        branch, points, step = _load_checkpoint(checkpoint, tracer, ds)
     if not points:
         first = periodic.steady_state(model, parameters={param: start}, raise_on_failure=False)
         if not first.converged:
@@ -274,10 +290,10 @@ def continuation(
         if second.converged:
             points.append(tracer.point_from_orbit(second, ds / 2))
             branch.add_point(second, tracer.value(ds / 2))
-        _save_checkpoint(checkpoint, branch, points)
+        _save_checkpoint(checkpoint, branch, points, tracer, step)
     bar = tqdm(total=max_points, initial=len(branch.points), desc="sweep", unit="pt",
                disable=(None if progress is None else not progress), leave=False)
-    step = ds
+    turn_at = crossing_at = -10  # point index at which a fold was last recorded: by the turn of u / by |mu| = 1
     try:
         while len(branch.points) < max_points and len(points) >= 2:
             a, b = points[-2], points[-1]
@@ -305,25 +321,35 @@ def continuation(
                 if end.converged:
                     c = tracer.point_from_orbit(end, 1.0)
             fold = (c.u - b.u) * (b.u - a.u) < 0
+            n = len(points)  # index of c
+            # a fold shows both as the turn of u and as a real multiplier through +1, in the same
+            # step or in adjacent ones: record it once (the turn of u locates it)
             if fold:
-                branch.special_points.append(_locate_fold(tracer, a, b, c) if locate else
-                                             SpecialPoint("fold", tracer.value(b.u), b.orbit.mean_speed))
+                special = (_locate_fold(tracer, a, b, c) if locate else
+                           SpecialPoint("fold", tracer.value(b.u), b.orbit.mean_speed))
+                if crossing_at == n - 1 and branch.special_points and branch.special_points[-1].type == "fold":
+                    branch.special_points[-1] = special
+                else:
+                    branch.special_points.append(special)
+                turn_at = n
             if locate and _unstable(c.orbit) != _unstable(b.orbit):
                 special = _locate(tracer, b, c, tangent)
-                if special is not None and not (fold and special.type == "fold"):
+                if special is not None and not (special.type == "fold" and turn_at >= n - 1):
                     branch.special_points.append(special)
+                    if special.type == "fold":
+                        crossing_at = n
             points.append(c)
             branch.add_point(c.orbit, tracer.value(c.u))
             bar.update(1)
-            _save_checkpoint(checkpoint, branch, points[-2:])
             step = min(ds_max, step * 1.5) if iterations <= 3 else max(ds_min, step * (0.7 if iterations > 6 else 1.0))
+            _save_checkpoint(checkpoint, branch, points[-2:], tracer, step)
             if c.u >= 1.0 or c.u < 0.0 and tangent[1] < 0:
                 branch.end = "reached stop" if c.u >= 1.0 else "returned past start"
                 break
     finally:
         bar.close()
     branch.wall_time = time.perf_counter() - t0
-    _save_checkpoint(checkpoint, branch, points[-2:])
+    _save_checkpoint(checkpoint, branch, points[-2:], tracer, step)
     return branch
 
 
@@ -386,7 +412,9 @@ def _locate_fold(tracer: _Tracer, a: _Point, b: _Point, c: _Point) -> SpecialPoi
                         f"largest multiplier {np.max(np.abs(best.orbit.floquet_multipliers)):.6g}")
 
 
-def _save_checkpoint(path, branch: Branch, last: list[_Point]) -> None:
+def _save_checkpoint(path, branch: Branch, last: list[_Point], tracer: _Tracer, step: float) -> None:
+    """The branch JSON, and beside it the last two points, the run's scaling and the next step,
+    so that a resumed run continues exactly as the uninterrupted one would."""
     if path is None:
         return
     from ..io.files import write_npz
@@ -394,14 +422,14 @@ def _save_checkpoint(path, branch: Branch, last: list[_Point]) -> None:
     path = Path(path)
     branch.save(path)
     if last:
-        arrays = {}
+        arrays = {"scale": tracer.scale, "offset": tracer.offset, "step": np.array(step)}
         for i, pt in enumerate(last[-2:]):
             arrays[f"w{i}"], arrays[f"u{i}"], arrays[f"mesh{i}"] = pt.w, np.array(pt.u), pt.mesh
             arrays[f"nodes{i}"] = np.asarray(pt.orbit.node_values)
         write_npz(path.with_suffix(".state.npz"), arrays)
 
 
-def _load_checkpoint(path, tracer: _Tracer) -> tuple[Branch, list[_Point]]:
+def _load_checkpoint(path, tracer: _Tracer, ds: float) -> tuple[Branch, list[_Point], float]:
     path = Path(path)
     branch = Branch.load(path)
     if branch.parameter != tracer.key or branch.start != tracer.start or branch.stop != tracer.stop:
@@ -409,8 +437,11 @@ def _load_checkpoint(path, tracer: _Tracer) -> tuple[Branch, list[_Point]]:
                          f"{branch.stop:g}, not of {tracer.key} from {tracer.start:g} to {tracer.stop:g}")
     state = path.with_suffix(".state.npz")
     points: list[_Point] = []
+    step = ds
     if state.exists():
         with np.load(state) as z:
+            if "scale" in z.files:  # the run's scaling and step (the stored w are in that scaling)
+                tracer.scale, tracer.offset, step = z["scale"], z["offset"], float(z["step"])
             for i in range(2):
                 if f"w{i}" not in z.files:
                     continue
@@ -423,5 +454,8 @@ def _load_checkpoint(path, tracer: _Tracer) -> tuple[Branch, list[_Point]]:
                                                                   mesh=z[f"mesh{i}"], node_values=z[f"nodes{i}"]),
                                               raise_on_failure=False)
                 if orbit.converged:
-                    points.append(tracer.point_from_orbit(orbit, u))
-    return branch, points
+                    point = tracer.point_from_orbit(orbit, u)
+                    if "scale" in z.files:  # the point exactly as it was (its orbit re-solved)
+                        point = _Point(w=z[f"w{i}"], u=u, mesh=z[f"mesh{i}"], orbit=orbit, track=point.track)
+                    points.append(point)
+    return branch, points, step

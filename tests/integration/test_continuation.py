@@ -1,0 +1,365 @@
+"""Branches of steady states by continuation (SPEC §6, §8 ``sweep``) checked independently.
+
+Every branch number is recomputed another way: branch points by independent steady solves at
+the same parameter, the located fold by the extremum of a densely sampled branch, the
+stability flags by time marching from the orbits (the Sommerfeld jump of the soft coupling),
+checkpoint/resume against an uninterrupted run, and the command line's files.
+
+The soft-coupling config (one cylinder, soft shaft to a heavy load) has a branch in p_eff that
+folds near p_eff = 5.1358 bar: a stable upper branch (~856 rad/s at 6 bar) and an unstable lower
+one (~668 rad/s at 6 bar) coexist above the fold.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from enginedyn import InputError, build_model, continuation, load_config, simulate, steady_state
+from enginedyn.results import Branch
+from enginedyn.solvers import continuation as continuation_module
+from enginedyn.solvers import periodic
+
+ROOT = Path(__file__).resolve().parents[2]
+RIGID = ROOT / "configs" / "four_cylinder_rigid.yaml"
+SOFT = ROOT / "configs" / "single_cylinder_soft_coupling.yaml"
+P_EFF = "operating_point.mean_effective_pressure"
+BAR = 1e5
+FOLD_P_EFF = 5.1358e5  # known fold of the soft-coupling branch [Pa]
+
+
+def _recorded(model, *args, **kwargs) -> tuple[Branch, list]:
+    """A continuation run, with the orbit of every branch point (``Branch.add_point`` wrapped)."""
+    orbits = []
+    add_point = Branch.add_point
+
+    def recording(self, orbit, value):
+        orbits.append(orbit)
+        add_point(self, orbit, value)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(Branch, "add_point", recording)
+        branch = continuation(model, *args, progress=False, **kwargs)
+    assert len(orbits) == len(branch.points)
+    return branch, orbits
+
+
+@pytest.fixture(scope="module")
+def rigid_model():
+    return build_model(load_config(RIGID))
+
+
+@pytest.fixture(scope="module")
+def soft_model():
+    return build_model(load_config(SOFT))
+
+
+@pytest.fixture(scope="module")
+def rigid_branch(rigid_model):
+    """Rigid four-cylinder from 2 to 4 bar (reaches 4 bar in ~21 points)."""
+    return continuation(rigid_model, P_EFF, 2 * BAR, 4 * BAR, max_points=25, progress=False)
+
+
+@pytest.fixture(scope="module")
+def soft_branch(soft_model):
+    """Soft coupling from 6 bar down: upper branch, fold, lower branch back past 6 bar."""
+    branch, orbits = _recorded(soft_model, P_EFF, 6 * BAR, 4 * BAR)
+    assert branch.end == "returned past start", branch.end
+    return branch, orbits
+
+
+def _fold_index(branch: Branch) -> int:
+    return int(np.argmin([p["value"] for p in branch.points]))
+
+
+# ---------------------------------------------------------------------------------------------
+# 1. branch points = independent steady solves at the same parameter
+
+
+def test_rigid_branch_points_match_cold_steady_solves(rigid_model, rigid_branch):
+    points = rigid_branch.points
+    assert rigid_branch.end == "reached stop"
+    assert len(points) >= 10
+    picks = [0, len(points) // 3, 2 * len(points) // 3, len(points) - 1]
+    for i in picks:
+        point = points[i]
+        orbit = steady_state(rigid_model, parameters={P_EFF: point["value"]})  # cold start
+        assert orbit.mean_speed == pytest.approx(point["mean_speed"], rel=1e-7), (i, point["value"])
+        assert orbit.stable == point["stable"]
+    assert points[-1]["value"] == 4 * BAR
+
+
+def test_soft_branch_points_match_independent_steady_solves(soft_model, soft_branch):
+    branch, orbits = soft_branch
+    points = branch.points
+    k = _fold_index(branch)
+    assert 5 < k < len(points) - 5
+    upper, near_fold, lower = 3, k - 2, len(points) - 4
+    assert points[upper]["stable"] and points[near_fold]["stable"]
+    assert not points[lower]["stable"]
+    assert points[lower]["value"] > points[k]["value"] + 0.2 * BAR  # well up the lower branch
+    # upper branch: cold start finds it; near the fold and on the lower branch: warm start from the
+    # orbit of the next branch point (a different parameter value)
+    checks = [(upper, None), (near_fold, orbits[near_fold - 1]), (lower, orbits[lower + 1])]
+    for i, guess in checks:
+        assert guess is None or guess.parameters[P_EFF] != points[i]["value"]
+        orbit = steady_state(soft_model, parameters={P_EFF: points[i]["value"]}, guess=guess)
+        assert orbit.mean_speed == pytest.approx(points[i]["mean_speed"], rel=1e-7), (i, points[i]["value"])
+        assert orbit.stable == points[i]["stable"], i
+    # several steady states at one p_eff: the upper and lower branch at the lower point's p_eff
+    assert points[lower]["mean_speed"] < 0.85 * np.interp(
+        points[lower]["value"], [p["value"] for p in points[k::-1]], [p["mean_speed"] for p in points[k::-1]])
+
+
+# ---------------------------------------------------------------------------------------------
+# 2. the located fold = extremum of a densely sampled branch
+
+
+@pytest.fixture(scope="module")
+def dense_soft_branch(soft_model):
+    """ds_max = 0.01 of the 1.3 bar range: steps down to a few Pa at the fold."""
+    return continuation(soft_model, P_EFF, 5.3 * BAR, 4 * BAR, ds_max=0.01, max_points=70, progress=False)
+
+
+def test_fold_located_at_extremum_of_dense_branch(dense_soft_branch):
+    branch = dense_soft_branch
+    points = branch.points
+    values = np.array([p["value"] for p in points])
+    k = int(np.argmin(values))
+    assert 5 < k < len(points) - 5, "the dense branch must pass the fold"
+    # one fold (it shows both as the turn of p_eff and as a multiplier through +1)
+    assert [s.type for s in branch.special_points] == ["fold"], branch.special_points
+    fold = branch.special_points[0]
+    assert fold.value == pytest.approx(FOLD_P_EFF, rel=1e-4)
+    sampled_min = values[k]
+    assert abs(fold.value - sampled_min) <= 1e-4 * sampled_min
+    assert fold.value <= sampled_min + 1e-6 * sampled_min  # sampling overestimates the minimum
+    # largest multiplier at the located fold (its note) and at the samples either side
+    largest = float(re.search(r"largest multiplier ([0-9.eE+-]+)", fold.note).group(1))
+    assert abs(largest - 1.0) < 1e-3
+    # stable on one side of the fold, unstable on the other: one change, next to the extremum
+    stable = np.array([p["stable"] for p in points])
+    changes = np.flatnonzero(stable[1:] != stable[:-1])
+    assert changes.size == 1, changes
+    j = int(changes[0])  # points[: j + 1] stable, points[j + 1:] unstable
+    assert stable[0] and not stable[-1]
+    assert k - 1 <= j <= k
+    mult = [points[j]["max_multiplier"], points[j + 1]["max_multiplier"]]
+    assert mult[0] < 1.0 < mult[1] and max(abs(m - 1.0) for m in mult) < 1e-3
+    # the fold's mean speed lies between the last stable and the first unstable sample
+    lo, hi = sorted([points[j]["mean_speed"], points[j + 1]["mean_speed"]])
+    assert lo - 1e-6 * hi <= fold.mean_speed <= hi + 1e-6 * hi
+
+
+# ---------------------------------------------------------------------------------------------
+# 3. stability flags confirmed by time marching (the Sommerfeld jump)
+
+
+def _state(model, orbit, speed_factor: float = 1.0) -> np.ndarray:
+    """Model state [theta_1, psi, omega_1, omega_L] at the start of a flexible single-cylinder orbit."""
+    assert tuple(model.state_names) == ("theta_1", "psi", "omega_1", "omega_L")
+    assert list(orbit.orbit_state_names) == ["theta_1-psi", "omega_1", "omega_L"]
+    psi = float(orbit.orbit_s[0])
+    twist, omega_1, omega_l = orbit.orbit_y[0]
+    return np.array([psi + twist, psi, omega_1 * speed_factor, omega_l * speed_factor])
+
+
+def test_stability_confirmed_by_time_integration(soft_model, soft_branch):
+    branch, orbits = soft_branch
+    assert branch.points[0]["value"] == 6 * BAR
+    upper = orbits[0]
+    assert upper.stable
+    # the lower branch at 6 bar, from the last branch point (just past 6 bar on the way back)
+    assert branch.points[-1]["value"] > 6 * BAR and not branch.points[-1]["stable"]
+    lower = steady_state(soft_model, parameters={P_EFF: 6 * BAR}, guess=orbits[-1])
+    assert not lower.stable
+    assert lower.mean_speed < 0.85 * upper.mean_speed  # two steady states at one p_eff
+    model = build_model(load_config(SOFT, {P_EFF: 6 * BAR}))
+
+    # the initial states are on the orbits: unperturbed, both hold their mean speed for a while
+    for orbit in (upper, lower):
+        run = simulate(model, 0.5, x0=_state(model, orbit), progress=False)
+        assert run.mean_speed == pytest.approx(orbit.mean_speed, rel=1e-4)
+
+    duration = 5.0  # ~400 cycles on the upper branch, ~270 on the lower one
+    drift = {}
+    for name, orbit in (("upper", upper), ("lower", lower)):
+        for factor in (1.001, 0.999):
+            run = simulate(model, duration, x0=_state(model, orbit, factor), progress=False)
+            assert run.summary["status"] == "ok" and not run.summary["stalled"]
+            drift[name, factor] = run.mean_speed / orbit.mean_speed - 1.0
+    # stable: the 0.1 % perturbation decays (slowly: multiplier 0.9994 per cycle)
+    assert abs(drift["upper", 1.001]) < 2e-3 and drift["upper", 1.001] > 0
+    assert abs(drift["upper", 0.999]) < 2e-3 and drift["upper", 0.999] < 0
+    # unstable (multiplier ~1.018): leaves along its unstable manifold, up towards the upper branch
+    # when pushed up, down when pushed down (the lower branch separates the basins)
+    assert drift["lower", 1.001] > 0.01
+    assert drift["lower", 0.999] < -0.01
+
+
+# ---------------------------------------------------------------------------------------------
+# 4. checkpoint / resume
+
+
+def _count_calls(mp: pytest.MonkeyPatch) -> dict[str, int]:
+    calls = {"step": 0, "steady": 0}
+    step, steady = continuation_module._Tracer.step, periodic.steady_state
+
+    def counted_step(self, *args, **kwargs):
+        calls["step"] += 1
+        return step(self, *args, **kwargs)
+
+    def counted_steady(*args, **kwargs):
+        calls["steady"] += 1
+        return steady(*args, **kwargs)
+
+    mp.setattr(continuation_module._Tracer, "step", counted_step)
+    mp.setattr(periodic, "steady_state", counted_steady)
+    return calls
+
+
+def test_resume_continues_the_uninterrupted_branch(rigid_model, rigid_branch, tmp_path, monkeypatch):
+    calls = _count_calls(monkeypatch)
+    full = continuation(rigid_model, P_EFF, 2 * BAR, 4 * BAR, max_points=25, progress=False)
+    full_calls = dict(calls)
+    assert full.points == rigid_branch.points  # deterministic
+    assert len(full.points) > 12
+
+    checkpoint = tmp_path / "branch.json"
+    calls.update(step=0, steady=0)
+    first = continuation(rigid_model, P_EFF, 2 * BAR, 4 * BAR, max_points=12, checkpoint=checkpoint, progress=False)
+    first_calls = dict(calls)
+    assert len(first.points) == 12 and first.end == "max points"
+    assert checkpoint.exists() and checkpoint.with_suffix(".state.npz").exists()
+    assert len(json.loads(checkpoint.read_text())["points"]) == 12
+
+    calls.update(step=0, steady=0)
+    resumed = continuation(rigid_model, P_EFF, 2 * BAR, 4 * BAR, max_points=25, checkpoint=checkpoint, resume=True,
+                           progress=False)
+    assert resumed.end == full.end == "reached stop"
+    assert len(resumed.points) == len(full.points)
+    for i, (p, q) in enumerate(zip(full.points, resumed.points)):
+        assert q["value"] == pytest.approx(p["value"], rel=1e-8), i
+        assert q["mean_speed"] == pytest.approx(p["mean_speed"], rel=1e-8), i
+        assert q["stable"] == p["stable"], i
+    # the first 12 points are not recomputed: the two runs together take the uninterrupted
+    # run's continuation steps; the resumed one re-solves only the two checkpointed points
+    assert first_calls["step"] + calls["step"] == full_calls["step"]
+    assert calls["steady"] <= full_calls["steady"] - 2 + 2
+    assert calls["step"] <= len(full.points) - 12 + 2
+    # the checkpoint now holds the whole branch
+    assert len(json.loads(checkpoint.read_text())["points"]) == len(full.points)
+
+    # resuming a different sweep from it is an input error
+    with pytest.raises(InputError, match="resume"):
+        continuation(rigid_model, "engine.bore", 0.08, 0.09, max_points=25, checkpoint=checkpoint, resume=True,
+                     progress=False)
+    with pytest.raises(InputError, match="resume"):
+        continuation(rigid_model, P_EFF, 2 * BAR, 5 * BAR, max_points=25, checkpoint=checkpoint, resume=True,
+                     progress=False)
+
+
+# ---------------------------------------------------------------------------------------------
+# 5. command line
+
+
+def _run(argv: list[str], cwd: Path | None = None) -> subprocess.CompletedProcess:
+    exe = shutil.which("enginedyn")
+    cmd = [exe] if exe else [sys.executable, "-m", "enginedyn"]
+    return subprocess.run([*cmd, *argv], capture_output=True, text=True, cwd=cwd, timeout=120)
+
+
+def _one_line(err: str, *expect: str) -> str:
+    assert "Traceback" not in err
+    lines = err.splitlines()
+    assert len(lines) == 1, f"expected one stderr line, got {err!r}"
+    for text in expect:
+        assert text in lines[0], f"{text!r} not in {lines[0]!r}"
+    return lines[0]
+
+
+SWEEP = ["sweep", str(RIGID), "--param", P_EFF, "--start", "2 bar", "--stop", "3 bar"]
+
+
+def test_cli_sweep_files(tmp_path):
+    out, table, png = tmp_path / "branch.json", tmp_path / "branch.csv", tmp_path / "branch.png"
+    proc = _run([*SWEEP, "--json", str(out), "--csv", str(table), "--plot", str(png), "--no-progress"])
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(out.read_text())
+    assert data["parameter"] == P_EFF
+    points = data["points"]
+    assert len(points) >= 5
+    for point in points:
+        assert {"value", "mean_speed", "stable", "speed_min", "speed_max", "twist_max"} <= set(point)
+        assert point["speed_min"] <= point["mean_speed"] <= point["speed_max"]
+        assert point["stable"] is True
+    for special in data["special_points"]:
+        assert {"type", "value", "mean_speed"} <= set(special)
+        assert special["type"] in {"fold", "period_doubling", "neimark_sacker", "stall"}
+    values = np.array([p["value"] for p in points])
+    assert values[0] == 2e5 and values[-1] == 3e5
+    assert np.all(np.diff(values) > 0)
+    assert np.all(np.diff([p["mean_speed"] for p in points]) > 0)  # more load torque, faster
+    # stdout: the summary without the points
+    summary = json.loads(proc.stdout)
+    assert summary["n_points"] == len(points) and summary["end"] == "reached stop"
+
+    with table.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == len(points)
+    assert {"value", "mean_speed", "stable"} <= set(rows[0])
+    for row, point in zip(rows, points):
+        assert float(row["value"]) == pytest.approx(point["value"], rel=1e-9)
+        assert float(row["mean_speed"]) == pytest.approx(point["mean_speed"], rel=1e-6)
+
+    assert png.stat().st_size > 1000
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+    # resuming it as a sweep of another key: exit 2, one line
+    proc = _run(["sweep", str(RIGID), "--param", "engine.bore", "--start", "80 mm", "--stop", "90 mm",
+                 "--json", str(out), "--resume", "--no-progress"])
+    assert proc.returncode == 2, proc.stderr
+    _one_line(proc.stderr, "--resume")
+
+
+@pytest.mark.parametrize("change, expect", [
+    (("--param", "engine.bogus"), "engine.bogus"),
+    (("--start", "abc"), "--start"),
+])
+def test_cli_sweep_bad_input(change, expect, tmp_path):
+    argv = list(SWEEP)
+    argv[argv.index(change[0]) + 1] = change[1]
+    proc = _run([*argv, "--no-progress"], cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    _one_line(proc.stderr, expect)
+    assert proc.stdout == ""
+    assert not any(tmp_path.iterdir())
+
+
+# ---------------------------------------------------------------------------------------------
+# known limitation
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "continuation: the soft-coupling lower branch stops at p_eff = 7.5465 bar with 'corrector "
+    "failed' although steady_state converges on past it. There the first kink (the mesh start, "
+    "moved by the twist) overtakes the regular mesh point 7 pi / 16, which then wraps to the end of "
+    "the mesh: every interval index shifts by one, and the continuation's unknowns w (and its "
+    "predictor, tangent and secant) are not re-interpolated onto the new mesh."))
+def test_soft_lower_branch_continues_past_mesh_wrap(soft_model):
+    branch = continuation(soft_model, P_EFF, 8 * BAR, 4 * BAR, progress=False)
+    k = _fold_index(branch)
+    assert branch.special_points and branch.special_points[0].type == "fold"
+    assert branch.special_points[0].value == pytest.approx(FOLD_P_EFF, rel=1e-4)
+    lower = [p["value"] for p in branch.points[k:]]
+    assert not branch.end.startswith("corrector failed"), branch.end
+    assert max(lower) > 7.6 * BAR
