@@ -30,4 +30,4 @@ load:
     linear: 0.02                 # N m s/rad
     inertia: 0.5                 # I_L, kg m^2
 operating_point:
-  mean_effective_pressure: "3 bar"
+  mean_effective_pressure: "6 bar"   # three stable steady states here: 321, 618 and 856 rad/s

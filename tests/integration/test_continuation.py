@@ -81,6 +81,32 @@ def _fold_index(branch: Branch) -> int:
     return int(np.argmin([p["value"] for p in branch.points]))
 
 
+def _march(model, orbit, targets, max_step: float = 0.05 * BAR) -> dict[float, object]:
+    """Natural-parameter continuation in p_eff by warm-started steady solves (independent of the
+    branch NLP): from ``orbit`` through the increasing ``targets``, in steps of at most ``max_step``."""
+    value, found = orbit.parameters[P_EFF], {}
+    for target in targets:
+        n = max(1, math.ceil((target - value) / max_step))
+        for v in np.linspace(value, target, n + 1)[1:]:
+            orbit = steady_state(model, parameters={P_EFF: float(v)}, guess=orbit)
+        value = target
+        found[target] = orbit
+    return found
+
+
+@pytest.fixture(scope="module")
+def soft_lower(soft_model, soft_branch):
+    """The lower branch by natural continuation, from a branch orbit just past the fold up to 6 bar
+    and through the p_eff of every lower-branch point up to 6.1 bar."""
+    branch, orbits = soft_branch
+    k = _fold_index(branch)
+    seed = k + 2
+    assert not orbits[seed].stable
+    values = [p["value"] for p in branch.points[seed + 1:] if p["value"] <= 6.1 * BAR]
+    assert values == sorted(values), "p_eff increases along the lower branch"
+    return _march(soft_model, orbits[seed], sorted(set(values) | {6 * BAR}))
+
+
 # ---------------------------------------------------------------------------------------------
 # 1. branch points = independent steady solves at the same parameter
 
@@ -98,12 +124,14 @@ def test_rigid_branch_points_match_cold_steady_solves(rigid_model, rigid_branch)
     assert points[-1]["value"] == 4 * BAR
 
 
-def test_soft_branch_points_match_independent_steady_solves(soft_model, soft_branch):
+def test_soft_branch_points_match_independent_steady_solves(soft_model, soft_branch, soft_lower):
     branch, orbits = soft_branch
     points = branch.points
     k = _fold_index(branch)
     assert 5 < k < len(points) - 5
-    upper, near_fold, lower = 3, k - 2, len(points) - 4
+    values = [p["value"] for p in points]
+    upper, near_fold = 3, k - 2
+    lower = next(i for i in range(k, len(points)) if values[i] >= values[k] + 0.3 * BAR)
     assert points[upper]["stable"] and points[near_fold]["stable"]
     assert not points[lower]["stable"]
     assert points[lower]["value"] > points[k]["value"] + 0.2 * BAR  # well up the lower branch
@@ -116,8 +144,28 @@ def test_soft_branch_points_match_independent_steady_solves(soft_model, soft_bra
         assert orbit.mean_speed == pytest.approx(points[i]["mean_speed"], rel=1e-7), (i, points[i]["value"])
         assert orbit.stable == points[i]["stable"], i
     # several steady states at one p_eff: the upper and lower branch at the lower point's p_eff
-    assert points[lower]["mean_speed"] < 0.85 * np.interp(
+    assert points[lower]["mean_speed"] < 0.9 * np.interp(
         points[lower]["value"], [p["value"] for p in points[k::-1]], [p["mean_speed"] for p in points[k::-1]])
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "continuation jumps branches: with the arclength metric on the load speeds only (f4efe7b) the "
+    "steps on the flat lower branch (667-672 rad/s) grow to ds_max (0.2 bar here) and between "
+    "5.77 and 5.97 bar the corrector lands on another unstable branch (631.3 rad/s; the lower "
+    "branch is at 667.8 rad/s there), where a spurious 'fold' (multiplier 1.11) is reported"))
+def test_soft_lower_branch_is_the_one_through_the_fold(soft_branch, soft_lower):
+    """Every branch point past the fold = the natural continuation (warm-started steady solves in
+    0.05 bar steps) from just past the fold, at its p_eff: the branch does not jump."""
+    branch, _ = soft_branch
+    points = branch.points
+    k = _fold_index(branch)
+    lower_points = [p for p in points[k + 3:] if p["value"] in soft_lower]
+    assert len(lower_points) >= 5
+    for p in lower_points:
+        orbit = soft_lower[p["value"]]
+        assert p["mean_speed"] == pytest.approx(orbit.mean_speed, rel=1e-7), p["value"]
+        assert p["stable"] == orbit.stable is False, p["value"]
+    assert [s.type for s in branch.special_points] == ["fold"], branch.special_points
 
 
 # ---------------------------------------------------------------------------------------------
@@ -126,11 +174,11 @@ def test_soft_branch_points_match_independent_steady_solves(soft_model, soft_bra
 
 @pytest.fixture(scope="module")
 def dense_soft_branch(soft_model):
-    """ds_max = 0.01 of the 1.3 bar range: steps down to a few Pa at the fold."""
-    return continuation(soft_model, P_EFF, 5.3 * BAR, 4 * BAR, ds_max=0.01, max_points=70, progress=False)
+    """ds_max = 0.003 (of the 1.3 bar range and the speeds): steps of ~100-300 Pa at the fold."""
+    return continuation(soft_model, P_EFF, 5.3 * BAR, 4 * BAR, ds_max=0.003, max_points=60, progress=False)
 
 
-def test_fold_located_at_extremum_of_dense_branch(dense_soft_branch):
+def test_fold_located_at_extremum_of_dense_branch(dense_soft_branch, soft_branch):
     branch = dense_soft_branch
     points = branch.points
     values = np.array([p["value"] for p in points])
@@ -143,6 +191,9 @@ def test_fold_located_at_extremum_of_dense_branch(dense_soft_branch):
     sampled_min = values[k]
     assert abs(fold.value - sampled_min) <= 1e-4 * sampled_min
     assert fold.value <= sampled_min + 1e-6 * sampled_min  # sampling overestimates the minimum
+    # the coarse branch from 6 bar locates the same fold
+    coarse = [s for s in soft_branch[0].special_points if s.type == "fold"][0]
+    assert coarse.value == pytest.approx(fold.value, rel=1e-5)
     # largest multiplier at the located fold (its note) and at the samples either side
     largest = float(re.search(r"largest multiplier ([0-9.eE+-]+)", fold.note).group(1))
     assert abs(largest - 1.0) < 1e-3
@@ -173,15 +224,12 @@ def _state(model, orbit, speed_factor: float = 1.0) -> np.ndarray:
     return np.array([psi + twist, psi, omega_1 * speed_factor, omega_l * speed_factor])
 
 
-def test_stability_confirmed_by_time_integration(soft_model, soft_branch):
+def test_stability_confirmed_by_time_integration(soft_branch, soft_lower):
     branch, orbits = soft_branch
     assert branch.points[0]["value"] == 6 * BAR
-    upper = orbits[0]
-    assert upper.stable
-    # the lower branch at 6 bar, from the last branch point (just past 6 bar on the way back)
-    assert branch.points[-1]["value"] > 6 * BAR and not branch.points[-1]["stable"]
-    lower = steady_state(soft_model, parameters={P_EFF: 6 * BAR}, guess=orbits[-1])
-    assert not lower.stable
+    upper = orbits[0]  # the branch's first point, stable
+    lower = soft_lower[6 * BAR]  # followed from the branch's unstable side of the fold
+    assert upper.stable and not lower.stable
     assert lower.mean_speed < 0.85 * upper.mean_speed  # two steady states at one p_eff
     model = build_model(load_config(SOFT, {P_EFF: 6 * BAR}))
 
@@ -254,8 +302,8 @@ def test_resume_continues_the_uninterrupted_branch(rigid_model, rigid_branch, tm
     # the first 12 points are not recomputed: the two runs together take the uninterrupted
     # run's continuation steps; the resumed one re-solves only the two checkpointed points
     assert first_calls["step"] + calls["step"] == full_calls["step"]
-    assert calls["steady"] <= full_calls["steady"] - 2 + 2
-    assert calls["step"] <= len(full.points) - 12 + 2
+    assert calls["step"] < full_calls["step"] - 5
+    assert calls["steady"] <= 3  # the two checkpointed points, and the landing on the stop value
     # the checkpoint now holds the whole branch
     assert len(json.loads(checkpoint.read_text())["points"]) == len(full.points)
 
@@ -346,20 +394,28 @@ def test_cli_sweep_bad_input(change, expect, tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------
-# known limitation
+# the whole Sommerfeld branch, through the mesh changes of the lower branch
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "continuation: the soft-coupling lower branch stops at p_eff = 7.5465 bar with 'corrector "
-    "failed' although steady_state converges on past it. There the first kink (the mesh start, "
-    "moved by the twist) overtakes the regular mesh point 7 pi / 16, which then wraps to the end of "
-    "the mesh: every interval index shifts by one, and the continuation's unknowns w (and its "
-    "predictor, tangent and secant) are not re-interpolated onto the new mesh."))
-def test_soft_lower_branch_continues_past_mesh_wrap(soft_model):
+def test_soft_branch_from_8_bar_round_the_fold_and_back(soft_model):
+    """8 bar down the stable upper branch, round the fold, back up the unstable lower branch past
+    8 bar. On the lower branch the twist grows until the first kink (the flexible mesh's start)
+    overtakes regular mesh points, which then wrap to the end of the mesh (between 7.0 and 7.8 bar):
+    the branch must go on through that unchanged. Reference: natural continuation of the lower
+    branch by warm-started steady solves in 0.05 bar steps gives 666.85-668.03 rad/s from 6.05 to
+    7.8 bar, 666.38 rad/s at 8 bar and no fold up to 8.3 bar."""
     branch = continuation(soft_model, P_EFF, 8 * BAR, 4 * BAR, progress=False)
+    points = branch.points
     k = _fold_index(branch)
-    assert branch.special_points and branch.special_points[0].type == "fold"
+    assert points[0]["mean_speed"] == pytest.approx(1177.36, rel=1e-4)
+    assert [s.type for s in branch.special_points] == ["fold"], branch.special_points
     assert branch.special_points[0].value == pytest.approx(FOLD_P_EFF, rel=1e-4)
-    lower = [p["value"] for p in branch.points[k:]]
-    assert not branch.end.startswith("corrector failed"), branch.end
-    assert max(lower) > 7.6 * BAR
+    assert all(p["stable"] for p in points[:k]) and not any(p["stable"] for p in points[k + 1:])
+    values = np.array([p["value"] for p in points])
+    assert np.all(np.diff(values[:k + 1]) < 0) and np.all(np.diff(values[k:]) > 0), "p_eff turns once"
+    assert branch.end == "returned past start", branch.end
+    assert values[-1] > 8 * BAR
+    for p in points[k:]:
+        if 6.05 * BAR <= p["value"] <= 7.8 * BAR:
+            assert 666.5 < p["mean_speed"] < 668.5, p["value"]
+    assert points[-1]["mean_speed"] == pytest.approx(666.4, abs=0.5)
