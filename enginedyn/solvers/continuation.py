@@ -45,8 +45,12 @@ class BranchSolver:
 
 
 def _tracked(colloc) -> list[int]:
-    """Indices in w of the load speed at the start of every interval (the arclength metric)."""
-    return [k * (colloc.degree + 1) * colloc.ny + colloc.ny - 1 for k in range(colloc.intervals)]
+    """Indices in w of the arclength metric: at the start of every interval the load speed and
+    (flexible) the twists. The speed alone barely changes along a branch held at a resonance,
+    and there the steps would grow until the corrector jumps to another branch."""
+    ny, n_twists = colloc.ny, (colloc.ny - 1) // 2
+    per_interval = list(range(n_twists)) + [ny - 1]
+    return [k * (colloc.degree + 1) * ny + i for k in range(colloc.intervals) for i in per_interval]
 
 
 @lru_cache(maxsize=16)
@@ -63,8 +67,8 @@ def _branch_solver(steady: periodic.SteadySolver, n_p: int) -> BranchSolver:
     p_nlp = ca.vertcat(p_base + e * u, scale, offset, mesh)
     g, j_w = fns["jac_g"](w, p_nlp)
     dg_du = ca.jacobian(fns["g"](w, p_nlp), u)
-    # arclength in (u, load speed at the start of every interval): a sparse row (a dense one
-    # would fill the KKT factorization), and the speed is what a branch is drawn against
+    # arclength in u and a few states at the start of every interval: a sparse row (a dense one
+    # would fill the KKT factorization)
     track = _tracked(colloc)
     arc = ca.dot(t_w[track], w[track] - w_pred[track]) / len(track) + t_u * (u - u_pred)
     g_ext = ca.vertcat(g, arc)

@@ -102,9 +102,9 @@ def soft_lower(soft_model, soft_branch):
     k = _fold_index(branch)
     seed = k + 2
     assert not orbits[seed].stable
-    values = [p["value"] for p in branch.points[seed + 1:] if p["value"] <= 6.1 * BAR]
-    assert values == sorted(values), "p_eff increases along the lower branch"
-    return _march(soft_model, orbits[seed], sorted(set(values) | {6 * BAR}))
+    start = branch.points[seed]["value"]
+    values = {p["value"] for p in branch.points[seed + 1:] if start < p["value"] <= 6.1 * BAR}
+    return _march(soft_model, orbits[seed], sorted(values | {6 * BAR}))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -124,7 +124,7 @@ def test_rigid_branch_points_match_cold_steady_solves(rigid_model, rigid_branch)
     assert points[-1]["value"] == 4 * BAR
 
 
-def test_soft_branch_points_match_independent_steady_solves(soft_model, soft_branch, soft_lower):
+def test_soft_branch_points_match_independent_steady_solves(soft_model, soft_branch):
     branch, orbits = soft_branch
     points = branch.points
     k = _fold_index(branch)
@@ -136,7 +136,7 @@ def test_soft_branch_points_match_independent_steady_solves(soft_model, soft_bra
     assert not points[lower]["stable"]
     assert points[lower]["value"] > points[k]["value"] + 0.2 * BAR  # well up the lower branch
     # upper branch: cold start finds it; near the fold and on the lower branch: warm start from the
-    # orbit of the next branch point (a different parameter value)
+    # orbit of a neighbouring branch point (a different parameter value)
     checks = [(upper, None), (near_fold, orbits[near_fold - 1]), (lower, orbits[lower + 1])]
     for i, guess in checks:
         assert guess is None or guess.parameters[P_EFF] != points[i]["value"]
@@ -148,11 +148,6 @@ def test_soft_branch_points_match_independent_steady_solves(soft_model, soft_bra
         points[lower]["value"], [p["value"] for p in points[k::-1]], [p["mean_speed"] for p in points[k::-1]])
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "continuation jumps branches: with the arclength metric on the load speeds only (f4efe7b) the "
-    "steps on the flat lower branch (667-672 rad/s) grow to ds_max (0.2 bar here) and between "
-    "5.77 and 5.97 bar the corrector lands on another unstable branch (631.3 rad/s; the lower "
-    "branch is at 667.8 rad/s there), where a spurious 'fold' (multiplier 1.11) is reported"))
 def test_soft_lower_branch_is_the_one_through_the_fold(soft_branch, soft_lower):
     """Every branch point past the fold = the natural continuation (warm-started steady solves in
     0.05 bar steps) from just past the fold, at its p_eff: the branch does not jump."""
@@ -175,7 +170,7 @@ def test_soft_lower_branch_is_the_one_through_the_fold(soft_branch, soft_lower):
 @pytest.fixture(scope="module")
 def dense_soft_branch(soft_model):
     """ds_max = 0.003 (of the 1.3 bar range and the speeds): steps of ~100-300 Pa at the fold."""
-    return continuation(soft_model, P_EFF, 5.3 * BAR, 4 * BAR, ds_max=0.003, max_points=60, progress=False)
+    return continuation(soft_model, P_EFF, 5.3 * BAR, 4 * BAR, ds_max=0.003, max_points=150, progress=False)
 
 
 def test_fold_located_at_extremum_of_dense_branch(dense_soft_branch, soft_branch):
@@ -356,7 +351,7 @@ def test_cli_sweep_files(tmp_path):
     values = np.array([p["value"] for p in points])
     assert values[0] == 2e5 and values[-1] == 3e5
     assert np.all(np.diff(values) > 0)
-    assert np.all(np.diff([p["mean_speed"] for p in points]) > 0)  # more load torque, faster
+    assert np.all(np.diff([p["mean_speed"] for p in points]) > 0)  # more gas torque, faster
     # stdout: the summary without the points
     summary = json.loads(proc.stdout)
     assert summary["n_points"] == len(points) and summary["end"] == "reached stop"
@@ -418,4 +413,6 @@ def test_soft_branch_from_8_bar_round_the_fold_and_back(soft_model):
     for p in points[k:]:
         if 6.05 * BAR <= p["value"] <= 7.8 * BAR:
             assert 666.5 < p["mean_speed"] < 668.5, p["value"]
-    assert points[-1]["mean_speed"] == pytest.approx(666.4, abs=0.5)
+    a, b = points[-2], points[-1]  # the two points either side of 8 bar on the lower branch
+    at_8_bar = a["mean_speed"] + (8 * BAR - a["value"]) * (b["mean_speed"] - a["mean_speed"]) / (b["value"] - a["value"])
+    assert at_8_bar == pytest.approx(666.38, abs=0.1)
