@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 
 from ..config import Config
-from ..errors import ConvergenceError
+from ..errors import ConfigError, ConvergenceError
 from ..models import EngineModel, build_model
 from ..errors import InputError
 from ..results import PeriodicOrbit, SimulationResult
@@ -199,6 +199,10 @@ def steady_solver(model: EngineModel, intervals: int | None = None, degree: int 
     degree = degree if degree is not None else (cfg.degree or DEFAULT_DEGREE)
     tol = tol if tol is not None else (cfg.tolerance or DEFAULT_TOLERANCE)
     max_iter = max_iter if max_iter is not None else (cfg.max_iterations or DEFAULT_MAX_ITERATIONS)
+    segments = KinkMesh(model.functions.structure.firing_angles, 1, False).nominal.size
+    if intervals < segments:
+        raise ConfigError(f"solver.intervals: {intervals} intervals cannot resolve the {segments} "
+                          f"kink-to-kink segments of this engine; use at least {segments}")
     return _build_solver(model.functions, int(intervals), int(degree), float(tol), int(max_iter))
 
 
