@@ -27,6 +27,7 @@ from ..models import EngineModel, build_model
 from ..results import Branch, PeriodicOrbit, SpecialPoint
 from . import periodic
 
+RESCALE_LIMIT = 3.0  # largest scaled unknown before the run is rescaled at the current point
 STALL_RATIO = 0.2  # speed_min / mean_speed below which a lost branch counts as a stall
 LOCATE_TOL = 1e-6  # relative accuracy of the parameter at a special point
 MAX_LOCATE_STEPS = 12
@@ -301,6 +302,13 @@ def continuation(
     try:
         while len(branch.points) < max_points and len(points) >= 2:
             a, b = points[-2], points[-1]
+            if np.max(np.abs(b.w)) > RESCALE_LIMIT:
+                # the branch has moved far from the point that set the scaling (e.g. the speed has
+                # grown tenfold): rescale at b, or rounding in the residuals stalls the corrector
+                tracer.scale = None
+                b = tracer.point_from_orbit(b.orbit, b.u)
+                a = tracer.point_from_orbit(a.orbit, a.u)
+                points[-2:] = [a, b]
             if b.u >= 1.0 or b.u < -1e-9 and len(points) > 2:
                 break
             tangent = _secant(a, b)
