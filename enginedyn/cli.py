@@ -126,7 +126,7 @@ def _cmd_schema(args) -> int:
 
 
 def _cmd_simulate(args) -> int:
-    from .io.files import to_jsonable, write_json
+    from .io.files import to_jsonable
     from .solvers.simulate import DEFAULT_DT, DEFAULT_INITIAL_ANGLE, simulate
 
     config = _load(args)

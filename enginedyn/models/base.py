@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Mapping
 
@@ -108,11 +108,6 @@ class EngineModel:
             return self.functions.parameter_names.index(key)
         except ValueError:
             raise ModelError(f"{key!r} is not a parameter of this model; parameters: {', '.join(self.parameter_names)}") from None
-
-    def with_parameters(self, updates: Mapping[str, float]) -> "EngineModel":
-        """Same structure and functions, new numbers (the config is re-validated)."""
-        config = self.config.with_overrides(dict(updates))
-        return replace(self, config=config, p0=np.array(list(parameter_table(config).values())))
 
     # --- numeric evaluation -----------------------------------------------------------------
     def evaluate_rhs(self, x, p=None) -> np.ndarray:

@@ -27,10 +27,3 @@ def firing_angles(firing_order: Sequence[int] | None = None, firing_angles_deg: 
 def crank_positions(phi: np.ndarray) -> np.ndarray:
     """psi_j = phi_j mod 2 pi [rad]: crank offset of each throw from throw 1."""
     return np.mod(np.asarray(phi, dtype=float), 2 * math.pi)
-
-
-def kink_angles(phi: np.ndarray) -> np.ndarray:
-    """Sorted crank angles in [0, 4 pi) at which some cylinder is at a TDC or BDC [rad]."""
-    angles = np.concatenate([np.mod(np.asarray(phi) + j * math.pi, 4 * math.pi) for j in range(4)])
-    angles = np.round(angles, 12)
-    return np.unique(np.mod(angles, 4 * math.pi))

@@ -105,7 +105,6 @@ class SteadySolver:
     solver: ca.Function
     rough: ca.Function  # the same NLP with a 1000x looser tolerance: first pass from a cold start
     period: ca.Function  # (w, p_nlp) -> T
-    residual: ca.Function  # (w, p_nlp) -> scaled residual
     blocks: ca.Function  # (w, p_nlp) -> per-interval Jacobians (J_res, J_end), for Floquet multipliers
     speed_mask: np.ndarray  # True for speed entries of y
     tol: float  # residual floor: converged means max |residual| <= 100 tol
@@ -183,7 +182,6 @@ def _build_solver(model_functions, intervals: int, degree: int, tol: float, max_
         solver=solver,
         rough=rough,
         period=fns["period"],
-        residual=fns["g"],
         blocks=fns["blocks"],
         speed_mask=np.array([not name.startswith("theta") for name in orbit.state_names]),
         tol=floor,

@@ -5,33 +5,23 @@ from __future__ import annotations
 import csv
 import json
 import math
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from enginedyn.cli import main
+from tests.cli_helpers import one_line, run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
 RIGID = ROOT / "configs" / "four_cylinder_rigid.yaml"
 
 
-def _run(argv: list[str], cwd: Path | None = None, console: bool = False) -> subprocess.CompletedProcess:
-    exe = shutil.which("enginedyn") if console else None
-    cmd = [exe] if exe else [sys.executable, "-m", "enginedyn"]
-    return subprocess.run([*cmd, *argv], capture_output=True, text=True, cwd=cwd, timeout=120)
+def _run(argv, cwd=None, console=False):
+    return run_cli(argv, cwd=cwd, console=console)
 
 
-def _one_line(err: str, *expect: str) -> str:
-    assert "Traceback" not in err
-    lines = err.splitlines()
-    assert len(lines) == 1, f"expected one stderr line, got {err!r}"
-    for text in expect:
-        assert text in lines[0], f"{text!r} not in {lines[0]!r}"
-    return lines[0]
+_one_line = one_line
 
 
 # ---------------------------------------------------------------------------------------------

@@ -16,9 +16,6 @@ import csv
 import json
 import math
 import re
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +25,7 @@ from enginedyn import InputError, build_model, continuation, load_config, simula
 from enginedyn.results import Branch
 from enginedyn.solvers import continuation as continuation_module
 from enginedyn.solvers import periodic
+from tests.cli_helpers import one_line, run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
 RIGID = ROOT / "configs" / "four_cylinder_rigid.yaml"
@@ -315,19 +313,11 @@ def test_resume_continues_the_uninterrupted_branch(rigid_model, rigid_branch, tm
 # 5. command line
 
 
-def _run(argv: list[str], cwd: Path | None = None) -> subprocess.CompletedProcess:
-    exe = shutil.which("enginedyn")
-    cmd = [exe] if exe else [sys.executable, "-m", "enginedyn"]
-    return subprocess.run([*cmd, *argv], capture_output=True, text=True, cwd=cwd, timeout=120)
+def _run(argv, cwd=None):
+    return run_cli(argv, cwd=cwd)
 
 
-def _one_line(err: str, *expect: str) -> str:
-    assert "Traceback" not in err
-    lines = err.splitlines()
-    assert len(lines) == 1, f"expected one stderr line, got {err!r}"
-    for text in expect:
-        assert text in lines[0], f"{text!r} not in {lines[0]!r}"
-    return lines[0]
+_one_line = one_line
 
 
 SWEEP = ["sweep", str(RIGID), "--param", P_EFF, "--start", "2 bar", "--stop", "3 bar"]
