@@ -32,6 +32,7 @@ from enginedyn import (
     simulate,
     steady_state,
 )
+from tests.configs import raw_config
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIGS = {
@@ -575,3 +576,19 @@ def test_cold_start_near_the_flexible_resonance_matches_a_warm_start():
     assert cold.converged and warm.converged
     assert cold.mean_speed == pytest.approx(warm.mean_speed, rel=1e-9)
     assert cold.twist_max > 2.5 * _orbit("flexible").twist_max
+
+
+@pytest.mark.parametrize("name", ["four_cylinder_rigid.yaml", "four_cylinder_flexible.yaml"])
+def test_long_time_march_from_rest_reaches_the_steady_state(name):
+    """With a light load (flywheel 0.1 kg m^2, time constant ~0.8 s) a 20 s march from rest has
+    settled: its last 720 deg have the collocation mean speed to 1e-6 (measured 2.6e-8 rigid,
+    5.6e-7 flexible, the latter limited by CVODES at rtol 1e-11)."""
+    raw = raw_config(name)
+    raw["load"] = {"flywheel_inertia": 0.1, "damping": 0.02,
+                   "resisting_torque": {"constant": 9.2, "linear": 0.05, "quadratic": 7.36e-5}}
+    raw["operating_point"]["mean_effective_pressure"] = 4e5
+    model = build_model(load_config(raw))
+    orbit = steady_state(model)
+    march = simulate(model, 20.0, dt=1e-4, rtol=1e-11, atol=1e-11, progress=False)
+    assert not march.summary["stalled"]
+    assert march.mean_speed == pytest.approx(orbit.mean_speed, rel=1e-6)
