@@ -120,7 +120,7 @@ class EngineModel:
         if x.ndim == 1:
             res = self.outputs(x=x, p=p)
             return {k: float(v) for k, v in res.items()}
-        mapped = self.outputs.map(x.shape[1])
+        mapped = _mapped_outputs(self.functions, x.shape[1])
         res = mapped(x=x, p=np.repeat(np.reshape(p, (-1, 1)), x.shape[1], axis=1))
         return {k: np.asarray(v).ravel() for k, v in res.items()}
 
@@ -129,6 +129,12 @@ class EngineModel:
         load_constant beta0, load_linear gamma0, load_quadratic delta0, load_inertia I_L, ..."""
         res = self.functions.derived(p=self.p0 if p is None else p)
         return {k: float(v) for k, v in res.items()}
+
+
+@lru_cache(maxsize=64)
+def _mapped_outputs(functions: ModelFunctions, n: int) -> ca.Function:
+    """The outputs function mapped over n states (built once per structure and size)."""
+    return functions.outputs.map(n)
 
 
 @lru_cache(maxsize=64)
