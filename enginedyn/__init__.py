@@ -6,14 +6,16 @@ Public API::
     model = enginedyn.build_model(config)
     orbit = enginedyn.steady_state(config)          # periodic steady state, Floquet multipliers
     result = enginedyn.simulate(config, duration=5.0)
+    sens = enginedyn.sensitivity(config)              # d(outputs)/d(every parameter) by AD
 """
 
 from .config import Config, json_schema, load_config
 from .errors import ConfigError, ConvergenceError, InputError, ModelError, SolverError
 from .models import EngineModel, build_model, parameter_table
-from .results import Branch, PeriodicOrbit, SimulationResult, SpecialPoint
+from .results import Branch, PeriodicOrbit, Sensitivities, SimulationResult, SpecialPoint
 from .solvers.continuation import continuation
 from .solvers.periodic import NoSteadyState, energy_balance_speed, steady_state
+from .solvers.sensitivity import sensitivity
 from .solvers.simulate import simulate
 
 __all__ = [
@@ -28,6 +30,7 @@ __all__ = [
     "ModelError",
     "NoSteadyState",
     "PeriodicOrbit",
+    "Sensitivities",
     "SimulationResult",
     "SolverError",
     "build_model",
@@ -35,6 +38,7 @@ __all__ = [
     "json_schema",
     "load_config",
     "parameter_table",
+    "sensitivity",
     "simulate",
     "steady_state",
 ]

@@ -86,6 +86,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="F", help="plot mean speed vs the parameter (stable solid, unstable dashed)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep from its --json checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    p = sub.add_parser("sensitivity", help="derivatives of steady outputs w.r.t. the parameters (AD)")
+    _add_common(p)
+    p.add_argument("--outputs", default=None, metavar="LIST",
+                   help="comma-separated outputs: mean_speed, period, speed_min, speed_max, cyclic_irregularity, "
+                   "twist_max (default mean_speed,cyclic_irregularity and twist_max (flexible) or speed_min (rigid))")
+    p.add_argument("--params", default="all", metavar="all|KEY,...", help="parameters by dotted config key (default all)")
+    p.add_argument("--top", type=int, default=10, metavar="N", help="rows per output in the printed ranking (default 10)")
+    p.add_argument("--json", dest="json_out", metavar="F", help="write values, derivatives and elasticities as JSON")
+    p.add_argument("--plot", metavar="F", help="tornado plot of the elasticities to this PNG/PDF/SVG")
     return parser
 
 
@@ -228,8 +238,54 @@ def _cmd_sweep(args) -> int:
     return EXIT_OK
 
 
+def _cmd_sensitivity(args) -> int:
+    from .solvers.sensitivity import sensitivity
+
+    config = _load(args)
+    if args.top < 1:
+        raise InputError(f"--top: need at least 1, got {args.top}")
+    code = EXIT_OK
+    try:
+        result = sensitivity(config, outputs=args.outputs, params=args.params)
+    except ConvergenceError as exc:
+        if exc.result is None:
+            raise
+        result, code = exc.result, EXIT_SOLVER
+        print(f"enginedyn sensitivity: {exc}; values written, no derivatives", file=sys.stderr)
+    if args.json_out:
+        result.save(args.json_out)
+    if args.plot and result.converged:
+        from .plotting import plot_tornado
+
+        plot_tornado(result, args.plot)
+    sys.stdout.write(_ranking_table(result, args.top))
+    return code
+
+
+def _ranking_table(result, top: int) -> str:
+    """The parameters ranked by |elasticity| for every output, as text."""
+    lines = [f"# {result.config_name}: steady solve {result.steady_time:.3f} s, "
+             f"all derivatives {result.derivative_time:.3f} s"]
+    for name, value in result.values.items():
+        lines.append(f"\n{name} = {value:.10g}")
+        rows = result.ranked(name)
+        if not rows:
+            continue
+        lines.append(f"  {'rank':>4}  {'parameter':<42} {'value':>12} {'elasticity':>12} {'derivative':>14}")
+        for i, (key, elasticity, derivative) in enumerate(rows[:top], 1):
+            mark = " *" if key in result.left_derivatives.get(name, {}) else ""
+            elast = f"{elasticity:+12.4g}" if elasticity is not None else f"{'-':>12}"
+            lines.append(f"  {i:>4}  {key:<42} {result.parameters[key]:>12.5g} {elast} {derivative:>+14.6g}{mark}")
+        if len(rows) > top:
+            lines.append(f"  ... {len(rows) - top} more (--top, --json)")
+    if any(result.left_derivatives.values()):
+        lines.append("\n* one-sided: the derivative for an increase; a decrease differs (equal peaks that the parameter "
+                     "separates, see left_derivatives in --json)")
+    return "\n".join(lines) + "\n"
+
+
 _COMMANDS = {"validate": _cmd_validate, "schema": _cmd_schema, "simulate": _cmd_simulate, "steady": _cmd_steady,
-             "sweep": _cmd_sweep}
+             "sweep": _cmd_sweep, "sensitivity": _cmd_sensitivity}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -81,3 +81,25 @@ def plot_branch(branch, path: str | Path) -> Path:
     out = _save(fig, path)
     plt.close(fig)
     return out
+
+
+def plot_tornado(result, path: str | Path, top: int = 12) -> Path:
+    """Tornado plot: the elasticities of every output, largest |elasticity| on top."""
+    plt = _pyplot()
+    names = [n for n in result.values if result.derivatives.get(n)]
+    fig, axes = plt.subplots(1, len(names), figsize=(4.6 * len(names), 0.32 * top + 1.4), squeeze=False)
+    for ax, name in zip(axes[0], names):
+        rows = [r for r in result.ranked(name) if r[1] is not None][:top][::-1]
+        labels = [key.split(".", 1)[-1] for key, _, _ in rows]
+        values = np.array([e for _, e, _ in rows])
+        ax.barh(np.arange(len(rows)), values, color=np.where(values >= 0, "C0", "C3"))
+        ax.set_yticks(np.arange(len(rows)), labels, fontsize=7)
+        ax.axvline(0, color="k", lw=0.8)
+        ax.set_title(f"{name} = {result.values[name]:.5g}", fontsize=9)
+        ax.set_xlabel("elasticity (p / y) dy/dp", fontsize=8)
+        ax.grid(axis="x", alpha=0.3)
+    fig.suptitle(f"{result.config_name}: sensitivities of the steady state", fontsize=10)
+    fig.tight_layout()
+    out = _save(fig, path)
+    plt.close(fig)
+    return out

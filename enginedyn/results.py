@@ -254,3 +254,50 @@ class Branch:
             special_points=[SpecialPoint(**s) for s in data.get("special_points", [])],
             end=data.get("end", ""),
         )
+
+
+@dataclass(frozen=True)
+class Sensitivities:
+    """Derivatives of steady-state outputs w.r.t. parameters (SPEC §8 ``sensitivity``).
+
+    ``values`` {output: y}; ``derivatives`` {output: {dotted key: dy/dkey}} in SI units, for an
+    increase of the parameter; ``left_derivatives`` {output: {key: dy/dkey for a decrease}} only
+    where the two differ: a speed or twist extreme reached at several equal peaks (a healthy
+    engine's symmetry) that the parameter separates, e.g. a misfire level from 0;
+    ``parameters`` {dotted key: value} of the parameters differentiated.
+    """
+
+    values: dict[str, float]
+    derivatives: dict[str, dict[str, float]]
+    left_derivatives: dict[str, dict[str, float]]
+    parameters: dict[str, float]
+    converged: bool = True
+    config_name: str = ""
+    model: str = ""
+    steady_time: float = float("nan")  # [s] steady solve (0 when an orbit was given)
+    derivative_time: float = float("nan")  # [s] all derivatives after the steady solve
+
+    def elasticities(self, output: str) -> dict[str, float | None]:
+        """``key / y * dy/dkey`` (None where the output is 0)."""
+        y = self.values[output]
+        return {k: (self.parameters[k] * d / y if y != 0 else None) for k, d in self.derivatives.get(output, {}).items()}
+
+    def ranked(self, output: str) -> list[tuple[str, float | None, float]]:
+        """``(key, elasticity, derivative)`` by decreasing |elasticity| (then |derivative|)."""
+        elast = self.elasticities(output)
+        rows = [(k, elast[k], d) for k, d in self.derivatives.get(output, {}).items()]
+        return sorted(rows, key=lambda r: (-abs(r[1] or 0.0), -abs(r[2])))
+
+    def summary(self) -> dict[str, Any]:
+        """SPEC §8: ``{output: {value, derivatives, elasticities, converged[, left_derivatives]}}``."""
+        out = {}
+        for name, value in self.values.items():
+            out[name] = {"value": value, "derivatives": dict(self.derivatives.get(name, {})),
+                         "elasticities": self.elasticities(name) if name in self.derivatives else {},
+                         "converged": self.converged}
+            if self.left_derivatives.get(name):
+                out[name]["left_derivatives"] = dict(self.left_derivatives[name])
+        return out
+
+    def save(self, json_path: str | Path) -> Path:
+        return write_json(json_path, self.summary())

@@ -9,7 +9,7 @@ each interval, so the mesh (see :mod:`.mesh`) puts a boundary on every kink of `
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import casadi as ca
 import numpy as np
@@ -56,9 +56,18 @@ class GaussLegendre:
         """D[j] = L_j(1): the end value of the interval polynomial."""
         return np.array([b(1.0) for b in self._basis])
 
-    def interpolation(self, tau: np.ndarray) -> np.ndarray:
-        """L[j, m] = L_j(tau_m) for evaluating the interval polynomial at ``tau``."""
-        return np.array([b(tau) for b in self._basis])
+    def interpolation(self, tau: np.ndarray, derivative: int = 0) -> np.ndarray:
+        """L[j, m] = L_j(tau_m) (or its ``derivative``-th tau-derivative) at the points ``tau``."""
+        return np.array([b(tau) for b in self._derivative_basis(derivative)])
+
+    @lru_cache(maxsize=4)
+    def _derivative_basis(self, derivative: int) -> tuple:
+        return tuple(b.deriv(derivative) if derivative else b for b in self._basis)
+
+    @cached_property
+    def monomial(self) -> np.ndarray:
+        """M[j, :] = coefficients of L_j in tau, highest power first: ``Y(tau) = polyval(Y_nodes @ M, tau)``."""
+        return np.array([np.pad(b.coeffs, (self.degree + 1 - b.coeffs.size, 0)) for b in self._basis])
 
 
 @dataclass(frozen=True)

@@ -127,14 +127,9 @@ class _Tracer:
         """Scaled unknowns of a steady orbit (fixes the scaling of the run on first use)."""
         colloc = self.steady.colloc
         nodes = np.asarray(orbit.node_values)
-        flat = nodes.reshape(-1, colloc.ny)
         if self.scale is None:
-            mask = self.steady.speed_mask
-            offset = flat.mean(axis=0)
-            offset[mask] = offset[mask].mean()
-            self.offset = offset
-            self.scale = np.where(mask, np.maximum(np.abs(offset), 1.0), np.maximum(np.abs(flat).max(axis=0), 1e-4))
-        w = ((nodes - self.offset) / self.scale).ravel()
+            self.scale, self.offset = periodic.unknown_scaling(self.steady, nodes)
+        w = ((nodes.reshape(-1, colloc.ny) - self.offset) / self.scale).ravel()
         return _Point(w=w, u=u, mesh=np.asarray(orbit.mesh), orbit=orbit, track=_tracked(colloc))
 
     def correct(self, pred_w, pred_u, t_w, t_u, mesh, start=None) -> tuple[dict, float] | None:

@@ -427,29 +427,42 @@ def steady_state(
     return orbit
 
 
-def _solve_on_mesh(solver: SteadySolver, p: np.ndarray, profile: _Profile, mesh: np.ndarray,
-                   rough: bool = False, min_twist_scale: float = 1e-4) -> dict:
-    """One IPOPT solve on a given mesh, from the profile as guess (``rough``: loose tolerance).
+def unknown_scaling(solver: SteadySolver, nodes: np.ndarray, min_twist_scale: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
+    """``(scale, offset)`` of the unknowns ``w = (y - offset) / scale`` for node values ``nodes``.
 
-    Unknowns are ``(y - offset) / scale``: one reference speed as offset, the speed as its
-    scale, and for the twists their largest value in the guess, at least ``min_twist_scale``
-    (IPOPT's line search weighs the residuals by the scale: too small a twist scale slows it).
+    One reference speed as offset, the speed as its scale, and for the twists their largest
+    value, at least ``min_twist_scale`` (IPOPT's line search weighs the residuals by the scale:
+    too small a twist scale slows it).
     """
-    colloc = solver.colloc
-    nodes = profile.at(colloc.nodes(mesh).ravel()).reshape(colloc.intervals, colloc.degree + 1, colloc.ny)
-    flat = nodes.reshape(-1, colloc.ny)
-    offset = flat.mean(axis=0)
+    nodes = np.asarray(nodes, dtype=float).reshape(-1, solver.colloc.ny)
+    offset = nodes.mean(axis=0)
     offset[solver.speed_mask] = offset[solver.speed_mask].mean()  # one reference speed
     scale = np.where(solver.speed_mask, np.maximum(np.abs(offset), 1.0),
-                     np.maximum(np.abs(flat).max(axis=0), min_twist_scale))
-    p_nlp = np.concatenate([p, scale, offset, mesh])
-    w0 = ((nodes - offset) / scale).ravel()
+                     np.maximum(np.abs(nodes).max(axis=0), min_twist_scale))
+    return scale, offset
+
+
+def scaled_unknowns(solver: SteadySolver, nodes: np.ndarray, p: np.ndarray, mesh: np.ndarray,
+                    min_twist_scale: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
+    """``(w, p_nlp)`` of the steady NLP for node values ``nodes`` (K, d + 1, ny) on ``mesh``."""
+    scale, offset = unknown_scaling(solver, nodes, min_twist_scale)
+    w = ((np.asarray(nodes, dtype=float).reshape(-1, solver.colloc.ny) - offset) / scale).ravel()
+    return w, np.concatenate([p, scale, offset, mesh])
+
+
+def _solve_on_mesh(solver: SteadySolver, p: np.ndarray, profile: _Profile, mesh: np.ndarray,
+                   rough: bool = False, min_twist_scale: float = 1e-4) -> dict:
+    """One IPOPT solve on a given mesh, from the profile as guess (``rough``: loose tolerance);
+    unknowns scaled by :func:`scaled_unknowns`."""
+    colloc = solver.colloc
+    nodes = profile.at(colloc.nodes(mesh).ravel()).reshape(colloc.intervals, colloc.degree + 1, colloc.ny)
+    w0, p_nlp = scaled_unknowns(solver, nodes, p, mesh, min_twist_scale)
     nlpsol = solver.rough if rough else solver.solver
     sol = nlpsol(x0=w0, p=p_nlp, lbg=0, ubg=0)
     stats = nlpsol.stats()
     w = np.asarray(sol["x"]).ravel()
     residual = float(np.max(np.abs(np.asarray(sol["g"]))))
-    y_nodes = offset + w.reshape(-1, colloc.ny) * scale
+    y_nodes = node_values(solver, w, p_nlp)
     rotating = bool(np.all(y_nodes[:, -1] > 0))  # the load angle must advance (it is the variable)
     return {
         "w": w,
@@ -461,6 +474,13 @@ def _solve_on_mesh(solver: SteadySolver, p: np.ndarray, profile: _Profile, mesh:
         "status": str(stats["return_status"]),
         "iterations": int(stats["iter_count"]),
     }
+
+
+def node_values(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray) -> np.ndarray:
+    """Node values ``offset + scale * w``, shape (K (d + 1), ny)."""
+    ny, n_p = solver.colloc.ny, p_nlp.size - 2 * solver.colloc.ny - solver.colloc.intervals - 1
+    scale, offset = p_nlp[n_p:n_p + ny], p_nlp[n_p + ny:n_p + 2 * ny]
+    return offset + np.asarray(w).reshape(-1, ny) * scale
 
 
 def floquet_multipliers(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray) -> np.ndarray:
@@ -535,24 +555,59 @@ def _from_zero(colloc, y_nodes, mesh, s, y, times, period):
 
 
 def _extremes(colloc: PeriodicCollocation, nodes: np.ndarray, mesh: np.ndarray) -> tuple[float, float]:
-    """(min, max) of one orbit state over the cycle from its collocation polynomials.
+    """(min, max) of one orbit state over the cycle (see :func:`extrema`)."""
+    return extrema(colloc, nodes, -1.0)[0][0], extrema(colloc, nodes, 1.0)[0][0]
 
-    Dense evaluation (64 points per interval), then a parabola through the best sample and its
-    neighbours: the extremes to about 1e-9 relative, not those of the 8-per-interval samples.
+
+def extrema(colloc: PeriodicCollocation, nodes: np.ndarray, sign: float, tie: float = 1e-9) -> list[tuple[float, int, float]]:
+    """Global maximum (``sign`` = 1) or minimum (-1) of one orbit state on its collocation polynomials.
+
+    ``nodes`` (K, d + 1) are the state's node values. The candidates of a dense sampling (64
+    points per interval) are refined by Newton's method on the interval polynomial, so the
+    extreme is exact to rounding. Every peak within ``tie`` (relative) of the best is returned
+    (a symmetric engine has several equal ones), best first, as ``(value, k, tau)``: the
+    value, the interval and the local coordinate in [0, 1].
     """
+    scheme = colloc.scheme
     m = 64
-    tau = np.arange(m + 1) / m
-    dense = nodes @ colloc.scheme.interpolation(tau)  # (K, m + 1)
-    out = []
-    for sign in (-1.0, 1.0):
-        k, i = np.unravel_index(np.argmax(sign * dense), dense.shape)
-        i = min(max(i, 1), m - 1)
-        y0, y1, y2 = dense[k, i - 1], dense[k, i], dense[k, i + 1]
-        curvature = y0 - 2 * y1 + y2
-        shift = 0.5 * (y0 - y2) / curvature if curvature != 0 else 0.0
-        shift = min(max(shift, -1.0), 1.0)
-        out.append(float(y1 - 0.25 * (y0 - y2) * shift))
-    return out[0], out[1]
+    dense = sign * (nodes @ scheme.interpolation(np.arange(m) / m))  # (K, m): interval starts only
+    flat = dense.ravel()
+    spread = flat.max() - flat.min()
+    peaks = (flat >= np.roll(flat, 1)) & (flat >= np.roll(flat, -1)) & (flat >= flat.max() - 0.01 * spread)
+    found: list[tuple[float, int, float]] = []
+    for index in np.flatnonzero(peaks):
+        k, i = divmod(int(index), m)
+        # a sample on an interval start may belong to the peak at the end of the interval before
+        starts = [(k, i / m)] + ([((k - 1) % colloc.intervals, 1.0)] if i == 0 else [])
+        found.append(max((_refine_peak(scheme, sign * nodes[kk], tau) + (kk,) for kk, tau in starts),
+                         key=lambda r: r[0]))
+    found.sort(key=lambda r: -r[0])
+    best = found[0][0]
+    tol = tie * max(abs(best), spread, 1e-300)
+    out: list[tuple[float, int, float]] = []
+    for value, tau, k in found:
+        if best - value > tol:
+            break
+        position = k + tau
+        if all(min(abs(position - (kk + tt)), colloc.intervals - abs(position - (kk + tt))) > 1e-6 for _, kk, tt in out):
+            out.append((sign * value, k, tau))
+    return out
+
+
+def _refine_peak(scheme, values: np.ndarray, tau: float) -> tuple[float, float]:
+    """``(value, tau)`` of the maximum of the interval polynomial through ``values`` near ``tau``
+    (Newton's method, clipped to [0, 1])."""
+    poly = values @ scheme.monomial
+    d1, d2 = np.polyder(poly), np.polyder(poly, 2)
+    for _ in range(20):
+        slope, curvature = np.polyval(d1, tau), np.polyval(d2, tau)
+        if curvature >= 0:  # not concave: a corner peak on a boundary, or flat; keep the sample
+            break
+        step = -slope / curvature
+        tau = min(max(tau + step, 0.0), 1.0)
+        if abs(step) < 1e-14 or tau in (0.0, 1.0):
+            break
+    return float(np.polyval(poly, tau)), float(tau)
 
 
 def _full_states(model: EngineModel, s: np.ndarray, y: np.ndarray) -> np.ndarray:

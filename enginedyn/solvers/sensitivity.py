@@ -1,0 +1,253 @@
+"""Derivatives of steady-state outputs with respect to the parameters, through the solution.
+
+The converged collocation solution ``w`` solves ``G(w, p) = 0`` on its mesh. For an output
+``y(w, p)`` the implicit function theorem gives
+
+    dy/dp = dy/dp|_w - lambda^T dG/dp,    (dG/dw)^T lambda = (dy/dw)^T,
+
+one sparse adjoint solve per output (the LU factors of the collocation Jacobian shared) and one
+reverse sweep through the residual for all outputs, whatever the number of parameters. The
+speed and twist extremes are differentiated at their location on the cycle (the envelope
+theorem: the location's own change does not count to first order). The mesh is held fixed:
+it only follows the kinks, which moves the solution by its discretization error.
+"""
+
+from __future__ import annotations
+
+import difflib
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Sequence
+
+import casadi as ca
+import numpy as np
+
+from ..config import Config
+from ..errors import ConvergenceError, InputError
+from ..models import EngineModel, build_model
+from ..results import PeriodicOrbit, Sensitivities
+from . import periodic
+
+OUTPUTS = ("mean_speed", "period", "speed_min", "speed_max", "cyclic_irregularity", "twist_max")
+DEFAULT_OUTPUTS = {"rigid": ("mean_speed", "cyclic_irregularity", "speed_min"),
+                   "flexible": ("mean_speed", "cyclic_irregularity", "twist_max")}
+
+
+@dataclass(frozen=True, eq=False)
+class _Adjoint:
+    """Compiled pieces of the adjoint for one steady solver."""
+
+    jac_g: ca.Function  # (w, p_nlp) -> (g, dG/dw)
+    period: ca.Function  # (w, p, rest) -> (T, dT/dw, dT/dp)
+    linsol: ca.Linsol
+    symbols: tuple  # (w, p, rest, g) for the reverse sweeps
+
+    @lru_cache(maxsize=16)
+    def reverse(self, columns: int) -> ca.Function:
+        """(w, p, rest, lam) -> (dG/dp)^T lam for ``columns`` adjoint vectors."""
+        w, p, rest, g = self.symbols
+        lam = ca.MX.sym("lam", w.size1(), columns)
+        return ca.Function("residual_reverse", [w, p, rest, lam], [ca.jtimes(g, p, lam, True)])
+
+
+@lru_cache(maxsize=16)
+def _adjoint(solver: periodic.SteadySolver, n_p: int) -> _Adjoint:
+    colloc = solver.colloc
+    fns = colloc.nlp_functions(n_p)
+    w = ca.MX.sym("w", colloc.n_unknowns)
+    p = ca.MX.sym("p", n_p)
+    rest = ca.MX.sym("rest", fns["g"].size1_in(1) - n_p)  # scale, offset, mesh
+    p_nlp = ca.vertcat(p, rest)
+    t = fns["period"](w, p_nlp)
+    return _Adjoint(
+        jac_g=fns["jac_g"],
+        period=ca.Function("period_gradient", [w, p, rest], [t, ca.gradient(t, w), ca.gradient(t, p)]),
+        linsol=ca.Linsol("adjoint", "mumps", fns["jac_g"].sparsity_out(1)),
+        symbols=(w, p, rest, fns["g"](w, p_nlp)),
+    )
+
+
+def _select(names: Sequence[str] | str, known: Sequence[str], what: str) -> list[str]:
+    """Validated subset of ``known`` (``"all"`` or a list); unknown names are an InputError."""
+    if isinstance(names, str):
+        names = list(known) if names == "all" else [n.strip() for n in names.split(",") if n.strip()]
+    for name in names:
+        if name not in known:
+            close = difflib.get_close_matches(name, list(known), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else f"; choose from {', '.join(known)}"
+            raise InputError(f"{what}: unknown {what.rstrip('s')} {name!r}{hint}")
+    if not names:
+        raise InputError(f"{what}: empty selection")
+    return list(dict.fromkeys(names))
+
+
+class _Candidates:
+    """Partial derivatives of the quantities the outputs are made of, at fixed ``w``.
+
+    A quantity is the period or a global extreme of one orbit state; an extreme reached at
+    several equal peaks (a symmetric engine) has one candidate per peak. Every candidate is a
+    column ``(value, dy/dw, dy/dp)``; :meth:`add` returns the column indices.
+    """
+
+    def __init__(self, colloc, scale: np.ndarray, nodes: np.ndarray, n_p: int):
+        self.colloc, self.scale, self.nodes, self.n_p = colloc, scale, nodes, n_p
+        self.values: list[float] = []
+        self.grad_w: list[np.ndarray] = []
+        self.grad_p: list[np.ndarray] = []
+
+    def add(self, value: float, grad_w: np.ndarray, grad_p: np.ndarray) -> int:
+        self.values.append(value)
+        self.grad_w.append(grad_w)
+        self.grad_p.append(grad_p)
+        return len(self.values) - 1
+
+    def extreme(self, state: int, sign: float) -> list[int]:
+        colloc = self.colloc
+        width = (colloc.degree + 1) * colloc.ny
+        columns = []
+        for value, k, tau in periodic.extrema(colloc, self.nodes[:, :, state], sign):
+            grad = np.zeros(colloc.n_unknowns)
+            first = k * width + state
+            grad[first:first + width:colloc.ny] = colloc.scheme.interpolation(np.array([tau]))[:, 0] * self.scale[state]
+            columns.append(self.add(value, grad, np.zeros(self.n_p)))
+        return columns
+
+
+def _one_sided(values: np.ndarray, total: np.ndarray, columns: list[int], sign: float) -> tuple[float, np.ndarray, np.ndarray]:
+    """``(value, right, left)`` derivative rows of a max (``sign`` 1) or min (-1) over tied peaks."""
+    rows = total[columns]
+    extreme = np.max if sign > 0 else np.min
+    other = np.min if sign > 0 else np.max
+    return float(values[columns[0]]), extreme(rows, axis=0), other(rows, axis=0)
+
+
+def _combine(name: str, parts: dict, model: EngineModel) -> tuple[float, np.ndarray, np.ndarray]:
+    """``(value, right derivative, left derivative)`` of one output from its quantities."""
+    t, dt = parts["period"]
+    if name == "period":
+        return t, dt, dt
+    mean, d_mean = periodic.CYCLE / t, -periodic.CYCLE / t**2 * dt
+    if name == "mean_speed":
+        return mean, d_mean, d_mean
+    if name in ("speed_max", "speed_min", "twist_max"):
+        return parts[name]
+    if name == "cyclic_irregularity":
+        (hi, hi_r, hi_l), (lo, lo_r, lo_l) = parts["speed_max"], parts["speed_min"]
+        value = (hi - lo) / mean
+        return value, (hi_r - lo_r) / mean - value / mean * d_mean, (hi_l - lo_l) / mean - value / mean * d_mean
+    raise InputError(f"outputs: unknown output {name!r}")
+
+
+def sensitivity(
+    config: Config | EngineModel,
+    *,
+    outputs: Sequence[str] | str | None = None,
+    params: Sequence[str] | str = "all",
+    orbit: PeriodicOrbit | None = None,
+    parameters: dict[str, float] | None = None,
+) -> Sensitivities:
+    """Derivatives of steady-state outputs w.r.t. model parameters by algorithmic differentiation.
+
+    Parameters
+    ----------
+    config
+        Validated config or built model.
+    outputs
+        Names from :data:`OUTPUTS` (list or comma-separated); default mean_speed,
+        cyclic_irregularity and twist_max (flexible) or speed_min (rigid).
+    params
+        ``"all"`` or dotted config keys (list or comma-separated) of the parameters.
+    orbit
+        A converged steady state of this model on the default mesh (skips the steady solve; it
+        is re-solved from, as a warm start, when its mesh or parameters differ).
+    parameters
+        ``{dotted key: value}`` replacing entries of the parameter vector.
+
+    Returns
+    -------
+    Sensitivities
+        Per output its value, ``derivatives`` {key: dy/dkey} in SI units and ``elasticities``
+        {key: key/y dy/dkey} (dimensionless).
+    """
+    model = config if isinstance(config, EngineModel) else build_model(config)
+    outputs = _select(outputs or DEFAULT_OUTPUTS[model.kind], OUTPUTS, "outputs")
+    if model.kind == "rigid" and "twist_max" in outputs:
+        raise InputError("outputs: twist_max needs a flexible model (the rigid crankshaft does not twist)")
+    keys = _select(params, model.parameter_names, "params")
+    p = model.parameters(parameters)
+    solver = periodic.steady_solver(model)
+    t0 = time.perf_counter()
+    if orbit is None or not _matches(orbit, solver, model, p):
+        orbit = periodic.steady_state(model, guess=orbit, parameters=parameters, raise_on_failure=False)
+    steady_time = time.perf_counter() - t0
+    if not orbit.converged:
+        values = {name: getattr(orbit, name, float("nan")) for name in outputs}
+        result = Sensitivities(values={k: float(v) for k, v in values.items()}, derivatives={}, left_derivatives={}, parameters={},
+                               converged=False, config_name=model.config.name, model=model.kind,
+                               steady_time=steady_time, derivative_time=0.0)
+        raise ConvergenceError(f"sensitivity: the steady state did not converge (IPOPT {orbit.status})", result)
+    t1 = time.perf_counter()
+    n_p = p.size
+    adj = _adjoint(solver, n_p)
+    colloc = solver.colloc
+    w, p_nlp = periodic.scaled_unknowns(solver, orbit.node_values, p, np.asarray(orbit.mesh))
+    nodes = colloc.node_values(periodic.node_values(solver, w, p_nlp).ravel())
+    cand = _Candidates(colloc, p_nlp[n_p:n_p + colloc.ny], nodes, n_p)
+    period, dt_dw, dt_dp = adj.period(w, p_nlp[:n_p], p_nlp[n_p:])
+    columns = {"period": [cand.add(float(period), np.asarray(dt_dw).ravel(), np.asarray(dt_dp).ravel())]}
+    wanted = set(outputs) | ({"speed_max", "speed_min"} if "cyclic_irregularity" in outputs else set())
+    for name, sign in (("speed_max", 1.0), ("speed_min", -1.0)):
+        if name in wanted:
+            columns[name] = cand.extreme(colloc.ny - 1, sign)
+    if "twist_max" in wanted:  # max |theta_N - psi|: the larger of the two extremes, as a maximum
+        high, low = cand.extreme(model.cylinders - 1, 1.0), cand.extreme(model.cylinders - 1, -1.0)
+        larger = high if abs(cand.values[high[0]]) >= abs(cand.values[low[0]]) else low
+        columns["twist_max"] = [cand.add(abs(cand.values[c]), np.sign(cand.values[c]) * cand.grad_w[c],
+                                         np.sign(cand.values[c]) * cand.grad_p[c]) for c in larger]
+    # adjoint: (dG/dw)^T lam = (dy/dw)^T for every candidate, one factorization
+    _, jac = adj.jac_g(w, p_nlp)
+    adj.linsol.nfact(jac)
+    rhs = np.column_stack(cand.grad_w)
+    lam = np.asarray(adj.linsol.solve(jac, ca.DM(rhs), True))
+    residual = rhs - np.asarray(ca.mtimes(jac.T, ca.DM(lam)))
+    lam += np.asarray(adj.linsol.solve(jac, ca.DM(residual), True))  # one step of refinement
+    total = np.column_stack(cand.grad_p) - np.asarray(adj.reverse(rhs.shape[1])(w, p_nlp[:n_p], p_nlp[n_p:], lam))
+    total, values = total.T, np.array(cand.values)  # rows: candidates
+    parts = {"period": (float(period), total[columns["period"][0]])}
+    for name in ("speed_max", "twist_max"):
+        if name in columns:
+            parts[name] = _one_sided(values, total, columns[name], 1.0)
+    if "speed_min" in columns:
+        parts["speed_min"] = _one_sided(values, total, columns["speed_min"], -1.0)
+    index = [model.parameter_index(k) for k in keys]
+    result_values, derivatives, left = {}, {}, {}
+    for name in outputs:
+        value, right, left_row = _combine(name, parts, model)
+        result_values[name] = float(value)
+        derivatives[name] = {k: float(right[i]) for k, i in zip(keys, index)}
+        kinks = {k: float(left_row[i]) for k, i in zip(keys, index)
+                 if abs(right[i] - left_row[i]) > 1e-6 * max(abs(right[i]), abs(left_row[i]))}
+        if kinks:
+            left[name] = kinks
+    return Sensitivities(
+        values=result_values,
+        derivatives=derivatives,
+        left_derivatives=left,
+        parameters={k: float(p[i]) for k, i in zip(keys, index)},
+        converged=True,
+        config_name=model.config.name,
+        model=model.kind,
+        steady_time=steady_time,
+        derivative_time=time.perf_counter() - t1,
+    )
+
+
+def _matches(orbit: PeriodicOrbit, solver: periodic.SteadySolver, model: EngineModel, p: np.ndarray) -> bool:
+    """True if ``orbit`` is a converged solution of this solver's NLP at ``p``."""
+    if not orbit.converged or orbit.mesh is None or orbit.node_values is None:
+        return False
+    if np.asarray(orbit.mesh).size != solver.colloc.intervals + 1 or orbit.degree != solver.colloc.degree:
+        return False
+    stored = np.array([orbit.parameters.get(k, np.nan) for k in model.parameter_names])
+    return bool(np.array_equal(stored, p))
