@@ -85,6 +85,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--csv", metavar="F", help="write the branch points as CSV")
     p.add_argument("--plot", metavar="F", help="plot mean speed vs the parameter (stable solid, unstable dashed)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep from its --json checkpoint")
+    p.add_argument("--sensitivity", metavar="OUTPUTS", default=None,
+                   help="also store at every point the derivatives of these outputs (comma-separated, e.g. mean_speed) "
+                   "w.r.t. --sensitivity-params")
+    p.add_argument("--sensitivity-params", metavar="all|KEY,...", default="all", help="parameters of --sensitivity (default all)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("sensitivity", help="derivatives of steady outputs w.r.t. the parameters (AD)")
@@ -225,7 +229,8 @@ def _cmd_sweep(args) -> int:
     if args.resume and not args.json_out:
         raise InputError("--resume needs --json F, the checkpoint of the interrupted sweep")
     branch = continuation(config, args.param, start, stop, max_points=args.max_points, checkpoint=args.json_out,
-                          resume=args.resume, progress=False if args.no_progress else None)
+                          resume=args.resume, progress=False if args.no_progress else None,
+                          sensitivity_outputs=args.sensitivity, sensitivity_params=args.sensitivity_params)
     if args.json_out or args.csv:
         branch.save(args.json_out or Path(args.csv).with_suffix(".json"), args.csv)
     if args.plot:

@@ -207,7 +207,8 @@ class Branch:
     wall_time: float = float("nan")
     end: str = "max points"  # why the branch ends: reached stop, returned past start, stall, ...
 
-    def add_point(self, orbit: "PeriodicOrbit", value: float) -> None:
+    def add_point(self, orbit: "PeriodicOrbit", value: float, extra: dict | None = None) -> None:
+        """Append a point (``extra`` entries, e.g. ``sensitivity``, are stored with it)."""
         mult = np.asarray(orbit.floquet_multipliers, dtype=complex)
         self.points.append({
             "value": float(value),
@@ -219,6 +220,7 @@ class Branch:
             "cyclic_irregularity": orbit.cyclic_irregularity,
             "max_multiplier": float(np.max(np.abs(mult))) if mult.size else float("nan"),
             "floquet_multipliers": [[float(m.real), float(m.imag)] for m in mult],
+            **(extra or {}),
         })
 
     def summary(self) -> dict[str, Any]:
@@ -236,7 +238,12 @@ class Branch:
 
     def columns(self) -> dict[str, np.ndarray]:
         keys = ("value", "mean_speed", "stable", "speed_min", "speed_max", "twist_max", "cyclic_irregularity", "max_multiplier")
-        return {k: np.array([float(p[k]) for p in self.points]) for k in keys}
+        cols = {k: np.array([float(p[k]) for p in self.points]) for k in keys}
+        if self.points and "sensitivity" in self.points[0]:  # d output / d key per point
+            for output, derivs in self.points[0]["sensitivity"].items():
+                for key in derivs:
+                    cols[f"d_{output}/d_{key}"] = np.array([p["sensitivity"][output][key] for p in self.points])
+        return cols
 
     def save(self, json_path: str | Path, csv_path: str | Path | None = None) -> None:
         write_json(json_path, self.summary())

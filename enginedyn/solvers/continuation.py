@@ -16,7 +16,7 @@ import time
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 import casadi as ca
 import numpy as np
@@ -26,6 +26,7 @@ from ..errors import ConvergenceError, InputError
 from ..models import EngineModel, build_model
 from ..results import Branch, PeriodicOrbit, SpecialPoint
 from . import periodic
+from .sensitivity import OUTPUTS, select, sensitivity
 
 RESCALE_LIMIT = 3.0  # largest scaled unknown before the run is rescaled at the current point
 STALL_RATIO = 0.2  # speed_min / mean_speed below which a lost branch counts as a stall
@@ -234,6 +235,8 @@ def continuation(
     checkpoint: str | Path | None = None,
     resume: bool = False,
     progress: bool | None = None,
+    sensitivity_outputs: Sequence[str] | str | None = None,
+    sensitivity_params: Sequence[str] | str = "all",
 ) -> Branch:
     """Trace the branch of periodic steady states from ``param = start`` towards ``stop``.
 
@@ -256,6 +259,10 @@ def continuation(
     checkpoint, resume
         Write the branch after every point to ``checkpoint`` (JSON + NPZ, atomic); with
         ``resume`` continue from it instead of starting again.
+    sensitivity_outputs, sensitivity_params
+        With outputs (e.g. ``"mean_speed"``), every point also holds ``sensitivity``
+        {output: {key: d output / d key}} for the parameters ``sensitivity_params``
+        (see :func:`enginedyn.sensitivity`; derivatives for an increase of the key).
 
     Returns
     -------
@@ -274,6 +281,18 @@ def continuation(
     ds_min = 1e-5 if ds_min is None else ds_min
     ds_max = 0.1 if ds_max is None else ds_max
     tracer = _Tracer(model, param, start, stop)
+    if sensitivity_outputs:  # validate the selection before the first solve
+        sensitivity_outputs = select(sensitivity_outputs, OUTPUTS, "outputs")
+        sensitivity_params = select(sensitivity_params, model.parameter_names, "params")
+
+    def record(orbit: PeriodicOrbit, value: float) -> None:
+        extra = {}
+        if sensitivity_outputs:
+            sens = sensitivity(model, orbit=orbit, outputs=sensitivity_outputs, params=sensitivity_params,
+                               parameters=orbit.parameters)
+            extra["sensitivity"] = sens.derivatives
+        branch.add_point(orbit, value, extra)
+
     branch = Branch(parameter=param, start=float(start), stop=float(stop), config_name=model.config.name, model=model.kind)
     t0 = time.perf_counter()
     points: list[_Point] = []
@@ -285,11 +304,11 @@ def continuation(
         if not first.converged:
             raise ConvergenceError(f"no steady state at {param} = {start:g} to start the branch from ({first.status})", None)
         points.append(tracer.point_from_orbit(first, 0.0))
-        branch.add_point(first, start)
+        record(first, start)
         second = periodic.steady_state(model, parameters={param: tracer.value(ds / 2)}, guess=first, raise_on_failure=False)
         if second.converged:
             points.append(tracer.point_from_orbit(second, ds / 2))
-            branch.add_point(second, tracer.value(ds / 2))
+            record(second, tracer.value(ds / 2))
         _save_checkpoint(checkpoint, branch, points, tracer, step)
     bar = tqdm(total=max_points, initial=len(branch.points), desc="sweep", unit="pt",
                disable=(None if progress is None else not progress), leave=False)
@@ -346,7 +365,7 @@ def continuation(
                     if special.type == "fold":
                         crossing_at = n
             points.append(c)
-            branch.add_point(c.orbit, tracer.value(c.u))
+            record(c.orbit, tracer.value(c.u))
             bar.update(1)
             step = min(ds_max, step * 1.5) if iterations <= 3 else max(ds_min, step * (0.7 if iterations > 6 else 1.0))
             _save_checkpoint(checkpoint, branch, points[-2:], tracer, step)

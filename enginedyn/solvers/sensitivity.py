@@ -68,7 +68,7 @@ def _adjoint(solver: periodic.SteadySolver, n_p: int) -> _Adjoint:
     )
 
 
-def _select(names: Sequence[str] | str, known: Sequence[str], what: str) -> list[str]:
+def select(names: Sequence[str] | str, known: Sequence[str], what: str) -> list[str]:
     """Validated subset of ``known`` (``"all"`` or a list); unknown names are an InputError."""
     if isinstance(names, str):
         names = list(known) if names == "all" else [n.strip() for n in names.split(",") if n.strip()]
@@ -171,10 +171,10 @@ def sensitivity(
         {key: key/y dy/dkey} (dimensionless).
     """
     model = config if isinstance(config, EngineModel) else build_model(config)
-    outputs = _select(outputs or DEFAULT_OUTPUTS[model.kind], OUTPUTS, "outputs")
+    outputs = select(outputs or DEFAULT_OUTPUTS[model.kind], OUTPUTS, "outputs")
     if model.kind == "rigid" and "twist_max" in outputs:
         raise InputError("outputs: twist_max needs a flexible model (the rigid crankshaft does not twist)")
-    keys = _select(params, model.parameter_names, "params")
+    keys = select(params, model.parameter_names, "params")
     p = model.parameters(parameters)
     solver = periodic.steady_solver(model)
     t0 = time.perf_counter()

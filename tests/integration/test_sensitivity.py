@@ -135,3 +135,21 @@ def test_cli_no_steady_state_exits_3():
     proc = run_cli(["sensitivity", str(RIGID), "--set", "operating_point.mean_effective_pressure=0.5 bar"])
     assert proc.returncode == 3
     one_line(proc.stderr, "no rotating steady state")
+
+
+def test_branch_points_carry_their_sensitivities(tmp_path):
+    """`sweep --sensitivity`: the derivative stored with a branch point equals that of an
+    independent steady solve at the point's p_eff, and the CSV has its column."""
+    csv_path = tmp_path / "b.csv"
+    proc = run_cli(["sweep", str(RIGID), "--param", "operating_point.mean_effective_pressure", "--start", "2 bar",
+                    "--stop", "3 bar", "--max-points", "12", "--sensitivity", "mean_speed",
+                    "--sensitivity-params", "load.damping", "--json", str(tmp_path / "b.json"), "--csv", str(csv_path),
+                    "--no-progress"])
+    assert proc.returncode == 0, proc.stderr
+    points = json.loads((tmp_path / "b.json").read_text())["points"]
+    point = points[len(points) // 2]
+    direct = sensitivity(load_config(RIGID), outputs="mean_speed", params="load.damping",
+                         parameters={"operating_point.mean_effective_pressure": point["value"]})
+    assert point["sensitivity"]["mean_speed"]["load.damping"] == pytest.approx(
+        direct.derivatives["mean_speed"]["load.damping"], rel=1e-7)
+    assert "d_mean_speed/d_load.damping" in csv_path.read_text().splitlines()[0]
