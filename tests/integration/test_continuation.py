@@ -40,9 +40,9 @@ def _recorded(model, *args, **kwargs) -> tuple[Branch, list]:
     orbits = []
     add_point = Branch.add_point
 
-    def recording(self, orbit, value):
+    def recording(self, orbit, value, extra=None):
         orbits.append(orbit)
-        add_point(self, orbit, value)
+        add_point(self, orbit, value, extra)
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(Branch, "add_point", recording)
