@@ -308,3 +308,62 @@ class Sensitivities:
 
     def save(self, json_path: str | Path) -> Path:
         return write_json(json_path, self.summary())
+
+
+@dataclass(frozen=True)
+class MisfireEstimate:
+    """Misfire levels and load torque fitted to a speed trace (SPEC §8 ``identify``).
+
+    ``misfire`` one level per cylinder (0 healthy, 1 no combustion), ``misfire_ci95`` one
+    ``[low, high]`` per cylinder (clipped to [0, 1]), ``load_torque`` beta0 [N m],
+    ``residual_rms`` [rad/s], ``noise_std`` [rad/s] the noise level used, ``covariance`` of
+    (m_1..m_N, beta0); ``fit_*`` per interval of the cycle (end angle [deg]): the measured
+    speed averaged over the cycles, the fit as the sensor shows it (with the fitted tooth
+    errors) and the model's own speed.
+    """
+
+    misfire: list[float]
+    misfire_ci95: list[list[float]]
+    load_torque: float
+    load_torque_ci95: list[float]
+    covariance: list[list[float]]
+    residual_rms: float
+    noise_std: float
+    converged: bool
+    status: str
+    iterations: int
+    distinguishable: bool
+    warnings: list[str]
+    cycles: float
+    rows: int
+    config_name: str
+    source: str
+    fit_angle_deg: np.ndarray
+    fit_measured: np.ndarray
+    fit_predicted: np.ndarray
+    fit_model: np.ndarray
+    solve_time: float = float("nan")
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "converged": self.converged,
+            "misfire": self.misfire,
+            "misfire_ci95": self.misfire_ci95,
+            "load_torque": self.load_torque,
+            "load_torque_ci95": self.load_torque_ci95,
+            "residual_rms": self.residual_rms,
+            "noise_std": self.noise_std,
+            "distinguishable": self.distinguishable,
+            "warnings": self.warnings,
+            "covariance": self.covariance,
+            "status": self.status,
+            "iterations": self.iterations,
+            "cycles": self.cycles,
+            "rows": self.rows,
+            "config": self.config_name,
+            "trace": self.source,
+            "solve_time_s": self.solve_time,
+        }
+
+    def save(self, json_path: str | Path) -> Path:
+        return write_json(json_path, self.summary())

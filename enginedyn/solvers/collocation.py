@@ -142,6 +142,23 @@ class PeriodicCollocation:
             [res, end, quad, ca.jacobian(res, yb), ca.jacobian(end, yb)], names_in, ["res", "end", "quad", "J_res", "J_end"],
         )
 
+    def parameter_jacobian(self, n_p: int) -> ca.Function:
+        """(w, p_nlp) -> dG/dp (``n_unknowns`` x ``n_p``): the residual's Jacobian in the model
+        parameters, from the mapped interval function (the continuity rows are zero)."""
+        ny, d, k_n = self.ny, self.degree, self.intervals
+        one = self.interval_function(jacobians=False)
+        yb, s0, h, p, scale, offset = (ca.SX.sym(n, one.size1_in(i)) for i, n in enumerate(one.name_in()))
+        res = one(yb, s0, h, p, scale, offset)[0]
+        jp = ca.Function("interval_parameter_jacobian", [yb, s0, h, p, scale, offset], [ca.jacobian(res, p)])
+        w = ca.MX.sym("w", self.n_unknowns)
+        p_nlp = ca.MX.sym("p_nlp", n_p + 2 * ny + k_n + 1)
+        mesh = p_nlp[n_p + 2 * ny:]
+        blocks = ca.reshape(w, ny * (d + 1), k_n)
+        out = jp.map(k_n)(blocks, mesh[:-1].T, (mesh[1:] - mesh[:-1]).T, p_nlp[:n_p],
+                          p_nlp[n_p:n_p + ny], p_nlp[n_p + ny:n_p + 2 * ny])
+        jac = ca.vertcat(*ca.horzsplit(out, n_p), ca.MX(k_n * ny, n_p))
+        return ca.Function("parameter_jacobian", [w, p_nlp], [jac], ["w", "p"], ["jac_p"])
+
     @cached_property
     def _shift(self) -> ca.DM:
         """Constant part of the continuity Jacobian: d(Y_{k+1,0}/scale)/dw."""

@@ -1,0 +1,385 @@
+"""Misfire levels and load torque from a measured speed trace, by least squares (SPEC §8 ``identify``).
+
+One NLP: the collocation unknowns of the periodic steady state, the levels ``m_j`` in [0, 1] and
+the constant load torque ``beta0``, with the collocation equations as constraints and the
+whitened misfit of the predicted speeds as objective, solved by IPOPT with a Gauss–Newton
+Hessian. The data enter through the mean speed of every edge-to-edge interval of the cycle
+(rows at the same place in the cycle averaged over the cycles, weighted by their count: the
+same least squares as all rows, since the steady state repeats every cycle).
+
+The statistical model (that of :func:`enginedyn.sensor.synthetic_trace`):
+``v = f(theta) (1 - (e_end - e_start) / step) + noise``: white noise of standard deviation
+``sigma`` (estimated from the scatter between cycles) and, optionally, tooth errors ``e_k``
+(one per edge, repeated every revolution) with a known standard deviation (``tooth_error_deg``).
+The tooth errors are unknowns of the fit with that prior, which makes the estimate the
+generalized least squares one, efficient for this model. The 95 % intervals come from the
+Gauss–Newton covariance of (m, beta0) with the collocation unknowns and the tooth errors
+eliminated; :func:`cramer_rao_bound` is the same matrix at given true values.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from ..config import Config
+from ..errors import ConvergenceError, InputError
+from ..io.traces import Trace
+from ..models import EngineModel, build_model
+from ..results import MisfireEstimate
+from ..sensor import quadrature
+from . import periodic
+
+CYCLE_DEG = 720.0
+WIDE_INTERVAL = 0.2  # a 95 % interval wider than this cannot tell a misfiring cylinder from a healthy one
+Z95 = 1.959963984540054
+
+
+# ------------------------------------------------------------------------------------------
+# The data: mean speed of every edge-to-edge interval of the cycle
+
+
+@dataclass(frozen=True)
+class TraceData:
+    """A trace reduced to its distinct intervals of the cycle.
+
+    ``start``/``step`` [rad]: interval start modulo 720 deg and width; ``mean`` [rad/s] the mean
+    over the rows of that interval, ``count`` their number; ``edge_start``/``edge_end`` index
+    the interval's edges by their angle modulo 360 deg (the tooth errors repeat every
+    revolution); ``sigma`` [rad/s] the noise standard deviation from the scatter between
+    cycles (None with one cycle), with ``sigma_dof`` degrees of freedom.
+    """
+
+    start: np.ndarray
+    step: np.ndarray
+    mean: np.ndarray
+    count: np.ndarray
+    edge_start: np.ndarray
+    edge_end: np.ndarray
+    n_edges: int
+    sigma: float | None
+    sigma_dof: int
+    rows: int
+    scatter: float  # sum of squared deviations of the rows from their interval's mean [rad^2/s^2]
+
+    @classmethod
+    def from_trace(cls, trace: Trace) -> "TraceData":
+        angle, speed = trace.crank_angle_deg, trace.speed_rad_s
+        starts, ends, values = angle[:-1], angle[1:], speed[1:]  # row i: mean speed since row i - 1
+        key_start = np.round(np.mod(starts, CYCLE_DEG), 6)
+        key_step = np.round(ends - starts, 6)
+        keys, inverse, count = np.unique(np.column_stack([key_start, key_step]), axis=0, return_inverse=True, return_counts=True)
+        inverse = inverse.ravel()
+        mean = np.bincount(inverse, weights=values) / count
+        scatter = float(np.sum((values - mean[inverse]) ** 2))
+        dof = int(values.size - keys.shape[0])
+        edge_keys = np.round(np.mod(np.concatenate([keys[:, 0], keys[:, 0] + keys[:, 1]]), 360.0), 6)
+        edge_keys[edge_keys == 360.0] = 0.0
+        edges, edge_index = np.unique(edge_keys, return_inverse=True)
+        n = keys.shape[0]
+        return cls(
+            start=np.radians(keys[:, 0]), step=np.radians(keys[:, 1]), mean=mean, count=count.astype(float),
+            edge_start=edge_index[:n], edge_end=edge_index[n:], n_edges=int(edges.size),
+            sigma=math.sqrt(scatter / dof) if dof > 0 else None, sigma_dof=dof, rows=int(values.size), scatter=scatter,
+        )
+
+    @property
+    def structure(self) -> bytes:
+        """What the compiled NLP depends on (the intervals and edges, not the speeds)."""
+        return b"".join(a.tobytes() for a in (self.start, self.step, self.edge_start, self.edge_end))
+
+
+# ------------------------------------------------------------------------------------------
+# Parameters fitted: misfire levels and the constant load torque, as a map into p
+
+
+@dataclass(frozen=True)
+class _ParameterMap:
+    """``p = base + embed @ (scale * x_theta)`` with ``theta = (m_1..m_N, beta0)``."""
+
+    base: np.ndarray
+    embed: np.ndarray  # (n_p, N + 1)
+    scale: np.ndarray  # (N + 1,)
+    beta0_config: float
+
+    def parameters(self, theta: np.ndarray) -> np.ndarray:
+        return self.base + self.embed @ np.asarray(theta, dtype=float)
+
+
+def _parameter_map(model: EngineModel, p: np.ndarray) -> _ParameterMap:
+    n = model.cylinders
+    embed = np.zeros((p.size, n + 1))
+    base = p.copy()
+    for j in range(n):
+        i = model.parameter_index(f"operating_point.misfire.{j + 1}")
+        embed[i, j] = 1.0
+        base[i] = 0.0
+    beta0 = model.derived(p)["load_constant"]
+    names = model.parameter_names
+    if "load.resisting_torque.constant" in names:
+        i = model.parameter_index("load.resisting_torque.constant")
+        embed[i, n], base[i] = 1.0, 0.0
+    elif "load.vehicle.grade" in names:  # beta0 = (r_w / n) m g (mu_r + grade): linear in the grade
+        i = model.parameter_index("load.vehicle.grade")
+        bumped = p.copy()
+        bumped[i] += 1.0
+        per_grade = model.derived(bumped)["load_constant"] - beta0
+        embed[i, n] = 1.0 / per_grade
+        base[i] = p[i] - beta0 / per_grade
+    else:
+        raise InputError("identify: the config has no constant load torque to fit (give load.resisting_torque or load.vehicle)")
+    return _ParameterMap(base=base, embed=embed, scale=np.append(np.ones(n), max(abs(beta0), 1.0)), beta0_config=beta0)
+
+
+# ------------------------------------------------------------------------------------------
+# The NLP
+
+
+@dataclass(frozen=True, eq=False)
+class _IdentifyNlp:
+    solver: ca.Function
+    jacobians: ca.Function  # (x, q) -> (G_w, G_theta, R_w, R_e) for the covariance
+    residuals: ca.Function  # (x, q) -> (fitted speeds as measured, with the tooth errors; model speeds)
+    n_w: int
+    n_theta: int
+    n_e: int
+
+
+def _nlp_parameters(data: TraceData, sigma: float, tooth_error: float, pmap: _ParameterMap,
+                    scale: np.ndarray, offset: np.ndarray, mesh: np.ndarray) -> np.ndarray:
+    weights = np.sqrt(data.count) / sigma
+    return np.concatenate([data.mean, weights, [tooth_error], pmap.base, pmap.embed.ravel(order="F"), pmap.scale,
+                           scale, offset, mesh])
+
+
+_CACHE: dict = {}
+
+
+def _identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, data: TraceData, mesh: np.ndarray,
+                  teeth: bool) -> _IdentifyNlp:
+    """The identification NLP for one steady solver, trace structure and mesh (cached)."""
+    key = (id(solver), n_p, n_theta, data.structure, mesh.tobytes(), teeth)
+    if key in _CACHE:
+        return _CACHE[key]
+    colloc = solver.colloc
+    ny, n_w = colloc.ny, colloc.n_unknowns
+    n_cls = data.start.size
+    fns = colloc.nlp_functions(n_p)
+    # NLP parameters
+    mean = ca.MX.sym("mean", n_cls)
+    weights = ca.MX.sym("weights", n_cls)
+    tooth_error = ca.MX.sym("tooth_error")
+    base = ca.MX.sym("base", n_p)
+    embed = ca.MX.sym("embed", n_p * n_theta)
+    theta_scale = ca.MX.sym("theta_scale", n_theta)
+    scale = ca.MX.sym("scale", ny)
+    offset = ca.MX.sym("offset", ny)
+    mesh_sym = ca.MX.sym("mesh", colloc.intervals + 1)
+    q = ca.vertcat(mean, weights, tooth_error, base, embed, theta_scale, scale, offset, mesh_sym)
+    n_e = data.n_edges if teeth else 0
+    w = ca.MX.sym("w", n_w)
+    theta_s = ca.MX.sym("theta", n_theta)
+    e_s = ca.MX.sym("e", n_e)
+    x = ca.vertcat(w, theta_s, e_s)
+    p = base + ca.mtimes(ca.reshape(embed, n_p, n_theta), theta_scale * theta_s)
+    g = fns["g"](w, ca.vertcat(p, scale, offset, mesh_sym))  # collocation residual
+    # predicted mean speed of every interval: step / time, time by quadrature of 1/omega
+    qm, wm = quadrature(colloc, mesh, data.start, data.start + data.step)
+    speed_index = np.arange(colloc.intervals * (colloc.degree + 1)) * ny + (ny - 1)
+    omega_nodes = offset[ny - 1] + scale[ny - 1] * w[speed_index.tolist()]
+    dt = ca.mtimes(ca.sparsify(ca.DM(wm)), 1.0 / ca.mtimes(ca.sparsify(ca.DM(qm)), omega_nodes))
+    predicted = ca.DM(data.step) / dt
+    if teeth:
+        start_sel = ca.sparsify(ca.DM(np.eye(n_e)[data.edge_start]))
+        end_sel = ca.sparsify(ca.DM(np.eye(n_e)[data.edge_end]))
+        distortion = tooth_error * ca.mtimes(end_sel - start_sel, e_s) / ca.DM(data.step)
+        fitted = predicted * (1 - distortion)  # what the sensor shows of the predicted speed
+        r = ca.vertcat(weights * (mean - fitted), e_s)
+    else:
+        fitted = predicted
+        r = weights * (mean - fitted)
+    objective = 0.5 * ca.sumsqr(r)
+    jr = ca.jacobian(r, x)
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_w)
+    hessian = ca.Function("hess_lag", [x, q, lam_f, lam_g], [ca.triu(lam_f * ca.mtimes(jr.T, jr))],
+                          ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    opts = {
+        "print_time": False, "hess_lag": hessian,
+        "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-10, "ipopt.constr_viol_tol": 1e-11,
+        "ipopt.max_iter": 200, "ipopt.mumps_pivot_order": 0, "ipopt.nlp_scaling_method": "none",
+        "ipopt.mu_strategy": "adaptive",
+    }
+    # the exact collocation Jacobian in w from the mapped interval function (as in the steady
+    # solver: AD through the map is slow), and the few columns in theta by forward AD
+    p_nlp = ca.vertcat(p, scale, offset, mesh_sym)
+    _, g_w = fns["jac_g"](w, p_nlp)
+    g_theta = ca.mtimes(colloc.parameter_jacobian(n_p)(w, p_nlp), ca.reshape(embed, n_p, n_theta) * ca.repmat(theta_scale.T, n_p, 1))
+    opts["jac_g"] = ca.Function("jac_g", [x, q], [g, ca.horzcat(g_w, g_theta, ca.MX(n_w, n_e))],
+                                ["x", "p"], ["g", "jac_g_x"])
+    solver_nlp = ca.nlpsol("identify", "ipopt", {"x": x, "p": q, "f": objective, "g": g}, opts)
+    jac = ca.Function("jacobians", [x, q], [g_w, g_theta, ca.jacobian(r, w),
+                                            ca.jacobian(r, e_s) if teeth else ca.MX(r.size1(), 0)])
+    res = ca.Function("residuals", [x, q], [fitted, predicted])
+    out = _IdentifyNlp(solver=solver_nlp, jacobians=jac, residuals=res, n_w=n_w, n_theta=n_theta, n_e=n_e)
+    if len(_CACHE) > 16:
+        _CACHE.clear()
+    _CACHE[key] = out
+    return out
+
+
+def _covariance(nlp: _IdentifyNlp, x: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Gauss–Newton covariance of the scaled (theta) with w and the tooth errors eliminated."""
+    g_w, g_t, r_w, r_e = nlp.jacobians(x, q)
+    dw = -ca.solve(g_w, ca.densify(g_t), "csparse")  # dw/dtheta on the constraint manifold (sparse LU)
+    j_theta = np.asarray(ca.mtimes(r_w, dw))
+    r_e = np.asarray(ca.DM(r_e).full())
+    j = np.hstack([j_theta, r_e]) if nlp.n_e else j_theta
+    info = j.T @ j
+    cov = np.linalg.inv(info)
+    return cov[:nlp.n_theta, :nlp.n_theta]
+
+
+# ------------------------------------------------------------------------------------------
+# API
+
+
+def identify_misfire(
+    config: Config | EngineModel,
+    trace: Trace,
+    *,
+    tooth_error_deg: float = 0.0,
+    noise_std: float | None = None,
+) -> MisfireEstimate:
+    """Fit the misfire level of every cylinder and the constant load torque to a speed trace.
+
+    Parameters
+    ----------
+    config
+        Validated config or built model: p_eff and every other parameter are taken from it
+        (its misfire levels and load torque only start the fit).
+    trace
+        A validated :class:`enginedyn.io.traces.Trace` of the flywheel speed.
+    tooth_error_deg
+        Standard deviation of the crank-wheel edge positions [deg] (0: an ideal wheel).
+    noise_std
+        Speed noise standard deviation [rad/s]; default: estimated from the scatter between
+        cycles (needs two or more cycles), else from the residuals.
+
+    Returns
+    -------
+    MisfireEstimate
+        Levels, 95 % intervals, load torque [N m], residual RMS [rad/s], warnings.
+    """
+    t0 = time.perf_counter()
+    model = config if isinstance(config, EngineModel) else build_model(config)
+    if tooth_error_deg < 0:
+        raise InputError(f"--tooth-error-deg: must not be negative, got {tooth_error_deg}")
+    data = TraceData.from_trace(trace)
+    n = model.cylinders
+    p = model.parameters()
+    pmap = _parameter_map(model, p)
+    solver = periodic.steady_solver(model)
+    # start: healthy engine with the config's load, its steady state and mesh
+    theta0 = np.append(np.full(n, 0.02), pmap.beta0_config)
+    start = periodic.steady_state(model, parameters=dict(zip(model.parameter_names, pmap.parameters(theta0))),
+                                  raise_on_failure=False)
+    if not start.converged:
+        raise ConvergenceError(f"identify: no steady state to start the fit from ({start.status})", None)
+    mesh = np.asarray(start.mesh)
+    w0, p_nlp0 = periodic.scaled_unknowns(solver, start.node_values, pmap.parameters(theta0), mesh)
+    ny = solver.colloc.ny
+    scale, offset = p_nlp0[p.size:p.size + ny], p_nlp0[p.size + ny:p.size + 2 * ny]
+    sigma = noise_std if noise_std is not None else data.sigma
+    provisional = sigma is None
+    if provisional:
+        sigma = 1e-3 * float(np.mean(data.mean))  # refined from the residuals below
+    teeth = tooth_error_deg > 0
+    nlp = _identify_nlp(solver, p.size, n + 1, data, mesh, teeth)
+    x0 = np.concatenate([w0, theta0 / pmap.scale, np.zeros(nlp.n_e)])
+    lbx = np.concatenate([np.full(nlp.n_w, -np.inf), np.zeros(n), [-np.inf], np.full(nlp.n_e, -np.inf)])
+    ubx = np.concatenate([np.full(nlp.n_w, np.inf), np.ones(n), [np.inf], np.full(nlp.n_e, np.inf)])
+    tooth = math.radians(tooth_error_deg)
+
+    def solve(sigma_value: float, x_start: np.ndarray):
+        q = _nlp_parameters(data, sigma_value, tooth, pmap, scale, offset, mesh)
+        sol = nlp.solver(x0=x_start, p=q, lbg=0, ubg=0, lbx=lbx, ubx=ubx)
+        return q, np.asarray(sol["x"]).ravel(), nlp.solver.stats()
+
+    q, x, stats = solve(sigma, x0)
+    fitted, predicted = (np.asarray(v).ravel() for v in nlp.residuals(x, q))
+    if provisional:  # one cycle: the noise from the residuals, then refit with it
+        dof = max(data.start.size - nlp.n_theta, 1)
+        sigma = float(np.sqrt(np.sum(data.count * (data.mean - fitted) ** 2) / dof))
+        q, x, stats = solve(sigma, x)
+        fitted, predicted = (np.asarray(v).ravel() for v in nlp.residuals(x, q))
+    theta_s = x[nlp.n_w:nlp.n_w + nlp.n_theta]
+    theta = theta_s * pmap.scale
+    cov = _covariance(nlp, x, q) * np.outer(pmap.scale, pmap.scale)
+    std = np.sqrt(np.diag(cov))
+    low, high = theta - Z95 * std, theta + Z95 * std
+    misfire_ci = [[float(max(lo, 0.0)), float(min(hi, 1.0))] for lo, hi in zip(low[:n], high[:n])]
+    misfit = float(np.sum(data.count * (data.mean - fitted) ** 2))  # of the cycle means; the rows add their scatter
+    residual_rms = float(np.sqrt((misfit + data.scatter) / data.rows))
+    warnings = []
+    wide = [j + 1 for j in range(n) if misfire_ci[j][1] - misfire_ci[j][0] > WIDE_INTERVAL]
+    if wide:
+        warnings.append(f"the data cannot tell the misfire levels apart: the 95 % intervals of cylinder(s) "
+                        f"{', '.join(map(str, wide))} are wider than {WIDE_INTERVAL} (speed ripple too small against the noise)")
+    if not provisional:  # the fit against the noise: chi^2 per degree of freedom ~ 1 if the model fits
+        chi = math.sqrt(misfit / sigma**2 / max(data.start.size - nlp.n_theta, 1))
+        if chi > 2.0:
+            warnings.append(f"the cycle-mean residuals are {chi:.1f}x what the noise between cycles explains: "
+                            "the model does not fit the trace (tooth errors? give --tooth-error-deg; wrong config?)")
+    converged = bool(stats["success"])
+    result = MisfireEstimate(
+        misfire=[float(v) for v in theta[:n]],
+        misfire_ci95=misfire_ci,
+        load_torque=float(theta[n]),
+        load_torque_ci95=[float(low[n]), float(high[n])],
+        covariance=cov.tolist(),
+        residual_rms=residual_rms,
+        noise_std=float(sigma),
+        converged=converged,
+        status=str(stats["return_status"]),
+        iterations=int(stats["iter_count"]),
+        distinguishable=not wide,
+        warnings=warnings,
+        cycles=trace.cycles,
+        rows=data.rows,
+        config_name=model.config.name,
+        source=trace.source,
+        fit_angle_deg=np.degrees(data.start + data.step),
+        fit_measured=data.mean,
+        fit_predicted=fitted,
+        fit_model=predicted,
+        solve_time=time.perf_counter() - t0,
+    )
+    if not converged:
+        raise ConvergenceError(f"identify: IPOPT {result.status} after {result.iterations} iterations", result)
+    return result
+
+
+def cramer_rao_bound(config: Config | EngineModel, trace: Trace, misfire, load_torque: float, *,
+                     noise_std: float, tooth_error_deg: float = 0.0) -> np.ndarray:
+    """Cramér–Rao bound: the covariance of (m_1..m_N, beta0) at the true values for the trace's
+    sampling (its intervals and counts), white noise ``noise_std`` [rad/s] and tooth errors."""
+    model = config if isinstance(config, EngineModel) else build_model(config)
+    data = TraceData.from_trace(trace)
+    p = model.parameters()
+    pmap = _parameter_map(model, p)
+    solver = periodic.steady_solver(model)
+    theta = np.append(np.asarray(misfire, dtype=float), load_torque)
+    truth = periodic.steady_state(model, parameters=dict(zip(model.parameter_names, pmap.parameters(theta))))
+    mesh = np.asarray(truth.mesh)
+    w, p_nlp = periodic.scaled_unknowns(solver, truth.node_values, pmap.parameters(theta), mesh)
+    ny = solver.colloc.ny
+    nlp = _identify_nlp(solver, p.size, model.cylinders + 1, data, mesh, tooth_error_deg > 0)
+    q = _nlp_parameters(data, noise_std, math.radians(tooth_error_deg), pmap,
+                        p_nlp[p.size:p.size + ny], p_nlp[p.size + ny:p.size + 2 * ny], mesh)
+    x = np.concatenate([w, theta / pmap.scale, np.zeros(nlp.n_e)])
+    return _covariance(nlp, x, q) * np.outer(pmap.scale, pmap.scale)
