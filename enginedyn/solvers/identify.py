@@ -144,7 +144,7 @@ def _parameter_map(model: EngineModel, p: np.ndarray) -> _ParameterMap:
 class _IdentifyNlp:
     solver: ca.Function
     jacobians: ca.Function  # (x, q) -> (G_w, G_theta, R_w, R_e) for the covariance
-    residuals: ca.Function  # (x, q) -> (fitted speeds as measured, with the tooth errors; model speeds)
+    residuals: ca.Function  # (x, q) -> (fitted speeds as measured, with the tooth errors; model speeds; whitened r)
     n_w: int
     n_theta: int
     n_e: int
@@ -210,9 +210,9 @@ def _identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, data: T
                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
     opts = {
         "print_time": False, "hess_lag": hessian,
-        "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-10, "ipopt.constr_viol_tol": 1e-11,
-        "ipopt.max_iter": 200, "ipopt.mumps_pivot_order": 0, "ipopt.nlp_scaling_method": "none",
-        "ipopt.mu_strategy": "adaptive",
+        "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-8, "ipopt.constr_viol_tol": 1e-11, "ipopt.acceptable_tol": 1e-6, "ipopt.acceptable_iter": 2,
+        "ipopt.max_iter": 200, "ipopt.mumps_pivot_order": 5, "ipopt.nlp_scaling_method": "none",  # METIS: AMD fills in the dense theta columns
+        "ipopt.mu_init": 1e-6, "ipopt.bound_push": 1e-8, "ipopt.bound_frac": 1e-8,  # started near the solution
     }
     # the exact collocation Jacobian in w from the mapped interval function (as in the steady
     # solver: AD through the map is slow), and the few columns in theta by forward AD
@@ -224,7 +224,7 @@ def _identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, data: T
     solver_nlp = ca.nlpsol("identify", "ipopt", {"x": x, "p": q, "f": objective, "g": g}, opts)
     jac = ca.Function("jacobians", [x, q], [g_w, g_theta, ca.jacobian(r, w),
                                             ca.jacobian(r, e_s) if teeth else ca.MX(r.size1(), 0)])
-    res = ca.Function("residuals", [x, q], [fitted, predicted])
+    res = ca.Function("residuals", [x, q], [fitted, predicted, r])
     out = _IdentifyNlp(solver=solver_nlp, jacobians=jac, residuals=res, n_w=n_w, n_theta=n_theta, n_e=n_e)
     if len(_CACHE) > 16:
         _CACHE.clear()
@@ -232,16 +232,46 @@ def _identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, data: T
     return out
 
 
-def _covariance(nlp: _IdentifyNlp, x: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Gauss–Newton covariance of the scaled (theta) with w and the tooth errors eliminated."""
+def _balancing_load(model: EngineModel, pmap: _ParameterMap, data: TraceData, misfire: float) -> float:
+    """beta0 [N m] at which the energy balance (Eq. 19) gives the trace's mean speed with every
+    cylinder at ``misfire``: mean drive = beta0 + linear * w + quadratic * w^2."""
+    omega = float(np.sum(data.count * data.step) / np.sum(data.count * data.step / data.mean))  # angle / time
+    p = pmap.parameters(np.append(np.full(model.cylinders, misfire), 0.0))
+    d = model.derived(p)
+    get = lambda key: p[model.parameter_index(key)]  # noqa: E731
+    drive = get("operating_point.mean_effective_pressure") * d["swept_volume"] * model.cylinders * (1 - misfire) / (4 * math.pi)
+    linear = d["load_linear"] + get("load.damping") + model.cylinders * get("engine.cylinder_damping")
+    return drive - linear * omega - d["load_quadratic"] * omega * abs(omega)
+
+
+def _reduced_jacobian(nlp: _IdentifyNlp, x: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Jacobian of the whitened residuals in (scaled theta, tooth errors) with the collocation
+    unknowns eliminated (dw/dtheta on the constraint manifold, one sparse LU), and dw/dtheta."""
     g_w, g_t, r_w, r_e = nlp.jacobians(x, q)
-    dw = -ca.solve(g_w, ca.densify(g_t), "csparse")  # dw/dtheta on the constraint manifold (sparse LU)
+    dw = -ca.solve(g_w, ca.densify(g_t), "csparse")
     j_theta = np.asarray(ca.mtimes(r_w, dw))
-    r_e = np.asarray(ca.DM(r_e).full())
-    j = np.hstack([j_theta, r_e]) if nlp.n_e else j_theta
-    info = j.T @ j
-    cov = np.linalg.inv(info)
-    return cov[:nlp.n_theta, :nlp.n_theta]
+    j = np.hstack([j_theta, np.asarray(ca.DM(r_e).full())]) if nlp.n_e else j_theta
+    return j, np.asarray(dw)
+
+
+def _covariance(nlp: _IdentifyNlp, x: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Gauss–Newton covariance of the scaled theta (the inverse of the Fisher information,
+    the tooth errors marginalized)."""
+    j, _ = _reduced_jacobian(nlp, x, q)
+    return np.linalg.inv(j.T @ j)[:nlp.n_theta, :nlp.n_theta]
+
+
+def _linearized_start(nlp: _IdentifyNlp, x0: np.ndarray, q: np.ndarray, n: int) -> np.ndarray:
+    """One Gauss–Newton step of the reduced problem from ``x0`` (levels kept inside (0, 1)),
+    the collocation unknowns moved along dw/dtheta: a start close to the optimum, so that
+    IPOPT needs few iterations."""
+    r = np.asarray(nlp.residuals(x0, q)[2]).ravel()
+    j, dw = _reduced_jacobian(nlp, x0, q)
+    step = np.linalg.lstsq(j, -r, rcond=None)[0]
+    theta = x0[nlp.n_w:nlp.n_w + nlp.n_theta] + step[:nlp.n_theta]
+    theta[:n] = np.clip(theta[:n], 1e-3, 1 - 1e-3)
+    d_theta = theta - x0[nlp.n_w:nlp.n_w + nlp.n_theta]
+    return np.concatenate([x0[:nlp.n_w] + dw @ d_theta, theta, x0[nlp.n_w + nlp.n_theta:] + step[nlp.n_theta:]])
 
 
 # ------------------------------------------------------------------------------------------
@@ -284,8 +314,9 @@ def identify_misfire(
     p = model.parameters()
     pmap = _parameter_map(model, p)
     solver = periodic.steady_solver(model)
-    # start: healthy engine with the config's load, its steady state and mesh
-    theta0 = np.append(np.full(n, 0.02), pmap.beta0_config)
+    # start: nearly healthy cylinders and the load torque that gives the measured mean speed by
+    # the energy balance (Eq. 19), its steady state and mesh
+    theta0 = np.append(np.full(n, 0.02), _balancing_load(model, pmap, data, 0.02))
     start = periodic.steady_state(model, parameters=dict(zip(model.parameter_names, pmap.parameters(theta0))),
                                   raise_on_failure=False)
     if not start.converged:
@@ -307,16 +338,17 @@ def identify_misfire(
 
     def solve(sigma_value: float, x_start: np.ndarray):
         q = _nlp_parameters(data, sigma_value, tooth, pmap, scale, offset, mesh)
+        x_start = _linearized_start(nlp, x_start, q, n)
         sol = nlp.solver(x0=x_start, p=q, lbg=0, ubg=0, lbx=lbx, ubx=ubx)
         return q, np.asarray(sol["x"]).ravel(), nlp.solver.stats()
 
     q, x, stats = solve(sigma, x0)
-    fitted, predicted = (np.asarray(v).ravel() for v in nlp.residuals(x, q))
+    fitted, predicted, _ = (np.asarray(v).ravel() for v in nlp.residuals(x, q))
     if provisional:  # one cycle: the noise from the residuals, then refit with it
         dof = max(data.start.size - nlp.n_theta, 1)
         sigma = float(np.sqrt(np.sum(data.count * (data.mean - fitted) ** 2) / dof))
         q, x, stats = solve(sigma, x)
-        fitted, predicted = (np.asarray(v).ravel() for v in nlp.residuals(x, q))
+        fitted, predicted, _ = (np.asarray(v).ravel() for v in nlp.residuals(x, q))
     theta_s = x[nlp.n_w:nlp.n_w + nlp.n_theta]
     theta = theta_s * pmap.scale
     cov = _covariance(nlp, x, q) * np.outer(pmap.scale, pmap.scale)
