@@ -6,18 +6,21 @@ Public API::
     model = enginedyn.build_model(config)
     orbit = enginedyn.steady_state(config)          # periodic steady state, Floquet multipliers
     result = enginedyn.simulate(config, duration=5.0)
+    chain = enginedyn.modes(config)                 # natural frequencies of the flexible chain
 """
 
+from .analysis.modes import chain_modes, modes
 from .config import Config, json_schema, load_config
 from .errors import ConfigError, ConvergenceError, InputError, ModelError, SolverError
 from .models import EngineModel, build_model, parameter_table
-from .results import Branch, PeriodicOrbit, SimulationResult, SpecialPoint
+from .results import Branch, ModalResult, PeriodicOrbit, SimulationResult, SpecialPoint
 from .solvers.continuation import continuation
 from .solvers.periodic import NoSteadyState, energy_balance_speed, steady_state
 from .solvers.simulate import simulate
 
 __all__ = [
     "Branch",
+    "ModalResult",
     "SpecialPoint",
     "continuation",
     "Config",
@@ -31,9 +34,11 @@ __all__ = [
     "SimulationResult",
     "SolverError",
     "build_model",
+    "chain_modes",
     "energy_balance_speed",
     "json_schema",
     "load_config",
+    "modes",
     "parameter_table",
     "simulate",
     "steady_state",

@@ -86,6 +86,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="F", help="plot mean speed vs the parameter (stable solid, unstable dashed)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep from its --json checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    p = sub.add_parser("modes", help="natural frequencies and mode shapes of the flexible chain (mean inertias)")
+    _add_common(p)
+    p.add_argument("--json", dest="json_out", metavar="F", help="write the result JSON here")
+    p.add_argument("--plot", metavar="F", help="Campbell diagram (orders 0.5-12) to this PNG/PDF/SVG")
+    p.add_argument("--max-speed", type=_quantity_arg("rad/s"), default=None, metavar="W",
+                   help="speed range of the Campbell plot [rad/s or e.g. '6000 rpm'] (default 8000 rpm)")
     return parser
 
 
@@ -228,8 +235,28 @@ def _cmd_sweep(args) -> int:
     return EXIT_OK
 
 
+def _cmd_modes(args) -> int:
+    from .analysis.modes import modes
+    from .io.files import to_jsonable
+
+    config = _load(args)
+    if args.max_speed is not None and not args.max_speed > 0:
+        raise InputError(f"--max-speed: must be > 0, got {args.max_speed:g} rad/s")
+    result = modes(config)
+    if args.json_out:
+        result.save(args.json_out)
+    if args.plot:
+        from .plotting import plot_campbell
+
+        plot_campbell(result, args.plot, **({} if args.max_speed is None else {"max_speed_rpm": args.max_speed * 30 / 3.141592653589793}))
+    summary = result.summary()
+    summary["campbell"] = {"orders": summary["campbell"]["orders"], "n_crossings": len(summary["campbell"]["crossings"])}
+    sys.stdout.write(json.dumps(to_jsonable(summary), indent=2) + "\n")  # crossings only in --json F
+    return EXIT_OK
+
+
 _COMMANDS = {"validate": _cmd_validate, "schema": _cmd_schema, "simulate": _cmd_simulate, "steady": _cmd_steady,
-             "sweep": _cmd_sweep}
+             "sweep": _cmd_sweep, "modes": _cmd_modes}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

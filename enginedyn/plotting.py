@@ -81,3 +81,36 @@ def plot_branch(branch, path: str | Path) -> Path:
     out = _save(fig, path)
     plt.close(fig)
     return out
+
+
+def plot_campbell(result, path: str | Path, max_speed_rpm: float = 8000.0) -> Path:
+    """Campbell diagram: natural frequencies (horizontal) and engine orders 0.5..12 (rays) vs speed.
+
+    Crossings inside the speed range are marked; speed [rpm] on the x axis, frequency [Hz] on y.
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7.5, 5))
+    rpm = np.array([0.0, max_speed_rpm])
+    f = np.asarray(result.natural_frequencies_hz, dtype=float)
+    f_top = 1.1 * max(float(f.max()), float(max(result.campbell_orders)) * max_speed_rpm / 60.0)
+    for nu in result.campbell_orders:
+        whole = float(nu).is_integer()
+        ax.plot(rpm, nu * rpm / 60.0, color="0.35" if whole else "0.7", lw=0.8 if whole else 0.5)
+        end = min(max_speed_rpm, f_top * 60.0 / nu)
+        if whole and nu % 2 == 0:
+            ax.text(end, nu * end / 60.0, f"{nu:g}", fontsize=6, color="0.3", ha="left", va="bottom")
+    for m, fm in enumerate(f, start=1):
+        ax.axhline(fm, color=f"C{(m - 1) % 10}", lw=1.3, label=f"mode {m}: {fm:.1f} Hz")
+    inside = [c for c in result.campbell if c["speed_rpm"] <= max_speed_rpm]
+    ax.plot([c["speed_rpm"] for c in inside], [c["frequency_hz"] for c in inside], "o", ms=3.5, color="C3",
+            mfc="none", label="crossings")
+    ax.set_xlim(0, max_speed_rpm)
+    ax.set_ylim(0, f_top)
+    ax.set_xlabel("engine speed [rpm]")
+    ax.set_ylabel("frequency [Hz]")
+    ax.set_title(f"{result.config_name or 'Campbell diagram'}: orders 0.5-12 (labels every 2nd)", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left")
+    ax.grid(alpha=0.3)
+    out = _save(fig, path)
+    plt.close(fig)
+    return out

@@ -254,3 +254,58 @@ class Branch:
             special_points=[SpecialPoint(**s) for s in data.get("special_points", [])],
             end=data.get("end", ""),
         )
+
+
+@dataclass(frozen=True)
+class ModalResult:
+    """Natural frequencies and mode shapes of a flexible engine's torsional chain (SPEC §8 ``modes``).
+
+    The chain uses mean inertias and no damping. The rigid-body mode (0 Hz, uniform rotation)
+    is *excluded* from ``natural_frequencies_hz`` and ``mode_shapes`` and reported apart as
+    ``rigid_body_mode`` in the JSON.
+
+    Attributes
+    ----------
+    natural_frequencies_hz
+        Elastic natural frequencies [Hz], ascending, shape (N,) for N throws.
+    mode_shapes
+        One row per elastic mode, one column per coordinate (``coordinates``), scaled so that
+        the largest-magnitude entry is +1; shape (N, N + 1).
+    coordinates
+        ``theta_1 .. theta_N, psi`` (throws from the free end, then the load).
+    inertias, stiffnesses
+        The chain [kg m^2], [N m/rad]: ``stiffnesses[i]`` joins coordinates i and i + 1.
+    campbell_orders
+        Engine orders of the Campbell diagram.
+    campbell
+        Crossings ``{"mode", "order", "frequency_hz", "speed_rad_s", "speed_rpm"}`` sorted by speed.
+    """
+
+    natural_frequencies_hz: np.ndarray
+    mode_shapes: np.ndarray
+    coordinates: tuple[str, ...]
+    inertias: np.ndarray
+    stiffnesses: np.ndarray
+    campbell_orders: np.ndarray
+    campbell: list[dict]
+    config_name: str = ""
+
+    def summary(self) -> dict[str, Any]:
+        """The JSON result."""
+        f = np.asarray(self.natural_frequencies_hz, dtype=float)
+        return {
+            "natural_frequencies_hz": f.tolist(),
+            "natural_frequencies_rad_s": (2 * np.pi * f).tolist(),
+            "mode_shapes": np.asarray(self.mode_shapes, dtype=float).tolist(),
+            "coordinates": list(self.coordinates),
+            "rigid_body_mode": {"frequency_hz": 0.0, "shape": [1.0] * len(self.coordinates),
+                                "note": "excluded from natural_frequencies_hz and mode_shapes"},
+            "inertias": np.asarray(self.inertias, dtype=float).tolist(),
+            "stiffnesses": np.asarray(self.stiffnesses, dtype=float).tolist(),
+            "campbell": {"orders": np.asarray(self.campbell_orders, dtype=float).tolist(), "crossings": self.campbell},
+            "config": self.config_name,
+        }
+
+    def save(self, json_path: str | Path) -> Path:
+        """Write the JSON result (atomically)."""
+        return write_json(json_path, self.summary())

@@ -216,3 +216,42 @@ def test_simulate_histories_npz(simulation):
         assert {"time_s", "crank_angle_deg", "omega", "driving_torque", "resisting_torque"} <= set(npz.files)
         assert npz["time_s"][-1] == pytest.approx(0.2, rel=1e-6)
         assert npz["omega"].shape == npz["time_s"].shape
+
+
+# ---------------------------------------------------------------------------------------------
+# modes
+
+FLEXIBLE = ROOT / "configs" / "four_cylinder_flexible.yaml"
+
+
+def test_modes_json_and_campbell_plot(tmp_path, capsys):
+    out, png = tmp_path / "modes.json", tmp_path / "campbell.png"
+    assert main(["modes", str(FLEXIBLE), "--json", str(out), "--plot", str(png), "--max-speed", "6000 rpm"]) == 0
+    assert capsys.readouterr().err == ""
+    data = json.loads(out.read_text())
+    assert {"natural_frequencies_hz", "mode_shapes", "rigid_body_mode", "coordinates", "campbell"} <= set(data)
+    f = data["natural_frequencies_hz"]
+    assert len(f) == 4 and f == sorted(f) and f[0] > 0  # elastic modes only; rigid-body mode apart
+    assert data["rigid_body_mode"]["frequency_hz"] == 0.0
+    assert np.array(data["mode_shapes"]).shape == (4, 5)
+    assert data["coordinates"] == ["theta_1", "theta_2", "theta_3", "theta_4", "psi"]
+    crossings = data["campbell"]["crossings"]
+    assert data["campbell"]["orders"] == [0.5 * k for k in range(1, 25)]
+    assert len(crossings) == 4 * 24
+    c = crossings[0]  # the lowest crossing speed: mode 1 and order 12
+    assert (c["mode"], c["order"]) == (1, 12.0)
+    assert c["speed_rad_s"] == pytest.approx(2 * math.pi * f[0] / 12, rel=1e-12)
+    assert c["speed_rpm"] == pytest.approx(60 * f[0] / 12, rel=1e-12)
+    assert png.stat().st_size > 10_000
+
+
+def test_modes_rigid_config_exit_2():
+    proc = _run(["modes", str(RIGID)])
+    assert proc.returncode == 2
+    _one_line(proc.stderr, "no flexible chain", "rigid")
+    assert proc.stdout == ""
+
+
+def test_modes_bad_max_speed(capsys):
+    assert main(["modes", str(FLEXIBLE), "--max-speed", "-5"]) == 2
+    _one_line(capsys.readouterr().err, "--max-speed")

@@ -1,0 +1,171 @@
+"""Natural frequencies and mode shapes of a free torsional chain; the engine's chain; Campbell data.
+
+The chain is a row of rigid inertias ``J_0 .. J_n`` joined by torsional springs ``k_i`` between
+``J_i`` and ``J_{i+1}``, free at both ends (no spring to ground), undamped. Its modes solve the
+generalized symmetric eigenproblem ``K v = w^2 M v`` with ``M = diag(J)`` and the tridiagonal
+``K``; with ``M`` diagonal it is solved as the standard symmetric problem
+``(M^-1/2 K M^-1/2) y = w^2 y``, ``v = M^-1/2 y`` (numpy ``eigh``).
+
+For the engine (SPEC §5, flexible model) the chain is throw 1 .. throw N, then the load: each
+throw carries the cycle mean of its ``I_E`` (``I0`` when ``inertia: constant``), throw 1 also
+the valve train ``I_V``; throws are joined by ``k1``, throw N to the load ``I_L`` by ``k0``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from ..config import Config
+from ..errors import ModelError
+
+#: Engine orders of the Campbell diagram: 0.5, 1.0, ..., 12.0 (a four-stroke cycle is two revolutions).
+CAMPBELL_ORDERS = tuple(0.5 * k for k in range(1, 25))
+
+
+def chain_modes(inertias: Sequence[float], stiffnesses: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """All modes of a free, undamped torsional chain, the rigid-body mode included.
+
+    Parameters
+    ----------
+    inertias
+        ``J_0 .. J_n`` [kg m^2], each > 0; at least two.
+    stiffnesses
+        ``k_0 .. k_{n-1}`` [N m/rad], each > 0; ``k_i`` joins ``J_i`` and ``J_{i+1}``.
+
+    Returns
+    -------
+    omega : ndarray, shape (n + 1,)
+        Natural circular frequencies [rad/s], ascending; ``omega[0] = 0`` is the rigid-body
+        mode (set exactly to 0; its shape is exactly uniform).
+    shapes : ndarray, shape (n + 1, n + 1)
+        Mode shapes as columns, mass-normalized (``shapes.T @ diag(J) @ shapes = I``), each
+        signed so that its largest-magnitude entry is positive.
+    """
+    j = np.asarray(inertias, dtype=float)
+    k = np.asarray(stiffnesses, dtype=float)
+    if j.ndim != 1 or j.size < 2:
+        raise ValueError(f"chain_modes: need at least two inertias, got {j.size}")
+    if k.shape != (j.size - 1,):
+        raise ValueError(f"chain_modes: {j.size} inertias need {j.size - 1} stiffnesses, got {k.size}")
+    if not (np.all(np.isfinite(j)) and np.all(j > 0)):
+        raise ValueError(f"chain_modes: inertias must be finite and > 0, got {j.tolist()}")
+    if not (np.all(np.isfinite(k)) and np.all(k > 0)):
+        raise ValueError(f"chain_modes: stiffnesses must be finite and > 0, got {k.tolist()}")
+    stiffness = np.zeros((j.size, j.size))
+    for i, k_i in enumerate(k):
+        stiffness[i : i + 2, i : i + 2] += k_i * np.array([[1.0, -1.0], [-1.0, 1.0]])
+    scale = 1.0 / np.sqrt(j)
+    eigenvalues, y = np.linalg.eigh(scale[:, None] * stiffness * scale[None, :])
+    shapes = scale[:, None] * y
+    # the null space of K is exactly the uniform rotation: state it exactly
+    eigenvalues[0] = 0.0
+    shapes[:, 0] = 1.0 / math.sqrt(j.sum())
+    for m in range(j.size):
+        if shapes[np.argmax(np.abs(shapes[:, m])), m] < 0:
+            shapes[:, m] *= -1.0
+    return np.sqrt(np.clip(eigenvalues, 0.0, None)), shapes
+
+
+def mean_throw_inertia(config: Config) -> float:
+    """Cycle mean of one throw's equivalent inertia ``I_E`` [kg m^2] (``I0`` for ``inertia: constant``).
+
+    The mean of the exact ``I_E(alpha)`` over a revolution (trapezoid rule on 720 points, exact
+    to rounding for this smooth periodic function); it differs from the Sec. 4 ``I0`` by the
+    rod's residual inertia ``I2 <Lambda^2>`` and terms of order ``lambda^2``.
+    """
+    from ..models import build_model
+
+    if config.inertia == "constant":
+        return build_model(config).derived()["mean_inertia"]
+    import casadi as ca
+
+    from ..physics import kinematics
+
+    e = config.engine
+    throw = kinematics.SliderCrank(r=e.crank_radius, l=e.rod_length, m_p=e.piston_mass, m_r=e.rod_mass,
+                                   l_G=e.rod_cg_from_crankpin, I_G=e.rod_inertia_cg, I_c=e.crank_inertia)
+    alpha = ca.SX.sym("alpha")
+    i_e = ca.Function("I_E", [alpha], [kinematics.equivalent_inertia(alpha, throw)])
+    grid = np.linspace(0.0, 2.0 * math.pi, 720, endpoint=False)
+    return float(np.mean(np.asarray(i_e(grid)).ravel()))
+
+
+def engine_chain(config: Config) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+    """The torsional chain of a flexible engine: (inertias [kg m^2], stiffnesses [N m/rad], names).
+
+    Raises
+    ------
+    ModelError
+        For a rigid config (no flexible chain).
+    """
+    from ..models import build_model
+
+    if config.model != "flexible":
+        raise ModelError(f"modes: model {config.model!r} has no flexible chain (needs model: flexible with a crankshaft section)")
+    n = config.cylinders
+    i0 = mean_throw_inertia(config)
+    inertias = np.full(n + 1, i0)
+    inertias[0] += config.engine.valvetrain_inertia
+    inertias[n] = build_model(config).derived()["load_inertia"]
+    if inertias[n] <= 0.0:
+        raise ModelError("modes: the load inertia I_L is 0; give load.flywheel_inertia or a load inertia")
+    cs = config.crankshaft
+    stiffnesses = np.array([cs.throw_stiffness] * (n - 1) + [cs.output_stiffness], dtype=float)
+    names = tuple(f"theta_{j + 1}" for j in range(n)) + ("psi",)
+    return inertias, stiffnesses, names
+
+
+def campbell_crossings(frequencies_hz: Sequence[float], orders: Sequence[float] = CAMPBELL_ORDERS) -> list[dict]:
+    """Engine speeds at which an engine order excites a natural frequency.
+
+    Order ``nu`` has frequency ``nu * Omega / (2 pi)`` at speed ``Omega``, so it crosses mode
+    ``f`` at ``Omega = 2 pi f / nu``.
+
+    Returns
+    -------
+    list of dict
+        ``{"mode", "order", "frequency_hz", "speed_rad_s", "speed_rpm"}`` sorted by speed; modes
+        numbered 1.. in the order of ``frequencies_hz`` (elastic modes only).
+    """
+    rows = []
+    for m, f in enumerate(frequencies_hz, start=1):
+        for nu in orders:
+            speed = 2.0 * math.pi * f / nu
+            rows.append({"mode": m, "order": float(nu), "frequency_hz": float(f),
+                         "speed_rad_s": speed, "speed_rpm": speed * 30.0 / math.pi})
+    return sorted(rows, key=lambda r: r["speed_rad_s"])
+
+
+def modes(config: Config):
+    """Modal analysis of a flexible engine's torsional chain with mean inertias (``enginedyn modes``).
+
+    Parameters
+    ----------
+    config
+        A validated flexible config.
+
+    Returns
+    -------
+    ModalResult
+        Elastic natural frequencies [Hz] and mode shapes (the rigid-body mode reported apart),
+        the chain used and the Campbell crossings of orders 0.5 .. 12.
+    """
+    from ..results import ModalResult
+
+    inertias, stiffnesses, names = engine_chain(config)
+    omega, shapes = chain_modes(inertias, stiffnesses)
+    unit = shapes / np.max(np.abs(shapes), axis=0)
+    frequencies_hz = omega[1:] / (2.0 * math.pi)
+    return ModalResult(
+        natural_frequencies_hz=frequencies_hz,
+        mode_shapes=unit[:, 1:].T,
+        coordinates=names,
+        inertias=inertias,
+        stiffnesses=stiffnesses,
+        campbell_orders=np.array(CAMPBELL_ORDERS),
+        campbell=campbell_crossings(frequencies_hz),
+        config_name=config.name,
+    )

@@ -1,0 +1,106 @@
+"""Natural frequencies of torsional chains: a textbook example, the two-mass closed form, scipy."""
+
+import math
+
+import numpy as np
+import pytest
+import scipy.integrate
+import scipy.linalg
+
+import enginedyn
+from enginedyn.analysis.modes import campbell_crossings, chain_modes, engine_chain, mean_throw_inertia
+from enginedyn.physics import kinematics
+from tests.configs import raw_config
+
+# Friswell, Penny, Garvey & Lees, Dynamics of Rotating Machines (2010), Example 9.7.1
+FRISWELL_J = [3.5e-3, 3.5e-3, 3.5e-3, 0.15, 0.05]
+FRISWELL_K = [12e3, 12e3, 14e3, 10e3]
+FRISWELL_HZ = [81.21, 141.21, 378.95, 536.36]
+
+
+def test_textbook_chain_friswell_9_7_1():
+    omega, shapes = chain_modes(FRISWELL_J, FRISWELL_K)
+    assert omega[0] == 0.0
+    np.testing.assert_allclose(omega[1:] / (2 * math.pi), FRISWELL_HZ, atol=0.006)
+    np.testing.assert_allclose(shapes.T @ np.diag(FRISWELL_J) @ shapes, np.eye(5), atol=1e-12)
+
+
+def test_chain_matches_scipy_generalized_eigenproblem():
+    rng = np.random.default_rng(5)
+    j = rng.uniform(1e-3, 1.0, 7)
+    k = rng.uniform(1e3, 1e6, 6)
+    big_k = np.diag(np.r_[k, 0] + np.r_[0, k]) - np.diag(k, 1) - np.diag(k, -1)
+    reference = np.sqrt(np.clip(scipy.linalg.eigh(big_k, np.diag(j), eigvals_only=True), 0, None))
+    omega, shapes = chain_modes(j, k)
+    np.testing.assert_allclose(omega[1:], reference[1:], rtol=1e-10)
+    np.testing.assert_allclose(big_k @ shapes, np.diag(j) @ shapes * omega**2, atol=1e-6 * k.max())
+
+
+@pytest.mark.parametrize("j, k, message", [([1.0], [], "two inertias"), ([1.0, 2.0], [1.0, 1.0], "stiffnesses"),
+                                           ([1.0, -2.0], [1.0], "inertias"), ([1.0, 2.0], [0.0], "stiffnesses")])
+def test_chain_rejects_bad_input(j, k, message):
+    with pytest.raises(ValueError, match=message):
+        chain_modes(j, k)
+
+
+def _two_dof(inertia="constant"):
+    raw = raw_config("single_cylinder_2dof.yaml")
+    raw["inertia"] = inertia
+    return enginedyn.load_config(raw)
+
+
+def test_two_dof_closed_form():
+    config = _two_dof()
+    derived = enginedyn.build_model(config).derived()
+    i0 = derived["mean_inertia"] + config.engine.valvetrain_inertia
+    i_l = derived["load_inertia"]
+    k0 = config.crankshaft.output_stiffness
+    result = enginedyn.modes(config)
+    expected = math.sqrt(k0 * (i_l + i0) / (i_l * i0)) / (2 * math.pi)
+    assert result.natural_frequencies_hz.shape == (1,)
+    assert result.natural_frequencies_hz[0] == pytest.approx(expected, rel=1e-12)
+    # the throw swings against the load: amplitudes in the ratio -I0/I_L
+    shape = result.mode_shapes[0]
+    assert shape[0] == 1.0
+    assert shape[1] == pytest.approx(-i0 / i_l, rel=1e-10)
+
+
+def test_exact_inertia_uses_the_cycle_mean_of_I_E():
+    config = _two_dof("exact")
+    e = config.engine
+    throw = kinematics.SliderCrank(r=e.crank_radius, l=e.rod_length, m_p=e.piston_mass, m_r=e.rod_mass,
+                                   l_G=e.rod_cg_from_crankpin, I_G=e.rod_inertia_cg, I_c=e.crank_inertia)
+    mean, _ = scipy.integrate.quad(lambda a: float(kinematics.equivalent_inertia(a, throw)), 0, 2 * math.pi,
+                                   epsabs=1e-14)
+    mean /= 2 * math.pi
+    assert mean_throw_inertia(config) == pytest.approx(mean, rel=1e-12)
+    # ... which is not the Sec. 4 I0 (the rod's residual inertia I2 <Lambda^2> and lambda^2 terms)
+    assert abs(mean / kinematics.mean_inertia(throw) - 1) > 5e-4
+
+
+def test_four_cylinder_chain_layout():
+    config = enginedyn.load_config(raw_config("four_cylinder_flexible.yaml"))
+    inertias, stiffnesses, names = engine_chain(config)
+    i0 = mean_throw_inertia(config)
+    np.testing.assert_allclose(inertias[:4], [i0 + 1e-3, i0, i0, i0], rtol=1e-14)
+    assert inertias[4] == pytest.approx(4.346795932839488, rel=1e-12)  # I_L of the SPEC vehicle (docs/model.md)
+    np.testing.assert_allclose(stiffnesses, [3e5, 3e5, 3e5, 1e5])
+    assert names == ("theta_1", "theta_2", "theta_3", "theta_4", "psi")
+
+
+def test_rigid_config_has_no_chain():
+    config = enginedyn.load_config(raw_config("four_cylinder_rigid.yaml"))
+    with pytest.raises(enginedyn.ModelError, match="no flexible chain"):
+        enginedyn.modes(config)
+
+
+def test_campbell_crossings():
+    rows = campbell_crossings([100.0, 250.0])
+    assert len(rows) == 2 * 24
+    orders = sorted({r["order"] for r in rows})
+    assert orders[0] == 0.5 and orders[-1] == 12.0 and len(orders) == 24
+    # order 2 crosses 100 Hz at 50 rev/s = 3000 rpm
+    row = next(r for r in rows if r["mode"] == 1 and r["order"] == 2.0)
+    assert row["speed_rpm"] == pytest.approx(3000.0, rel=1e-14)
+    assert row["speed_rad_s"] == pytest.approx(100 * math.pi, rel=1e-14)
+    assert [r["speed_rad_s"] for r in rows] == sorted(r["speed_rad_s"] for r in rows)
