@@ -114,3 +114,37 @@ def plot_campbell(result, path: str | Path, max_speed_rpm: float = 8000.0) -> Pa
     out = _save(fig, path)
     plt.close(fig)
     return out
+
+
+def plot_frequency_response(curves, path: str | Path, title: str = "", sigma_range: tuple[float, float] | None = None) -> Path:
+    """Frequency-response diagram (paper Figs. 4, 6): (a) order-1 twist amplitude vs detuning sigma,
+    (b) sigma vs p_eff. Stable parts solid, unstable dashed; ``curves`` are ``ResponseCurve`` objects."""
+    plt = _pyplot()
+    fig, (ax_a, ax_b) = plt.subplots(1, 2, figsize=(11, 4.3))
+    for curve in curves:
+        color = f"C{curve.number - 1}"
+        for seg in np.unique(curve.segment):
+            mask = curve.segment == seg
+            sig, amp, p, st = curve.sigma[mask], curve.twist_amplitude[mask], curve.p_eff[mask] / 1e5, curve.stable[mask]
+            # runs of equal stability, each drawn as one line (so that dashes show), sharing end points
+            edges = [0, *(np.flatnonzero(st[1:] != st[:-1]) + 1), len(st)]
+            for first, (lo, hi) in enumerate(zip(edges[:-1], edges[1:])):
+                part = slice(max(lo - 1, 0), hi)
+                label = curve.label if (first == 0 and seg == curve.segment.min()) else None
+                style = "-" if st[lo] else "--"
+                ax_a.plot(sig[part], amp[part], style, color=color, lw=1.3, label=label)
+                ax_b.plot(p[part], sig[part], style, color=color, lw=1.3)
+    for ax in (ax_a, ax_b):
+        ax.grid(alpha=0.3)
+    if sigma_range is not None:
+        ax_a.set_xlim(*sigma_range)
+        ax_b.set_ylim(*sigma_range)
+    ax_a.set_xlabel("detuning sigma = (omega - 1)/eps")
+    ax_a.set_ylabel("order-1 twist amplitude |theta - psi| [rad]")
+    ax_a.legend(fontsize=7)
+    ax_b.set_xlabel("mean effective pressure [bar]")
+    ax_b.set_ylabel("detuning sigma of the mean speed")
+    fig.suptitle(f"{title} (solid stable, dashed unstable)", fontsize=9)
+    out = _save(fig, path)
+    plt.close(fig)
+    return out

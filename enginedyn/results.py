@@ -131,6 +131,17 @@ class PeriodicOrbit:
             "parameters": self.parameters,
         }
 
+    def order_amplitude(self, output: str, order: float) -> float:
+        """Amplitude of engine order ``order`` (per revolution) of a waveform, e.g. ``twist_1_load``.
+
+        ``|(2/T) int_0^T y(t) exp(-i order omega t) dt|`` with the mean speed ``omega = 4 pi/T``,
+        by the trapezoid rule on the waveform samples in time.
+        """
+        t = np.asarray(self.waveforms["time_s"], dtype=float)
+        y = np.asarray(self.waveforms[output], dtype=float)
+        integrand = y * np.exp(-1j * order * self.mean_speed * t)
+        return float(abs(2.0 / self.period * np.sum(0.5 * (integrand[1:] + integrand[:-1]) * np.diff(t))))
+
     def to_pandas(self):
         """Waveforms as a ``pandas.DataFrame`` indexed by crank angle [deg]."""
         import pandas as pd
@@ -183,6 +194,11 @@ class PeriodicOrbit:
         )
 
 
+def _output_twist(orbit: PeriodicOrbit) -> str:
+    """Name of the twist between the last throw and the load, ``twist_N_load``."""
+    return next(k for k in orbit.waveforms if k.startswith("twist_") and k.endswith("_load"))
+
+
 @dataclass(frozen=True)
 class SpecialPoint:
     """A special point of a branch: ``type`` is fold, period_doubling, neimark_sacker or stall."""
@@ -216,6 +232,7 @@ class Branch:
             "speed_min": orbit.speed_min,
             "speed_max": orbit.speed_max,
             "twist_max": orbit.twist_max,
+            "twist_order_1": orbit.order_amplitude(_output_twist(orbit), 1.0) if orbit.model == "flexible" else 0.0,
             "cyclic_irregularity": orbit.cyclic_irregularity,
             "max_multiplier": float(np.max(np.abs(mult))) if mult.size else float("nan"),
             "floquet_multipliers": [[float(m.real), float(m.imag)] for m in mult],

@@ -24,7 +24,7 @@ import numpy as np
 from ..config import Config
 from ..errors import ConvergenceError, InputError
 from ..models import EngineModel, build_model
-from ..results import Branch, PeriodicOrbit, SpecialPoint
+from ..results import Branch, PeriodicOrbit, SimulationResult, SpecialPoint
 from . import periodic
 
 RESCALE_LIMIT = 3.0  # largest scaled unknown before the run is rescaled at the current point
@@ -236,6 +236,7 @@ def continuation(
     ds_min: float | None = None,
     ds_max: float | None = None,
     locate: bool = True,
+    guess: PeriodicOrbit | SimulationResult | None = None,
     checkpoint: str | Path | None = None,
     resume: bool = False,
     progress: bool | None = None,
@@ -258,6 +259,9 @@ def continuation(
         0.02, 1e-5, 0.1.
     locate
         Locate folds, period doublings and Neimark–Sacker points (secant on |mu| - 1).
+    guess
+        Warm start of the first point (as in :func:`~enginedyn.steady_state`), to pick one of
+        several steady states at ``start``; default: the cold start of ``steady_state``.
     checkpoint, resume
         Write the branch after every point to ``checkpoint`` (JSON + NPZ, atomic); with
         ``resume`` continue from it instead of starting again.
@@ -286,7 +290,7 @@ def continuation(
     if resume and checkpoint is not None and Path(checkpoint).exists():
         branch, points, step = _load_checkpoint(checkpoint, tracer, ds)
     if not points:
-        first = periodic.steady_state(model, parameters={param: start}, raise_on_failure=False)
+        first = periodic.steady_state(model, parameters={param: start}, guess=guess, raise_on_failure=False)
         if not first.converged:
             raise ConvergenceError(f"no steady state at {param} = {start:g} to start the branch from ({first.status})", None)
         points.append(tracer.point_from_orbit(first, 0.0))

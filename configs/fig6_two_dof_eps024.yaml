@@ -1,0 +1,38 @@
+# Fig. 6 of the paper (Sec. 5.1): the 2-DOF model (Eqs. 4, 5) with eps = 0.24. The paper does not
+# print its parameter values; these are ours, chosen as for Fig. 4 but with the larger inertia variation, a stiffer shaft and more damping to keep the
+# twist moderate; documented in docs/linear_analysis.md. Dimensionless groups (Sec. 4):
+#   eps = (m2 + m_p) r^2 / (2 I0) = 0.2400     (crank_inertia sets I0 = 1.8888e-3 kg m^2)
+#   J_L = I_L / I0 = 10                         (flywheel_inertia)
+#   omega0 = sqrt(k0 (I_L + I0)/(I_L I0)) = 2000 rad/s  (output_stiffness)
+#   zeta0 = c0 / (2 sqrt(k0 I0)) = 0.10, no absolute damping (c_d = c_L = 0), I_V = 0
+#   light load as for Fig. 4: M_R = 1 N m + 0.002 N m s * w (5 N m at omega0)
+name: "Fig. 6: 2-DOF model, eps = 0.24"
+model: flexible
+inertia: exact
+engine:
+  firing_order: [1]
+  bore: "80 mm"
+  crank_radius: "40 mm"
+  rod_length: "130 mm"
+  compression_ratio: 10.0
+  polytropic_index: 1.3
+  ambient_pressure: "1 bar"
+  piston_mass: 0.40
+  rod_mass: 0.50
+  rod_cg_from_crankpin: 0.04333
+  rod_inertia_cg: 1.7e-3
+  crank_inertia: 9.0216923e-4
+  valvetrain_inertia: 0.0
+  cylinder_damping: 0.0
+crankshaft:
+  output_stiffness: 6868.5315
+  output_damping_ratio: 0.10
+load:
+  flywheel_inertia: 0.018888462
+  damping: 0.0
+  resisting_torque:
+    constant: 1.0
+    linear: 0.002
+    quadratic: 0.0
+operating_point:
+  mean_effective_pressure: "1 bar"

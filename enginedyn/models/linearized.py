@@ -1,0 +1,248 @@
+"""The linearized two-degree-of-freedom model (paper Eq. 14) and its constant-coefficient form.
+
+The 2-DOF flexible model (Eqs. 4, 5; one throw ``theta`` on the shaft ``k0``, the load ``psi``)
+with ``I_E ~ I0 (1 - eps cos 2 theta)`` is linearized about the rigid rotation
+``theta = psi = Omega t``: ``theta = Omega t + x1``, ``psi = Omega t + x2``, ``x`` small. With
+``J1 = I0 + I_V``, ``J2 = I_L`` and ``E = eps I0``::
+
+    J1 x1'' + c0 (x1' - x2') + c_d x1' + k0 (x1 - x2) = M_D(Omega t) - c_d Omega
+        - E Omega^2 sin 2 Omega t                                   (inertia torque, Eq. 14 f0)
+        + E [cos 2 Omega t x1'' - 2 Omega sin 2 Omega t x1' - 2 Omega^2 cos 2 Omega t x1]
+        + 1/2 I_1 Omega^2 sin Omega t                               (odd orders of the exact I_E)
+    J2 x2'' + c0 (x2' - x1') + (c_L + M_R'(Omega)) x2' + k0 (x2 - x1) = -M_R(Omega) - c_L Omega
+
+``I_1`` is the ``cos alpha`` Fourier coefficient of the exact ``I_E`` (of order ``eps lambda I0``,
+the paper's ``lambda`` term of ``f_11``); only its resonant order-1 part is kept. The gas torque is
+taken on the rigid rotation, ``M_D(Omega t)``. Derivation and orderings: ``docs/linear_analysis.md``.
+
+The **constant-coefficient model** (Fig. 4 curve 3) sets ``I_E = I0``: no inertia torque, no
+parametric terms.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import Config
+from ..errors import ModelError
+
+#: Gauss–Legendre nodes per stroke for the Fourier integrals of M_D (smooth inside each stroke).
+_NODES_PER_STROKE = 48
+
+
+@dataclass(frozen=True)
+class LinearizedModel:
+    """Constants of the linearized 2-DOF model, SI units.
+
+    Attributes
+    ----------
+    I0, epsilon
+        Mean throw inertia [kg m^2] and inertia variation (Sec. 4): ``I_E ~ I0 (1 - eps cos 2 alpha)``.
+    J1, J2
+        Throw inertia ``I0 + I_V`` and load inertia ``I_L`` [kg m^2].
+    I1
+        ``cos alpha`` Fourier coefficient of the exact ``I_E`` [kg m^2].
+    k0, c0
+        Shaft stiffness [N m/rad] and damping [N m s/rad].
+    c_d, c_L
+        Absolute damping at the throw and at the load [N m s/rad].
+    beta0, gamma0, delta0
+        Resisting torque ``M_R = beta0 + gamma0 w + delta0 w|w|``.
+    swept_volume
+        ``V_d`` [m^3]; the mean driving torque is ``p_eff V_d / (4 pi)``.
+    gas0, gas1
+        Order-1 gas torque ``M_D ~ Re(G e^{i theta})`` with ``G = gas0 + gas1 p_eff`` [N m, N m/Pa]
+        (``G = g_c - i g_s`` for ``g_c cos theta + g_s sin theta``; affine in p_eff because the
+        motored compression and expansion do not depend on it).
+    """
+
+    I0: float
+    epsilon: float
+    J1: float
+    J2: float
+    I1: float
+    k0: float
+    c0: float
+    c_d: float
+    c_L: float
+    beta0: float
+    gamma0: float
+    delta0: float
+    swept_volume: float
+    gas0: complex
+    gas1: complex
+    config_name: str = ""
+
+    # --- modal quantities --------------------------------------------------------------------
+    @property
+    def omega0(self) -> float:
+        """Natural frequency of the shaft mode ``sqrt(k0 (J1 + J2)/(J1 J2))`` [rad/s]."""
+        return math.sqrt(self.k0 * (self.J1 + self.J2) / (self.J1 * self.J2))
+
+    @property
+    def ratio(self) -> float:
+        """``r = J1/J2``: in the shaft mode ``x1 = u``, ``x2 = -r u``, the twist is ``(1 + r) u``."""
+        return self.J1 / self.J2
+
+    @property
+    def modal_mass(self) -> float:
+        """Mass of the shaft mode with shape ``(1, -r)``: ``J1 (1 + r)`` [kg m^2]."""
+        return self.J1 * (1.0 + self.ratio)
+
+    def damping_matrix(self, Omega: float) -> np.ndarray:
+        """Damping of ``x`` [N m s/rad], 2 x 2; the load's includes ``M_R'(Omega) = gamma0 + 2 delta0 Omega``."""
+        c0 = self.c0
+        return np.array([[c0 + self.c_d, -c0], [-c0, c0 + self.c_L + self.gamma0 + 2.0 * self.delta0 * Omega]])
+
+    def modal_damping(self, Omega: float) -> float:
+        """``c22 = phi^T C phi`` of the shaft mode ``phi = (1, -r)`` [N m s/rad]."""
+        phi = np.array([1.0, -self.ratio])
+        return float(phi @ self.damping_matrix(Omega) @ phi)
+
+    # --- forcing and losses ----------------------------------------------------------------
+    def mean_torque(self, p_eff: float) -> float:
+        """Cycle-mean driving torque ``p_eff V_d / (4 pi)`` [N m]."""
+        return p_eff * self.swept_volume / (4.0 * math.pi)
+
+    def order1_torque(self, p_eff: float, Omega: float, inertia: bool = True) -> complex:
+        """Complex amplitude ``G`` of the order-1 torque on the throw, ``Re(G e^{i Omega t})`` [N m].
+
+        Gas torque plus, with ``inertia``, the odd-order inertia torque ``1/2 I_1 Omega^2 sin Omega t``.
+        """
+        g = self.gas0 + self.gas1 * p_eff
+        return g - 0.5j * self.I1 * Omega**2 if inertia else g
+
+    def rigid_losses(self, Omega: float) -> float:
+        """Torque of the absolute dampers and the load at the rigid rotation [N m]."""
+        return (self.c_d + self.c_L) * Omega + self.beta0 + self.gamma0 * Omega + self.delta0 * Omega * abs(Omega)
+
+    def inertia_response(self, Omega: float) -> np.ndarray:
+        """Amplitudes ``X`` [rad] of ``x = X sin 2 Omega t`` forced by ``-E Omega^2 sin 2 Omega t`` (undamped).
+
+        The rigid part ``E/(4 (J1 + J2))`` and the shaft mode's ``1/(4 Omega^2 - omega0^2)`` (paper Eq. 18).
+        """
+        e = self.epsilon * self.I0
+        w2 = 4.0 * Omega**2
+        k = np.array([[self.k0 - w2 * self.J1, -self.k0], [-self.k0, self.k0 - w2 * self.J2]])
+        return np.linalg.solve(k, np.array([-e * Omega**2, 0.0]))
+
+    def oscillation_power(self, Omega: float, a2: float) -> float:
+        """Mean power of the dampers on the vibration, ``<c0 q'^2> + <c_d x1'^2> + <(c_L + M_R,w) x2'^2>`` [W].
+
+        Evaluated on the zero-order solution: the inertia-forced ``X sin 2 Omega t`` and the shaft
+        mode ``a cos(Omega t - gamma) (1, -r)`` with ``a2 = a^2`` [rad^2]; the two are orthogonal.
+        ``M_R,w = gamma0 + 3 delta0 Omega`` is the slope of the mean power ``<M_R(psi') psi'>``.
+        """
+        x = self.inertia_response(Omega)
+        r = self.ratio
+        mean_sq_1 = 2.0 * Omega**2 * x[0] ** 2 + 0.5 * Omega**2 * a2
+        mean_sq_2 = 2.0 * Omega**2 * x[1] ** 2 + 0.5 * Omega**2 * r**2 * a2
+        mean_sq_q = 2.0 * Omega**2 * (x[0] - x[1]) ** 2 + 0.5 * Omega**2 * (1.0 + r) ** 2 * a2
+        load = self.c_L + self.gamma0 + 3.0 * self.delta0 * abs(Omega)
+        return self.c0 * mean_sq_q + self.c_d * mean_sq_1 + load * mean_sq_2
+
+    def p_eff_rigid(self, Omega: float) -> float:
+        """Mean-speed condition (19): p_eff whose mean torque meets the rigid-rotation losses [Pa]."""
+        return self.rigid_losses(Omega) * 4.0 * math.pi / self.swept_volume
+
+    def p_eff_with_vibration(self, Omega: float, a2: float) -> float:
+        """Mean-speed condition (26): (19) plus the dampers' power on the vibration, ``P / Omega`` [Pa]."""
+        return (self.rigid_losses(Omega) + self.oscillation_power(Omega, a2) / Omega) * 4.0 * math.pi / self.swept_volume
+
+    # --- constant-coefficient model ----------------------------------------------------------
+    def constant_coefficient_twist(self, Omega: float, p_eff: float) -> float:
+        """Order-1 twist amplitude ``|theta - psi|`` of the constant-coefficient model (``I_E = I0``) [rad].
+
+        Exact for that linear model: ``(K - Omega^2 M + i Omega C) X = (G, 0)`` with the order-1
+        gas torque ``G`` only.
+        """
+        m = np.diag([self.J1, self.J2])
+        k = self.k0 * np.array([[1.0, -1.0], [-1.0, 1.0]])
+        x = np.linalg.solve(k - Omega**2 * m + 1j * Omega * self.damping_matrix(Omega),
+                            np.array([self.order1_torque(p_eff, Omega, inertia=False), 0.0]))
+        return float(abs(x[0] - x[1]))
+
+    def dimensionless(self) -> dict[str, float]:
+        """The paper's dimensionless groups (Sec. 4)."""
+        return {
+            "epsilon": self.epsilon,
+            "J_L": self.J2 / self.I0,
+            "nu0": self.J2 / (self.J1 + self.J2),
+            "zeta0": self.c0 / (2.0 * math.sqrt(self.k0 * self.I0)),
+            "omega0": self.omega0,
+            "I1_over_epsilon_I0": self.I1 / (self.epsilon * self.I0),
+        }
+
+
+def linearize(config: Config) -> LinearizedModel:
+    """The linearized model of a 2-DOF config (``model: flexible``, one cylinder).
+
+    Raises
+    ------
+    ModelError
+        If the config is not the 2-DOF flexible model.
+    """
+    from .base import build_model
+
+    if config.model != "flexible" or config.cylinders != 1:
+        raise ModelError(f"linearize: the linearized model (Eq. 14) is the 2-DOF model: needs model: flexible with "
+                         f"one cylinder, got model {config.model!r} with {config.cylinders} cylinders")
+    derived = build_model(config).derived()
+    e = config.engine
+    gas0, gas1 = _order1_gas_torque(config)
+    return LinearizedModel(
+        I0=derived["mean_inertia"],
+        epsilon=derived["inertia_variation"],
+        J1=derived["mean_inertia"] + e.valvetrain_inertia,
+        J2=derived["load_inertia"],
+        I1=_inertia_cos1(config),
+        k0=config.crankshaft.output_stiffness,
+        c0=derived["output_damping"],
+        c_d=e.cylinder_damping,
+        c_L=config.load.damping,
+        beta0=derived["load_constant"],
+        gamma0=derived["load_linear"],
+        delta0=derived["load_quadratic"],
+        swept_volume=derived["swept_volume"],
+        gas0=gas0,
+        gas1=gas1,
+        config_name=config.name,
+    )
+
+
+def _order1_gas_torque(config: Config) -> tuple[complex, complex]:
+    """``(G(0), dG/dp_eff)`` of the order-1 gas torque, by Gauss–Legendre quadrature on each stroke."""
+    import casadi as ca
+
+    from ..physics import cycle
+
+    e = config.engine
+    cyl = cycle.Cylinder(B=e.bore, r=e.crank_radius, l=e.rod_length, r_c=e.compression_ratio,
+                         k=e.polytropic_index, p_a=e.ambient_pressure)
+    beta, p = ca.SX.sym("beta"), ca.SX.sym("p_eff")
+    torque = ca.Function("M_D", [beta, p], [cycle.driving_torque(beta, p, cyl)])
+    x, w = np.polynomial.legendre.leggauss(_NODES_PER_STROKE)
+    nodes = np.concatenate([(x + 1.0 + 2.0 * k) * math.pi / 2.0 for k in range(4)])
+    weights = np.tile(w * math.pi / 2.0, 4)
+    kernel = weights * np.exp(-1j * nodes) / (2.0 * math.pi)  # G = (1/2pi) int_0^4pi M_D e^{-i theta}
+    g0 = complex(kernel @ np.asarray(torque(nodes, 0.0)).ravel())
+    g1 = complex(kernel @ np.asarray(torque(nodes, 1.0e5)).ravel()) - g0
+    return g0, g1 / 1.0e5
+
+
+def _inertia_cos1(config: Config) -> float:
+    """``cos alpha`` Fourier coefficient of the exact ``I_E`` [kg m^2] (trapezoid: spectral here)."""
+    import casadi as ca
+
+    from ..physics import kinematics
+
+    e = config.engine
+    throw = kinematics.SliderCrank(r=e.crank_radius, l=e.rod_length, m_p=e.piston_mass, m_r=e.rod_mass,
+                                   l_G=e.rod_cg_from_crankpin, I_G=e.rod_inertia_cg, I_c=e.crank_inertia)
+    alpha = ca.SX.sym("alpha")
+    i_e = ca.Function("I_E", [alpha], [kinematics.equivalent_inertia(alpha, throw)])
+    grid = np.linspace(0.0, 2.0 * math.pi, 720, endpoint=False)
+    return float(2.0 * np.mean(np.asarray(i_e(grid)).ravel() * np.cos(grid)))
