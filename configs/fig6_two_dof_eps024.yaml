@@ -26,7 +26,7 @@ engine:
   cylinder_damping: 0.0
 crankshaft:
   output_stiffness: 6868.5315
-  output_damping_ratio: 0.10
+  output_damping_ratio: 0.20
 load:
   flywheel_inertia: 0.018888462
   damping: 0.0

@@ -13,6 +13,7 @@ from .analysis.modes import chain_modes, modes
 from .config import Config, json_schema, load_config
 from .errors import ConfigError, ConvergenceError, InputError, ModelError, SolverError
 from .models import EngineModel, build_model, parameter_table
+from .models.linearized import LinearizedModel, linearize
 from .results import Branch, ModalResult, PeriodicOrbit, SimulationResult, SpecialPoint
 from .solvers.continuation import continuation
 from .solvers.periodic import NoSteadyState, energy_balance_speed, steady_state
@@ -28,6 +29,7 @@ __all__ = [
     "ConvergenceError",
     "EngineModel",
     "InputError",
+    "LinearizedModel",
     "ModelError",
     "NoSteadyState",
     "PeriodicOrbit",
@@ -37,6 +39,7 @@ __all__ = [
     "chain_modes",
     "energy_balance_speed",
     "json_schema",
+    "linearize",
     "load_config",
     "modes",
     "parameter_table",

@@ -148,3 +148,29 @@ def plot_frequency_response(curves, path: str | Path, title: str = "", sigma_ran
     out = _save(fig, path)
     plt.close(fig)
     return out
+
+
+def plot_response_families(panels, path: str | Path, title: str = "") -> Path:
+    """Side-by-side frequency responses (paper Fig. 7): ``panels`` is a list of
+    ``(panel title, [(label, ResponseCurve), ...])``; stable solid, unstable dashed."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4.2), squeeze=False)
+    for ax, (panel_title, family) in zip(axes[0], panels):
+        for n, (label, curve) in enumerate(family):
+            for seg in np.unique(curve.segment):
+                mask = curve.segment == seg
+                sig, amp, st = curve.sigma[mask], curve.twist_amplitude[mask], curve.stable[mask]
+                edges = [0, *(np.flatnonzero(st[1:] != st[:-1]) + 1), len(st)]
+                for first, (lo, hi) in enumerate(zip(edges[:-1], edges[1:])):
+                    part = slice(max(lo - 1, 0), hi)
+                    ax.plot(sig[part], amp[part], "-" if st[lo] else "--", color=f"C{n}", lw=1.3,
+                            label=label if (first == 0 and seg == curve.segment.min()) else None)
+        ax.set_title(panel_title, fontsize=9)
+        ax.set_xlabel("detuning sigma = (omega - 1)/eps")
+        ax.set_ylabel("order-1 twist amplitude [rad]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"{title} (solid stable, dashed unstable)", fontsize=9)
+    out = _save(fig, path)
+    plt.close(fig)
+    return out
