@@ -1,11 +1,12 @@
 # Fig. 6 of the paper (Sec. 5.1): the 2-DOF model (Eqs. 4, 5) with eps = 0.24. The paper does not
-# print its parameter values; these are ours, chosen as for Fig. 4 but with the larger inertia variation, a stiffer shaft and more damping to keep the
-# twist moderate; documented in docs/linear_analysis.md. Dimensionless groups (Sec. 4):
+# print its parameter values; these are ours (docs/linear_analysis.md): as for Fig. 4 but with the
+# larger inertia variation, and a stiffer, better damped shaft to keep the twist near 0.15 rad.
+# Dimensionless groups (Sec. 4):
 #   eps = (m2 + m_p) r^2 / (2 I0) = 0.2400     (crank_inertia sets I0 = 1.8888e-3 kg m^2)
 #   J_L = I_L / I0 = 10                         (flywheel_inertia)
 #   omega0 = sqrt(k0 (I_L + I0)/(I_L I0)) = 2000 rad/s  (output_stiffness)
-#   zeta0 = c0 / (2 sqrt(k0 I0)) = 0.10, no absolute damping (c_d = c_L = 0), I_V = 0
-#   light load as for Fig. 4: M_R = 1 N m + 0.002 N m s * w (5 N m at omega0)
+#   zeta0 = c0 / (2 sqrt(k0 I0)) = 0.20, no absolute damping (c_d = c_L = 0), I_V = 0
+#   light load as for Fig. 4: M_R = 1 N m + 0.002 N m s * w (5 N m at omega0, 1.56 bar by Eq. 19)
 name: "Fig. 6: 2-DOF model, eps = 0.24"
 model: flexible
 inertia: exact

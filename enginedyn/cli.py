@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -248,7 +249,8 @@ def _cmd_modes(args) -> int:
     if args.plot:
         from .plotting import plot_campbell
 
-        plot_campbell(result, args.plot, **({} if args.max_speed is None else {"max_speed_rpm": args.max_speed * 30 / 3.141592653589793}))
+        rpm = {} if args.max_speed is None else {"max_speed_rpm": args.max_speed * 30.0 / math.pi}
+        plot_campbell(result, args.plot, **rpm)
     summary = result.summary()
     summary["campbell"] = {"orders": summary["campbell"]["orders"], "n_crossings": len(summary["campbell"]["crossings"])}
     sys.stdout.write(json.dumps(to_jsonable(summary), indent=2) + "\n")  # crossings only in --json F

@@ -45,7 +45,7 @@ def main() -> None:
             print(f"{name} = {value:<8g} peak twist {peak['twist_amplitude']:.4f} rad at sigma {peak['sigma']:+.3f}, "
                   f"p_eff {peak['p_eff'] / 1e5:.3f} bar; unstable points: {int(np.sum(~curve.stable))}")
         panels.append((f"({'ab'[panel]}) effect of {name} (multiple scales, Eq. 26)", family))
-    plot_response_families(panels, out / "fig7_parameter_effects.png", title=config.name)
+    plot_response_families(panels, out / "fig7_parameter_effects.png", title=f"Fig. 7 on {config.name}")
     write_csv(out / "fig7_parameter_effects.csv", {k: np.concatenate([c[k] for c in columns]) for k in columns[0]})
     print(f"wrote {out / 'fig7_parameter_effects.png'} and {out / 'fig7_parameter_effects.csv'}")
 

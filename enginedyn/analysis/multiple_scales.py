@@ -13,6 +13,7 @@ order-1 torque on the throw)::
     q2 = -I0 Omega / (4 m2 omega0)          (parametric excitation by I0 eps cos 2 theta)
     q3 = g_c / (2 Omega m2 eps omega0)      (order-1 forcing)
     q4 = g_s / (2 Omega m2 eps omega0)
+    sigma -> (omega^2 - 1)/(2 eps omega)     (= sigma to first order)
 
 The mean speed couples in through (19) (rigid losses only) or (26) (plus the dampers' power on
 the vibration). Derivation, checks and where the paper's print differs: ``docs/linear_analysis.md``.
@@ -36,8 +37,6 @@ class SlowFlow:
     ``sigma`` is the detuning coefficient of (22), ``(omega^2 - 1)/(2 eps omega)``: the paper's
     ``(omega - 1)/eps`` to first order, and exact for the constant-coefficient part of the
     response (it keeps ``omega0 + Omega`` where the first-order form has ``2 Omega``).
-    ``dsigma_da2`` is ``d sigma / d(a^2)`` at fixed p_eff: 0 under (19); under (26) the mean
-    speed drops as the vibration absorbs power, which makes the detuning amplitude-dependent.
     """
 
     q1: float
@@ -45,7 +44,6 @@ class SlowFlow:
     q3: float
     q4: float
     sigma: float
-    dsigma_da2: float = 0.0
 
     @property
     def forcing(self) -> complex:
@@ -60,13 +58,22 @@ class SlowFlow:
         return da, dgamma
 
     def jacobian(self, a: float, gamma: float) -> np.ndarray:
-        """Jacobian of ``(a', gamma')`` w.r.t. ``(a, gamma)``, with ``sigma = sigma(a^2)`` to first order."""
+        """Jacobian of ``(a', gamma')`` w.r.t. ``(a, gamma)`` at fixed mean speed (the paper's stability)."""
         s, c = math.sin(gamma), math.cos(gamma)
         return np.array([
             [self.q1 + self.q2 * math.sin(2 * gamma), 2 * self.q2 * a * math.cos(2 * gamma) + self.q3 * c + self.q4 * s],
-            [2 * a * self.dsigma_da2 - (self.q4 * s + self.q3 * c) / a**2,
-             -2 * self.q2 * math.sin(2 * gamma) + (self.q4 * c - self.q3 * s) / a],
+            [-(self.q4 * s + self.q3 * c) / a**2, -2 * self.q2 * math.sin(2 * gamma) + (self.q4 * c - self.q3 * s) / a],
         ])
+
+    def jacobian_with_speed(self, a: float, gamma: float, speed: "SpeedEquation") -> np.ndarray:
+        """Jacobian of ``(a', gamma', sigma')`` w.r.t. ``(a, gamma, sigma)``: the slow flow with the
+        mean-speed equation of (26) (the non-ideal coupling; ``gamma'`` has ``d/d sigma = 1``)."""
+        jac = np.zeros((3, 3))
+        jac[:2, :2] = self.jacobian(a, gamma)
+        jac[1, 2] = 1.0
+        jac[2, 0] = 2.0 * a * speed.dsigma_da2
+        jac[2, 2] = speed.dsigma_dsigma
+        return jac
 
     def constant_solution(self) -> tuple[float, float]:
         """The constant solution ``(a0, gamma0)`` of (21)–(22) for this forcing and detuning.
@@ -108,7 +115,32 @@ class SlowFlow:
         return np.linalg.eigvals(self.jacobian(a, gamma))
 
 
-def slow_flow(model: LinearizedModel, Omega: float, p_eff: float, dsigma_da2: float = 0.0) -> SlowFlow:
+@dataclass(frozen=True)
+class SpeedEquation:
+    """The mean-speed equation linearized at a constant solution, in the slow time ``T1``.
+
+    The rigid mode gains energy at the rate ``Omega [M_D mean - (26) losses]``, so
+    ``(J1 + J2) Omega' = V_d/(4 pi) (p_eff - p26(Omega, a^2))`` (the change of the vibration's own
+    energy is left out: it is slow). In the detuning ``sigma`` of :class:`SlowFlow`:
+    ``sigma' = k (p_eff - p26)`` with ``k = V_d/(4 pi (J1 + J2) eps omega0) d sigma/d Omega``.
+    """
+
+    dsigma_da2: float  # d sigma' / d(a^2) = -k dp26/d(a^2)
+    dsigma_dsigma: float  # d sigma' / d sigma = -k dp26/d sigma at fixed a^2
+
+
+def speed_equation(model: LinearizedModel, Omega: float, a2: float) -> SpeedEquation:
+    """:class:`SpeedEquation` of (26) at mean speed ``Omega`` [rad/s] and ``a^2`` [rad^2]."""
+    w0, eps = model.omega0, model.epsilon
+    dsigma_domega = (Omega**2 + w0**2) / (2.0 * Omega**2 * w0 * eps)
+    k = model.swept_volume / (4.0 * math.pi * (model.J1 + model.J2) * eps * w0) * dsigma_domega
+    h = 1e-6 * Omega
+    dp_domega = (model.p_eff_with_vibration(Omega + h, a2) - model.p_eff_with_vibration(Omega - h, a2)) / (2.0 * h)
+    dp_da2 = model.p_eff_with_vibration(Omega, a2 + 1.0) - model.p_eff_with_vibration(Omega, a2)  # affine in a^2
+    return SpeedEquation(dsigma_da2=-k * dp_da2, dsigma_dsigma=-k * dp_domega / dsigma_domega)
+
+
+def slow_flow(model: LinearizedModel, Omega: float, p_eff: float) -> SlowFlow:
     """The slow-flow coefficients at mean speed ``Omega`` [rad/s] and ``p_eff`` [Pa]."""
     eps, w0, m2 = model.epsilon, model.omega0, model.modal_mass
     g = model.order1_torque(p_eff, Omega)
@@ -119,7 +151,6 @@ def slow_flow(model: LinearizedModel, Omega: float, p_eff: float, dsigma_da2: fl
         q3=g.real / scale,
         q4=-g.imag / scale,
         sigma=(Omega**2 - w0**2) / (2.0 * Omega * w0 * eps),
-        dsigma_da2=dsigma_da2,
     )
 
 
@@ -138,7 +169,7 @@ class ResponsePoint:
     gamma: float
     twist_amplitude: float
     stable: bool
-    eigenvalues: tuple[complex, complex]
+    eigenvalues: tuple[complex, ...]  # 2 (fixed speed, (19)) or 3 (with the speed equation, (26))
 
 
 def frequency_response(model: LinearizedModel, sigmas: Sequence[float],
@@ -149,30 +180,33 @@ def frequency_response(model: LinearizedModel, sigmas: Sequence[float],
     constant solution. (26): ``p_eff`` also pays the dampers' power on the vibration, affine in
     ``a^2``; with the forcing affine in ``p_eff`` the amplitude solves a quadratic in ``a^2`` (0, 1
     or 2 solutions per sigma). Points with ``p_eff < 0`` are dropped. Stability: eigenvalues of
-    the slow-flow Jacobian at fixed ``p_eff`` (under (26) with ``d sigma/d a^2`` from (26)).
+    the slow-flow Jacobian at fixed speed under (19) (the paper's), and of the slow flow with the
+    mean-speed equation at fixed ``p_eff`` under (26) (:meth:`SlowFlow.jacobian_with_speed`).
     """
     points = []
     for sigma in sigmas:
         Omega = model.omega0 * (1.0 + model.epsilon * sigma)
-        for p_eff, a2, dsigma in _solutions(model, Omega, condition):
+        for p_eff in _pressures(model, Omega, condition):
             if p_eff < 0.0:
                 continue
-            flow = slow_flow(model, Omega, p_eff, dsigma)
+            flow = slow_flow(model, Omega, p_eff)
             a, gamma = flow.constant_solution()
-            eig = flow.eigenvalues(a, gamma)
+            if condition == "26":
+                eig = np.linalg.eigvals(flow.jacobian_with_speed(a, gamma, speed_equation(model, Omega, a * a)))
+            else:
+                eig = flow.eigenvalues(a, gamma)
             points.append(ResponsePoint(
                 sigma=float(sigma), omega=Omega / model.omega0, mean_speed=Omega, p_eff=p_eff, a=a, gamma=gamma,
                 twist_amplitude=(1.0 + model.ratio) * a, stable=bool(np.all(eig.real < 0.0)),
-                eigenvalues=(complex(eig[0]), complex(eig[1])),
+                eigenvalues=tuple(complex(e) for e in eig),
             ))
     return points
 
 
-def _solutions(model: LinearizedModel, Omega: float, condition: str) -> list[tuple[float, float, float]]:
-    """``(p_eff, a^2, d sigma/d a^2)`` of the constant solutions at speed ``Omega``."""
-    p19 = model.p_eff_rigid(Omega)
+def _pressures(model: LinearizedModel, Omega: float, condition: str) -> list[float]:
+    """p_eff [Pa] of the constant solutions at speed ``Omega``."""
     if condition == "19":
-        return [(p19, float("nan"), 0.0)]
+        return [model.p_eff_rigid(Omega)]
     if condition != "26":
         raise ValueError(f"condition: '19' or '26', got {condition!r}")
     # (26): p = p0 + p1 a^2; forcing F = F(p) affine; w = (A conj F - q2 F)/D; |w|^2 = a^2
@@ -187,17 +221,4 @@ def _solutions(model: LinearizedModel, Omega: float, condition: str) -> list[tup
     h0 = big_a * f0.conjugate() - flow.q2 * f0
     h1 = big_a * f1.conjugate() - flow.q2 * f1
     roots = np.roots([abs(h1) ** 2, 2.0 * (h0 * h1.conjugate()).real - d**2, abs(h0) ** 2])
-    out = []
-    for s in sorted(r.real for r in roots if abs(r.imag) <= 1e-12 * max(1.0, abs(r)) and r.real >= 0.0):
-        out.append((p0 + p1 * s, s, _dsigma_da2(model, Omega, s)))
-    return out
-
-
-def _dsigma_da2(model: LinearizedModel, Omega: float, a2: float) -> float:
-    """``d sigma / d(a^2)`` at fixed p_eff on (26): ``-(dp/da^2)/(dp/dOmega) d sigma/dOmega``."""
-    h = 1e-6 * Omega
-    dp_domega = (model.p_eff_with_vibration(Omega + h, a2) - model.p_eff_with_vibration(Omega - h, a2)) / (2 * h)
-    dp_da2 = model.p_eff_with_vibration(Omega, a2 + 1.0) - model.p_eff_with_vibration(Omega, a2)
-    w0 = model.omega0
-    dsigma_domega = (Omega**2 + w0**2) / (2.0 * Omega**2 * w0 * model.epsilon)
-    return -dp_da2 / dp_domega * dsigma_domega
+    return [p0 + p1 * s for s in sorted(r.real for r in roots if abs(r.imag) <= 1e-12 * max(1.0, abs(r)) and r.real >= 0.0)]

@@ -119,28 +119,33 @@ class LinearizedModel:
         """Torque of the absolute dampers and the load at the rigid rotation [N m]."""
         return (self.c_d + self.c_L) * Omega + self.beta0 + self.gamma0 * Omega + self.delta0 * Omega * abs(Omega)
 
-    def inertia_response(self, Omega: float) -> np.ndarray:
-        """Amplitudes ``X`` [rad] of ``x = X sin 2 Omega t`` forced by ``-E Omega^2 sin 2 Omega t`` (undamped).
+    def inertia_response(self, Omega: float, damped: bool = True) -> np.ndarray:
+        """Complex amplitudes ``X`` [rad] of ``x = Im(X e^{2 i Omega t})`` forced by ``-E Omega^2 sin 2 Omega t``.
 
-        The rigid part ``E/(4 (J1 + J2))`` and the shaft mode's ``1/(4 Omega^2 - omega0^2)`` (paper Eq. 18).
+        Undamped (``damped=False``) this is the zero-order solution of the paper's Eq. (18): the
+        rigid part ``E/(4 (J1 + J2))`` and the shaft mode's ``1/(4 omega^2 - 1)``, singular at
+        omega = 1/2. The damped response (default) is finite there; (26) uses it.
         """
         e = self.epsilon * self.I0
-        w2 = 4.0 * Omega**2
-        k = np.array([[self.k0 - w2 * self.J1, -self.k0], [-self.k0, self.k0 - w2 * self.J2]])
-        return np.linalg.solve(k, np.array([-e * Omega**2, 0.0]))
+        w = 2.0 * Omega
+        k = self.k0 * np.array([[1.0, -1.0], [-1.0, 1.0]]) - w**2 * np.diag([self.J1, self.J2])
+        if damped:
+            k = k + 1j * w * self.damping_matrix(Omega)
+        return np.linalg.solve(k.astype(complex), np.array([-e * Omega**2, 0.0], dtype=complex))
 
     def oscillation_power(self, Omega: float, a2: float) -> float:
         """Mean power of the dampers on the vibration, ``<c0 q'^2> + <c_d x1'^2> + <(c_L + M_R,w) x2'^2>`` [W].
 
-        Evaluated on the zero-order solution: the inertia-forced ``X sin 2 Omega t`` and the shaft
-        mode ``a cos(Omega t - gamma) (1, -r)`` with ``a2 = a^2`` [rad^2]; the two are orthogonal.
+        Evaluated on the zero-order solution: the inertia-forced ``Im(X e^{2 i Omega t})`` (damped,
+        see :meth:`inertia_response`) and the shaft mode ``a cos(Omega t - gamma) (1, -r)`` with
+        ``a2 = a^2`` [rad^2]; the two are orthogonal.
         ``M_R,w = gamma0 + 3 delta0 Omega`` is the slope of the mean power ``<M_R(psi') psi'>``.
         """
         x = self.inertia_response(Omega)
         r = self.ratio
-        mean_sq_1 = 2.0 * Omega**2 * x[0] ** 2 + 0.5 * Omega**2 * a2
-        mean_sq_2 = 2.0 * Omega**2 * x[1] ** 2 + 0.5 * Omega**2 * r**2 * a2
-        mean_sq_q = 2.0 * Omega**2 * (x[0] - x[1]) ** 2 + 0.5 * Omega**2 * (1.0 + r) ** 2 * a2
+        mean_sq_1 = 2.0 * Omega**2 * abs(x[0]) ** 2 + 0.5 * Omega**2 * a2
+        mean_sq_2 = 2.0 * Omega**2 * abs(x[1]) ** 2 + 0.5 * Omega**2 * r**2 * a2
+        mean_sq_q = 2.0 * Omega**2 * abs(x[0] - x[1]) ** 2 + 0.5 * Omega**2 * (1.0 + r) ** 2 * a2
         load = self.c_L + self.gamma0 + 3.0 * self.delta0 * abs(Omega)
         return self.c0 * mean_sq_q + self.c_d * mean_sq_1 + load * mean_sq_2
 

@@ -3,7 +3,7 @@
 The nonlinear branch is a continuation in p_eff of the 2-DOF model (Eqs. 4, 5, exact I_E) from
 2 bar on the resonance's lower flank, over its fold at the peak. Recorded numbers
 (configs/fig4_two_dof_eps005.yaml): nonlinear fold at p_eff = 3.122 bar, sigma = -0.080, peak
-twist 0.1234 rad; (26): fold 3.175 bar at sigma = -0.101, peak 0.1248 rad; (19): peak 0.1104 rad
+twist 0.1234 rad; (26): fold 3.174 bar at sigma = -0.101, peak 0.1248 rad; (19): peak 0.1104 rad
 at p_eff = 0.933 bar and no fold.
 """
 

@@ -127,3 +127,18 @@ def test_frequency_response_26_has_a_fold_in_p_eff_19_has_none(model):
     k = int(np.argmax(p26))
     assert 0 < k < len(low) - 1  # an interior maximum of p_eff: a fold
     assert low[k - 5].stable and not low[k + 5].stable  # stable below the fold, unstable above
+
+
+@pytest.mark.parametrize("name, lo, hi, band", [(FIG4, -1.0, 1.0, 0.03), ("fig6_two_dof_eps024.yaml", -2.05, 0.5, 0.08)])
+def test_26_is_stable_where_p_eff_rises_with_the_speed(name, lo, hi, band):
+    # with the mean-speed equation the stability changes at the folds of p_eff (Sommerfeld effect),
+    # up to the O(eps) speed dependence of q1..q4 left out of the Jacobian
+    model = linearize(enginedyn.load_config(raw_config(name)))
+    points = [p for p in frequency_response(model, np.linspace(lo, hi, 501), "26") if p.twist_amplitude < 0.5]
+    sigma = np.array([p.sigma for p in points])
+    rising = np.diff([p.p_eff for p in points]) > 0
+    stable = np.array([p.stable for p in points])[:-1]
+    folds = sigma[1:-1][rising[1:] != rising[:-1]]
+    assert len(folds) >= 1 and np.count_nonzero(~rising) > 10 and np.count_nonzero(rising) > 10
+    mismatch = sigma[:-1][stable != rising]
+    assert all(np.min(np.abs(folds - s)) < band for s in mismatch)
