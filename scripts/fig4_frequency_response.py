@@ -5,7 +5,9 @@ periodic steady states in p_eff by continuation), 3 the constant-coefficient mod
 scales with (26). Writes <out>/<stem>.png (twist amplitude vs sigma; sigma vs p_eff) and
 <out>/<stem>.csv (one row per point: curve, segment, sigma, p_eff, mean_speed, twist_amplitude, stable).
 
-    python scripts/fig4_frequency_response.py [--config configs/fig4_two_dof_eps005.yaml] [--out DIR]
+    python scripts/fig4_frequency_response.py --out results/fig4 --max-points 400
+    python scripts/fig4_frequency_response.py --config configs/fig6_two_dof_eps024.yaml --out results/fig6 \
+        --sigma -2.5 2.5 --p-range 0.7e5 30e5 --max-points 400
 """
 
 import argparse
