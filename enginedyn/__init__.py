@@ -7,12 +7,15 @@ Public API::
     orbit = enginedyn.steady_state(config)          # periodic steady state, Floquet multipliers
     result = enginedyn.simulate(config, duration=5.0)
     sens = enginedyn.sensitivity(config)              # d(outputs)/d(every parameter) by AD
+    chain = enginedyn.modes(config)                 # natural frequencies of the flexible chain
 """
 
+from .analysis.modes import chain_modes, modes
 from .config import Config, json_schema, load_config
 from .errors import ConfigError, ConvergenceError, InputError, ModelError, SolverError
 from .models import EngineModel, build_model, parameter_table
-from .results import Branch, PeriodicOrbit, Sensitivities, SimulationResult, SpecialPoint
+from .models.linearized import LinearizedModel, linearize
+from .results import Branch, ModalResult, PeriodicOrbit, Sensitivities, SimulationResult, SpecialPoint
 from .solvers.continuation import continuation
 from .solvers.periodic import NoSteadyState, energy_balance_speed, steady_state
 from .solvers.sensitivity import sensitivity
@@ -20,6 +23,7 @@ from .solvers.simulate import simulate
 
 __all__ = [
     "Branch",
+    "ModalResult",
     "SpecialPoint",
     "continuation",
     "Config",
@@ -27,6 +31,7 @@ __all__ = [
     "ConvergenceError",
     "EngineModel",
     "InputError",
+    "LinearizedModel",
     "ModelError",
     "NoSteadyState",
     "PeriodicOrbit",
@@ -34,9 +39,12 @@ __all__ = [
     "SimulationResult",
     "SolverError",
     "build_model",
+    "chain_modes",
     "energy_balance_speed",
     "json_schema",
+    "linearize",
     "load_config",
+    "modes",
     "parameter_table",
     "sensitivity",
     "simulate",

@@ -103,3 +103,96 @@ def plot_tornado(result, path: str | Path, top: int = 12) -> Path:
     out = _save(fig, path)
     plt.close(fig)
     return out
+
+
+def plot_campbell(result, path: str | Path, max_speed_rpm: float = 8000.0) -> Path:
+    """Campbell diagram: natural frequencies (horizontal) and engine orders 0.5..12 (rays) vs speed.
+
+    Crossings inside the speed range are marked; speed [rpm] on the x axis, frequency [Hz] on y.
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7.5, 5))
+    rpm = np.array([0.0, max_speed_rpm])
+    f = np.asarray(result.natural_frequencies_hz, dtype=float)
+    f_top = 1.1 * max(float(f.max()), float(max(result.campbell_orders)) * max_speed_rpm / 60.0)
+    for nu in result.campbell_orders:
+        whole = float(nu).is_integer()
+        ax.plot(rpm, nu * rpm / 60.0, color="0.35" if whole else "0.7", lw=0.8 if whole else 0.5)
+        end = min(max_speed_rpm, f_top * 60.0 / nu)
+        if whole and nu % 2 == 0:
+            ax.text(end, nu * end / 60.0, f"{nu:g}", fontsize=6, color="0.3", ha="left", va="bottom")
+    for m, fm in enumerate(f, start=1):
+        ax.axhline(fm, color=f"C{(m - 1) % 10}", lw=1.3, label=f"mode {m}: {fm:.1f} Hz")
+    inside = [c for c in result.campbell if c["speed_rpm"] <= max_speed_rpm]
+    ax.plot([c["speed_rpm"] for c in inside], [c["frequency_hz"] for c in inside], "o", ms=3.5, color="C3",
+            mfc="none", label="crossings")
+    ax.set_xlim(0, max_speed_rpm)
+    ax.set_ylim(0, f_top)
+    ax.set_xlabel("engine speed [rpm]")
+    ax.set_ylabel("frequency [Hz]")
+    ax.set_title(f"{result.config_name or 'Campbell diagram'}: orders 0.5-12 (labels every 2nd)", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left")
+    ax.grid(alpha=0.3)
+    out = _save(fig, path)
+    plt.close(fig)
+    return out
+
+
+def plot_frequency_response(curves, path: str | Path, title: str = "", sigma_range: tuple[float, float] | None = None) -> Path:
+    """Frequency-response diagram (paper Figs. 4, 6): (a) order-1 twist amplitude vs detuning sigma,
+    (b) sigma vs p_eff. Stable parts solid, unstable dashed; ``curves`` are ``ResponseCurve`` objects."""
+    plt = _pyplot()
+    fig, (ax_a, ax_b) = plt.subplots(1, 2, figsize=(11, 4.3))
+    for curve in curves:
+        color = f"C{curve.number - 1}"
+        for seg in np.unique(curve.segment):
+            mask = curve.segment == seg
+            sig, amp, p, st = curve.sigma[mask], curve.twist_amplitude[mask], curve.p_eff[mask] / 1e5, curve.stable[mask]
+            # runs of equal stability, each drawn as one line (so that dashes show), sharing end points
+            edges = [0, *(np.flatnonzero(st[1:] != st[:-1]) + 1), len(st)]
+            for first, (lo, hi) in enumerate(zip(edges[:-1], edges[1:])):
+                part = slice(max(lo - 1, 0), hi)
+                label = curve.label if (first == 0 and seg == curve.segment.min()) else None
+                style = "-" if st[lo] else "--"
+                ax_a.plot(sig[part], amp[part], style, color=color, lw=1.3, label=label)
+                ax_b.plot(p[part], sig[part], style, color=color, lw=1.3)
+    for ax in (ax_a, ax_b):
+        ax.grid(alpha=0.3)
+    if sigma_range is not None:
+        ax_a.set_xlim(*sigma_range)
+        ax_b.set_ylim(*sigma_range)
+    ax_a.set_xlabel("detuning sigma = (omega - 1)/eps")
+    ax_a.set_ylabel("order-1 twist amplitude |theta - psi| [rad]")
+    ax_a.legend(fontsize=7)
+    ax_b.set_xlabel("mean effective pressure [bar]")
+    ax_b.set_ylabel("detuning sigma of the mean speed")
+    fig.suptitle(f"{title} (solid stable, dashed unstable)", fontsize=9)
+    out = _save(fig, path)
+    plt.close(fig)
+    return out
+
+
+def plot_response_families(panels, path: str | Path, title: str = "") -> Path:
+    """Side-by-side frequency responses (paper Fig. 7): ``panels`` is a list of
+    ``(panel title, [(label, ResponseCurve), ...])``; stable solid, unstable dashed."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4.2), squeeze=False)
+    for ax, (panel_title, family) in zip(axes[0], panels):
+        for n, (label, curve) in enumerate(family):
+            for seg in np.unique(curve.segment):
+                mask = curve.segment == seg
+                sig, amp, st = curve.sigma[mask], curve.twist_amplitude[mask], curve.stable[mask]
+                edges = [0, *(np.flatnonzero(st[1:] != st[:-1]) + 1), len(st)]
+                for first, (lo, hi) in enumerate(zip(edges[:-1], edges[1:])):
+                    part = slice(max(lo - 1, 0), hi)
+                    ax.plot(sig[part], amp[part], "-" if st[lo] else "--", color=f"C{n}", lw=1.3,
+                            label=label if (first == 0 and seg == curve.segment.min()) else None)
+        ax.set_title(panel_title, fontsize=9)
+        ax.set_xlabel("detuning sigma = (omega - 1)/eps")
+        ax.set_ylabel("order-1 twist amplitude [rad]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(f"{title} (solid stable, dashed unstable)", fontsize=9)
+    out = _save(fig, path)
+    plt.close(fig)
+    return out

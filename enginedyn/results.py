@@ -131,6 +131,17 @@ class PeriodicOrbit:
             "parameters": self.parameters,
         }
 
+    def order_amplitude(self, output: str, order: float) -> float:
+        """Amplitude of engine order ``order`` (per revolution) of a waveform, e.g. ``twist_1_load``.
+
+        ``|(2/T) int_0^T y(t) exp(-i order omega t) dt|`` with the mean speed ``omega = 4 pi/T``,
+        by the trapezoid rule on the waveform samples in time.
+        """
+        t = np.asarray(self.waveforms["time_s"], dtype=float)
+        y = np.asarray(self.waveforms[output], dtype=float)
+        integrand = y * np.exp(-1j * order * self.mean_speed * t)
+        return float(abs(2.0 / self.period * np.sum(0.5 * (integrand[1:] + integrand[:-1]) * np.diff(t))))
+
     def to_pandas(self):
         """Waveforms as a ``pandas.DataFrame`` indexed by crank angle [deg]."""
         import pandas as pd
@@ -183,6 +194,11 @@ class PeriodicOrbit:
         )
 
 
+def _output_twist(orbit: PeriodicOrbit) -> str:
+    """Name of the twist between the last throw and the load, ``twist_N_load``."""
+    return next(k for k in orbit.waveforms if k.startswith("twist_") and k.endswith("_load"))
+
+
 @dataclass(frozen=True)
 class SpecialPoint:
     """A special point of a branch: ``type`` is fold, period_doubling, neimark_sacker or stall."""
@@ -217,6 +233,7 @@ class Branch:
             "speed_min": orbit.speed_min,
             "speed_max": orbit.speed_max,
             "twist_max": orbit.twist_max,
+            "twist_order_1": orbit.order_amplitude(_output_twist(orbit), 1.0) if orbit.model == "flexible" else 0.0,
             "cyclic_irregularity": orbit.cyclic_irregularity,
             "max_multiplier": float(np.max(np.abs(mult))) if mult.size else float("nan"),
             "floquet_multipliers": [[float(m.real), float(m.imag)] for m in mult],
@@ -366,4 +383,59 @@ class MisfireEstimate:
         }
 
     def save(self, json_path: str | Path) -> Path:
+        return write_json(json_path, self.summary())
+
+
+@dataclass(frozen=True)
+class ModalResult:
+    """Natural frequencies and mode shapes of a flexible engine's torsional chain (SPEC §8 ``modes``).
+
+    The chain uses mean inertias and no damping. The rigid-body mode (0 Hz, uniform rotation)
+    is *excluded* from ``natural_frequencies_hz`` and ``mode_shapes`` and reported apart as
+    ``rigid_body_mode`` in the JSON.
+
+    Attributes
+    ----------
+    natural_frequencies_hz
+        Elastic natural frequencies [Hz], ascending, shape (N,) for N throws.
+    mode_shapes
+        One row per elastic mode, one column per coordinate (``coordinates``), scaled so that
+        the largest-magnitude entry is +1; shape (N, N + 1).
+    coordinates
+        ``theta_1 .. theta_N, psi`` (throws from the free end, then the load).
+    inertias, stiffnesses
+        The chain [kg m^2], [N m/rad]: ``stiffnesses[i]`` joins coordinates i and i + 1.
+    campbell_orders
+        Engine orders of the Campbell diagram.
+    campbell
+        Crossings ``{"mode", "order", "frequency_hz", "speed_rad_s", "speed_rpm"}`` sorted by speed.
+    """
+
+    natural_frequencies_hz: np.ndarray
+    mode_shapes: np.ndarray
+    coordinates: tuple[str, ...]
+    inertias: np.ndarray
+    stiffnesses: np.ndarray
+    campbell_orders: np.ndarray
+    campbell: list[dict]
+    config_name: str = ""
+
+    def summary(self) -> dict[str, Any]:
+        """The JSON result."""
+        f = np.asarray(self.natural_frequencies_hz, dtype=float)
+        return {
+            "natural_frequencies_hz": f.tolist(),
+            "natural_frequencies_rad_s": (2 * np.pi * f).tolist(),
+            "mode_shapes": np.asarray(self.mode_shapes, dtype=float).tolist(),
+            "coordinates": list(self.coordinates),
+            "rigid_body_mode": {"frequency_hz": 0.0, "shape": [1.0] * len(self.coordinates),
+                                "note": "excluded from natural_frequencies_hz and mode_shapes"},
+            "inertias": np.asarray(self.inertias, dtype=float).tolist(),
+            "stiffnesses": np.asarray(self.stiffnesses, dtype=float).tolist(),
+            "campbell": {"orders": np.asarray(self.campbell_orders, dtype=float).tolist(), "crossings": self.campbell},
+            "config": self.config_name,
+        }
+
+    def save(self, json_path: str | Path) -> Path:
+        """Write the JSON result (atomically)."""
         return write_json(json_path, self.summary())

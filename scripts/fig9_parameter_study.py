@@ -15,7 +15,6 @@ Writes fig9_parameter_study.png and one CSV per branch (points with d_mean_speed
 import argparse
 from pathlib import Path
 
-import numpy as np
 
 import enginedyn
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from enginedyn import InputError, build_model, load_config, sensitivity, steady_state
