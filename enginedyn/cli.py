@@ -101,6 +101,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--top", type=int, default=10, metavar="N", help="rows per output in the printed ranking (default 10)")
     p.add_argument("--json", dest="json_out", metavar="F", help="write values, derivatives and elasticities as JSON")
     p.add_argument("--plot", metavar="F", help="tornado plot of the elasticities to this PNG/PDF/SVG")
+    p = sub.add_parser("trace", help="synthetic measured crank-speed trace of the steady state (crank-wheel sensor)")
+    _add_common(p)
+    p.add_argument("--out", required=True, metavar="F", help="trace file to write: CSV, or MDF4 for .mf4")
+    p.add_argument("--cycles", type=int, default=4, metavar="N", help="engine cycles (default 4)")
+    p.add_argument("--noise-rel", type=float, default=1e-3, metavar="R", help="relative white speed noise (default 0.001)")
+    p.add_argument("--teeth", default="60-2", metavar="N-M", help="crank wheel: positions-missing (default 60-2)")
+    p.add_argument("--tooth-error-deg", type=float, default=0.05, metavar="E",
+                   help="standard deviation of the tooth edge positions [deg] (default 0.05)")
+    p.add_argument("--seed", type=int, default=None, metavar="S", help="random seed (default: fresh)")
+
+    p = sub.add_parser("identify", help="misfire levels and load torque from a speed trace (least squares)")
+    _add_common(p)
+    p.add_argument("trace", help="trace file (CSV or MDF4), or a directory of them (batch)")
+    p.add_argument("--json", dest="json_out", metavar="F", help="write the result JSON here (one trace)")
+    p.add_argument("--plot", metavar="F", help="measured vs fitted speed and the levels, to this PNG/PDF/SVG (one trace)")
+    p.add_argument("--tooth-error-deg", type=float, default=0.05, metavar="E",
+                   help="standard deviation of the crank wheel's edge positions [deg], 0 for an ideal encoder (default 0.05)")
+    p.add_argument("--jobs", type=int, default=1, metavar="N", help="batch: parallel processes (default 1)")
+    p.add_argument("--out", metavar="DIR", help="batch: result directory (default TRACE_DIR/identified)")
+    p.add_argument("--resume", action="store_true", help="batch: keep the results of an interrupted run")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
     p = sub.add_parser("modes", help="natural frequencies and mode shapes of the flexible chain (mean inertias)")
     _add_common(p)
     p.add_argument("--json", dest="json_out", metavar="F", help="write the result JSON here")
@@ -317,8 +339,86 @@ def _cmd_modes(args) -> int:
     return EXIT_OK
 
 
+def _cmd_trace(args) -> int:
+    from .io.traces import write_trace
+    from .sensor import CrankWheel, synthetic_trace
+    from .solvers.periodic import steady_solver, steady_state
+
+    config = _load(args)
+    wheel = CrankWheel.parse(args.teeth)
+    from .models import build_model
+
+    model = build_model(config)
+    orbit = steady_state(model)
+    columns = synthetic_trace(orbit, steady_solver(model).colloc, cycles=args.cycles, wheel=wheel,
+                              noise_rel=args.noise_rel, tooth_error_deg=args.tooth_error_deg, seed=args.seed)
+    path = write_trace(args.out, {k: columns[k] for k in ("crank_angle_deg", "speed_rad_s", "time_s")})
+    sys.stdout.write(json.dumps({"trace": str(path), "rows": int(columns["speed_rad_s"].size), "cycles": args.cycles,
+                                 "mean_speed": orbit.mean_speed, "misfire": _misfire_levels(model),
+                                 "load_torque": model.derived()["load_constant"]}, indent=2) + "\n")
+    return EXIT_OK
+
+
+def _misfire_levels(model) -> list[float]:
+    return [float(model.p0[model.parameter_index(f"operating_point.misfire.{j + 1}")]) for j in range(model.cylinders)]
+
+
+def _cmd_identify(args) -> int:
+    from .io.files import to_jsonable
+
+    config = _load(args)
+    if Path(args.trace).is_dir():
+        return _identify_batch(config, args)
+    if args.jobs != 1 or args.out or args.resume:
+        raise InputError("--jobs, --out and --resume are for a directory of traces")
+    from .io.traces import read_trace
+    from .solvers.identify import identify_misfire
+
+    trace = read_trace(args.trace)
+    code = EXIT_OK
+    try:
+        result = identify_misfire(config, trace, tooth_error_deg=args.tooth_error_deg)
+    except ConvergenceError as exc:
+        if exc.result is None:
+            raise
+        result, code = exc.result, EXIT_SOLVER
+        print(f"enginedyn identify: {exc}; the result is marked converged: false", file=sys.stderr)
+    for warning in result.warnings:
+        print(f"enginedyn identify: warning: {warning}", file=sys.stderr)
+    if args.json_out:
+        result.save(args.json_out)
+    if args.plot:
+        from .plotting import plot_identification
+
+        plot_identification(result, args.plot)
+    summary = result.summary()
+    summary.pop("covariance")
+    sys.stdout.write(json.dumps(to_jsonable(summary), indent=2) + "\n")
+    return code
+
+
+def _identify_batch(config, args) -> int:
+    from .batch import identify_batch
+
+    if args.json_out or args.plot:
+        raise InputError("--json and --plot are for one trace; a batch writes one JSON per trace into --out")
+    report = identify_batch(config, args.trace, out=args.out, jobs=args.jobs, resume=args.resume,
+                            tooth_error_deg=args.tooth_error_deg, progress=False if args.no_progress else None)
+    sys.stdout.write(json.dumps({"traces": report.total, "fitted": report.fitted, "kept_from_earlier_run": report.skipped,
+                                 "bad_input": report.bad_input, "failed": report.failed,
+                                 "summary": str(report.summary)}, indent=2) + "\n")
+    if report.failed:
+        print(f"enginedyn identify: {report.failed} fit(s) failed; see {report.summary}", file=sys.stderr)
+        return EXIT_SOLVER
+    if report.bad_input:
+        print(f"enginedyn identify: {report.bad_input} bad trace(s); see {report.summary}", file=sys.stderr)
+        return EXIT_INPUT
+    return EXIT_OK
+
+
 _COMMANDS = {"validate": _cmd_validate, "schema": _cmd_schema, "simulate": _cmd_simulate, "steady": _cmd_steady,
-             "sweep": _cmd_sweep, "sensitivity": _cmd_sensitivity, "modes": _cmd_modes}
+             "sweep": _cmd_sweep, "sensitivity": _cmd_sensitivity, "modes": _cmd_modes, "trace": _cmd_trace,
+             "identify": _cmd_identify}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

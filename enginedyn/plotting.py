@@ -196,3 +196,36 @@ def plot_response_families(panels, path: str | Path, title: str = "") -> Path:
     out = _save(fig, path)
     plt.close(fig)
     return out
+
+
+def plot_identification(result, path: str | Path) -> Path:
+    """Measured (cycle-averaged) vs fitted speed over the cycle, and the levels with their 95 % intervals."""
+    plt = _pyplot()
+    fig, (ax, bars) = plt.subplots(1, 2, figsize=(11, 4), gridspec_kw={"width_ratios": [3, 1]})
+    angle = np.asarray(result.fit_angle_deg)
+    order = np.argsort(angle)
+    ax.plot(angle[order], np.asarray(result.fit_measured)[order], ".", ms=3, color="0.4", label="measured (mean over cycles)")
+    ax.plot(angle[order], np.asarray(result.fit_predicted)[order], "-", lw=0.8, color="C0", label="fit, as the sensor shows it")
+    ax.plot(angle[order], np.asarray(result.fit_model)[order], "-", lw=1.4, color="C3", label="fitted model speed")
+    ax.set_xlabel("flywheel angle at the end of the tooth interval [deg]")
+    ax.set_ylabel("speed [rad/s]")
+    ax.set_xlim(0, 720)
+    ax.set_xticks(np.arange(0, 721, 90))
+    ax.set_title(f"{result.config_name}: residual RMS {result.residual_rms:.3g} rad/s", fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    m = np.asarray(result.misfire)
+    ci = np.asarray(result.misfire_ci95)
+    cyl = np.arange(1, m.size + 1)
+    bars.bar(cyl, m, color="C1")
+    bars.errorbar(cyl, m, yerr=[m - ci[:, 0], ci[:, 1] - m], fmt="none", ecolor="k", capsize=4)
+    bars.set_ylim(0, 1)
+    bars.set_xticks(cyl)
+    bars.set_xlabel("cylinder")
+    bars.set_ylabel("misfire level (95 % interval)")
+    bars.set_title(f"load torque {result.load_torque:.3g} N m" + ("" if result.distinguishable else "; levels NOT distinguishable"),
+                   fontsize=8)
+    fig.tight_layout()
+    out = _save(fig, path)
+    plt.close(fig)
+    return out

@@ -113,32 +113,42 @@ def edge_times(orbit, colloc, angles: np.ndarray) -> np.ndarray:
 
 
 def synthetic_trace(orbit, colloc, *, cycles: int = 4, wheel: CrankWheel = CrankWheel(),
-                    noise_rel: float = 0.0, tooth_error_deg: float = 0.0, seed: int | None = None) -> dict:
+                    noise_rel: float = 0.0, tooth_error_deg: float = 0.0, seed: int | None = None,
+                    draws: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
     """A measured speed trace of a steady orbit as a crank-wheel sensor gives it.
 
     Edges over ``cycles`` engine cycles, each off its nominal angle by a tooth error drawn once
     per wheel (normal, standard deviation ``tooth_error_deg``, the same every revolution);
-    speeds from the exact edge times (time 0 at the first edge), then multiplied by ``1 + noise_rel * n`` with white
-    normal ``n``. Returns the trace columns (SPEC §8) and the tooth errors [rad].
+    speeds from the exact edge times (time 0 at the edge at 0 deg), then multiplied by ``1 + noise_rel * n`` with white
+    normal ``n``. ``draws`` = (standard normal tooth draws (teeth,), noise draws (rows,)) replaces
+    the random ones (e.g. their negatives: antithetic samples). Returns the trace columns (SPEC §8),
+    the tooth errors [rad] and the draws.
     """
     if cycles < 1:
         raise InputError(f"--cycles: need at least 1, got {cycles}")
     if noise_rel < 0 or tooth_error_deg < 0:
         raise InputError("--noise-rel and --tooth-error-deg must not be negative")
-    rng = np.random.default_rng(seed)
-    tooth_errors = rng.normal(0.0, math.radians(tooth_error_deg), wheel.teeth) if tooth_error_deg > 0 else np.zeros(wheel.teeth)
     revolutions = 2 * cycles
-    # edge 0 starts the trace (the first speed is that of the first tooth step); the edge after
-    # the last gap closes it
-    nominal = np.append(wheel.edges(revolutions), 2 * math.pi * revolutions)
-    true = nominal + np.append(np.tile(tooth_errors, revolutions), tooth_errors[0])
-    times = edge_times(orbit, colloc, true)
+    rows = wheel.teeth * revolutions + 1
+    if draws is None:
+        rng = np.random.default_rng(seed)
+        draws = (rng.standard_normal(wheel.teeth), rng.standard_normal(rows))
+    tooth_draws, noise_draws = (np.asarray(d, dtype=float) for d in draws)
+    if tooth_draws.shape != (wheel.teeth,) or noise_draws.shape != (rows,):
+        raise InputError(f"draws: need {wheel.teeth} tooth and {rows} noise values")
+    tooth_errors = math.radians(tooth_error_deg) * tooth_draws
+    # rows at every edge from 0 (its speed is that of the gap before it) to the last before 720 N,
+    # and the edge at 720 N: exactly N cycles of tooth intervals after the first row
+    last = wheel.edges(1)[-1] - 2 * math.pi  # the edge before 0
+    nominal = np.concatenate([[last], wheel.edges(revolutions), [2 * math.pi * revolutions]])
+    errors = np.concatenate([[tooth_errors[-1]], np.tile(tooth_errors, revolutions), [tooth_errors[0]]])
+    times = edge_times(orbit, colloc, nominal + errors)
     speed = np.diff(nominal) / np.diff(times)
-    if noise_rel > 0:
-        speed = speed * (1.0 + noise_rel * rng.standard_normal(speed.size))
+    speed = speed * (1.0 + noise_rel * noise_draws)
     return {
         "crank_angle_deg": np.degrees(nominal[1:]),
         "speed_rad_s": speed,
-        "time_s": times[1:],
+        "time_s": times[1:] - times[1],
         "tooth_errors": tooth_errors,
+        "draws": (tooth_draws, noise_draws),
     }

@@ -40,10 +40,29 @@ class Trace:
         return float((self.crank_angle_deg[-1] - self.crank_angle_deg[0]) / 720.0)
 
     def save(self, path: str | Path) -> Path:
+        """Write as CSV, or as MDF4 for a ``.mf4`` suffix (atomically)."""
         cols = {"crank_angle_deg": self.crank_angle_deg, "speed_rad_s": self.speed_rad_s}
         if self.time_s is not None:
             cols["time_s"] = self.time_s
-        return write_csv(path, cols)
+        return write_trace(path, cols)
+
+
+def write_trace(path: str | Path, columns: dict[str, np.ndarray]) -> Path:
+    """Trace columns to CSV, or to MDF4 (``.mf4``; channels by column name, time as the master)."""
+    path = Path(path)
+    if path.suffix.lower() != ".mf4":
+        return write_csv(path, columns)
+    try:
+        from asammdf import MDF, Signal
+    except ImportError:
+        raise InputError(f"{path}: writing MDF files needs asammdf (pip install 'enginedyn[mdf]')") from None
+    time = np.asarray(columns.get("time_s", np.arange(len(columns["speed_rad_s"]), dtype=float)))
+    mdf = MDF(version="4.10")
+    mdf.append([Signal(np.asarray(columns[name], dtype=float), time, name=name, unit=unit)
+                for name, unit in (("crank_angle_deg", "deg"), ("speed_rad_s", "rad/s"))])
+    written = Path(mdf.save(path.with_name(path.stem + ".tmp.mf4"), overwrite=True))  # asammdf keeps .mf4
+    written.replace(path)
+    return path
 
 
 def read_trace(path: str | Path) -> Trace:

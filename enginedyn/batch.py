@@ -1,0 +1,146 @@
+"""Misfire identification over a directory of traces: parallel, resumable, with a CSV summary.
+
+Every trace's result is written atomically to ``OUT/<trace stem>.json`` as soon as it is done;
+with ``resume`` the traces that already have one are not fitted again, so an interrupted batch
+loses nothing but the traces in flight. ``OUT/summary.csv`` lists every trace (one row each,
+bad traces and failed fits with their reason) and is rewritten at the end.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+
+from .config import Config
+from .errors import ConvergenceError, InputError, SolverError
+from .io.files import write_text
+
+TRACE_SUFFIXES = (".csv", ".mf4")
+
+
+@dataclass(frozen=True)
+class BatchReport:
+    """Counts of a batch run and where its summary is."""
+
+    total: int
+    fitted: int
+    skipped: int  # already done (resume)
+    bad_input: int
+    failed: int
+    summary: Path
+
+
+def find_traces(directory: str | Path, out: Path | None = None) -> list[Path]:
+    """Trace files (CSV, MDF4) in ``directory``, sorted; the output directory's files excluded."""
+    directory = Path(directory)
+    files = sorted(p for p in directory.iterdir() if p.is_file() and p.suffix.lower() in TRACE_SUFFIXES)
+    if out is not None:
+        files = [p for p in files if p.resolve().parent != out.resolve()]
+    if not files:
+        raise InputError(f"{directory}: no trace files (*.csv, *.mf4)")
+    return files
+
+
+# worker state: one model per process, built by the initializer
+_WORKER: dict = {}
+
+
+def _init_worker(config: Config, tooth_error_deg: float) -> None:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    from .models import build_model
+
+    _WORKER["model"] = build_model(config)
+    _WORKER["tooth_error_deg"] = tooth_error_deg
+
+
+def _fit_one(trace_path: str, json_path: str) -> dict:
+    """Fit one trace and write its JSON; returns its summary row (errors become rows too)."""
+    from .io.traces import read_trace
+    from .solvers.identify import identify_misfire
+
+    row = {"trace": Path(trace_path).name}
+    try:
+        trace = read_trace(trace_path)
+        result = identify_misfire(_WORKER["model"], trace, tooth_error_deg=_WORKER["tooth_error_deg"])
+        status = "ok"
+    except InputError as exc:
+        return {**row, "status": "bad input", "message": str(exc)}
+    except ConvergenceError as exc:
+        if exc.result is None:
+            return {**row, "status": "failed", "message": str(exc)}
+        result, status = exc.result, "failed"
+    except SolverError as exc:
+        return {**row, "status": "failed", "message": str(exc)}
+    result.save(json_path)
+    return {**row, "status": status, "message": "; ".join(result.warnings), **_row_of(result.summary())}
+
+
+def _row_of(summary: dict) -> dict:
+    row = {"converged": summary["converged"]}
+    for j, (m, (lo, hi)) in enumerate(zip(summary["misfire"], summary["misfire_ci95"]), start=1):
+        row[f"misfire_{j}"], row[f"misfire_{j}_low"], row[f"misfire_{j}_high"] = m, lo, hi
+    row.update(load_torque=summary["load_torque"], residual_rms=summary["residual_rms"],
+               distinguishable=summary["distinguishable"], solve_time_s=summary["solve_time_s"])
+    return row
+
+
+def identify_batch(config: Config, directory: str | Path, *, out: str | Path | None = None, jobs: int = 1,
+                   resume: bool = False, tooth_error_deg: float = 0.05, progress: bool | None = None) -> BatchReport:
+    """Identify the misfire levels of every trace in ``directory`` with ``jobs`` processes."""
+    from tqdm import tqdm
+
+    if jobs < 1:
+        raise InputError(f"--jobs: need at least 1, got {jobs}")
+    directory = Path(directory)
+    out = Path(out) if out is not None else directory / "identified"
+    out.mkdir(parents=True, exist_ok=True)
+    traces = find_traces(directory, out)
+    rows: dict[str, dict] = {}
+    todo = []
+    for path in traces:
+        json_path = out / f"{path.stem}.json"
+        if resume and json_path.exists():
+            try:
+                rows[path.name] = {"trace": path.name, "status": "ok (earlier run)",
+                                   **_row_of(json.loads(json_path.read_text()))}
+                continue
+            except (ValueError, KeyError):
+                pass  # unreadable: fit again
+        todo.append((path, json_path))
+    skipped = len(rows)
+    bar = tqdm(total=len(todo), desc="identify", unit="trace", disable=(None if progress is None else not progress))
+    try:
+        if jobs == 1:
+            _init_worker(config, tooth_error_deg)
+            for path, json_path in todo:
+                rows[path.name] = _fit_one(str(path), str(json_path))
+                bar.update(1)
+        else:
+            with ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker,
+                                     initargs=(config, tooth_error_deg)) as pool:
+                futures = {pool.submit(_fit_one, str(p), str(j)): p for p, j in todo}
+                for future in as_completed(futures):
+                    rows[futures[future].name] = future.result()
+                    bar.update(1)
+    finally:
+        bar.close()
+        summary = _write_summary(out / "summary.csv", [rows[p.name] for p in traces if p.name in rows])
+    statuses = [rows[p.name]["status"] for p in traces if p.name in rows]
+    return BatchReport(total=len(traces), fitted=len(todo), skipped=skipped,
+                       bad_input=statuses.count("bad input"), failed=statuses.count("failed"), summary=summary)
+
+
+def _write_summary(path: Path, rows: list[dict]) -> Path:
+    names: list[str] = []
+    for row in rows:
+        names += [k for k in row if k not in names]
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=names)
+    writer.writeheader()
+    writer.writerows(rows)
+    return write_text(path, buffer.getvalue())
