@@ -141,9 +141,12 @@ def synthetic_trace(orbit, colloc, *, cycles: int = 4, wheel: CrankWheel = Crank
     # and the edge at 720 N: exactly N cycles of tooth intervals after the first row
     last = wheel.edges(1)[-1] - 2 * math.pi  # the edge before 0
     nominal = np.concatenate([[last], wheel.edges(revolutions), [2 * math.pi * revolutions]])
-    errors = np.concatenate([[tooth_errors[-1]], np.tile(tooth_errors, revolutions), [tooth_errors[0]]])
-    times = edge_times(orbit, colloc, nominal + errors)
-    speed = np.diff(nominal) / np.diff(times)
+    # the steady state and the edges repeat every cycle: the time steps of one cycle, tiled
+    one = np.concatenate([[last], wheel.edges(2)]) + np.concatenate([[tooth_errors[-1]], np.tile(tooth_errors, 2)])
+    steps = np.diff(edge_times(orbit, colloc, one))  # the gap before 0, then every step of the cycle
+    steps = np.concatenate([np.tile(steps, cycles), steps[:1]])
+    times = np.concatenate([[0.0], np.cumsum(steps)])
+    speed = np.diff(nominal) / steps
     speed = speed * (1.0 + noise_rel * noise_draws)
     return {
         "crank_angle_deg": np.degrees(nominal[1:]),
