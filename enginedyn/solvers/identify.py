@@ -157,6 +157,7 @@ def _nlp_parameters(data: TraceData, sigma: float, tooth_error: float, pmap: _Pa
 
 
 _CACHE: dict = {}
+_STARTS: dict = {}  # the last converged solution per config and trace layout: the next fit's start
 
 
 def _identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, data: TraceData, mesh: np.ndarray,
@@ -313,24 +314,30 @@ def identify_misfire(
     p = model.parameters()
     pmap = _parameter_map(model, p)
     solver = periodic.steady_solver(model)
-    # start: nearly healthy cylinders and the load torque that gives the measured mean speed by
-    # the energy balance (Eq. 19), its steady state and mesh
-    theta0 = np.append(np.full(n, 0.02), _balancing_load(model, pmap, data, 0.02))
-    start = periodic.steady_state(model, parameters=dict(zip(model.parameter_names, pmap.parameters(theta0))),
-                                  raise_on_failure=False)
-    if not start.converged:
-        raise ConvergenceError(f"identify: no steady state to start the fit from ({start.status})", None)
-    mesh = np.asarray(start.mesh)
-    w0, p_nlp0 = periodic.scaled_unknowns(solver, start.node_values, pmap.parameters(theta0), mesh)
-    ny = solver.colloc.ny
-    scale, offset = p_nlp0[p.size:p.size + ny], p_nlp0[p.size + ny:p.size + 2 * ny]
+    teeth = tooth_error_deg > 0
+    start_key = (id(solver), pmap.base.tobytes(), data.structure, teeth)
+    if start_key in _STARTS:
+        # a fit of this config and trace layout before: start from its solution, a point on the
+        # collocation manifold on the same mesh (the linearized step below moves it)
+        x0, mesh, scale, offset = _STARTS[start_key]
+    else:
+        # nearly healthy cylinders and the load torque that gives the measured mean speed by the
+        # energy balance (Eq. 19), its steady state and mesh
+        theta0 = np.append(np.full(n, 0.02), _balancing_load(model, pmap, data, 0.02))
+        start = periodic.steady_state(model, parameters=dict(zip(model.parameter_names, pmap.parameters(theta0))),
+                                      raise_on_failure=False)
+        if not start.converged:
+            raise ConvergenceError(f"identify: no steady state to start the fit from ({start.status})", None)
+        mesh = np.asarray(start.mesh)
+        w0, p_nlp0 = periodic.scaled_unknowns(solver, start.node_values, pmap.parameters(theta0), mesh)
+        ny = solver.colloc.ny
+        scale, offset = p_nlp0[p.size:p.size + ny], p_nlp0[p.size + ny:p.size + 2 * ny]
+        x0 = np.concatenate([w0, theta0 / pmap.scale, np.zeros(data.n_edges if teeth else 0)])
     sigma = noise_std if noise_std is not None else data.sigma
     provisional = sigma is None
     if provisional:
         sigma = 1e-3 * float(np.mean(data.mean))  # refined from the residuals below
-    teeth = tooth_error_deg > 0
     nlp = _identify_nlp(solver, p.size, n + 1, data, mesh, teeth)
-    x0 = np.concatenate([w0, theta0 / pmap.scale, np.zeros(nlp.n_e)])
     lbx = np.concatenate([np.full(nlp.n_w, -np.inf), np.zeros(n), [-np.inf], np.full(nlp.n_e, -np.inf)])
     ubx = np.concatenate([np.full(nlp.n_w, np.inf), np.ones(n), [np.inf], np.full(nlp.n_e, np.inf)])
     tooth = math.radians(tooth_error_deg)
@@ -367,6 +374,10 @@ def identify_misfire(
             warnings.append(f"the cycle-mean residuals are {chi:.1f}x what the noise between cycles explains: "
                             "the model does not fit the trace (tooth errors? give --tooth-error-deg; wrong config?)")
     converged = bool(stats["success"])
+    if converged:
+        if len(_STARTS) > 16:
+            _STARTS.clear()
+        _STARTS[start_key] = (x, mesh, scale, offset)
     result = MisfireEstimate(
         misfire=[float(v) for v in theta[:n]],
         misfire_ci95=misfire_ci,
