@@ -74,6 +74,7 @@ def _fit_one(trace_path: str, json_path: str) -> dict:
         if exc.result is None:
             return {**row, "status": "failed", "message": str(exc)}
         result, status = exc.result, "failed"
+        result.warnings.insert(0, str(exc))
     except SolverError as exc:
         return {**row, "status": "failed", "message": str(exc)}
     result.save(json_path)

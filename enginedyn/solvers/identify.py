@@ -232,6 +232,23 @@ def _identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, data: T
     return out
 
 
+def _fresh_start(model: EngineModel, solver: periodic.SteadySolver, pmap: _ParameterMap, data: TraceData,
+                 teeth: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(x0, mesh, scale, offset)``: nearly healthy cylinders and the load torque that gives the
+    measured mean speed by the energy balance (Eq. 19), with its steady state and mesh."""
+    n, n_p = model.cylinders, pmap.base.size
+    theta0 = np.append(np.full(n, 0.02), _balancing_load(model, pmap, data, 0.02))
+    start = periodic.steady_state(model, parameters=dict(zip(model.parameter_names, pmap.parameters(theta0))),
+                                  raise_on_failure=False)
+    if not start.converged:
+        raise ConvergenceError(f"identify: no steady state to start the fit from ({start.status})", None)
+    mesh = np.asarray(start.mesh)
+    w0, p_nlp0 = periodic.scaled_unknowns(solver, start.node_values, pmap.parameters(theta0), mesh)
+    ny = solver.colloc.ny
+    x0 = np.concatenate([w0, theta0 / pmap.scale, np.zeros(data.n_edges if teeth else 0)])
+    return x0, mesh, p_nlp0[n_p:n_p + ny], p_nlp0[n_p + ny:n_p + 2 * ny]
+
+
 def _balancing_load(model: EngineModel, pmap: _ParameterMap, data: TraceData, misfire: float) -> float:
     """beta0 [N m] at which the energy balance (Eq. 19) gives the trace's mean speed with every
     cylinder at ``misfire``: mean drive = beta0 + linear * w + quadratic * w^2."""
@@ -316,45 +333,37 @@ def identify_misfire(
     solver = periodic.steady_solver(model)
     teeth = tooth_error_deg > 0
     start_key = (id(solver), pmap.base.tobytes(), data.structure, teeth)
-    if start_key in _STARTS:
-        # a fit of this config and trace layout before: start from its solution, a point on the
-        # collocation manifold on the same mesh (the linearized step below moves it)
-        x0, mesh, scale, offset = _STARTS[start_key]
-    else:
-        # nearly healthy cylinders and the load torque that gives the measured mean speed by the
-        # energy balance (Eq. 19), its steady state and mesh
-        theta0 = np.append(np.full(n, 0.02), _balancing_load(model, pmap, data, 0.02))
-        start = periodic.steady_state(model, parameters=dict(zip(model.parameter_names, pmap.parameters(theta0))),
-                                      raise_on_failure=False)
-        if not start.converged:
-            raise ConvergenceError(f"identify: no steady state to start the fit from ({start.status})", None)
-        mesh = np.asarray(start.mesh)
-        w0, p_nlp0 = periodic.scaled_unknowns(solver, start.node_values, pmap.parameters(theta0), mesh)
-        ny = solver.colloc.ny
-        scale, offset = p_nlp0[p.size:p.size + ny], p_nlp0[p.size + ny:p.size + 2 * ny]
-        x0 = np.concatenate([w0, theta0 / pmap.scale, np.zeros(data.n_edges if teeth else 0)])
-    sigma = noise_std if noise_std is not None else data.sigma
-    provisional = sigma is None
-    if provisional:
-        sigma = 1e-3 * float(np.mean(data.mean))  # refined from the residuals below
-    nlp = _identify_nlp(solver, p.size, n + 1, data, mesh, teeth)
-    lbx = np.concatenate([np.full(nlp.n_w, -np.inf), np.zeros(n), [-np.inf], np.full(nlp.n_e, -np.inf)])
-    ubx = np.concatenate([np.full(nlp.n_w, np.inf), np.ones(n), [np.inf], np.full(nlp.n_e, np.inf)])
+    sigma0 = noise_std if noise_std is not None else data.sigma
+    provisional = sigma0 is None  # one cycle: the noise from the residuals of a first fit
     tooth = math.radians(tooth_error_deg)
 
-    def solve(sigma_value: float, x_start: np.ndarray):
-        q = _nlp_parameters(data, sigma_value, tooth, pmap, scale, offset, mesh)
-        x_start = _linearized_start(nlp, x_start, q, n)
-        sol = nlp.solver(x0=x_start, p=q, lbg=0, ubg=0, lbx=lbx, ubx=ubx)
-        return q, np.asarray(sol["x"]).ravel(), nlp.solver.stats()
+    def fit(start):
+        x0, mesh, scale, offset = start
+        nlp = _identify_nlp(solver, p.size, n + 1, data, mesh, teeth)
+        lbx = np.concatenate([np.full(nlp.n_w, -np.inf), np.zeros(n), [-np.inf], np.full(nlp.n_e, -np.inf)])
+        ubx = np.concatenate([np.full(nlp.n_w, np.inf), np.ones(n), [np.inf], np.full(nlp.n_e, np.inf)])
 
-    q, x, stats = solve(sigma, x0)
+        def solve(sigma_value: float, x_start: np.ndarray):
+            q = _nlp_parameters(data, sigma_value, tooth, pmap, scale, offset, mesh)
+            x_start = _linearized_start(nlp, x_start, q, n)
+            sol = nlp.solver(x0=x_start, p=q, lbg=0, ubg=0, lbx=lbx, ubx=ubx)
+            return q, np.asarray(sol["x"]).ravel(), dict(nlp.solver.stats())
+
+        sigma = 1e-3 * float(np.mean(data.mean)) if provisional else sigma0
+        q, x, stats = solve(sigma, x0)
+        if provisional:
+            fitted = np.asarray(nlp.residuals(x, q)[0]).ravel()
+            sigma = float(np.sqrt(np.sum(data.count * (data.mean - fitted) ** 2) / max(data.start.size - nlp.n_theta, 1)))
+            q, x, stats = solve(sigma, x)
+        return nlp, q, x, stats, sigma, start
+
+    # a fit of this config and trace layout before: start from its solution, a point on the
+    # collocation manifold on the same mesh; if that fails, or the first time, from a fresh start
+    nlp, q, x, stats, sigma, start = fit(_STARTS[start_key]) if start_key in _STARTS else (None,) * 6
+    if stats is None or not stats["success"]:
+        nlp, q, x, stats, sigma, start = fit(_fresh_start(model, solver, pmap, data, teeth))
+    mesh, scale, offset = start[1:]
     fitted, predicted, _ = (np.asarray(v).ravel() for v in nlp.residuals(x, q))
-    if provisional:  # one cycle: the noise from the residuals, then refit with it
-        dof = max(data.start.size - nlp.n_theta, 1)
-        sigma = float(np.sqrt(np.sum(data.count * (data.mean - fitted) ** 2) / dof))
-        q, x, stats = solve(sigma, x)
-        fitted, predicted, _ = (np.asarray(v).ravel() for v in nlp.residuals(x, q))
     theta_s = x[nlp.n_w:nlp.n_w + nlp.n_theta]
     theta = theta_s * pmap.scale
     cov = _covariance(nlp, x, q) * np.outer(pmap.scale, pmap.scale)
