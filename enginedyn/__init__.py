@@ -8,6 +8,7 @@ Public API::
     result = enginedyn.simulate(config, duration=5.0)
     sens = enginedyn.sensitivity(config)              # d(outputs)/d(every parameter) by AD
     chain = enginedyn.modes(config)                 # natural frequencies of the flexible chain
+    estimate = enginedyn.identify_misfire(config, enginedyn.read_trace("trace.csv"))  # misfire levels
 """
 
 from .analysis.modes import chain_modes, modes
@@ -15,8 +16,10 @@ from .config import Config, json_schema, load_config
 from .errors import ConfigError, ConvergenceError, InputError, ModelError, SolverError
 from .models import EngineModel, build_model, parameter_table
 from .models.linearized import LinearizedModel, linearize
-from .results import Branch, ModalResult, PeriodicOrbit, Sensitivities, SimulationResult, SpecialPoint
+from .results import Branch, MisfireEstimate, ModalResult, PeriodicOrbit, Sensitivities, SimulationResult, SpecialPoint
+from .io.traces import Trace, read_trace
 from .solvers.continuation import continuation
+from .solvers.identify import identify_misfire
 from .solvers.periodic import NoSteadyState, energy_balance_speed, steady_state
 from .solvers.sensitivity import sensitivity
 from .solvers.simulate import simulate
@@ -25,6 +28,7 @@ __all__ = [
     "Branch",
     "ModalResult",
     "SpecialPoint",
+    "Trace",
     "continuation",
     "Config",
     "ConfigError",
@@ -32,6 +36,7 @@ __all__ = [
     "EngineModel",
     "InputError",
     "LinearizedModel",
+    "MisfireEstimate",
     "ModelError",
     "NoSteadyState",
     "PeriodicOrbit",
@@ -41,11 +46,13 @@ __all__ = [
     "build_model",
     "chain_modes",
     "energy_balance_speed",
+    "identify_misfire",
     "json_schema",
     "linearize",
     "load_config",
     "modes",
     "parameter_table",
+    "read_trace",
     "sensitivity",
     "simulate",
     "steady_state",
