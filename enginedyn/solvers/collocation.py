@@ -142,6 +142,25 @@ class PeriodicCollocation:
             [res, end, quad, ca.jacobian(res, yb), ca.jacobian(end, yb)], names_in, ["res", "end", "quad", "J_res", "J_end"],
         )
 
+    def parameter_derivative(self, n_p: int) -> ca.Function:
+        """(w, p_nlp, e) -> (dG/dp) e: the residual's derivative along a parameter direction
+        ``e`` (forward AD in each interval, mapped; the continuity rows are zero)."""
+        ny, d, k_n = self.ny, self.degree, self.intervals
+        one = self.interval_function(jacobians=False)
+        yb, s0, h, p, scale, offset = (ca.SX.sym(n, one.size1_in(i)) for i, n in enumerate(one.name_in()))
+        e = ca.SX.sym("e", n_p)
+        res = one(yb, s0, h, p, scale, offset)[0]
+        jd = ca.Function("interval_parameter_derivative", [yb, s0, h, p, scale, offset, e], [ca.jtimes(res, p, e)])
+        w = ca.MX.sym("w", self.n_unknowns)
+        p_nlp = ca.MX.sym("p_nlp", n_p + 2 * ny + k_n + 1)
+        direction = ca.MX.sym("e", n_p)
+        mesh = p_nlp[n_p + 2 * ny:]
+        blocks = ca.reshape(w, ny * (d + 1), k_n)
+        out = jd.map(k_n)(blocks, mesh[:-1].T, (mesh[1:] - mesh[:-1]).T, p_nlp[:n_p],
+                          p_nlp[n_p:n_p + ny], p_nlp[n_p + ny:n_p + 2 * ny], direction)
+        deriv = ca.vertcat(ca.vec(out), ca.MX(k_n * ny, 1))
+        return ca.Function("parameter_derivative", [w, p_nlp, direction], [deriv], ["w", "p", "e"], ["dg_de"])
+
     def parameter_jacobian(self, n_p: int) -> ca.Function:
         """(w, p_nlp) -> dG/dp (``n_unknowns`` x ``n_p``): the residual's Jacobian in the model
         parameters, from the mapped interval function (the continuity rows are zero)."""
@@ -212,13 +231,13 @@ class PeriodicCollocation:
         Per interval the collocation values are eliminated from the linearized equations,
         ``dY_end = (E_0 - E_c G_c^-1 G_0) dY_0``, and the transition matrices multiplied.
         """
-        ny, d = self.ny, self.degree
+        ny, d, k_n = self.ny, self.degree, self.intervals
         width = ny * (d + 1)
+        g = np.asarray(j_res).reshape(ny * d, k_n, width).transpose(1, 0, 2)  # (K, ny d, width)
+        e = np.asarray(j_end).reshape(ny, k_n, width).transpose(1, 0, 2)  # (K, ny, width)
+        phis = e[:, :, :ny] - e[:, :, ny:] @ np.linalg.solve(g[:, :, ny:], g[:, :, :ny])  # all intervals at once
         monodromy = np.eye(ny)
-        for k in range(self.intervals):
-            g = j_res[:, k * width:(k + 1) * width]
-            e = j_end[:, k * width:(k + 1) * width]
-            phi = e[:, :ny] - e[:, ny:] @ np.linalg.solve(g[:, ny:], g[:, :ny])
+        for phi in phis:
             monodromy = phi @ monodromy
         mult = np.linalg.eigvals(monodromy)
         return mult[np.argsort(-np.abs(mult))]

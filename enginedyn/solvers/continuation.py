@@ -34,12 +34,22 @@ LOCATE_TOL = 1e-6  # relative accuracy of the parameter at a special point
 MAX_LOCATE_STEPS = 12
 
 
+NEWTON_MAX_ITER = 8  # a corrector that needs more falls back to IPOPT
+
+
 @dataclass(frozen=True, eq=False)
 class BranchSolver:
-    """The branch NLP of one steady solver: unknowns [w; u], parameters below."""
+    """The branch system of one steady solver: unknowns [w; u], parameters below.
+
+    ``jacobian`` (z, q) -> (residual, Jacobian) and ``linsol`` serve the Newton corrector (as
+    AUTO's: the predictor is close, the Jacobian exact); ``solver`` is the same system as an
+    IPOPT NLP, the fallback when Newton does not converge.
+    """
 
     steady: periodic.SteadySolver
     solver: ca.Function
+    jacobian: ca.Function
+    linsol: ca.Linsol
     n_p: int
 
     def p_nlp(self, p_base, e, scale, offset, mesh, w_pred, u_pred, t_w, t_u):
@@ -68,7 +78,7 @@ def _branch_solver(steady: periodic.SteadySolver, n_p: int) -> BranchSolver:
     p_base, e, scale, offset, mesh, w_pred, u_pred, t_w, t_u = parts
     p_nlp = ca.vertcat(p_base + e * u, scale, offset, mesh)
     g, j_w = fns["jac_g"](w, p_nlp)
-    dg_du = ca.jacobian(fns["g"](w, p_nlp), u)
+    dg_du = colloc.parameter_derivative(n_p)(w, p_nlp, e)  # AD through the map would be slow
     # arclength in u and a few states at the start of every interval: a sparse row (a dense one
     # would fill the KKT factorization)
     track = _tracked(colloc)
@@ -87,7 +97,8 @@ def _branch_solver(steady: periodic.SteadySolver, n_p: int) -> BranchSolver:
         "ipopt.mumps_pivot_order": 0, "ipopt.mumps_scaling": 0,
     }
     solver = ca.nlpsol("branch", "ipopt", {"x": z, "p": q, "f": 0, "g": g_ext}, opts)
-    return BranchSolver(steady=steady, solver=solver, n_p=n_p)
+    linsol = ca.Linsol("branch_newton", "mumps", jac_fn.sparsity_out(1))
+    return BranchSolver(steady=steady, solver=solver, jacobian=jac_fn, linsol=linsol, n_p=n_p)
 
 
 @dataclass
@@ -137,21 +148,42 @@ class _Tracer:
         """Solve the branch NLP on ``mesh`` with the predictor (and ``start`` = (w, u) as guess)."""
         q = self.branch.p_nlp(self.p_base, self.e, self.scale, self.offset, mesh, pred_w, pred_u, t_w, t_u)
         x0 = np.append(pred_w, pred_u) if start is None else np.append(*start)
-        sol = self.branch.solver(x0=x0, p=q, lbg=0, ubg=0)
-        stats = self.branch.solver.stats()
-        z = np.asarray(sol["x"]).ravel()
-        residual = float(np.max(np.abs(np.asarray(sol["g"]))))
+        floor = 100 * self.steady.tol
+        z, residual, iterations, status = self._newton(x0, q, floor)
+        if residual > floor:  # IPOPT's globalization as the fallback
+            sol = self.branch.solver(x0=x0, p=q, lbg=0, ubg=0)
+            stats = self.branch.solver.stats()
+            z = np.asarray(sol["x"]).ravel()
+            residual = float(np.max(np.abs(np.asarray(sol["g"])))) if stats["success"] else math.inf
+            iterations += int(stats["iter_count"])
+            status = str(stats["return_status"])
         w, u = z[:-1], float(z[-1])
         colloc = self.steady.colloc
         y_nodes = self.offset + w.reshape(-1, colloc.ny) * self.scale
-        ok = (bool(stats["success"]) and residual <= 100 * self.steady.tol and np.all(np.isfinite(z))
-              and bool(np.all(y_nodes[:, -1] > 0)))
-        if not ok:
+        if not (residual <= floor and np.all(np.isfinite(z)) and bool(np.all(y_nodes[:, -1] > 0))):
             return None
         p = self.parameters(u)
         p_nlp = np.concatenate([p, self.scale, self.offset, mesh])
         return ({"w": w, "p_nlp": p_nlp, "y_nodes": y_nodes.ravel(), "residual": residual, "converged": True,
-                 "status": str(stats["return_status"]), "iterations": int(stats["iter_count"])}, u)
+                 "status": status, "iterations": iterations}, u)
+
+    def _newton(self, z: np.ndarray, q: np.ndarray, floor: float) -> tuple[np.ndarray, float, int, str]:
+        """Newton's method on the branch system from ``z``: (z, max |residual|, iterations, status)."""
+        jacobian, linsol = self.branch.jacobian, self.branch.linsol
+        residual = math.inf
+        for iteration in range(NEWTON_MAX_ITER + 1):
+            g, jac = jacobian(z, q)
+            g = np.asarray(g).ravel()
+            previous, residual = residual, float(np.max(np.abs(g)))
+            if not np.isfinite(residual) or residual > 10 * previous:
+                return z, math.inf, iteration, "Newton diverged"
+            if residual <= floor:
+                return z, residual, iteration, "Newton converged"
+            if iteration == NEWTON_MAX_ITER:
+                break
+            linsol.nfact(jac)
+            z = z - np.asarray(linsol.solve(jac, ca.DM(g))).ravel()
+        return z, residual, NEWTON_MAX_ITER, "Newton: too many iterations"
 
     def step(self, prev: _Point, tangent: tuple[np.ndarray, float], ds: float) -> tuple[_Point, int] | None:
         """Predict along the tangent by ``ds`` and correct; the mesh follows the kinks."""
