@@ -42,9 +42,14 @@ CHECKS = (2.0, 4.0, 6.0, 8.0, 10.0)  # p_eff [bar] of the accuracy comparison
 REFERENCE_INTERVALS = 256
 # step limits that give about 200 points from 1 to 10 bar (ours: scaled arclength, AUTO: its own
 # arclength in the scaled AUTO states)
+# rigid: both codes go from 1 to 10 bar, AUTO's errors at its located points on that branch.
+# flexible: both codes stop after 200 points (neither reaches 10 bar: the resonances make the
+# steps short); AUTO's errors from short runs started from our orbit 0.1 bar below each check.
 CASES = {
-    "rigid": {"config": "four_cylinder_rigid", "ours_ds_max": 0.038, "auto_dsmax": 0.07},
-    "flexible": {"config": "four_cylinder_flexible", "ours_ds_max": 0.1, "auto_dsmax": 0.07},
+    "rigid": {"config": "four_cylinder_rigid", "ours_ds_max": 0.038, "auto_dsmax": 0.07, "auto_nmx": 5000,
+              "checks": CHECKS, "local": False},
+    "flexible": {"config": "four_cylinder_flexible", "ours_ds_max": 0.1, "auto_dsmax": 0.07, "auto_nmx": 200,
+                 "checks": (2.0, 8.0), "local": True},
 }
 
 
@@ -153,34 +158,45 @@ class AutoCase:
         text = self.ae.constants(self.ndim, ntst, (0.5, stop + 0.5), list(uzr), ds=1e-2, dsmax=dsmax, nmx=nmx)
         return text + f"UZSTOP = {{1: {float(stop)!r}}}\n"
 
-    def branch(self, dsmax: float, ntst: int = 64, stop: float = STOP, uzr=()):
-        return self.ae.run(self.exe, self.constants(ntst, dsmax, stop, uzr), self.workdir)
+    def branch(self, dsmax: float, ntst: int = 64, stop: float = STOP, uzr=(), nmx: int = 5000):
+        return self.ae.run(self.exe, self.constants(ntst, dsmax, stop, uzr, nmx), self.workdir)
 
 
-def auto(case: AutoCase, dsmax: float, reference: dict) -> Run:
-    """Time AUTO's branch (wall and CPU of the executable), then a second run that locates the
-    check values (UZR) for the accuracy comparison."""
+def auto(case: AutoCase, dsmax: float, nmx: int) -> tuple[Run, object]:
+    """Time AUTO's branch from 1 bar (at most ``nmx`` points): wall and CPU of the executable."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    timed = case.branch(dsmax)
+    timed = case.branch(dsmax, nmx=nmx)
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    located = case.branch(dsmax, uzr=CHECKS)
-    speeds = {round(p / 1e5, 6): w for p, w in located.labelled().items()}
     stable = int(np.sum(timed.stable))
-    return Run("AUTO-07p", timed.points, timed.wall, cpu, relative_errors(speeds, reference),
-               f"to {timed.p_eff[-1] / 1e5:.3g} bar, {stable} stable (AUTO's flag)")
+    end = "reached stop" if timed.p_eff[-1] >= STOP * 1e5 * (1 - 1e-9) else "max points"
+    run = Run("AUTO-07p", timed.points, timed.wall, cpu, {},
+              f"{end}, to {timed.p_eff[-1] / 1e5:.3g} bar, {stable} stable (AUTO's flag)")
+    return run, timed
 
 
-def ntst_study(ae, model, ntsts, reference_8bar: float, ours_error: float, workdir: Path) -> list[tuple]:
-    """AUTO's error at 8 bar for each NTST (started from our orbit at 7.9 bar, continued to 8)."""
-    case = AutoCase(ae, model, workdir, p_start=7.9)
+def auto_branch_errors(case: AutoCase, dsmax: float, reference: dict) -> dict:
+    """Errors at the check values located (UZR) on a second run of the same branch."""
+    located = case.branch(dsmax, uzr=tuple(p for p in reference if p != STOP))  # UZSTOP labels STOP
+    speeds = {round(p / 1e5, 6): w for p, w in located.labelled().items()}
+    return relative_errors(speeds, reference)
+
+
+def auto_local(ae, model, p: float, ntst: int, workdir: Path) -> tuple[float, float]:
+    """AUTO's mean speed at ``p`` [bar] on NTST intervals, continued from our orbit at p − 0.1;
+    returns (mean speed [rad/s], wall per point [ms])."""
+    case = AutoCase(ae, model, workdir, p_start=p - 0.1)
+    run = ae.run(case.exe, case.constants(ntst, 0.05, p, nmx=400), workdir)  # UZSTOP labels p
+    speed = next(iter(run.labelled().values()), float("nan"))
+    return speed, 1e3 * run.wall / max(run.points, 1)
+
+
+def ntst_study(ae, model, ntsts, p: float, reference: float, ours_error: float, workdir: Path) -> list[tuple]:
+    """AUTO's error at ``p`` [bar] for each NTST, and ours (64 intervals on the kinks) last."""
     rows = []
     for ntst in ntsts:
-        t0 = time.perf_counter()
-        run = ae.run(case.exe, case.constants(ntst, 0.05, 8.0, uzr=[8.0], nmx=200), workdir)
-        wall = time.perf_counter() - t0
-        speed = next(iter(run.labelled().values()), float("nan"))
-        rows.append((ntst, abs(speed / reference_8bar - 1.0), 1e3 * wall / max(run.points, 1)))
+        speed, ms = auto_local(ae, model, p, ntst, workdir)
+        rows.append((ntst, abs(speed / reference - 1.0), ms))
     rows.append(("ours 64", ours_error, float("nan")))
     return rows
 
@@ -203,7 +219,7 @@ def print_table(results: dict) -> None:
     print("relative error of the mean speed vs the 256-interval steady state, per p_eff [bar]:")
     for name, (mine, theirs) in results.items():
         for run in (mine, theirs):
-            cells = "  ".join(f"{p:g}: {run.errors.get(p, float('nan')):.1e}" for p in CHECKS)
+            cells = "  ".join(f"{p:g}: {e:.1e}" for p, e in sorted(run.errors.items()))
             print(f"  {name:9s} {run.code:9s} {cells}")
 
 
@@ -222,16 +238,23 @@ def main() -> None:
         for name in args.cases.split(","):
             spec = CASES[name]
             model = enginedyn.build_model(enginedyn.load_config(ROOT / "configs" / f"{spec['config']}.yaml"))
-            reference = reference_speeds(model)
+            reference = reference_speeds(model, spec["checks"])
             case = AutoCase(ae, model, ae.fresh_workdir(Path(tmp), name))
-            theirs = auto(case, spec["auto_dsmax"], reference)
+            theirs, _ = auto(case, spec["auto_dsmax"], spec["auto_nmx"])
+            if spec["local"]:
+                speeds = {p: auto_local(ae, model, p, 64, ae.fresh_workdir(Path(tmp), f"{name}_{p:g}"))[0]
+                          for p in reference}
+                theirs.errors = relative_errors(speeds, reference)
+            else:
+                theirs.errors = auto_branch_errors(case, spec["auto_dsmax"], reference)
+            print(f"[{name}] AUTO build {case.build_time:.2f} s, {theirs.points} points in {theirs.wall:.2f} s; "
+                  "now ours...", flush=True)
             mine = ours(model, spec["ours_ds_max"], args.max_points, reference)
             results[name] = (mine, theirs)
-            print(f"[{name}] AUTO build {case.build_time:.2f} s; ours {mine.points} points in {mine.wall:.1f} s, "
-                  f"AUTO {theirs.points} in {theirs.wall:.2f} s", flush=True)
+            print(f"[{name}] ours {mine.points} points in {mine.wall:.1f} s", flush=True)
             if name == "flexible" and args.ntst:
                 ntsts = [int(v) for v in args.ntst.split(",")]
-                studies[name] = ntst_study(ae, model, ntsts, reference[8.0], mine.errors.get(8.0, float("nan")),
+                studies[name] = ntst_study(ae, model, ntsts, 8.0, reference[8.0], mine.errors.get(8.0, float("nan")),
                                            ae.fresh_workdir(Path(tmp), name + "_ntst"))
     print()
     print_table(results)
