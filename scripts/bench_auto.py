@@ -45,11 +45,12 @@ REFERENCE_INTERVALS = 256
 # rigid: both codes go from 1 to 10 bar, AUTO's errors at its located points on that branch.
 # flexible: both codes stop after 200 points (neither reaches 10 bar: the resonances make the
 # steps short); AUTO's errors from short runs started from our orbit 0.1 bar below each check.
+# jac: AUTO's JAC (0: its own differences; 1: the analytic Jacobian, written for the rigid FUNC)
 CASES = {
     "rigid": {"config": "four_cylinder_rigid", "ours_ds_max": 0.038, "auto_dsmax": 0.07, "auto_nmx": 5000,
-              "checks": CHECKS, "local": False},
+              "checks": CHECKS, "local": False, "jac": (0, 1)},
     "flexible": {"config": "four_cylinder_flexible", "ours_ds_max": 0.1, "auto_dsmax": 0.07, "auto_nmx": 200,
-                 "checks": (2.0, 8.0), "local": True},
+                 "checks": (2.0, 8.0), "local": True, "jac": (0,)},
 }
 
 
@@ -153,31 +154,31 @@ class AutoCase:
         np.savetxt(self.workdir / "start.tab", rows, fmt="%.17g")
         return rows.shape[1]
 
-    def constants(self, ntst: int, dsmax: float, stop: float, uzr=(), nmx: int = 5000) -> str:
+    def constants(self, ntst: int, dsmax: float, stop: float, uzr=(), nmx: int = 5000, jac: int = 0) -> str:
         self.write_start(ntst)
-        text = self.ae.constants(self.ndim, ntst, (0.5, stop + 0.5), list(uzr), ds=1e-2, dsmax=dsmax, nmx=nmx)
+        text = self.ae.constants(self.ndim, ntst, (0.5, stop + 0.5), list(uzr), ds=1e-2, dsmax=dsmax, nmx=nmx,
+                                 jac=jac)
         return text + f"UZSTOP = {{1: {float(stop)!r}}}\n"
 
-    def branch(self, dsmax: float, ntst: int = 64, stop: float = STOP, uzr=(), nmx: int = 5000):
-        return self.ae.run(self.exe, self.constants(ntst, dsmax, stop, uzr, nmx), self.workdir)
+    def branch(self, dsmax: float, ntst: int = 64, stop: float = STOP, uzr=(), nmx: int = 5000, jac: int = 0):
+        return self.ae.run(self.exe, self.constants(ntst, dsmax, stop, uzr, nmx, jac), self.workdir)
 
 
-def auto(case: AutoCase, dsmax: float, nmx: int) -> tuple[Run, object]:
+def auto(case: AutoCase, dsmax: float, nmx: int, jac: int = 0) -> Run:
     """Time AUTO's branch from 1 bar (at most ``nmx`` points): wall and CPU of the executable."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    timed = case.branch(dsmax, nmx=nmx)
+    timed = case.branch(dsmax, nmx=nmx, jac=jac)
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     stable = int(np.sum(timed.stable))
     end = "reached stop" if timed.p_eff[-1] >= STOP * 1e5 * (1 - 1e-9) else "max points"
-    run = Run("AUTO-07p", timed.points, timed.wall, cpu, {},
-              f"{end}, to {timed.p_eff[-1] / 1e5:.3g} bar, {stable} stable (AUTO's flag)")
-    return run, timed
+    return Run(f"AUTO JAC={jac}", timed.points, timed.wall, cpu, {},
+               f"{end}, to {timed.p_eff[-1] / 1e5:.3g} bar, {stable} stable (AUTO's flag)")
 
 
-def auto_branch_errors(case: AutoCase, dsmax: float, reference: dict) -> dict:
+def auto_branch_errors(case: AutoCase, dsmax: float, reference: dict, jac: int = 0) -> dict:
     """Errors at the check values located (UZR) on a second run of the same branch."""
-    located = case.branch(dsmax, uzr=tuple(p for p in reference if p != STOP))  # UZSTOP labels STOP
+    located = case.branch(dsmax, uzr=tuple(p for p in reference if p != STOP), jac=jac)  # UZSTOP labels STOP
     speeds = {round(p / 1e5, 6): w for p, w in located.labelled().items()}
     return relative_errors(speeds, reference)
 
@@ -205,22 +206,23 @@ def ntst_study(ae, model, ntsts, p: float, reference: float, ours_error: float, 
 # report
 # --------------------------------------------------------------------------------------------
 def print_table(results: dict) -> None:
-    head = (f"{'case':9s} {'code':9s} {'points':>6s} {'wall [s]':>9s} {'ms/point':>9s} {'CPU ms/pt':>10s} "
-            f"{'max err':>9s} {'ours/AUTO':>10s}  end")
+    """One row per code and case; the ratio of ours to each AUTO run per point (wall and CPU)."""
+    head = (f"{'case':9s} {'code':10s} {'points':>6s} {'wall [s]':>9s} {'ms/point':>9s} {'CPU ms/pt':>10s} "
+            f"{'max err':>9s} {'ours/AUTO':>17s}  end")
     print(head)
     print("-" * len(head))
     for name, (mine, theirs) in results.items():
-        ratio = mine.ms_per_point / theirs.ms_per_point
-        cpu_ratio = mine.cpu_ms_per_point / theirs.cpu_ms_per_point
-        for run, r in ((mine, f"{ratio:.2f} ({cpu_ratio:.2f} CPU)"), (theirs, "")):
-            print(f"{name:9s} {run.code:9s} {run.points:6d} {run.wall:9.2f} {run.ms_per_point:9.1f} "
-                  f"{run.cpu_ms_per_point:10.1f} {run.max_error:9.1e} {r:>10s}  {run.note}")
+        rows = [(mine, "")] + [(r, f"{mine.ms_per_point / r.ms_per_point:.2f} "
+                                   f"({mine.cpu_ms_per_point / r.cpu_ms_per_point:.2f} CPU)") for r in theirs]
+        for run, ratio in rows:
+            print(f"{name:9s} {run.code:10s} {run.points:6d} {run.wall:9.2f} {run.ms_per_point:9.1f} "
+                  f"{run.cpu_ms_per_point:10.1f} {run.max_error:9.1e} {ratio:>17s}  {run.note}")
     print()
     print("relative error of the mean speed vs the 256-interval steady state, per p_eff [bar]:")
     for name, (mine, theirs) in results.items():
-        for run in (mine, theirs):
+        for run in [mine, *theirs]:
             cells = "  ".join(f"{p:g}: {e:.1e}" for p, e in sorted(run.errors.items()))
-            print(f"  {name:9s} {run.code:9s} {cells}")
+            print(f"  {name:9s} {run.code:10s} {cells}")
 
 
 def main() -> None:
@@ -240,15 +242,19 @@ def main() -> None:
             model = enginedyn.build_model(enginedyn.load_config(ROOT / "configs" / f"{spec['config']}.yaml"))
             reference = reference_speeds(model, spec["checks"])
             case = AutoCase(ae, model, ae.fresh_workdir(Path(tmp), name))
-            theirs, _ = auto(case, spec["auto_dsmax"], spec["auto_nmx"])
-            if spec["local"]:
-                speeds = {p: auto_local(ae, model, p, 64, ae.fresh_workdir(Path(tmp), f"{name}_{p:g}"))[0]
-                          for p in reference}
-                theirs.errors = relative_errors(speeds, reference)
-            else:
-                theirs.errors = auto_branch_errors(case, spec["auto_dsmax"], reference)
-            print(f"[{name}] AUTO build {case.build_time:.2f} s, {theirs.points} points in {theirs.wall:.2f} s; "
-                  "now ours...", flush=True)
+            theirs = []
+            for jac in spec["jac"]:
+                run = auto(case, spec["auto_dsmax"], spec["auto_nmx"], jac)
+                if spec["local"]:
+                    speeds = {p: auto_local(ae, model, p, 64, ae.fresh_workdir(Path(tmp), f"{name}_{p:g}"))[0]
+                              for p in reference}
+                    run.errors = relative_errors(speeds, reference)
+                else:
+                    run.errors = auto_branch_errors(case, spec["auto_dsmax"], reference, jac)
+                theirs.append(run)
+            print(f"[{name}] AUTO build {case.build_time:.2f} s, "
+                  + ", ".join(f"{r.code}: {r.points} points in {r.wall:.2f} s" for r in theirs) + "; now ours...",
+                  flush=True)
             mine = ours(model, spec["ours_ds_max"], args.max_points, reference)
             results[name] = (mine, theirs)
             print(f"[{name}] ours {mine.points} points in {mine.wall:.1f} s", flush=True)
