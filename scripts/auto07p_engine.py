@@ -14,7 +14,9 @@ state with d(angle)/dt = 4π and angle(0) = 0. The period is a state too,
 Continuation parameter PAR(1) = p_eff [bar]. Units of the AUTO states:
 
 - rigid:    U = [ω/Ω, τ̂, θ]
-- flexible: U = [1000 z_1..1000 z_4 (twists θ_j − ψ in mrad), ω_1/Ω..ω_4/Ω, ω_L/Ω, τ̂, ψ]
+- flexible: U = [1000 z_1..1000 z_4 (twists θ_j − ψ in mrad), ω_1 − ω_L..ω_4 − ω_L [rad/s], ω_L/Ω, τ̂, ψ]
+  (the speed differences as states, so that the large mean speed never cancels in a residual,
+  as in enginedyn)
 
 Boundary conditions: the speeds and twists periodic, τ̂(0) = 0, angle(0) = 0, τ̂(1) = PAR(2), so
 NFPR = NBC − NDIM + 1 = 2 free parameters (p_eff, T). Problem type IPS = 7 (boundary-value problem
@@ -256,8 +258,9 @@ END SUBROUTINE FUNC
 
 _FLEXIBLE_FUNC = """\
 SUBROUTINE FUNC(NDIM, U, ICP, PAR, IJAC, F, DFDU, DFDP)
-  ! Flexible engine in t = psi/(4 pi): U = [ZSCALE z_1..4, omega_1..4/OMREF, omega_L/OMREF, tau, psi],
-  ! z_j = theta_j - psi, PAR(1) = p_eff [bar].
+  ! Flexible engine in t = psi/(4 pi): U = [ZSCALE z_1..4, omega_1..4 - omega_L, omega_L/OMREF, tau, psi],
+  ! z_j = theta_j - psi, speed differences in rad/s (no cancellation of the large mean speed),
+  ! PAR(1) = p_eff [bar].
   USE ENGINE
   IMPLICIT NONE
   INTEGER, INTENT(IN) :: NDIM, ICP(*), IJAC
@@ -265,27 +268,29 @@ SUBROUTINE FUNC(NDIM, U, ICP, PAR, IJAC, F, DFDU, DFDP)
   DOUBLE PRECISION, INTENT(OUT) :: F(NDIM)
   DOUBLE PRECISION, INTENT(INOUT) :: DFDU(NDIM,NDIM), DFDP(NDIM,*)
   DOUBLE PRECISION, PARAMETER :: K1 = {k1}, C1 = {c1}, K0 = {k0}, C0 = {c0}
-  DOUBLE PRECISION Z(4), W(4), WL, PSI, TH, IE, DIE, MJ, FJ, FL
+  DOUBLE PRECISION Z(4), D(4), W, WL, PSI, TH, IE, DIE, MJ, FJ, AL, ACC(4)
   INTEGER J, I
   Z = U(1:4)/ZSCALE
-  W = OMREF*U(5:8)
+  D = U(5:8)
   WL = OMREF*U(9)
   PSI = U(11)
+  AL = (C0*D(4) - CLOAD*WL + K0*Z(4) - RESIST(WL))/ILOAD
   DO J = 1, 4
      TH = PSI + Z(J)
+     W = WL + D(J)
      CALL THROW(TH - MODULO(PHI(J), 2d0*PI), IE, DIE)
      MJ = IE
      IF (J == 1) MJ = MJ + IV
-     FJ = GAS(TH, J, 1d5*PAR(1)) - 0.5d0*DIE*W(J)**2 - CD*W(J)
+     FJ = GAS(TH, J, 1d5*PAR(1)) - 0.5d0*DIE*W**2 - CD*W
      DO I = J - 1, J + 1, 2
-        IF (I >= 1 .AND. I <= 4) FJ = FJ - C1*(W(J) - W(I)) - K1*(Z(J) - Z(I))
+        IF (I >= 1 .AND. I <= 4) FJ = FJ - C1*(D(J) - D(I)) - K1*(Z(J) - Z(I))
      END DO
-     IF (J == 4) FJ = FJ - C0*(W(4) - WL) - K0*Z(4)
-     F(J) = FOURPI*ZSCALE*(W(J) - WL)/WL
-     F(4 + J) = FOURPI/OMREF*FJ/(MJ*WL)
+     IF (J == 4) FJ = FJ - C0*D(4) - K0*Z(4)
+     ACC(J) = FJ/MJ
+     F(J) = FOURPI*ZSCALE*D(J)/WL
+     F(4 + J) = FOURPI*(ACC(J) - AL)/WL
   END DO
-  FL = -C0*(WL - W(4)) - CLOAD*WL + K0*Z(4) - RESIST(WL)
-  F(9) = FOURPI/OMREF*FL/(ILOAD*WL)
+  F(9) = FOURPI/OMREF*AL/WL
   F(10) = 1d0/U(9)
   F(11) = FOURPI
 END SUBROUTINE FUNC
@@ -414,7 +419,7 @@ def start_state(data: EngineData, omega0: float) -> np.ndarray:
     z[3] = z4
     for j in (2, 1, 0):
         z[j] = z[j + 1] + (j + 1) * torque_out / 4 / k1
-    return np.array([TWIST_SCALE * v for v in z] + [omega0 / OMEGA_REF] * 5)
+    return np.array([TWIST_SCALE * v for v in z] + [0.0] * 4 + [omega0 / OMEGA_REF])
 
 
 # --------------------------------------------------------------------------------------------
@@ -474,7 +479,8 @@ def start_table(kind: str, s: np.ndarray, y: np.ndarray, mean_speed: float) -> n
     if kind == "rigid":
         states = [y[:, 0] / OMEGA_REF]
     else:
-        states = [TWIST_SCALE * y[:, j] for j in range(4)] + [y[:, j] / OMEGA_REF for j in range(4, 9)]
+        states = ([TWIST_SCALE * y[:, j] for j in range(4)] + [y[:, j] - y[:, 8] for j in range(4, 8)]
+                  + [y[:, 8] / OMEGA_REF])
     return np.column_stack([s / FOUR_PI, *states, tau, s])
 
 

@@ -229,7 +229,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", default="rigid,flexible", help="comma-separated: rigid, flexible")
     parser.add_argument("--max-points", type=int, default=200, help="cap on our branch points")
-    parser.add_argument("--ntst", default="64,128,256,512,1024",
+    parser.add_argument("--ntst", default="64,128,256,512,1024,2048",
                         help="AUTO meshes of the flexible accuracy study at 8 bar ('' to skip)")
     args = parser.parse_args()
     ae = require_bifpy()
