@@ -27,6 +27,9 @@ The driving torque is piecewise (SPEC §2) with kinks at every dead centre. For 
 these sit at multiples of π in θ, i.e. on every boundary of a uniform 64-interval mesh (AUTO's
 IAD = 0 keeps it): the same mesh as enginedyn's. For the flexible engine they sit at
 ψ = φ_j + kπ − z_j and move with the twist; a uniform mesh in ψ is not kink-aligned.
+
+The rigid FUNC also returns its exact Jacobian (for JAC = 1: I_E'' and dM_D/dθ, dM_D/dp_eff
+written out); the flexible one leaves the Jacobian to AUTO's differences (JAC = 0).
 """
 
 from __future__ import annotations
@@ -441,13 +444,12 @@ def build(source: str, workdir: Path, optimize: str = "-O2") -> Path:
 
 
 def constants(ndim: int, ntst: int, p_range: tuple[float, float], uzr: list[float], *, ds: float, dsmax: float,
-              nmx: int = 2000, eps: float = 1e-10, epss: float = 1e-10, jac: int = 0, isp: int = 2,
-              dat: str | None = None) -> str:
+              nmx: int = 2000, eps: float = 1e-10, epss: float = 1e-10, jac: int = 0, isp: int = 2) -> str:
     """AUTO-07p constants file (fort.2): IPS 7, fixed mesh (IAD 0), NCOL 4, ICP = [p_eff, T].
 
     ``p_range`` [bar]: the run stops where p_eff leaves it; ``uzr``: p_eff [bar] at which AUTO
-    locates and labels a point (UZ), to ``epss`` relative; ``dat``: file of the starting orbit
-    (rows t, U) that replaces STPNT's states."""
+    locates and labels a point (UZ), to ``epss`` relative; ``jac`` = 1 uses the analytic Jacobian
+    (written for the rigid engine only), 0 AUTO's own central differences."""
     lo, hi = p_range
     entries = {
         "NDIM": ndim, "IPS": 7, "ILP": 1, "NTST": ntst, "NCOL": 4, "IAD": 0, "IADS": 1, "ISP": isp,
@@ -460,8 +462,6 @@ def constants(ndim: int, ntst: int, p_range: tuple[float, float], uzr: list[floa
     lines.append("ICP = [1, 2]")
     if uzr:
         lines.append(f"UZR = {{1: {[float(v) for v in uzr]!r}}}")
-    if dat:
-        lines.append(f"dat = {dat!r}")
     return "\n".join(lines) + "\n"
 
 

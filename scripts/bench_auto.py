@@ -6,8 +6,9 @@ For each case (rigid and flexible four-cylinder engine) it traces the branch in 
 - ours: ``enginedyn.continuation`` (collocation degree 4, 64 intervals, IPOPT + MUMPS);
 - AUTO-07p: the same engine as a Fortran equation file (``scripts/auto07p_engine.py``), compiled
   with gfortran -O2 and linked with the AUTO-07p that ``pip install bifpy`` builds; IPS 7,
-  NTST 64, NCOL 4, fixed uniform mesh (IAD 0), Jacobian by AUTO's own differences (JAC 0).
-  It starts from our converged orbit at 1 bar (AUTO does not correct its starting data).
+  NTST 64, NCOL 4, fixed uniform mesh (IAD 0), Jacobian by AUTO's own differences (JAC 0) and,
+  for the rigid engine, also the analytic one (JAC 1). It starts from our converged orbit at
+  1 bar (AUTO does not correct its starting data).
 
 and prints points, wall time, milliseconds per point (wall and CPU) and the ratio ours/AUTO.
 Accuracy: the relative error of the mean speed at a few p_eff against a fine-mesh steady state
@@ -15,7 +16,7 @@ of ours (256 intervals), for each code (AUTO's points located there by its UZR m
 For the flexible engine also the AUTO NTST needed to reach our error (``--ntst``).
 
     pip install -e '.[bench]'        # bifpy; needs gfortran (apt-get install gfortran)
-    python scripts/bench_auto.py [--cases rigid,flexible] [--ntst 64,128,256,512]
+    python scripts/bench_auto.py [--cases rigid,flexible] [--ntst 64,128,256,512,1024,2048]
 
 Exits 2 with a one-line message when bifpy is not installed.
 """
