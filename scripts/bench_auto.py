@@ -155,9 +155,12 @@ class AutoCase:
         np.savetxt(self.workdir / "start.tab", rows, fmt="%.17g")
         return rows.shape[1]
 
-    def constants(self, ntst: int, dsmax: float, stop: float, uzr=(), nmx: int = 5000, jac: int = 0) -> str:
+    def constants(self, ntst: int, dsmax: float, stop: float, uzr=(), nmx: int = 5000, jac: int = 0,
+                  margin: float = 0.5) -> str:
+        """fort.2 for a run towards ``stop`` [bar] (UZSTOP there; RL1 = stop + ``margin`` ends the
+        run should AUTO step over the UZSTOP point, which it sometimes does)."""
         self.write_start(ntst)
-        text = self.ae.constants(self.ndim, ntst, (0.5, stop + 0.5), list(uzr), ds=1e-2, dsmax=dsmax, nmx=nmx,
+        text = self.ae.constants(self.ndim, ntst, (0.5, stop + margin), list(uzr), ds=1e-2, dsmax=dsmax, nmx=nmx,
                                  jac=jac)
         return text + f"UZSTOP = {{1: {float(stop)!r}}}\n"
 
@@ -188,7 +191,7 @@ def auto_local(ae, model, p: float, ntst: int, workdir: Path) -> tuple[float, fl
     """AUTO's mean speed at ``p`` [bar] on NTST intervals, continued from our orbit at p − 0.1;
     returns (mean speed [rad/s], wall per point [ms])."""
     case = AutoCase(ae, model, workdir, p_start=p - 0.1)
-    run = ae.run(case.exe, case.constants(ntst, 0.05, p, nmx=400), workdir)  # UZSTOP labels p
+    run = ae.run(case.exe, case.constants(ntst, 0.05, p, uzr=[p], nmx=400, margin=0.01), workdir)
     speed = next(iter(run.labelled().values()), float("nan"))
     return speed, 1e3 * run.wall / max(run.points, 1)
 
