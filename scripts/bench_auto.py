@@ -191,7 +191,7 @@ def auto_local(ae, model, p: float, ntst: int, workdir: Path) -> tuple[float, fl
     """AUTO's mean speed at ``p`` [bar] on NTST intervals, continued from our orbit at p − 0.1;
     returns (mean speed [rad/s], wall per point [ms])."""
     case = AutoCase(ae, model, workdir, p_start=p - 0.1)
-    run = ae.run(case.exe, case.constants(ntst, 0.05, p, uzr=[p], nmx=400, margin=0.01), workdir)
+    run = ae.run(case.exe, case.constants(ntst, 0.5, p, uzr=[p], nmx=1000, margin=0.01), workdir)
     speed = next(iter(run.labelled().values()), float("nan"))
     return speed, 1e3 * run.wall / max(run.points, 1)
 
