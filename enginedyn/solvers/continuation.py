@@ -207,7 +207,8 @@ class _Tracer:
             if result is None:
                 return None
             (sol, u), mesh = result, new_mesh
-        orbit = periodic._post_process(self.model, self.steady, self.parameters(u), mesh, sol, sol["iterations"], 0.0)
+        orbit = periodic._post_process(self.model, self.steady, self.parameters(u), mesh, sol, sol["iterations"], 0.0,
+                                       outputs=False)
         return _Point(w=sol["w"], u=u, mesh=mesh, orbit=orbit, track=prev.track), sol["iterations"]
 
 

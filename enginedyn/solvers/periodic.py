@@ -489,7 +489,9 @@ def floquet_multipliers(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray) 
     return solver.colloc.monodromy_multipliers(j_res, j_end)
 
 
-def _post_process(model, solver, p, mesh, sol, iterations, solve_time) -> PeriodicOrbit:
+def _post_process(model, solver, p, mesh, sol, iterations, solve_time, outputs: bool = True) -> PeriodicOrbit:
+    """The orbit's results; with ``outputs=False`` (branch points) the waveforms hold only the
+    load speed and, flexible, the output twist, not every model output (torques, accelerations)."""
     colloc = solver.colloc
     w, p_nlp, y_nodes = sol["w"], sol["p_nlp"], sol["y_nodes"]
     period = float(solver.period(w, p_nlp))
@@ -497,7 +499,12 @@ def _post_process(model, solver, p, mesh, sol, iterations, solve_time) -> Period
     times = _cumulative_time(colloc, y_nodes, mesh)
     if mesh[0] != 0.0:  # the flexible mesh starts at a kink a little off 0: report from 0 to 720 deg
         s, y, times = _from_zero(colloc, y_nodes, mesh, s, y, times, period)
-    outputs = model.evaluate_outputs(_full_states(model, s, y), p)
+    if outputs:
+        signals = model.evaluate_outputs(_full_states(model, s, y), p)
+    else:
+        signals = {"speed": y[:, -1]}
+        if model.kind == "flexible":
+            signals[f"twist_{model.cylinders}_load"] = y[:, model.cylinders - 1]
     values = colloc.node_values(y_nodes)
     speed_min, speed_max = _extremes(colloc, values[:, :, -1], mesh)
     if model.kind == "flexible":
@@ -511,7 +518,7 @@ def _post_process(model, solver, p, mesh, sol, iterations, solve_time) -> Period
     except np.linalg.LinAlgError:
         multipliers = np.array([np.nan])
     stable = bool(np.all(np.abs(multipliers) < 1.0)) if np.all(np.isfinite(multipliers)) else False
-    waveforms = {"crank_angle_deg": np.degrees(s), "time_s": times, **outputs}
+    waveforms = {"crank_angle_deg": np.degrees(s), "time_s": times, **signals}
     return PeriodicOrbit(
         converged=sol["converged"],
         mean_speed=mean_speed,
