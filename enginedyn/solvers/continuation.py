@@ -49,6 +49,7 @@ class BranchSolver:
     steady: periodic.SteadySolver
     solver: ca.Function
     jacobian: ca.Function
+    residual: ca.Function
     linsol: ca.Linsol
     n_p: int
 
@@ -98,7 +99,8 @@ def _branch_solver(steady: periodic.SteadySolver, n_p: int) -> BranchSolver:
     }
     solver = ca.nlpsol("branch", "ipopt", {"x": z, "p": q, "f": 0, "g": g_ext}, opts)
     linsol = ca.Linsol("branch_newton", "mumps", jac_fn.sparsity_out(1))
-    return BranchSolver(steady=steady, solver=solver, jacobian=jac_fn, linsol=linsol, n_p=n_p)
+    residual = ca.Function("branch_residual", [z, q], [g_ext], ["x", "p"], ["g"])
+    return BranchSolver(steady=steady, solver=solver, jacobian=jac_fn, residual=residual, linsol=linsol, n_p=n_p)
 
 
 @dataclass
@@ -168,21 +170,33 @@ class _Tracer:
                  "status": status, "iterations": iterations}, u)
 
     def _newton(self, z: np.ndarray, q: np.ndarray, floor: float) -> tuple[np.ndarray, float, int, str]:
-        """Newton's method on the branch system from ``z``: (z, max |residual|, iterations, status)."""
+        """Newton's method on the branch system from ``z``: (z, max |residual|, iterations, status).
+
+        The Jacobian is factorized at the predictor and kept while the residual falls at least
+        tenfold per iteration (a chord step costs a residual, a fresh Jacobian five times that).
+        """
         jacobian, linsol = self.branch.jacobian, self.branch.linsol
-        residual = math.inf
-        for iteration in range(NEWTON_MAX_ITER + 1):
-            g, jac = jacobian(z, q)
-            g = np.asarray(g).ravel()
-            previous, residual = residual, float(np.max(np.abs(g)))
-            if not np.isfinite(residual) or residual > 10 * previous:
+        g, jac = jacobian(z, q)
+        linsol.nfact(jac)
+        g = np.asarray(g).ravel()
+        residual = float(np.max(np.abs(g)))
+        for iteration in range(NEWTON_MAX_ITER):
+            if not np.isfinite(residual):
                 return z, math.inf, iteration, "Newton diverged"
             if residual <= floor:
                 return z, residual, iteration, "Newton converged"
-            if iteration == NEWTON_MAX_ITER:
-                break
-            linsol.nfact(jac)
             z = z - np.asarray(linsol.solve(jac, ca.DM(g))).ravel()
+            previous = residual
+            g = np.asarray(self.branch.residual(z, q)).ravel()
+            residual = float(np.max(np.abs(g)))
+            if residual > 10 * previous:
+                return z, math.inf, iteration + 1, "Newton diverged"
+            if residual > 0.1 * previous and residual > floor:  # slow: refresh the Jacobian
+                g, jac = jacobian(z, q)
+                g = np.asarray(g).ravel()
+                linsol.nfact(jac)
+        if residual <= floor:
+            return z, residual, NEWTON_MAX_ITER, "Newton converged"
         return z, residual, NEWTON_MAX_ITER, "Newton: too many iterations"
 
     def step(self, prev: _Point, tangent: tuple[np.ndarray, float], ds: float) -> tuple[_Point, int] | None:
