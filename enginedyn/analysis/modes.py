@@ -80,17 +80,9 @@ def mean_throw_inertia(config: Config) -> float:
 
     if config.inertia == "constant":
         return build_model(config).derived()["mean_inertia"]
-    import casadi as ca
+    from ..physics.kinematics import sampled_inertia
 
-    from ..physics import kinematics
-
-    e = config.engine
-    throw = kinematics.SliderCrank(r=e.crank_radius, l=e.rod_length, m_p=e.piston_mass, m_r=e.rod_mass,
-                                   l_G=e.rod_cg_from_crankpin, I_G=e.rod_inertia_cg, I_c=e.crank_inertia)
-    alpha = ca.SX.sym("alpha")
-    i_e = ca.Function("I_E", [alpha], [kinematics.equivalent_inertia(alpha, throw)])
-    grid = np.linspace(0.0, 2.0 * math.pi, 720, endpoint=False)
-    return float(np.mean(np.asarray(i_e(grid)).ravel()))
+    return float(np.mean(sampled_inertia(config.engine, np.linspace(0.0, 2.0 * math.pi, 720, endpoint=False))))
 
 
 def engine_chain(config: Config) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:

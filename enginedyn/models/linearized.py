@@ -240,14 +240,7 @@ def _order1_gas_torque(config: Config) -> tuple[complex, complex]:
 
 def _inertia_cos1(config: Config) -> float:
     """``cos alpha`` Fourier coefficient of the exact ``I_E`` [kg m^2] (trapezoid: spectral here)."""
-    import casadi as ca
+    from ..physics.kinematics import sampled_inertia
 
-    from ..physics import kinematics
-
-    e = config.engine
-    throw = kinematics.SliderCrank(r=e.crank_radius, l=e.rod_length, m_p=e.piston_mass, m_r=e.rod_mass,
-                                   l_G=e.rod_cg_from_crankpin, I_G=e.rod_inertia_cg, I_c=e.crank_inertia)
-    alpha = ca.SX.sym("alpha")
-    i_e = ca.Function("I_E", [alpha], [kinematics.equivalent_inertia(alpha, throw)])
     grid = np.linspace(0.0, 2.0 * math.pi, 720, endpoint=False)
-    return float(2.0 * np.mean(np.asarray(i_e(grid)).ravel() * np.cos(grid)))
+    return float(2.0 * np.mean(sampled_inertia(config.engine, grid) * np.cos(grid)))

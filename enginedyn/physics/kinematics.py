@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import casadi as ca
+import numpy as np
 
 
 class SliderCrank(NamedTuple):
@@ -70,3 +71,12 @@ def inertia_variation(g: SliderCrank):
     """epsilon = (m2 + m_p) r^2 / (2 I0), so I_E ~ I0 (1 - epsilon cos 2 alpha) (Sec. 4)."""
     _, m2, _ = rod_lumped_masses(g)
     return (m2 + g.m_p) * g.r**2 / (2 * mean_inertia(g))
+
+
+def sampled_inertia(engine, alpha: np.ndarray) -> np.ndarray:
+    """I_E(alpha) [kg m^2] of one throw of an ``engine`` config section at the angles ``alpha`` [rad]."""
+    throw = SliderCrank(r=engine.crank_radius, l=engine.rod_length, m_p=engine.piston_mass, m_r=engine.rod_mass,
+                        l_G=engine.rod_cg_from_crankpin, I_G=engine.rod_inertia_cg, I_c=engine.crank_inertia)
+    angle = ca.SX.sym("alpha")
+    i_e = ca.Function("I_E", [angle], [equivalent_inertia(angle, throw)])
+    return np.asarray(i_e(np.asarray(alpha, dtype=float))).ravel()

@@ -51,20 +51,15 @@ def _finite_differences(model, orbit, result):
     return max(rows)
 
 
-def test_rigid_derivatives_agree_with_finite_differences():
-    model = build_model(load_config(RIGID))
+@pytest.mark.parametrize("path, outputs, n_params", [
+    (RIGID, "mean_speed,period,speed_min,speed_max,cyclic_irregularity", 34),
+    (FLEXIBLE, "mean_speed,speed_min,speed_max,cyclic_irregularity,twist_max", 38),
+])
+def test_derivatives_agree_with_finite_differences(path, outputs, n_params):
+    model = build_model(load_config(path))
     orbit = steady_state(model)
-    result = sensitivity(model, orbit=orbit, outputs="mean_speed,period,speed_min,speed_max,cyclic_irregularity")
-    assert len(result.derivatives["mean_speed"]) == len(model.parameter_names) == 34
-    worst = _finite_differences(model, orbit, result)
-    assert worst[0] < RTOL, worst
-
-
-def test_flexible_derivatives_agree_with_finite_differences():
-    model = build_model(load_config(FLEXIBLE))
-    orbit = steady_state(model)
-    result = sensitivity(model, orbit=orbit, outputs="mean_speed,speed_min,speed_max,cyclic_irregularity,twist_max")
-    assert len(result.derivatives["twist_max"]) == len(model.parameter_names) == 38
+    result = sensitivity(model, orbit=orbit, outputs=outputs)
+    assert all(len(d) == len(model.parameter_names) == n_params for d in result.derivatives.values())
     worst = _finite_differences(model, orbit, result)
     assert worst[0] < RTOL, worst
 
