@@ -142,24 +142,28 @@ class PeriodicCollocation:
             [res, end, quad, ca.jacobian(res, yb), ca.jacobian(end, yb)], names_in, ["res", "end", "quad", "J_res", "J_end"],
         )
 
-    def parameter_derivative(self, n_p: int) -> ca.Function:
-        """(w, p_nlp, e) -> (dG/dp) e: the residual's derivative along a parameter direction
-        ``e`` (forward AD in each interval, mapped; the continuity rows are zero)."""
+    def bordered_jacobian(self, n_p: int) -> ca.Function:
+        """(w, p_nlp, e) -> (G, [dG/dw, (dG/dp) e]): the residual and its Jacobian bordered by
+        the derivative along a parameter direction ``e`` (continuation), from one mapped call."""
         ny, d, k_n = self.ny, self.degree, self.intervals
-        one = self.interval_function(jacobians=False)
+        one = self.interval_function()
         yb, s0, h, p, scale, offset = (ca.SX.sym(n, one.size1_in(i)) for i, n in enumerate(one.name_in()))
         e = ca.SX.sym("e", n_p)
-        res = one(yb, s0, h, p, scale, offset)[0]
-        jd = ca.Function("interval_parameter_derivative", [yb, s0, h, p, scale, offset, e], [ca.jtimes(res, p, e)])
+        res, end, _, j_res, j_end = one(yb, s0, h, p, scale, offset)
+        bordered = ca.Function("interval_bordered", [yb, s0, h, p, scale, offset, e],
+                               [res, end, j_res, j_end, ca.jtimes(res, p, e)])
         w = ca.MX.sym("w", self.n_unknowns)
         p_nlp = ca.MX.sym("p_nlp", n_p + 2 * ny + k_n + 1)
         direction = ca.MX.sym("e", n_p)
         mesh = p_nlp[n_p + 2 * ny:]
         blocks = ca.reshape(w, ny * (d + 1), k_n)
-        out = jd.map(k_n)(blocks, mesh[:-1].T, (mesh[1:] - mesh[:-1]).T, p_nlp[:n_p],
-                          p_nlp[n_p:n_p + ny], p_nlp[n_p + ny:n_p + 2 * ny], direction)
-        deriv = ca.vertcat(ca.vec(out), ca.MX(k_n * ny, 1))
-        return ca.Function("parameter_derivative", [w, p_nlp, direction], [deriv], ["w", "p", "e"], ["dg_de"])
+        res, end, j_res, j_end, d_res = bordered.map(k_n)(
+            blocks, mesh[:-1].T, (mesh[1:] - mesh[:-1]).T, p_nlp[:n_p], p_nlp[n_p:n_p + ny],
+            p_nlp[n_p + ny:n_p + 2 * ny], direction)
+        starts = ca.horzcat(blocks[:ny, 1:], blocks[:ny, :1])
+        g = ca.vertcat(ca.vec(res), ca.vec(starts - end))
+        jac = ca.horzcat(self.assemble_jacobian(j_res, j_end), ca.vertcat(ca.vec(d_res), ca.MX(k_n * ny, 1)))
+        return ca.Function("bordered_jacobian", [w, p_nlp, direction], [g, jac], ["w", "p", "e"], ["g", "jac"])
 
     def parameter_jacobian(self, n_p: int) -> ca.Function:
         """(w, p_nlp) -> dG/dp (``n_unknowns`` x ``n_p``): the residual's Jacobian in the model
@@ -179,17 +183,36 @@ class PeriodicCollocation:
         return ca.Function("parameter_jacobian", [w, p_nlp], [jac], ["w", "p"], ["jac_p"])
 
     @cached_property
-    def _shift(self) -> ca.DM:
-        """Constant part of the continuity Jacobian: d(Y_{k+1,0}/scale)/dw."""
+    def _jacobian_pattern(self) -> tuple[ca.Sparsity, list[int], int]:
+        """Sparsity of the residual's Jacobian in ``w``, the permutation that takes the entries
+        ``[vec(J_res); vec(J_end); shift ones]`` of the mapped blocks to its nonzeros, and the
+        number of shift ones. One nonzero-gather instead of splitting and re-joining 2K blocks
+        (which the MX virtual machine does slowly)."""
         ny, d, k_n = self.ny, self.degree, self.intervals
-        rows, cols = [], []
-        for k in range(k_n):
-            nxt = (k + 1) % k_n
-            for i in range(ny):
-                rows.append(k * ny + i)
-                cols.append(nxt * ny * (d + 1) + i)
-        sp = ca.Sparsity.triplet(k_n * ny, self.n_unknowns, rows, cols)
-        return ca.DM(sp, 1.0)
+        width, n_res = ny * (d + 1), ny * d
+        k, j, i = np.meshgrid(np.arange(k_n), np.arange(width), np.arange(n_res), indexing="ij")
+        rows_res, cols_res = (k * n_res + i), (k * width + j)  # vec order of J_res: (k width + j) n_res + i
+        order_res = ((k * width + j) * n_res + i).ravel()
+        k, j, i = np.meshgrid(np.arange(k_n), np.arange(width), np.arange(ny), indexing="ij")
+        rows_end, cols_end = (k_n * n_res + k * ny + i), (k * width + j)
+        order_end = ((k * width + j) * ny + i).ravel()
+        k, i = np.meshgrid(np.arange(k_n), np.arange(ny), indexing="ij")
+        rows_shift, cols_shift = (k_n * n_res + k * ny + i).ravel(), (((k + 1) % k_n) * width + i).ravel()
+        rows = np.concatenate([np.empty(order_res.size, int), np.empty(order_end.size, int), rows_shift])
+        cols = np.concatenate([np.empty(order_res.size, int), np.empty(order_end.size, int), cols_shift])
+        rows[order_res], cols[order_res] = rows_res.ravel(), cols_res.ravel()
+        rows[order_res.size + order_end], cols[order_res.size + order_end] = rows_end.ravel(), cols_end.ravel()
+        perm = np.lexsort((rows, cols))
+        n = self.n_unknowns
+        colind = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=n))])
+        pattern = ca.Sparsity(n, n, colind.tolist(), rows[perm].tolist())
+        return pattern, perm.tolist(), rows_shift.size
+
+    def assemble_jacobian(self, j_res, j_end):
+        """The residual's Jacobian in ``w`` from the mapped blocks (MX, ``n_unknowns`` square)."""
+        pattern, perm, n_shift = self._jacobian_pattern
+        entries = ca.vertcat(ca.vec(j_res), -ca.vec(j_end), ca.DM.ones(n_shift))
+        return ca.MX(pattern, entries[perm])
 
     def nlp_functions(self, n_p: int) -> dict[str, ca.Function]:
         """Residual, its Jacobian and the period quadrature in the scaled unknowns ``w``.
@@ -208,19 +231,18 @@ class PeriodicCollocation:
         blocks = ca.reshape(w, ny * (d + 1), k_n)
         h = mesh[1:] - mesh[:-1]
         args = (blocks, mesh[:-1].T, h.T, p, scale, offset)
-        res, end, quad = self.interval_function(jacobians=False).map(k_n)(*args)
-        _, _, _, j_res, j_end = self.interval_function().map(k_n)(*args)
         starts = ca.horzcat(blocks[:ny, 1:], blocks[:ny, :1])
+        res, end, quad = self.interval_function(jacobians=False).map(k_n)(*args)
         g = ca.vertcat(ca.vec(res), ca.vec(starts - end))
-        width = ny * (d + 1)
-        j_top = ca.diagcat(*ca.horzsplit(j_res, width))
-        j_bottom = self._shift - ca.diagcat(*ca.horzsplit(j_end, width))
-        jac = ca.vertcat(j_top, j_bottom)
+        # the Jacobian's map gives the residual too: jac_g evaluates one map, not two
+        res_j, end_j, _, j_res, j_end = self.interval_function().map(k_n)(*args)
+        g_j = ca.vertcat(ca.vec(res_j), ca.vec(starts - end_j))
+        jac = self.assemble_jacobian(j_res, j_end)
         period = ca.sum2(quad)
         names = ["w", "p"]
         return {
             "g": ca.Function("g", [w, p_nlp], [g], names, ["g"]),
-            "jac_g": ca.Function("jac_g", [w, p_nlp], [g, jac], ["x", "p"], ["g", "jac_g_x"]),
+            "jac_g": ca.Function("jac_g", [w, p_nlp], [g_j, jac], ["x", "p"], ["g", "jac_g_x"]),
             "period": ca.Function("period", [w, p_nlp], [period], names, ["period"]),
             "blocks": ca.Function("blocks", [w, p_nlp], [j_res, j_end], names, ["J_res", "J_end"]),
         }

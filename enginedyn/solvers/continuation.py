@@ -78,14 +78,13 @@ def _branch_solver(steady: periodic.SteadySolver, n_p: int) -> BranchSolver:
     q = ca.vertcat(*parts)
     p_base, e, scale, offset, mesh, w_pred, u_pred, t_w, t_u = parts
     p_nlp = ca.vertcat(p_base + e * u, scale, offset, mesh)
-    g, j_w = fns["jac_g"](w, p_nlp)
-    dg_du = colloc.parameter_derivative(n_p)(w, p_nlp, e)  # AD through the map would be slow
+    g, j_wu = colloc.bordered_jacobian(n_p)(w, p_nlp, e)  # [dG/dw, dG/du] from one mapped call
     # arclength in u and a few states at the start of every interval: a sparse row (a dense one
     # would fill the KKT factorization)
     track = _tracked(colloc)
     arc = ca.dot(t_w[track], w[track] - w_pred[track]) / len(track) + t_u * (u - u_pred)
     g_ext = ca.vertcat(g, arc)
-    jac = ca.vertcat(ca.horzcat(j_w, dg_du), ca.jacobian(arc, z))
+    jac = ca.vertcat(j_wu, ca.jacobian(arc, z))
     jac_fn = ca.Function("jac_g", [z, q], [g_ext, jac], ["x", "p"], ["g", "jac_g_x"])
     zero_hessian = ca.Function(
         "hess_lag", [z, q, ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_w + 1)], [ca.MX(n_w + 1, n_w + 1)],
@@ -99,7 +98,7 @@ def _branch_solver(steady: periodic.SteadySolver, n_p: int) -> BranchSolver:
     }
     solver = ca.nlpsol("branch", "ipopt", {"x": z, "p": q, "f": 0, "g": g_ext}, opts)
     linsol = ca.Linsol("branch_newton", "mumps", jac_fn.sparsity_out(1))
-    residual = ca.Function("branch_residual", [z, q], [g_ext], ["x", "p"], ["g"])
+    residual = ca.Function("branch_residual", [z, q], [ca.vertcat(fns["g"](w, p_nlp), arc)], ["x", "p"], ["g"])
     return BranchSolver(steady=steady, solver=solver, jacobian=jac_fn, residual=residual, linsol=linsol, n_p=n_p)
 
 
