@@ -107,6 +107,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="F", help="Campbell diagram (orders 0.5-12) to this PNG/PDF/SVG")
     p.add_argument("--max-speed", type=_quantity_arg("rad/s"), default=None, metavar="W",
                    help="speed range of the Campbell plot [rad/s or e.g. '6000 rpm'] (default 8000 rpm)")
+
+    p = sub.add_parser("figures", help="the paper's Figs. 3-12 as PNG + CSV (and figures.json with the measured numbers)")
+    p.add_argument("--out", default="figures", metavar="DIR", help="output directory (default ./figures)")
+    p.add_argument("--only", default=None, metavar="NAMES", help="comma-separated figures, e.g. fig3,fig8a (default all)")
+    p.add_argument("--fast", action="store_true", help="coarse mesh and few points: seconds per figure (for tests)")
     return parser
 
 
@@ -317,8 +322,16 @@ def _cmd_modes(args) -> int:
     return EXIT_OK
 
 
+def _cmd_figures(args) -> int:
+    from .figures import make_figures
+
+    make_figures(args.out, args.only, fast=args.fast)
+    return EXIT_OK
+
+
 _COMMANDS = {"validate": _cmd_validate, "schema": _cmd_schema, "simulate": _cmd_simulate, "steady": _cmd_steady,
-             "sweep": _cmd_sweep, "sensitivity": _cmd_sensitivity, "modes": _cmd_modes}
+             "sweep": _cmd_sweep, "sensitivity": _cmd_sensitivity, "modes": _cmd_modes,
+             "figures": _cmd_figures}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

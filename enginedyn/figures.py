@@ -1,0 +1,678 @@
+"""The paper's figures (Figs. 3-12): a registry ``name -> function`` writing PNG + CSV files.
+
+Every figure function takes the output directory and ``fast`` (a coarse mesh and few points, for
+tests: seconds instead of minutes) and returns a :class:`FigureOutput`: the files it wrote and
+the numbers a reader checks against the paper. ``enginedyn figures`` runs them
+(:func:`make_figures`); ``scripts/fig*.py`` call the same functions. The configs come from the
+``configs/`` directory of the source tree (:data:`CONFIGS`).
+
+Names: ``fig3``, ``fig4``, ``fig5``, ``fig6``, ``fig7``, ``fig8a`` .. ``fig8d``, ``fig9``, ``fig10``,
+``fig11``, ``fig12`` (a figure with panels a, b, ... writes one PNG with all of them, except
+Fig. 8, whose panels come from different analyses).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Callable, Sequence, TextIO
+
+import numpy as np
+
+from .config import Config, load_config
+from .errors import InputError
+from .io.files import write_csv, write_json
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+P_EFF = "operating_point.mean_effective_pressure"
+FAST = {"solver.intervals": 32}  # config override of the fast mode (the default is 64)
+
+
+@dataclass(frozen=True)
+class FigureOutput:
+    """What one figure function produced.
+
+    Attributes
+    ----------
+    files
+        Every PNG and CSV written.
+    numbers
+        ``{name: value}``: the measured quantities of the figure (SI units unless the name says
+        otherwise, e.g. ``_bar``), as reported in ``docs/validation.md``.
+    """
+
+    files: list[Path]
+    numbers: dict[str, float] = field(default_factory=dict)
+
+
+def _config(name: str, overrides: dict | None = None, fast: bool = False) -> Config:
+    path = CONFIGS / f"{name}.yaml"
+    if not path.exists():
+        raise InputError(f"config {path} not found: the figures need the configs/ directory of the source tree")
+    return load_config(path, {**(FAST if fast else {}), **(overrides or {})})
+
+
+def _pyplot():
+    from .plotting import _pyplot as pyplot
+
+    return pyplot()
+
+
+def _save(fig, path: Path) -> Path:
+    from .plotting import _save as save
+
+    save(fig, path)
+    _pyplot().close(fig)
+    return path
+
+
+def _styled(ax, x, y, stable, color, label=None, lw=1.3):
+    """Plot ``y(x)`` solid where stable, dashed where unstable (runs share their end points)."""
+    stable = np.asarray(stable, dtype=bool)
+    edges = [0, *(np.flatnonzero(stable[1:] != stable[:-1]) + 1), len(stable)]
+    for n, (lo, hi) in enumerate(zip(edges[:-1], edges[1:])):
+        part = slice(max(lo - 1, 0), hi)
+        ax.plot(x[part], y[part], "-" if stable[lo] else "--", color=color, lw=lw, label=label if n == 0 else None)
+
+
+def _angle_axis(ax, label="crank angle [deg]"):
+    ax.set_xlim(0, 720)
+    ax.set_xticks(np.arange(0, 721, 90))
+    ax.set_xlabel(label)
+    ax.grid(alpha=0.3)
+
+
+def _waveform_columns(orbits: dict[str, object], outputs: Sequence[str], samples: int = 721) -> dict[str, np.ndarray]:
+    """Waveforms of several orbits on one grid of the load angle 0..720 deg (periodic interpolation)."""
+    angle = np.linspace(0.0, 720.0, samples)
+    cols = {"crank_angle_deg": angle}
+    for name, orbit in orbits.items():
+        wf = orbit.waveforms
+        for output in outputs:
+            cols[f"{output}_{name}"] = np.interp(angle, wf["crank_angle_deg"], wf[output], period=720.0)
+    return cols
+
+
+# ------------------------------------------------------------------------------------------
+# Fig. 3: cylinder pressure
+
+
+def pressure_diagram(config: Config, p_eff: float, beta_deg: np.ndarray) -> np.ndarray:
+    """Pressure of the ideal cycle (Eq. 8) of one cylinder of ``config`` [Pa].
+
+    Parameters
+    ----------
+    config
+        Engine geometry and thermodynamic data (``engine`` section).
+    p_eff
+        Mean effective pressure [Pa].
+    beta_deg
+        Cycle angles [deg], 0 at the firing TDC, shape (m,).
+    """
+    import casadi as ca
+
+    from .physics.cycle import Cylinder, cylinder_pressure
+
+    e = config.engine
+    cylinder = Cylinder(B=e.bore, r=e.crank_radius, l=e.rod_length, r_c=e.compression_ratio,
+                        k=e.polytropic_index, p_a=e.ambient_pressure)
+    beta = ca.SX.sym("beta")
+    pressure = ca.Function("p", [beta], [cylinder_pressure(beta, p_eff, cylinder)])
+    return np.asarray(pressure.map(len(beta_deg))(np.radians(beta_deg))).ravel()
+
+
+def fig3(out: Path, fast: bool = False) -> FigureOutput:
+    """Fig. 3: pressure vs crank angle over the cycle for p_eff = 5 and 10 bar (bundled engine)."""
+    config = _config("four_cylinder_rigid")
+    beta = np.linspace(0.0, 720.0, 1441)
+    cols, numbers = {"crank_angle_deg": beta}, {}
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for p_eff, style in ((10e5, "-"), (5e5, "--")):
+        p = pressure_diagram(config, p_eff, beta)
+        bar = int(round(p_eff / 1e5))
+        cols[f"pressure_bar_peff_{bar}"] = p / 1e5
+        numbers[f"peak_pressure_bar_peff_{bar}"] = float(p.max() / 1e5)
+        ax.plot(beta, p / 1e5, "k" + style, lw=1.2, label=f"p_eff = {bar} bar (peak {p.max() / 1e5:.2f} bar)")
+    ax.set_ylabel("p [bar]")
+    ax.set_title("Fig. 3: ideal-cycle pressure, r_c = 10, k = 1.3", fontsize=9)
+    ax.legend(fontsize=8)
+    _angle_axis(ax, "cycle angle [deg] (0 = firing TDC)")
+    files = [_save(fig, out / "fig3.png"), write_csv(out / "fig3.csv", cols)]
+    return FigureOutput(files, numbers)
+
+
+# ------------------------------------------------------------------------------------------
+# Figs. 4, 6, 7: frequency responses of the 2-DOF model (docs/linear_analysis.md)
+
+
+def frequency_response_figure(out: Path, config_path: str | Path, *, sigma: tuple[float, float] = (-6.0, 6.0),
+                              p_range: tuple[float, float] = (0.7e5, 4.0e5), max_points: int = 200,
+                              samples: int = 1201, stem: str | None = None) -> FigureOutput:
+    """Figs. 4 and 6: order-1 twist vs detuning sigma and sigma vs p_eff, curves 1-4 of the paper.
+
+    Parameters
+    ----------
+    out
+        Output directory: ``<stem>.png`` and ``<stem>.csv`` (one row per point: curve, segment,
+        sigma, p_eff, mean_speed, twist_amplitude, stable).
+    config_path
+        A 2-DOF config (``configs/fig4_two_dof_eps005.yaml``, ``configs/fig6_two_dof_eps024.yaml``).
+    sigma
+        Detuning range of the multiple-scales curves.
+    p_range
+        p_eff range of the nonlinear branch [Pa].
+    max_points
+        At most this many points of the nonlinear branch.
+    samples
+        Detuning values of the multiple-scales curves.
+    stem
+        File name stem (default: the config's).
+    """
+    from .analysis.frequency_response import constant_coefficient_curve, multiple_scales_curve, nonlinear_curve
+    from .models.linearized import linearize
+    from .plotting import plot_frequency_response
+    from .solvers.continuation import continuation
+
+    config = load_config(config_path)
+    model = linearize(config)
+    sigmas = np.linspace(sigma[0], sigma[1], samples)
+    branch = continuation(config, P_EFF, *p_range, max_points=max_points, ds_max=0.02, progress=False)
+    curves = [multiple_scales_curve(model, sigmas, "19"), nonlinear_curve(model, branch),
+              constant_coefficient_curve(model, sigmas), multiple_scales_curve(model, sigmas, "26")]
+    stem = stem or Path(config_path).stem
+    png = plot_frequency_response(curves, out / f"{stem}.png", title=config.name, sigma_range=tuple(sigma))
+    columns = {k: np.concatenate([c.columns()[k] for c in curves]) for k in curves[0].columns()}
+    numbers = {}
+    for curve in curves:
+        inside = (curve.sigma >= sigma[0]) & (curve.sigma <= sigma[1])
+        k = int(np.argmax(np.where(inside, curve.twist_amplitude, -np.inf)))
+        numbers.update({f"curve{curve.number}_peak_twist": float(curve.twist_amplitude[k]),
+                        f"curve{curve.number}_sigma_at_peak": float(curve.sigma[k]),
+                        f"curve{curve.number}_p_eff_at_peak_bar": float(curve.p_eff[k] / 1e5)})
+    return FigureOutput([png, write_csv(out / f"{stem}.csv", columns)], numbers)
+
+
+def fig4(out: Path, fast: bool = False) -> FigureOutput:
+    """Fig. 4 (eps = 0.05): frequency response and mean speed vs p_eff, curves 1-4."""
+    return frequency_response_figure(out, CONFIGS / "fig4_two_dof_eps005.yaml", max_points=8 if fast else 400,
+                                     samples=201 if fast else 1201, stem="fig4")
+
+
+def fig6(out: Path, fast: bool = False) -> FigureOutput:
+    """Fig. 6 (eps = 0.24): as Fig. 4."""
+    return frequency_response_figure(out, CONFIGS / "fig6_two_dof_eps024.yaml", sigma=(-2.5, 2.5),
+                                     p_range=(0.7e5, 30e5), max_points=8 if fast else 400,
+                                     samples=201 if fast else 1201, stem="fig6")
+
+
+FIG7_ZETA0 = (0.03, 0.05, 0.10)
+FIG7_DELTA0 = (0.0, 2.0e-6, 5.0e-6)  # N m s^2: delta0 omega0^2 = 0, 2, 5 N m against 3 N m of the rest of the load
+
+
+def parameter_effects_figure(out: Path, config_path: str | Path, samples: int = 1601) -> FigureOutput:
+    """Fig. 7: effect of zeta0 (a) and of the quadratic resistance delta0 (b) near omega ~ 1,
+    multiple scales with (26). Writes ``fig7_parameter_effects.png`` and ``.csv`` (columns: panel,
+    value, curve, segment, sigma, p_eff, mean_speed, twist_amplitude, stable)."""
+    from .analysis.frequency_response import multiple_scales_curve
+    from .models.linearized import linearize
+    from .plotting import plot_response_families
+
+    config = load_config(config_path)
+    sigmas = np.linspace(-4.0, 4.0, samples)
+    panels, columns, numbers = [], [], {}
+    for panel, (key, values, name) in enumerate([("crankshaft.output_damping_ratio", FIG7_ZETA0, "zeta0"),
+                                                 ("load.resisting_torque.quadratic", FIG7_DELTA0, "delta0")]):
+        family = []
+        for value in values:
+            curve = multiple_scales_curve(linearize(config.with_overrides({key: value})), sigmas, "26")
+            family.append((f"{name} = {value:g}", curve))
+            columns.append({"panel": np.full(curve.sigma.size, float(panel)), "value": np.full(curve.sigma.size, value),
+                            **curve.columns()})
+            peak = curve.peak()
+            numbers.update({f"{name}_{value:g}_peak_twist": peak["twist_amplitude"],
+                            f"{name}_{value:g}_p_eff_at_peak_bar": peak["p_eff"] / 1e5,
+                            f"{name}_{value:g}_unstable_points": float(np.sum(~curve.stable))})
+        panels.append((f"({'ab'[panel]}) effect of {name} (multiple scales, Eq. 26)", family))
+    png = plot_response_families(panels, out / "fig7_parameter_effects.png", title=f"Fig. 7 on {config.name}")
+    csv = write_csv(out / "fig7_parameter_effects.csv", {k: np.concatenate([c[k] for c in columns]) for k in columns[0]})
+    return FigureOutput([png, csv], numbers)
+
+
+def fig7(out: Path, fast: bool = False) -> FigureOutput:
+    """Fig. 7 on the Fig. 4 config."""
+    return parameter_effects_figure(out, CONFIGS / "fig4_two_dof_eps005.yaml", samples=401 if fast else 1601)
+
+
+# ------------------------------------------------------------------------------------------
+# Fig. 5: the Sommerfeld jump in time
+
+
+def sommerfeld_figure(out: Path, duration: float = 60.0, initial_speeds: Sequence[float] = (300.0, 600.0, 750.0, 950.0),
+                      dt: float = 2e-3) -> FigureOutput:
+    """Fig. 5a counterpart: transients of the single cylinder on its soft coupling at 6 bar from
+    several initial speeds, each polished into a periodic steady state.
+
+    Writes ``fig5_sommerfeld_jump.png`` (load speed vs time) and ``.csv`` (one row per run:
+    initial_speed, transient_mean_speed, steady_mean_speed, stable).
+    """
+    from .models import build_model
+    from .solvers.periodic import steady_state
+    from .solvers.simulate import simulate
+
+    config = load_config(CONFIGS / "single_cylinder_soft_coupling.yaml", {P_EFF: "6 bar"})
+    model = build_model(config)
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    rows, numbers = [], {}
+    for w0 in initial_speeds:
+        history = simulate(model, duration, initial_speed=w0, dt=dt, progress=False)
+        orbit = steady_state(model, guess=history)
+        rows.append((w0, history.mean_speed, orbit.mean_speed, orbit.stable))
+        numbers[f"from_{w0:g}_steady_mean_speed"] = orbit.mean_speed
+        ax.plot(history.t, history.outputs["speed"], lw=0.6, label=f"from {w0:.0f} rad/s")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("load speed [rad/s]")
+    ax.set_title("single cylinder, soft coupling, p_eff = 6 bar: Sommerfeld jump", fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    png = _save(fig, out / "fig5_sommerfeld_jump.png")
+    data = np.array(rows, dtype=float)
+    csv = write_csv(out / "fig5_sommerfeld_jump.csv", dict(zip(
+        ("initial_speed", "transient_mean_speed", "steady_mean_speed", "stable"), data.T)))
+    return FigureOutput([png, csv], numbers)
+
+
+def fig5(out: Path, fast: bool = False) -> FigureOutput:
+    """Fig. 5a counterpart (60 s transients; fast: 2 s, so the end states are rougher)."""
+    return sommerfeld_figure(out, duration=2.0 if fast else 60.0, dt=5e-3 if fast else 2e-3)
+
+
+# ------------------------------------------------------------------------------------------
+# Fig. 8: rigid engine, exact vs constant inertia, loaded vs idle
+
+
+def fig8a(out: Path, fast: bool = False) -> FigureOutput:
+    """Fig. 8a: mean speed vs p_eff (rigid engine) for exact and constant inertia, by continuation
+    from 10 bar down to the minimum p_eff of the energy balance, with energy-balance (Eq. 19) dots.
+    """
+    from .models import build_model
+    from .solvers.continuation import continuation
+    from .solvers.periodic import NoSteadyState, energy_balance_speed, steady_state
+
+    models = {kind: build_model(_config("four_cylinder_rigid", {"inertia": kind}, fast)) for kind in ("exact", "constant")}
+    exact = models["exact"]
+    try:
+        energy_balance_speed(exact, exact.parameters({P_EFF: 0.0}))
+    except NoSteadyState as exc:
+        p_min = exc.minimum_p_eff
+    dots = np.linspace(1.5e5, 10e5, 4 if fast else 10)
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    files, numbers, columns = [], {"minimum_p_eff_energy_balance_bar": p_min / 1e5}, {}
+    for (kind, model), style in zip(models.items(), ("k-", "C3--")):
+        branch = continuation(model, P_EFF, 10e5, p_min, max_points=12 if fast else 300, progress=False)
+        cols = branch.columns()
+        ax.plot(cols["value"] / 1e5, cols["mean_speed"], style, lw=1.3, label=f"{kind} inertia (continuation)")
+        files.append(write_csv(out / f"fig8a_{kind}.csv", cols))
+        numbers[f"{kind}_branch_lowest_p_eff_bar"] = float(cols["value"][-1] / 1e5)
+        numbers[f"{kind}_branch_stalls"] = float(branch.end == "stall")
+        columns[f"mean_speed_{kind}"] = np.array([steady_state(model, parameters={P_EFF: p}).mean_speed for p in dots])
+    columns["mean_speed_energy_balance"] = np.array([energy_balance_speed(exact, exact.parameters({P_EFF: p})) for p in dots])
+    ax.plot(dots / 1e5, columns["mean_speed_energy_balance"], "o", color="C0", ms=5, label="energy balance, Eq. (19)")
+    ax.axvline(p_min / 1e5, color="0.5", ls=":", lw=0.8)
+    ax.text(p_min / 1e5, ax.get_ylim()[1] * 0.95, f" minimum p_eff {p_min / 1e5:.3f} bar", fontsize=7, va="top")
+    ax.set_xlabel("p_eff [bar]")
+    ax.set_ylabel("mean speed [rad/s]")
+    ax.set_title("Fig. 8a: rigid engine, road vehicle in 2nd gear", fontsize=9)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    files.insert(0, _save(fig, out / "fig8a.png"))
+    files.append(write_csv(out / "fig8a_points.csv", {"p_eff": dots, **columns}))
+    speed_exact = columns["mean_speed_exact"]
+    numbers["max_relative_difference_exact_constant"] = float(np.max(np.abs(columns["mean_speed_constant"] / speed_exact - 1)))
+    numbers["max_relative_difference_energy_balance_exact"] = float(
+        np.max(np.abs(columns["mean_speed_energy_balance"] / speed_exact - 1)))
+    return FigureOutput(files, numbers)
+
+
+FIG8_CASES = {  # name: (config, inertia)
+    "loaded_exact": ("four_cylinder_rigid", "exact"),
+    "loaded_constant": ("four_cylinder_rigid", "constant"),
+    "idle_exact": ("four_cylinder_rigid_idle", "exact"),
+    "idle_constant": ("four_cylinder_rigid_idle", "constant"),
+}
+
+
+@lru_cache(maxsize=2)
+def _fig8_orbits(fast: bool) -> dict:
+    """Steady states of Figs. 8b-d: the loaded engine at its 8 bar, the idling one at its 1 bar."""
+    from .solvers.periodic import steady_state
+
+    return {name: steady_state(_config(config, {"inertia": inertia}, fast)) for name, (config, inertia) in FIG8_CASES.items()}
+
+
+def _fig8_histories(out: Path, fast: bool, panel: str, output: str, cases: dict[str, str], ylabel: str,
+                    title: str) -> FigureOutput:
+    """One panel of Figs. 8b-d: ``output`` vs the crank angle for ``cases`` {name: label}, the
+    first as a thick black line, the second dashed red."""
+    orbits = {name: _fig8_orbits(fast)[name] for name in cases}
+    cols = _waveform_columns(orbits, [output])
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    numbers = {}
+    for (name, label), style, lw in zip(cases.items(), ("k-", "C3--"), (2.0, 1.2)):
+        ax.plot(cols["crank_angle_deg"], cols[f"{output}_{name}"], style, lw=lw, label=label)
+        wf = orbits[name].waveforms[output]
+        numbers[f"{name}_mean_speed"] = orbits[name].mean_speed
+        numbers[f"{name}_{output}_peak_to_peak"] = float(np.max(wf) - np.min(wf))
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=8, loc="upper right")
+    _angle_axis(ax)
+    files = [_save(fig, out / f"fig8{panel}.png"), write_csv(out / f"fig8{panel}.csv", cols)]
+    return FigureOutput(files, numbers)
+
+
+def fig8b(out: Path, fast: bool = False) -> FigureOutput:
+    """Fig. 8b: angular acceleration over a cycle, idle (1 bar, thick) vs loaded (8 bar), exact inertia."""
+    return _fig8_histories(out, fast, "b", "acceleration",
+                           {"idle_exact": "idle (no vehicle, 1 bar)", "loaded_exact": "loaded (vehicle, 8 bar)"},
+                           "acceleration [rad/s^2]", "Fig. 8b: crank acceleration, exact inertia")
+
+
+def fig8c(out: Path, fast: bool = False) -> FigureOutput:
+    """Fig. 8c: speed of the loaded engine (8 bar) over a cycle, exact vs constant inertia."""
+    return _fig8_histories(out, fast, "c", "speed",
+                           {"loaded_exact": "exact inertia I_E(theta)", "loaded_constant": "constant inertia I0"},
+                           "speed [rad/s]", "Fig. 8c: loaded engine (vehicle, 8 bar)")
+
+
+def fig8d(out: Path, fast: bool = False) -> FigureOutput:
+    """Fig. 8d: speed of the idling engine (1 bar) over a cycle, exact vs constant inertia."""
+    return _fig8_histories(out, fast, "d", "speed",
+                           {"idle_exact": "exact inertia I_E(theta)", "idle_constant": "constant inertia I0"},
+                           "speed [rad/s]", "Fig. 8d: idling engine (no vehicle, 1 bar)")
+
+
+# ------------------------------------------------------------------------------------------
+# Fig. 9: mean speed vs p_eff for several parameter values, with sensitivities
+
+
+FIG9_PANELS = {  # panel: (config, key, values, label); the paper gives no values, these are ours
+    "a": ("four_cylinder_rigid", "load.damping", [0.02, 0.1, 0.2], "c [N m s/rad]"),
+    "b": ("four_cylinder_rigid", "load.vehicle.rolling_resistance", [0.008, 0.013, 0.02], "rolling resistance"),
+    "c": ("four_cylinder_rigid", "load.vehicle.drag_coefficient", [0.25, 0.32, 0.45], "drag coefficient"),
+    "d": ("four_cylinder_flexible", "crankshaft.output_stiffness", [0.1e6, 0.3e6, 0.6e6], "k0 [N m/rad]"),
+}
+
+
+def parameter_study_figure(out: Path, panels: Sequence[str] = ("a", "b", "c", "d"), fast: bool = False,
+                           max_points: int = 300, p_range: tuple[float, float] = (1.5e5, 10e5)) -> FigureOutput:
+    """Fig. 9 counterpart: mean speed vs p_eff (continuation) for three values of each panel's
+    parameter (top), and the elasticity of the mean speed w.r.t. it along the branch (AD, bottom).
+
+    Writes ``fig9_parameter_study.png`` and per branch ``fig9<panel>_<i>.json`` and ``.csv`` (points
+    with ``d_mean_speed/d_KEY`` columns). ``fast``: 32 mesh intervals.
+    """
+    from .solvers.continuation import continuation
+
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, len(panels), figsize=(4.2 * len(panels), 6.5), squeeze=False, sharex=True)
+    files, numbers = [], {}
+    for col, panel in enumerate(panels):
+        config_name, key, values, label = FIG9_PANELS[panel]
+        top, bottom = axes[0, col], axes[1, col]
+        for i, value in enumerate(values):
+            config = _config(config_name, {key: value}, fast)
+            branch = continuation(config, P_EFF, *p_range, max_points=max_points, progress=False,
+                                  sensitivity_outputs="mean_speed", sensitivity_params=[key])
+            cols = branch.columns()
+            branch.save(out / f"fig9{panel}_{i + 1}.json", out / f"fig9{panel}_{i + 1}.csv")
+            files.append(out / f"fig9{panel}_{i + 1}.csv")
+            p_bar, speed = cols["value"] / 1e5, cols["mean_speed"]
+            _styled(top, p_bar, speed, cols["stable"], f"C{i}", label=f"{label} = {value:g}", lw=1.2)
+            elasticity = value / speed * cols[f"d_mean_speed/d_{key}"]
+            bottom.plot(p_bar, elasticity, color=f"C{i}", lw=1.2)
+            numbers.update({f"{panel}{i + 1}_last_p_eff_bar": float(p_bar[-1]), f"{panel}{i + 1}_last_mean_speed": float(speed[-1]),
+                            f"{panel}{i + 1}_last_elasticity": float(elasticity[-1])})
+        top.set_title(f"({panel}) {key.split('.')[-1]}", fontsize=9)
+        top.set_ylabel("mean speed [rad/s]")
+        top.legend(fontsize=7)
+        top.grid(alpha=0.3)
+        bottom.set_xlabel("p_eff [bar]")
+        bottom.set_ylabel(f"elasticity of mean speed\nw.r.t. {key.split('.')[-1]}", fontsize=8)
+        bottom.grid(alpha=0.3)
+    fig.suptitle("mean speed vs p_eff (solid stable, dashed unstable) and its sensitivity (AD)", fontsize=10)
+    fig.tight_layout()
+    files.insert(0, _save(fig, out / "fig9_parameter_study.png"))
+    return FigureOutput(files, numbers)
+
+
+def fig9(out: Path, fast: bool = False) -> FigureOutput:
+    """Fig. 9a-d (fast: 32 intervals, 3 points per branch from 8 to 10 bar)."""
+    if fast:
+        return parameter_study_figure(out, fast=True, max_points=3, p_range=(8e5, 10e5))
+    return parameter_study_figure(out)
+
+
+# ------------------------------------------------------------------------------------------
+# Fig. 10: twist vs p_eff, k0 = 0.6 MN m/rad, two damping ratios
+
+
+FIG10_CONFIGS = {"a": "four_cylinder_flexible_k06_damped", "b": "four_cylinder_flexible_k06_light_damping"}  # zeta0 0.10, 0.01
+FIG10_RANGE = (5e5, 7.5e5)  # p_eff [Pa]: mean speeds 470-600 rad/s, through the order-6 resonance (533 rad/s)
+FIG10_FAST_RANGE = (6.0e5, 6.4e5)
+
+
+def fig10(out: Path, fast: bool = False) -> FigureOutput:
+    """Fig. 10a-b: max |theta_N - psi| vs p_eff for k0 = 0.6 MN m/rad and two values of zeta0,
+    by continuation (stable solid, unstable dashed)."""
+    from .solvers.continuation import continuation
+
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), squeeze=False)
+    files, numbers = [], {}
+    p_range = FIG10_FAST_RANGE if fast else FIG10_RANGE
+    for col, (panel, name) in enumerate(FIG10_CONFIGS.items()):
+        config = _config(name, fast=fast)
+        zeta0 = config.crankshaft.output_damping_ratio
+        branch = continuation(config, P_EFF, *p_range, max_points=8 if fast else 250, progress=False)
+        cols = branch.columns()
+        files.append(write_csv(out / f"fig10{panel}.csv", cols))
+        ax = axes[0, col]
+        _styled(ax, cols["value"] / 1e5, 1e3 * cols["twist_max"], cols["stable"], "k")
+        for sp in branch.special_points:
+            k = int(np.argmin(np.abs(cols["value"] - sp.value)))
+            ax.plot(sp.value / 1e5, 1e3 * cols["twist_max"][k], "o", color="C3", ms=4, mfc="none")
+        ax.set_title(f"({panel}) zeta0 = {zeta0:g}: {int(np.sum(cols['stable'] == 0))} unstable of {len(cols['value'])} "
+                     f"points, {len(branch.special_points)} special points", fontsize=9)
+        ax.set_xlabel("p_eff [bar]")
+        ax.set_ylabel("max |theta_4 - psi| [mrad]")
+        ax.grid(alpha=0.3)
+        k = int(np.argmax(cols["twist_max"]))
+        numbers.update({f"{panel}_zeta0": zeta0, f"{panel}_max_twist": float(cols["twist_max"][k]),
+                        f"{panel}_p_eff_at_max_twist_bar": float(cols["value"][k] / 1e5),
+                        f"{panel}_mean_speed_at_max_twist": float(cols["mean_speed"][k]),
+                        f"{panel}_unstable_points": float(np.sum(cols["stable"] == 0)),
+                        f"{panel}_points": float(len(cols["value"])),
+                        f"{panel}_special_points": float(len(branch.special_points))})
+    fig.suptitle("Fig. 10: flexible engine, k0 = 0.6 MN m/rad (solid stable, dashed unstable, o special points)",
+                 fontsize=10)
+    files.insert(0, _save(fig, out / "fig10.png"))
+    return FigureOutput(files, numbers)
+
+
+# ------------------------------------------------------------------------------------------
+# Figs. 11, 12: misfire (Sec. 5.3), 8 bar
+
+
+def _misfire(levels: Sequence[float]) -> dict[str, float]:
+    return {f"operating_point.misfire.{j + 1}": float(m) for j, m in enumerate(levels)}
+
+
+MISFIRE_CASES = {  # name: misfire levels of cylinders 1-4
+    "healthy": (0, 0, 0, 0),
+    "cylinder1": (1, 0, 0, 0), "cylinder2": (0, 1, 0, 0), "cylinder3": (0, 0, 1, 0), "cylinder4": (0, 0, 0, 1),
+    "half_13": (0.5, 0, 0.5, 0), "half_all": (0.5, 0.5, 0.5, 0.5), "quarter_all": (0.25, 0.25, 0.25, 0.25),
+}
+
+
+def _misfire_orbits(config_name: str, cases: Sequence[str], fast: bool) -> dict:
+    """Steady states of the bundled engine at 8 bar for the misfire ``cases`` (one model, no rebuild;
+    each from the cold start, so that none depends on another's solution)."""
+    from .models import build_model
+    from .solvers.periodic import steady_state
+
+    model = build_model(_config(config_name, fast=fast))
+    return {name: steady_state(model, parameters=_misfire(MISFIRE_CASES[name])) for name in cases}
+
+
+def _misfire_numbers(orbits: dict, firing_angles_deg: np.ndarray) -> dict[str, float]:
+    """Mean speeds, their relative differences to cylinder 1's misfire, and how far the complete
+    misfire of cylinder j is from cylinder 1's signal shifted by the firing angle of j [rad/s]."""
+    numbers = {f"{name}_mean_speed": orbit.mean_speed for name, orbit in orbits.items()}
+    ref = orbits["cylinder1"]
+    for name, orbit in orbits.items():
+        numbers[f"{name}_relative_to_cylinder1"] = orbit.mean_speed / ref.mean_speed - 1
+    angle = np.linspace(0.0, 720.0, 1441)
+    wf1 = ref.waveforms
+    for j in range(2, 5):
+        if f"cylinder{j}" in orbits:
+            wf = orbits[f"cylinder{j}"].waveforms
+            mine = np.interp(angle, wf["crank_angle_deg"], wf["speed"], period=720.0)
+            shifted = np.interp(angle - firing_angles_deg[j - 1], wf1["crank_angle_deg"], wf1["speed"], period=720.0)
+            numbers[f"cylinder{j}_max_deviation_from_shifted_cylinder1"] = float(np.max(np.abs(mine - shifted)))
+    return numbers
+
+
+def fig11(out: Path, fast: bool = False) -> FigureOutput:
+    """Fig. 11a-b: rigid engine at 8 bar: (a) complete misfire of each cylinder in turn, (b) 50 %
+    misfire of cylinders 1 and 3, of all four, and 25 % of all four (ours: the total of (a) and of
+    50 % of 1 and 3)."""
+    cases = ("cylinder1", "cylinder2", "cylinder3", "cylinder4", "half_13", "half_all", "quarter_all", "healthy")
+    orbits = _misfire_orbits("four_cylinder_rigid", cases, fast)
+    config = _config("four_cylinder_rigid")
+    cols = _waveform_columns(orbits, ["speed"])
+    plt = _pyplot()
+    fig, (ax_a, ax_b) = plt.subplots(1, 2, figsize=(12, 4.2))
+    for i, name in enumerate(cases[:4]):
+        ax_a.plot(cols["crank_angle_deg"], cols[f"speed_{name}"], color=f"C{i}", lw=1.1,
+                  label=f"cylinder {i + 1} misfires: mean {orbits[name].mean_speed:.4f} rad/s")
+    for name, style, label in (("half_13", "C0-", "50 % of 1 and 3"), ("half_all", "C3-", "50 % of all four"),
+                               ("quarter_all", "C2--", "25 % of all four (ours)")):
+        ax_b.plot(cols["crank_angle_deg"], cols[f"speed_{name}"], style, lw=1.1,
+                  label=f"{label}: mean {orbits[name].mean_speed:.4f} rad/s")
+    for ax, title in ((ax_a, "(a) complete misfire of one cylinder"), (ax_b, "(b) partial misfire")):
+        ax.set_title(title, fontsize=9)
+        ax.set_ylabel("speed [rad/s]")
+        ax.legend(fontsize=7)
+        _angle_axis(ax)
+    fig.suptitle(f"Fig. 11: rigid engine, p_eff = 8 bar (healthy: {orbits['healthy'].mean_speed:.4f} rad/s)", fontsize=10)
+    files = [_save(fig, out / "fig11.png"), write_csv(out / "fig11.csv", cols)]
+    return FigureOutput(files, _misfire_numbers(orbits, np.degrees(config.firing_angles)))
+
+
+def fig12(out: Path, fast: bool = False) -> FigureOutput:
+    """Fig. 12a-b: flexible engine (k0 = 0.1 MN m/rad, zeta0 = 0.005) at 8 bar, speeds of every
+    throw and the flywheel: (a) healthy, (b) 50 % misfire of cylinders 1 and 3; (c, ours) the
+    flywheel speed for one cylinder's worth of misfire distributed three ways."""
+    cases = ("healthy", "half_13", "cylinder1", "quarter_all", "cylinder2", "cylinder3", "cylinder4", "half_all")
+    orbits = _misfire_orbits("four_cylinder_flexible", cases, fast)
+    config = _config("four_cylinder_flexible")
+    outputs = ["speed_1", "speed_2", "speed_3", "speed_4", "speed"]
+    cols = _waveform_columns(orbits, outputs)
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.4))
+    for ax, name, title in ((axes[0], "healthy", "(a) healthy"), (axes[1], "half_13", "(b) 50 % misfire of 1 and 3")):
+        for j in range(4):
+            ax.plot(cols["crank_angle_deg"], cols[f"speed_{j + 1}_{name}"], color=f"C{j}", lw=0.9, label=f"throw {j + 1}")
+        ax.plot(cols["crank_angle_deg"], cols[f"speed_{name}"], "k", lw=1.8, label="flywheel")
+        ax.set_title(f"{title}: flywheel mean {orbits[name].mean_speed:.4f} rad/s", fontsize=9)
+    for name, style, label in (("cylinder1", "C0-", "cylinder 1 misfires"), ("half_13", "C3-", "50 % of 1 and 3"),
+                               ("quarter_all", "C2--", "25 % of all four")):
+        axes[2].plot(cols["crank_angle_deg"], cols[f"speed_{name}"], style, lw=1.2,
+                     label=f"{label}: mean {orbits[name].mean_speed:.4f}")
+    axes[2].set_title("(c, ours) flywheel, the same total misfire", fontsize=9)
+    for ax in axes:
+        ax.set_ylabel("speed [rad/s]")
+        ax.margins(y=0.3)
+        ax.legend(fontsize=7, ncol=2, loc="upper center")
+        _angle_axis(ax, "flywheel angle [deg]")
+    fig.suptitle("Fig. 12: flexible engine, k0 = 0.1 MN m/rad, zeta0 = 0.005, p_eff = 8 bar", fontsize=10)
+    files = [_save(fig, out / "fig12.png"), write_csv(out / "fig12.csv", cols)]
+    numbers = _misfire_numbers(orbits, np.degrees(config.firing_angles))
+    numbers["healthy_rigid_minus_flexible_mean_speed"] = (
+        _misfire_orbits("four_cylinder_rigid", ("healthy",), fast)["healthy"].mean_speed - orbits["healthy"].mean_speed)
+    return FigureOutput(files, numbers)
+
+
+# ------------------------------------------------------------------------------------------
+# Registry
+
+
+FIGURES: dict[str, Callable[[Path, bool], FigureOutput]] = {
+    "fig3": fig3, "fig4": fig4, "fig5": fig5, "fig6": fig6, "fig7": fig7,
+    "fig8a": fig8a, "fig8b": fig8b, "fig8c": fig8c, "fig8d": fig8d,
+    "fig9": fig9, "fig10": fig10, "fig11": fig11, "fig12": fig12,
+}
+
+
+def select_figures(only: str | Sequence[str] | None) -> list[str]:
+    """Figure names from a comma-separated list (``None``: all), in registry order.
+
+    Raises :class:`InputError` naming the valid names for an unknown one.
+    """
+    if only is None:
+        return list(FIGURES)
+    names = [n.strip() for n in (only.split(",") if isinstance(only, str) else only) if n.strip()]
+    bad = [n for n in names if n not in FIGURES]
+    if bad or not names:
+        raise InputError(f"--only {','.join(bad) or repr(only)}: unknown figure; valid names: {', '.join(FIGURES)}")
+    return [n for n in FIGURES if n in names]
+
+
+def make_figures(out: str | Path, only: str | Sequence[str] | None = None, fast: bool = False,
+                 log: TextIO | None = sys.stderr) -> dict[str, FigureOutput]:
+    """Write the figures ``only`` (default all) into ``out``, and ``out/figures.json``: per figure
+    its files, its numbers, ``fast`` and its wall time [s] (entries of figures not made this
+    time are kept). Progress, one line per figure, goes to ``log``."""
+    names = select_figures(only)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    results, summary = {}, {}
+    for i, name in enumerate(names, 1):
+        t0 = time.perf_counter()
+        if log is not None:
+            print(f"[{i}/{len(names)}] {name} ...", file=log, flush=True)
+        results[name] = FIGURES[name](out, fast)
+        wall = time.perf_counter() - t0
+        summary[name] = {"files": [p.name for p in results[name].files], "numbers": results[name].numbers,
+                         "fast": fast, "wall_time_s": wall}
+        if log is not None:
+            print(f"[{i}/{len(names)}] {name}: {len(results[name].files)} files in {wall:.1f} s", file=log, flush=True)
+    path = out / "figures.json"
+    if only is not None and path.exists():  # keep the entries of the figures not made this time
+        import json
+
+        summary = {**json.loads(path.read_text()), **summary}
+    write_json(path, summary)
+    return results
+
+
+def script_main(names: Sequence[str], description: str) -> None:
+    """Command line of a ``scripts/fig*.py``: ``[--out DIR] [--fast]``; makes the figures ``names``
+    and prints their numbers."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--out", default=f"results/{names[0]}", help="output directory")
+    parser.add_argument("--fast", action="store_true", help="coarse mesh and few points (seconds)")
+    args = parser.parse_args()
+    for name, result in make_figures(args.out, names, fast=args.fast).items():
+        print(f"{name}: " + ", ".join(p.name for p in result.files))
+        for key, value in result.numbers.items():
+            print(f"  {key} = {value:.10g}")

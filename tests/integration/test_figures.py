@@ -1,0 +1,99 @@
+"""`enginedyn figures --fast`: every figure of the paper is written, with the numbers that matter.
+
+One run of all figures (fast mode: coarse mesh, few continuation points) into a temporary
+directory, shared by the tests below; then checks of the files and of published or structural
+values: the peak pressures of Fig. 3 (closed form p3, SPEC §2), the rigid engine's mean speed
+depending on the total misfire only (Fig. 11) and the flexible one's depending on its
+distribution (Fig. 12).
+"""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from enginedyn.cli import main
+from enginedyn.figures import FIGURES
+
+from tests.cli_helpers import one_line
+
+
+@pytest.fixture(scope="module")
+def made(tmp_path_factory):
+    out = tmp_path_factory.mktemp("figures")
+    assert main(["figures", "--fast", "--out", str(out)]) == 0
+    return out, json.loads((out / "figures.json").read_text())
+
+
+def _column(path, name):
+    with open(path, newline="") as fh:
+        return np.array([float(row[name]) for row in csv.DictReader(fh)])
+
+
+def test_every_figure_writes_png_and_csv(made):
+    out, summary = made
+    assert list(summary) == list(FIGURES)
+    for name, entry in summary.items():
+        files = entry["files"]
+        assert any(f.endswith(".png") for f in files) and any(f.endswith(".csv") for f in files), name
+        for f in files:
+            assert (out / f).stat().st_size > 0, f
+        assert entry["fast"] is True
+
+
+def test_fig3_peak_pressures(made):
+    out, summary = made
+    # p3 = p_a r_c^k + p_eff (r_c - 1)(k - 1)/(1 - r_c^(1 - k)), r_c = 10, k = 1.3
+    assert _column(out / "fig3.csv", "pressure_bar_peff_5").max() == pytest.approx(47.0169, abs=1e-4)
+    assert _column(out / "fig3.csv", "pressure_bar_peff_10").max() == pytest.approx(74.0811, abs=1e-4)
+    assert summary["fig3"]["numbers"]["peak_pressure_bar_peff_10"] == pytest.approx(74.0811, abs=1e-4)
+
+
+def test_fig8a_minimum_p_eff_and_energy_balance(made):
+    numbers = made[1]["fig8a"]["numbers"]
+    # beta0 = (r_w/n) m g mu_r and the energy balance p_min V_d N/(4 pi) = beta0
+    beta0 = 0.30 / (1.29 * 4.1) * 1275 * 9.81 * 0.013
+    v_d = 2 * 0.040 * np.pi * 0.080**2 / 4
+    assert numbers["minimum_p_eff_energy_balance_bar"] == pytest.approx(np.pi * beta0 / v_d / 1e5, rel=1e-12)
+    assert numbers["max_relative_difference_exact_constant"] < 1e-5  # the inertia barely moves the mean speed
+    assert numbers["max_relative_difference_energy_balance_exact"] < 1e-5
+
+
+def test_fig8_inertia_changes_the_fluctuation_not_the_mean(made):
+    c = made[1]["fig8c"]["numbers"]
+    assert c["loaded_exact_mean_speed"] == pytest.approx(c["loaded_constant_mean_speed"], rel=1e-6)
+    assert c["loaded_exact_speed_peak_to_peak"] > 2 * c["loaded_constant_speed_peak_to_peak"]
+    b = made[1]["fig8b"]["numbers"]
+    assert b["idle_exact_acceleration_peak_to_peak"] > 3 * b["loaded_exact_acceleration_peak_to_peak"]
+
+
+def test_fig11_rigid_mean_speed_depends_on_total_misfire_only(made):
+    n = made[1]["fig11"]["numbers"]
+    for j in (2, 3, 4):
+        assert n[f"cylinder{j}_relative_to_cylinder1"] == pytest.approx(0.0, abs=1e-9)
+        assert n[f"cylinder{j}_max_deviation_from_shifted_cylinder1"] < 1e-6  # a phase shift of cylinder 1's signal
+    assert n["half_13_relative_to_cylinder1"] == pytest.approx(0.0, abs=1e-6)
+    assert n["quarter_all_relative_to_cylinder1"] == pytest.approx(0.0, abs=1e-6)
+    assert n["half_all_mean_speed"] < 0.8 * n["cylinder1_mean_speed"]  # twice the total misfire
+
+
+def test_fig12_flexible_mean_speed_depends_on_the_distribution(made):
+    n = made[1]["fig12"]["numbers"]
+    assert abs(n["half_13_relative_to_cylinder1"]) > 2e-5
+    assert abs(n["quarter_all_relative_to_cylinder1"]) > 2e-5
+    assert abs(n["cylinder4_relative_to_cylinder1"]) > 2e-5
+    assert n["healthy_rigid_minus_flexible_mean_speed"] > 0  # the rigid engine runs slightly faster
+
+
+def test_fig10_lower_damping_larger_twist(made):
+    n = made[1]["fig10"]["numbers"]
+    assert n["b_zeta0"] < n["a_zeta0"]
+    assert n["b_max_twist"] > n["a_max_twist"]
+
+
+def test_bad_figure_name_is_one_line_exit_2(tmp_path, capsys):
+    assert main(["figures", "--only", "fig3,fig99", "--out", str(tmp_path)]) == 2
+    line = one_line(capsys.readouterr().err, "fig99", "fig8a", "fig12")
+    assert "valid names" in line
+    assert not (tmp_path / "fig3.png").exists()
