@@ -564,11 +564,12 @@ def fig11(out: Path, fast: bool = False) -> FigureOutput:
                   label=f"cylinder {i + 1} misfires: mean {orbits[name].mean_speed:.4f} rad/s")
     for name, style, label in (("half_13", "C0-", "50 % of 1 and 3"), ("half_all", "C3-", "50 % of all four"),
                                ("quarter_all", "C2--", "25 % of all four (ours)")):
-        ax_b.plot(cols["crank_angle_deg"], cols[f"speed_{name}"], style, lw=1.1,
+        ax_b.plot(cols["crank_angle_deg"], cols[f"speed_{name}"] - orbits[name].mean_speed, style, lw=1.1,
                   label=f"{label}: mean {orbits[name].mean_speed:.4f} rad/s")
-    for ax, title in ((ax_a, "(a) complete misfire of one cylinder"), (ax_b, "(b) partial misfire")):
+    for ax, title, ylabel in ((ax_a, "(a) complete misfire of one cylinder", "speed [rad/s]"),
+                              (ax_b, "(b) partial misfire: speed about its mean", "speed - mean speed [rad/s]")):
         ax.set_title(title, fontsize=9)
-        ax.set_ylabel("speed [rad/s]")
+        ax.set_ylabel(ylabel)
         ax.legend(fontsize=7)
         _angle_axis(ax)
     fig.suptitle(f"Fig. 11: rigid engine, p_eff = 8 bar (healthy: {orbits['healthy'].mean_speed:.4f} rad/s)", fontsize=10)
