@@ -305,7 +305,7 @@ def fig8a(out: Path, fast: bool = False) -> FigureOutput:
 
     models = {kind: build_model(_config("four_cylinder_rigid", {"inertia": kind}, fast)) for kind in ("exact", "constant")}
     exact = models["exact"]
-    try:
+    try:  # at p_eff = 0 the balance always fails, and names the p_eff it needs
         energy_balance_speed(exact, exact.parameters({P_EFF: 0.0}))
     except NoSteadyState as exc:
         p_min = exc.minimum_p_eff
@@ -570,7 +570,8 @@ def fig11(out: Path, fast: bool = False) -> FigureOutput:
                               (ax_b, "(b) partial misfire: speed about its mean", "speed - mean speed [rad/s]")):
         ax.set_title(title, fontsize=9)
         ax.set_ylabel(ylabel)
-        ax.legend(fontsize=7)
+        ax.margins(y=0.3)
+        ax.legend(fontsize=7, ncol=2, loc="upper center")
         _angle_axis(ax)
     fig.suptitle(f"Fig. 11: rigid engine, p_eff = 8 bar (healthy: {orbits['healthy'].mean_speed:.4f} rad/s)", fontsize=10)
     files = [_save(fig, out / "fig11.png"), write_csv(out / "fig11.csv", cols)]
