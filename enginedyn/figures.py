@@ -453,10 +453,12 @@ def parameter_study_figure(out: Path, panels: Sequence[str] = ("a", "b", "c", "d
 
 
 def fig9(out: Path, fast: bool = False) -> FigureOutput:
-    """Fig. 9a-d (fast: 32 intervals, 3 points per branch from 8 to 10 bar)."""
+    """Fig. 9a-d on 32 mesh intervals: at most 60 points per branch (``scripts/fig9_parameter_study.py
+    --fast``; its default, 64 intervals and 300 points, takes far longer on the flexible branches),
+    fast: 3 points from 8 to 10 bar."""
     if fast:
         return parameter_study_figure(out, fast=True, max_points=3, p_range=(8e5, 10e5))
-    return parameter_study_figure(out)
+    return parameter_study_figure(out, fast=True, max_points=60)
 
 
 # ------------------------------------------------------------------------------------------
