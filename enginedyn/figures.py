@@ -466,7 +466,7 @@ def fig9(out: Path, fast: bool = False) -> FigureOutput:
 
 
 FIG10_CONFIGS = {"a": "four_cylinder_flexible_k06_damped", "b": "four_cylinder_flexible_k06_light_damping"}  # zeta0 0.10, 0.01
-FIG10_RANGE = (5e5, 7.5e5)  # p_eff [Pa]: mean speeds 470-600 rad/s, through the order-6 resonance (533 rad/s)
+FIG10_RANGE = (5e5, 7.5e5)  # p_eff [Pa]: mean speeds 446-635 rad/s, through the order-6 resonance (533 rad/s)
 FIG10_FAST_RANGE = (6.0e5, 6.4e5)
 
 
