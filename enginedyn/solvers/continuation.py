@@ -225,6 +225,33 @@ class _Tracer:
         return _Point(w=sol["w"], u=u, mesh=mesh, orbit=orbit, track=prev.track), sol["iterations"]
 
 
+def _revisited(points: list[dict], skip: int = 6) -> int | None:
+    """Index of an earlier branch point whose segment the newest point lies on, travelling the same
+    way (a closed branch, which continuation would go round forever); None if there is none.
+
+    Compared in (value, mean speed, twist_max, speed_min), each scaled by its range on the branch:
+    the newest point within a tenth of its own step of an old segment counts as a return.
+    """
+    if len(points) < skip + 3:
+        return None
+    f = np.array([[p["value"], p["mean_speed"], p["twist_max"], p["speed_min"]] for p in points])
+    span = np.ptp(f, axis=0)
+    f = f / np.where(span > 0, span, 1.0)
+    new, last = f[-1], f[-2]
+    step = new - last
+    size = float(np.linalg.norm(step))
+    if size == 0:
+        return None
+    a, b = f[:-skip - 1], f[1:-skip]
+    seg = b - a
+    length2 = np.einsum("ij,ij->i", seg, seg)
+    t = np.clip(np.einsum("ij,ij->i", new - a, seg) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
+    dist = np.linalg.norm(a + t[:, None] * seg - new, axis=1)
+    cos = np.einsum("ij,j->i", seg, step) / (np.sqrt(length2) * size + 1e-300)
+    hits = np.flatnonzero((dist < 0.1 * size) & (cos > 0.9))
+    return int(hits[0]) if hits.size else None
+
+
 def _secant(a: _Point, b: _Point) -> tuple[np.ndarray, float]:
     """Unit secant in the arclength metric (the parameter and the tracked load speeds)."""
     norm = _distance(a, b)
@@ -421,6 +448,11 @@ def continuation(
             _save_checkpoint(checkpoint, branch, points[-2:], tracer, step)
             if c.u >= 1.0 or c.u < 0.0 and tangent[1] < 0:
                 branch.end = "reached stop" if c.u >= 1.0 else "returned past start"
+                break
+            revisited = _revisited(branch.points)
+            if revisited is not None:
+                branch.end = (f"closed loop: the branch came back to its point {revisited + 1} "
+                              f"({param} = {branch.points[revisited]['value']:.6g}) and would go round again")
                 break
     finally:
         bar.close()

@@ -25,3 +25,20 @@ def test_crossing_type_and_test_function(before, after, kind, value_after):
     assert found == kind
     assert test(b) == pytest.approx(value_after, abs=1e-12)
     assert test(a) < 0 < test(b)  # the secant iteration brackets the crossing
+
+
+def test_a_closed_branch_is_recognized_when_it_comes_round_again():
+    """Points round a circle in (value, mean speed): the first point of the second lap lies on
+    the first lap's segment; an S-shaped branch (folds, no return) never does."""
+    from enginedyn.solvers.continuation import _revisited
+
+    def points(curve):
+        return [{"value": v, "mean_speed": w, "twist_max": 0.0, "speed_min": w} for v, w in curve]
+
+    angles = np.linspace(0.0, 2.6 * np.pi, 60)
+    circle = points(zip(np.cos(angles), np.sin(angles)))
+    first_return = next(n for n in range(3, 61) if _revisited(circle[:n]) is not None)
+    assert 2 * np.pi < angles[first_return - 1] < 2 * np.pi + 0.3
+    s = np.linspace(-2.0, 2.0, 80)
+    s_curve = points(zip(s**3 - 2 * s, s))
+    assert all(_revisited(s_curve[:n]) is None for n in range(3, 81))
