@@ -97,7 +97,7 @@ def _branch_solver(steady: periodic.SteadySolver, n_p: int) -> BranchSolver:
         "ipopt.mumps_pivot_order": 0, "ipopt.mumps_scaling": 0,
     }
     solver = ca.nlpsol("branch", "ipopt", {"x": z, "p": q, "f": 0, "g": g_ext}, opts)
-    linsol = ca.Linsol("branch_newton", "mumps", jac_fn.sparsity_out(1))
+    linsol = ca.Linsol("branch_newton", "csparse", jac_fn.sparsity_out(1))
     residual = ca.Function("branch_residual", [z, q], [ca.vertcat(fns["g"](w, p_nlp), arc)], ["x", "p"], ["g"])
     return BranchSolver(steady=steady, solver=solver, jacobian=jac_fn, residual=residual, linsol=linsol, n_p=n_p)
 

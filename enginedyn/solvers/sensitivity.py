@@ -63,7 +63,7 @@ def _adjoint(solver: periodic.SteadySolver, n_p: int) -> _Adjoint:
     return _Adjoint(
         jac_g=fns["jac_g"],
         period=ca.Function("period_gradient", [w, p, rest], [t, ca.gradient(t, w), ca.gradient(t, p)]),
-        linsol=ca.Linsol("adjoint", "mumps", fns["jac_g"].sparsity_out(1)),
+        linsol=ca.Linsol("adjoint", "csparse", fns["jac_g"].sparsity_out(1)),
         symbols=(w, p, rest, fns["g"](w, p_nlp)),
     )
 
