@@ -48,11 +48,19 @@ class FigureOutput:
     numbers: dict[str, float] = field(default_factory=dict)
 
 
+def _config_path(name: str) -> Path:
+    """A bundled config file: from the source tree's ``configs/``, else from ``./configs`` (an
+    installed package run in a checkout)."""
+    candidates = [CONFIGS / f"{name}.yaml", Path.cwd() / "configs" / f"{name}.yaml"]
+    path = next((c for c in candidates if c.exists()), None)
+    if path is None:
+        raise InputError(f"config {name}.yaml not found in {CONFIGS} or ./configs: run the figures from a checkout "
+                         "of the source tree")
+    return path
+
+
 def _config(name: str, overrides: dict | None = None, fast: bool = False) -> Config:
-    path = CONFIGS / f"{name}.yaml"
-    if not path.exists():
-        raise InputError(f"config {path} not found: the figures need the configs/ directory of the source tree")
-    return load_config(path, {**(FAST if fast else {}), **(overrides or {})})
+    return load_config(_config_path(name), {**(FAST if fast else {}), **(overrides or {})})
 
 
 def _pyplot():
@@ -198,13 +206,13 @@ def frequency_response_figure(out: Path, config_path: str | Path, *, sigma: tupl
 
 def fig4(out: Path, fast: bool = False) -> FigureOutput:
     """Fig. 4 (eps = 0.05): frequency response and mean speed vs p_eff, curves 1-4."""
-    return frequency_response_figure(out, CONFIGS / "fig4_two_dof_eps005.yaml", max_points=8 if fast else 400,
+    return frequency_response_figure(out, _config_path("fig4_two_dof_eps005"), max_points=8 if fast else 400,
                                      samples=201 if fast else 1201, stem="fig4")
 
 
 def fig6(out: Path, fast: bool = False) -> FigureOutput:
     """Fig. 6 (eps = 0.24): as Fig. 4."""
-    return frequency_response_figure(out, CONFIGS / "fig6_two_dof_eps024.yaml", sigma=(-2.5, 2.5),
+    return frequency_response_figure(out, _config_path("fig6_two_dof_eps024"), sigma=(-2.5, 2.5),
                                      p_range=(0.7e5, 30e5), max_points=8 if fast else 400,
                                      samples=201 if fast else 1201, stem="fig6")
 
@@ -244,7 +252,7 @@ def parameter_effects_figure(out: Path, config_path: str | Path, samples: int = 
 
 def fig7(out: Path, fast: bool = False) -> FigureOutput:
     """Fig. 7 on the Fig. 4 config."""
-    return parameter_effects_figure(out, CONFIGS / "fig4_two_dof_eps005.yaml", samples=401 if fast else 1601)
+    return parameter_effects_figure(out, _config_path("fig4_two_dof_eps005"), samples=401 if fast else 1601)
 
 
 # ------------------------------------------------------------------------------------------
@@ -263,7 +271,7 @@ def sommerfeld_figure(out: Path, duration: float = 60.0, initial_speeds: Sequenc
     from .solvers.periodic import steady_state
     from .solvers.simulate import simulate
 
-    config = load_config(CONFIGS / "single_cylinder_soft_coupling.yaml", {P_EFF: "6 bar"})
+    config = load_config(_config_path("single_cylinder_soft_coupling"), {P_EFF: "6 bar"})
     model = build_model(config)
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))
