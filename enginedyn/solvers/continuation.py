@@ -198,6 +198,17 @@ class _Tracer:
             return z, residual, NEWTON_MAX_ITER, "Newton converged"
         return z, residual, NEWTON_MAX_ITER, "Newton: too many iterations"
 
+    def tangent(self, point: _Point) -> tuple[np.ndarray, float]:
+        """Unit tangent of the branch at ``point`` towards ``stop``: dw/du = -G_w^-1 G_u (implicit
+        function theorem on the collocation system), normalized in the arclength metric."""
+        q = self.branch.p_nlp(self.p_base, self.e, self.scale, self.offset, point.mesh, point.w, point.u,
+                              np.zeros_like(point.w), 1.0)
+        _, jac = self.branch.jacobian(np.append(point.w, point.u), q)
+        n_w = point.w.size
+        dw = -np.asarray(ca.solve(jac[:n_w, :n_w], ca.densify(jac[:n_w, n_w]), "csparse")).ravel()
+        norm = math.sqrt(float(dw[point.track] @ dw[point.track]) / len(point.track) + 1.0)
+        return dw / norm, 1.0 / norm
+
     def step(self, prev: _Point, tangent: tuple[np.ndarray, float], ds: float) -> tuple[_Point, int] | None:
         """Predict along the tangent by ``ds`` and correct; the mesh follows the kinks."""
         t_w, t_u = tangent
@@ -382,10 +393,12 @@ def continuation(
             raise ConvergenceError(f"no steady state at {param} = {start:g} to start the branch from ({first.status})", None)
         points.append(tracer.point_from_orbit(first, 0.0))
         record(first, start)
-        second = periodic.steady_state(model, parameters={param: tracer.value(ds / 2)}, guess=first, raise_on_failure=False)
-        if second.converged:
-            points.append(tracer.point_from_orbit(second, ds / 2))
-            record(second, tracer.value(ds / 2))
+        # the second point along the branch's own tangent at the first (a steady solve at the next
+        # parameter value may land on a neighbouring branch where branches lie close)
+        result = tracer.step(points[0], tracer.tangent(points[0]), ds / 2)
+        if result is not None:
+            points.append(result[0])
+            record(result[0].orbit, tracer.value(result[0].u))
         _save_checkpoint(checkpoint, branch, points, tracer, step)
     bar = tqdm(total=max_points, initial=len(branch.points), desc="sweep", unit="pt",
                disable=(None if progress is None else not progress), leave=False)
