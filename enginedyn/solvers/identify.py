@@ -377,6 +377,9 @@ def identify_misfire(
     if wide:
         warnings.append(f"the data cannot tell the misfire levels apart: the 95 % intervals of cylinder(s) "
                         f"{', '.join(map(str, wide))} are wider than {WIDE_INTERVAL} (speed ripple too small against the noise)")
+    if theta[n] < 0:
+        warnings.append(f"the fitted load torque is negative ({theta[n]:.3g} N m): the trace does not look like this "
+                        "config's operating point (p_eff, load); check the config")
     if not provisional:  # the fit against the noise: chi^2 per degree of freedom ~ 1 if the model fits
         chi = math.sqrt(misfit / sigma**2 / max(data.start.size - nlp.n_theta, 1))
         if chi > 2.0:

@@ -155,3 +155,15 @@ def test_batch_runs_in_parallel_and_resumes(tmp_path):
     assert (report["fitted"], report["kept_from_earlier_run"]) == (2, 2)  # t2 and the broken one again
     assert json.loads((traces / "identified" / "t1.json").read_text())["misfire"] == first
     assert (traces / "identified" / "t2.json").exists()
+
+
+def test_trace_of_another_operating_point_is_flagged(tmp_path):
+    """A trace of the engine at 8 bar fitted with p_eff = 0.5 bar in the config: the fit can only
+    balance the mean speed with a negative load torque, and says so."""
+    trace = tmp_path / "t.csv"
+    rigid = ROOT / "configs" / "four_cylinder_rigid.yaml"
+    assert run_cli(["trace", str(rigid), "--out", str(trace), "--seed", "1"]).returncode == 0
+    proc = run_cli(["identify", str(rigid), str(trace), "--set", "operating_point.mean_effective_pressure=0.5 bar"])
+    assert proc.returncode == 0
+    assert json.loads(proc.stdout)["load_torque"] < 0
+    assert "load torque is negative" in proc.stderr
