@@ -26,6 +26,7 @@ from ..errors import ConvergenceError, InputError
 from ..models import EngineModel, build_model
 from ..results import Branch, PeriodicOrbit, SimulationResult, SpecialPoint
 from . import periodic
+from .collocation import PeriodicCollocation
 from .sensitivity import OUTPUTS, select, sensitivity
 
 RESCALE_LIMIT = 3.0  # largest scaled unknown before the run is rescaled at the current point
@@ -35,6 +36,8 @@ MAX_LOCATE_STEPS = 12
 
 
 NEWTON_MAX_ITER = 8  # a corrector that needs more falls back to IPOPT
+MAX_MOVE = 0.5  # largest corrector move, in steps: a point farther from its predictor is rejected
+GROW_MOVE, SHRINK_MOVE = 0.15, 0.3  # the step grows below, and shrinks above, this corrector move
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,13 +60,14 @@ class BranchSolver:
         return np.concatenate([p_base, e, scale, offset, mesh, w_pred, [u_pred], t_w, [t_u]])
 
 
-def _tracked(colloc) -> list[int]:
+@lru_cache(maxsize=16)
+def _tracked(colloc) -> np.ndarray:
     """Indices in w of the arclength metric: at the start of every interval the load speed and
     (flexible) the twists. The speed alone barely changes along a branch held at a resonance,
     and there the steps would grow until the corrector jumps to another branch."""
     ny, n_twists = colloc.ny, (colloc.ny - 1) // 2
     per_interval = list(range(n_twists)) + [ny - 1]
-    return [k * (colloc.degree + 1) * ny + i for k in range(colloc.intervals) for i in per_interval]
+    return np.array([k * (colloc.degree + 1) * ny + i for k in range(colloc.intervals) for i in per_interval])
 
 
 @lru_cache(maxsize=16)
@@ -81,7 +85,7 @@ def _branch_solver(steady: periodic.SteadySolver, n_p: int) -> BranchSolver:
     g, j_wu = colloc.bordered_jacobian(n_p)(w, p_nlp, e)  # [dG/dw, dG/du] from one mapped call
     # arclength in u and a few states at the start of every interval: a sparse row (a dense one
     # would fill the KKT factorization)
-    track = _tracked(colloc)
+    track = _tracked(colloc).tolist()
     arc = ca.dot(t_w[track], w[track] - w_pred[track]) / len(track) + t_u * (u - u_pred)
     g_ext = ca.vertcat(g, arc)
     jac = ca.vertcat(j_wu, ca.jacobian(arc, z))
@@ -104,13 +108,30 @@ def _branch_solver(steady: periodic.SteadySolver, n_p: int) -> BranchSolver:
 
 @dataclass
 class _Point:
-    """A converged point in scaled unknowns, with its orbit."""
+    """A converged point in scaled unknowns on its mesh, with its orbit."""
 
     w: np.ndarray
     u: float
     mesh: np.ndarray
     orbit: PeriodicOrbit
-    track: list  # indices of w in the arclength metric
+    colloc: PeriodicCollocation
+
+    def w_on(self, mesh: np.ndarray) -> np.ndarray:
+        """The unknowns of this point's collocation polynomials sampled at the nodes of ``mesh``.
+
+        The flexible mesh moves with the kinks, and the interval that holds a kink changes when
+        the kink passes a regular boundary: node values on two meshes are samples at different
+        angles, so distances and secants compare the two points on one mesh.
+        """
+        return _resampled(self.colloc, self.w, self.mesh, mesh)
+
+
+def _resampled(colloc: PeriodicCollocation, w: np.ndarray, mesh: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Unknowns (or a direction in them) on ``mesh``, as the same polynomials on ``target``
+    (interpolation is linear and keeps constants, so it commutes with the scaling)."""
+    if target is mesh or np.array_equal(target, mesh):
+        return w
+    return colloc.interpolate(w, mesh, colloc.nodes(target).ravel()).ravel()
 
 
 class _Tracer:
@@ -143,7 +164,7 @@ class _Tracer:
         if self.scale is None:
             self.scale, self.offset = periodic.unknown_scaling(self.steady, nodes)
         w = ((nodes.reshape(-1, colloc.ny) - self.offset) / self.scale).ravel()
-        return _Point(w=w, u=u, mesh=np.asarray(orbit.mesh), orbit=orbit, track=_tracked(colloc))
+        return _Point(w=w, u=u, mesh=np.asarray(orbit.mesh), orbit=orbit, colloc=colloc)
 
     def correct(self, pred_w, pred_u, t_w, t_u, mesh, start=None) -> tuple[dict, float] | None:
         """Solve the branch NLP on ``mesh`` with the predictor (and ``start`` = (w, u) as guess)."""
@@ -198,19 +219,29 @@ class _Tracer:
             return z, residual, NEWTON_MAX_ITER, "Newton converged"
         return z, residual, NEWTON_MAX_ITER, "Newton: too many iterations"
 
-    def tangent(self, point: _Point) -> tuple[np.ndarray, float]:
-        """Unit tangent of the branch at ``point`` towards ``stop``: dw/du = -G_w^-1 G_u (implicit
-        function theorem on the collocation system), normalized in the arclength metric."""
-        q = self.branch.p_nlp(self.p_base, self.e, self.scale, self.offset, point.mesh, point.w, point.u,
-                              np.zeros_like(point.w), 1.0)
+    def tangent(self, point: _Point, along: tuple[np.ndarray, float] | None = None) -> tuple[np.ndarray, float]:
+        """Unit tangent of the branch at ``point`` (AUTO's): the null direction of [G_w, G_u],
+        from the bordered system [G_w, G_u; a^T] t = [0; 1] with ``along`` = a (on point's mesh;
+        default: the parameter, i.e. dw/du = -G_w^-1 G_u), which orients it along a and stays
+        regular at a fold; normalized in the arclength metric."""
+        t_w, t_u = (np.zeros_like(point.w), 1.0) if along is None else along
+        q = self.branch.p_nlp(self.p_base, self.e, self.scale, self.offset, point.mesh, point.w, point.u, t_w, t_u)
         _, jac = self.branch.jacobian(np.append(point.w, point.u), q)
-        n_w = point.w.size
-        dw = -np.asarray(ca.solve(jac[:n_w, :n_w], ca.densify(jac[:n_w, n_w]), "csparse")).ravel()
-        norm = math.sqrt(float(dw[point.track] @ dw[point.track]) / len(point.track) + 1.0)
-        return dw / norm, 1.0 / norm
+        rhs = np.zeros(point.w.size + 1)
+        rhs[-1] = 1.0
+        self.branch.linsol.nfact(jac)
+        t = np.asarray(self.branch.linsol.solve(jac, ca.DM(rhs))).ravel()
+        track = _tracked(point.colloc)
+        norm = math.sqrt(float(t[:-1][track] @ t[:-1][track]) / track.size + t[-1] ** 2)
+        return t[:-1] / norm, float(t[-1]) / norm
 
-    def step(self, prev: _Point, tangent: tuple[np.ndarray, float], ds: float) -> tuple[_Point, int] | None:
-        """Predict along the tangent by ``ds`` and correct; the mesh follows the kinks."""
+    def step(self, prev: _Point, tangent: tuple[np.ndarray, float], ds: float) -> tuple[_Point, int, float] | None:
+        """Predict along the tangent by ``ds`` and correct; the mesh follows the kinks.
+
+        Returns the point, the corrector's iterations and its move from the predictor in units
+        of ``ds`` (large where the branch bends within the step, or where the corrector has
+        jumped to another branch through the arclength hyperplane).
+        """
         t_w, t_u = tangent
         pred_w, pred_u = prev.w + ds * t_w, prev.u + ds * t_u
         mesh = prev.mesh
@@ -224,16 +255,19 @@ class _Tracer:
             new_mesh = self.steady.kink_mesh.mesh(profile.twist)
             if float(np.max(np.abs(new_mesh - mesh))) < periodic.MESH_TOLERANCE:
                 break
-            # re-solve on the mesh through the new kinks, from this solution moved onto it
-            nodes = profile.at(colloc.nodes(new_mesh).ravel())
-            start = (((nodes - self.offset) / self.scale).ravel(), u)
+            # re-solve on the mesh through the new kinks, from this solution moved onto it, with
+            # the predictor and the tangent moved onto it too
+            start = (_resampled(colloc, sol["w"], mesh, new_mesh), u)
+            pred_w, t_w = (_resampled(colloc, v, mesh, new_mesh) for v in (pred_w, t_w))
             result = self.correct(pred_w, pred_u, t_w, t_u, new_mesh, start)
             if result is None:
                 return None
             (sol, u), mesh = result, new_mesh
         orbit = periodic._post_process(self.model, self.steady, self.parameters(u), mesh, sol, sol["iterations"], 0.0,
                                        outputs=False)
-        return _Point(w=sol["w"], u=u, mesh=mesh, orbit=orbit, track=prev.track), sol["iterations"]
+        point = _Point(w=sol["w"], u=u, mesh=mesh, orbit=orbit, colloc=colloc)
+        move = _distance(_Point(w=pred_w, u=pred_u, mesh=mesh, orbit=orbit, colloc=colloc), point) / ds
+        return point, sol["iterations"], move
 
 
 def _revisited(points: list[dict], skip: int = 6) -> int | None:
@@ -264,13 +298,15 @@ def _revisited(points: list[dict], skip: int = 6) -> int | None:
 
 
 def _secant(a: _Point, b: _Point) -> tuple[np.ndarray, float]:
-    """Unit secant in the arclength metric (the parameter and the tracked load speeds)."""
+    """Unit secant from a to b on b's mesh, in the arclength metric (the parameter and the
+    tracked states)."""
     norm = _distance(a, b)
-    return (b.w - a.w) / norm, (b.u - a.u) / norm
+    return (b.w - a.w_on(b.mesh)) / norm, (b.u - a.u) / norm
 
 
 def _distance(a: _Point, b: _Point) -> float:
-    d_w = (b.w - a.w)[a.track]
+    """Arclength-metric distance of a and b, compared on b's mesh."""
+    d_w = (b.w - a.w_on(b.mesh))[_tracked(b.colloc)]
     return math.sqrt(float(d_w @ d_w) / d_w.size + (b.u - a.u) ** 2)
 
 
@@ -402,6 +438,7 @@ def continuation(
         _save_checkpoint(checkpoint, branch, points, tracer, step)
     bar = tqdm(total=max_points, initial=len(branch.points), desc="sweep", unit="pt",
                disable=(None if progress is None else not progress), leave=False)
+    exact = False  # predict along the exact tangent at b (after a rejected step) instead of the secant
     turn_at = crossing_at = -10  # point index at which a fold was last recorded: by the turn of u / by |mu| = 1
     try:
         while len(branch.points) < max_points and len(points) >= 2:
@@ -415,7 +452,7 @@ def continuation(
                 points[-2:] = [a, b]
             if b.u >= 1.0 or b.u < -1e-9 and len(points) > 2:
                 break
-            tangent = _secant(a, b)
+            tangent = _secant(a, b) if not exact else tracer.tangent(b, along=_secant(a, b))
             result = tracer.step(b, tangent, step)
             if result is None:
                 step /= 2
@@ -431,7 +468,14 @@ def continuation(
                         branch.end = f"corrector failed at {param} = {tracer.value(b.u):.6g} (step below ds_min)"
                     break
                 continue
-            c, iterations = result
+            c, iterations, move = result
+            if move > MAX_MOVE and step > ds_min:
+                # the branch bends within the step, or c lies on another branch; the secant may
+                # point off the branch (after a long step): retry shorter, along the exact tangent
+                step = max(ds_min, step / 2)
+                exact = True
+                continue
+            exact = False
             if c.u > 1.0:  # passed the end: land exactly on stop
                 end = periodic.steady_state(model, parameters={param: stop}, guess=b.orbit, raise_on_failure=False)
                 if end.converged:
@@ -457,7 +501,10 @@ def continuation(
             points.append(c)
             record(c.orbit, tracer.value(c.u))
             bar.update(1)
-            step = min(ds_max, step * 1.5) if iterations <= 3 else max(ds_min, step * (0.7 if iterations > 6 else 1.0))
+            if iterations <= 3 and move < GROW_MOVE:
+                step = min(ds_max, step * 1.5)
+            elif iterations > 6 or move > SHRINK_MOVE:
+                step = max(ds_min, step * 0.7)
             _save_checkpoint(checkpoint, branch, points[-2:], tracer, step)
             if c.u >= 1.0 or c.u < 0.0 and tangent[1] < 0:
                 branch.end = "reached stop" if c.u >= 1.0 else "returned past start"
@@ -489,7 +536,7 @@ def _locate(tracer: _Tracer, b: _Point, c: _Point, tangent) -> SpecialPoint | No
         result = tracer.step(b, tangent, s)
         if result is None:
             break
-        point, _ = result
+        point = result[0]
         f = test(point.orbit)
         previous = best.u
         best = point
@@ -519,7 +566,7 @@ def _locate_fold(tracer: _Tracer, a: _Point, b: _Point, c: _Point) -> SpecialPoi
         s_star = -a1 / (2 * a2)
         if not s0 < s_star < s2:
             s_star = s1
-        result = tracer.step(b, tangent, s_star) if s_star != 0.0 else (b, 0)
+        result = tracer.step(b, tangent, s_star) if s_star != 0.0 else (b, 0, 0.0)
         if result is None:
             break
         point = result[0]
@@ -577,6 +624,6 @@ def _load_checkpoint(path, tracer: _Tracer, ds: float) -> tuple[Branch, list[_Po
                 if orbit.converged:
                     point = tracer.point_from_orbit(orbit, u)
                     if "scale" in z.files:  # the point exactly as it was (its orbit re-solved)
-                        point = _Point(w=z[f"w{i}"], u=u, mesh=z[f"mesh{i}"], orbit=orbit, track=point.track)
+                        point = _Point(w=z[f"w{i}"], u=u, mesh=z[f"mesh{i}"], orbit=orbit, colloc=point.colloc)
                     points.append(point)
     return branch, points, step

@@ -168,7 +168,7 @@ def test_soft_lower_branch_is_the_one_through_the_fold(soft_branch, soft_lower):
 @pytest.fixture(scope="module")
 def dense_soft_branch(soft_model):
     """ds_max = 0.003 (of the 1.3 bar range and the speeds): steps of ~100-300 Pa at the fold."""
-    return continuation(soft_model, P_EFF, 5.3 * BAR, 4 * BAR, ds_max=0.003, max_points=150, progress=False)
+    return continuation(soft_model, P_EFF, 5.22 * BAR, 4 * BAR, ds_max=0.003, max_points=150, progress=False)
 
 
 def test_fold_located_at_extremum_of_dense_branch(dense_soft_branch, soft_branch):
@@ -202,6 +202,17 @@ def test_fold_located_at_extremum_of_dense_branch(dense_soft_branch, soft_branch
     # the fold's mean speed lies between the last stable and the first unstable sample
     lo, hi = sorted([points[j]["mean_speed"], points[j + 1]["mean_speed"]])
     assert lo - 1e-6 * hi <= fold.mean_speed <= hi + 1e-6 * hi
+
+
+def test_dense_branch_advances_without_skipping(dense_soft_branch):
+    """At ds_max the steps are equal in arclength, and near the fold the arclength is mostly the
+    mean speed: no step in mean speed is more than twice its predecessor. (Where the twist moves
+    a kink of the gas torque past a mesh boundary, comparing node values on the two meshes index
+    by index made the corrector skip 5-7 steps' worth of branch.)"""
+    speeds = np.array([p["mean_speed"] for p in dense_soft_branch.points])
+    steps = np.abs(np.diff(speeds))[3:]  # from ds_max on
+    assert np.all(steps > 0)
+    assert float(np.max(steps[1:] / steps[:-1])) < 2.0
 
 
 # ---------------------------------------------------------------------------------------------
