@@ -418,8 +418,11 @@ FIG9_PANELS = {  # panel: (config, key, values, label); the paper gives no value
 }
 
 
+FIG9_MAX_POINTS = 3000  # the flexible branches need ~1200 points through their resonances
+
+
 def parameter_study_figure(out: Path, panels: Sequence[str] = ("a", "b", "c", "d"), fast: bool = False,
-                           max_points: int = 300, p_range: tuple[float, float] = (1.5e5, 10e5)) -> FigureOutput:
+                           max_points: int = FIG9_MAX_POINTS, p_range: tuple[float, float] = (1.5e5, 10e5)) -> FigureOutput:
     """Fig. 9 counterpart: mean speed vs p_eff (continuation) for three values of each panel's
     parameter (top), and the elasticity of the mean speed w.r.t. it along the branch (AD, bottom).
 
@@ -446,7 +449,9 @@ def parameter_study_figure(out: Path, panels: Sequence[str] = ("a", "b", "c", "d
             elasticity = value / speed * cols[f"d_mean_speed/d_{key}"]
             bottom.plot(p_bar, elasticity, color=f"C{i}", lw=1.2)
             numbers.update({f"{panel}{i + 1}_last_p_eff_bar": float(p_bar[-1]), f"{panel}{i + 1}_last_mean_speed": float(speed[-1]),
-                            f"{panel}{i + 1}_last_elasticity": float(elasticity[-1])})
+                            f"{panel}{i + 1}_last_elasticity": float(elasticity[-1]), f"{panel}{i + 1}_points": float(len(p_bar)),
+                            f"{panel}{i + 1}_folds": float(sum(sp.type == "fold" for sp in branch.special_points)),
+                            f"{panel}{i + 1}_unstable_points": float(np.sum(cols["stable"] == 0))})
         top.set_title(f"({panel}) {key.split('.')[-1]}", fontsize=9)
         top.set_ylabel("mean speed [rad/s]")
         top.legend(fontsize=7)
@@ -461,12 +466,11 @@ def parameter_study_figure(out: Path, panels: Sequence[str] = ("a", "b", "c", "d
 
 
 def fig9(out: Path, fast: bool = False) -> FigureOutput:
-    """Fig. 9a-d on 32 mesh intervals: at most 60 points per branch (``scripts/fig9_parameter_study.py
-    --fast``; its default, 64 intervals and 300 points, takes far longer on the flexible branches),
-    fast: 3 points from 8 to 10 bar."""
+    """Fig. 9a-d on 32 mesh intervals, whole branches from 1.5 to 10 bar (the flexible ones take
+    minutes each); fast: 3 points from 8 to 10 bar."""
     if fast:
         return parameter_study_figure(out, fast=True, max_points=3, p_range=(8e5, 10e5))
-    return parameter_study_figure(out, fast=True, max_points=60)
+    return parameter_study_figure(out, fast=True, max_points=FIG9_MAX_POINTS)
 
 
 # ------------------------------------------------------------------------------------------
