@@ -45,6 +45,26 @@ class SimulationResult:
         cols.update({k: v for k, v in self.outputs.items() if k not in cols})
         return cols
 
+    def order_amplitude(self, output: str, order: float, cycles: int = 1) -> float:
+        """Amplitude of engine order ``order`` (per revolution) of a history over its last ``cycles``
+        engine cycles: ``|int y exp(-i order a) da| / (2 pi cycles)`` in the reference angle ``a``."""
+        a, y = self._last_cycles(output, cycles)
+        return float(abs(_trapezoid(y * np.exp(-1j * order * a), a)) / (2.0 * np.pi * cycles))
+
+    def cycle_mean(self, output: str, cycles: int = 1) -> float:
+        """Mean of a history over its last ``cycles`` engine cycles, weighted by the reference angle."""
+        a, y = self._last_cycles(output, cycles)
+        return float(_trapezoid(y, a) / (4.0 * np.pi * cycles))
+
+    def _last_cycles(self, output: str, cycles: int) -> tuple[np.ndarray, np.ndarray]:
+        """(reference angle, output) over the last ``cycles`` x 720 deg, the start interpolated."""
+        angle, y = self.states[self.reference], np.asarray(self.outputs[output], dtype=float)
+        start = angle[-1] - 4.0 * np.pi * cycles
+        if start < angle[0]:
+            raise ValueError(f"{output}: the history holds less than {cycles} engine cycles")
+        k = int(np.searchsorted(angle, start, side="right"))
+        return np.concatenate([[start], angle[k:]]), np.concatenate([[np.interp(start, angle, y)], y[k:]])
+
     def to_pandas(self):
         """Histories as a ``pandas.DataFrame`` indexed by time [s]."""
         import pandas as pd
@@ -59,6 +79,11 @@ class SimulationResult:
         summary = {**self.summary, "histories": {"csv": str(csv), "npz": str(npz)}}
         out = write_json(json_path or directory / "summary.json", summary)
         return {"csv": csv, "npz": npz, "json": out}
+
+
+def _trapezoid(y: np.ndarray, x: np.ndarray):
+    """Trapezoid rule of samples ``y`` at ``x``."""
+    return np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(x))
 
 
 STEADY_KEYS = (
@@ -139,8 +164,7 @@ class PeriodicOrbit:
         """
         t = np.asarray(self.waveforms["time_s"], dtype=float)
         y = np.asarray(self.waveforms[output], dtype=float)
-        integrand = y * np.exp(-1j * order * self.mean_speed * t)
-        return float(abs(2.0 / self.period * np.sum(0.5 * (integrand[1:] + integrand[:-1]) * np.diff(t))))
+        return float(abs(2.0 / self.period * _trapezoid(y * np.exp(-1j * order * self.mean_speed * t), t)))
 
     def to_pandas(self):
         """Waveforms as a ``pandas.DataFrame`` indexed by crank angle [deg]."""

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import pairwise
 from typing import Literal, Sequence
 
 import numpy as np
@@ -201,6 +202,50 @@ def frequency_response(model: LinearizedModel, sigmas: Sequence[float],
                 eigenvalues=tuple(complex(e) for e in eig),
             ))
     return points
+
+
+def constant_solutions_at(model: LinearizedModel, p_eff: float, sigmas: Sequence[float]) -> list[ResponsePoint]:
+    """The constant solutions under (26) at one ``p_eff`` [Pa], slowest first: the motions that
+    coexist there (Sommerfeld effect, paper Fig. 5), stable and unstable.
+
+    The lower root in ``a^2`` of :func:`frequency_response` (the upper one needs a twist of order
+    1 rad) is sampled at ``sigmas``; each crossing of ``p_eff`` is refined by bisection to 1e-12.
+    """
+    def lower(sigma: float) -> ResponsePoint | None:
+        points = frequency_response(model, [sigma], "26")
+        return min(points, key=lambda q: q.a) if points else None
+
+    samples = [(s, lower(s)) for s in sigmas]
+    found = []
+    for (s0, q0), (s1, q1) in pairwise(samples):
+        if q0 is None or q1 is None or (q0.p_eff - p_eff) * (q1.p_eff - p_eff) >= 0.0:
+            continue
+        while s1 - s0 > 1e-12:
+            mid = 0.5 * (s0 + s1)
+            if (lower(mid).p_eff - p_eff) * (q0.p_eff - p_eff) > 0.0:
+                s0 = mid
+            else:
+                s1 = mid
+        found.append(lower(0.5 * (s0 + s1)))
+    return found
+
+
+def zero_order_solution(model: LinearizedModel, point: ResponsePoint, t) -> tuple[np.ndarray, np.ndarray]:
+    """The periodic motion of a constant solution at times ``t`` [s]: ``x`` [rad] and ``x'`` [rad/s],
+    shape (2, m), with ``theta = Omega t + x1``, ``psi = Omega t + x2``.
+
+    The zero-order solution (Eq. 18 with ``a, gamma`` constant): the mean twist
+    (:meth:`LinearizedModel.static_twist`) and the shaft mode ``a cos(Omega t - gamma)`` along
+    ``(1, -r)``, plus the inertia-forced ``Im(X e^{2 i Omega t})`` (damped,
+    :meth:`LinearizedModel.inertia_response`); ``t = 0`` is the firing TDC.
+    """
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    w = point.mean_speed
+    shape = np.array([1.0, -model.ratio])
+    u = model.static_twist(w) / (1.0 + model.ratio) + point.a * np.cos(w * t - point.gamma)
+    du = -point.a * w * np.sin(w * t - point.gamma)
+    forced = np.outer(model.inertia_response(w), np.exp(2j * w * t))
+    return forced.imag + np.outer(shape, u), (2j * w * forced).imag + np.outer(shape, du)
 
 
 def _pressures(model: LinearizedModel, Omega: float, condition: str) -> list[float]:

@@ -28,6 +28,7 @@ import numpy as np
 
 from ..config import Config
 from ..errors import ModelError
+from ..physics.cycle import Cylinder
 
 #: Gauss–Legendre nodes per stroke for the Fourier integrals of M_D (smooth inside each stroke).
 _NODES_PER_STROKE = 48
@@ -57,6 +58,9 @@ class LinearizedModel:
         Order-1 gas torque ``M_D ~ Re(G e^{i theta})`` with ``G = gas0 + gas1 p_eff`` [N m, N m/Pa]
         (``G = g_c - i g_s`` for ``g_c cos theta + g_s sin theta``; affine in p_eff because the
         motored compression and expansion do not depend on it).
+    cylinder
+        Bore, crank and cycle data: the whole ``M_D(Omega t)`` of the time-domain model
+        (:mod:`enginedyn.analysis.linear_transient`).
     """
 
     I0: float
@@ -74,6 +78,7 @@ class LinearizedModel:
     swept_volume: float
     gas0: complex
     gas1: complex
+    cylinder: Cylinder
     config_name: str = ""
 
     # --- modal quantities --------------------------------------------------------------------
@@ -97,10 +102,17 @@ class LinearizedModel:
         c0 = self.c0
         return np.array([[c0 + self.c_d, -c0], [-c0, c0 + self.c_L + self.gamma0 + 2.0 * self.delta0 * Omega]])
 
-    def modal_damping(self, Omega: float) -> float:
-        """``c22 = phi^T C phi`` of the shaft mode ``phi = (1, -r)`` [N m s/rad]."""
-        phi = np.array([1.0, -self.ratio])
-        return float(phi @ self.damping_matrix(Omega) @ phi)
+    def modal_damping(self, Omega):
+        """``c22 = phi^T C phi = c0 (1 + r)^2 + c_d + r^2 (c_L + M_R'(Omega))`` of the shaft mode
+        ``phi = (1, -r)`` [N m s/rad] (float or CasADi expression)."""
+        r = self.ratio
+        return self.c0 * (1.0 + r) ** 2 + self.c_d + r**2 * (self.c_L + self.gamma0 + 2.0 * self.delta0 * Omega)
+
+    def vibration_damping(self, Omega):
+        """Power coefficient ``c_P`` of the shaft mode ``u`` along ``(1, -r)`` [N m s/rad]: its dampers
+        take ``c_P u'^2``, the load's with ``M_R,w = gamma0 + 3 delta0 Omega`` (see :meth:`oscillation_power`)."""
+        r = self.ratio
+        return self.c0 * (1.0 + r) ** 2 + self.c_d + r**2 * (self.c_L + self.gamma0 + 3.0 * self.delta0 * abs(Omega))
 
     # --- forcing and losses ----------------------------------------------------------------
     def mean_torque(self, p_eff: float) -> float:
@@ -142,12 +154,20 @@ class LinearizedModel:
         ``M_R,w = gamma0 + 3 delta0 Omega`` is the slope of the mean power ``<M_R(psi') psi'>``.
         """
         x = self.inertia_response(Omega)
-        r = self.ratio
-        mean_sq_1 = 2.0 * Omega**2 * abs(x[0]) ** 2 + 0.5 * Omega**2 * a2
-        mean_sq_2 = 2.0 * Omega**2 * abs(x[1]) ** 2 + 0.5 * Omega**2 * r**2 * a2
-        mean_sq_q = 2.0 * Omega**2 * abs(x[0] - x[1]) ** 2 + 0.5 * Omega**2 * (1.0 + r) ** 2 * a2
         load = self.c_L + self.gamma0 + 3.0 * self.delta0 * abs(Omega)
-        return self.c0 * mean_sq_q + self.c_d * mean_sq_1 + load * mean_sq_2
+        forced = self.c0 * abs(x[0] - x[1]) ** 2 + self.c_d * abs(x[0]) ** 2 + load * abs(x[1]) ** 2
+        return 2.0 * Omega**2 * forced + 0.5 * Omega**2 * a2 * self.vibration_damping(Omega)
+
+    def static_twist(self, Omega: float) -> float:
+        """Mean twist ``theta - psi`` of a steady state at mean speed ``Omega``: the load's mean
+        torque ``M_R(Omega) + c_L Omega`` over ``k0`` [rad]."""
+        return (self.rigid_losses(Omega) - self.c_d * Omega) / self.k0
+
+    def rho_hat(self, p_eff: float) -> float:
+        """The paper's pressure parameter ``rho_hat = rho f_s1`` (Figs. 4b, 5): twice the mean
+        driving torque over ``eps^2 I0 omega0^2``, the torque scale of Eq. (14) in ``tau = omega0 t``
+        and ``phi = x/eps`` (our reading of a garbled print, docs/linear_analysis.md §10)."""
+        return 2.0 * self.mean_torque(p_eff) / (self.epsilon**2 * self.I0 * self.omega0**2)
 
     def p_eff_rigid(self, Omega: float) -> float:
         """Mean-speed condition (19): p_eff whose mean torque meets the rigid-rotation losses [Pa]."""
@@ -197,7 +217,9 @@ def linearize(config: Config) -> LinearizedModel:
                          f"one cylinder, got model {config.model!r} with {config.cylinders} cylinders")
     derived = build_model(config).derived()
     e = config.engine
-    gas0, gas1 = _order1_gas_torque(config)
+    cylinder = Cylinder(B=e.bore, r=e.crank_radius, l=e.rod_length, r_c=e.compression_ratio,
+                        k=e.polytropic_index, p_a=e.ambient_pressure)
+    gas0, gas1 = _order1_gas_torque(cylinder)
     return LinearizedModel(
         I0=derived["mean_inertia"],
         epsilon=derived["inertia_variation"],
@@ -214,19 +236,17 @@ def linearize(config: Config) -> LinearizedModel:
         swept_volume=derived["swept_volume"],
         gas0=gas0,
         gas1=gas1,
+        cylinder=cylinder,
         config_name=config.name,
     )
 
 
-def _order1_gas_torque(config: Config) -> tuple[complex, complex]:
+def _order1_gas_torque(cyl: Cylinder) -> tuple[complex, complex]:
     """``(G(0), dG/dp_eff)`` of the order-1 gas torque, by Gauss–Legendre quadrature on each stroke."""
     import casadi as ca
 
     from ..physics import cycle
 
-    e = config.engine
-    cyl = cycle.Cylinder(B=e.bore, r=e.crank_radius, l=e.rod_length, r_c=e.compression_ratio,
-                         k=e.polytropic_index, p_a=e.ambient_pressure)
     beta, p = ca.SX.sym("beta"), ca.SX.sym("p_eff")
     torque = ca.Function("M_D", [beta, p], [cycle.driving_torque(beta, p, cyl)])
     x, w = np.polynomial.legendre.leggauss(_NODES_PER_STROKE)

@@ -1,5 +1,6 @@
 """The slow flow (paper Eqs. 21-26) against its own algebra and against the linearized ODE (Eq. 14)."""
 
+import dataclasses
 import math
 
 import casadi as ca
@@ -73,6 +74,21 @@ def test_mean_speed_conditions(model):
     r = model.ratio
     expected = (model.c0 * (1 + r) ** 2 + 0.002 * r**2) * omega * a2 / 2 * 4 * math.pi / model.swept_volume
     assert extra == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize("omega", [500.0, 1000.0])
+def test_modal_damping_and_vibration_power_of_the_shaft_mode(model, omega):
+    # phi^T C phi for phi = (1, -r), with a quadratic load added so that the delta0 terms count
+    loaded = dataclasses.replace(model, delta0=1e-6, c_d=0.01, c_L=0.02)
+    phi = np.array([1.0, -loaded.ratio])
+    assert loaded.modal_damping(omega) == pytest.approx(phi @ loaded.damping_matrix(omega) @ phi, rel=1e-14)
+    # the mean power of u = a cos(omega t) along phi: 1/2 omega^2 a^2 times the power coefficient
+    a2 = 0.01
+    shaft_power = loaded.oscillation_power(omega, a2) - loaded.oscillation_power(omega, 0.0)
+    assert shaft_power == pytest.approx(0.5 * omega**2 * a2 * loaded.vibration_damping(omega), rel=1e-12)
+    load = loaded.c_L + loaded.gamma0 + 3 * loaded.delta0 * omega
+    expected = (loaded.c0 * (1 + loaded.ratio) ** 2 + loaded.c_d + load * loaded.ratio**2) * omega**2 * a2 / 2
+    assert shaft_power == pytest.approx(expected, rel=1e-12)
 
 
 def _linearized_ode_twist(model, config, omega, p_eff, periods=30):

@@ -1,0 +1,132 @@
+"""Response histories of the linearized 2-DOF model with the mean-speed equation (26) (paper Fig. 5b).
+
+The shaft mode ``x = (1, -r) u`` of Eq. (14) about the rotation ``theta0`` (twist ``(1 + r) u``),
+whose mean speed ``Omega`` is a state that obeys (26) (``SpeedEquation`` of
+:mod:`enginedyn.analysis.multiple_scales`)::
+
+    (m2 - E cos 2 theta0) u'' + c22(Omega) u' + k0 (1 + r)^2 u = M_D(theta0) - c_d Omega
+        - E Omega^2 sin 2 theta0 + 1/2 I_1 Omega^2 sin theta0 + r (M_R(Omega) + c_L Omega)
+        - E (2 Omega sin 2 theta0 u' + 2 Omega^2 cos 2 theta0 u)
+    (J1 + J2) Omega' = p_eff V_d / (4 pi) - (rigid losses)(Omega) - c_P(Omega) u'^2 / Omega
+    theta0' = Omega
+
+``M_D`` is the whole ideal-cycle torque, ``E = eps I0``, ``c_P u'^2`` the dampers' power on the
+vibration (:meth:`LinearizedModel.vibration_damping`; its cycle mean is the vibration term of (26)).
+The rigid mode of Eq. (14) is replaced by the speed equation: the linear model's own rigid mode
+has no periodic solution at the speed of (26) (the gas torque's reaction on it is of higher order).
+With ``fixed_speed`` the speed equation is off: Eq. (14) at a given ``omega``, as in the paper.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from ..errors import ConvergenceError
+from ..models.linearized import LinearizedModel
+from ..physics import cycle
+from ..results import SimulationResult
+from ..solvers.simulate import _integrator, last_cycle_mean_speed
+from .multiple_scales import ResponsePoint, zero_order_solution
+
+STATE_NAMES = ("theta0", "omega", "u", "u_dot")
+
+
+@dataclass(frozen=True, eq=False)
+class _Ode:
+    """``x' = rhs(x, p)`` with ``x = (theta0, Omega, u, u')`` and ``p = (p_eff, 1 | 0)`` (speed
+    equation on or off), for CVODES."""
+
+    x: ca.SX
+    p: ca.SX
+    rhs: ca.Function
+
+
+@lru_cache(maxsize=8)
+def _ode(model: LinearizedModel) -> _Ode:
+    """The equations of the module docstring in CasADi SX, built once per model."""
+    theta0, omega, u, du = (ca.SX.sym(n) for n in STATE_NAMES)
+    p_eff, free = ca.SX.sym("p_eff"), ca.SX.sym("free")
+    r, e = model.ratio, model.epsilon * model.I0
+    forcing = (cycle.driving_torque(cycle.cycle_angle(theta0, 0.0), p_eff, model.cylinder) - model.c_d * omega
+               - e * omega**2 * ca.sin(2 * theta0) + 0.5 * model.I1 * omega**2 * ca.sin(theta0)
+               + r * (model.rigid_losses(omega) - model.c_d * omega))
+    shaft = (forcing - model.modal_damping(omega) * du - model.k0 * (1 + r) ** 2 * u
+             - e * (2 * omega * ca.sin(2 * theta0) * du + 2 * omega**2 * ca.cos(2 * theta0) * u))
+    speed = (model.mean_torque(p_eff) - model.rigid_losses(omega)
+             - model.vibration_damping(omega) * du**2 / omega) / (model.J1 + model.J2)
+    x, p = ca.vertcat(theta0, omega, u, du), ca.vertcat(p_eff, free)
+    rhs = ca.vertcat(omega, free * speed, du, shaft / (model.modal_mass - e * ca.cos(2 * theta0)))
+    return _Ode(x=x, p=p, rhs=ca.Function("linearized", [x, p], [rhs], ["x", "p"], ["x_dot"]))
+
+
+def initial_state(model: LinearizedModel, point: ResponsePoint) -> np.ndarray:
+    """``(theta0, Omega, u, u')`` at the firing TDC on the zero-order solution of a constant solution."""
+    x, dx = zero_order_solution(model, point, 0.0)
+    scale = 1.0 + model.ratio
+    return np.array([0.0, point.mean_speed, (x[0, 0] - x[1, 0]) / scale, (dx[0, 0] - dx[1, 0]) / scale])
+
+
+def simulate_linearized(model: LinearizedModel, p_eff: float, duration: float, x0: np.ndarray, *,
+                        fixed_speed: bool = False, dt: float = 1e-4, rtol: float = 1e-10,
+                        atol: float = 1e-10) -> SimulationResult:
+    """March the linearized model with (26) from ``x0`` (:data:`STATE_NAMES`, e.g. :func:`initial_state`).
+
+    Parameters
+    ----------
+    p_eff
+        Mean effective pressure [Pa].
+    duration, dt
+        Simulated time and output sample interval [s].
+    fixed_speed
+        Keep ``Omega`` at its initial value (Eq. 14 at a given speed; no speed equation).
+
+    Returns
+    -------
+    SimulationResult
+        States, outputs ``twist`` (theta - psi [rad]), ``speed`` (load, ``Omega - r u'`` [rad/s])
+        and ``vibration_power`` (``c_P u'^2`` [W]), summary ``mean_speed`` (last 720 deg of ``theta0``).
+    """
+    steps = max(1, round(duration / dt))
+    integrator = _integrator(_ode(model), float(dt), steps, rtol, atol)
+    xs = np.asarray(integrator(x0=x0, p=[p_eff, 0.0 if fixed_speed else 1.0])["xf"])
+    xs = np.column_stack([np.asarray(x0, dtype=float), xs])
+    t = dt * np.arange(steps + 1)
+    states = dict(zip(STATE_NAMES, xs))
+    outputs = {"twist": (1.0 + model.ratio) * states["u"], "speed": states["omega"] - model.ratio * states["u_dot"],
+               "vibration_power": model.vibration_damping(states["omega"]) * states["u_dot"] ** 2}
+    summary = {"t": float(t[-1]), "mean_speed": last_cycle_mean_speed(t, states["theta0"], states["omega"]),
+               "p_eff": float(p_eff), "fixed_speed": fixed_speed, "model": "linearized", "config": model.config_name}
+    return SimulationResult(t=t, states=states, outputs=outputs, summary=summary, reference="theta0")
+
+
+def steady_response(model: LinearizedModel, p_eff: float, point: ResponsePoint, *, settle: float = 0.2,
+                    cycles: int = 2, dt: float = 1e-4, tol: float = 1e-8) -> SimulationResult:
+    """The periodic response of the linearized model with (26) near a constant solution ``point``.
+
+    Its mean speed balances the speed equation on the vibration's actual power,
+    ``p_eff V_d/(4 pi) = (rigid losses)(Omega) + <c_P u'^2>/Omega`` (secant iteration from
+    ``point.mean_speed`` to relative ``tol``); ``<.>`` is the mean over the last ``cycles`` engine
+    cycles of a run at that fixed speed from the zero-order solution, ``settle`` s long (the
+    vibration decays in ``2 m2/c22`` ~ 0.02 s here). Returns the run at the balanced speed
+    (its ``mean_speed`` [rad/s]); :class:`ConvergenceError` if the iteration does not settle.
+    """
+    def run(omega: float) -> tuple[float, SimulationResult]:
+        x0 = initial_state(model, point)
+        x0[1] = omega
+        history = simulate_linearized(model, p_eff, settle, x0, fixed_speed=True, dt=dt)
+        balance = model.mean_torque(p_eff) - model.rigid_losses(omega) - history.cycle_mean("vibration_power", cycles) / omega
+        return balance, history
+
+    w0, w1 = point.mean_speed, point.mean_speed * (1.0 + 1e-3)
+    (g0, _), (g1, history) = run(w0), run(w1)
+    for _ in range(30):
+        if abs(w1 - w0) <= tol * abs(w1):
+            return history
+        w0, w1, g0 = w1, w1 - g1 * (w1 - w0) / (g1 - g0), g1
+        g1, history = run(w1)
+    raise ConvergenceError(f"steady_response: the speed balance did not converge near {point.mean_speed:.6g} rad/s",
+                           history)
