@@ -6,9 +6,10 @@ the numbers a reader checks against the paper. ``enginedyn figures`` runs them
 (:func:`make_figures`); ``scripts/fig*.py`` call the same functions. The configs come from the
 ``configs/`` directory of the source tree (:data:`CONFIGS`).
 
-Names: ``fig3``, ``fig4``, ``fig5``, ``fig6``, ``fig7``, ``fig8a`` .. ``fig8d``, ``fig9``, ``fig10``,
-``fig11``, ``fig12`` (a figure with panels a, b, ... writes one PNG with all of them, except
-Fig. 8, whose panels come from different analyses).
+Names: ``fig3``, ``fig4``, ``fig5``, ``fig5_soft_coupling`` (the Sommerfeld effect of Fig. 5 on
+another system), ``fig6``, ``fig7``, ``fig8a`` .. ``fig8d``, ``fig9``, ``fig10``, ``fig11``, ``fig12``
+(a figure with panels a, b, ... writes one PNG with all of them, except Fig. 8, whose panels
+come from different analyses).
 """
 
 from __future__ import annotations
@@ -156,9 +157,11 @@ def fig3(out: Path, fast: bool = False) -> FigureOutput:
 # ------------------------------------------------------------------------------------------
 # Figs. 4, 6, 7: frequency responses of the 2-DOF model (docs/linear_analysis.md)
 
+FIG4_P_RANGE = (0.7e5, 4.0e5)  # p_eff [Pa] of the nonlinear branch of Figs. 4 and 5
+
 
 def frequency_response_figure(out: Path, config_path: str | Path, *, sigma: tuple[float, float] = (-6.0, 6.0),
-                              p_range: tuple[float, float] = (0.7e5, 4.0e5), max_points: int = 200,
+                              p_range: tuple[float, float] = FIG4_P_RANGE, max_points: int = 200,
                               samples: int = 1201, stem: str | None = None) -> FigureOutput:
     """Figs. 4 and 6: order-1 twist vs detuning sigma and sigma vs p_eff, curves 1-4 of the paper.
 
@@ -183,12 +186,11 @@ def frequency_response_figure(out: Path, config_path: str | Path, *, sigma: tupl
     from .analysis.frequency_response import constant_coefficient_curve, multiple_scales_curve, nonlinear_curve
     from .models.linearized import linearize
     from .plotting import plot_frequency_response
-    from .solvers.continuation import continuation
 
     config = load_config(config_path)
     model = linearize(config)
     sigmas = np.linspace(sigma[0], sigma[1], samples)
-    branch = continuation(config, P_EFF, *p_range, max_points=max_points, ds_max=0.02, progress=False)
+    branch = _two_dof_branch(str(config_path), tuple(p_range), max_points)
     curves = [multiple_scales_curve(model, sigmas, "19"), nonlinear_curve(model, branch),
               constant_coefficient_curve(model, sigmas), multiple_scales_curve(model, sigmas, "26")]
     stem = stem or Path(config_path).stem
@@ -202,6 +204,14 @@ def frequency_response_figure(out: Path, config_path: str | Path, *, sigma: tupl
                         f"curve{curve.number}_sigma_at_peak": float(curve.sigma[k]),
                         f"curve{curve.number}_p_eff_at_peak_bar": float(curve.p_eff[k] / 1e5)})
     return FigureOutput([png, write_csv(out / f"{stem}.csv", columns)], numbers)
+
+
+@lru_cache(maxsize=4)
+def _two_dof_branch(config_path: str, p_range: tuple[float, float], max_points: int):
+    """The nonlinear branch in p_eff of a 2-DOF config (Fig. 4 curve 2; shared by Figs. 4 and 5)."""
+    from .solvers.continuation import continuation
+
+    return continuation(load_config(config_path), P_EFF, *p_range, max_points=max_points, ds_max=0.02, progress=False)
 
 
 def fig4(out: Path, fast: bool = False) -> FigureOutput:
@@ -256,13 +266,137 @@ def fig7(out: Path, fast: bool = False) -> FigureOutput:
 
 
 # ------------------------------------------------------------------------------------------
-# Fig. 5: the Sommerfeld jump in time
+# Fig. 5: the Sommerfeld effect in time
+
+
+FIG5_P_EFF = 1.4e5  # Pa (rho_hat = 0.395): three stable motions in both analyses (docs/validation.md)
+FIG5_SIGMAS = np.arange(-14.0, 20.0001, 0.1)  # detunings searched for the motions at FIG5_P_EFF
+
+
+def _branch_crossings(branch, p_eff: float) -> tuple[np.ndarray, np.ndarray]:
+    """Mean speeds [rad/s] where a branch in p_eff passes ``p_eff`` (linear between its points),
+    and their stability (that of the nearer point)."""
+    value = np.array([q["value"] for q in branch.points])
+    speed = np.array([q["mean_speed"] for q in branch.points])
+    stable = np.array([q["stable"] for q in branch.points], dtype=bool)
+    k = np.flatnonzero((value[:-1] - p_eff) * (value[1:] - p_eff) <= 0.0)
+    s = (p_eff - value[k]) / (value[k + 1] - value[k])
+    return speed[k] + s * (speed[k + 1] - speed[k]), np.where(s < 0.5, stable[k], stable[k + 1])
+
+
+def _fig5_runs(model, linear, p_eff: float, point, duration: float, window: float, dt: float, coarse_dt: float) -> dict:
+    """Both models from the zero-order solution of the constant solution ``point``:
+    ``{name: (run to duration - window at coarse_dt, the last window at dt, periodic state, twist output)}``."""
+    from .analysis.linear_transient import STATE_NAMES, initial_state, simulate_linearized, steady_response
+    from .analysis.multiple_scales import zero_order_solution
+    from .solvers.periodic import steady_state
+    from .solvers.simulate import simulate
+
+    def march(run, x0, names):
+        head = run(duration - window, x0, coarse_dt)
+        return head, run(window, np.array([head.states[n][-1] for n in names]), dt)
+
+    x, dx = zero_order_solution(linear, point, 0.0)
+    nonlinear = march(lambda d, x0, h: simulate(model, d, x0=x0, dt=h, progress=False),
+                      np.concatenate([x[:, 0], point.mean_speed + dx[:, 0]]), model.state_names)
+    linearized = march(lambda d, x0, h: simulate_linearized(linear, p_eff, d, x0, dt=h),
+                       initial_state(linear, point), STATE_NAMES)
+    return {"nonlinear": (*nonlinear, steady_state(model, guess=nonlinear[1]), "twist_1_load"),
+            "linearized": (*linearized, steady_response(linear, p_eff, point), "twist")}
+
+
+def _fig5_row(linear, point, runs: dict) -> dict[str, float]:
+    """Mean speeds [rad/s] and order-1, -2 twist amplitudes [rad] of one motion: multiple scales
+    (``ms_``), the linearized model's periodic response and the end of its run, the nonlinear
+    steady state and the end of its run."""
+    forced = linear.inertia_response(point.mean_speed)
+    row = {"ms_sigma": point.sigma, "ms_mean_speed": point.mean_speed, "ms_twist_order1": point.twist_amplitude,
+           "ms_twist_order2": float(abs(forced[0] - forced[1]))}
+    for name, (_, tail, steady, twist) in runs.items():
+        row.update({f"{name}_mean_speed": steady.mean_speed, f"{name}_end_mean_speed": tail.mean_speed,
+                    f"{name}_twist_order1": steady.order_amplitude(twist, 1), f"{name}_twist_order2": steady.order_amplitude(twist, 2)})
+    row["nonlinear_stable"] = float(runs["nonlinear"][2].stable)
+    return row
+
+
+def response_histories_figure(out: Path, config_path: str | Path, p_eff: float = FIG5_P_EFF, *, duration: float = 60.0,
+                              window: float = 0.05, dt: float = 1e-4, coarse_dt: float = 1e-2,
+                              branch_points: int | None = 400) -> FigureOutput:
+    """Fig. 5a-b: at one p_eff, the nonlinear (a) and the linearized model with (26) (b), each
+    from the zero-order solutions of the stable constant solutions of multiple scales with (26).
+
+    Each nonlinear end state is polished into a periodic steady state (``steady_state``) and, with
+    ``branch_points``, compared with the crossings of the Fig. 4 branch (``FIG4_P_RANGE``); the
+    linearized model's periodic response is :func:`~enginedyn.analysis.linear_transient.steady_response`.
+    Writes ``fig5.png`` (twist over the last ``window`` s, load speed over the run), ``fig5.csv``
+    (the twist windows, ``dt``), ``fig5_speeds.csv`` (load speeds, ``coarse_dt``) and
+    ``fig5_motions.csv`` (one row per motion: :func:`_fig5_row`).
+    """
+    from .analysis.multiple_scales import constant_solutions_at
+    from .models import build_model
+    from .models.linearized import linearize
+
+    config = load_config(config_path, {P_EFF: p_eff})
+    model, linear = build_model(config), linearize(config)
+    solutions = constant_solutions_at(linear, p_eff, FIG5_SIGMAS)
+    motions = [q for q in solutions if q.stable]
+    numbers = {"p_eff_bar": p_eff / 1e5, "rho_hat": linear.rho_hat(p_eff), "ms_motions": float(len(solutions)),
+               "ms_stable_motions": float(len(motions))}
+    crossings = None
+    if branch_points:
+        crossings, stable = _branch_crossings(_two_dof_branch(str(config_path), FIG4_P_RANGE, branch_points), p_eff)
+        for i, (speed, ok) in enumerate(zip(crossings, stable), 1):
+            numbers.update({f"branch_crossing_{i}_mean_speed": float(speed), f"branch_crossing_{i}_stable": float(ok)})
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, 2, figsize=(12, 7.5), sharex="row")
+    twists, speeds, rows = {}, {}, []
+    for k, point in enumerate(motions, 1):
+        runs = _fig5_runs(model, linear, p_eff, point, duration, window, dt, coarse_dt)
+        row = _fig5_row(linear, point, runs)
+        if crossings is not None:
+            row["branch_mean_speed"] = float(crossings[np.argmin(np.abs(crossings - row["nonlinear_mean_speed"]))])
+        rows.append(row)
+        numbers.update({f"{key}_{k}": float(value) for key, value in row.items()})
+        for col, (name, (head, tail, steady, twist)) in enumerate(runs.items()):
+            t = head.t[-1] + tail.t
+            twists["time_s"], speeds["time_s"] = t, head.t
+            twists[f"twist_{name}_{k}"], speeds[f"speed_{name}_{k}"] = tail.outputs[twist], head.outputs["speed"]
+            sigma = (steady.mean_speed / linear.omega0 - 1) / linear.epsilon
+            axes[0, col].plot(t, tail.outputs[twist], color=f"C{k - 1}", lw=0.9,
+                              label=f"{steady.mean_speed:.1f} rad/s (sigma {sigma:+.2f})")
+            axes[1, col].plot(head.t, head.outputs["speed"], color=f"C{k - 1}", lw=0.8)
+            axes[1, col].axhline(steady.mean_speed, color=f"C{k - 1}", ls=":", lw=0.8)
+            axes[1, col].axhline(point.mean_speed, color="0.4", ls="--", lw=0.6)
+    for col, title in enumerate(("(a) nonlinear model (Eqs. 4, 5)", "(b) linearized model (Eq. 14) with (26)")):
+        axes[0, col].set_title(f"{title}: twist, last {1e3 * window:.0f} ms", fontsize=9)
+        axes[0, col].set_ylabel("twist theta - psi [rad]")
+        axes[0, col].legend(fontsize=7, title="periodic state: mean speed", title_fontsize=7)
+        axes[1, col].set_title("load speed (dotted: periodic state; dashed: multiple scales, the start)", fontsize=9)
+        axes[1, col].set_ylabel("load speed [rad/s]")
+        for ax in axes[:, col]:
+            ax.set_xlabel("time [s]")
+            ax.grid(alpha=0.3)
+    fig.suptitle(f"Fig. 5 on {config.name}: p_eff = {p_eff / 1e5:g} bar (rho_hat = {linear.rho_hat(p_eff):.3f}), "
+                 "from the zero-order solutions of multiple scales with (26)", fontsize=10)
+    fig.tight_layout()
+    table = {"motion": np.arange(1.0, len(rows) + 1), **{key: np.array([r[key] for r in rows]) for key in rows[0]}}
+    files = [_save(fig, out / "fig5.png"), write_csv(out / "fig5.csv", twists), write_csv(out / "fig5_speeds.csv", speeds),
+             write_csv(out / "fig5_motions.csv", table)]
+    return FigureOutput(files, numbers)
+
+
+def fig5(out: Path, fast: bool = False) -> FigureOutput:
+    """Fig. 5a-b on the Fig. 4 config at 1.4 bar: 60 s runs (fast: 0.3 s, no branch check)."""
+    config = _config_path("fig4_two_dof_eps005")
+    if fast:
+        return response_histories_figure(out, config, duration=0.3, coarse_dt=1e-3, branch_points=None)
+    return response_histories_figure(out, config)
 
 
 def sommerfeld_figure(out: Path, duration: float = 60.0, initial_speeds: Sequence[float] = (300.0, 600.0, 750.0, 950.0),
                       dt: float = 2e-3) -> FigureOutput:
-    """Fig. 5a counterpart: transients of the single cylinder on its soft coupling at 6 bar from
-    several initial speeds, each polished into a periodic steady state.
+    """Fig. 5a counterpart on another system: transients of the single cylinder on its soft
+    coupling at 6 bar from several initial speeds, each polished into a periodic steady state.
 
     Writes ``fig5_sommerfeld_jump.png`` (load speed vs time) and ``.csv`` (one row per run:
     initial_speed, transient_mean_speed, steady_mean_speed, stable).
@@ -294,8 +428,8 @@ def sommerfeld_figure(out: Path, duration: float = 60.0, initial_speeds: Sequenc
     return FigureOutput([png, csv], numbers)
 
 
-def fig5(out: Path, fast: bool = False) -> FigureOutput:
-    """Fig. 5a counterpart (60 s transients; fast: 2 s, so the end states are rougher)."""
+def fig5_soft_coupling(out: Path, fast: bool = False) -> FigureOutput:
+    """The soft-coupling counterpart of Fig. 5a (60 s transients; fast: 2 s, so the end states are rougher)."""
     return sommerfeld_figure(out, duration=2.0 if fast else 60.0, dt=5e-3 if fast else 2e-3)
 
 
@@ -627,7 +761,7 @@ def fig12(out: Path, fast: bool = False) -> FigureOutput:
 
 
 FIGURES: dict[str, Callable[[Path, bool], FigureOutput]] = {
-    "fig3": fig3, "fig4": fig4, "fig5": fig5, "fig6": fig6, "fig7": fig7,
+    "fig3": fig3, "fig4": fig4, "fig5": fig5, "fig5_soft_coupling": fig5_soft_coupling, "fig6": fig6, "fig7": fig7,
     "fig8a": fig8a, "fig8b": fig8b, "fig8c": fig8c, "fig8d": fig8d,
     "fig9": fig9, "fig10": fig10, "fig11": fig11, "fig12": fig12,
 }
@@ -650,8 +784,8 @@ def select_figures(only: str | Sequence[str] | None) -> list[str]:
 def make_figures(out: str | Path, only: str | Sequence[str] | None = None, fast: bool = False,
                  log: TextIO | None = sys.stderr) -> dict[str, FigureOutput]:
     """Write the figures ``only`` (default all) into ``out``, and ``out/figures.json``: per figure
-    its files, its numbers, ``fast`` and its wall time [s] (entries of figures not made this
-    time are kept). Progress, one line per figure, goes to ``log``."""
+    its files, its numbers, ``fast`` and its wall time [s] (entries of the other figures of the
+    registry are kept, in registry order). Progress, one line per figure, goes to ``log``."""
     names = select_figures(only)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -670,7 +804,8 @@ def make_figures(out: str | Path, only: str | Sequence[str] | None = None, fast:
     if only is not None and path.exists():  # keep the entries of the figures not made this time
         import json
 
-        summary = {**json.loads(path.read_text()), **summary}
+        merged = {**json.loads(path.read_text()), **summary}
+        summary = {n: merged[n] for n in FIGURES if n in merged}
     write_json(path, summary)
     return results
 

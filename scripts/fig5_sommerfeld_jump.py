@@ -1,4 +1,4 @@
-"""Fig. 5 counterpart: the Sommerfeld jump in time.
+"""The soft-coupling counterpart of Fig. 5a: the Sommerfeld jump in time (`fig5_soft_coupling`).
 
 At one p_eff (6 bar) the single cylinder on its soft coupling has two stable steady states,
 below and above the torsional resonance (and an unstable one between). Transients from

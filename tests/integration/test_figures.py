@@ -2,8 +2,9 @@
 
 One run of all figures (fast mode: coarse mesh, few continuation points) into a temporary
 directory, shared by the tests below; then checks of the files and of published or structural
-values: the peak pressures of Fig. 3 (closed form p3, SPEC §2), the rigid engine's mean speed
-depending on the total misfire only (Fig. 11) and the flexible one's depending on its
+values: the peak pressures of Fig. 3 (closed form p3, SPEC §2), three coexisting motions at one
+p_eff on the Fig. 4 branch and their multiple-scales predictions (Fig. 5), the rigid engine's
+mean speed depending on the total misfire only (Fig. 11) and the flexible one's depending on its
 distribution (Fig. 12).
 """
 
@@ -13,10 +14,17 @@ import json
 import numpy as np
 import pytest
 
+import enginedyn
+from enginedyn.analysis.multiple_scales import slow_flow
 from enginedyn.cli import main
-from enginedyn.figures import FIGURES
+from enginedyn.figures import FIG5_P_EFF, FIGURES
+from enginedyn.models.linearized import linearize
 
 from tests.cli_helpers import one_line
+from tests.configs import raw_config
+
+# rad/s: the stable crossings of 1.4 bar by the Fig. 4 branch (normal mode, linear between its points)
+FIG5_BRANCH_CROSSINGS = (471.7613, 913.5691, 1366.5067)
 
 
 @pytest.fixture(scope="module")
@@ -48,6 +56,37 @@ def test_fig3_peak_pressures(made):
     assert _column(out / "fig3.csv", "pressure_bar_peff_5").max() == pytest.approx(47.0169, abs=1e-4)
     assert _column(out / "fig3.csv", "pressure_bar_peff_10").max() == pytest.approx(74.0811, abs=1e-4)
     assert summary["fig3"]["numbers"]["peak_pressure_bar_peff_10"] == pytest.approx(74.0811, abs=1e-4)
+
+
+def test_fig5_three_motions_on_the_fig4_branch(made):
+    n = made[1]["fig5"]["numbers"]
+    assert n["ms_motions"] == 5 and n["ms_stable_motions"] == 3  # (26): two unstable between them
+    speeds = np.array([n[f"nonlinear_mean_speed_{k}"] for k in (1, 2, 3)])
+    assert all(n[f"nonlinear_stable_{k}"] == 1 for k in (1, 2, 3))
+    assert np.all(np.diff(speeds) > 100.0)  # distinct motions: 2 eps omega0 apart and more
+    # the polished end states are points of the branch (to its linear interpolation, < 0.01 rad/s)
+    np.testing.assert_allclose(speeds, FIG5_BRANCH_CROSSINGS, atol=0.01)
+
+
+def test_fig5_multiple_scales_predicts_both_models(made):
+    n = made[1]["fig5"]["numbers"]
+    linear = linearize(enginedyn.load_config(raw_config("fig4_two_dof_eps005.yaml")))
+    sigma = lambda speed: (speed / linear.omega0 - 1) / linear.epsilon  # noqa: E731
+    for k in (1, 2, 3):
+        # the slow flow's amplitude at the linearized model's own speed, to first order (2 %)
+        a, _ = slow_flow(linear, n[f"linearized_mean_speed_{k}"], FIG5_P_EFF).constant_solution()
+        assert n[f"linearized_twist_order1_{k}"] == pytest.approx((1 + linear.ratio) * a, rel=0.02)
+        # mean speeds: sigma to O(eps) near omega ~ 1 (motion 2); beyond the scaling of (20) at
+        # sigma = -10.8 and 7.8 (omega ~ 0.46 and 1.39) the first-order speed is off by up to 0.5
+        tolerance = 2 * linear.epsilon if k == 2 else 0.6
+        for model in ("linearized", "nonlinear"):
+            assert abs(sigma(n[f"{model}_mean_speed_{k}"]) - n[f"ms_sigma_{k}"]) < tolerance, (model, k)
+    # the linearized model with (26) follows the nonlinear one: speeds within 0.5 % below the top
+    # motion, whose p_eff(speed) is nearly flat; the resonant twist orders within 2 %
+    for k in (1, 2):
+        assert n[f"linearized_mean_speed_{k}"] == pytest.approx(n[f"nonlinear_mean_speed_{k}"], rel=0.005)
+    assert n["linearized_twist_order2_1"] == pytest.approx(n["nonlinear_twist_order2_1"], rel=0.02)  # omega ~ 1/2
+    assert n["linearized_twist_order1_2"] == pytest.approx(n["nonlinear_twist_order1_2"], rel=0.02)  # omega ~ 1
 
 
 def test_fig8a_minimum_p_eff_and_energy_balance(made):
