@@ -600,18 +600,20 @@ def parameter_study_figure(out: Path, panels: Sequence[str] = ("a", "b", "c", "d
 
 
 def fig9(out: Path, fast: bool = False) -> FigureOutput:
-    """Fig. 9a-d on 32 mesh intervals, whole branches from 1.5 to 10 bar (the flexible ones take
-    minutes each); fast: 3 points from 8 to 10 bar."""
+    """Fig. 9a-d on 64 mesh intervals, whole branches from 1.5 to 10 bar (the flexible ones take
+    ten minutes each: 32 intervals cannot resolve the order-30 vibration of the k0 = 0.6 MN m/rad
+    shaft near 1.5 bar, where they give a spurious instability); fast: 3 points from 8 to 10 bar
+    on 32 intervals."""
     if fast:
         return parameter_study_figure(out, fast=True, max_points=3, p_range=(8e5, 10e5))
-    return parameter_study_figure(out, fast=True, max_points=FIG9_MAX_POINTS)
+    return parameter_study_figure(out, max_points=FIG9_MAX_POINTS)
 
 
 # ------------------------------------------------------------------------------------------
 # Fig. 10: twist vs p_eff, k0 = 0.6 MN m/rad, two damping ratios
 
 
-FIG10_CONFIGS = {"a": "four_cylinder_flexible_k06_damped", "b": "four_cylinder_flexible_k06_light_damping"}  # zeta0 0.10, 0.01
+FIG10_CONFIGS = {"a": "four_cylinder_flexible_k06_light_damping", "b": "four_cylinder_flexible_k06_very_light_damping"}  # zeta0 0.01, 0.001 (the paper's)
 FIG10_RANGE = (5e5, 7.5e5)  # p_eff [Pa]: mean speeds 446-635 rad/s, through the order-6 resonance (533 rad/s)
 FIG10_FAST_RANGE = (6.0e5, 6.4e5)
 

@@ -10,8 +10,9 @@ collocation solution), drawn as an elasticity in the lower row. The work is
 
     python scripts/fig9_parameter_study.py [--out DIR] [--fast] [--fine] [--only a,b,c,d]
 
-Default: 32 mesh intervals and whole branches (as `enginedyn figures`; panel d takes ~10 min);
---fast: at most 60 points per branch; --fine: 64 intervals (about three times slower).
+Default: 64 mesh intervals and whole branches (as `enginedyn figures`; panel d takes half an
+hour); --fast: at most 60 points per branch; --coarse: 32 intervals (three times faster, but
+under-resolved for the stiff shaft at low p_eff).
 
 Writes fig9_parameter_study.png and one CSV per branch (points with d_mean_speed/d_KEY columns).
 """
@@ -26,11 +27,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="results/fig9", help="output directory")
     parser.add_argument("--fast", action="store_true", help="at most 60 points per branch")
-    parser.add_argument("--fine", action="store_true", help="64 mesh intervals instead of 32")
+    parser.add_argument("--coarse", action="store_true", help="32 mesh intervals instead of 64")
     parser.add_argument("--only", default="a,b,c,d", help="comma-separated panels")
     args = parser.parse_args()
     panels = [p.strip() for p in args.only.split(",") if p.strip()]
-    result = parameter_study_figure(Path(args.out), panels, fast=not args.fine,
+    result = parameter_study_figure(Path(args.out), panels, fast=args.coarse,
                                     max_points=60 if args.fast else FIG9_MAX_POINTS)
     for key, value in result.numbers.items():
         print(f"{key} = {value:.6g}")

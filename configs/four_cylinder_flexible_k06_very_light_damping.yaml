@@ -1,4 +1,4 @@
-name: four-cylinder, flexible crankshaft k0 = 0.6 MN m/rad, zeta0 = 0.10 (Fig. 10a)
+name: four-cylinder, flexible crankshaft k0 = 0.6 MN m/rad, zeta0 = 0.001 (Fig. 10b)
 model: flexible
 inertia: exact
 engine:
@@ -20,7 +20,7 @@ crankshaft:
   throw_stiffness: 3.0e5       # k1, N m/rad
   throw_damping_ratio: 0.005   # zeta1
   output_stiffness: 6.0e5      # k0, N m/rad (Fig. 10)
-  output_damping_ratio: 0.10  # zeta0 (Fig. 10a)
+  output_damping_ratio: 0.001  # zeta0 (Fig. 10b, the paper's value)
 load:
   flywheel_inertia: 0.10
   damping: 0.02
