@@ -8,6 +8,7 @@ each interval, so the mesh (see :mod:`.mesh`) puts a boundary on every kink of `
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
@@ -60,6 +61,13 @@ class GaussLegendre:
         """L[j, m] = L_j(tau_m) (or its ``derivative``-th tau-derivative) at the points ``tau``."""
         return np.array([b(tau) for b in self._derivative_basis(derivative)])
 
+    @lru_cache(maxsize=16)
+    def uniform_interpolation(self, per_interval: int) -> np.ndarray:
+        """``interpolation(arange(m) / m)`` for ``m = per_interval``, computed once (read-only)."""
+        basis = self.interpolation(np.arange(per_interval) / per_interval)
+        basis.flags.writeable = False
+        return basis
+
     @lru_cache(maxsize=4)
     def _derivative_basis(self, derivative: int) -> tuple:
         return tuple(b.deriv(derivative) if derivative else b for b in self._basis)
@@ -68,6 +76,57 @@ class GaussLegendre:
     def monomial(self) -> np.ndarray:
         """M[j, :] = coefficients of L_j in tau, highest power first: ``Y(tau) = polyval(Y_nodes @ M, tau)``."""
         return np.array([np.pad(b.coeffs, (self.degree + 1 - b.coeffs.size, 0)) for b in self._basis])
+
+
+class BufferedCall:
+    """A CasADi function evaluated on NumPy buffers it owns (no conversion of the arguments to DM
+    nor of the results back); returns copies of the results' nonzeros (column-major)."""
+
+    def __init__(self, fn: ca.Function):
+        self.name = fn.name()
+        self.buffer, self._evaluate = fn.buffer()
+        self.args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self.res = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        for i, a in enumerate(self.args):
+            self.buffer.set_arg(i, memoryview(a))
+        for i, r in enumerate(self.res):
+            self.buffer.set_res(i, memoryview(r))
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        for buf, a in zip(self.args, args):
+            buf[:] = a
+        self._evaluate()
+        if self.buffer.ret() != 0:
+            raise RuntimeError(f"evaluation of {self.name} failed (return code {self.buffer.ret()})")
+        return [r.copy() for r in self.res]
+
+
+@dataclass(frozen=True, eq=False)
+class SystemEvaluation:
+    """The collocation system at one ``w`` (see :meth:`PeriodicCollocation.evaluate_system`)."""
+
+    g: np.ndarray  # residual [collocation; continuity]
+    j_res: np.ndarray  # (ny d, K ny (d + 1)): the intervals' Jacobians of the collocation residuals, side by side
+    j_end: np.ndarray  # (ny, K ny (d + 1)): of the end values
+    quad: np.ndarray  # (1, K): the quadrature (time) over each interval
+    j_p: np.ndarray  # (ny d, K m): the collocation residuals' derivatives in the m parameters asked for
+
+    @property
+    def period(self) -> float:
+        return float(np.sum(self.quad))
+
+    def jacobian_entries(self) -> np.ndarray:
+        """``[vec(J_res); -vec(J_end); shift ones]``: the entries of the residual's Jacobian in ``w``
+        in the order of :meth:`PeriodicCollocation.bordered_pattern`."""
+        n_shift = self.j_end.shape[0] * self.quad.shape[1]  # ny K continuity rows
+        return np.concatenate([self.j_res.ravel(order="F"), -self.j_end.ravel(order="F"), np.ones(n_shift)])
+
+    def parameter_derivative(self, direction: np.ndarray) -> np.ndarray:
+        """The collocation residuals' derivative along ``direction`` (weights of the m parameters)."""
+        n_res, m = self.j_p.shape[0], len(direction)
+        if m == 0:
+            return np.zeros(n_res * self.quad.shape[1])
+        return (self.j_p.reshape(n_res, -1, m) @ np.asarray(direction, dtype=float)).T.ravel()
 
 
 @dataclass(frozen=True)
@@ -85,7 +144,7 @@ class PeriodicCollocation:
     intervals: int
     degree: int
 
-    @property
+    @cached_property
     def ny(self) -> int:
         return self.ode.size1_in(1)
 
@@ -118,7 +177,17 @@ class PeriodicCollocation:
         of the large mean speed). ``res`` = h (Y'(tau_r) - f) / (scale h_nom) at the Gauss points, with the nominal
         width ``h_nom`` (not h: intervals squeezed between two kinks keep their precision);
         ``end`` = (Y(1) - offset) / scale; ``J_res``, ``J_end`` their Jacobians in ``yb``.
+        Built once per collocation and flag.
         """
+        if jacobians not in self._interval_functions:
+            self._interval_functions[jacobians] = self._interval_function(jacobians)
+        return self._interval_functions[jacobians]
+
+    @cached_property
+    def _interval_functions(self) -> dict:
+        return {}
+
+    def _interval_function(self, jacobians: bool) -> ca.Function:
         ny, d = self.ny, self.degree
         yb = ca.SX.sym("yb", ny * (d + 1))
         s0, h = ca.SX.sym("s0"), ca.SX.sym("h")
@@ -135,11 +204,16 @@ class PeriodicCollocation:
         res = ca.vertcat(*residual)
         end = ca.mtimes(dev, ca.DM(dend))
         names_in = ["yb", "s0", "h", "p", "scale", "offset"]
+        # common subexpressions merged: the d inlined ODE calls share everything that depends on
+        # p only (about half the instructions of the rigid interval; the same values bit for bit)
+        opts = {"cse": True}
         if not jacobians:
-            return ca.Function("interval", [yb, s0, h, p, scale, offset], [res, end, quad], names_in, ["res", "end", "quad"])
+            return ca.Function("interval", [yb, s0, h, p, scale, offset], [res, end, quad], names_in, ["res", "end", "quad"],
+                               opts)
         return ca.Function(
             "interval_jacobian", [yb, s0, h, p, scale, offset],
             [res, end, quad, ca.jacobian(res, yb), ca.jacobian(end, yb)], names_in, ["res", "end", "quad", "J_res", "J_end"],
+            opts,
         )
 
     def bordered_jacobian(self, n_p: int) -> ca.Function:
@@ -182,12 +256,9 @@ class PeriodicCollocation:
         jac = ca.vertcat(*ca.horzsplit(out, n_p), ca.MX(k_n * ny, n_p))
         return ca.Function("parameter_jacobian", [w, p_nlp], [jac], ["w", "p"], ["jac_p"])
 
-    @cached_property
-    def _jacobian_pattern(self) -> tuple[ca.Sparsity, list[int], int]:
-        """Sparsity of the residual's Jacobian in ``w``, the permutation that takes the entries
-        ``[vec(J_res); vec(J_end); shift ones]`` of the mapped blocks to its nonzeros, and the
-        number of shift ones. One nonzero-gather instead of splitting and re-joining 2K blocks
-        (which the MX virtual machine does slowly)."""
+    def _jacobian_entries(self) -> tuple[np.ndarray, np.ndarray, int]:
+        """Rows and columns in the residual's Jacobian in ``w`` of the entries
+        ``[vec(J_res); vec(J_end); shift ones]`` of the mapped blocks, and the number of shift ones."""
         ny, d, k_n = self.ny, self.degree, self.intervals
         width, n_res = ny * (d + 1), ny * d
         k, j, i = np.meshgrid(np.arange(k_n), np.arange(width), np.arange(n_res), indexing="ij")
@@ -202,17 +273,91 @@ class PeriodicCollocation:
         cols = np.concatenate([np.empty(order_res.size, int), np.empty(order_end.size, int), cols_shift])
         rows[order_res], cols[order_res] = rows_res.ravel(), cols_res.ravel()
         rows[order_res.size + order_end], cols[order_res.size + order_end] = rows_end.ravel(), cols_end.ravel()
+        return rows, cols, rows_shift.size
+
+    @staticmethod
+    def _pattern(n: int, rows: np.ndarray, cols: np.ndarray) -> tuple[ca.Sparsity, np.ndarray]:
+        """The n x n sparsity with entries at (rows, cols) and the permutation that takes the entries
+        (in that order) to its nonzeros (compressed columns)."""
         perm = np.lexsort((rows, cols))
-        n = self.n_unknowns
         colind = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=n))])
-        pattern = ca.Sparsity(n, n, colind.tolist(), rows[perm].tolist())
-        return pattern, perm.tolist(), rows_shift.size
+        return ca.Sparsity(n, n, colind.tolist(), rows[perm].tolist()), perm
+
+    @cached_property
+    def _jacobian_pattern(self) -> tuple[ca.Sparsity, list[int], int]:
+        """Sparsity of the residual's Jacobian in ``w``, the permutation that takes the entries
+        ``[vec(J_res); vec(J_end); shift ones]`` of the mapped blocks to its nonzeros, and the
+        number of shift ones. One nonzero-gather instead of splitting and re-joining 2K blocks
+        (which the MX virtual machine does slowly)."""
+        rows, cols, n_shift = self._jacobian_entries()
+        pattern, perm = self._pattern(self.n_unknowns, rows, cols)
+        return pattern, perm.tolist(), n_shift
+
+    def bordered_pattern(self, border: np.ndarray) -> tuple[ca.Sparsity, np.ndarray]:
+        """Sparsity of the residual's Jacobian in ``w`` bordered by a column (dense on the
+        collocation rows: the derivative along a parameter direction) and a row with entries at
+        the columns ``border`` of ``w`` and in the corner; and the permutation that takes
+        ``[SystemEvaluation.jacobian_entries(); column; row]`` to its nonzeros."""
+        n, n_col = self.n_unknowns, self.intervals * self.degree * self.ny
+        rows, cols, _ = self._jacobian_entries()
+        border = np.asarray(border, dtype=int)
+        rows = np.concatenate([rows, np.arange(n_col), np.full(border.size + 1, n)])
+        cols = np.concatenate([cols, np.full(n_col, n), border, [n]])
+        return self._pattern(n + 1, rows, cols)
 
     def assemble_jacobian(self, j_res, j_end):
         """The residual's Jacobian in ``w`` from the mapped blocks (MX, ``n_unknowns`` square)."""
         pattern, perm, n_shift = self._jacobian_pattern
         entries = ca.vertcat(ca.vec(j_res), -ca.vec(j_end), ca.DM.ones(n_shift))
         return ca.MX(pattern, entries[perm])
+
+    @cached_property
+    def _evaluations(self) -> dict:
+        return {}
+
+    @cached_property
+    def _buffers(self) -> threading.local:
+        return threading.local()  # per thread: a FunctionBuffer holds work vectors
+
+    def mapped_evaluation(self, columns: tuple[int, ...] = ()) -> ca.Function:
+        """The interval function with its Jacobians in ``yb`` and the residual's derivatives in
+        the parameters ``p[columns]``, mapped over the intervals (built once per ``columns``):
+        (blocks, s0, h, p, scale, offset) -> (res, end, quad, J_res, J_end, J_p)."""
+        columns = tuple(int(c) for c in columns)
+        if columns not in self._evaluations:
+            one = self.interval_function()
+            yb, s0, h, p, scale, offset = (ca.SX.sym(n, one.size1_in(i)) for i, n in enumerate(one.name_in()))
+            res, end, quad, j_res, j_end = one(yb, s0, h, p, scale, offset)
+            # the derivatives in the few parameters needed, not jtimes along a symbolic direction,
+            # which carries every parameter through the whole ODE (2.4x the instructions)
+            j_p = ca.jacobian(res, ca.vertcat(*(p[c] for c in columns))) if columns else ca.SX(res.size1(), 0)
+            outputs = [ca.densify(x) for x in (res, end, quad, j_res, j_end, j_p)]  # NumPy reads them as dense
+            fn = ca.Function("interval_evaluation", [yb, s0, h, p, scale, offset], outputs,
+                             ["yb", "s0", "h", "p", "scale", "offset"], ["res", "end", "quad", "J_res", "J_end", "J_p"],
+                             {"cse": True})
+            # p, scale and offset are the same for every interval (not repeated K times)
+            self._evaluations[columns] = fn.map("interval_evaluations", "serial", self.intervals, [3, 4, 5], [])
+        return self._evaluations[columns]
+
+    def evaluate_system(self, w: np.ndarray, p: np.ndarray, scale: np.ndarray, offset: np.ndarray,
+                        mesh: np.ndarray, columns: tuple[int, ...] = ()) -> "SystemEvaluation":
+        """The residual, the per-interval Jacobians, the quadrature and the residual's derivatives
+        in ``p[columns]`` at ``w`` (NumPy), from one call of the mapped interval function."""
+        columns = tuple(int(c) for c in columns)
+        if not hasattr(self._buffers, "calls"):
+            self._buffers.calls = {}
+        calls = self._buffers.calls
+        if columns not in calls:
+            calls[columns] = BufferedCall(self.mapped_evaluation(columns))
+        mesh = np.asarray(mesh, dtype=float)
+        # the blocks input (ny (d + 1), K) has the nonzeros of w, in order
+        res, end, quad, j_res, j_end, j_p = calls[columns](w, mesh[:-1], np.diff(mesh), p, scale, offset)
+        ny, n_res, k_n = self.ny, self.ny * self.degree, self.intervals
+        starts = np.roll(np.asarray(w, dtype=float).reshape(k_n, -1)[:, :ny], -1, axis=0).ravel()
+        # outputs come as column-major nonzeros: the transposes below are views of (K .., n_res) arrays
+        return SystemEvaluation(g=np.concatenate([res, starts - end]), j_res=j_res.reshape(-1, n_res).T,
+                                j_end=j_end.reshape(-1, ny).T, quad=quad.reshape(1, k_n),
+                                j_p=j_p.reshape(-1, n_res).T)
 
     def nlp_functions(self, n_p: int) -> dict[str, ca.Function]:
         """Residual, its Jacobian and the period quadrature in the scaled unknowns ``w``.
@@ -258,10 +403,10 @@ class PeriodicCollocation:
         g = np.asarray(j_res).reshape(ny * d, k_n, width).transpose(1, 0, 2)  # (K, ny d, width)
         e = np.asarray(j_end).reshape(ny, k_n, width).transpose(1, 0, 2)  # (K, ny, width)
         phis = e[:, :, :ny] - e[:, :, ny:] @ np.linalg.solve(g[:, :, ny:], g[:, :, :ny])  # all intervals at once
-        monodromy = np.eye(ny)
-        for phi in phis:
-            monodromy = phi @ monodromy
-        mult = np.linalg.eigvals(monodromy)
+        while phis.shape[0] > 1:  # phi_{K-1} ... phi_1 phi_0, by pairs of neighbours (log2 K batched products)
+            n = phis.shape[0] // 2 * 2
+            phis = np.concatenate([phis[1:n:2] @ phis[0:n:2], phis[n:]])
+        mult = np.linalg.eigvals(phis[0])
         return mult[np.argsort(-np.abs(mult))]
 
     def node_values(self, w: np.ndarray) -> np.ndarray:
@@ -285,7 +430,7 @@ class PeriodicCollocation:
         """
         values = self.node_values(w)
         tau = np.arange(per_interval) / per_interval
-        basis = self.scheme.interpolation(tau)  # (d + 1, m)
+        basis = self.scheme.uniform_interpolation(per_interval)  # (d + 1, m)
         h = np.diff(mesh)
         s = (mesh[:-1, None] + h[:, None] * tau[None, :]).ravel()
         y = np.einsum("kjn,jm->kmn", values, basis).reshape(-1, self.ny)

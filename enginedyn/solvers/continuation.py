@@ -12,8 +12,9 @@ the unit circle and located by the secant method on ``|mu| - 1`` of the crossing
 from __future__ import annotations
 
 import math
+import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import Callable, Sequence
@@ -25,6 +26,7 @@ from ..config import Config
 from ..errors import ConvergenceError, InputError
 from ..models import EngineModel, build_model
 from ..results import Branch, PeriodicOrbit, SimulationResult, SpecialPoint
+from .collocation import BufferedCall, SystemEvaluation
 from . import periodic
 from .sensitivity import OUTPUTS, select, sensitivity
 
@@ -41,20 +43,58 @@ NEWTON_MAX_ITER = 8  # a corrector that needs more falls back to IPOPT
 class BranchSolver:
     """The branch system of one steady solver: unknowns [w; u], parameters below.
 
-    ``jacobian`` (z, q) -> (residual, Jacobian) and ``linsol`` serve the Newton corrector (as
-    AUTO's: the predictor is close, the Jacobian exact); ``solver`` is the same system as an
-    IPOPT NLP, the fallback when Newton does not converge.
+    ``evaluate`` (z, q) -> (residual, the collocation system at z), ``jacobian_nonzeros`` and
+    ``solve`` serve the Newton corrector (as AUTO's: the predictor is close, the Jacobian exact),
+    in NumPy from one mapped interval call per iterate, which also gives the Floquet blocks and
+    the period of the converged point. ``jacobian`` (z, q) -> (residual, Jacobian) is the same as
+    a CasADi function (for IPOPT and the tangent, with ``linsol``); ``solver`` is the same system
+    as an IPOPT NLP, the fallback when Newton does not converge.
     """
 
     steady: periodic.SteadySolver
     solver: ca.Function
     jacobian: ca.Function
-    residual: ca.Function
-    linsol: ca.Linsol
+    linsol: ca.Linsol  # on the sparsity of ``jacobian``'s matrix
     n_p: int
+    track: np.ndarray  # indices of w in the arclength condition
+    pattern: ca.Sparsity  # of the bordered Jacobian [[G_w, G_u], [arc_w, arc_u]]
+    perm: np.ndarray  # its nonzeros from [collocation entries; G_u; arclength row]
+    lu_solve: ca.Function  # (nonzeros on pattern, rhs) -> Jacobian^-1 rhs (CSparse LU)
+    _local: threading.local = field(default_factory=threading.local)  # per thread: its buffers
 
     def p_nlp(self, p_base, e, scale, offset, mesh, w_pred, u_pred, t_w, t_u):
         return np.concatenate([p_base, e, scale, offset, mesh, w_pred, [u_pred], t_w, [t_u]])
+
+    def unpack(self, q: np.ndarray) -> list[np.ndarray]:
+        """``q`` split as the arguments of :meth:`p_nlp`."""
+        colloc = self.steady.colloc
+        n_w, ny = colloc.n_unknowns, colloc.ny
+        ends = np.cumsum([0, self.n_p, self.n_p, ny, ny, colloc.intervals + 1, n_w, 1, n_w, 1])
+        return [q[i:j] for i, j in zip(ends[:-1], ends[1:])]
+
+    def evaluate(self, z: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, SystemEvaluation]:
+        """The branch residual [G; arclength] at z and the collocation system there, with the
+        derivatives of G in the parameters that ``e`` moves."""
+        p_base, e, scale, offset, mesh, w_pred, u_pred, t_w, t_u = self.unpack(q)
+        w, u = z[:-1], float(z[-1])
+        system = self.steady.colloc.evaluate_system(w, p_base + e * u, scale, offset, mesh, tuple(np.flatnonzero(e)))
+        track = self.track  # the arclength condition of _branch_solver
+        arc = float(t_w[track] @ (w[track] - w_pred[track])) / track.size + float(t_u[0]) * (u - float(u_pred[0]))
+        return np.append(system.g, arc), system
+
+    def jacobian_nonzeros(self, system: SystemEvaluation, q: np.ndarray) -> np.ndarray:
+        """The nonzeros (on ``pattern``) of the branch Jacobian at the evaluation ``system``."""
+        _, e, _, _, _, _, _, t_w, t_u = self.unpack(q)
+        g_u = system.parameter_derivative(e[np.flatnonzero(e)])
+        arc_row = np.append(t_w[self.track] / self.track.size, t_u)
+        return np.concatenate([system.jacobian_entries(), g_u, arc_row])[self.perm]
+
+    def solve(self, nonzeros: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        """Jacobian^-1 rhs for the Jacobian with these nonzeros (a fresh LU: for this size it
+        costs less than passing a kept factorization in and out of CasADi)."""
+        if not hasattr(self._local, "solve"):
+            self._local.solve = BufferedCall(self.lu_solve)
+        return self._local.solve(nonzeros, rhs)[0]
 
 
 def _tracked(colloc) -> list[int]:
@@ -70,7 +110,6 @@ def _tracked(colloc) -> list[int]:
 def _branch_solver(steady: periodic.SteadySolver, n_p: int) -> BranchSolver:
     colloc = steady.colloc
     n_w, ny = colloc.n_unknowns, colloc.ny
-    fns = colloc.nlp_functions(n_p)
     w, u = ca.MX.sym("w", n_w), ca.MX.sym("u")
     z = ca.vertcat(w, u)
     sizes = [n_p, n_p, ny, ny, colloc.intervals + 1, n_w, 1, n_w, 1]
@@ -98,8 +137,11 @@ def _branch_solver(steady: periodic.SteadySolver, n_p: int) -> BranchSolver:
     }
     solver = ca.nlpsol("branch", "ipopt", {"x": z, "p": q, "f": 0, "g": g_ext}, opts)
     linsol = ca.Linsol("branch_newton", "csparse", jac_fn.sparsity_out(1))
-    residual = ca.Function("branch_residual", [z, q], [ca.vertcat(fns["g"](w, p_nlp), arc)], ["x", "p"], ["g"])
-    return BranchSolver(steady=steady, solver=solver, jacobian=jac_fn, residual=residual, linsol=linsol, n_p=n_p)
+    pattern, perm = colloc.bordered_pattern(np.array(track))
+    nonzeros, rhs = ca.MX.sym("nonzeros", pattern.nnz()), ca.MX.sym("rhs", n_w + 1)
+    lu_solve = ca.Function("branch_newton_lu", [nonzeros, rhs], [ca.solve(ca.MX(pattern, nonzeros), rhs, "csparse")])
+    return BranchSolver(steady=steady, solver=solver, jacobian=jac_fn, linsol=linsol, n_p=n_p, track=np.array(track),
+                        pattern=pattern, perm=perm, lu_solve=lu_solve)
 
 
 @dataclass
@@ -150,8 +192,9 @@ class _Tracer:
         q = self.branch.p_nlp(self.p_base, self.e, self.scale, self.offset, mesh, pred_w, pred_u, t_w, t_u)
         x0 = np.append(pred_w, pred_u) if start is None else np.append(*start)
         floor = 100 * self.steady.tol
-        z, residual, iterations, status = self._newton(x0, q, floor)
+        z, residual, iterations, status, system = self._newton(x0, q, floor)
         if residual > floor:  # IPOPT's globalization as the fallback
+            system = None
             sol = self.branch.solver(x0=x0, p=q, lbg=0, ubg=0)
             stats = self.branch.solver.stats()
             z = np.asarray(sol["x"]).ravel()
@@ -165,38 +208,39 @@ class _Tracer:
             return None
         p = self.parameters(u)
         p_nlp = np.concatenate([p, self.scale, self.offset, mesh])
-        return ({"w": w, "p_nlp": p_nlp, "y_nodes": y_nodes.ravel(), "residual": residual, "converged": True,
-                 "status": status, "iterations": iterations}, u)
+        sol = {"w": w, "p_nlp": p_nlp, "y_nodes": y_nodes.ravel(), "residual": residual, "converged": True,
+               "status": status, "iterations": iterations}
+        if system is not None:  # the Floquet blocks and the period at z, from Newton's last evaluation
+            sol["blocks"], sol["period"] = (system.j_res, system.j_end), system.period
+        return sol, u
 
-    def _newton(self, z: np.ndarray, q: np.ndarray, floor: float) -> tuple[np.ndarray, float, int, str]:
-        """Newton's method on the branch system from ``z``: (z, max |residual|, iterations, status).
+    def _newton(self, z: np.ndarray, q: np.ndarray, floor: float):
+        """Newton's method on the branch system from ``z``: (z, max |residual|, iterations, status,
+        the collocation system at z).
 
-        The Jacobian is factorized at the predictor and kept while the residual falls at least
-        tenfold per iteration (a chord step costs a residual, a fresh Jacobian five times that).
+        The Jacobian of the predictor is kept while the residual falls at least tenfold per
+        iteration (chord steps); every iterate's evaluation has the entries of a fresh one.
         """
-        jacobian, linsol = self.branch.jacobian, self.branch.linsol
-        g, jac = jacobian(z, q)
-        linsol.nfact(jac)
-        g = np.asarray(g).ravel()
+        branch = self.branch
+        g, system = branch.evaluate(z, q)
+        jac = branch.jacobian_nonzeros(system, q)
         residual = float(np.max(np.abs(g)))
         for iteration in range(NEWTON_MAX_ITER):
             if not np.isfinite(residual):
-                return z, math.inf, iteration, "Newton diverged"
+                return z, math.inf, iteration, "Newton diverged", None
             if residual <= floor:
-                return z, residual, iteration, "Newton converged"
-            z = z - np.asarray(linsol.solve(jac, ca.DM(g))).ravel()
+                return z, residual, iteration, "Newton converged", system
+            z = z - branch.solve(jac, g)
             previous = residual
-            g = np.asarray(self.branch.residual(z, q)).ravel()
+            g, system = branch.evaluate(z, q)
             residual = float(np.max(np.abs(g)))
             if residual > 10 * previous:
-                return z, math.inf, iteration + 1, "Newton diverged"
+                return z, math.inf, iteration + 1, "Newton diverged", None
             if residual > 0.1 * previous and residual > floor:  # slow: refresh the Jacobian
-                g, jac = jacobian(z, q)
-                g = np.asarray(g).ravel()
-                linsol.nfact(jac)
+                jac = branch.jacobian_nonzeros(system, q)
         if residual <= floor:
-            return z, residual, NEWTON_MAX_ITER, "Newton converged"
-        return z, residual, NEWTON_MAX_ITER, "Newton: too many iterations"
+            return z, residual, NEWTON_MAX_ITER, "Newton converged", system
+        return z, residual, NEWTON_MAX_ITER, "Newton: too many iterations", None
 
     def tangent(self, point: _Point) -> tuple[np.ndarray, float]:
         """Unit tangent of the branch at ``point`` towards ``stop``: dw/du = -G_w^-1 G_u (implicit

@@ -483,18 +483,21 @@ def node_values(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray) -> np.nd
     return offset + np.asarray(w).reshape(-1, ny) * scale
 
 
-def floquet_multipliers(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray) -> np.ndarray:
-    """Multipliers of the cycle map, largest modulus first (condensed collocation Jacobian)."""
-    j_res, j_end = (np.asarray(m) for m in solver.blocks(w, p_nlp))
+def floquet_multipliers(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray, blocks=None) -> np.ndarray:
+    """Multipliers of the cycle map, largest modulus first (condensed collocation Jacobian);
+    ``blocks`` = (J_res, J_end) at ``w`` when the caller has them already."""
+    j_res, j_end = (np.asarray(m) for m in (solver.blocks(w, p_nlp) if blocks is None else blocks))
     return solver.colloc.monodromy_multipliers(j_res, j_end)
 
 
 def _post_process(model, solver, p, mesh, sol, iterations, solve_time, outputs: bool = True) -> PeriodicOrbit:
     """The orbit's results; with ``outputs=False`` (branch points) the waveforms hold only the
-    load speed and, flexible, the output twist, not every model output (torques, accelerations)."""
+    load speed and, flexible, the output twist, not every model output (torques, accelerations).
+    ``sol`` may hold the ``period`` and the Floquet ``blocks`` at its ``w`` (the branch corrector's
+    last evaluation); else they are evaluated here."""
     colloc = solver.colloc
     w, p_nlp, y_nodes = sol["w"], sol["p_nlp"], sol["y_nodes"]
-    period = float(solver.period(w, p_nlp))
+    period = sol["period"] if "period" in sol else float(solver.period(w, p_nlp))
     s, y = colloc.evaluate(y_nodes, mesh, SAMPLES_PER_INTERVAL)
     times = _cumulative_time(colloc, y_nodes, mesh)
     if mesh[0] != 0.0:  # the flexible mesh starts at a kink a little off 0: report from 0 to 720 deg
@@ -506,15 +509,16 @@ def _post_process(model, solver, p, mesh, sol, iterations, solve_time, outputs: 
         if model.kind == "flexible":
             signals[f"twist_{model.cylinders}_load"] = y[:, model.cylinders - 1]
     values = colloc.node_values(y_nodes)
-    speed_min, speed_max = _extremes(colloc, values[:, :, -1], mesh)
     if model.kind == "flexible":
-        twist_low, twist_high = _extremes(colloc, values[:, :, model.cylinders - 1], mesh)
+        (speed_min, speed_max), (twist_low, twist_high) = _extremes(colloc, values[:, :, -1],
+                                                                    values[:, :, model.cylinders - 1])
         twist_max = max(abs(twist_low), abs(twist_high))
     else:
+        [(speed_min, speed_max)] = _extremes(colloc, values[:, :, -1])
         twist_max = 0.0
     mean_speed = CYCLE / period
     try:
-        multipliers = floquet_multipliers(solver, w, p_nlp)
+        multipliers = floquet_multipliers(solver, w, p_nlp, sol.get("blocks"))
     except np.linalg.LinAlgError:
         multipliers = np.array([np.nan])
     stable = bool(np.all(np.abs(multipliers) < 1.0)) if np.all(np.isfinite(multipliers)) else False
@@ -561,9 +565,36 @@ def _from_zero(colloc, y_nodes, mesh, s, y, times, period):
     return s_new[keep], y_new[keep], t_new[keep]
 
 
-def _extremes(colloc: PeriodicCollocation, nodes: np.ndarray, mesh: np.ndarray) -> tuple[float, float]:
-    """(min, max) of one orbit state over the cycle (see :func:`extrema`)."""
-    return extrema(colloc, nodes, -1.0)[0][0], extrema(colloc, nodes, 1.0)[0][0]
+def _extremes(colloc: PeriodicCollocation, *states: np.ndarray) -> list[tuple[float, float]]:
+    """(min, max) over the cycle of each orbit state (node values (K, d + 1)): the best peaks of
+    :func:`extrema`, all refined at once."""
+    base = [nodes @ colloc.scheme.uniform_interpolation(EXTREMA_SAMPLES) for nodes in states]
+    cases = [(nodes, dense, sign) for nodes, dense in zip(states, base) for sign in (-1.0, 1.0)]
+    starts = [_peak_starts(colloc, sign * dense) for _, dense, sign in cases]
+    values, _ = _refine_peaks(colloc.scheme, np.concatenate([sign * nodes[k] for (nodes, _, sign), (k, _) in zip(cases, starts)]),
+                              np.concatenate([tau for _, tau in starts]))
+    ends = np.cumsum([k.size for k, _ in starts])
+    best = [sign * float(np.max(v)) for (_, _, sign), v in zip(cases, np.split(values, ends[:-1]))]
+    return [(best[2 * j], best[2 * j + 1]) for j in range(len(states))]
+
+
+EXTREMA_SAMPLES = 64  # per interval, the dense sampling that finds the candidate peaks
+
+
+def _peak_starts(colloc: PeriodicCollocation, dense: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Starts (interval, tau) of the peak refinement for the samples ``dense`` (K, m) of one
+    state (signed: peaks are maxima): every local maximum within 1 % of the range of the best;
+    one on an interval start also from the end of the interval before (it may belong to that
+    peak), after the others."""
+    m = dense.shape[1]
+    flat = dense.ravel()
+    spread = flat.max() - flat.min()
+    ring = np.concatenate([flat[-1:], flat, flat[:1]])  # periodic neighbours
+    peaks = (flat >= ring[:-2]) & (flat >= ring[2:]) & (flat >= flat.max() - 0.01 * spread)
+    k, i = np.divmod(np.flatnonzero(peaks), m)
+    wrap = i == 0
+    return (np.concatenate([k, (k[wrap] - 1) % colloc.intervals]),
+            np.concatenate([i / m, np.ones(np.count_nonzero(wrap))]))
 
 
 def extrema(colloc: PeriodicCollocation, nodes: np.ndarray, sign: float, tie: float = 1e-9) -> list[tuple[float, int, float]]:
@@ -575,19 +606,18 @@ def extrema(colloc: PeriodicCollocation, nodes: np.ndarray, sign: float, tie: fl
     (a symmetric engine has several equal ones), best first, as ``(value, k, tau)``: the
     value, the interval and the local coordinate in [0, 1].
     """
-    scheme = colloc.scheme
-    m = 64
-    dense = sign * (nodes @ scheme.interpolation(np.arange(m) / m))  # (K, m): interval starts only
-    flat = dense.ravel()
-    spread = flat.max() - flat.min()
-    peaks = (flat >= np.roll(flat, 1)) & (flat >= np.roll(flat, -1)) & (flat >= flat.max() - 0.01 * spread)
-    found: list[tuple[float, int, float]] = []
-    for index in np.flatnonzero(peaks):
-        k, i = divmod(int(index), m)
-        # a sample on an interval start may belong to the peak at the end of the interval before
-        starts = [(k, i / m)] + ([((k - 1) % colloc.intervals, 1.0)] if i == 0 else [])
-        found.append(max((_refine_peak(scheme, sign * nodes[kk], tau) + (kk,) for kk, tau in starts),
-                         key=lambda r: r[0]))
+    dense = sign * (nodes @ colloc.scheme.uniform_interpolation(EXTREMA_SAMPLES))  # (K, m): interval starts only
+    spread = dense.max() - dense.min()
+    starts_k, starts_tau = _peak_starts(colloc, dense)
+    values, taus = _refine_peaks(colloc.scheme, sign * nodes[starts_k], starts_tau)
+    # a peak refined from an interval start and from the end of the interval before: the higher
+    # (the first on a tie)
+    n_peaks = int(np.count_nonzero(starts_tau < 1.0))  # the starts from the interval ends come last
+    wrap = np.flatnonzero(starts_tau[:n_peaks] == 0.0)
+    best = np.arange(n_peaks)
+    higher = values[n_peaks:] > values[wrap]
+    best[wrap[higher]] = n_peaks + np.flatnonzero(higher)
+    found = [(float(values[b]), float(taus[b]), int(starts_k[b])) for b in best]
     found.sort(key=lambda r: -r[0])
     best = found[0][0]
     tol = tie * max(abs(best), spread, 1e-300)
@@ -601,20 +631,35 @@ def extrema(colloc: PeriodicCollocation, nodes: np.ndarray, sign: float, tie: fl
     return out
 
 
-def _refine_peak(scheme, values: np.ndarray, tau: float) -> tuple[float, float]:
-    """``(value, tau)`` of the maximum of the interval polynomial through ``values`` near ``tau``
-    (Newton's method, clipped to [0, 1])."""
-    poly = values @ scheme.monomial
-    d1, d2 = np.polyder(poly), np.polyder(poly, 2)
+def _refine_peaks(scheme, values: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(value, tau)`` of the maxima of the interval polynomials through ``values`` (n, d + 1)
+    near ``tau`` (n,): Newton's method on each, clipped to [0, 1], all at once."""
+    # (n, d + 1), highest power first; row by row, as one vector-matrix product each, so that
+    # the coefficients (and the order of tied peaks) do not depend on how many are refined
+    poly = np.array([v @ scheme.monomial for v in values]).reshape(len(values), -1)
+    degree = poly.shape[1] - 1
+    d1 = poly[:, :-1] * np.arange(degree, 0, -1)
+    d2 = d1[:, :-1] * np.arange(degree - 1, 0, -1)
+    tau = np.array(tau, dtype=float)
+    active = np.ones(tau.size, dtype=bool)
     for _ in range(20):
-        slope, curvature = np.polyval(d1, tau), np.polyval(d2, tau)
-        if curvature >= 0:  # not concave: a corner peak on a boundary, or flat; keep the sample
+        slope, curvature = _horner(d1, tau), _horner(d2, tau)
+        active &= ~(curvature >= 0)  # not concave: a corner peak on a boundary, or flat; keep the sample
+        if not active.any():
             break
-        step = -slope / curvature
-        tau = min(max(tau + step, 0.0), 1.0)
-        if abs(step) < 1e-14 or tau in (0.0, 1.0):
-            break
-    return float(np.polyval(poly, tau)), float(tau)
+        step = np.zeros_like(tau)
+        step[active] = -slope[active] / curvature[active]
+        tau[active] = np.clip(tau[active] + step[active], 0.0, 1.0)
+        active &= ~((np.abs(step) < 1e-14) | (tau == 0.0) | (tau == 1.0))
+    return _horner(poly, tau), tau
+
+
+def _horner(coefficients: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Row-wise ``polyval``: the polynomials (n, m) (highest power first) at ``x`` (n,)."""
+    y = np.zeros_like(x)
+    for c in coefficients.T:
+        y = y * x + c
+    return y
 
 
 def _full_states(model: EngineModel, s: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -624,14 +669,25 @@ def _full_states(model: EngineModel, s: np.ndarray, y: np.ndarray) -> np.ndarray
     return np.vstack([s[None, :] + y[:, :n].T, s[None, :], y[:, n:].T])
 
 
+@lru_cache(maxsize=8)
+def _partial_quadrature(scheme, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """8-point Gauss rules on [0, i/m], i = 1..m: the interval basis at their points (d + 1, m * 8),
+    the Gauss points and weights on [-1, 1] and the upper limits i/m (computed once, read-only)."""
+    gx, gw = np.polynomial.legendre.leggauss(8)
+    upper = np.arange(1, m + 1) / m  # partial integrals over [0, i/m], i = 1..m
+    q = (upper[:, None] * (gx[None, :] + 1) / 2).ravel()
+    out = (scheme.interpolation(q), gx, gw, upper)
+    for a in out:
+        a.flags.writeable = False
+    return out
+
+
 def _cumulative_time(colloc: PeriodicCollocation, y_nodes: np.ndarray, mesh: np.ndarray) -> np.ndarray:
     """t(s) at the sample points by Gauss quadrature of 1/omega_L on the collocation polynomials."""
     omega_nodes = colloc.node_values(y_nodes)[:, :, -1]  # (K, d + 1)
-    gx, gw = np.polynomial.legendre.leggauss(8)
     m = SAMPLES_PER_INTERVAL
-    upper = np.arange(1, m + 1) / m  # partial integrals over [0, i/m], i = 1..m
-    q = (upper[:, None] * (gx[None, :] + 1) / 2).ravel()
-    omega = omega_nodes @ colloc.scheme.interpolation(q)  # (K, m * 8)
+    basis, gx, gw, upper = _partial_quadrature(colloc.scheme, m)
+    omega = omega_nodes @ basis  # (K, m * 8)
     partial = (gw[None, None, :] / omega.reshape(colloc.intervals, m, gx.size)).sum(axis=2) * upper[None, :] / 2
     partial *= np.diff(mesh)[:, None]
     starts = np.concatenate([[0.0], np.cumsum(partial[:, -1])])
