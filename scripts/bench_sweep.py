@@ -21,7 +21,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--max-points", type=int, default=200)
     args = parser.parse_args()
-    print(f"{'config':26s} {'points':>7s} {'wall [s]':>9s} {'per point [ms]':>15s} {'one solve [ms]':>15s} {'ratio':>6s}  end")
+    print(f"{'config':26s} {'points':>7s} {'wall [s]':>9s} {'per point [ms]':>15s} {'one solve [ms]':>15s} {'ratio':>6s} {'last [bar]':>10s}  end")
     for name in ("four_cylinder_rigid", "four_cylinder_flexible"):
         model = enginedyn.build_model(enginedyn.load_config(ROOT / "configs" / f"{name}.yaml"))
         enginedyn.steady_state(model)  # build
@@ -32,7 +32,7 @@ def main() -> None:
         branch = enginedyn.continuation(model, KEY, 1e5, 1e6, max_points=args.max_points, progress=False)
         wall = time.perf_counter() - t0
         per = wall / len(branch.points)
-        print(f"{name:26s} {len(branch.points):7d} {wall:9.1f} {per * 1e3:15.1f} {solve * 1e3:15.1f} {per / solve:6.2f}  {branch.end}")
+        print(f"{name:26s} {len(branch.points):7d} {wall:9.1f} {per * 1e3:15.1f} {solve * 1e3:15.1f} {per / solve:6.2f} {branch.points[-1]['value'] / 1e5:10.3f}  {branch.end}")
 
 
 if __name__ == "__main__":
