@@ -341,6 +341,27 @@ def _revisited(points: list[dict], skip: int = 6) -> int | None:
     return int(hits[0]) if hits.size else None
 
 
+def _stall_value(points: list[dict]) -> float:
+    """The parameter at which the minimum speed within the cycle reaches zero, beyond the last
+    branch point: the kinetic energy at the slowest angle, ∝ speed_min², is smooth in the
+    parameter there (speed_min itself goes as a square root), so a parabola through its last
+    three values is extrapolated to its root nearest the last point."""
+    values = np.array([p["value"] for p in points[-3:]])
+    energy = np.array([p["speed_min"] for p in points[-3:]]) ** 2
+    if values.size < 3 or np.ptp(values) == 0:
+        return float(values[-1])
+    roots = np.roots(np.polyfit(values - values[-1], energy, 2))
+    roots = roots[np.isreal(roots)].real
+    if roots.size == 0:
+        return float(values[-1])
+    step = abs(values[-1] - values[-2])
+    root = roots[np.argmin(np.abs(roots))]
+    # only a root just beyond the last point, the way the branch was going
+    if abs(root) <= 10 * step and root * (values[-1] - values[-2]) >= 0:
+        return float(values[-1] + root)
+    return float(values[-1])
+
+
 def _secant(a: _Point, b: _Point) -> tuple[np.ndarray, float]:
     """Unit secant from a to b on b's mesh, in the arclength metric (the parameter and the
     tracked states)."""
@@ -504,9 +525,11 @@ def continuation(
                     # the engine stalls when the speed dips to zero within the cycle (it can no longer
                     # pass a compression); otherwise the corrector just gave up
                     if b.orbit.speed_min < STALL_RATIO * b.orbit.mean_speed:
+                        value = _stall_value(branch.points)
                         branch.special_points.append(SpecialPoint(
-                            "stall", tracer.value(b.u), b.orbit.mean_speed,
-                            f"speed dips to {b.orbit.speed_min:.3g} rad/s within the cycle"))
+                            "stall", value, b.orbit.mean_speed,
+                            f"speed dips to {b.orbit.speed_min:.3g} rad/s within the cycle at {param} = "
+                            f"{tracer.value(b.u):.9g}, the last steady state; reaches 0 at the value given"))
                         branch.end = "stall"
                     else:
                         branch.end = f"corrector failed at {param} = {tracer.value(b.u):.6g} (step below ds_min)"

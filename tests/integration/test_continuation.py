@@ -417,3 +417,22 @@ def test_soft_branch_from_8_bar_round_the_fold_and_back(soft_model):
     a, b = points[-2], points[-1]  # the two points either side of 8 bar on the lower branch
     at_8_bar = a["mean_speed"] + (8 * BAR - a["value"]) * (b["mean_speed"] - a["mean_speed"]) / (b["value"] - a["value"])
     assert at_8_bar == pytest.approx(666.38, abs=0.1)
+
+
+def test_branch_ends_where_the_engine_stalls(rigid_model):
+    """Rigid engine in 2nd gear from 1.5 bar down: the branch ends in a stall, where the speed
+    dips to zero within the cycle while its mean is still a few rad/s, above the energy balance's
+    minimum p_eff (0.7205 bar, Fig. 8a). The stall value is the root of speed_min², which is
+    linear in p_eff there: an independent steady solve just above it has speed_min² as predicted
+    from the slope between the last two branch points."""
+    branch, orbits = _recorded(rigid_model, P_EFF, 1.5 * BAR, 0.5 * BAR, max_points=300)
+    assert branch.end == "stall"
+    (stall,) = [s for s in branch.special_points if s.type == "stall"]
+    last, before = branch.points[-1], branch.points[-2]
+    assert 0.7205 * BAR < stall.value < last["value"] < before["value"]
+    assert last["value"] - stall.value < 1e-4 * stall.value
+    assert last["speed_min"] < 0.1 * last["mean_speed"]
+    slope = (before["speed_min"] ** 2 - last["speed_min"] ** 2) / (before["value"] - last["value"])
+    above = stall.value + 2 * (last["value"] - stall.value) + 0.5  # [Pa] beyond the last point
+    orbit = steady_state(rigid_model, parameters={P_EFF: above}, guess=orbits[-1])
+    assert orbit.speed_min ** 2 == pytest.approx(slope * (above - stall.value), rel=0.05)
