@@ -380,7 +380,8 @@ def _unstable(orbit: PeriodicOrbit) -> int:
 
 
 def _crossing(a: PeriodicOrbit, b: PeriodicOrbit) -> tuple[str, Callable[[PeriodicOrbit], float]]:
-    """Type of the stability change between two orbits and its test function |mu| - 1."""
+    """Type of the stability change between two orbits and its test function, negative on the
+    stable side: |mu| - 1 of the crossing multiplier, or -det(I + M) for a period doubling."""
     mult = np.asarray(b.floquet_multipliers if _unstable(b) > _unstable(a) else a.floquet_multipliers)
     outside = mult[np.abs(mult) > 1.0] if np.any(np.abs(mult) > 1.0) else mult
     mu = outside[np.argmin(np.abs(np.abs(outside) - 1.0))]
@@ -393,10 +394,13 @@ def _crossing(a: PeriodicOrbit, b: PeriodicOrbit) -> tuple[str, Callable[[Period
 
     def test(orbit: PeriodicOrbit) -> float:
         m = np.asarray(orbit.floquet_multipliers)
+        if kind == "period_doubling":
+            # -det(I + monodromy): changes sign exactly where a real multiplier passes -1 (negative
+            # before, as |mu| - 1), and stays continuous where that multiplier is half of a complex
+            # pair on the other side (a pair meets on the negative axis before one passes -1)
+            return float(-np.real(np.prod(1.0 + m)))
         if kind == "neimark_sacker":
             cands = m[np.abs(m.imag) > 1e-6 * np.abs(m)]
-        elif kind == "period_doubling":
-            cands = m[(np.abs(m.imag) <= 1e-6 * np.abs(m)) & (m.real < 0)]
         else:
             cands = m[(np.abs(m.imag) <= 1e-6 * np.abs(m)) & (m.real > 0)]
         if cands.size == 0:

@@ -436,3 +436,71 @@ def test_branch_ends_where_the_engine_stalls(rigid_model):
     above = stall.value + 2 * (last["value"] - stall.value) + 0.5  # [Pa] beyond the last point
     orbit = steady_state(rigid_model, parameters={P_EFF: above}, guess=orbits[-1])
     assert orbit.speed_min ** 2 == pytest.approx(slope * (above - stall.value), rel=0.05)
+
+
+SOFT_PD = ROOT / "configs" / "single_cylinder_soft_coupling_low_damping.yaml"
+
+
+@pytest.fixture(scope="module")
+def pd_branch():
+    model = build_model(load_config(SOFT_PD))
+    branch, orbits = _recorded(model, P_EFF, 8 * BAR, 9.5 * BAR)
+    return model, branch, orbits
+
+
+def test_period_doublings_located_to_1e6(pd_branch):
+    """Parametric resonance at four times the shaft frequency: a real multiplier passes -1 and
+    comes back; independent steady solves 1e-6 (relative) either side of each located value lie
+    on either side of -1, and the branch points between the two are unstable, those outside stable."""
+    model, branch, orbits = pd_branch
+    assert branch.end == "reached stop"
+    pds = [s for s in branch.special_points if s.type == "period_doubling"]
+    assert [s.type for s in branch.special_points] == ["period_doubling"] * 2
+    lo, hi = sorted(s.value for s in pds)
+    assert 8.4 * BAR < lo < hi < 8.8 * BAR
+    for value, entering in ((lo, True), (hi, False)):
+        k = int(np.argmin([abs(p["value"] - value) for p in branch.points]))
+        sides = []
+        for rel in (-1e-6, 1e-6):
+            orbit = steady_state(model, parameters={P_EFF: value * (1 + rel)}, guess=orbits[k])
+            mu = np.asarray(orbit.floquet_multipliers)
+            sides.append(float(np.min(mu[np.abs(mu.imag) < 1e-9].real)))
+        inside_first = sides[0] > -1.0 > sides[1]
+        assert inside_first if entering else sides[0] < -1.0 < sides[1], (value, sides)
+        assert all(abs(m + 1.0) < 1e-4 for m in sides)
+    for p in branch.points:
+        assert p["stable"] == (not lo < p["value"] < hi), p["value"]
+
+
+def _alternating_part(model, orbit, cycles: int = 60) -> np.ndarray:
+    """The part of a small twist perturbation's response that changes sign from one cycle to the
+    next, from CVODES (stroboscopic samples, once per period)."""
+    psi0 = float(orbit.orbit_s[0])
+    twist, omega_1, omega_l = orbit.orbit_y[0]
+    period = orbit.period
+    x0 = np.array([psi0 + twist + 1e-4, psi0, omega_1, omega_l])
+    run = simulate(model, cycles * period, x0=x0, dt=period / 200, progress=False)
+    t = np.asarray(run.t)
+    dev = np.interp(np.arange(cycles) * period, t, np.asarray(run.states["theta_1"]) - np.asarray(run.states["psi"])) - twist
+    return dev[1:-1] - 0.5 * (dev[:-2] + dev[2:])
+
+
+def test_period_doubling_confirmed_by_time_integration(pd_branch):
+    """Between the two period doublings a twist perturbation grows, alternating in sign from one
+    cycle to the next, at the rate of the multiplier beyond -1; below them it dies away (there
+    the multipliers near -1 are a complex pair, so the alternation beats)."""
+    model, branch, orbits = pd_branch
+    for value, grows in ((8.6 * BAR, True), (8.3 * BAR, False)):
+        k = int(np.argmin([abs(p["value"] - value) for p in branch.points]))
+        orbit = steady_state(model, parameters={P_EFF: value}, guess=orbits[k])
+        mu = np.asarray(orbit.floquet_multipliers)
+        part = _alternating_part(build_model(load_config(SOFT_PD, {P_EFF: value})), orbit)
+        if grows:
+            assert not orbit.stable
+            assert np.all(np.sign(part[1:]) != np.sign(part[:-1]))  # a motion that repeats every two cycles
+            rate = (abs(part[-1]) / abs(part[10])) ** (1.0 / (part.size - 11))
+            assert rate == pytest.approx(float(np.max(np.abs(mu[mu.real < 0]))), rel=3e-3)
+            assert rate > 1.01
+        else:
+            assert orbit.stable
+            assert np.max(np.abs(part[-10:])) < 0.6 * np.max(np.abs(part[:10]))
