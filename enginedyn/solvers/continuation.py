@@ -34,7 +34,7 @@ from .sensitivity import OUTPUTS, select, sensitivity
 RESCALE_LIMIT = 3.0  # largest scaled unknown before the run is rescaled at the current point
 STALL_RATIO = 0.2  # speed_min / mean_speed below which a lost branch counts as a stall
 LOCATE_TOL = 1e-6  # relative accuracy of the parameter at a special point
-MAX_LOCATE_STEPS = 12
+MAX_LOCATE_STEPS = 20
 
 
 NEWTON_MAX_ITER = 8  # a corrector that needs more falls back to IPOPT
@@ -593,26 +593,36 @@ def continuation(
 
 
 def _locate(tracer: _Tracer, b: _Point, c: _Point, tangent) -> SpecialPoint | None:
-    """Secant iteration in the arclength between b and c on the crossing multiplier's |mu| - 1."""
+    """Root of the crossing's test function along the step from b to c: regula falsi with the
+    Illinois modification in the offset s of the arclength hyperplane (b at 0, c at its step),
+    keeping the root bracketed (a test function can be far from linear across the step)."""
     kind, test = _crossing(b.orbit, c.orbit)
-    s0, s1 = 0.0, _distance(b, c)
-    f0, f1 = test(b.orbit), test(c.orbit)
-    best = c
+    track = _tracked(c.colloc)
+    s_c = float((c.w - b.w_on(c.mesh))[track] @ _resampled(c.colloc, tangent[0], b.mesh, c.mesh)[track]) / track.size \
+        + (c.u - b.u) * tangent[1]
+    (s_lo, f_lo), (s_hi, f_hi) = (0.0, test(b.orbit)), (s_c, test(c.orbit))
+    best, side = c, 0
     for _ in range(MAX_LOCATE_STEPS):
-        if not (math.isfinite(f0) and math.isfinite(f1)) or f1 == f0:
+        if not (math.isfinite(f_lo) and math.isfinite(f_hi)) or f_lo * f_hi > 0 or f_lo == f_hi:
             break
-        s = s1 - f1 * (s1 - s0) / (f1 - f0)
-        if not 0.0 < s < _distance(b, c) * 1.5:
-            s = 0.5 * (s0 + s1)
+        s = s_hi - f_hi * (s_hi - s_lo) / (f_hi - f_lo)
         result = tracer.step(b, tangent, s)
         if result is None:
             break
         point = result[0]
         f = test(point.orbit)
-        previous = best.u
-        best = point
-        s0, f0, s1, f1 = s1, f1, s, f
-        if abs(tracer.value(point.u) - tracer.value(previous)) <= LOCATE_TOL * max(abs(tracer.value(point.u)), 1e-300):
+        previous, best = best.u, point
+        if not math.isfinite(f):
+            break
+        if f * f_lo > 0:  # replaces the b side; halve the other end's value if it stays twice
+            s_lo, f_lo = s, f
+            f_hi = f_hi / 2 if side == -1 else f_hi
+            side = -1
+        else:
+            s_hi, f_hi = s, f
+            f_lo = f_lo / 2 if side == 1 else f_lo
+            side = 1
+        if f == 0 or abs(tracer.value(point.u) - tracer.value(previous)) <= LOCATE_TOL * max(abs(tracer.value(point.u)), 1e-300):
             break
     return SpecialPoint(kind, tracer.value(best.u), best.orbit.mean_speed,
                         f"multipliers {', '.join(f'{m:.6g}' for m in best.orbit.floquet_multipliers[:3])}")
