@@ -194,7 +194,8 @@ def frequency_response_figure(out: Path, config_path: str | Path, *, sigma: tupl
     curves = [multiple_scales_curve(model, sigmas, "19"), nonlinear_curve(model, branch),
               constant_coefficient_curve(model, sigmas), multiple_scales_curve(model, sigmas, "26")]
     stem = stem or Path(config_path).stem
-    png = plot_frequency_response(curves, out / f"{stem}.png", title=config.name, sigma_range=tuple(sigma))
+    png = plot_frequency_response(curves, out / f"{stem}.png", title=config.name, sigma_range=tuple(sigma),
+                                  rho_per_bar=model.rho_hat(1e5))
     columns = {k: np.concatenate([c.columns()[k] for c in curves]) for k in curves[0].columns()}
     numbers = {}
     for curve in curves:

@@ -138,9 +138,11 @@ def plot_campbell(result, path: str | Path, max_speed_rpm: float = 8000.0) -> Pa
     return out
 
 
-def plot_frequency_response(curves, path: str | Path, title: str = "", sigma_range: tuple[float, float] | None = None) -> Path:
+def plot_frequency_response(curves, path: str | Path, title: str = "", sigma_range: tuple[float, float] | None = None,
+                            rho_per_bar: float | None = None) -> Path:
     """Frequency-response diagram (paper Figs. 4, 6): (a) order-1 twist amplitude vs detuning sigma,
-    (b) sigma vs p_eff. Stable parts solid, unstable dashed; ``curves`` are ``ResponseCurve`` objects."""
+    (b) sigma vs p_eff (with the paper's rho_hat on the top axis given ``rho_per_bar``, rho_hat per
+    bar of p_eff). Stable parts solid, unstable dashed; ``curves`` are ``ResponseCurve`` objects."""
     plt = _pyplot()
     fig, (ax_a, ax_b) = plt.subplots(1, 2, figsize=(11, 4.3))
     for curve in curves:
@@ -166,7 +168,11 @@ def plot_frequency_response(curves, path: str | Path, title: str = "", sigma_ran
     ax_a.legend(fontsize=7)
     ax_b.set_xlabel("mean effective pressure [bar]")
     ax_b.set_ylabel("detuning sigma of the mean speed")
+    if rho_per_bar is not None:
+        top = ax_b.secondary_xaxis("top", functions=(lambda p: p * rho_per_bar, lambda r: r / rho_per_bar))
+        top.set_xlabel("rho_hat (the paper's Fig. 4b abscissa)", fontsize=8)
     fig.suptitle(f"{title} (solid stable, dashed unstable)", fontsize=9)
+    fig.tight_layout(rect=(0, 0, 1, 0.96))
     out = _save(fig, path)
     plt.close(fig)
     return out
