@@ -3,10 +3,13 @@
 The branch NLP extends the steady-state collocation (same mesh, same compiled interval
 functions) by the continuation parameter ``u`` and the arclength condition. The parameter
 vector is ``p = p_base + e u`` with ``e`` an NLP parameter, so any numeric config key can be
-continued without rebuilding anything. Predictor: secant of the last two points; step size
-grown after fast corrector convergence and halved on failure. Special points (folds, period
-doubling, Neimark–Sacker) are detected by a change in the number of Floquet multipliers outside
-the unit circle and located by the secant method on ``|mu| - 1`` of the crossing multiplier.
+continued without rebuilding anything. Predictor: secant of the last two points, compared on one
+mesh (the flexible mesh moves with the kinks); a corrector that moves more than half a step is
+rejected and the step retried shorter along the exact tangent; the step size follows the
+corrector's iterations and move. Special points: folds at the turn of the parameter (its
+extremum by parabolic interpolation); period doubling and Neimark–Sacker by a change in the
+number of Floquet multipliers outside the unit circle, located by bracketed regula falsi on a
+test function; the stall where the minimum speed reaches zero.
 """
 
 from __future__ import annotations
