@@ -82,6 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--start", required=True, metavar="A", help="start value (SI, or with units: '1 bar')")
     p.add_argument("--stop", required=True, metavar="B", help="stop value (SI, or with units: '10 bar')")
     p.add_argument("--max-points", type=int, default=200, metavar="N", help="at most N branch points (default 200)")
+    p.add_argument("--ds-max", type=float, default=None, metavar="S",
+                   help="largest arclength step, in the scaled metric (parameter range = 1; default 0.1): "
+                        "smaller where neighbouring branches lie close")
     p.add_argument("--json", dest="json_out", metavar="F", help="write the branch JSON here (also the checkpoint)")
     p.add_argument("--csv", metavar="F", help="write the branch points as CSV")
     p.add_argument("--plot", metavar="F", help="plot mean speed vs the parameter (stable solid, unstable dashed)")
@@ -260,9 +263,12 @@ def _cmd_sweep(args) -> int:
     stop = _parameter_value(config, args.param, args.stop, "--stop")
     if args.max_points < 2:
         raise InputError(f"--max-points: need at least 2, got {args.max_points}")
+    if args.ds_max is not None and not (0 < args.ds_max <= 1):
+        raise InputError(f"--ds-max: need a step in (0, 1], got {args.ds_max:g}")
     if args.resume and not args.json_out:
         raise InputError("--resume needs --json F, the checkpoint of the interrupted sweep")
-    branch = continuation(config, args.param, start, stop, max_points=args.max_points, checkpoint=args.json_out,
+    branch = continuation(config, args.param, start, stop, max_points=args.max_points, ds_max=args.ds_max,
+                          checkpoint=args.json_out,
                           resume=args.resume, progress=False if args.no_progress else None,
                           sensitivity_outputs=args.sensitivity, sensitivity_params=args.sensitivity_params)
     if args.json_out or args.csv:

@@ -473,9 +473,9 @@ def continuation(
         raise InputError(f"--param {param}: not a numeric parameter of this model; one of: {', '.join(model.parameter_names)}")
     if not (math.isfinite(start) and math.isfinite(stop)) or start == stop:
         raise InputError(f"--start/--stop: need two different finite values, got {start!r}, {stop!r}")
-    ds = 0.02 if ds is None else ds
     ds_min = 1e-5 if ds_min is None else ds_min
     ds_max = 0.1 if ds_max is None else ds_max
+    ds = min(0.02 if ds is None else ds, ds_max)
     tracer = _Tracer(model, param, start, stop)
     if sensitivity_outputs:  # validate the selection before the first solve
         sensitivity_outputs = select(sensitivity_outputs, OUTPUTS, "outputs")

@@ -378,10 +378,15 @@ def test_cli_sweep_files(tmp_path):
 @pytest.mark.parametrize("change, expect", [
     (("--param", "engine.bogus"), "engine.bogus"),
     (("--start", "abc"), "--start"),
+    (("--ds-max", "0"), "--ds-max"),
+    (("--ds-max", "2"), "--ds-max"),
 ])
 def test_cli_sweep_bad_input(change, expect, tmp_path):
     argv = list(SWEEP)
-    argv[argv.index(change[0]) + 1] = change[1]
+    if change[0] in argv:
+        argv[argv.index(change[0]) + 1] = change[1]
+    else:
+        argv += list(change)
     proc = _run([*argv, "--no-progress"], cwd=tmp_path)
     assert proc.returncode == 2, proc.stderr
     _one_line(proc.stderr, expect)
