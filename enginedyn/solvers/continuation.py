@@ -38,6 +38,8 @@ RESCALE_LIMIT = 3.0  # largest scaled unknown before the run is rescaled at the 
 STALL_RATIO = 0.2  # speed_min / mean_speed below which a lost branch counts as a stall
 LOCATE_TOL = 1e-6  # relative accuracy of the parameter at a special point
 MAX_LOCATE_STEPS = 20
+RETURNS_TO_CLOSE = 3  # successive points on earlier segments that make a closed loop (a narrow
+# S-curve brings one or two points of its third strand next to its first)
 
 
 NEWTON_MAX_ITER = 8  # a corrector that needs more falls back to IPOPT
@@ -365,6 +367,13 @@ def _stall_value(points: list[dict]) -> float:
     return float(values[-1])
 
 
+def _closed_loop(points: list[dict]) -> int | None:
+    """Index of the earlier point the branch has come back to, if each of its last
+    ``RETURNS_TO_CLOSE`` points lies on an earlier segment (:func:`_revisited`); None otherwise."""
+    hits = [_revisited(points[:len(points) - k]) for k in range(RETURNS_TO_CLOSE)]
+    return hits[-1] if all(h is not None for h in hits) else None
+
+
 def _secant(a: _Point, b: _Point) -> tuple[np.ndarray, float]:
     """Unit secant from a to b on b's mesh, in the arclength metric (the parameter and the
     tracked states)."""
@@ -583,7 +592,7 @@ def continuation(
             if c.u >= 1.0 or c.u < 0.0 and tangent[1] < 0:
                 branch.end = "reached stop" if c.u >= 1.0 else "returned past start"
                 break
-            revisited = _revisited(branch.points)
+            revisited = _closed_loop(branch.points)
             if revisited is not None:
                 branch.end = (f"closed loop: the branch came back to its point {revisited + 1} "
                               f"({param} = {branch.points[revisited]['value']:.6g}) and would go round again")

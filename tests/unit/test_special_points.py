@@ -74,3 +74,53 @@ def test_points_on_two_meshes_are_compared_as_functions():
     assert _distance(a, b) < 1e-12
     index_by_index = np.sqrt(np.mean((w_b - w_a) ** 2))
     assert index_by_index > 1e-2
+
+
+# A narrow S-curve (two folds 0.07 % apart) at the end of a long branch: the flexible
+# four-cylinder, low damping, 128 intervals; (value [Pa], mean_speed, twist_max, speed_min).
+NARROW_S = [
+    (550000.000000, 486.310544, 0.008564, 486.170870),
+    (1563246.417073, 523.606199, 0.598949, 516.847594),
+    (766691.953957, 646.299459, 0.010885, 646.139459),
+    (784070.696695, 658.258750, 0.011497, 658.090342),
+    (810231.701878, 676.031259, 0.013028, 675.848187),
+    (828308.171435, 688.171625, 0.014889, 687.977672),
+    (840685.118160, 696.347663, 0.020250, 696.114478),
+    (842574.028704, 697.520678, 0.023370, 697.259544),
+    (844248.276913, 698.444843, 0.028449, 698.134952),
+    (845369.798263, 698.931451, 0.033519, 698.570193),
+    (846780.735684, 699.348986, 0.041107, 698.909083),
+    (847308.677688, 699.465220, 0.043925, 698.996877),
+    (847434.512587, 699.493563, 0.044547, 699.019463),
+    (847516.663373, 699.514434, 0.044916, 699.037398),
+    (847573.850554, 699.533528, 0.045112, 699.052813),
+    (847590.728721, 699.543154, 0.045118, 699.061004),
+    (847594.678512, 699.548319, 0.045081, 699.065644),
+    (847594.391354, 699.552655, 0.045023, 699.069712),
+    (847588.306083, 699.558035, 0.044905, 699.075034),
+    (847570.785786, 699.564325, 0.044683, 699.081746),
+    (847533.874897, 699.571214, 0.044295, 699.089920),
+    (847467.776589, 699.578296, 0.043654, 699.099583),
+    (847362.587370, 699.585141, 0.042651, 699.110626),
+    (847213.361289, 699.591357, 0.041168, 699.122398),
+    (847033.607566, 699.596625, 0.039226, 699.132473),
+    (846888.865297, 699.600699, 0.037906, 699.133543),
+    (846976.572487, 699.603342, 0.038205, 699.107645),
+    (847810.244994, 699.604097, 0.044010, 699.021924),
+]
+
+
+def test_a_narrow_s_curve_is_not_a_closed_loop():
+    """The third strand of a narrow S passes within a tenth of a step of its first strand for one
+    point: that point counts as a return, but a closed loop needs three in a row."""
+    from enginedyn.solvers.continuation import RETURNS_TO_CLOSE, _closed_loop, _revisited
+
+    points = [dict(zip(("value", "mean_speed", "twist_max", "speed_min"), row)) for row in NARROW_S]
+    assert _revisited(points) is not None
+    assert all(_closed_loop(points[:n]) is None for n in range(3, len(points) + 1))
+    # a circle: closed RETURNS_TO_CLOSE - 1 points after its first return
+    angles = np.linspace(0.0, 2.6 * np.pi, 60)
+    circle = [{"value": np.cos(a), "mean_speed": np.sin(a), "twist_max": 0.0, "speed_min": np.sin(a)} for a in angles]
+    first = next(n for n in range(3, 61) if _revisited(circle[:n]) is not None)
+    closed = next(n for n in range(3, 61) if _closed_loop(circle[:n]) is not None)
+    assert closed == first + RETURNS_TO_CLOSE - 1
