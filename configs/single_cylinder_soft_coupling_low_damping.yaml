@@ -4,7 +4,8 @@
 # quarter of the engine speed (principal parametric resonance of the cycle's first harmonic):
 # a Floquet multiplier passes -1 at 8.483 bar and comes back at 8.700 bar, and in between the
 # orbit is unstable to a motion that repeats every two cycles (`enginedyn sweep ... --start
-# '8 bar' --stop '9.5 bar'` reports both period doublings).
+# '8 bar' --stop '9.5 bar'` reports both period doublings). With the base config's zeta0 = 0.01
+# the unstable range is narrower: 8.511-8.689 bar.
 name: single cylinder, soft coupling, zeta0 = 0.005 (period doubling)
 model: flexible
 inertia: exact
