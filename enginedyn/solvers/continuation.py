@@ -370,8 +370,12 @@ def _stall_value(points: list[dict]) -> float:
 def _closed_loop(points: list[dict]) -> int | None:
     """Index of the earlier point the branch has come back to, if each of its last
     ``RETURNS_TO_CLOSE`` points lies on an earlier segment (:func:`_revisited`); None otherwise."""
-    hits = [_revisited(points[:len(points) - k]) for k in range(RETURNS_TO_CLOSE)]
-    return hits[-1] if all(h is not None for h in hits) else None
+    hit = None
+    for k in range(RETURNS_TO_CLOSE):  # newest first: most points are no return at all
+        hit = _revisited(points[:len(points) - k])
+        if hit is None:
+            return None
+    return hit
 
 
 def _secant(a: _Point, b: _Point) -> tuple[np.ndarray, float]:

@@ -446,6 +446,13 @@ def test_branch_ends_where_the_engine_stalls(rigid_model):
 SOFT_PD = ROOT / "configs" / "single_cylinder_soft_coupling_low_damping.yaml"
 
 
+def _nearest(branch: Branch, value: float, mean_speed: float | None = None) -> int:
+    """Index of the branch point nearest ``value`` (among those within 2 rad/s of ``mean_speed``,
+    where several steady states share the parameter value)."""
+    return int(np.argmin([abs(p["value"] - value) + (0.0 if mean_speed is None or abs(p["mean_speed"] - mean_speed) <= 2
+                                                      else math.inf) for p in branch.points]))
+
+
 @pytest.fixture(scope="module")
 def pd_branch():
     model = build_model(load_config(SOFT_PD))
@@ -464,7 +471,7 @@ def test_period_doublings_located_to_1e6(pd_branch):
     lo, hi = sorted(s.value for s in pds)
     assert 8.4 * BAR < lo < hi < 8.8 * BAR
     for value, entering in ((lo, True), (hi, False)):
-        k = int(np.argmin([abs(p["value"] - value) for p in branch.points]))
+        k = _nearest(branch, value)
         sides = []
         for rel in (-1e-6, 1e-6):
             orbit = steady_state(model, parameters={P_EFF: value * (1 + rel)}, guess=orbits[k])
@@ -480,10 +487,9 @@ def test_period_doublings_located_to_1e6(pd_branch):
 def _alternating_part(model, orbit, cycles: int = 60) -> np.ndarray:
     """The part of a small twist perturbation's response that changes sign from one cycle to the
     next, from CVODES (stroboscopic samples, once per period)."""
-    psi0 = float(orbit.orbit_s[0])
-    twist, omega_1, omega_l = orbit.orbit_y[0]
-    period = orbit.period
-    x0 = np.array([psi0 + twist + 1e-4, psi0, omega_1, omega_l])
+    twist, period = orbit.orbit_y[0][0], orbit.period
+    x0 = _state(model, orbit)
+    x0[0] += 1e-4  # theta_1: a 0.1 mrad twist
     run = simulate(model, cycles * period, x0=x0, dt=period / 200, progress=False)
     t = np.asarray(run.t)
     dev = np.interp(np.arange(cycles) * period, t, np.asarray(run.states["theta_1"]) - np.asarray(run.states["psi"])) - twist
@@ -496,7 +502,7 @@ def test_period_doubling_confirmed_by_time_integration(pd_branch):
     the multipliers near -1 are a complex pair, so the alternation beats)."""
     model, branch, orbits = pd_branch
     for value, grows in ((8.6 * BAR, True), (8.3 * BAR, False)):
-        k = int(np.argmin([abs(p["value"] - value) for p in branch.points]))
+        k = _nearest(branch, value)
         orbit = steady_state(model, parameters={P_EFF: value}, guess=orbits[k])
         mu = np.asarray(orbit.floquet_multipliers)
         part = _alternating_part(build_model(load_config(SOFT_PD, {P_EFF: value})), orbit)
@@ -526,8 +532,7 @@ def test_neimark_sacker_located_on_the_flexible_engine():
     assert ns, branch.special_points
     value = ns[0].value
     assert value == pytest.approx(11.1058 * BAR, rel=1e-4)
-    k = int(np.argmin([abs(p["value"] - value) + 1e9 * (abs(p["mean_speed"] - ns[0].mean_speed) > 2)
-                       for p in branch.points]))
+    k = _nearest(branch, value, ns[0].mean_speed)
     moduli = []
     for rel in (-1e-5, 1e-5):
         orbit = steady_state(model, parameters={P_EFF: value * (1 + rel)}, guess=orbits[k])
