@@ -46,7 +46,7 @@ def find_traces(directory: str | Path, out: Path | None = None) -> list[Path]:
     return files
 
 
-# worker state: one model per process, built by the initializer
+# worker state: one model per process, built by the initializer, and its last estimate
 _WORKER: dict = {}
 
 
@@ -54,6 +54,7 @@ def _init_worker(config: Config, tooth_error_deg: float) -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from .models import build_model
 
+    _WORKER.clear()
     _WORKER["model"] = build_model(config)
     _WORKER["tooth_error_deg"] = tooth_error_deg
 
@@ -66,7 +67,10 @@ def _fit_one(trace_path: str, json_path: str) -> dict:
     row = {"trace": Path(trace_path).name}
     try:
         trace = read_trace(trace_path)
-        result = identify_misfire(_WORKER["model"], trace, tooth_error_deg=_WORKER["tooth_error_deg"])
+        # the worker's last fit starts the next (traces of one batch share their layout)
+        result = identify_misfire(_WORKER["model"], trace, tooth_error_deg=_WORKER["tooth_error_deg"],
+                                  guess=_WORKER.get("guess"))
+        _WORKER["guess"] = result
         status = "ok"
     except InputError as exc:
         return {**row, "status": "bad input", "message": str(exc)}
@@ -96,7 +100,7 @@ def identify_batch(config: Config, directory: str | Path, *, out: str | Path | N
     from tqdm import tqdm
 
     if jobs < 1:
-        raise InputError(f"--jobs: need at least 1, got {jobs}")
+        raise InputError(f"jobs: need at least 1, got {jobs}")
     directory = Path(directory)
     out = Path(out) if out is not None else directory / "identified"
     out.mkdir(parents=True, exist_ok=True)

@@ -353,7 +353,7 @@ def _cmd_modes(args) -> int:
 def _cmd_trace(args) -> int:
     from .io.traces import write_trace
     from .sensor import CrankWheel, synthetic_trace
-    from .solvers.periodic import steady_solver, steady_state
+    from .solvers.periodic import steady_state
 
     config = _load(args)
     wheel = CrankWheel.parse(args.teeth)
@@ -361,7 +361,7 @@ def _cmd_trace(args) -> int:
 
     model = build_model(config)
     orbit = steady_state(model)
-    columns = synthetic_trace(orbit, steady_solver(model).colloc, cycles=args.cycles, wheel=wheel,
+    columns = synthetic_trace(orbit, cycles=args.cycles, wheel=wheel,
                               noise_rel=args.noise_rel, tooth_error_deg=args.tooth_error_deg, seed=args.seed)
     path = write_trace(args.out, {k: columns[k] for k in ("crank_angle_deg", "speed_rad_s", "time_s")})
     sys.stdout.write(json.dumps({"trace": str(path), "rows": int(columns["speed_rad_s"].size), "cycles": args.cycles,
@@ -439,16 +439,30 @@ _COMMANDS = {"validate": _cmd_validate, "schema": _cmd_schema, "simulate": _cmd_
              "identify": _cmd_identify, "figures": _cmd_figures}
 
 
+# library messages start with the Python argument they are about; the command line names its flag
+FLAGS = {"param": "--param", "start/stop": "--start/--stop", "resume": "--resume", "cycles": "--cycles",
+         "noise_rel": "--noise-rel", "tooth_error_deg": "--tooth-error-deg", "wheel": "--teeth", "jobs": "--jobs",
+         "override": "--set", "only": "--only"}
+
+
+def as_flags(message: str) -> str:
+    """A library message with its leading Python argument named as the command-line flag."""
+    for name, flag in FLAGS.items():
+        if message.startswith((f"{name}:", f"{name} ")):
+            return flag + message[len(name):]
+    return message
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``enginedyn`` console script; returns the exit status."""
     try:
         args = build_parser().parse_args(argv)
         return _COMMANDS[args.command](args)
     except (ConfigError, InputError, ModelError) as exc:
-        print(f"enginedyn: error: {exc}", file=sys.stderr)
+        print(f"enginedyn: error: {as_flags(str(exc))}", file=sys.stderr)
         return EXIT_INPUT
     except SolverError as exc:
-        print(f"enginedyn: solver failed: {exc}", file=sys.stderr)
+        print(f"enginedyn: solver failed: {as_flags(str(exc))}", file=sys.stderr)
         return EXIT_SOLVER
     except KeyboardInterrupt:
         print("enginedyn: interrupted", file=sys.stderr)

@@ -279,14 +279,9 @@ class Config(_Section):
 
 def _check_inertia_positive(engine: Engine) -> None:
     """Reject rod data for which I_E(alpha) <= 0 somewhere (I2 may be negative)."""
-    lam = engine.crank_radius / engine.rod_length
-    m2 = engine.rod_cg_from_crankpin / engine.rod_length * engine.rod_mass
-    m1 = engine.rod_mass - m2
-    i2 = engine.rod_inertia_cg - m1 * engine.rod_cg_from_crankpin**2 - m2 * (engine.rod_length - engine.rod_cg_from_crankpin) ** 2
-    alpha = np.linspace(0.0, math.pi, 721)
-    big_lambda = lam * np.cos(alpha) / np.sqrt(1.0 - (lam * np.sin(alpha)) ** 2)
-    r = engine.crank_radius
-    i_e = engine.crank_inertia + m1 * r**2 + i2 * big_lambda**2 + (m2 + engine.piston_mass) * r**2 * np.sin(alpha) ** 2 * (1 + big_lambda) ** 2
+    from .physics.kinematics import sampled_inertia
+
+    i_e = sampled_inertia(engine, np.linspace(0.0, math.pi, 721))
     if i_e.min() <= 0.0:
         raise ValueError(
             f"engine: equivalent inertia I_E reaches {i_e.min():.3g} kg m^2 <= 0 "

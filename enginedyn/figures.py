@@ -123,11 +123,9 @@ def pressure_diagram(config: Config, p_eff: float, beta_deg: np.ndarray) -> np.n
     """
     import casadi as ca
 
-    from .physics.cycle import Cylinder, cylinder_pressure
+    from .physics.cycle import cylinder_of, cylinder_pressure
 
-    e = config.engine
-    cylinder = Cylinder(B=e.bore, r=e.crank_radius, l=e.rod_length, r_c=e.compression_ratio,
-                        k=e.polytropic_index, p_a=e.ambient_pressure)
+    cylinder = cylinder_of(lambda key: getattr(config.engine, key))
     beta = ca.SX.sym("beta")
     pressure = ca.Function("p", [beta], [cylinder_pressure(beta, p_eff, cylinder)])
     return np.asarray(pressure.map(len(beta_deg))(np.radians(beta_deg))).ravel()
@@ -449,7 +447,7 @@ def fig8a(out: Path, fast: bool = False) -> FigureOutput:
     models = {kind: build_model(_config("four_cylinder_rigid", {"inertia": kind}, fast)) for kind in ("exact", "constant")}
     exact = models["exact"]
     try:  # at p_eff = 0 the balance always fails, and names the p_eff it needs
-        energy_balance_speed(exact, exact.parameters({P_EFF: 0.0}))
+        energy_balance_speed(exact, parameters={P_EFF: 0.0})
     except NoSteadyState as exc:
         p_min = exc.minimum_p_eff
     dots = np.linspace(1.5e5, 10e5, 4 if fast else 10)
@@ -464,7 +462,7 @@ def fig8a(out: Path, fast: bool = False) -> FigureOutput:
         numbers[f"{kind}_branch_lowest_p_eff_bar"] = float(cols["value"][-1] / 1e5)
         numbers[f"{kind}_branch_stalls"] = float(branch.end == "stall")
         columns[f"mean_speed_{kind}"] = np.array([steady_state(model, parameters={P_EFF: p}).mean_speed for p in dots])
-    columns["mean_speed_energy_balance"] = np.array([energy_balance_speed(exact, exact.parameters({P_EFF: p})) for p in dots])
+    columns["mean_speed_energy_balance"] = np.array([energy_balance_speed(exact, parameters={P_EFF: p}) for p in dots])
     ax.plot(dots / 1e5, columns["mean_speed_energy_balance"], "o", color="C0", ms=5, label="energy balance, Eq. (19)")
     ax.axvline(p_min / 1e5, color="0.5", ls=":", lw=0.8)
     ax.text(p_min / 1e5, ax.get_ylim()[1] * 0.95, f" minimum p_eff {p_min / 1e5:.3f} bar", fontsize=7, va="top")

@@ -384,6 +384,7 @@ class MisfireEstimate:
     fit_predicted: np.ndarray
     fit_model: np.ndarray
     solve_time: float = float("nan")
+    fit_solution: Any = field(default=None, repr=False, compare=False)  # the converged NLP solution: a ``guess=`` for the next fit
 
     def summary(self) -> dict[str, Any]:
         return {

@@ -7,7 +7,7 @@ since the previous edge, nominal angle step over time step. A real wheel's edges
 off their nominal angles (tooth errors ``e_k``, the same every revolution); the sensor does not
 know them, so they distort the speed by ``-v (e_end - e_start) / step``.
 
-A trace (SPEC §8 columns) has one row per edge: the edge's nominal flywheel angle
+A trace (the columns of docs/identification.md) has one row per edge: the edge's nominal flywheel angle
 ``crank_angle_deg`` (cumulative), ``speed_rad_s`` = mean speed since the previous row's edge,
 and ``time_s`` = the edge's timestamp.
 """
@@ -21,9 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
+from .solvers.orbit import passage_times
 
-CYCLE = 4 * math.pi
-GAUSS_POINTS = 6  # per piece of an edge-to-edge interval: 1/omega is smooth there, this is exact to rounding
 
 
 @dataclass(frozen=True)
@@ -38,10 +37,10 @@ class CrankWheel:
         """``"60-2"`` (positions-missing) or ``"36"``."""
         m = re.fullmatch(r"\s*(\d+)\s*(?:-\s*(\d+))?\s*", str(text))
         if not m:
-            raise InputError(f"--teeth {text!r}: expected POSITIONS-MISSING such as 60-2")
+            raise InputError(f"wheel {text!r}: expected POSITIONS-MISSING such as 60-2")
         positions, missing = int(m.group(1)), int(m.group(2) or 0)
         if positions < 4 or missing < 0 or missing > positions - 3:
-            raise InputError(f"--teeth {text!r}: need at least 4 positions and at least 3 teeth left")
+            raise InputError(f"wheel {text!r}: need at least 4 positions and at least 3 teeth left")
         return cls(positions, missing)
 
     @property
@@ -59,60 +58,7 @@ class CrankWheel:
         return (per_rev[None, :] + 2 * math.pi * np.arange(revolutions)[:, None]).ravel()
 
 
-def quadrature(colloc, mesh: np.ndarray, starts: np.ndarray, ends: np.ndarray):
-    """Time between angles on a collocation orbit, as matrices: ``dt = W @ (1 / (Q @ v))``.
-
-    ``v`` are the node values (K (d + 1)) of the speed that advances the angle; the integral of
-    ``1/v`` over each ``[starts_i, ends_i]`` (angles [rad], any values, ``ends - starts`` < 4 pi,
-    taken modulo the period onto the mesh window) is split at the mesh boundaries and done by
-    Gauss quadrature on the interval polynomials. Returns ``Q`` (n_q, K (d + 1)) and ``W``
-    (n_intervals, n_q), dense numpy arrays.
-    """
-    scheme = colloc.scheme
-    width = colloc.degree + 1
-    gx, gw = np.polynomial.legendre.leggauss(GAUSS_POINTS)
-    period = mesh[-1] - mesh[0]
-    rows_q, rows_w = [], []
-    for i, (a, b) in enumerate(zip(starts, ends)):
-        a0 = mesh[0] + np.mod(a - mesh[0], period)
-        pieces = [(a0, a0 + (b - a))]
-        if pieces[0][1] > mesh[-1]:
-            pieces = [(a0, mesh[-1]), (mesh[0], a0 + (b - a) - period)]
-        for lo, hi in pieces:
-            k_lo = int(np.clip(np.searchsorted(mesh, lo, side="right") - 1, 0, colloc.intervals - 1))
-            k_hi = int(np.clip(np.searchsorted(mesh, hi, side="left") - 1, 0, colloc.intervals - 1))
-            for k in range(k_lo, k_hi + 1):
-                x0, x1 = max(lo, mesh[k]), min(hi, mesh[k + 1])
-                if x1 <= x0:
-                    continue
-                s = x0 + (x1 - x0) * (gx + 1) / 2
-                tau = (s - mesh[k]) / (mesh[k + 1] - mesh[k])
-                basis = scheme.interpolation(tau).T  # (n_g, d + 1)
-                for g in range(GAUSS_POINTS):
-                    row = np.zeros(colloc.intervals * width)
-                    row[k * width:(k + 1) * width] = basis[g]
-                    rows_q.append(row)
-                    rows_w.append((i, (x1 - x0) / 2 * gw[g]))
-    q = np.array(rows_q)
-    w = np.zeros((len(starts), len(rows_w)))
-    for j, (i, weight) in enumerate(rows_w):
-        w[i, j] = weight
-    return q, w
-
-
-def speed_nodes(orbit) -> np.ndarray:
-    """Node values (K (d + 1)) of the speed that advances the orbit's angle (load / flywheel)."""
-    return np.asarray(orbit.node_values)[:, :, -1].ravel()
-
-
-def edge_times(orbit, colloc, angles: np.ndarray) -> np.ndarray:
-    """Times [s] at which the flywheel passes ``angles`` [rad, increasing], from the first: t[0] = 0."""
-    angles = np.asarray(angles, dtype=float)
-    q, w = quadrature(colloc, np.asarray(orbit.mesh), angles[:-1], angles[1:])
-    return np.concatenate([[0.0], np.cumsum(w @ (1.0 / (q @ speed_nodes(orbit))))])
-
-
-def synthetic_trace(orbit, colloc, *, cycles: int = 4, wheel: CrankWheel = CrankWheel(),
+def synthetic_trace(orbit, *, cycles: int = 4, wheel: CrankWheel = CrankWheel(),
                     noise_rel: float = 0.0, tooth_error_deg: float = 0.0, seed: int | None = None,
                     draws: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
     """A measured speed trace of a steady orbit as a crank-wheel sensor gives it.
@@ -121,13 +67,13 @@ def synthetic_trace(orbit, colloc, *, cycles: int = 4, wheel: CrankWheel = Crank
     per wheel (normal, standard deviation ``tooth_error_deg``, the same every revolution);
     speeds from the exact edge times (time 0 at the edge at 0 deg), then multiplied by ``1 + noise_rel * n`` with white
     normal ``n``. ``draws`` = (standard normal tooth draws (teeth,), noise draws (rows,)) replaces
-    the random ones (e.g. their negatives: antithetic samples). Returns the trace columns (SPEC §8),
+    the random ones (e.g. their negatives: antithetic samples). Returns the trace columns,
     the tooth errors [rad] and the draws.
     """
     if cycles < 1:
-        raise InputError(f"--cycles: need at least 1, got {cycles}")
+        raise InputError(f"cycles: need at least 1, got {cycles}")
     if noise_rel < 0 or tooth_error_deg < 0:
-        raise InputError("--noise-rel and --tooth-error-deg must not be negative")
+        raise InputError(f"noise_rel and tooth_error_deg must not be negative, got {noise_rel} and {tooth_error_deg}")
     revolutions = 2 * cycles
     rows = wheel.teeth * revolutions + 1
     if draws is None:
@@ -143,7 +89,7 @@ def synthetic_trace(orbit, colloc, *, cycles: int = 4, wheel: CrankWheel = Crank
     nominal = np.concatenate([[last], wheel.edges(revolutions), [2 * math.pi * revolutions]])
     # the steady state and the edges repeat every cycle: the time steps of one cycle, tiled
     one = np.concatenate([[last], wheel.edges(2)]) + np.concatenate([[tooth_errors[-1]], np.tile(tooth_errors, 2)])
-    steps = np.diff(edge_times(orbit, colloc, one))  # the gap before 0, then every step of the cycle
+    steps = np.diff(passage_times(orbit, one))  # the gap before 0, then every step of the cycle
     steps = np.concatenate([np.tile(steps, cycles), steps[:1]])
     times = np.concatenate([[0.0], np.cumsum(steps)])
     speed = np.diff(nominal) / steps

@@ -23,7 +23,6 @@ import enginedyn
 from enginedyn.batch import identify_batch
 from enginedyn.io.traces import validate_trace, write_trace
 from enginedyn.sensor import synthetic_trace
-from enginedyn.solvers import periodic
 from enginedyn.solvers.identify import identify_misfire
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,17 +38,16 @@ def main() -> None:
         config = enginedyn.load_config(ROOT / "configs" / f"{name}.yaml")
         truth = enginedyn.build_model(config.with_overrides(TRUTH))
         orbit = enginedyn.steady_state(truth)
-        colloc = periodic.steady_solver(truth).colloc
-        columns = [synthetic_trace(orbit, colloc, cycles=4, noise_rel=1e-3, tooth_error_deg=0.05, seed=s)
+        columns = [synthetic_trace(orbit, cycles=4, noise_rel=1e-3, tooth_error_deg=0.05, seed=s)
                    for s in range(args.traces)]
         model = enginedyn.build_model(config)
         t0 = time.perf_counter()
-        identify_misfire(model, validate_trace(columns[0]), tooth_error_deg=0.05)
+        previous = identify_misfire(model, validate_trace(columns[0]), tooth_error_deg=0.05)
         build = time.perf_counter() - t0
         times = []
-        for c in columns[1:11]:
+        for c in columns[1:11]:  # each started from the fit before, as a batch worker does
             t0 = time.perf_counter()
-            identify_misfire(model, validate_trace(c), tooth_error_deg=0.05)
+            previous = identify_misfire(model, validate_trace(c), tooth_error_deg=0.05, guess=previous)
             times.append(time.perf_counter() - t0)
         one = statistics.median(times)
         walls = {}

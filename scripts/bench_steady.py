@@ -26,8 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def time_steady(config, repeats: int):
-    periodic._build_solver.cache_clear()
-    periodic._orbit_ode.cache_clear()
+    periodic.clear_caches()
     model = enginedyn.build_model(config)
     t0 = time.perf_counter()
     periodic.steady_solver(model)

@@ -19,7 +19,6 @@ import numpy as np
 import enginedyn
 from enginedyn.io.traces import validate_trace
 from enginedyn.sensor import synthetic_trace
-from enginedyn.solvers import periodic
 from enginedyn.solvers.identify import cramer_rao_bound, identify_misfire
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -30,15 +29,19 @@ def accuracy(name: str, traces: int, noise: float = 1e-3, tooth_deg: float = 0.0
     config = enginedyn.load_config(ROOT / "configs" / f"{name}.yaml")
     model = enginedyn.build_model(config.with_overrides({"operating_point.misfire": list(TRUTH)}))
     orbit = enginedyn.steady_state(model)
-    colloc = periodic.steady_solver(model).colloc
     beta0 = model.derived()["load_constant"]
     truth = np.append(TRUTH, beta0)
     estimates, pairs, covered = [], [], []
+    previous = None
     for seed in range(traces):
-        columns = synthetic_trace(orbit, colloc, cycles=cycles, noise_rel=noise, tooth_error_deg=tooth_deg, seed=seed)
+        columns = synthetic_trace(orbit, cycles=cycles, noise_rel=noise, tooth_error_deg=tooth_deg, seed=seed)
         tooth, white = columns["draws"]
-        twin = synthetic_trace(orbit, colloc, cycles=cycles, noise_rel=noise, tooth_error_deg=tooth_deg, draws=(-tooth, -white))
-        results = [identify_misfire(config, validate_trace(c), tooth_error_deg=tooth_deg) for c in (columns, twin)]
+        twin = synthetic_trace(orbit, cycles=cycles, noise_rel=noise, tooth_error_deg=tooth_deg, draws=(-tooth, -white))
+        results = []
+        for c in (columns, twin):  # each fit started from the one before
+            results.append(identify_misfire(config, validate_trace(c), tooth_error_deg=tooth_deg,
+                                            guess=results[-1] if results else previous))
+        previous = results[-1]
         values = [np.append(r.misfire, r.load_torque) for r in results]
         estimates.append(values[0])
         pairs.append(0.5 * (values[0] + values[1]))

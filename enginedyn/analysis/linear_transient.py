@@ -29,7 +29,7 @@ from ..errors import ConvergenceError
 from ..models.linearized import LinearizedModel
 from ..physics import cycle
 from ..results import SimulationResult
-from ..solvers.simulate import _integrator, last_cycle_mean_speed
+from ..solvers.simulate import cvodes_integrator, last_cycle_mean_speed
 from .multiple_scales import ResponsePoint, zero_order_solution
 
 STATE_NAMES = ("theta0", "omega", "u", "u_dot")
@@ -91,7 +91,7 @@ def simulate_linearized(model: LinearizedModel, p_eff: float, duration: float, x
         and ``vibration_power`` (``c_P u'^2`` [W]), summary ``mean_speed`` (last 720 deg of ``theta0``).
     """
     steps = max(1, round(duration / dt))
-    integrator = _integrator(_ode(model), float(dt), steps, rtol, atol)
+    integrator = cvodes_integrator(_ode(model), float(dt), steps, rtol, atol)
     xs = np.asarray(integrator(x0=x0, p=[p_eff, 0.0 if fixed_speed else 1.0])["xf"])
     xs = np.column_stack([np.asarray(x0, dtype=float), xs])
     t = dt * np.arange(steps + 1)

@@ -11,6 +11,7 @@ import numpy as np
 
 from ..config import Config
 from ..errors import ModelError
+from ..physics.energy import EnergyBalance
 from . import flexible, rigid
 from .parameters import Structure, parameter_table, structure_of
 from .terms import build_terms
@@ -108,6 +109,24 @@ class EngineModel:
             return self.functions.parameter_names.index(key)
         except ValueError:
             raise ModelError(f"{key!r} is not a parameter of this model; parameters: {', '.join(self.parameter_names)}") from None
+
+    def value(self, key: str, p=None) -> float:
+        """The entry of the parameter vector ``p`` (default ``p0``) for the dotted config ``key``."""
+        return float((self.p0 if p is None else p)[self.parameter_index(key)])
+
+    def energy_balance(self, p=None) -> EnergyBalance:
+        """The mean torques of the cycle energy balance (Eq. 19) at the parameters ``p``."""
+        p = self.p0 if p is None else np.asarray(p, dtype=float)
+        d = self.derived(p)
+        n = self.cylinders
+        return EnergyBalance(
+            p_eff=self.value("operating_point.mean_effective_pressure", p),
+            swept_volume=d["swept_volume"],
+            misfire=np.array([self.value(f"operating_point.misfire.{j + 1}", p) for j in range(n)]),
+            constant=d["load_constant"],
+            linear=d["load_linear"] + self.value("load.damping", p) + n * self.value("engine.cylinder_damping", p),
+            quadratic=d["load_quadratic"],
+        )
 
     # --- numeric evaluation -----------------------------------------------------------------
     def evaluate_rhs(self, x, p=None) -> np.ndarray:

@@ -28,7 +28,8 @@ import numpy as np
 
 from ..config import Config
 from ..errors import ModelError
-from ..physics.cycle import Cylinder
+from ..physics.cycle import CYCLE, Cylinder, cylinder_of
+from ..physics.energy import EnergyBalance
 
 #: Gauss–Legendre nodes per stroke for the Fourier integrals of M_D (smooth inside each stroke).
 _NODES_PER_STROKE = 48
@@ -115,9 +116,14 @@ class LinearizedModel:
         return self.c0 * (1.0 + r) ** 2 + self.c_d + r**2 * (self.c_L + self.gamma0 + 3.0 * self.delta0 * abs(Omega))
 
     # --- forcing and losses ----------------------------------------------------------------
+    def energy_balance(self, p_eff: float = 0.0) -> EnergyBalance:
+        """The mean torques of Eq. (19) at ``p_eff`` [Pa], absolute dampers and load together."""
+        return EnergyBalance(p_eff=p_eff, swept_volume=self.swept_volume, misfire=np.zeros(1), constant=self.beta0,
+                             linear=self.gamma0 + self.c_L + self.c_d, quadratic=self.delta0)
+
     def mean_torque(self, p_eff: float) -> float:
         """Cycle-mean driving torque ``p_eff V_d / (4 pi)`` [N m]."""
-        return p_eff * self.swept_volume / (4.0 * math.pi)
+        return self.energy_balance(p_eff).drive
 
     def order1_torque(self, p_eff: float, Omega: float, inertia: bool = True) -> complex:
         """Complex amplitude ``G`` of the order-1 torque on the throw, ``Re(G e^{i Omega t})`` [N m].
@@ -129,7 +135,7 @@ class LinearizedModel:
 
     def rigid_losses(self, Omega: float) -> float:
         """Torque of the absolute dampers and the load at the rigid rotation [N m]."""
-        return (self.c_d + self.c_L) * Omega + self.beta0 + self.gamma0 * Omega + self.delta0 * Omega * abs(Omega)
+        return self.energy_balance().resisting(Omega)
 
     def inertia_response(self, Omega: float, damped: bool = True) -> np.ndarray:
         """Complex amplitudes ``X`` [rad] of ``x = Im(X e^{2 i Omega t})`` forced by ``-E Omega^2 sin 2 Omega t``.
@@ -171,11 +177,11 @@ class LinearizedModel:
 
     def p_eff_rigid(self, Omega: float) -> float:
         """Mean-speed condition (19): p_eff whose mean torque meets the rigid-rotation losses [Pa]."""
-        return self.rigid_losses(Omega) * 4.0 * math.pi / self.swept_volume
+        return self.rigid_losses(Omega) * CYCLE / self.swept_volume
 
     def p_eff_with_vibration(self, Omega: float, a2: float) -> float:
         """Mean-speed condition (26): (19) plus the dampers' power on the vibration, ``P / Omega`` [Pa]."""
-        return (self.rigid_losses(Omega) + self.oscillation_power(Omega, a2) / Omega) * 4.0 * math.pi / self.swept_volume
+        return (self.rigid_losses(Omega) + self.oscillation_power(Omega, a2) / Omega) * CYCLE / self.swept_volume
 
     # --- constant-coefficient model ----------------------------------------------------------
     def constant_coefficient_twist(self, Omega: float, p_eff: float) -> float:
@@ -217,8 +223,7 @@ def linearize(config: Config) -> LinearizedModel:
                          f"one cylinder, got model {config.model!r} with {config.cylinders} cylinders")
     derived = build_model(config).derived()
     e = config.engine
-    cylinder = Cylinder(B=e.bore, r=e.crank_radius, l=e.rod_length, r_c=e.compression_ratio,
-                        k=e.polytropic_index, p_a=e.ambient_pressure)
+    cylinder = cylinder_of(lambda key: getattr(e, key))
     gas0, gas1 = _order1_gas_torque(cylinder)
     return LinearizedModel(
         I0=derived["mean_inertia"],

@@ -77,14 +77,8 @@ class Terms:
 def build_terms(structure: Structure, p: dict, p_vec: ca.SX) -> Terms:
     """Physics objects of ``structure`` in the symbols ``p`` (``p_vec`` is their vertcat)."""
     e = lambda k: p[f"engine.{k}"]  # noqa: E731
-    throw = kinematics.SliderCrank(
-        r=e("crank_radius"), l=e("rod_length"), m_p=e("piston_mass"), m_r=e("rod_mass"),
-        l_G=e("rod_cg_from_crankpin"), I_G=e("rod_inertia_cg"), I_c=e("crank_inertia"),
-    )
-    cyl = cycle.Cylinder(
-        B=e("bore"), r=e("crank_radius"), l=e("rod_length"), r_c=e("compression_ratio"),
-        k=e("polytropic_index"), p_a=e("ambient_pressure"),
-    )
+    throw = kinematics.slider_crank_of(e)
+    cyl = cycle.cylinder_of(e)
     if structure.load == "vehicle":
         coeffs = load.vehicle_load(load.Vehicle(*(p[f"load.vehicle.{k}"] for k in VEHICLE_KEYS)))
     elif structure.load == "resisting_torque":

@@ -6,13 +6,14 @@
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import casadi as ca
 
 from .kinematics import piston_position, piston_velocity_ratio
 
-FOUR_PI = 4 * math.pi
+CYCLE = 4 * math.pi  # one engine cycle, two revolutions [rad]
+CYCLE_DEG = 720.0  # the same [deg]
 
 
 class Cylinder(NamedTuple):
@@ -24,6 +25,13 @@ class Cylinder(NamedTuple):
     r_c: object  # compression ratio [-]
     k: object  # polytropic index [-]
     p_a: object  # ambient pressure [Pa]
+
+
+def cylinder_of(engine: Callable[[str], object]) -> Cylinder:
+    """The :class:`Cylinder` of an engine whose config key ``engine.KEY`` reads ``engine(KEY)``
+    (numbers or CasADi symbols)."""
+    return Cylinder(B=engine("bore"), r=engine("crank_radius"), l=engine("rod_length"), r_c=engine("compression_ratio"),
+                    k=engine("polytropic_index"), p_a=engine("ambient_pressure"))
 
 
 def piston_area(c: Cylinder):
@@ -54,7 +62,7 @@ def peak_pressure(p_eff, c: Cylinder):
 def cycle_angle(theta, firing_angle):
     """beta = (theta - phi) mod 4 pi, in [0, 4 pi) for any sign of the argument [rad]."""
     shifted = theta - firing_angle
-    return shifted - FOUR_PI * ca.floor(shifted / FOUR_PI)
+    return shifted - CYCLE * ca.floor(shifted / CYCLE)
 
 
 def cylinder_pressure(beta, p_eff, c: Cylinder):

@@ -6,7 +6,7 @@ CasADi SX/MX expressions or floats.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -22,6 +22,13 @@ class SliderCrank(NamedTuple):
     l_G: object  # rod centre of gravity from the crank pin [m]
     I_G: object  # centroidal rod inertia [kg m^2]
     I_c: object  # crank inertia [kg m^2]
+
+
+def slider_crank_of(engine: Callable[[str], object]) -> SliderCrank:
+    """The :class:`SliderCrank` of an engine whose config key ``engine.KEY`` reads ``engine(KEY)``
+    (numbers or CasADi symbols)."""
+    return SliderCrank(r=engine("crank_radius"), l=engine("rod_length"), m_p=engine("piston_mass"), m_r=engine("rod_mass"),
+                       l_G=engine("rod_cg_from_crankpin"), I_G=engine("rod_inertia_cg"), I_c=engine("crank_inertia"))
 
 
 def rod_rate_ratio(alpha, lam):
@@ -75,8 +82,7 @@ def inertia_variation(g: SliderCrank):
 
 def sampled_inertia(engine, alpha: np.ndarray) -> np.ndarray:
     """I_E(alpha) [kg m^2] of one throw of an ``engine`` config section at the angles ``alpha`` [rad]."""
-    throw = SliderCrank(r=engine.crank_radius, l=engine.rod_length, m_p=engine.piston_mass, m_r=engine.rod_mass,
-                        l_G=engine.rod_cg_from_crankpin, I_G=engine.rod_inertia_cg, I_c=engine.crank_inertia)
+    throw = slider_crank_of(lambda key: getattr(engine, key))
     angle = ca.SX.sym("alpha")
     i_e = ca.Function("I_E", [angle], [equivalent_inertia(angle, throw)])
     return np.asarray(i_e(np.asarray(alpha, dtype=float))).ravel()

@@ -15,6 +15,11 @@ from functools import cached_property, lru_cache
 import casadi as ca
 import numpy as np
 
+from ..physics.cycle import CYCLE
+from .layout import VectorLayout
+
+INTERVAL_INPUTS = ("yb", "s0", "h", "p", "scale", "offset")  # of every view of one interval
+
 
 @dataclass(frozen=True)
 class GaussLegendre:
@@ -152,7 +157,7 @@ class PeriodicCollocation:
     def n_unknowns(self) -> int:
         return self.intervals * (self.degree + 1) * self.ny
 
-    period: float = 4 * np.pi
+    period: float = CYCLE
 
     @property
     def nominal_width(self) -> float:
@@ -165,9 +170,41 @@ class PeriodicCollocation:
 
     def nodes(self, mesh: np.ndarray) -> np.ndarray:
         """Independent variable at every unknown, shape (K, d + 1)."""
-        h = np.diff(mesh)
-        tau = np.concatenate([[0.0], self.scheme.points])
-        return mesh[:-1, None] + h[:, None] * tau[None, :]
+        return node_angles(self.scheme, mesh)
+
+    def layout(self, n_p: int) -> VectorLayout:
+        """The NLP parameter vector ``[p (n_p); scale (ny); offset (ny); mesh (K + 1)]``: the model
+        parameters, the scaling of the unknowns (``y = offset + scale * w``) and the mesh."""
+        return _nlp_layout(n_p, self.ny, self.intervals)
+
+    @cached_property
+    def _interval(self) -> tuple[tuple, ca.SX, ca.SX, ca.SX]:
+        """The symbols ``(yb, s0, h, p, scale, offset)`` of one interval and its ``res``, ``end``
+        and ``quad`` (see :meth:`interval_function`): every view below derives from these."""
+        ny, d = self.ny, self.degree
+        sizes = (ny * (d + 1), 1, 1, self.ode.size1_in(3), ny, ny)
+        inputs = tuple(ca.SX.sym(name, n) for name, n in zip(INTERVAL_INPUTS, sizes))
+        yb, s0, h, p, scale, offset = inputs
+        dev = ca.reshape(yb, ny, d + 1)
+        c, dend, tau, weights = self.scheme.derivative, self.scheme.end, self.scheme.points, self.scheme.weights
+        residual, quad = [], 0
+        for r in range(d):
+            f, g = self.ode(s0 + h * tau[r], offset, scale * dev[:, r + 1], p)
+            residual.append((ca.mtimes(dev, ca.DM(c[:, r])) - h * f / scale) / self.nominal_width)
+            quad += weights[r] * h * g
+        return inputs, ca.vertcat(*residual), ca.mtimes(dev, ca.DM(dend)), quad
+
+    def _interval_view(self, name: str, outputs: dict[str, ca.SX], extra: dict[str, ca.SX] | None = None) -> ca.Function:
+        """A function of one interval's inputs (and ``extra`` symbols) with these outputs;
+        common subexpressions merged (the d inlined ODE calls share everything that depends on
+        p only: about half the instructions of the rigid interval, the same values bit for bit)."""
+        extra = extra or {}
+        inputs = [*self._interval[0], *extra.values()]
+        return ca.Function(name, inputs, list(outputs.values()), [*INTERVAL_INPUTS, *extra], list(outputs), {"cse": True})
+
+    @cached_property
+    def _views(self) -> dict:
+        return {}
 
     def interval_function(self, jacobians: bool = True) -> ca.Function:
         """One interval in scaled unknowns: (yb, s0, h, p, scale, offset) -> (res, end, quad, J_res, J_end).
@@ -179,81 +216,53 @@ class PeriodicCollocation:
         ``end`` = (Y(1) - offset) / scale; ``J_res``, ``J_end`` their Jacobians in ``yb``.
         Built once per collocation and flag.
         """
-        if jacobians not in self._interval_functions:
-            self._interval_functions[jacobians] = self._interval_function(jacobians)
-        return self._interval_functions[jacobians]
+        key = ("interval", jacobians)
+        if key not in self._views:
+            (yb, *_), res, end, quad = self._interval
+            outputs = {"res": res, "end": end, "quad": quad}
+            if jacobians:
+                outputs.update(J_res=ca.jacobian(res, yb), J_end=ca.jacobian(end, yb))
+            self._views[key] = self._interval_view("interval_jacobian" if jacobians else "interval", outputs)
+        return self._views[key]
 
-    @cached_property
-    def _interval_functions(self) -> dict:
-        return {}
+    def _mapped(self, fn: ca.Function, w: ca.MX, nlp: tuple, *extra) -> list:
+        """``fn`` (a view of :meth:`_interval_view`) mapped over the intervals of ``w``, with the
+        unpacked NLP parameters ``nlp`` (see :meth:`layout`)."""
+        blocks = ca.reshape(w, self.ny * (self.degree + 1), self.intervals)
+        mesh = nlp.mesh
+        return fn.map(self.intervals)(blocks, mesh[:-1].T, (mesh[1:] - mesh[:-1]).T, nlp.p, nlp.scale, nlp.offset, *extra)
 
-    def _interval_function(self, jacobians: bool) -> ca.Function:
-        ny, d = self.ny, self.degree
-        yb = ca.SX.sym("yb", ny * (d + 1))
-        s0, h = ca.SX.sym("s0"), ca.SX.sym("h")
-        p = ca.SX.sym("p", self.ode.size1_in(3))
-        scale = ca.SX.sym("scale", ny)
-        offset = ca.SX.sym("offset", ny)
-        dev = ca.reshape(yb, ny, d + 1)
-        c, dend, tau, weights = self.scheme.derivative, self.scheme.end, self.scheme.points, self.scheme.weights
-        residual, quad = [], 0
-        for r in range(d):
-            f, g = self.ode(s0 + h * tau[r], offset, scale * dev[:, r + 1], p)
-            residual.append((ca.mtimes(dev, ca.DM(c[:, r])) - h * f / scale) / self.nominal_width)
-            quad += weights[r] * h * g
-        res = ca.vertcat(*residual)
-        end = ca.mtimes(dev, ca.DM(dend))
-        names_in = ["yb", "s0", "h", "p", "scale", "offset"]
-        # common subexpressions merged: the d inlined ODE calls share everything that depends on
-        # p only (about half the instructions of the rigid interval; the same values bit for bit)
-        opts = {"cse": True}
-        if not jacobians:
-            return ca.Function("interval", [yb, s0, h, p, scale, offset], [res, end, quad], names_in, ["res", "end", "quad"],
-                               opts)
-        return ca.Function(
-            "interval_jacobian", [yb, s0, h, p, scale, offset],
-            [res, end, quad, ca.jacobian(res, yb), ca.jacobian(end, yb)], names_in, ["res", "end", "quad", "J_res", "J_end"],
-            opts,
-        )
+    def _residual(self, w: ca.MX, res: ca.MX, end: ca.MX) -> ca.MX:
+        """``[collocation of every interval; continuity Y_{k+1,0} - Y_k(1)]`` (periodic wrap)."""
+        blocks = ca.reshape(w, self.ny * (self.degree + 1), self.intervals)
+        starts = ca.horzcat(blocks[:self.ny, 1:], blocks[:self.ny, :1])
+        return ca.vertcat(ca.vec(res), ca.vec(starts - end))
 
     def bordered_jacobian(self, n_p: int) -> ca.Function:
         """(w, p_nlp, e) -> (G, [dG/dw, (dG/dp) e]): the residual and its Jacobian bordered by
         the derivative along a parameter direction ``e`` (continuation), from one mapped call."""
-        ny, d, k_n = self.ny, self.degree, self.intervals
-        one = self.interval_function()
-        yb, s0, h, p, scale, offset = (ca.SX.sym(n, one.size1_in(i)) for i, n in enumerate(one.name_in()))
+        (yb, _, _, p, *_), res, end, _ = self._interval
         e = ca.SX.sym("e", n_p)
-        res, end, _, j_res, j_end = one(yb, s0, h, p, scale, offset)
-        bordered = ca.Function("interval_bordered", [yb, s0, h, p, scale, offset, e],
-                               [res, end, j_res, j_end, ca.jtimes(res, p, e)])
+        bordered = self._interval_view("interval_bordered", {
+            "res": res, "end": end, "J_res": ca.jacobian(res, yb), "J_end": ca.jacobian(end, yb),
+            "dres_e": ca.jtimes(res, p, e)}, {"e": e})
         w = ca.MX.sym("w", self.n_unknowns)
-        p_nlp = ca.MX.sym("p_nlp", n_p + 2 * ny + k_n + 1)
+        p_nlp, nlp = self.layout(n_p).symbols()
         direction = ca.MX.sym("e", n_p)
-        mesh = p_nlp[n_p + 2 * ny:]
-        blocks = ca.reshape(w, ny * (d + 1), k_n)
-        res, end, j_res, j_end, d_res = bordered.map(k_n)(
-            blocks, mesh[:-1].T, (mesh[1:] - mesh[:-1]).T, p_nlp[:n_p], p_nlp[n_p:n_p + ny],
-            p_nlp[n_p + ny:n_p + 2 * ny], direction)
-        starts = ca.horzcat(blocks[:ny, 1:], blocks[:ny, :1])
-        g = ca.vertcat(ca.vec(res), ca.vec(starts - end))
-        jac = ca.horzcat(self.assemble_jacobian(j_res, j_end), ca.vertcat(ca.vec(d_res), ca.MX(k_n * ny, 1)))
-        return ca.Function("bordered_jacobian", [w, p_nlp, direction], [g, jac], ["w", "p", "e"], ["g", "jac"])
+        res, end, j_res, j_end, d_res = self._mapped(bordered, w, nlp, direction)
+        jac = ca.horzcat(self.assemble_jacobian(j_res, j_end), ca.vertcat(ca.vec(d_res), ca.MX(self.intervals * self.ny, 1)))
+        return ca.Function("bordered_jacobian", [w, p_nlp, direction], [self._residual(w, res, end), jac],
+                           ["w", "p", "e"], ["g", "jac"])
 
     def parameter_jacobian(self, n_p: int) -> ca.Function:
         """(w, p_nlp) -> dG/dp (``n_unknowns`` x ``n_p``): the residual's Jacobian in the model
         parameters, from the mapped interval function (the continuity rows are zero)."""
-        ny, d, k_n = self.ny, self.degree, self.intervals
-        one = self.interval_function(jacobians=False)
-        yb, s0, h, p, scale, offset = (ca.SX.sym(n, one.size1_in(i)) for i, n in enumerate(one.name_in()))
-        res = one(yb, s0, h, p, scale, offset)[0]
-        jp = ca.Function("interval_parameter_jacobian", [yb, s0, h, p, scale, offset], [ca.jacobian(res, p)])
+        (_, _, _, p, *_), res, _, _ = self._interval
+        jp = self._interval_view("interval_parameter_jacobian", {"J_p": ca.jacobian(res, p)})
         w = ca.MX.sym("w", self.n_unknowns)
-        p_nlp = ca.MX.sym("p_nlp", n_p + 2 * ny + k_n + 1)
-        mesh = p_nlp[n_p + 2 * ny:]
-        blocks = ca.reshape(w, ny * (d + 1), k_n)
-        out = jp.map(k_n)(blocks, mesh[:-1].T, (mesh[1:] - mesh[:-1]).T, p_nlp[:n_p],
-                          p_nlp[n_p:n_p + ny], p_nlp[n_p + ny:n_p + 2 * ny])
-        jac = ca.vertcat(*ca.horzsplit(out, n_p), ca.MX(k_n * ny, n_p))
+        p_nlp, nlp = self.layout(n_p).symbols()
+        out = self._mapped(jp, w, nlp)
+        jac = ca.vertcat(*ca.horzsplit(out, n_p), ca.MX(self.intervals * self.ny, n_p))
         return ca.Function("parameter_jacobian", [w, p_nlp], [jac], ["w", "p"], ["jac_p"])
 
     def _jacobian_entries(self) -> tuple[np.ndarray, np.ndarray, int]:
@@ -312,10 +321,6 @@ class PeriodicCollocation:
         return ca.MX(pattern, entries[perm])
 
     @cached_property
-    def _evaluations(self) -> dict:
-        return {}
-
-    @cached_property
     def _buffers(self) -> threading.local:
         return threading.local()  # per thread: a FunctionBuffer holds work vectors
 
@@ -324,20 +329,18 @@ class PeriodicCollocation:
         the parameters ``p[columns]``, mapped over the intervals (built once per ``columns``):
         (blocks, s0, h, p, scale, offset) -> (res, end, quad, J_res, J_end, J_p)."""
         columns = tuple(int(c) for c in columns)
-        if columns not in self._evaluations:
-            one = self.interval_function()
-            yb, s0, h, p, scale, offset = (ca.SX.sym(n, one.size1_in(i)) for i, n in enumerate(one.name_in()))
-            res, end, quad, j_res, j_end = one(yb, s0, h, p, scale, offset)
+        key = ("evaluation", columns)
+        if key not in self._views:
+            (yb, _, _, p, *_), res, end, quad = self._interval
             # the derivatives in the few parameters needed, not jtimes along a symbolic direction,
             # which carries every parameter through the whole ODE (2.4x the instructions)
             j_p = ca.jacobian(res, ca.vertcat(*(p[c] for c in columns))) if columns else ca.SX(res.size1(), 0)
-            outputs = [ca.densify(x) for x in (res, end, quad, j_res, j_end, j_p)]  # NumPy reads them as dense
-            fn = ca.Function("interval_evaluation", [yb, s0, h, p, scale, offset], outputs,
-                             ["yb", "s0", "h", "p", "scale", "offset"], ["res", "end", "quad", "J_res", "J_end", "J_p"],
-                             {"cse": True})
+            outputs = {"res": res, "end": end, "quad": quad, "J_res": ca.jacobian(res, yb), "J_end": ca.jacobian(end, yb),
+                       "J_p": j_p}
+            fn = self._interval_view("interval_evaluation", {k: ca.densify(v) for k, v in outputs.items()})  # NumPy reads them as dense
             # p, scale and offset are the same for every interval (not repeated K times)
-            self._evaluations[columns] = fn.map("interval_evaluations", "serial", self.intervals, [3, 4, 5], [])
-        return self._evaluations[columns]
+            self._views[key] = fn.map("interval_evaluations", "serial", self.intervals, [3, 4, 5], [])
+        return self._views[key]
 
     def evaluate_system(self, w: np.ndarray, p: np.ndarray, scale: np.ndarray, offset: np.ndarray,
                         mesh: np.ndarray, columns: tuple[int, ...] = ()) -> "SystemEvaluation":
@@ -362,33 +365,22 @@ class PeriodicCollocation:
     def nlp_functions(self, n_p: int) -> dict[str, ca.Function]:
         """Residual, its Jacobian and the period quadrature in the scaled unknowns ``w``.
 
-        Inputs ``(w, p_nlp)`` with ``p_nlp = [p (n_p); scale (ny); offset (ny); mesh (K + 1)]``
-        and node values ``offset + scale * w``; the mesh is a parameter, so it can follow the
-        kinks of the torque without a rebuild. The residual is
-        ``[collocation of every interval; continuity Y_{k+1,0} - Y_k(1)]`` (periodic wrap).
-        Built from one mapped interval function, so building is cheap and the Jacobian exact.
+        Inputs ``(w, p_nlp)`` with ``p_nlp`` as :meth:`layout` packs it and node values
+        ``offset + scale * w``; the mesh is a parameter, so it can follow the kinks of the
+        torque without a rebuild. The residual is as :meth:`_residual`. Built from the mapped
+        interval function, so building is cheap and the Jacobian exact.
         """
-        ny, d, k_n = self.ny, self.degree, self.intervals
         w = ca.MX.sym("w", self.n_unknowns)
-        p_nlp = ca.MX.sym("p_nlp", n_p + 2 * ny + k_n + 1)
-        p, scale, offset = p_nlp[:n_p], p_nlp[n_p:n_p + ny], p_nlp[n_p + ny:n_p + 2 * ny]
-        mesh = p_nlp[n_p + 2 * ny:]
-        blocks = ca.reshape(w, ny * (d + 1), k_n)
-        h = mesh[1:] - mesh[:-1]
-        args = (blocks, mesh[:-1].T, h.T, p, scale, offset)
-        starts = ca.horzcat(blocks[:ny, 1:], blocks[:ny, :1])
-        res, end, quad = self.interval_function(jacobians=False).map(k_n)(*args)
-        g = ca.vertcat(ca.vec(res), ca.vec(starts - end))
+        p_nlp, nlp = self.layout(n_p).symbols()
+        res, end, quad = self._mapped(self.interval_function(jacobians=False), w, nlp)
         # the Jacobian's map gives the residual too: jac_g evaluates one map, not two
-        res_j, end_j, _, j_res, j_end = self.interval_function().map(k_n)(*args)
-        g_j = ca.vertcat(ca.vec(res_j), ca.vec(starts - end_j))
-        jac = self.assemble_jacobian(j_res, j_end)
-        period = ca.sum2(quad)
+        res_j, end_j, _, j_res, j_end = self._mapped(self.interval_function(), w, nlp)
         names = ["w", "p"]
         return {
-            "g": ca.Function("g", [w, p_nlp], [g], names, ["g"]),
-            "jac_g": ca.Function("jac_g", [w, p_nlp], [g_j, jac], ["x", "p"], ["g", "jac_g_x"]),
-            "period": ca.Function("period", [w, p_nlp], [period], names, ["period"]),
+            "g": ca.Function("g", [w, p_nlp], [self._residual(w, res, end)], names, ["g"]),
+            "jac_g": ca.Function("jac_g", [w, p_nlp], [self._residual(w, res_j, end_j), self.assemble_jacobian(j_res, j_end)],
+                                 ["x", "p"], ["g", "jac_g_x"]),
+            "period": ca.Function("period", [w, p_nlp], [ca.sum2(quad)], names, ["period"]),
             "blocks": ca.Function("blocks", [w, p_nlp], [j_res, j_end], names, ["J_res", "J_end"]),
         }
 
@@ -415,23 +407,47 @@ class PeriodicCollocation:
 
     def interpolate(self, w: np.ndarray, mesh: np.ndarray, s: np.ndarray) -> np.ndarray:
         """The collocation polynomials at arbitrary ``s`` (taken modulo the period), shape (m, ny)."""
-        values = self.node_values(w)
-        period = mesh[-1] - mesh[0]
-        s = mesh[0] + np.mod(np.asarray(s, dtype=float) - mesh[0], period)
-        k = np.clip(np.searchsorted(mesh, s, side="right") - 1, 0, self.intervals - 1)
-        tau = (s - mesh[k]) / (mesh[k + 1] - mesh[k])
-        basis = self.scheme.interpolation(tau)  # (d + 1, m)
-        return np.einsum("mjn,jm->mn", values[k], basis)
+        return interpolate_nodes(self.scheme, self.node_values(w), mesh, s)
 
     def evaluate(self, w: np.ndarray, mesh: np.ndarray, per_interval: int) -> tuple[np.ndarray, np.ndarray]:
         """The collocation polynomials on ``per_interval`` points per interval (plus the end).
 
         Returns ``(s, y)`` with ``s`` of shape (m,) and ``y`` of shape (m, ny).
         """
-        values = self.node_values(w)
-        tau = np.arange(per_interval) / per_interval
-        basis = self.scheme.uniform_interpolation(per_interval)  # (d + 1, m)
-        h = np.diff(mesh)
-        s = (mesh[:-1, None] + h[:, None] * tau[None, :]).ravel()
-        y = np.einsum("kjn,jm->kmn", values, basis).reshape(-1, self.ny)
-        return np.append(s, mesh[-1]), np.vstack([y, values[0, 0]])
+        return sample_nodes(self.scheme, self.node_values(w), mesh, per_interval)
+
+
+@lru_cache(maxsize=64)
+def _nlp_layout(n_p: int, ny: int, intervals: int) -> VectorLayout:
+    return VectorLayout("nlp_parameters", (("p", n_p), ("scale", ny), ("offset", ny), ("mesh", intervals + 1)))
+
+
+def node_angles(scheme: GaussLegendre, mesh: np.ndarray) -> np.ndarray:
+    """The angle of every node, (K, d + 1) [rad]."""
+    mesh = np.asarray(mesh, dtype=float)
+    tau = np.concatenate([[0.0], scheme.points])
+    return mesh[:-1, None] + np.diff(mesh)[:, None] * tau[None, :]
+
+
+def interpolate_nodes(scheme: GaussLegendre, values: np.ndarray, mesh: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Polynomials through node values ``values`` (K, d + 1, ny) on ``mesh`` at angles ``s``
+    (taken modulo the period onto the mesh window), shape (m, ny)."""
+    mesh = np.asarray(mesh, dtype=float)
+    period = mesh[-1] - mesh[0]
+    s = mesh[0] + np.mod(np.asarray(s, dtype=float) - mesh[0], period)
+    k = np.clip(np.searchsorted(mesh, s, side="right") - 1, 0, mesh.size - 2)
+    tau = (s - mesh[k]) / (mesh[k + 1] - mesh[k])
+    basis = scheme.interpolation(tau)  # (d + 1, m)
+    return np.einsum("mjn,jm->mn", values[k], basis)
+
+
+def sample_nodes(scheme: GaussLegendre, values: np.ndarray, mesh: np.ndarray, per_interval: int
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The polynomials through ``values`` (K, d + 1, ny) at ``per_interval`` uniform points per
+    interval and the end: ``(s (m,), y (m, ny))``."""
+    mesh = np.asarray(mesh, dtype=float)
+    tau = np.arange(per_interval) / per_interval
+    basis = scheme.uniform_interpolation(per_interval)  # (d + 1, m)
+    s = (mesh[:-1, None] + np.diff(mesh)[:, None] * tau[None, :]).ravel()
+    y = np.einsum("kjn,jm->kmn", values, basis).reshape(-1, values.shape[-1])
+    return np.append(s, mesh[-1]), np.vstack([y, values[0, 0]])

@@ -1,4 +1,4 @@
-"""Misfire levels and load torque from a measured speed trace, by least squares (SPEC §8 ``identify``).
+"""Misfire levels and load torque from a measured speed trace, by least squares (docs/identification.md).
 
 One NLP: the collocation unknowns of the periodic steady state, the levels ``m_j`` in [0, 1] and
 the constant load torque ``beta0``, with the collocation equations as constraints and the
@@ -30,11 +30,11 @@ from ..config import Config
 from ..errors import ConvergenceError, InputError
 from ..io.traces import Trace
 from ..models import EngineModel, build_model
+from ..physics.cycle import CYCLE_DEG
 from ..results import MisfireEstimate
-from ..sensor import quadrature
 from . import periodic
-
-CYCLE_DEG = 720.0
+from .layout import VectorLayout
+from .orbit import time_matrices
 WIDE_INTERVAL = 0.2  # a 95 % interval wider than this cannot tell a misfiring cylinder from a healthy one
 Z95 = 1.959963984540054
 
@@ -144,43 +144,53 @@ class _IdentifyNlp:
     solver: ca.Function
     jacobians: ca.Function  # (x, q) -> (G_w, G_theta, R_w, R_e) for the covariance
     residuals: ca.Function  # (x, q) -> (fitted speeds as measured, with the tooth errors; model speeds; whitened r)
+    layout: VectorLayout  # of q
     n_w: int
     n_theta: int
     n_e: int
 
+    def parameters(self, data: TraceData, sigma: float, tooth_error: float, pmap: _ParameterMap,
+                   scale: np.ndarray, offset: np.ndarray, mesh: np.ndarray) -> np.ndarray:
+        """The NLP parameters ``q``: the data and their weights, the map into p, the scaling and the mesh."""
+        return self.layout.pack(mean=data.mean, weights=np.sqrt(data.count) / sigma, tooth_error=tooth_error,
+                                base=pmap.base, embed=pmap.embed.ravel(order="F"), theta_scale=pmap.scale,
+                                scale=scale, offset=offset, mesh=mesh)
 
-def _nlp_parameters(data: TraceData, sigma: float, tooth_error: float, pmap: _ParameterMap,
-                    scale: np.ndarray, offset: np.ndarray, mesh: np.ndarray) -> np.ndarray:
-    weights = np.sqrt(data.count) / sigma
-    return np.concatenate([data.mean, weights, [tooth_error], pmap.base, pmap.embed.ravel(order="F"), pmap.scale,
-                           scale, offset, mesh])
 
+@dataclass(frozen=True, eq=False)
+class _FitStart:
+    """A start of the fit: the NLP's unknowns on a mesh with their scaling, and what it fits
+    (``key``: the parameters not fitted, the trace's structure, the tooth-error flag)."""
 
-_CACHE: dict = {}
-_STARTS: dict = {}  # the last converged solution per config and trace layout: the next fit's start
+    x: np.ndarray
+    mesh: np.ndarray
+    scale: np.ndarray
+    offset: np.ndarray
+    key: tuple
 
 
 def _identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, data: TraceData, mesh: np.ndarray,
                   teeth: bool) -> _IdentifyNlp:
-    """The identification NLP for one steady solver, trace structure and mesh (cached)."""
-    key = (id(solver), n_p, n_theta, data.structure, mesh.tobytes(), teeth)
-    if key in _CACHE:
-        return _CACHE[key]
+    """The identification NLP for one steady solver, trace structure and mesh (built once, kept on the solver)."""
+    key = ("identify", n_p, n_theta, data.structure, mesh.tobytes(), teeth)
+    if key not in solver.cache:
+        solver.cache[key] = _build_identify_nlp(solver, n_p, n_theta, data, mesh, teeth)
+    return solver.cache[key]
+
+
+def _build_identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, data: TraceData, mesh: np.ndarray,
+                        teeth: bool) -> _IdentifyNlp:
     colloc = solver.colloc
     ny, n_w = colloc.ny, colloc.n_unknowns
     n_cls = data.start.size
     fns = colloc.nlp_functions(n_p)
-    # NLP parameters
-    mean = ca.MX.sym("mean", n_cls)
-    weights = ca.MX.sym("weights", n_cls)
-    tooth_error = ca.MX.sym("tooth_error")
-    base = ca.MX.sym("base", n_p)
-    embed = ca.MX.sym("embed", n_p * n_theta)
-    theta_scale = ca.MX.sym("theta_scale", n_theta)
-    scale = ca.MX.sym("scale", ny)
-    offset = ca.MX.sym("offset", ny)
-    mesh_sym = ca.MX.sym("mesh", colloc.intervals + 1)
-    q = ca.vertcat(mean, weights, tooth_error, base, embed, theta_scale, scale, offset, mesh_sym)
+    layout = VectorLayout("identify_parameters", (
+        ("mean", n_cls), ("weights", n_cls), ("tooth_error", 1), ("base", n_p), ("embed", n_p * n_theta),
+        ("theta_scale", n_theta), ("scale", ny), ("offset", ny), ("mesh", colloc.intervals + 1)))
+    q, part = layout.symbols()
+    mean, weights, tooth_error, base, embed, theta_scale = (part.mean, part.weights, part.tooth_error, part.base,
+                                                            part.embed, part.theta_scale)
+    scale, offset, mesh_sym = part.scale, part.offset, part.mesh
     n_e = data.n_edges if teeth else 0
     w = ca.MX.sym("w", n_w)
     theta_s = ca.MX.sym("theta", n_theta)
@@ -189,7 +199,7 @@ def _identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, data: T
     p = base + ca.mtimes(ca.reshape(embed, n_p, n_theta), theta_scale * theta_s)
     g = fns["g"](w, ca.vertcat(p, scale, offset, mesh_sym))  # collocation residual
     # predicted mean speed of every interval: step / time, time by quadrature of 1/omega
-    qm, wm = quadrature(colloc, mesh, data.start, data.start + data.step)
+    qm, wm = time_matrices(colloc.scheme, mesh, data.start, data.start + data.step)
     speed_index = np.arange(colloc.intervals * (colloc.degree + 1)) * ny + (ny - 1)
     omega_nodes = offset[ny - 1] + scale[ny - 1] * w[speed_index.tolist()]
     dt = ca.mtimes(ca.sparsify(ca.DM(wm)), 1.0 / ca.mtimes(ca.sparsify(ca.DM(qm)), omega_nodes))
@@ -225,28 +235,24 @@ def _identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, data: T
     jac = ca.Function("jacobians", [x, q], [g_w, g_theta, ca.jacobian(r, w),
                                             ca.jacobian(r, e_s) if teeth else ca.MX(r.size1(), 0)])
     res = ca.Function("residuals", [x, q], [fitted, predicted, r])
-    out = _IdentifyNlp(solver=solver_nlp, jacobians=jac, residuals=res, n_w=n_w, n_theta=n_theta, n_e=n_e)
-    if len(_CACHE) > 16:
-        _CACHE.clear()
-    _CACHE[key] = out
-    return out
+    return _IdentifyNlp(solver=solver_nlp, jacobians=jac, residuals=res, layout=layout, n_w=n_w, n_theta=n_theta, n_e=n_e)
 
 
 def _fresh_start(model: EngineModel, solver: periodic.SteadySolver, pmap: _ParameterMap, data: TraceData,
-                 teeth: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``(x0, mesh, scale, offset)``: nearly healthy cylinders and the load torque that gives the
+                 teeth: bool, key: tuple) -> _FitStart:
+    """Nearly healthy cylinders and the load torque that gives the
     measured mean speed by the energy balance (Eq. 19), with its steady state and mesh."""
-    n, n_p = model.cylinders, pmap.base.size
+    n = model.cylinders
     theta0 = np.append(np.full(n, 0.02), _balancing_load(model, pmap, data, 0.02))
     start = periodic.steady_state(model, parameters=dict(zip(model.parameter_names, pmap.parameters(theta0))),
                                   raise_on_failure=False)
     if not start.converged:
         raise ConvergenceError(f"identify: no steady state to start the fit from ({start.status})", None)
     mesh = np.asarray(start.mesh)
-    w0, p_nlp0 = periodic.scaled_unknowns(solver, start.node_values, pmap.parameters(theta0), mesh)
-    ny = solver.colloc.ny
+    scale, offset = solver.scaling(start.node_values)
+    w0, _ = solver.scaled(start.node_values, pmap.parameters(theta0), mesh, scale, offset)
     x0 = np.concatenate([w0, theta0 / pmap.scale, np.zeros(data.n_edges if teeth else 0)])
-    return x0, mesh, p_nlp0[n_p:n_p + ny], p_nlp0[n_p + ny:n_p + 2 * ny]
+    return _FitStart(x=x0, mesh=mesh, scale=scale, offset=offset, key=key)
 
 
 def _balancing_load(model: EngineModel, pmap: _ParameterMap, data: TraceData, misfire: float) -> float:
@@ -254,11 +260,7 @@ def _balancing_load(model: EngineModel, pmap: _ParameterMap, data: TraceData, mi
     cylinder at ``misfire``: mean drive = beta0 + linear * w + quadratic * w^2."""
     omega = float(np.sum(data.count * data.step) / np.sum(data.count * data.step / data.mean))  # angle / time
     p = pmap.parameters(np.append(np.full(model.cylinders, misfire), 0.0))
-    d = model.derived(p)
-    get = lambda key: p[model.parameter_index(key)]  # noqa: E731
-    drive = get("operating_point.mean_effective_pressure") * d["swept_volume"] * model.cylinders * (1 - misfire) / (4 * math.pi)
-    linear = d["load_linear"] + get("load.damping") + model.cylinders * get("engine.cylinder_damping")
-    return drive - linear * omega - d["load_quadratic"] * omega * abs(omega)
+    return model.energy_balance(p).balancing_constant(omega)
 
 
 def _reduced_jacobian(nlp: _IdentifyNlp, x: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -301,6 +303,7 @@ def identify_misfire(
     *,
     tooth_error_deg: float = 0.0,
     noise_std: float | None = None,
+    guess: MisfireEstimate | None = None,
 ) -> MisfireEstimate:
     """Fit the misfire level of every cylinder and the constant load torque to a speed trace.
 
@@ -316,6 +319,10 @@ def identify_misfire(
     noise_std
         Speed noise standard deviation [rad/s]; default: estimated from the scatter between
         cycles (needs two or more cycles), else from the residuals.
+    guess
+        A previous estimate of this model on a trace of the same layout (edges, tooth-error
+        setting): its solution starts the fit (a few iterations instead of a steady solve and a
+        full fit); ignored when it does not match. Default: a fresh start.
 
     Returns
     -------
@@ -325,26 +332,26 @@ def identify_misfire(
     t0 = time.perf_counter()
     model = config if isinstance(config, EngineModel) else build_model(config)
     if tooth_error_deg < 0:
-        raise InputError(f"--tooth-error-deg: must not be negative, got {tooth_error_deg}")
+        raise InputError(f"tooth_error_deg: must not be negative, got {tooth_error_deg}")
     data = TraceData.from_trace(trace)
     n = model.cylinders
     p = model.parameters()
     pmap = _parameter_map(model, p)
     solver = periodic.steady_solver(model)
     teeth = tooth_error_deg > 0
-    start_key = (id(solver), pmap.base.tobytes(), data.structure, teeth)
+    start_key = (solver.colloc.n_unknowns, pmap.base.tobytes(), data.structure, teeth)
     sigma0 = noise_std if noise_std is not None else data.sigma
     provisional = sigma0 is None  # one cycle: the noise from the residuals of a first fit
     tooth = math.radians(tooth_error_deg)
 
-    def fit(start):
-        x0, mesh, scale, offset = start
+    def fit(start: _FitStart):
+        x0, mesh, scale, offset = start.x, start.mesh, start.scale, start.offset
         nlp = _identify_nlp(solver, p.size, n + 1, data, mesh, teeth)
         lbx = np.concatenate([np.full(nlp.n_w, -np.inf), np.zeros(n), [-np.inf], np.full(nlp.n_e, -np.inf)])
         ubx = np.concatenate([np.full(nlp.n_w, np.inf), np.ones(n), [np.inf], np.full(nlp.n_e, np.inf)])
 
         def solve(sigma_value: float, x_start: np.ndarray):
-            q = _nlp_parameters(data, sigma_value, tooth, pmap, scale, offset, mesh)
+            q = nlp.parameters(data, sigma_value, tooth, pmap, scale, offset, mesh)
             x_start = _linearized_start(nlp, x_start, q, n)
             sol = nlp.solver(x0=x_start, p=q, lbg=0, ubg=0, lbx=lbx, ubx=ubx)
             return q, np.asarray(sol["x"]).ravel(), dict(nlp.solver.stats())
@@ -357,12 +364,13 @@ def identify_misfire(
             q, x, stats = solve(sigma, x)
         return nlp, q, x, stats, sigma, start
 
-    # a fit of this config and trace layout before: start from its solution, a point on the
-    # collocation manifold on the same mesh; if that fails, or the first time, from a fresh start
-    nlp, q, x, stats, sigma, start = fit(_STARTS[start_key]) if start_key in _STARTS else (None,) * 6
+    # a guess of this config and trace layout: start from its solution, a point on the
+    # collocation manifold on the same mesh; if that fails, or without one, from a fresh start
+    previous = getattr(guess, "fit_solution", None)
+    matches = isinstance(previous, _FitStart) and previous.key == start_key
+    nlp, q, x, stats, sigma, start = fit(previous) if matches else (None,) * 6
     if stats is None or not stats["success"]:
-        nlp, q, x, stats, sigma, start = fit(_fresh_start(model, solver, pmap, data, teeth))
-    mesh, scale, offset = start[1:]
+        nlp, q, x, stats, sigma, start = fit(_fresh_start(model, solver, pmap, data, teeth, start_key))
     fitted, predicted, _ = (np.asarray(v).ravel() for v in nlp.residuals(x, q))
     theta_s = x[nlp.n_w:nlp.n_w + nlp.n_theta]
     theta = theta_s * pmap.scale
@@ -386,10 +394,6 @@ def identify_misfire(
             warnings.append(f"the cycle-mean residuals are {chi:.1f}x what the noise between cycles explains: "
                             "the model does not fit the trace (tooth errors? give --tooth-error-deg; wrong config?)")
     converged = bool(stats["success"])
-    if converged:
-        if len(_STARTS) > 16:
-            _STARTS.clear()
-        _STARTS[start_key] = (x, mesh, scale, offset)
     result = MisfireEstimate(
         misfire=[float(v) for v in theta[:n]],
         misfire_ci95=misfire_ci,
@@ -412,6 +416,8 @@ def identify_misfire(
         fit_predicted=fitted,
         fit_model=predicted,
         solve_time=time.perf_counter() - t0,
+        fit_solution=_FitStart(x=x, mesh=start.mesh, scale=start.scale, offset=start.offset, key=start_key)
+        if converged else None,
     )
     if not converged:
         raise ConvergenceError(f"identify: IPOPT {result.status} after {result.iterations} iterations", result)
@@ -430,10 +436,9 @@ def cramer_rao_bound(config: Config | EngineModel, trace: Trace, misfire, load_t
     theta = np.append(np.asarray(misfire, dtype=float), load_torque)
     truth = periodic.steady_state(model, parameters=dict(zip(model.parameter_names, pmap.parameters(theta))))
     mesh = np.asarray(truth.mesh)
-    w, p_nlp = periodic.scaled_unknowns(solver, truth.node_values, pmap.parameters(theta), mesh)
-    ny = solver.colloc.ny
+    scale, offset = solver.scaling(truth.node_values)
+    w, _ = solver.scaled(truth.node_values, pmap.parameters(theta), mesh, scale, offset)
     nlp = _identify_nlp(solver, p.size, model.cylinders + 1, data, mesh, tooth_error_deg > 0)
-    q = _nlp_parameters(data, noise_std, math.radians(tooth_error_deg), pmap,
-                        p_nlp[p.size:p.size + ny], p_nlp[p.size + ny:p.size + 2 * ny], mesh)
+    q = nlp.parameters(data, noise_std, math.radians(tooth_error_deg), pmap, scale, offset, mesh)
     x = np.concatenate([w, theta / pmap.scale, np.zeros(nlp.n_e)])
     return _covariance(nlp, x, q) * np.outer(pmap.scale, pmap.scale)

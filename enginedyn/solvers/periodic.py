@@ -1,4 +1,4 @@
-"""Periodic steady state as a collocation boundary-value problem solved by IPOPT (SPEC §6).
+"""Periodic steady state as a collocation boundary-value problem solved by IPOPT (docs/steady_state.md).
 
 Independent variable: the load/flywheel angle ``s = psi`` (``theta`` for the rigid model) over
 one engine cycle ``[0, 4 pi]``. In it the period is fixed, the phase is fixed (``psi(0) = 0``),
@@ -14,23 +14,24 @@ ones of the autonomous system. They come from the collocation Jacobian by conden
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import casadi as ca
 import numpy as np
 
 from ..config import Config
-from ..errors import ConfigError, ConvergenceError
+from ..errors import ConfigError, ConvergenceError, InputError
 from ..models import EngineModel, build_model
-from ..errors import InputError
+from ..physics.cycle import CYCLE
 from ..results import PeriodicOrbit, SimulationResult
+from . import orbit as orbits
 from .collocation import PeriodicCollocation
+from .layout import VectorLayout
 from .mesh import KinkMesh
+from .orbit import Profile, WarmStart
 
-CYCLE = 4 * math.pi
 DEFAULT_DEGREE = 4
 DEFAULT_TOLERANCE = 1e-13
 DEFAULT_INTERVALS = 64
@@ -96,19 +97,76 @@ def orbit_ode(model: EngineModel) -> ca.Function:
 class SteadySolver:
     """Compiled transcription and IPOPT solver for one model structure and mesh size.
 
-    NLP parameters ``p_nlp = [p; scale; offset; mesh]``: the model parameters, the scaling of
+    NLP parameters ``p_nlp`` as ``layout`` packs them: the model parameters, the scaling of
     the unknowns (``y = offset + scale * w``) and the mesh boundaries, which follow the kinks.
+    ``cache`` holds what other solvers build on this one (branch systems, identification NLPs).
     """
 
     colloc: PeriodicCollocation
     kink_mesh: KinkMesh
+    layout: VectorLayout
     solver: ca.Function
     rough: ca.Function  # the same NLP with a 1000x looser tolerance: first pass from a cold start
     period: ca.Function  # (w, p_nlp) -> T
     blocks: ca.Function  # (w, p_nlp) -> per-interval Jacobians (J_res, J_end), for Floquet multipliers
     speed_mask: np.ndarray  # True for speed entries of y
-    tol: float  # residual floor: converged means max |residual| <= 100 tol
+    residual_floor: float  # converged means max |residual| <= 100 residual_floor
     build_time: float
+    cache: dict = field(default_factory=dict, repr=False)
+
+    def scaling(self, nodes: np.ndarray, min_twist_scale: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
+        """``(scale, offset)`` of the unknowns ``w = (y - offset) / scale`` for node values ``nodes``.
+
+        One reference speed as offset, the speed as its scale, and for the twists their largest
+        value, at least ``min_twist_scale`` [rad] (IPOPT's line search weighs the residuals by
+        the scale: too small a twist scale slows it).
+        """
+        nodes = np.asarray(nodes, dtype=float).reshape(-1, self.colloc.ny)
+        offset = nodes.mean(axis=0)
+        offset[self.speed_mask] = offset[self.speed_mask].mean()  # one reference speed
+        scale = np.where(self.speed_mask, np.maximum(np.abs(offset), 1.0),
+                         np.maximum(np.abs(nodes).max(axis=0), min_twist_scale))
+        return scale, offset
+
+    def scaled(self, nodes: np.ndarray, p: np.ndarray, mesh: np.ndarray, scale: np.ndarray | None = None,
+               offset: np.ndarray | None = None, min_twist_scale: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
+        """``(w, p_nlp)`` of the steady NLP for node values ``nodes`` (K, d + 1, ny) on ``mesh``,
+        in the given scaling (default: :meth:`scaling` of ``nodes``)."""
+        if scale is None:
+            scale, offset = self.scaling(nodes, min_twist_scale)
+        w = ((np.asarray(nodes, dtype=float).reshape(-1, self.colloc.ny) - offset) / scale).ravel()
+        return w, self.layout.pack(p, scale, offset, mesh)
+
+    def node_values(self, w: np.ndarray, p_nlp: np.ndarray) -> np.ndarray:
+        """Node values ``offset + scale * w``, shape (K (d + 1), ny)."""
+        nlp = self.layout.unpack(p_nlp)
+        return nlp.offset + np.asarray(w).reshape(-1, self.colloc.ny) * nlp.scale
+
+    def moved_mesh(self, y_nodes: np.ndarray, mesh: np.ndarray) -> np.ndarray | None:
+        """The mesh through the kinks of the solution ``y_nodes`` on ``mesh``; None when every kink
+        lies within ``MESH_TOLERANCE`` of its boundary already (the passes have settled)."""
+        profile = Profile.collocated(self.colloc.scheme, y_nodes, mesh)
+        new_mesh = self.kink_mesh.mesh(profile.twist)
+        return None if float(np.max(np.abs(new_mesh - mesh))) < MESH_TOLERANCE else new_mesh
+
+
+@dataclass(frozen=True, eq=False)
+class MeshSolution:
+    """One solve of the steady (or branch) system on a fixed mesh, in scaled unknowns.
+
+    ``period`` [s] and ``blocks`` (the per-interval Jacobians for the Floquet multipliers) are
+    given when the solver has them at ``w`` already (the branch corrector's last evaluation).
+    """
+
+    w: np.ndarray
+    p_nlp: np.ndarray
+    y_nodes: np.ndarray  # (K (d + 1) ny,) node values offset + scale * w
+    residual: float  # max |collocation residual|
+    converged: bool
+    status: str
+    iterations: int
+    period: float | None = None
+    blocks: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,6 +193,12 @@ def _orbit_ode(model_functions) -> _OrbitOde:
     return _OrbitOde(orbit_ode(view), tuple(orbit_state_names(view)))
 
 
+def clear_caches() -> None:
+    """Forget the compiled orbit ODEs and steady solvers (benchmarks measure their build)."""
+    _orbit_ode.cache_clear()
+    _build_solver.cache_clear()
+
+
 @lru_cache(maxsize=32)
 def _build_solver(model_functions, intervals: int, degree: int, tol: float, max_iter: int) -> SteadySolver:
     t0 = time.perf_counter()
@@ -145,9 +209,10 @@ def _build_solver(model_functions, intervals: int, degree: int, tol: float, max_
     # rounding in the residuals grows with the interval count and the degree (|C| / h_nom):
     # IPOPT aims at ``tol`` but accepts, and we call converged, a residual above that floor
     floor = tol * max(1.0, colloc.intervals / 64) * max(1.0, degree / 4) ** 2
-    fns = colloc.nlp_functions(len(model_functions.parameter_names))
+    layout = colloc.layout(len(model_functions.parameter_names))
+    fns = colloc.nlp_functions(layout.fields[0][1])
     w = ca.MX.sym("w", colloc.n_unknowns)
-    p_nlp = ca.MX.sym("p_nlp", fns["g"].size1_in(1))
+    p_nlp = ca.MX.sym("p_nlp", layout.size)
     # a square system: the objective is zero, and so is the Hessian of the Lagrangian at the solution
     zero_hessian = ca.Function(
         "hess_lag", [w, p_nlp, ca.MX.sym("lam_f"), ca.MX.sym("lam_g", colloc.n_unknowns)],
@@ -179,24 +244,27 @@ def _build_solver(model_functions, intervals: int, degree: int, tol: float, max_
     return SteadySolver(
         colloc=colloc,
         kink_mesh=kink_mesh,
+        layout=layout,
         solver=solver,
         rough=rough,
         period=fns["period"],
         blocks=fns["blocks"],
         speed_mask=np.array([not name.startswith("theta") for name in orbit.state_names]),
-        tol=floor,
+        residual_floor=floor,
         build_time=time.perf_counter() - t0,
     )
 
 
 def steady_solver(model: EngineModel, intervals: int | None = None, degree: int | None = None,
-                  tol: float | None = None, max_iter: int | None = None) -> SteadySolver:
-    """The cached solver for this model's structure and mesh size (built on first use)."""
+                  tolerance: float | None = None, max_iterations: int | None = None) -> SteadySolver:
+    """The cached solver for this model's structure and mesh size (built on first use); each
+    setting defaults to the config's ``solver:`` section, else 64 intervals, degree 4, 1e-13,
+    200 iterations."""
     cfg = model.config.solver
     intervals = intervals if intervals is not None else (cfg.intervals or DEFAULT_INTERVALS)
     degree = degree if degree is not None else (cfg.degree or DEFAULT_DEGREE)
-    tol = tol if tol is not None else (cfg.tolerance or DEFAULT_TOLERANCE)
-    max_iter = max_iter if max_iter is not None else (cfg.max_iterations or DEFAULT_MAX_ITERATIONS)
+    tol = tolerance if tolerance is not None else (cfg.tolerance or DEFAULT_TOLERANCE)
+    max_iter = max_iterations if max_iterations is not None else (cfg.max_iterations or DEFAULT_MAX_ITERATIONS)
     segments = KinkMesh(model.functions.structure.firing_angles, 1, False).nominal.size
     if intervals < segments:
         raise ConfigError(f"solver.intervals: {intervals} intervals cannot resolve the {segments} "
@@ -208,44 +276,49 @@ def steady_solver(model: EngineModel, intervals: int | None = None, degree: int 
 # Guesses
 
 
-def energy_balance_speed(model: EngineModel, p: np.ndarray | None = None) -> float:
-    """Mean speed at which the mean driving torque equals the mean resisting torque (Eq. 19).
+def energy_balance_speed(config: Config | EngineModel, *, parameters: dict[str, float] | None = None) -> float:
+    """Mean speed [rad/s] at which the mean driving torque equals the mean resisting torque (Eq. 19).
 
     sum_j p_eff (1 - m_j) V_d / (4 pi) = beta0 + (gamma0 + c + N c_d) w + delta0 w^2.
-    Raises :class:`NoSteadyState` when no positive root exists, with the minimum p_eff.
+
+    Parameters
+    ----------
+    config
+        Validated config or built model.
+    parameters
+        ``{dotted key: value}`` replacing entries of the parameter vector.
+
+    Raises
+    ------
+    NoSteadyState
+        When no positive root exists, with the minimum p_eff.
     """
-    p = model.p0 if p is None else np.asarray(p, dtype=float)
-    d = model.derived(p)
-    get = lambda key: p[model.parameter_index(key)]  # noqa: E731
-    n = model.cylinders
-    firing = sum(1 - get(f"operating_point.misfire.{j + 1}") for j in range(n))
-    drive = get("operating_point.mean_effective_pressure") * d["swept_volume"] * firing / CYCLE
-    linear = d["load_linear"] + get("load.damping") + n * get("engine.cylinder_damping")
-    a, b, c = d["load_quadratic"], linear, d["load_constant"] - drive
-    if c >= 0:
-        p_min = CYCLE * d["load_constant"] / (d["swept_volume"] * firing) if firing > 0 else math.inf
+    model = config if isinstance(config, EngineModel) else build_model(config)
+    return _balance_speed(model, model.parameters(parameters))
+
+
+def _balance_speed(model: EngineModel, p: np.ndarray) -> float:
+    balance = model.energy_balance(p)
+    omega = balance.speed()
+    if omega is not None:
+        return omega
+    if balance.constant - balance.drive >= 0:
+        p_min = balance.minimum_p_eff
         raise NoSteadyState(
-            f"no rotating steady state: the mean driving torque {drive:.4g} N m does not exceed the constant "
-            f"load torque {d['load_constant']:.4g} N m; the energy balance needs p_eff > {p_min:.6g} Pa "
+            f"no rotating steady state: the mean driving torque {balance.drive:.4g} N m does not exceed the constant "
+            f"load torque {balance.constant:.4g} N m; the energy balance needs p_eff > {p_min:.6g} Pa "
             f"({p_min / 1e5:.4g} bar)",
             minimum_p_eff=p_min,
         )
-    if a == 0 and b == 0:
-        raise NoSteadyState("no finite steady speed: the load absorbs no power (no damping, no speed-dependent load)")
-    return float(-c / b if a == 0 else (-b + math.sqrt(b * b - 4 * a * c)) / (2 * a))
+    raise NoSteadyState("no finite steady speed: the load absorbs no power (no damping, no speed-dependent load)")
 
 
 def _static_twists(model: EngineModel, p: np.ndarray, omega: float) -> np.ndarray:
     """theta_j - psi of the loaded, uniformly rotating shaft (mean torques through the springs)."""
     n = model.cylinders
-    get = lambda key: p[model.parameter_index(key)]  # noqa: E731
-    d = model.derived(p)
-    k0 = get("crankshaft.output_stiffness")
-    k1 = get("crankshaft.throw_stiffness") if n > 1 else 0.0
-    c_d = get("engine.cylinder_damping")
-    vd = d["swept_volume"]
-    pe = get("operating_point.mean_effective_pressure")
-    forces = np.array([pe * (1 - get(f"operating_point.misfire.{j + 1}")) * vd / CYCLE - c_d * omega for j in range(n)])
+    k0 = model.value("crankshaft.output_stiffness", p)
+    k1 = model.value("crankshaft.throw_stiffness", p) if n > 1 else 0.0
+    forces = model.energy_balance(p).cylinder_drive - model.value("engine.cylinder_damping", p) * omega
     stiffness = np.zeros((n, n))
     for j in range(n - 1):
         stiffness[j, j] += k1
@@ -258,39 +331,14 @@ def _static_twists(model: EngineModel, p: np.ndarray, omega: float) -> np.ndarra
 
 def _constant_guess(model: EngineModel, p: np.ndarray) -> np.ndarray:
     """Orbit state of uniform rotation at the energy-balance speed with the static twist."""
-    omega = energy_balance_speed(model, p)
+    omega = _balance_speed(model, p)
     if model.kind == "rigid":
         return np.array([omega])
     return np.concatenate([_static_twists(model, p, omega), np.full(model.cylinders + 1, omega)])
 
 
-class _Profile:
-    """An orbit state as a function of the load angle: a guess, or a solution on a mesh."""
-
-    def __init__(self, at):
-        self.at = at  # s (m,) -> y (m, ny)
-
-    @classmethod
-    def constant(cls, y: np.ndarray) -> "_Profile":
-        return cls(lambda s: np.broadcast_to(y, (np.size(s), y.size)))
-
-    @classmethod
-    def sampled(cls, s_grid: np.ndarray, y_grid: np.ndarray) -> "_Profile":
-        return cls(lambda s: np.column_stack(
-            [np.interp(np.mod(s, CYCLE), s_grid, y_grid[:, i], period=CYCLE) for i in range(y_grid.shape[1])]))
-
-    @classmethod
-    def collocated(cls, colloc: PeriodicCollocation, y_nodes: np.ndarray, mesh: np.ndarray) -> "_Profile":
-        return cls(lambda s: colloc.interpolate(y_nodes, mesh, s))
-
-    def twist(self, j: int, s: float) -> float:
-        return float(self.at(np.array([s]))[0, j])
-
-
-def _transient_profile(model: EngineModel, p: np.ndarray, start: np.ndarray, cycles: int = 30) -> _Profile:
+def _transient_profile(model: EngineModel, p: np.ndarray, start: np.ndarray, cycles: int = 30) -> Profile:
     """The last cycle of a short simulation from uniform rotation, as a function of the load angle."""
-    from dataclasses import replace
-
     from .simulate import simulate
 
     n = model.cylinders
@@ -300,7 +348,7 @@ def _transient_profile(model: EngineModel, p: np.ndarray, start: np.ndarray, cyc
     return _history_profile(model, history)
 
 
-def _history_profile(model: EngineModel, history: SimulationResult) -> _Profile:
+def _history_profile(model: EngineModel, history: SimulationResult) -> Profile:
     """The last 720 deg of the load angle of a simulation as an orbit profile (a warm start)."""
     ref = model.coordinate_names[-1]
     psi = np.asarray(history.states[ref])
@@ -315,7 +363,7 @@ def _history_profile(model: EngineModel, history: SimulationResult) -> _Profile:
                             + [history.states[name][last] for name in model.state_names[n + 1:]])
     s = np.mod(psi[last], CYCLE)
     order = np.argsort(s)
-    return _Profile.sampled(s[order], y[order])
+    return Profile.sampled(s[order], y[order])
 
 
 def _cold_starts(model: EngineModel, solver: SteadySolver, p: np.ndarray) -> list:
@@ -324,20 +372,20 @@ def _cold_starts(model: EngineModel, solver: SteadySolver, p: np.ndarray) -> lis
     static twist as scale, and (flexible) a few simulated cycles in which the vibration has built up."""
     start = _constant_guess(model, p)
     static = float(np.max(np.abs(start[~solver.speed_mask]), initial=0.0))
-    starts = [lambda: (_Profile.constant(start), max(1e-4, 10 * static))]
+    starts = [lambda: (Profile.constant(start), max(1e-4, 10 * static))]
     if model.kind == "flexible":
-        starts.append(lambda: (_Profile.constant(start), max(1e-4, static)))
+        starts.append(lambda: (Profile.constant(start), max(1e-4, static)))
         starts.append(lambda: (_transient_profile(model, p, start), 1e-4))
     return starts
 
 
-def _profile_of(orbit: PeriodicOrbit, solver: SteadySolver) -> _Profile:
+def _warm_profile(guess: PeriodicOrbit | WarmStart, solver: SteadySolver) -> Profile:
     """Warm start from a previous orbit: its polynomials if the scheme matches, else its samples."""
-    if orbit.mesh is not None and orbit.node_values is not None and orbit.degree == solver.colloc.degree \
-            and np.asarray(orbit.node_values).shape[-1] == solver.colloc.ny:
-        other = PeriodicCollocation(ode=solver.colloc.ode, intervals=np.asarray(orbit.mesh).size - 1, degree=orbit.degree)
-        return _Profile.collocated(other, np.asarray(orbit.node_values).ravel(), np.asarray(orbit.mesh))
-    return _Profile.sampled(np.asarray(orbit.orbit_s), np.asarray(orbit.orbit_y))
+    nodes = getattr(guess, "node_values", None)
+    if guess.mesh is not None and nodes is not None and guess.degree == solver.colloc.degree \
+            and np.asarray(nodes).shape[-1] == solver.colloc.ny:
+        return Profile.collocated(solver.colloc.scheme, np.asarray(nodes), np.asarray(guess.mesh))
+    return Profile.sampled(np.asarray(guess.orbit_s), np.asarray(guess.orbit_y))
 
 
 # ------------------------------------------------------------------------------------------
@@ -347,11 +395,11 @@ def _profile_of(orbit: PeriodicOrbit, solver: SteadySolver) -> _Profile:
 def steady_state(
     config: Config | EngineModel,
     *,
-    guess: PeriodicOrbit | SimulationResult | None = None,
+    guess: PeriodicOrbit | SimulationResult | WarmStart | None = None,
     parameters: dict[str, float] | None = None,
     intervals: int | None = None,
     degree: int | None = None,
-    tol: float | None = None,
+    tolerance: float | None = None,
     follow_kinks: bool = True,
     raise_on_failure: bool = True,
 ) -> PeriodicOrbit:
@@ -362,12 +410,13 @@ def steady_state(
     config
         Validated config or built model.
     guess
-        A previous :class:`PeriodicOrbit` to warm-start from (any mesh), or a
-        :class:`SimulationResult` whose last 720 deg are taken; default: the energy-balance
-        speed (Eq. 19) with no fluctuation and the static twist (then fallbacks).
+        A previous :class:`PeriodicOrbit` (or its :class:`~enginedyn.solvers.orbit.WarmStart`)
+        to warm-start from (any mesh), or a :class:`SimulationResult` whose last 720 deg are
+        taken; default: the energy-balance speed (Eq. 19) with no fluctuation and the static
+        twist (then fallbacks).
     parameters
         ``{dotted key: value}`` replacing entries of the parameter vector (no rebuild).
-    intervals, degree, tol
+    intervals, degree, tolerance
         Mesh and tolerance (default: the config's ``solver:`` section, else 64 intervals,
         degree 4, 1e-13).
     follow_kinks
@@ -383,14 +432,14 @@ def steady_state(
     """
     model = config if isinstance(config, EngineModel) else build_model(config)
     p = model.parameters(parameters)
-    solver = steady_solver(model, intervals, degree, tol)
+    solver = steady_solver(model, intervals, degree, tolerance)
     t0 = time.perf_counter()
     # a cold start first solves roughly (a poor scaling of the guess cannot stall it at the
     # rounding floor), then re-solves tightly, rescaled from that solution
     if isinstance(guess, SimulationResult):
         starts = [lambda: (_history_profile(model, guess), 1e-4)]
     elif guess is not None:
-        starts = [lambda: (_profile_of(guess, solver), 1e-4)]
+        starts = [lambda: (_warm_profile(guess, solver), 1e-4)]
     else:
         starts = _cold_starts(model, solver, p)
     profile, min_twist_scale = starts[0]()
@@ -400,26 +449,26 @@ def steady_state(
     iterations = 0
     n_pass = 0
     while True:
-        sol = _solve_on_mesh(solver, p, profile, mesh, rough=rough, min_twist_scale=min_twist_scale)
-        iterations += sol["iterations"]
-        for start in starts[1:] if rough and not sol["converged"] else ():
+        sol = solve_on_mesh(solver, p, profile, mesh, rough=rough, min_twist_scale=min_twist_scale)
+        iterations += sol.iterations
+        for start in starts[1:] if rough and not sol.converged else ():
             profile, min_twist_scale = start()
             mesh = solver.kink_mesh.mesh(profile.twist if follow_kinks else None)
-            sol = _solve_on_mesh(solver, p, profile, mesh, rough=True, min_twist_scale=min_twist_scale)
-            iterations += sol["iterations"]
-            if sol["converged"]:
+            sol = solve_on_mesh(solver, p, profile, mesh, rough=True, min_twist_scale=min_twist_scale)
+            iterations += sol.iterations
+            if sol.converged:
                 break
-        if not sol["converged"]:
+        if not sol.converged:
             break
-        profile = _Profile.collocated(solver.colloc, sol["y_nodes"], mesh)
-        new_mesh = solver.kink_mesh.mesh(profile.twist) if follow_kinks else mesh
+        profile = Profile.collocated(solver.colloc.scheme, sol.y_nodes, mesh)
+        new_mesh = solver.moved_mesh(sol.y_nodes, mesh) if follow_kinks else None
         n_pass += 1
         # a kink a distance d off its boundary costs a relative error ~ 8 d^2 in the mean speed
-        settled = passes == 1 or float(np.max(np.abs(new_mesh - mesh))) < MESH_TOLERANCE or n_pass >= passes
+        settled = passes == 1 or new_mesh is None or n_pass >= passes
         if settled and not rough:
             break
-        mesh, rough, min_twist_scale = new_mesh, False, 1e-4
-    orbit = _post_process(model, solver, p, mesh, sol, iterations, time.perf_counter() - t0)
+        mesh, rough, min_twist_scale = (mesh if new_mesh is None else new_mesh), False, 1e-4
+    orbit = periodic_orbit(model, solver, p, mesh, sol, iterations, time.perf_counter() - t0)
     if not orbit.converged and raise_on_failure:
         raise ConvergenceError(
             f"steady state not found: IPOPT {orbit.status} after {iterations} iterations "
@@ -427,60 +476,25 @@ def steady_state(
     return orbit
 
 
-def unknown_scaling(solver: SteadySolver, nodes: np.ndarray, min_twist_scale: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
-    """``(scale, offset)`` of the unknowns ``w = (y - offset) / scale`` for node values ``nodes``.
-
-    One reference speed as offset, the speed as its scale, and for the twists their largest
-    value, at least ``min_twist_scale`` (IPOPT's line search weighs the residuals by the scale:
-    too small a twist scale slows it).
-    """
-    nodes = np.asarray(nodes, dtype=float).reshape(-1, solver.colloc.ny)
-    offset = nodes.mean(axis=0)
-    offset[solver.speed_mask] = offset[solver.speed_mask].mean()  # one reference speed
-    scale = np.where(solver.speed_mask, np.maximum(np.abs(offset), 1.0),
-                     np.maximum(np.abs(nodes).max(axis=0), min_twist_scale))
-    return scale, offset
-
-
-def scaled_unknowns(solver: SteadySolver, nodes: np.ndarray, p: np.ndarray, mesh: np.ndarray,
-                    min_twist_scale: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
-    """``(w, p_nlp)`` of the steady NLP for node values ``nodes`` (K, d + 1, ny) on ``mesh``."""
-    scale, offset = unknown_scaling(solver, nodes, min_twist_scale)
-    w = ((np.asarray(nodes, dtype=float).reshape(-1, solver.colloc.ny) - offset) / scale).ravel()
-    return w, np.concatenate([p, scale, offset, mesh])
-
-
-def _solve_on_mesh(solver: SteadySolver, p: np.ndarray, profile: _Profile, mesh: np.ndarray,
-                   rough: bool = False, min_twist_scale: float = 1e-4) -> dict:
+def solve_on_mesh(solver: SteadySolver, p: np.ndarray, profile: Profile, mesh: np.ndarray,
+                  rough: bool = False, min_twist_scale: float = 1e-4) -> MeshSolution:
     """One IPOPT solve on a given mesh, from the profile as guess (``rough``: loose tolerance);
-    unknowns scaled by :func:`scaled_unknowns`."""
+    unknowns scaled by :meth:`SteadySolver.scaling`."""
     colloc = solver.colloc
     nodes = profile.at(colloc.nodes(mesh).ravel()).reshape(colloc.intervals, colloc.degree + 1, colloc.ny)
-    w0, p_nlp = scaled_unknowns(solver, nodes, p, mesh, min_twist_scale)
+    w0, p_nlp = solver.scaled(nodes, p, mesh, min_twist_scale=min_twist_scale)
     nlpsol = solver.rough if rough else solver.solver
     sol = nlpsol(x0=w0, p=p_nlp, lbg=0, ubg=0)
     stats = nlpsol.stats()
     w = np.asarray(sol["x"]).ravel()
     residual = float(np.max(np.abs(np.asarray(sol["g"]))))
-    y_nodes = node_values(solver, w, p_nlp)
+    y_nodes = solver.node_values(w, p_nlp)
     rotating = bool(np.all(y_nodes[:, -1] > 0))  # the load angle must advance (it is the variable)
-    return {
-        "w": w,
-        "p_nlp": p_nlp,
-        "y_nodes": y_nodes.ravel(),
-        "residual": residual,
-        "converged": bool(stats["success"]) and residual <= (1e5 if rough else 100) * solver.tol
+    return MeshSolution(
+        w=w, p_nlp=p_nlp, y_nodes=y_nodes.ravel(), residual=residual,
+        converged=bool(stats["success"]) and residual <= (1e5 if rough else 100) * solver.residual_floor
         and bool(np.all(np.isfinite(w))) and rotating,
-        "status": str(stats["return_status"]),
-        "iterations": int(stats["iter_count"]),
-    }
-
-
-def node_values(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray) -> np.ndarray:
-    """Node values ``offset + scale * w``, shape (K (d + 1), ny)."""
-    ny, n_p = solver.colloc.ny, p_nlp.size - 2 * solver.colloc.ny - solver.colloc.intervals - 1
-    scale, offset = p_nlp[n_p:n_p + ny], p_nlp[n_p + ny:n_p + 2 * ny]
-    return offset + np.asarray(w).reshape(-1, ny) * scale
+        status=str(stats["return_status"]), iterations=int(stats["iter_count"]))
 
 
 def floquet_multipliers(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray, blocks=None) -> np.ndarray:
@@ -490,16 +504,20 @@ def floquet_multipliers(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray, 
     return solver.colloc.monodromy_multipliers(j_res, j_end)
 
 
-def _post_process(model, solver, p, mesh, sol, iterations, solve_time, outputs: bool = True) -> PeriodicOrbit:
-    """The orbit's results; with ``outputs=False`` (branch points) the waveforms hold only the
-    load speed and, flexible, the output twist, not every model output (torques, accelerations).
-    ``sol`` may hold the ``period`` and the Floquet ``blocks`` at its ``w`` (the branch corrector's
-    last evaluation); else they are evaluated here."""
+def periodic_orbit(model: EngineModel, solver: SteadySolver, p: np.ndarray, mesh: np.ndarray, sol: MeshSolution,
+                   iterations: int, solve_time: float, outputs: bool = True) -> PeriodicOrbit:
+    """The :class:`PeriodicOrbit` of a solution on ``mesh`` at the parameters ``p``.
+
+    With ``outputs=False`` (branch points) the waveforms hold only the load speed and, flexible,
+    the output twist, not every model output (torques, accelerations). The period and the
+    Floquet blocks come from ``sol`` where it has them, else they are evaluated here.
+    """
     colloc = solver.colloc
-    w, p_nlp, y_nodes = sol["w"], sol["p_nlp"], sol["y_nodes"]
-    period = sol["period"] if "period" in sol else float(solver.period(w, p_nlp))
+    w, p_nlp, y_nodes = sol.w, sol.p_nlp, sol.y_nodes
+    period = sol.period if sol.period is not None else float(solver.period(w, p_nlp))
+    values = colloc.node_values(y_nodes)
     s, y = colloc.evaluate(y_nodes, mesh, SAMPLES_PER_INTERVAL)
-    times = _cumulative_time(colloc, y_nodes, mesh)
+    times = orbits.cumulative_time(colloc.scheme, values[:, :, -1], mesh, SAMPLES_PER_INTERVAL)
     if mesh[0] != 0.0:  # the flexible mesh starts at a kink a little off 0: report from 0 to 720 deg
         s, y, times = _from_zero(colloc, y_nodes, mesh, s, y, times, period)
     if outputs:
@@ -508,23 +526,22 @@ def _post_process(model, solver, p, mesh, sol, iterations, solve_time, outputs: 
         signals = {"speed": y[:, -1]}
         if model.kind == "flexible":
             signals[f"twist_{model.cylinders}_load"] = y[:, model.cylinders - 1]
-    values = colloc.node_values(y_nodes)
     if model.kind == "flexible":
-        (speed_min, speed_max), (twist_low, twist_high) = _extremes(colloc, values[:, :, -1],
-                                                                    values[:, :, model.cylinders - 1])
+        (speed_min, speed_max), (twist_low, twist_high) = orbits.extremes(colloc.scheme, values[:, :, -1],
+                                                                          values[:, :, model.cylinders - 1])
         twist_max = max(abs(twist_low), abs(twist_high))
     else:
-        [(speed_min, speed_max)] = _extremes(colloc, values[:, :, -1])
+        [(speed_min, speed_max)] = orbits.extremes(colloc.scheme, values[:, :, -1])
         twist_max = 0.0
     mean_speed = CYCLE / period
     try:
-        multipliers = floquet_multipliers(solver, w, p_nlp, sol.get("blocks"))
+        multipliers = floquet_multipliers(solver, w, p_nlp, sol.blocks)
     except np.linalg.LinAlgError:
         multipliers = np.array([np.nan])
     stable = bool(np.all(np.abs(multipliers) < 1.0)) if np.all(np.isfinite(multipliers)) else False
     waveforms = {"crank_angle_deg": np.degrees(s), "time_s": times, **signals}
     return PeriodicOrbit(
-        converged=sol["converged"],
+        converged=sol.converged,
         mean_speed=mean_speed,
         period=period,
         speed_min=speed_min,
@@ -533,9 +550,9 @@ def _post_process(model, solver, p, mesh, sol, iterations, solve_time, outputs: 
         twist_max=twist_max,
         stable=stable,
         floquet_multipliers=multipliers,
-        status=sol["status"],
+        status=sol.status,
         iterations=iterations,
-        max_residual=sol["residual"],
+        max_residual=sol.residual,
         solve_time=solve_time,
         intervals=colloc.intervals,
         degree=colloc.degree,
@@ -547,7 +564,7 @@ def _post_process(model, solver, p, mesh, sol, iterations, solve_time, outputs: 
         orbit_s=s,
         orbit_y=y,
         mesh=mesh,
-        node_values=colloc.node_values(y_nodes),
+        node_values=values,
     )
 
 
@@ -565,131 +582,8 @@ def _from_zero(colloc, y_nodes, mesh, s, y, times, period):
     return s_new[keep], y_new[keep], t_new[keep]
 
 
-def _extremes(colloc: PeriodicCollocation, *states: np.ndarray) -> list[tuple[float, float]]:
-    """(min, max) over the cycle of each orbit state (node values (K, d + 1)): the best peaks of
-    :func:`extrema`, all refined at once."""
-    base = [nodes @ colloc.scheme.uniform_interpolation(EXTREMA_SAMPLES) for nodes in states]
-    cases = [(nodes, dense, sign) for nodes, dense in zip(states, base) for sign in (-1.0, 1.0)]
-    starts = [_peak_starts(colloc, sign * dense) for _, dense, sign in cases]
-    values, _ = _refine_peaks(colloc.scheme, np.concatenate([sign * nodes[k] for (nodes, _, sign), (k, _) in zip(cases, starts)]),
-                              np.concatenate([tau for _, tau in starts]))
-    ends = np.cumsum([k.size for k, _ in starts])
-    best = [sign * float(np.max(v)) for (_, _, sign), v in zip(cases, np.split(values, ends[:-1]))]
-    return [(best[2 * j], best[2 * j + 1]) for j in range(len(states))]
-
-
-EXTREMA_SAMPLES = 64  # per interval, the dense sampling that finds the candidate peaks
-
-
-def _peak_starts(colloc: PeriodicCollocation, dense: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Starts (interval, tau) of the peak refinement for the samples ``dense`` (K, m) of one
-    state (signed: peaks are maxima): every local maximum within 1 % of the range of the best;
-    one on an interval start also from the end of the interval before (it may belong to that
-    peak), after the others."""
-    m = dense.shape[1]
-    flat = dense.ravel()
-    spread = flat.max() - flat.min()
-    ring = np.concatenate([flat[-1:], flat, flat[:1]])  # periodic neighbours
-    peaks = (flat >= ring[:-2]) & (flat >= ring[2:]) & (flat >= flat.max() - 0.01 * spread)
-    k, i = np.divmod(np.flatnonzero(peaks), m)
-    wrap = i == 0
-    return (np.concatenate([k, (k[wrap] - 1) % colloc.intervals]),
-            np.concatenate([i / m, np.ones(np.count_nonzero(wrap))]))
-
-
-def extrema(colloc: PeriodicCollocation, nodes: np.ndarray, sign: float, tie: float = 1e-9) -> list[tuple[float, int, float]]:
-    """Global maximum (``sign`` = 1) or minimum (-1) of one orbit state on its collocation polynomials.
-
-    ``nodes`` (K, d + 1) are the state's node values. The candidates of a dense sampling (64
-    points per interval) are refined by Newton's method on the interval polynomial, so the
-    extreme is exact to rounding. Every peak within ``tie`` (relative) of the best is returned
-    (a symmetric engine has several equal ones), best first, as ``(value, k, tau)``: the
-    value, the interval and the local coordinate in [0, 1].
-    """
-    dense = sign * (nodes @ colloc.scheme.uniform_interpolation(EXTREMA_SAMPLES))  # (K, m): interval starts only
-    spread = dense.max() - dense.min()
-    starts_k, starts_tau = _peak_starts(colloc, dense)
-    values, taus = _refine_peaks(colloc.scheme, sign * nodes[starts_k], starts_tau)
-    # a peak refined from an interval start and from the end of the interval before: the higher
-    # (the first on a tie)
-    n_peaks = int(np.count_nonzero(starts_tau < 1.0))  # the starts from the interval ends come last
-    wrap = np.flatnonzero(starts_tau[:n_peaks] == 0.0)
-    best = np.arange(n_peaks)
-    higher = values[n_peaks:] > values[wrap]
-    best[wrap[higher]] = n_peaks + np.flatnonzero(higher)
-    found = [(float(values[b]), float(taus[b]), int(starts_k[b])) for b in best]
-    found.sort(key=lambda r: -r[0])
-    best = found[0][0]
-    tol = tie * max(abs(best), spread, 1e-300)
-    out: list[tuple[float, int, float]] = []
-    for value, tau, k in found:
-        if best - value > tol:
-            break
-        position = k + tau
-        if all(min(abs(position - (kk + tt)), colloc.intervals - abs(position - (kk + tt))) > 1e-6 for _, kk, tt in out):
-            out.append((sign * value, k, tau))
-    return out
-
-
-def _refine_peaks(scheme, values: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(value, tau)`` of the maxima of the interval polynomials through ``values`` (n, d + 1)
-    near ``tau`` (n,): Newton's method on each, clipped to [0, 1], all at once."""
-    # (n, d + 1), highest power first; row by row, as one vector-matrix product each, so that
-    # the coefficients (and the order of tied peaks) do not depend on how many are refined
-    poly = np.array([v @ scheme.monomial for v in values]).reshape(len(values), -1)
-    degree = poly.shape[1] - 1
-    d1 = poly[:, :-1] * np.arange(degree, 0, -1)
-    d2 = d1[:, :-1] * np.arange(degree - 1, 0, -1)
-    tau = np.array(tau, dtype=float)
-    active = np.ones(tau.size, dtype=bool)
-    for _ in range(20):
-        slope, curvature = _horner(d1, tau), _horner(d2, tau)
-        active &= ~(curvature >= 0)  # not concave: a corner peak on a boundary, or flat; keep the sample
-        if not active.any():
-            break
-        step = np.zeros_like(tau)
-        step[active] = -slope[active] / curvature[active]
-        tau[active] = np.clip(tau[active] + step[active], 0.0, 1.0)
-        active &= ~((np.abs(step) < 1e-14) | (tau == 0.0) | (tau == 1.0))
-    return _horner(poly, tau), tau
-
-
-def _horner(coefficients: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Row-wise ``polyval``: the polynomials (n, m) (highest power first) at ``x`` (n,)."""
-    y = np.zeros_like(x)
-    for c in coefficients.T:
-        y = y * x + c
-    return y
-
-
 def _full_states(model: EngineModel, s: np.ndarray, y: np.ndarray) -> np.ndarray:
     if model.kind == "rigid":
         return np.vstack([s, y[:, 0]])
     n = model.cylinders
     return np.vstack([s[None, :] + y[:, :n].T, s[None, :], y[:, n:].T])
-
-
-@lru_cache(maxsize=8)
-def _partial_quadrature(scheme, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """8-point Gauss rules on [0, i/m], i = 1..m: the interval basis at their points (d + 1, m * 8),
-    the Gauss points and weights on [-1, 1] and the upper limits i/m (computed once, read-only)."""
-    gx, gw = np.polynomial.legendre.leggauss(8)
-    upper = np.arange(1, m + 1) / m  # partial integrals over [0, i/m], i = 1..m
-    q = (upper[:, None] * (gx[None, :] + 1) / 2).ravel()
-    out = (scheme.interpolation(q), gx, gw, upper)
-    for a in out:
-        a.flags.writeable = False
-    return out
-
-
-def _cumulative_time(colloc: PeriodicCollocation, y_nodes: np.ndarray, mesh: np.ndarray) -> np.ndarray:
-    """t(s) at the sample points by Gauss quadrature of 1/omega_L on the collocation polynomials."""
-    omega_nodes = colloc.node_values(y_nodes)[:, :, -1]  # (K, d + 1)
-    m = SAMPLES_PER_INTERVAL
-    basis, gx, gw, upper = _partial_quadrature(colloc.scheme, m)
-    omega = omega_nodes @ basis  # (K, m * 8)
-    partial = (gw[None, None, :] / omega.reshape(colloc.intervals, m, gx.size)).sum(axis=2) * upper[None, :] / 2
-    partial *= np.diff(mesh)[:, None]
-    starts = np.concatenate([[0.0], np.cumsum(partial[:, -1])])
-    times = np.concatenate([starts[:-1, None], starts[:-1, None] + partial[:, :-1]], axis=1).ravel()
-    return np.append(times, starts[-1])

@@ -16,8 +16,7 @@ from __future__ import annotations
 
 import difflib
 import time
-from dataclasses import dataclass
-from functools import lru_cache
+from dataclasses import dataclass, field
 from typing import Sequence
 
 import casadi as ca
@@ -27,6 +26,8 @@ from ..config import Config
 from ..errors import ConvergenceError, InputError
 from ..models import EngineModel, build_model
 from ..results import PeriodicOrbit, Sensitivities
+from ..physics.cycle import CYCLE
+from . import orbit as orbits
 from . import periodic
 
 OUTPUTS = ("mean_speed", "period", "speed_min", "speed_max", "cyclic_irregularity", "twist_max")
@@ -42,22 +43,31 @@ class _Adjoint:
     period: ca.Function  # (w, p, rest) -> (T, dT/dw, dT/dp)
     linsol: ca.Linsol
     symbols: tuple  # (w, p, rest, g) for the reverse sweeps
+    reverse_sweeps: dict = field(default_factory=dict, repr=False)
 
-    @lru_cache(maxsize=16)
     def reverse(self, columns: int) -> ca.Function:
-        """(w, p, rest, lam) -> (dG/dp)^T lam for ``columns`` adjoint vectors."""
-        w, p, rest, g = self.symbols
-        lam = ca.MX.sym("lam", w.size1(), columns)
-        return ca.Function("residual_reverse", [w, p, rest, lam], [ca.jtimes(g, p, lam, True)])
+        """(w, p, rest, lam) -> (dG/dp)^T lam for ``columns`` adjoint vectors (built once per count)."""
+        if columns not in self.reverse_sweeps:
+            w, p, rest, g = self.symbols
+            lam = ca.MX.sym("lam", w.size1(), columns)
+            self.reverse_sweeps[columns] = ca.Function("residual_reverse", [w, p, rest, lam], [ca.jtimes(g, p, lam, True)])
+        return self.reverse_sweeps[columns]
 
 
-@lru_cache(maxsize=16)
 def _adjoint(solver: periodic.SteadySolver, n_p: int) -> _Adjoint:
+    """The adjoint's pieces for ``solver`` (built once, kept on it)."""
+    key = ("adjoint", n_p)
+    if key not in solver.cache:
+        solver.cache[key] = _build_adjoint(solver, n_p)
+    return solver.cache[key]
+
+
+def _build_adjoint(solver: periodic.SteadySolver, n_p: int) -> _Adjoint:
     colloc = solver.colloc
     fns = colloc.nlp_functions(n_p)
     w = ca.MX.sym("w", colloc.n_unknowns)
     p = ca.MX.sym("p", n_p)
-    rest = ca.MX.sym("rest", fns["g"].size1_in(1) - n_p)  # scale, offset, mesh
+    rest = ca.MX.sym("rest", solver.layout.size - n_p)  # scale, offset, mesh: the rest of the layout
     p_nlp = ca.vertcat(p, rest)
     t = fns["period"](w, p_nlp)
     return _Adjoint(
@@ -106,7 +116,7 @@ class _Candidates:
         colloc = self.colloc
         width = (colloc.degree + 1) * colloc.ny
         columns = []
-        for value, k, tau in periodic.extrema(colloc, self.nodes[:, :, state], sign):
+        for value, k, tau in orbits.extrema(colloc.scheme, self.nodes[:, :, state], sign):
             grad = np.zeros(colloc.n_unknowns)
             first = k * width + state
             grad[first:first + width:colloc.ny] = colloc.scheme.interpolation(np.array([tau]))[:, 0] * self.scale[state]
@@ -127,7 +137,7 @@ def _combine(name: str, parts: dict, model: EngineModel) -> tuple[float, np.ndar
     t, dt = parts["period"]
     if name == "period":
         return t, dt, dt
-    mean, d_mean = periodic.CYCLE / t, -periodic.CYCLE / t**2 * dt
+    mean, d_mean = CYCLE / t, -CYCLE / t**2 * dt
     if name == "mean_speed":
         return mean, d_mean, d_mean
     if name in ("speed_max", "speed_min", "twist_max"):
@@ -191,10 +201,12 @@ def sensitivity(
     n_p = p.size
     adj = _adjoint(solver, n_p)
     colloc = solver.colloc
-    w, p_nlp = periodic.scaled_unknowns(solver, orbit.node_values, p, np.asarray(orbit.mesh))
-    nodes = colloc.node_values(periodic.node_values(solver, w, p_nlp).ravel())
-    cand = _Candidates(colloc, p_nlp[n_p:n_p + colloc.ny], nodes, n_p)
-    period, dt_dw, dt_dp = adj.period(w, p_nlp[:n_p], p_nlp[n_p:])
+    w, p_nlp = solver.scaled(orbit.node_values, p, np.asarray(orbit.mesh))
+    nlp = solver.layout.unpack(p_nlp)
+    nodes = colloc.node_values(solver.node_values(w, p_nlp).ravel())
+    cand = _Candidates(colloc, nlp.scale, nodes, n_p)
+    rest = p_nlp[n_p:]  # scale, offset, mesh
+    period, dt_dw, dt_dp = adj.period(w, nlp.p, rest)
     columns = {"period": [cand.add(float(period), np.asarray(dt_dw).ravel(), np.asarray(dt_dp).ravel())]}
     wanted = set(outputs) | ({"speed_max", "speed_min"} if "cyclic_irregularity" in outputs else set())
     for name, sign in (("speed_max", 1.0), ("speed_min", -1.0)):
@@ -212,7 +224,7 @@ def sensitivity(
     lam = np.asarray(adj.linsol.solve(jac, ca.DM(rhs), True))
     residual = rhs - np.asarray(ca.mtimes(jac.T, ca.DM(lam)))
     lam += np.asarray(adj.linsol.solve(jac, ca.DM(residual), True))  # one step of refinement
-    total = np.column_stack(cand.grad_p) - np.asarray(adj.reverse(rhs.shape[1])(w, p_nlp[:n_p], p_nlp[n_p:], lam))
+    total = np.column_stack(cand.grad_p) - np.asarray(adj.reverse(rhs.shape[1])(w, nlp.p, rest, lam))
     total, values = total.T, np.array(cand.values)  # rows: candidates
     parts = {"period": (float(period), total[columns["period"][0]])}
     for name in ("speed_max", "twist_max"):

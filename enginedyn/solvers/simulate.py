@@ -19,7 +19,7 @@ _SAMPLES_PER_CALL = 500
 
 
 @lru_cache(maxsize=32)
-def _integrator(functions, dt: float, samples: int, rtol: float, atol: float) -> ca.Function:
+def cvodes_integrator(functions, dt: float, samples: int, rtol: float, atol: float) -> ca.Function:
     """CVODES over ``samples`` output steps of ``dt``; built once per model structure and grid."""
     dae = {"x": functions.x, "p": functions.p, "ode": functions.rhs(functions.x, functions.p)}
     grid = [dt * (k + 1) for k in range(samples)]
@@ -87,7 +87,7 @@ def simulate(
     try:
         while done < steps:
             n = min(_SAMPLES_PER_CALL, steps - done)
-            integrator = _integrator(model.functions, float(dt), n, rtol, atol)
+            integrator = cvodes_integrator(model.functions, float(dt), n, rtol, atol)
             try:
                 xs = np.asarray(integrator(x0=x, p=model.p0)["xf"])
             except RuntimeError as exc:

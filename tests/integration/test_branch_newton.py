@@ -9,6 +9,8 @@ the tangent use) and against the steady solver's own ``blocks`` and ``period``.
 
 from __future__ import annotations
 
+import dataclasses
+
 from pathlib import Path
 
 import casadi as ca
@@ -16,8 +18,7 @@ import numpy as np
 import pytest
 
 from enginedyn import build_model, load_config, steady_state
-from enginedyn.solvers import continuation as continuation_module
-from enginedyn.solvers import periodic
+from enginedyn.solvers import branch_tracer, orbit, periodic
 
 ROOT = Path(__file__).resolve().parents[2]
 P_EFF = "operating_point.mean_effective_pressure"
@@ -27,7 +28,7 @@ P_EFF = "operating_point.mean_effective_pressure"
 def tracer_and_point(request):
     model = build_model(load_config(ROOT / "configs" / f"{request.param}.yaml"))
     orbit = steady_state(model, parameters={P_EFF: 6e5})
-    tracer = continuation_module._Tracer(model, P_EFF, 5e5, 7e5)
+    tracer = branch_tracer.Tracer(model, P_EFF, 5e5, 7e5)
     return model, tracer, tracer.point_from_orbit(orbit, 0.5)
 
 
@@ -35,8 +36,8 @@ def _perturbed(tracer, point, seed=0):
     """(z, q) of a branch system near the point, with a random arclength direction."""
     rng = np.random.default_rng(seed)
     t_w = rng.standard_normal(point.w.size)
-    q = tracer.branch.p_nlp(tracer.p_base, tracer.e, tracer.scale, tracer.offset, point.mesh, point.w, point.u,
-                            t_w, 0.6)
+    q = tracer.branch.layout.pack(tracer.p_base, tracer.e, tracer.scale, tracer.offset, point.mesh, point.w, point.u,
+                                  t_w, 0.6)
     z = np.append(point.w + 1e-4 * rng.standard_normal(point.w.size), point.u + 1e-3)
     return z, q
 
@@ -64,11 +65,11 @@ def test_branch_point_multipliers_and_period_from_the_corrector(tracer_and_point
     result = tracer.correct(point.w, point.u, np.zeros(n_w), 1.0, point.mesh)  # the point itself
     assert result is not None
     sol, u = result
-    assert "blocks" in sol and "period" in sol
+    assert sol.blocks is not None and sol.period is not None
     p = tracer.parameters(u)
-    ours = periodic._post_process(model, tracer.steady, p, point.mesh, sol, 0, 0.0, outputs=False)
-    plain = {k: v for k, v in sol.items() if k not in ("blocks", "period")}
-    ref = periodic._post_process(model, tracer.steady, p, point.mesh, plain, 0, 0.0, outputs=False)
+    ours = periodic.periodic_orbit(model, tracer.steady, p, point.mesh, sol, 0, 0.0, outputs=False)
+    plain = dataclasses.replace(sol, blocks=None, period=None)
+    ref = periodic.periodic_orbit(model, tracer.steady, p, point.mesh, plain, 0, 0.0, outputs=False)
     assert ours.period == pytest.approx(ref.period, rel=1e-14)
     np.testing.assert_allclose(ours.floquet_multipliers, ref.floquet_multipliers, rtol=0, atol=1e-12)
     assert (ours.speed_min, ours.speed_max, ours.twist_max) == (ref.speed_min, ref.speed_max, ref.twist_max)
@@ -79,6 +80,6 @@ def test_batched_extremes_equal_extrema(tracer_and_point):
     colloc = tracer.steady.colloc
     nodes = np.asarray(point.orbit.node_values)
     states = [nodes[:, :, i] for i in range(colloc.ny)]
-    for state, (low, high) in zip(states, periodic._extremes(colloc, *states)):
-        assert low == periodic.extrema(colloc, state, -1.0)[0][0]
-        assert high == periodic.extrema(colloc, state, 1.0)[0][0]
+    for state, (low, high) in zip(states, orbit.extremes(colloc.scheme, *states)):
+        assert low == orbit.extrema(colloc.scheme, state, -1.0)[0][0]
+        assert high == orbit.extrema(colloc.scheme, state, 1.0)[0][0]

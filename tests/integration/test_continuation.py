@@ -23,8 +23,7 @@ import pytest
 
 from enginedyn import InputError, build_model, continuation, load_config, simulate, steady_state
 from enginedyn.results import Branch
-from enginedyn.solvers import continuation as continuation_module
-from enginedyn.solvers import periodic
+from enginedyn.solvers import branch_tracer, periodic
 from tests.cli_helpers import one_line, run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -264,7 +263,7 @@ def test_stability_confirmed_by_time_integration(soft_branch, soft_lower):
 
 def _count_calls(mp: pytest.MonkeyPatch) -> dict[str, int]:
     calls = {"step": 0, "steady": 0}
-    step, steady = continuation_module._Tracer.step, periodic.steady_state
+    step, steady = branch_tracer.Tracer.step, periodic.steady_state
 
     def counted_step(self, *args, **kwargs):
         calls["step"] += 1
@@ -274,7 +273,7 @@ def _count_calls(mp: pytest.MonkeyPatch) -> dict[str, int]:
         calls["steady"] += 1
         return steady(*args, **kwargs)
 
-    mp.setattr(continuation_module._Tracer, "step", counted_step)
+    mp.setattr(branch_tracer.Tracer, "step", counted_step)
     mp.setattr(periodic, "steady_state", counted_steady)
     return calls
 

@@ -48,14 +48,18 @@ def _case(path, truth=TRUTH):
 def _monte_carlo(path, *, noise=NOISE, cycles=4, seeds=SEEDS, antithetic=False, truth=TRUTH, tooth_deg=TOOTH_DEG):
     config, model, orbit, colloc, beta0 = _case(path, truth)
     estimates, covered, pairs = [], [], []
+    previous = None  # each fit starts from the one before (same trace layout)
     for seed in seeds:
-        columns = synthetic_trace(orbit, colloc, cycles=cycles, noise_rel=noise, tooth_error_deg=tooth_deg, seed=seed)
+        columns = synthetic_trace(orbit, cycles=cycles, noise_rel=noise, tooth_error_deg=tooth_deg, seed=seed)
         runs = [columns]
         if antithetic:
             tooth, white = columns["draws"]
-            runs.append(synthetic_trace(orbit, colloc, cycles=cycles, noise_rel=noise, tooth_error_deg=tooth_deg,
+            runs.append(synthetic_trace(orbit, cycles=cycles, noise_rel=noise, tooth_error_deg=tooth_deg,
                                         draws=(-tooth, -white)))
-        results = [identify_misfire(config, validate_trace(run), tooth_error_deg=tooth_deg) for run in runs]
+        results = []
+        for run in runs:
+            previous = identify_misfire(config, validate_trace(run), tooth_error_deg=tooth_deg, guess=previous)
+            results.append(previous)
         assert all(r.converged for r in results)
         values = [np.append(r.misfire, r.load_torque) for r in results]
         estimates.append(values[0])
@@ -121,9 +125,10 @@ def test_in_gear_the_intervals_are_honest_and_say_so():
     truth, and the result says the levels cannot be told apart."""
     config, model, orbit, colloc, beta0 = _case(RIGID_IN_GEAR)
     hits, warned = [], []
+    result = None
     for seed in range(20):
-        columns = synthetic_trace(orbit, colloc, cycles=4, noise_rel=NOISE, tooth_error_deg=TOOTH_DEG, seed=seed)
-        result = identify_misfire(config, validate_trace(columns), tooth_error_deg=TOOTH_DEG)
+        columns = synthetic_trace(orbit, cycles=4, noise_rel=NOISE, tooth_error_deg=TOOTH_DEG, seed=seed)
+        result = identify_misfire(config, validate_trace(columns), tooth_error_deg=TOOTH_DEG, guess=result)
         hits.append([lo <= t <= hi for (lo, hi), t in zip([*result.misfire_ci95, result.load_torque_ci95], (*TRUTH, beta0))])
         warned.append(not result.distinguishable and any("cannot tell" in w for w in result.warnings))
     assert np.mean(hits, axis=0).min() >= 0.9
@@ -140,7 +145,7 @@ def test_rigid_mean_speed_depends_on_the_total_misfire_only_yet_levels_are_ident
     _, model_b, orbit_b, colloc_b, _ = _case(RIGID_IDLE, other)
     assert orbit_b.mean_speed == pytest.approx(orbit_a.mean_speed, rel=1e-5)
     assert abs(orbit_b.speed_min - orbit_a.speed_min) > 0.1  # but not the waveform
-    columns = synthetic_trace(orbit_b, colloc_b, cycles=4, noise_rel=NOISE, tooth_error_deg=TOOTH_DEG, seed=7)
+    columns = synthetic_trace(orbit_b, cycles=4, noise_rel=NOISE, tooth_error_deg=TOOTH_DEG, seed=7)
     result = identify_misfire(config, validate_trace(columns), tooth_error_deg=TOOTH_DEG)
     for (lo, hi), t in zip(result.misfire_ci95, other):
         assert lo <= t <= hi
@@ -149,7 +154,7 @@ def test_rigid_mean_speed_depends_on_the_total_misfire_only_yet_levels_are_ident
 
 def test_one_cycle_trace_estimates_the_noise_from_the_residuals():
     config, model, orbit, colloc, beta0 = _case(RIGID_IDLE)
-    columns = synthetic_trace(orbit, colloc, cycles=1, noise_rel=NOISE, tooth_error_deg=0.0, seed=3)
+    columns = synthetic_trace(orbit, cycles=1, noise_rel=NOISE, tooth_error_deg=0.0, seed=3)
     result = identify_misfire(config, validate_trace(columns), tooth_error_deg=0.0)
     assert result.noise_std == pytest.approx(NOISE * orbit.mean_speed, rel=0.2)
     assert result.converged and math.isfinite(result.load_torque)

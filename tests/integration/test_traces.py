@@ -51,11 +51,11 @@ def test_sensor_model_keeps_time_and_angle_exact(idle_orbit):
     orbit, colloc = idle_orbit
     wheel = CrankWheel.parse("60-2")
     assert (wheel.teeth, math.degrees(wheel.pitch)) == (58, 6.0)
-    trace = synthetic_trace(orbit, colloc, cycles=3, tooth_error_deg=0.1, seed=1)
+    trace = synthetic_trace(orbit, cycles=3, tooth_error_deg=0.1, seed=1)
     assert trace["speed_rad_s"].size == 3 * 116 + 1
     total = math.radians(trace["crank_angle_deg"][-1]) / trace["time_s"][-1]
     assert total == pytest.approx(orbit.mean_speed, rel=1e-12)
-    ideal = synthetic_trace(orbit, colloc, cycles=1)
+    ideal = synthetic_trace(orbit, cycles=1)
     # the step 6 -> 12 deg: time by the trapezoidal rule on 2001 points of the orbit's polynomials
     angle = np.radians(np.linspace(6.0, 12.0, 2001))
     speed = colloc.interpolate(np.asarray(orbit.node_values).ravel(), np.asarray(orbit.mesh), angle)[:, -1]
@@ -108,7 +108,7 @@ def test_text_in_a_number_column_names_the_line(tmp_path):
 def test_mdf4_trace_reads_like_csv(tmp_path, idle_orbit):
     pytest.importorskip("asammdf")
     orbit, colloc = idle_orbit
-    cols = synthetic_trace(orbit, colloc, cycles=2, noise_rel=1e-3, seed=4)
+    cols = synthetic_trace(orbit, cycles=2, noise_rel=1e-3, seed=4)
     columns = {k: cols[k] for k in ("crank_angle_deg", "speed_rad_s", "time_s")}
     a, b = read_trace(write_trace(tmp_path / "t.csv", columns)), read_trace(write_trace(tmp_path / "t.mf4", columns))
     assert np.allclose(a.speed_rad_s, b.speed_rad_s, rtol=1e-9) and np.allclose(a.time_s, b.time_s, atol=1e-12)

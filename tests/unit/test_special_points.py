@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from enginedyn.results import PeriodicOrbit
-from enginedyn.solvers.continuation import _crossing, _unstable
+from enginedyn.solvers.special_points import crossing, unstable
 
 
 def _orbit(*multipliers):
@@ -21,8 +21,8 @@ def _orbit(*multipliers):
 ])
 def test_crossing_type_and_test_function(before, after, kind, value_after):
     a, b = _orbit(*before), _orbit(*after)
-    assert _unstable(a) == 0 and _unstable(b) >= 1
-    found, test = _crossing(a, b)
+    assert unstable(a) == 0 and unstable(b) >= 1
+    found, test = crossing(a, b)
     assert found == kind
     assert test(b) == pytest.approx(value_after, abs=1e-12)
     assert test(a) < 0 < test(b)  # the secant iteration brackets the crossing
@@ -31,18 +31,18 @@ def test_crossing_type_and_test_function(before, after, kind, value_after):
 def test_a_closed_branch_is_recognized_when_it_comes_round_again():
     """Points round a circle in (value, mean speed): the first point of the second lap lies on
     the first lap's segment; an S-shaped branch (folds, no return) never does."""
-    from enginedyn.solvers.continuation import _revisited
+    from enginedyn.solvers.special_points import revisited
 
     def points(curve):
         return [{"value": v, "mean_speed": w, "twist_max": 0.0, "speed_min": w} for v, w in curve]
 
     angles = np.linspace(0.0, 2.6 * np.pi, 60)
     circle = points(zip(np.cos(angles), np.sin(angles)))
-    first_return = next(n for n in range(3, 61) if _revisited(circle[:n]) is not None)
+    first_return = next(n for n in range(3, 61) if revisited(circle[:n]) is not None)
     assert 2 * np.pi < angles[first_return - 1] < 2 * np.pi + 0.3
     s = np.linspace(-2.0, 2.0, 80)
     s_curve = points(zip(s**3 - 2 * s, s))
-    assert all(_revisited(s_curve[:n]) is None for n in range(3, 81))
+    assert all(revisited(s_curve[:n]) is None for n in range(3, 81))
 
 
 def test_points_on_two_meshes_are_compared_as_functions():
@@ -53,7 +53,8 @@ def test_points_on_two_meshes_are_compared_as_functions():
     import casadi as ca
 
     from enginedyn.solvers.collocation import PeriodicCollocation
-    from enginedyn.solvers.continuation import _distance, _Point, _resampled
+    from enginedyn.solvers.branch_tracer import Point, distance
+    from enginedyn.solvers.orbit import resampled
 
     s, y_ref, y_dev, p = ca.SX.sym("s"), ca.SX.sym("y_ref", 2), ca.SX.sym("y_dev", 2), ca.SX.sym("p")
     ode = ca.Function("ode", [s, y_ref, y_dev, p], [y_dev, 1.0])
@@ -65,13 +66,13 @@ def test_points_on_two_meshes_are_compared_as_functions():
     cubic = lambda x: np.column_stack([0.3 + 0.01 * x ** 3 - 0.2 * x, 1.0 - 0.05 * x ** 2])
     w_a = cubic(colloc.nodes(mesh_a).ravel()).ravel()
     w_b_exact = cubic(colloc.nodes(mesh_b).ravel()).ravel()
-    w_b = _resampled(colloc, w_a, mesh_a, mesh_b)
+    w_b = resampled(colloc.scheme, w_a, mesh_a, mesh_b)
     # the cubic is not periodic: compare away from the wrap (the last interval of b reaches past 4 pi)
     inside = colloc.nodes(mesh_b).ravel() < 4 * np.pi
     assert np.max(np.abs((w_b - w_b_exact).reshape(-1, 2)[inside])) < 1e-12
-    a = _Point(w=w_a, u=0.5, mesh=mesh_a, orbit=None, colloc=colloc)
-    b = _Point(w=w_b, u=0.5, mesh=mesh_b, orbit=None, colloc=colloc)
-    assert _distance(a, b) < 1e-12
+    a = Point(w=w_a, u=0.5, mesh=mesh_a, orbit=None, colloc=colloc)
+    b = Point(w=w_b, u=0.5, mesh=mesh_b, orbit=None, colloc=colloc)
+    assert distance(a, b) < 1e-12
     index_by_index = np.sqrt(np.mean((w_b - w_a) ** 2))
     assert index_by_index > 1e-2
 
@@ -110,17 +111,17 @@ NARROW_S = [
 ]
 
 
-def test_a_narrow_s_curve_is_not_a_closed_loop():
+def test_a_narrow_s_curve_is_not_aclosed_loop():
     """The third strand of a narrow S passes within a tenth of a step of its first strand for one
     point: that point counts as a return, but a closed loop needs three in a row."""
-    from enginedyn.solvers.continuation import RETURNS_TO_CLOSE, _closed_loop, _revisited
+    from enginedyn.solvers.special_points import RETURNS_TO_CLOSE, closed_loop, revisited
 
     points = [dict(zip(("value", "mean_speed", "twist_max", "speed_min"), row)) for row in NARROW_S]
-    assert _revisited(points) is not None
-    assert all(_closed_loop(points[:n]) is None for n in range(3, len(points) + 1))
+    assert revisited(points) is not None
+    assert all(closed_loop(points[:n]) is None for n in range(3, len(points) + 1))
     # a circle: closed RETURNS_TO_CLOSE - 1 points after its first return
     angles = np.linspace(0.0, 2.6 * np.pi, 60)
     circle = [{"value": np.cos(a), "mean_speed": np.sin(a), "twist_max": 0.0, "speed_min": np.sin(a)} for a in angles]
-    first = next(n for n in range(3, 61) if _revisited(circle[:n]) is not None)
-    closed = next(n for n in range(3, 61) if _closed_loop(circle[:n]) is not None)
+    first = next(n for n in range(3, 61) if revisited(circle[:n]) is not None)
+    closed = next(n for n in range(3, 61) if closed_loop(circle[:n]) is not None)
     assert closed == first + RETURNS_TO_CLOSE - 1

@@ -1,0 +1,223 @@
+"""Predictor and corrector of pseudo-arclength continuation, and its step control.
+
+A :class:`Tracer` holds one run's scaling and parameter direction; :meth:`Tracer.step`
+predicts along a tangent and corrects by Newton's method on the branch system (IPOPT as the
+fallback), moving the mesh onto the kinks as the steady solve does. Points are compared as
+functions on one mesh (the flexible mesh moves with the kinks, so node values on two meshes are
+samples at different angles). :class:`StepControl` grows the step on easy corrections, shrinks
+it on hard ones and halves it on a failed or rejected one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..models import EngineModel
+from ..results import PeriodicOrbit
+from . import periodic
+from .branch_system import branch_solver, tracked
+from .collocation import PeriodicCollocation
+from .orbit import resampled
+from .periodic import MeshSolution
+
+NEWTON_MAX_ITER = 8  # a corrector that needs more falls back to IPOPT
+MAX_MOVE = 0.5  # largest corrector move, in steps: a point farther from its predictor is rejected
+GROW_MOVE, SHRINK_MOVE = 0.15, 0.3  # the step grows below, and shrinks above, this corrector move
+
+
+@dataclass
+class Point:
+    """A converged point in scaled unknowns on its mesh, with its orbit."""
+
+    w: np.ndarray
+    u: float
+    mesh: np.ndarray
+    orbit: PeriodicOrbit
+    colloc: PeriodicCollocation
+
+    def w_on(self, mesh: np.ndarray) -> np.ndarray:
+        """The unknowns of this point's collocation polynomials sampled at the nodes of ``mesh``."""
+        return resampled(self.colloc.scheme, self.w, self.mesh, mesh)
+
+
+def secant(a: Point, b: Point) -> tuple[np.ndarray, float]:
+    """Unit secant from a to b on b's mesh, in the arclength metric (the parameter and the
+    tracked states)."""
+    norm = distance(a, b)
+    return (b.w - a.w_on(b.mesh)) / norm, (b.u - a.u) / norm
+
+
+def distance(a: Point, b: Point) -> float:
+    """Arclength-metric distance of a and b, compared on b's mesh."""
+    d_w = (b.w - a.w_on(b.mesh))[tracked(b.colloc)]
+    return math.sqrt(float(d_w @ d_w) / d_w.size + (b.u - a.u) ** 2)
+
+
+@dataclass
+class StepControl:
+    """The arclength step [scaled metric] between ``ds_min`` and ``ds_max``."""
+
+    step: float
+    ds_min: float
+    ds_max: float
+
+    def halve(self) -> bool:
+        """Halve the step after a failed correction; False when it would fall below ``ds_min``."""
+        self.step /= 2
+        return self.step >= self.ds_min
+
+    def rejects(self, move: float) -> bool:
+        """True (and the step halved, not below ``ds_min``) when the corrector moved more than
+        ``MAX_MOVE`` steps off its predictor: the branch bends within the step, or the point lies
+        on another branch."""
+        if move > MAX_MOVE and self.step > self.ds_min:
+            self.step = max(self.ds_min, self.step / 2)
+            return True
+        return False
+
+    def adapt(self, iterations: int, move: float) -> None:
+        """Grow the step after an easy correction, shrink it after a hard one."""
+        if iterations <= 3 and move < GROW_MOVE:
+            self.step = min(self.ds_max, self.step * 1.5)
+        elif iterations > 6 or move > SHRINK_MOVE:
+            self.step = max(self.ds_min, self.step * 0.7)
+
+
+class Tracer:
+    """State of one continuation run: scaling, parameter direction, corrector."""
+
+    def __init__(self, model: EngineModel, key: str, start: float, stop: float):
+        self.model = model
+        self.key = key
+        self.index = model.parameter_index(key)
+        self.start, self.stop = float(start), float(stop)
+        self.lam_scale = self.stop - self.start  # signed: u runs from 0 (start) to 1 (stop)
+        self.steady = periodic.steady_solver(model)
+        self.branch = branch_solver(self.steady, len(model.p0))
+        self.p_base = model.p0.copy()
+        self.p_base[self.index] = self.start
+        self.e = np.zeros(len(model.p0))
+        self.e[self.index] = self.lam_scale
+        self.scale = self.offset = None
+
+    def value(self, u: float) -> float:
+        return self.start + self.lam_scale * u
+
+    def parameters(self, u: float) -> np.ndarray:
+        return self.p_base + self.e * u
+
+    def point_from_orbit(self, orbit: PeriodicOrbit, u: float) -> Point:
+        """Scaled unknowns of a steady orbit (fixes the scaling of the run on first use)."""
+        nodes = np.asarray(orbit.node_values)
+        if self.scale is None:
+            self.scale, self.offset = self.steady.scaling(nodes)
+        w, _ = self.steady.scaled(nodes, self.parameters(u), np.asarray(orbit.mesh), self.scale, self.offset)
+        return Point(w=w, u=u, mesh=np.asarray(orbit.mesh), orbit=orbit, colloc=self.steady.colloc)
+
+    def _q(self, mesh, w_pred, u_pred, t_w, t_u) -> np.ndarray:
+        return self.branch.layout.pack(self.p_base, self.e, self.scale, self.offset, mesh, w_pred, u_pred, t_w, t_u)
+
+    def correct(self, pred_w, pred_u, t_w, t_u, mesh, start=None) -> tuple[MeshSolution, float] | None:
+        """Solve the branch system on ``mesh`` from the predictor (or ``start`` = (w, u))."""
+        q = self._q(mesh, pred_w, pred_u, t_w, t_u)
+        x0 = np.append(pred_w, pred_u) if start is None else np.append(*start)
+        floor = 100 * self.steady.residual_floor
+        z, residual, iterations, status, system = self._newton(x0, q, floor)
+        if residual > floor:  # IPOPT's globalization as the fallback
+            system = None
+            sol = self.branch.solver(x0=x0, p=q, lbg=0, ubg=0)
+            stats = self.branch.solver.stats()
+            z = np.asarray(sol["x"]).ravel()
+            residual = float(np.max(np.abs(np.asarray(sol["g"])))) if stats["success"] else math.inf
+            iterations += int(stats["iter_count"])
+            status = str(stats["return_status"])
+        w, u = z[:-1], float(z[-1])
+        p_nlp = self.steady.layout.pack(self.parameters(u), self.scale, self.offset, mesh)
+        y_nodes = self.steady.node_values(w, p_nlp)
+        if not (residual <= floor and np.all(np.isfinite(z)) and bool(np.all(y_nodes[:, -1] > 0))):
+            return None
+        # with Newton's last evaluation: the Floquet blocks and the period at z
+        extra = {} if system is None else {"blocks": (system.j_res, system.j_end), "period": system.period}
+        return MeshSolution(w=w, p_nlp=p_nlp, y_nodes=y_nodes.ravel(), residual=residual, converged=True, status=status,
+                            iterations=iterations, **extra), u
+
+    def _newton(self, z: np.ndarray, q: np.ndarray, floor: float):
+        """Newton's method on the branch system from ``z``: (z, max |residual|, iterations, status,
+        the collocation system at z).
+
+        The Jacobian of the predictor is kept while the residual falls at least tenfold per
+        iteration (chord steps); every iterate's evaluation has the entries of a fresh one.
+        """
+        branch = self.branch
+        g, system = branch.evaluate(z, q)
+        jac = branch.jacobian_nonzeros(system, q)
+        residual = float(np.max(np.abs(g)))
+        for iteration in range(NEWTON_MAX_ITER):
+            if not np.isfinite(residual):
+                return z, math.inf, iteration, "Newton diverged", None
+            if residual <= floor:
+                return z, residual, iteration, "Newton converged", system
+            z = z - branch.solve(jac, g)
+            previous = residual
+            g, system = branch.evaluate(z, q)
+            residual = float(np.max(np.abs(g)))
+            if residual > 10 * previous:
+                return z, math.inf, iteration + 1, "Newton diverged", None
+            if residual > 0.1 * previous and residual > floor:  # slow: refresh the Jacobian
+                jac = branch.jacobian_nonzeros(system, q)
+        if residual <= floor:
+            return z, residual, NEWTON_MAX_ITER, "Newton converged", system
+        return z, residual, NEWTON_MAX_ITER, "Newton: too many iterations", None
+
+    def tangent(self, point: Point, along: tuple[np.ndarray, float] | None = None) -> tuple[np.ndarray, float]:
+        """Unit tangent of the branch at ``point`` (AUTO's): the null direction of [G_w, G_u],
+        from the bordered system [G_w, G_u; a^T] t = [0; 1] with ``along`` = a (on point's mesh;
+        default: the parameter, i.e. dw/du = -G_w^-1 G_u), which orients it along a and stays
+        regular at a fold; normalized in the arclength metric."""
+        t_w, t_u = (np.zeros_like(point.w), 1.0) if along is None else along
+        q = self._q(point.mesh, point.w, point.u, t_w, t_u)
+        _, jac = self.branch.jacobian(np.append(point.w, point.u), q)
+        rhs = np.zeros(point.w.size + 1)
+        rhs[-1] = 1.0
+        self.branch.linsol.nfact(jac)
+        t = np.asarray(self.branch.linsol.solve(jac, ca.DM(rhs))).ravel()
+        track = tracked(point.colloc)
+        norm = math.sqrt(float(t[:-1][track] @ t[:-1][track]) / track.size + t[-1] ** 2)
+        return t[:-1] / norm, float(t[-1]) / norm
+
+    def step(self, prev: Point, tangent: tuple[np.ndarray, float], ds: float) -> tuple[Point, int, float] | None:
+        """Predict along the tangent by ``ds`` and correct; the mesh follows the kinks.
+
+        Returns the point, the corrector's iterations and its move from the predictor in units
+        of ``ds`` (large where the branch bends within the step, or where the corrector has
+        jumped to another branch through the arclength hyperplane).
+        """
+        t_w, t_u = tangent
+        pred_w, pred_u = prev.w + ds * t_w, prev.u + ds * t_u
+        mesh = prev.mesh
+        result = self.correct(pred_w, pred_u, t_w, t_u, mesh)
+        if result is None:
+            return None
+        sol, u = result
+        scheme = self.steady.colloc.scheme
+        for _ in range(periodic.MESH_PASSES - 1 if self.model.kind == "flexible" else 0):
+            new_mesh = self.steady.moved_mesh(sol.y_nodes, mesh)
+            if new_mesh is None:
+                break
+            # re-solve on the mesh through the new kinks, from this solution moved onto it, with
+            # the predictor and the tangent moved onto it too
+            start = (resampled(scheme, sol.w, mesh, new_mesh), u)
+            pred_w, t_w = (resampled(scheme, v, mesh, new_mesh) for v in (pred_w, t_w))
+            result = self.correct(pred_w, pred_u, t_w, t_u, new_mesh, start)
+            if result is None:
+                return None
+            (sol, u), mesh = result, new_mesh
+        orbit = periodic.periodic_orbit(self.model, self.steady, self.parameters(u), mesh, sol, sol.iterations, 0.0,
+                                        outputs=False)
+        point = Point(w=sol.w, u=u, mesh=mesh, orbit=orbit, colloc=self.steady.colloc)
+        move = distance(Point(w=pred_w, u=pred_u, mesh=mesh, orbit=orbit, colloc=self.steady.colloc), point) / ds
+        return point, sol.iterations, move

@@ -1,0 +1,243 @@
+"""A periodic orbit as piecewise polynomials in the load angle: profiles, extrema, resampling,
+and the time between angles.
+
+Every solver that works on a steady state (the steady solve itself, continuation,
+identification, sensitivities, the sensor model) reads the orbit through this module. An
+orbit's collocation polynomials are given by a :class:`~.collocation.GaussLegendre` scheme,
+a mesh ``(K + 1,)`` [rad] and node values ``(K, d + 1, ny)``; the last orbit state is the speed
+that advances the angle (load/flywheel, or the crank of the rigid model) [rad/s].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..physics.cycle import CYCLE
+from .collocation import GaussLegendre, interpolate_nodes, node_angles
+
+EXTREMA_SAMPLES = 64  # per interval, the dense sampling that finds the candidate peaks
+TIME_GAUSS_POINTS = 6  # per piece of an interval: 1/omega is smooth there, this is exact to rounding
+
+
+@dataclass(frozen=True)
+class WarmStart:
+    """What a steady solve needs to start from a known orbit: its polynomials.
+
+    ``mesh`` (K + 1,) [rad], ``node_values`` (K, d + 1, ny), ``degree`` d. A
+    :class:`~enginedyn.results.PeriodicOrbit` serves as one too; this is the part a checkpoint
+    keeps.
+    """
+
+    mesh: np.ndarray
+    node_values: np.ndarray
+    degree: int
+
+
+class Profile:
+    """An orbit state as a function of the load angle: a guess, or a solution on a mesh."""
+
+    def __init__(self, at: Callable[[np.ndarray], np.ndarray]):
+        self.at = at  # s (m,) [rad] -> y (m, ny)
+
+    @classmethod
+    def constant(cls, y: np.ndarray) -> "Profile":
+        return cls(lambda s: np.broadcast_to(y, (np.size(s), y.size)))
+
+    @classmethod
+    def sampled(cls, s_grid: np.ndarray, y_grid: np.ndarray) -> "Profile":
+        """Linear interpolation of samples ``y_grid`` (m, ny) at increasing angles ``s_grid`` in [0, 4 pi)."""
+        return cls(lambda s: np.column_stack(
+            [np.interp(np.mod(s, CYCLE), s_grid, y_grid[:, i], period=CYCLE) for i in range(y_grid.shape[1])]))
+
+    @classmethod
+    def collocated(cls, scheme: GaussLegendre, y_nodes: np.ndarray, mesh: np.ndarray) -> "Profile":
+        """The collocation polynomials through ``y_nodes`` (K (d + 1) ny, or (K, d + 1, ny)) on ``mesh``."""
+        values = np.asarray(y_nodes, dtype=float).reshape(np.size(mesh) - 1, scheme.degree + 1, -1)
+        return cls(lambda s: interpolate_nodes(scheme, values, mesh, s))
+
+    def twist(self, j: int, s: float) -> float:
+        """Orbit state ``j`` at the angle ``s`` [rad] (the mesh placement reads the twists)."""
+        return float(self.at(np.array([s]))[0, j])
+
+
+def resampled(scheme: GaussLegendre, w: np.ndarray, mesh: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Unknowns (or a direction in them) on ``mesh``, as the same polynomials sampled at the nodes
+    of ``target`` (interpolation is linear and keeps constants, so it commutes with the scaling)."""
+    if target is mesh or np.array_equal(target, mesh):
+        return w
+    values = np.asarray(w, dtype=float).reshape(np.size(mesh) - 1, scheme.degree + 1, -1)
+    return interpolate_nodes(scheme, values, mesh, node_angles(scheme, target).ravel()).ravel()
+
+
+# ------------------------------------------------------------------------------------------
+# Time between angles
+
+
+def time_matrices(scheme: GaussLegendre, mesh: np.ndarray, starts: np.ndarray, ends: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The time between angles on an orbit, as matrices: ``dt = W @ (1 / (Q @ v))``.
+
+    ``v`` are the node values (K (d + 1)) of the speed that advances the angle [rad/s]; the
+    integral of ``1/v`` over each ``[starts_i, ends_i]`` [rad] (any values, ``0 <= ends - starts
+    < 4 pi``, taken modulo the period onto the mesh window) is split at the mesh boundaries and
+    done by Gauss quadrature on the interval polynomials. Returns ``Q`` (n_q, K (d + 1)) and
+    ``W`` (n_intervals, n_q), dense, built without a loop over the intervals.
+    """
+    mesh = np.asarray(mesh, dtype=float)
+    starts, ends = np.asarray(starts, dtype=float).ravel(), np.asarray(ends, dtype=float).ravel()
+    k_n, width = mesh.size - 1, scheme.degree + 1
+    period = mesh[-1] - mesh[0]
+    lo = mesh[0] + np.mod(starts - mesh[0], period)
+    hi = lo + (ends - starts)
+    doubled = np.concatenate([mesh[:-1], mesh + period])  # two periods: a span may wrap past the end
+    k_lo = np.clip(np.searchsorted(doubled, lo, side="right") - 1, 0, 2 * k_n - 1)
+    k_hi = np.clip(np.searchsorted(doubled, hi, side="left") - 1, k_lo, 2 * k_n - 1)
+    counts = k_hi - k_lo + 1
+    span = np.repeat(np.arange(starts.size), counts)
+    k = k_lo[span] + np.arange(span.size) - np.repeat(np.cumsum(counts) - counts, counts)
+    x0, x1 = np.maximum(lo[span], doubled[k]), np.minimum(hi[span], doubled[k + 1])
+    keep = x1 > x0
+    span, k, x0, x1 = span[keep], k[keep], x0[keep], x1[keep]
+    gx, gw = np.polynomial.legendre.leggauss(TIME_GAUSS_POINTS)
+    s = x0[:, None] + (x1 - x0)[:, None] * (gx[None, :] + 1) / 2
+    tau = (s - doubled[k, None]) / (doubled[k + 1] - doubled[k])[:, None]
+    basis = scheme.interpolation(tau.ravel()).T  # (n_q, d + 1)
+    n_q = basis.shape[0]
+    rows = np.arange(n_q)
+    columns = (np.repeat(k % k_n, TIME_GAUSS_POINTS) * width)[:, None] + np.arange(width)[None, :]
+    q = np.zeros((n_q, k_n * width))
+    q[rows[:, None], columns] = basis
+    w = np.zeros((starts.size, n_q))
+    w[np.repeat(span, TIME_GAUSS_POINTS), rows] = ((x1 - x0)[:, None] / 2 * gw[None, :]).ravel()
+    return q, w
+
+
+def speed_nodes(orbit) -> np.ndarray:
+    """Node values (K (d + 1)) of the speed that advances the orbit's angle [rad/s]."""
+    return np.asarray(orbit.node_values)[:, :, -1].ravel()
+
+
+def time_between(orbit, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Time [s] the orbit (a PeriodicOrbit or :class:`WarmStart`) takes from each angle in
+    ``starts`` to the one in ``ends`` [rad]."""
+    q, w = time_matrices(GaussLegendre(int(orbit.degree)), np.asarray(orbit.mesh), starts, ends)
+    return w @ (1.0 / (q @ speed_nodes(orbit)))
+
+
+def passage_times(orbit, angles: np.ndarray) -> np.ndarray:
+    """Times [s] at which the orbit passes ``angles`` [rad, increasing], from the first: t[0] = 0."""
+    angles = np.asarray(angles, dtype=float)
+    return np.concatenate([[0.0], np.cumsum(time_between(orbit, angles[:-1], angles[1:]))])
+
+
+def cumulative_time(scheme: GaussLegendre, speed: np.ndarray, mesh: np.ndarray, per_interval: int) -> np.ndarray:
+    """t(s) [s] at ``per_interval`` uniform points per interval and the end (the samples of
+    :func:`~.collocation.sample_nodes`), for the speed's node values ``speed`` (K, d + 1)."""
+    mesh = np.asarray(mesh, dtype=float)
+    tau = np.arange(per_interval + 1) / per_interval
+    points = mesh[:-1, None] + np.diff(mesh)[:, None] * tau[None, :]  # (K, m + 1): both ends of each piece
+    q, w = time_matrices(scheme, mesh, points[:, :-1].ravel(), points[:, 1:].ravel())
+    pieces = w @ (1.0 / (q @ np.asarray(speed, dtype=float).ravel()))
+    return np.concatenate([[0.0], np.cumsum(pieces)])
+
+
+# ------------------------------------------------------------------------------------------
+# Extrema on the collocation polynomials
+
+
+def extremes(scheme: GaussLegendre, *states: np.ndarray) -> list[tuple[float, float]]:
+    """(min, max) over the cycle of each orbit state (node values (K, d + 1)): the best peaks of
+    :func:`extrema`, all refined at once."""
+    base = [nodes @ scheme.uniform_interpolation(EXTREMA_SAMPLES) for nodes in states]
+    cases = [(nodes, dense, sign) for nodes, dense in zip(states, base) for sign in (-1.0, 1.0)]
+    starts = [_peak_starts(sign * dense) for _, dense, sign in cases]
+    values, _ = _refine_peaks(scheme, np.concatenate([sign * nodes[k] for (nodes, _, sign), (k, _) in zip(cases, starts)]),
+                              np.concatenate([tau for _, tau in starts]))
+    ends = np.cumsum([k.size for k, _ in starts])
+    best = [sign * float(np.max(v)) for (_, _, sign), v in zip(cases, np.split(values, ends[:-1]))]
+    return [(best[2 * j], best[2 * j + 1]) for j in range(len(states))]
+
+
+def _peak_starts(dense: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Starts (interval, tau) of the peak refinement for the samples ``dense`` (K, m) of one
+    state (signed: peaks are maxima): every local maximum within 1 % of the range of the best;
+    one on an interval start also from the end of the interval before (it may belong to that
+    peak), after the others."""
+    k_n, m = dense.shape
+    flat = dense.ravel()
+    spread = flat.max() - flat.min()
+    ring = np.concatenate([flat[-1:], flat, flat[:1]])  # periodic neighbours
+    peaks = (flat >= ring[:-2]) & (flat >= ring[2:]) & (flat >= flat.max() - 0.01 * spread)
+    k, i = np.divmod(np.flatnonzero(peaks), m)
+    wrap = i == 0
+    return (np.concatenate([k, (k[wrap] - 1) % k_n]),
+            np.concatenate([i / m, np.ones(np.count_nonzero(wrap))]))
+
+
+def extrema(scheme: GaussLegendre, nodes: np.ndarray, sign: float, tie: float = 1e-9) -> list[tuple[float, int, float]]:
+    """Global maximum (``sign`` = 1) or minimum (-1) of one orbit state on its collocation polynomials.
+
+    ``nodes`` (K, d + 1) are the state's node values. The candidates of a dense sampling (64
+    points per interval) are refined by Newton's method on the interval polynomial, so the
+    extreme is exact to rounding. Every peak within ``tie`` (relative) of the best is returned
+    (a symmetric engine has several equal ones), best first, as ``(value, k, tau)``: the
+    value, the interval and the local coordinate in [0, 1].
+    """
+    k_n = nodes.shape[0]
+    dense = sign * (nodes @ scheme.uniform_interpolation(EXTREMA_SAMPLES))  # (K, m): interval starts only
+    spread = dense.max() - dense.min()
+    starts_k, starts_tau = _peak_starts(dense)
+    values, taus = _refine_peaks(scheme, sign * nodes[starts_k], starts_tau)
+    # a peak refined from an interval start and from the end of the interval before: the higher
+    # (the first on a tie)
+    n_peaks = int(np.count_nonzero(starts_tau < 1.0))  # the starts from the interval ends come last
+    wrap = np.flatnonzero(starts_tau[:n_peaks] == 0.0)
+    best = np.arange(n_peaks)
+    higher = values[n_peaks:] > values[wrap]
+    best[wrap[higher]] = n_peaks + np.flatnonzero(higher)
+    found = [(float(values[b]), float(taus[b]), int(starts_k[b])) for b in best]
+    found.sort(key=lambda r: -r[0])
+    best = found[0][0]
+    tol = tie * max(abs(best), spread, 1e-300)
+    out: list[tuple[float, int, float]] = []
+    for value, tau, k in found:
+        if best - value > tol:
+            break
+        position = k + tau
+        if all(min(abs(position - (kk + tt)), k_n - abs(position - (kk + tt))) > 1e-6 for _, kk, tt in out):
+            out.append((sign * value, k, tau))
+    return out
+
+
+def _refine_peaks(scheme: GaussLegendre, values: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(value, tau)`` of the maxima of the interval polynomials through ``values`` (n, d + 1)
+    near ``tau`` (n,): Newton's method on each, clipped to [0, 1], all at once."""
+    # (n, d + 1), highest power first; row by row, as one vector-matrix product each, so that
+    # the coefficients (and the order of tied peaks) do not depend on how many are refined
+    poly = np.array([v @ scheme.monomial for v in values]).reshape(len(values), -1)
+    degree = poly.shape[1] - 1
+    d1 = poly[:, :-1] * np.arange(degree, 0, -1)
+    d2 = d1[:, :-1] * np.arange(degree - 1, 0, -1)
+    tau = np.array(tau, dtype=float)
+    active = np.ones(tau.size, dtype=bool)
+    for _ in range(20):
+        slope, curvature = _horner(d1, tau), _horner(d2, tau)
+        active &= ~(curvature >= 0)  # not concave: a corner peak on a boundary, or flat; keep the sample
+        if not active.any():
+            break
+        step = np.zeros_like(tau)
+        step[active] = -slope[active] / curvature[active]
+        tau[active] = np.clip(tau[active] + step[active], 0.0, 1.0)
+        active &= ~((np.abs(step) < 1e-14) | (tau == 0.0) | (tau == 1.0))
+    return _horner(poly, tau), tau
+
+
+def _horner(coefficients: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Row-wise ``polyval``: the polynomials (n, m) (highest power first) at ``x`` (n,)."""
+    y = np.zeros_like(x)
+    for c in coefficients.T:
+        y = y * x + c
+    return y
