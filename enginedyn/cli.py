@@ -236,7 +236,7 @@ def _cmd_steady(args) -> int:
     if args.plot:
         from .plotting import plot_steady_state
 
-        plot_steady_state(orbit, args.plot)
+        plot_steady_state(orbit, path=args.plot)
     sys.stdout.write(json.dumps(to_jsonable(summary), indent=2) + "\n")
     return code
 
@@ -276,7 +276,7 @@ def _cmd_sweep(args) -> int:
     if args.plot:
         from .plotting import plot_branch
 
-        plot_branch(branch, args.plot)
+        plot_branch(branch, path=args.plot)
     summary = branch.summary()
     sys.stdout.write(json.dumps(to_jsonable({k: v for k, v in summary.items() if k != "points"} |
                                             {"n_points": len(branch.points)}), indent=2) + "\n")
@@ -302,7 +302,7 @@ def _cmd_sensitivity(args) -> int:
     if args.plot and result.converged:
         from .plotting import plot_tornado
 
-        plot_tornado(result, args.plot)
+        plot_tornado(result, path=args.plot)
     sys.stdout.write(_ranking_table(result, args.top))
     return code
 
@@ -343,7 +343,7 @@ def _cmd_modes(args) -> int:
         from .plotting import plot_campbell
 
         rpm = {} if args.max_speed is None else {"max_speed_rpm": args.max_speed * 30.0 / math.pi}
-        plot_campbell(result, args.plot, **rpm)
+        plot_campbell(result, path=args.plot, **rpm)
     summary = result.summary()
     summary["campbell"] = {"orders": summary["campbell"]["orders"], "n_crossings": len(summary["campbell"]["crossings"])}
     sys.stdout.write(json.dumps(to_jsonable(summary), indent=2) + "\n")  # crossings only in --json F
@@ -401,7 +401,7 @@ def _cmd_identify(args) -> int:
     if args.plot:
         from .plotting import plot_identification
 
-        plot_identification(result, args.plot)
+        plot_identification(result, path=args.plot)
     summary = result.summary()
     summary.pop("covariance")
     sys.stdout.write(json.dumps(to_jsonable(summary), indent=2) + "\n")

@@ -64,17 +64,18 @@ def _config(name: str, overrides: dict | None = None, fast: bool = False) -> Con
     return load_config(_config_path(name), {**(FAST if fast else {}), **(overrides or {})})
 
 
-def _pyplot():
-    from .plotting import _pyplot as pyplot
+def _subplots(*args, **kwargs):
+    """``plt.subplots`` (pyplot imported when a figure is made)."""
+    import matplotlib.pyplot as plt
 
-    return pyplot()
+    return plt.subplots(*args, **kwargs)
 
 
 def _save(fig, path: Path) -> Path:
-    from .plotting import _save as save
+    """Write ``fig`` to ``path`` atomically and close it."""
+    from .plotting import _finish
 
-    save(fig, path)
-    _pyplot().close(fig)
+    _finish(fig, path, created=True)
     return path
 
 
@@ -138,8 +139,7 @@ def fig3(out: Path, fast: bool = False) -> FigureOutput:
     config = _config("four_cylinder_rigid")
     beta = np.linspace(0.0, 720.0, 1441)
     cols, numbers = {"crank_angle_deg": beta}, {}
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.5, 4))
+    fig, ax = _subplots(figsize=(6.5, 4))
     for p_eff, style in ((10e5, "-"), (5e5, "--")):
         p = pressure_diagram(config, p_eff, beta)
         bar = int(round(p_eff / 1e5))
@@ -194,8 +194,9 @@ def frequency_response_figure(out: Path, config_path: str | Path, *, sigma: tupl
     curves = [multiple_scales_curve(model, sigmas, "19"), nonlinear_curve(model, branch),
               constant_coefficient_curve(model, sigmas), multiple_scales_curve(model, sigmas, "26")]
     stem = stem or Path(config_path).stem
-    png = plot_frequency_response(curves, out / f"{stem}.png", title=config.name, sigma_range=tuple(sigma),
-                                  rho_per_bar=model.rho_hat(1e5))
+    png = out / f"{stem}.png"
+    plot_frequency_response(curves, path=png, title=config.name, sigma_range=tuple(sigma),
+                            rho_per_bar=model.rho_hat(1e5))
     columns = {k: np.concatenate([c.columns()[k] for c in curves]) for k in curves[0].columns()}
     numbers = {}
     for curve in curves:
@@ -256,7 +257,8 @@ def parameter_effects_figure(out: Path, config_path: str | Path, samples: int = 
                             f"{name}_{value:g}_p_eff_at_peak_bar": peak["p_eff"] / 1e5,
                             f"{name}_{value:g}_unstable_points": float(np.sum(~curve.stable))})
         panels.append((f"({'ab'[panel]}) effect of {name} (multiple scales, Eq. 26)", family))
-    png = plot_response_families(panels, out / "fig7_parameter_effects.png", title=f"Fig. 7 on {config.name}")
+    png = out / "fig7_parameter_effects.png"
+    plot_response_families(panels, path=png, title=f"Fig. 7 on {config.name}")
     csv = write_csv(out / "fig7_parameter_effects.csv", {k: np.concatenate([c[k] for c in columns]) for k in columns[0]})
     return FigureOutput([png, csv], numbers)
 
@@ -348,8 +350,7 @@ def response_histories_figure(out: Path, config_path: str | Path, p_eff: float =
         crossings, stable = _branch_crossings(_two_dof_branch(str(config_path), FIG4_P_RANGE, branch_points), p_eff)
         for i, (speed, ok) in enumerate(zip(crossings, stable), 1):
             numbers.update({f"branch_crossing_{i}_mean_speed": float(speed), f"branch_crossing_{i}_stable": float(ok)})
-    plt = _pyplot()
-    fig, axes = plt.subplots(2, 2, figsize=(12, 7.5), sharex="row")
+    fig, axes = _subplots(2, 2, figsize=(12, 7.5), sharex="row")
     twists, speeds, rows = {}, {}, []
     for k, point in enumerate(motions, 1):
         runs = _fig5_runs(model, linear, p_eff, point, duration, window, dt, coarse_dt)
@@ -408,8 +409,7 @@ def sommerfeld_figure(out: Path, duration: float = 60.0, initial_speeds: Sequenc
 
     config = load_config(_config_path("single_cylinder_soft_coupling"), {P_EFF: "6 bar"})
     model = build_model(config)
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = _subplots(figsize=(7, 4))
     rows, numbers = [], {}
     for w0 in initial_speeds:
         history = simulate(model, duration, initial_speed=w0, dt=dt, progress=False)
@@ -453,8 +453,7 @@ def fig8a(out: Path, fast: bool = False) -> FigureOutput:
     except NoSteadyState as exc:
         p_min = exc.minimum_p_eff
     dots = np.linspace(1.5e5, 10e5, 4 if fast else 10)
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    fig, ax = _subplots(figsize=(6.5, 4.2))
     files, numbers, columns = [], {"minimum_p_eff_energy_balance_bar": p_min / 1e5}, {}
     for (kind, model), style in zip(models.items(), ("k-", "C3--")):
         branch = continuation(model, P_EFF, 10e5, p_min, max_points=12 if fast else 300, progress=False)
@@ -504,8 +503,7 @@ def _fig8_histories(out: Path, fast: bool, panel: str, output: str, cases: dict[
     first as a thick black line, the second dashed red."""
     orbits = {name: _fig8_orbits(fast)[name] for name in cases}
     cols = _waveform_columns(orbits, [output])
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    fig, ax = _subplots(figsize=(7, 4.2))
     numbers = {}
     for (name, label), style, lw in zip(cases.items(), ("k-", "C3--"), (2.0, 1.2)):
         ax.plot(cols["crank_angle_deg"], cols[f"{output}_{name}"], style, lw=lw, label=label)
@@ -566,8 +564,7 @@ def parameter_study_figure(out: Path, panels: Sequence[str] = ("a", "b", "c", "d
     """
     from .solvers.continuation import continuation
 
-    plt = _pyplot()
-    fig, axes = plt.subplots(2, len(panels), figsize=(4.2 * len(panels), 6.5), squeeze=False, sharex=True)
+    fig, axes = _subplots(2, len(panels), figsize=(4.2 * len(panels), 6.5), squeeze=False, sharex=True)
     files, numbers = [], {}
     for col, panel in enumerate(panels):
         config_name, key, values, label = FIG9_PANELS[panel]
@@ -624,8 +621,7 @@ def fig10(out: Path, fast: bool = False) -> FigureOutput:
     by continuation (stable solid, unstable dashed)."""
     from .solvers.continuation import continuation
 
-    plt = _pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), squeeze=False)
+    fig, axes = _subplots(1, 2, figsize=(11, 4.2), squeeze=False)
     files, numbers = [], {}
     p_range = FIG10_FAST_RANGE if fast else FIG10_RANGE
     for col, (panel, name) in enumerate(FIG10_CONFIGS.items()):
@@ -708,8 +704,7 @@ def fig11(out: Path, fast: bool = False) -> FigureOutput:
     orbits = _misfire_orbits("four_cylinder_rigid", cases, fast)
     config = _config("four_cylinder_rigid")
     cols = _waveform_columns(orbits, ["speed"])
-    plt = _pyplot()
-    fig, (ax_a, ax_b) = plt.subplots(1, 2, figsize=(12, 4.2))
+    fig, (ax_a, ax_b) = _subplots(1, 2, figsize=(12, 4.2))
     for i, name in enumerate(cases[:4]):
         ax_a.plot(cols["crank_angle_deg"], cols[f"speed_{name}"], color=f"C{i}", lw=1.1,
                   label=f"cylinder {i + 1} misfires: mean {orbits[name].mean_speed:.4f} rad/s")
@@ -738,8 +733,7 @@ def fig12(out: Path, fast: bool = False) -> FigureOutput:
     config = _config("four_cylinder_flexible")
     outputs = ["speed_1", "speed_2", "speed_3", "speed_4", "speed"]
     cols = _waveform_columns(orbits, outputs)
-    plt = _pyplot()
-    fig, axes = plt.subplots(1, 3, figsize=(16, 4.4))
+    fig, axes = _subplots(1, 3, figsize=(16, 4.4))
     for ax, name, title in ((axes[0], "healthy", "(a) healthy"), (axes[1], "half_13", "(b) 50 % misfire of 1 and 3")):
         for j in range(4):
             ax.plot(cols["crank_angle_deg"], cols[f"speed_{j + 1}_{name}"], color=f"C{j}", lw=0.9, label=f"throw {j + 1}")

@@ -1,38 +1,73 @@
-"""Matplotlib figures from results (imported lazily; Agg backend, files only)."""
+"""Matplotlib plots of results, for notebooks and files.
+
+Every ``plot_*`` function draws into the caller's Axes (``ax``: one Axes, or a sequence or array
+of one per panel; another count raises ``ValueError``) or into a new pyplot figure, returns the
+Figure and writes an image file only when given ``path``. The library never selects a matplotlib
+backend: the command line selects Agg.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+
+from .io.files import atomic_write
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig, path: str | Path) -> Path:
-    from .io.files import atomic_write
-
-    path = Path(path)
-    fmt = path.suffix.lstrip(".") or "png"
-    atomic_write(path, lambda fh: fig.savefig(fh, format=fmt, dpi=130, bbox_inches="tight"))
-    return path
+def _axes(ax, count: int, **subplots) -> tuple[Figure, list[Axes], bool]:
+    """The figure, the ``count`` Axes to draw into and whether the figure is new: those of
+    ``ax`` (one Axes or a sequence or array of them), else of ``plt.subplots(**subplots)``."""
+    if ax is None:
+        fig, axes = plt.subplots(squeeze=False, **subplots)
+        return fig, list(axes.flat), True
+    axes = list(np.ravel(np.asarray(ax, dtype=object)))
+    if len(axes) != count or not all(isinstance(a, Axes) for a in axes):
+        raise ValueError(f"ax: this plot needs {count} Axes, got {ax!r}")
+    return axes[0].figure.figure, axes, False  # the root figure, also of Axes on a subfigure
 
 
-def plot_steady_state(orbit, path: str | Path) -> Path:
-    """Speed vs crank angle over 720 deg (every coordinate), and the twist for a flexible model."""
-    plt = _pyplot()
+def _finish(fig: Figure, path: str | Path | None, created: bool) -> Figure:
+    """Write ``fig`` to ``path`` atomically (the format from its suffix, PNG without one) when
+    given, and then close it if it is ``created`` here."""
+    if path is not None:
+        path = Path(path)
+        fmt = path.suffix.lstrip(".") or "png"
+        atomic_write(path, lambda fh: fig.savefig(fh, format=fmt, dpi=130, bbox_inches="tight"))
+        if created:
+            plt.close(fig)
+    return fig
+
+
+def plot_steady_state(orbit, *, ax: Axes | Sequence[Axes] | None = None, path: str | Path | None = None) -> Figure:
+    """Speed vs crank angle over 720 deg (every coordinate), and the twist for a flexible model.
+
+    Parameters
+    ----------
+    orbit
+        A :class:`~enginedyn.results.PeriodicOrbit`.
+    ax
+        Axes to draw into: one for a rigid model (speed [rad/s]), two for a flexible one (speed
+        [rad/s], twist [mrad]). Default: a new figure.
+    path
+        Image file to write the figure to (format from the suffix, e.g. ``.png``, ``.pdf``); a
+        new figure is closed after writing. Default: no file.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn into.
+    """
     wf = orbit.waveforms
     angle = np.asarray(wf["crank_angle_deg"])
     flexible = orbit.model == "flexible"
-    fig, axes = plt.subplots(2 if flexible else 1, 1, figsize=(8, 6 if flexible else 3.8), sharex=True, squeeze=False)
-    ax = axes[0, 0]
+    fig, axes, created = _axes(ax, 2 if flexible else 1, nrows=2 if flexible else 1, ncols=1,
+                               figsize=(8, 6 if flexible else 3.8), sharex=True)
+    ax = axes[0]
     speeds = sorted(k for k in wf if k.startswith("speed_") and k != "speed_load")
     for key in speeds:
         ax.plot(angle, wf[key], lw=0.9, label=f"throw {key.split('_')[1]}")
@@ -44,26 +79,41 @@ def plot_steady_state(orbit, path: str | Path) -> Path:
     ax.legend(fontsize=7, ncol=3)
     ax.grid(alpha=0.3)
     if flexible:
-        tw = axes[1, 0]
+        tw = axes[1]
         for key in sorted(k for k in wf if k.startswith("twist_")):
             tw.plot(angle, 1e3 * np.asarray(wf[key]), lw=0.9, label=key.replace("twist_", "").replace("_", "-"))
         tw.set_ylabel("twist [mrad]")
         tw.legend(fontsize=7, ncol=3)
         tw.grid(alpha=0.3)
-    axes[-1, 0].set_xlabel("crank angle of the flywheel [deg]")
-    axes[-1, 0].set_xlim(0, 720)
-    axes[-1, 0].set_xticks(np.arange(0, 721, 90))
-    out = _save(fig, path)
-    plt.close(fig)
-    return out
+    for a in axes:
+        a.set_xlim(0, 720)
+        a.set_xticks(np.arange(0, 721, 90))
+    axes[-1].set_xlabel("crank angle of the flywheel [deg]")
+    return _finish(fig, path, created)
 
 
-def plot_branch(branch, path: str | Path) -> Path:
-    """Mean speed vs the parameter: stable parts solid, unstable dashed, special points marked."""
-    plt = _pyplot()
+def plot_branch(branch, *, ax: Axes | None = None, path: str | Path | None = None) -> Figure:
+    """Mean speed vs the parameter: stable parts solid, unstable dashed, special points marked.
+
+    Parameters
+    ----------
+    branch
+        A :class:`~enginedyn.results.Branch`.
+    ax
+        One Axes to draw into (the parameter in SI units vs the mean speed [rad/s]). Default: a
+        new figure.
+    path
+        Image file to write the figure to (format from the suffix); a new figure is closed after
+        writing. Default: no file.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn into.
+    """
     cols = branch.columns()
     value, speed, stable = cols["value"], cols["mean_speed"], cols["stable"].astype(bool)
-    fig, ax = plt.subplots(figsize=(7, 4.2))
+    fig, (ax,), created = _axes(ax, 1, figsize=(7, 4.2))
     for k in range(len(value) - 1):
         solid = stable[k] and stable[k + 1]
         ax.plot(value[k:k + 2], speed[k:k + 2], "k-" if solid else "k--", lw=1.4 if solid else 1.0)
@@ -78,17 +128,35 @@ def plot_branch(branch, path: str | Path) -> Path:
     ax.set_ylabel("mean speed [rad/s]")
     ax.set_title(f"{branch.config_name}: {len(value)} points (solid stable, dashed unstable)", fontsize=9)
     ax.grid(alpha=0.3)
-    out = _save(fig, path)
-    plt.close(fig)
-    return out
+    return _finish(fig, path, created)
 
 
-def plot_tornado(result, path: str | Path, top: int = 12) -> Path:
-    """Tornado plot: the elasticities of every output, largest |elasticity| on top."""
-    plt = _pyplot()
+def plot_tornado(result, *, ax: Axes | Sequence[Axes] | None = None, path: str | Path | None = None,
+                 top: int = 12) -> Figure:
+    """Tornado plot: the elasticities of every output, largest |elasticity| on top.
+
+    Parameters
+    ----------
+    result
+        A :class:`~enginedyn.results.Sensitivities`.
+    ax
+        Axes to draw into, one per output with derivatives (in the order of ``result.values``).
+        Default: a new figure, titled and laid out; given Axes leave the figure's title and
+        layout to the caller.
+    path
+        Image file to write the figure to (format from the suffix); a new figure is closed after
+        writing. Default: no file.
+    top
+        The number of parameters shown per output (those of largest |elasticity|).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn into.
+    """
     names = [n for n in result.values if result.derivatives.get(n)]
-    fig, axes = plt.subplots(1, len(names), figsize=(4.6 * len(names), 0.32 * top + 1.4), squeeze=False)
-    for ax, name in zip(axes[0], names):
+    fig, axes, created = _axes(ax, len(names), nrows=1, ncols=len(names), figsize=(4.6 * len(names), 0.32 * top + 1.4))
+    for ax, name in zip(axes, names):
         rows = [r for r in result.ranked(name) if r[1] is not None][:top][::-1]
         labels = [key.split(".", 1)[-1] for key, _, _ in rows]
         values = np.array([e for _, e, _ in rows])
@@ -98,20 +166,36 @@ def plot_tornado(result, path: str | Path, top: int = 12) -> Path:
         ax.set_title(f"{name} = {result.values[name]:.5g}", fontsize=9)
         ax.set_xlabel("elasticity (p / y) dy/dp", fontsize=8)
         ax.grid(axis="x", alpha=0.3)
-    fig.suptitle(f"{result.config_name}: sensitivities of the steady state", fontsize=10)
-    fig.tight_layout()
-    out = _save(fig, path)
-    plt.close(fig)
-    return out
+    if created:
+        fig.suptitle(f"{result.config_name}: sensitivities of the steady state", fontsize=10)
+        fig.tight_layout()
+    return _finish(fig, path, created)
 
 
-def plot_campbell(result, path: str | Path, max_speed_rpm: float = 8000.0) -> Path:
+def plot_campbell(result, *, ax: Axes | None = None, path: str | Path | None = None,
+                  max_speed_rpm: float = 8000.0) -> Figure:
     """Campbell diagram: natural frequencies (horizontal) and engine orders 0.5..12 (rays) vs speed.
 
     Crossings inside the speed range are marked; speed [rpm] on the x axis, frequency [Hz] on y.
+
+    Parameters
+    ----------
+    result
+        A :class:`~enginedyn.results.ModalResult`.
+    ax
+        One Axes to draw into. Default: a new figure.
+    path
+        Image file to write the figure to (format from the suffix); a new figure is closed after
+        writing. Default: no file.
+    max_speed_rpm
+        The largest engine speed shown [rpm].
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn into.
     """
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(7.5, 5))
+    fig, (ax,), created = _axes(ax, 1, figsize=(7.5, 5))
     rpm = np.array([0.0, max_speed_rpm])
     f = np.asarray(result.natural_frequencies_hz, dtype=float)
     f_top = 1.1 * max(float(f.max()), float(max(result.campbell_orders)) * max_speed_rpm / 60.0)
@@ -133,18 +217,38 @@ def plot_campbell(result, path: str | Path, max_speed_rpm: float = 8000.0) -> Pa
     ax.set_title(f"{result.config_name or 'Campbell diagram'}: orders 0.5-12 (labels every 2nd)", fontsize=9)
     ax.legend(fontsize=7, loc="upper left")
     ax.grid(alpha=0.3)
-    out = _save(fig, path)
-    plt.close(fig)
-    return out
+    return _finish(fig, path, created)
 
 
-def plot_frequency_response(curves, path: str | Path, title: str = "", sigma_range: tuple[float, float] | None = None,
-                            rho_per_bar: float | None = None) -> Path:
+def plot_frequency_response(curves, *, ax: Axes | Sequence[Axes] | None = None, path: str | Path | None = None,
+                            title: str = "", sigma_range: tuple[float, float] | None = None,
+                            rho_per_bar: float | None = None) -> Figure:
     """Frequency-response diagram (paper Figs. 4, 6): (a) order-1 twist amplitude vs detuning sigma,
-    (b) sigma vs p_eff (with the paper's rho_hat on the top axis given ``rho_per_bar``, rho_hat per
-    bar of p_eff). Stable parts solid, unstable dashed; ``curves`` are ``ResponseCurve`` objects."""
-    plt = _pyplot()
-    fig, (ax_a, ax_b) = plt.subplots(1, 2, figsize=(11, 4.3))
+    (b) sigma vs p_eff. Stable parts solid, unstable dashed.
+
+    Parameters
+    ----------
+    curves
+        :class:`~enginedyn.analysis.frequency_response.ResponseCurve` objects, one color each.
+    ax
+        Two Axes to draw into: (a) and (b). Default: a new figure, titled and laid out; given
+        Axes leave the figure's title and layout to the caller.
+    path
+        Image file to write the figure to (format from the suffix); a new figure is closed after
+        writing. Default: no file.
+    title
+        Start of the figure title (new figures only).
+    sigma_range
+        Detuning range shown (x of (a), y of (b)). Default: the data's.
+    rho_per_bar
+        rho_hat per bar of p_eff: with it, (b) has a rho_hat axis on top. Default: none.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn into.
+    """
+    fig, (ax_a, ax_b), created = _axes(ax, 2, nrows=1, ncols=2, figsize=(11, 4.3))
     for curve in curves:
         color = f"C{curve.number - 1}"
         for seg in np.unique(curve.segment):
@@ -171,19 +275,37 @@ def plot_frequency_response(curves, path: str | Path, title: str = "", sigma_ran
     if rho_per_bar is not None:
         top = ax_b.secondary_xaxis("top", functions=(lambda p: p * rho_per_bar, lambda r: r / rho_per_bar))
         top.set_xlabel("rho_hat (the paper's Fig. 4b abscissa)", fontsize=8)
-    fig.suptitle(f"{title} (solid stable, dashed unstable)", fontsize=9)
-    fig.tight_layout(rect=(0, 0, 1, 0.96))
-    out = _save(fig, path)
-    plt.close(fig)
-    return out
+    if created:
+        fig.suptitle(f"{title} (solid stable, dashed unstable)", fontsize=9)
+        fig.tight_layout(rect=(0, 0, 1, 0.96))
+    return _finish(fig, path, created)
 
 
-def plot_response_families(panels, path: str | Path, title: str = "") -> Path:
-    """Side-by-side frequency responses (paper Fig. 7): ``panels`` is a list of
-    ``(panel title, [(label, ResponseCurve), ...])``; stable solid, unstable dashed."""
-    plt = _pyplot()
-    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4.2), squeeze=False)
-    for ax, (panel_title, family) in zip(axes[0], panels):
+def plot_response_families(panels, *, ax: Axes | Sequence[Axes] | None = None, path: str | Path | None = None,
+                           title: str = "") -> Figure:
+    """Side-by-side frequency responses (paper Fig. 7): order-1 twist amplitude [rad] vs detuning sigma,
+    stable solid, unstable dashed.
+
+    Parameters
+    ----------
+    panels
+        ``[(panel title, [(label, ResponseCurve), ...]), ...]``, one panel each.
+    ax
+        Axes to draw into, one per panel. Default: a new figure, titled; given Axes leave the
+        figure's title to the caller.
+    path
+        Image file to write the figure to (format from the suffix); a new figure is closed after
+        writing. Default: no file.
+    title
+        Start of the figure title (new figures only).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn into.
+    """
+    fig, axes, created = _axes(ax, len(panels), nrows=1, ncols=len(panels), figsize=(5.5 * len(panels), 4.2))
+    for ax, (panel_title, family) in zip(axes, panels):
         for n, (label, curve) in enumerate(family):
             for seg in np.unique(curve.segment):
                 mask = curve.segment == seg
@@ -198,16 +320,31 @@ def plot_response_families(panels, path: str | Path, title: str = "") -> Path:
         ax.set_ylabel("order-1 twist amplitude [rad]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    fig.suptitle(f"{title} (solid stable, dashed unstable)", fontsize=9)
-    out = _save(fig, path)
-    plt.close(fig)
-    return out
+    if created:
+        fig.suptitle(f"{title} (solid stable, dashed unstable)", fontsize=9)
+    return _finish(fig, path, created)
 
 
-def plot_identification(result, path: str | Path) -> Path:
-    """Measured (cycle-averaged) vs fitted speed over the cycle, and the levels with their 95 % intervals."""
-    plt = _pyplot()
-    fig, (ax, bars) = plt.subplots(1, 2, figsize=(11, 4), gridspec_kw={"width_ratios": [3, 1]})
+def plot_identification(result, *, ax: Axes | Sequence[Axes] | None = None, path: str | Path | None = None) -> Figure:
+    """Measured (cycle-averaged) vs fitted speed over the cycle, and the levels with their 95 % intervals.
+
+    Parameters
+    ----------
+    result
+        A :class:`~enginedyn.results.MisfireEstimate`.
+    ax
+        Two Axes to draw into: the speeds [rad/s] over the cycle, the misfire level per cylinder.
+        Default: a new figure (widths 3:1), laid out; given Axes leave the layout to the caller.
+    path
+        Image file to write the figure to (format from the suffix); a new figure is closed after
+        writing. Default: no file.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn into.
+    """
+    fig, (ax, bars), created = _axes(ax, 2, nrows=1, ncols=2, figsize=(11, 4), gridspec_kw={"width_ratios": [3, 1]})
     angle = np.asarray(result.fit_angle_deg)
     order = np.argsort(angle)
     ax.plot(angle[order], np.asarray(result.fit_measured)[order], ".", ms=3, color="0.4", label="measured (mean over cycles)")
@@ -231,7 +368,6 @@ def plot_identification(result, path: str | Path) -> Path:
     bars.set_ylabel("misfire level (95 % interval)")
     bars.set_title(f"load torque {result.load_torque:.3g} N m" + ("" if result.distinguishable else "; levels NOT distinguishable"),
                    fontsize=8)
-    fig.tight_layout()
-    out = _save(fig, path)
-    plt.close(fig)
-    return out
+    if created:
+        fig.tight_layout()
+    return _finish(fig, path, created)
