@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -440,7 +441,12 @@ _COMMANDS = {"validate": _cmd_validate, "schema": _cmd_schema, "simulate": _cmd_
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``enginedyn`` console script; returns the exit status."""
+    """Entry point of the ``enginedyn`` console script; returns the exit status.
+
+    Plots go to files: matplotlib's Agg backend, unless ``MPLBACKEND`` names another (set here,
+    before matplotlib is imported; a process that has imported it keeps its backend).
+    """
+    os.environ.setdefault("MPLBACKEND", "Agg")
     try:
         args = build_parser().parse_args(argv)
         return _COMMANDS[args.command](args)

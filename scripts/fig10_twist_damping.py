@@ -8,7 +8,10 @@ configs/four_cylinder_flexible_k06_zeta0_*.yaml.
 Writes fig10.png, fig10a.csv and fig10b.csv (the branch points).
 """
 
+import os
+
 from enginedyn.figures import script_main
 
 if __name__ == "__main__":
+    os.environ.setdefault("MPLBACKEND", "Agg")  # the figures go to files
     script_main(["fig10"], __doc__.splitlines()[0])

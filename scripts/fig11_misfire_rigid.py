@@ -8,7 +8,10 @@ speed); (b) 50 % misfire of cylinders 1 and 3, of all four, and 25 % of all four
 Writes fig11.png and fig11.csv (speed of every case vs crank angle).
 """
 
+import os
+
 from enginedyn.figures import script_main
 
 if __name__ == "__main__":
+    os.environ.setdefault("MPLBACKEND", "Agg")  # the figures go to files
     script_main(["fig11"], __doc__.splitlines()[0])

@@ -8,7 +8,10 @@ cylinder's worth of misfire distributed three ways: the mean speed depends on th
 Writes fig12.png and fig12.csv (speed of every throw and the flywheel for every case).
 """
 
+import os
+
 from enginedyn.figures import script_main
 
 if __name__ == "__main__":
+    os.environ.setdefault("MPLBACKEND", "Agg")  # the figures go to files
     script_main(["fig12"], __doc__.splitlines()[0])

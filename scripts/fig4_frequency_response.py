@@ -12,6 +12,7 @@ The work is `enginedyn.figures.frequency_response_figure` (also run by `enginedy
 """
 
 import argparse
+import os
 from pathlib import Path
 
 from enginedyn.figures import CONFIGS, frequency_response_figure
@@ -36,4 +37,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    os.environ.setdefault("MPLBACKEND", "Agg")  # the figures go to files
     main()

@@ -11,7 +11,10 @@ Writes fig5.png, fig5.csv (twist windows), fig5_speeds.csv (load speeds) and fig
 (per motion: mean speed and twist amplitudes of the nonlinear, linearized and multiple-scales results).
 """
 
+import os
+
 from enginedyn.figures import script_main
 
 if __name__ == "__main__":
+    os.environ.setdefault("MPLBACKEND", "Agg")  # the figures go to files
     script_main(["fig5"], __doc__.splitlines()[0])

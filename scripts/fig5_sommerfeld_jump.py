@@ -10,6 +10,7 @@ steady state, matches a branch point of `enginedyn sweep`. The work is
 """
 
 import argparse
+import os
 from pathlib import Path
 
 from enginedyn.figures import sommerfeld_figure
@@ -27,4 +28,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    os.environ.setdefault("MPLBACKEND", "Agg")  # the figures go to files
     main()

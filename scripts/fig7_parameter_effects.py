@@ -9,6 +9,7 @@ p_eff, mean_speed, twist_amplitude, stable). The work is
 """
 
 import argparse
+import os
 from pathlib import Path
 
 from enginedyn.figures import CONFIGS, parameter_effects_figure
@@ -26,4 +27,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    os.environ.setdefault("MPLBACKEND", "Agg")  # the figures go to files
     main()

@@ -10,7 +10,10 @@ Writes fig8a.png, fig8a_exact.csv, fig8a_constant.csv (the branches), fig8a_poin
 states and energy balance at the dots), fig8b.png/.csv, fig8c.png/.csv, fig8d.png/.csv.
 """
 
+import os
+
 from enginedyn.figures import script_main
 
 if __name__ == "__main__":
+    os.environ.setdefault("MPLBACKEND", "Agg")  # the figures go to files
     script_main(["fig8a", "fig8b", "fig8c", "fig8d"], __doc__.splitlines()[0])

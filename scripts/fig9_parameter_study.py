@@ -18,6 +18,7 @@ Writes fig9_parameter_study.png and one CSV per branch (points with d_mean_speed
 """
 
 import argparse
+import os
 from pathlib import Path
 
 from enginedyn.figures import FIG9_MAX_POINTS, parameter_study_figure
@@ -39,4 +40,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    os.environ.setdefault("MPLBACKEND", "Agg")  # the figures go to files
     main()

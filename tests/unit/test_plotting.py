@@ -13,6 +13,7 @@ import pytest
 
 import enginedyn
 from enginedyn import plotting
+from enginedyn.cli import main
 from tests.configs import CONFIGS
 
 P_EFF = "operating_point.mean_effective_pressure"
@@ -138,3 +139,12 @@ def test_only_the_command_line_selects_a_backend():
             text = source.read_text()
             assert "matplotlib.use(" not in text and "switch_backend" not in text, source
 
+
+@pytest.mark.parametrize("preset, expected", [(None, "Agg"), ("svg", "svg")])
+def test_command_line_selects_agg_unless_mplbackend_is_set(monkeypatch, capsys, preset, expected):
+    environ = {k: v for k, v in os.environ.items() if k != "MPLBACKEND"}
+    if preset is not None:
+        environ["MPLBACKEND"] = preset
+    monkeypatch.setattr(os, "environ", environ)
+    assert main(["steady"]) == 2  # no config: an input error after the backend is chosen
+    assert environ["MPLBACKEND"] == expected
