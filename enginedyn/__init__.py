@@ -13,6 +13,7 @@ Public API::
 
 from .analysis.modes import chain_modes, modes
 from .config import Config, json_schema, load_config
+from .data import bundled_config, bundled_configs
 from .errors import ConfigError, ConvergenceError, InputError, ModelError, SolverError
 from .models import EngineModel, build_model, parameter_table
 from .models.linearized import LinearizedModel, linearize
@@ -44,6 +45,8 @@ __all__ = [
     "SimulationResult",
     "SolverError",
     "build_model",
+    "bundled_config",
+    "bundled_configs",
     "chain_modes",
     "energy_balance_speed",
     "identify_misfire",

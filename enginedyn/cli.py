@@ -58,6 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("schema", help="print the JSON Schema of the config file")
 
+    sub.add_parser("configs", help="list the bundled configs, usable by file name in place of CONFIG")
+
     p = sub.add_parser("simulate", help="transient simulation (CVODES)")
     _add_common(p)
     p.add_argument("--duration", required=True, type=_quantity_arg("s"), metavar="S", help="simulated time [s]")
@@ -173,6 +175,17 @@ def _cmd_schema(args) -> int:
     from .config import json_schema
 
     sys.stdout.write(json.dumps(json_schema(), indent=2) + "\n")
+    return EXIT_OK
+
+
+def _cmd_configs(args) -> int:
+    from .config import parse_yaml
+    from .data import bundled_config, bundled_configs
+
+    names = bundled_configs()
+    width = max((len(name) for name in names), default=0)
+    titles = [parse_yaml(bundled_config(name).read_text(encoding="utf-8"), source=name).get("name", "") for name in names]
+    sys.stdout.write("".join(f"{name:<{width}}  {title}\n" for name, title in zip(names, titles)))
     return EXIT_OK
 
 
@@ -434,7 +447,7 @@ def _cmd_figures(args) -> int:
     return EXIT_OK
 
 
-_COMMANDS = {"validate": _cmd_validate, "schema": _cmd_schema, "simulate": _cmd_simulate, "steady": _cmd_steady,
+_COMMANDS = {"validate": _cmd_validate, "schema": _cmd_schema, "configs": _cmd_configs, "simulate": _cmd_simulate, "steady": _cmd_steady,
              "sweep": _cmd_sweep, "sensitivity": _cmd_sensitivity, "modes": _cmd_modes, "trace": _cmd_trace,
              "identify": _cmd_identify, "figures": _cmd_figures}
 

@@ -17,6 +17,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, WithJsonSchema, model_validator
 
+from .data import bundled_config, bundled_configs
 from .errors import ConfigError
 from .units import to_si
 
@@ -370,7 +371,9 @@ def load_config(source: str | Path | Mapping, overrides: Mapping[str, Any] | Seq
     Parameters
     ----------
     source
-        Path to a YAML file, or an already parsed mapping.
+        Path to a YAML file, the file name of a bundled config (``"four_cylinder_rigid.yaml"``,
+        used when no such file exists; see :func:`enginedyn.data.bundled_configs`), or an
+        already parsed mapping.
     overrides
         Dotted-key overrides, as a mapping or as ``"KEY=VALUE"`` strings (``--set``).
     """
@@ -379,6 +382,8 @@ def load_config(source: str | Path | Mapping, overrides: Mapping[str, Any] | Seq
         origin = "config"
     else:
         path = Path(source)
+        if len(path.parts) == 1 and not path.exists() and path.name in bundled_configs():
+            path = bundled_config(path.name)
         try:
             text = path.read_text(encoding="utf-8")
         except FileNotFoundError:

@@ -3,8 +3,8 @@
 Every figure function takes the output directory and ``fast`` (a coarse mesh and few points, for
 tests: seconds instead of minutes) and returns a :class:`FigureOutput`: the files it wrote and
 the numbers a reader checks against the paper. ``enginedyn figures`` runs them
-(:func:`make_figures`); ``scripts/fig*.py`` call the same functions. The configs come from the
-``configs/`` directory of the source tree (:data:`CONFIGS`).
+(:func:`make_figures`); ``scripts/fig*.py`` call the same functions. The configs are the bundled
+ones (:func:`enginedyn.data.bundled_config`), so the figures run from an installed package too.
 
 Names: ``fig3``, ``fig4``, ``fig5``, ``fig5_soft_coupling`` (the Sommerfeld effect of Fig. 5 on
 another system), ``fig6``, ``fig7``, ``fig8a`` .. ``fig8d``, ``fig9``, ``fig10``, ``fig11``, ``fig12``
@@ -24,10 +24,10 @@ from typing import Callable, Sequence, TextIO
 import numpy as np
 
 from .config import Config, load_config
+from .data import bundled_config
 from .errors import InputError
 from .io.files import write_csv, write_json
 
-CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 P_EFF = "operating_point.mean_effective_pressure"
 FAST = {"solver.intervals": 32}  # config override of the fast mode (the default is 64)
 
@@ -50,14 +50,8 @@ class FigureOutput:
 
 
 def _config_path(name: str) -> Path:
-    """A bundled config file: from the source tree's ``configs/``, else from ``./configs`` (an
-    installed package run in a checkout)."""
-    candidates = [CONFIGS / f"{name}.yaml", Path.cwd() / "configs" / f"{name}.yaml"]
-    path = next((c for c in candidates if c.exists()), None)
-    if path is None:
-        raise InputError(f"config {name}.yaml not found in {CONFIGS} or ./configs: run the figures from a checkout "
-                         "of the source tree")
-    return path
+    """The bundled config file ``name`` (without ``.yaml``)."""
+    return bundled_config(name)
 
 
 def _config(name: str, overrides: dict | None = None, fast: bool = False) -> Config:

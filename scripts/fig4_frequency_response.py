@@ -14,12 +14,13 @@ The work is `enginedyn.figures.frequency_response_figure` (also run by `enginedy
 import argparse
 from pathlib import Path
 
-from enginedyn.figures import CONFIGS, frequency_response_figure
+from enginedyn.data import bundled_config
+from enginedyn.figures import frequency_response_figure
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--config", default=str(CONFIGS / "fig4_two_dof_eps005.yaml"))
+    parser.add_argument("--config", default=str(bundled_config("fig4_two_dof_eps005")))
     parser.add_argument("--out", default="results/fig4", help="output directory")
     parser.add_argument("--sigma", type=float, nargs=2, default=(-6.0, 6.0), metavar=("MIN", "MAX"))
     parser.add_argument("--p-range", type=float, nargs=2, default=(0.7e5, 4.0e5), metavar=("START", "STOP"),

@@ -11,12 +11,13 @@ p_eff, mean_speed, twist_amplitude, stable). The work is
 import argparse
 from pathlib import Path
 
-from enginedyn.figures import CONFIGS, parameter_effects_figure
+from enginedyn.data import bundled_config
+from enginedyn.figures import parameter_effects_figure
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--config", default=str(CONFIGS / "fig4_two_dof_eps005.yaml"))
+    parser.add_argument("--config", default=str(bundled_config("fig4_two_dof_eps005")))
     parser.add_argument("--out", default="results/fig7", help="output directory")
     args = parser.parse_args()
     result = parameter_effects_figure(Path(args.out), args.config)
