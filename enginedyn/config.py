@@ -1,4 +1,4 @@
-"""YAML configuration -> validated, frozen config in SI units (SPEC §7).
+"""YAML configuration -> validated, frozen config in SI units (every key: docs/config.md).
 
 Every number may be written plainly (SI), as ``8e5`` or as a string with units (``"8 bar"``).
 Unknown keys, missing keys, wrong types, non-finite numbers and impossible values raise
@@ -98,25 +98,31 @@ class _Section(BaseModel):
 
 
 class Engine(_Section):
-    """Engine geometry, masses and thermodynamics (SPEC §1–3)."""
+    """Engine geometry, masses and thermodynamics (docs/model.md sections 1-3); N cylinders, one throw each."""
 
-    firing_order: list[int] | None = Field(None, description="even firing order, a permutation of 1..N")
-    firing_angles_deg: list[Annotated[float, BeforeValidator(lambda v: to_si(v, "degree"))]] | None = Field(
-        None, description="crank angle of cylinder 1's frame at each cylinder's firing TDC [deg], in [0, 720)"
+    firing_order: list[int] | None = Field(
+        None, description="cylinder numbers in firing sequence, a permutation of 1..N, fired at even intervals "
+        "of 720/N deg; excludes engine.firing_angles_deg (give exactly one)"
     )
-    bore: Length("bore B")
-    crank_radius: Length("crank radius r")
+    firing_angles_deg: list[Annotated[float, BeforeValidator(lambda v: to_si(v, "degree"))]] | None = Field(
+        None, description="firing angle phi_j of each cylinder, in cylinder order 1..N: the crank angle of cylinder 1's "
+        "frame at cylinder j's firing TDC, in [0, 720); excludes engine.firing_order [deg]"
+    )
+    bore: Length("cylinder bore B")
+    crank_radius: Length("crank radius r (half the stroke), less than engine.rod_length")
     rod_length: Length("connecting-rod length l")
-    compression_ratio: Ratio("compression ratio r_c", gt=1)
-    polytropic_index: Ratio("polytropic index k", gt=1) = 1.3
-    ambient_pressure: _quantity("Pa", "ambient pressure p_a", gt=0) = 1.0e5
+    compression_ratio: Ratio("compression ratio r_c, > 1", gt=1)
+    polytropic_index: Ratio("polytropic index k of compression and expansion, > 1", gt=1) = 1.3
+    ambient_pressure: _quantity("Pa", "ambient pressure p_a, the pressure of the exhaust and intake strokes", gt=0) = 1.0e5
     piston_mass: Mass("piston mass m_p")
     rod_mass: Mass("connecting-rod mass m_r")
-    rod_cg_from_crankpin: _quantity("m", "distance l_G of the rod's centre of gravity from the crank pin", ge=0)
-    rod_inertia_cg: Inertia("centroidal inertia I_G of the rod")
-    crank_inertia: Inertia("crank inertia I_c per throw")
-    valvetrain_inertia: Inertia("valve-train inertia I_V on throw 1") = 0.0
-    cylinder_damping: Damping("absolute damping c_d per throw") = 0.0
+    rod_cg_from_crankpin: _quantity(
+        "m", "distance l_G of the rod's centre of gravity from the crank pin, at most engine.rod_length", ge=0
+    )
+    rod_inertia_cg: Inertia("moment of inertia I_G of the rod about its centre of gravity")
+    crank_inertia: Inertia("moment of inertia I_c of one throw of the crankshaft")
+    valvetrain_inertia: Inertia("valve-train inertia I_V, carried by throw 1") = 0.0
+    cylinder_damping: Damping("absolute viscous damping c_d of each throw") = 0.0
 
     @model_validator(mode="after")
     def _check(self) -> "Engine":
@@ -149,14 +155,22 @@ class Engine(_Section):
 
 
 class Crankshaft(_Section):
-    """Torsional flexibility (flexible model only, SPEC §5)."""
+    """Torsional flexibility of the crankshaft (docs/model.md section 5): required by model flexible, unused by rigid."""
 
-    throw_stiffness: Stiffness("stiffness k1 between neighbouring throws") | None = None
-    throw_damping_ratio: Ratio("damping ratio zeta1 of k1: c1 = 2 zeta1 sqrt(k1 I0)", ge=0) | None = None
-    throw_damping: Damping("damping c1 between neighbouring throws") | None = None
-    output_stiffness: Stiffness("stiffness k0 between the last throw and the load")
-    output_damping_ratio: Ratio("damping ratio zeta0 of k0: c0 = 2 zeta0 sqrt(k0 I0)", ge=0) | None = None
-    output_damping: Damping("damping c0 between the last throw and the load") | None = None
+    throw_stiffness: Stiffness(
+        "torsional stiffness k1 between neighbouring throws; required when N > 1"
+    ) | None = None
+    throw_damping_ratio: Ratio(
+        "damping ratio zeta1 of k1, c1 = 2 zeta1 sqrt(k1 I0) with the mean throw inertia I0; excludes "
+        "crankshaft.throw_damping (neither given: c1 = 0)", ge=0
+    ) | None = None
+    throw_damping: Damping("absolute damping c1 between neighbouring throws; excludes crankshaft.throw_damping_ratio") | None = None
+    output_stiffness: Stiffness("torsional stiffness k0 between throw N and the load")
+    output_damping_ratio: Ratio(
+        "damping ratio zeta0 of k0, c0 = 2 zeta0 sqrt(k0 I0) with the mean throw inertia I0; excludes "
+        "crankshaft.output_damping (neither given: c0 = 0)", ge=0
+    ) | None = None
+    output_damping: Damping("absolute damping c0 between throw N and the load; excludes crankshaft.output_damping_ratio") | None = None
 
     @model_validator(mode="after")
     def _check(self) -> "Crankshaft":
@@ -167,38 +181,38 @@ class Crankshaft(_Section):
 
 
 class Vehicle(_Section):
-    """Road vehicle in gear, reduced to the crankshaft (Eqs. 10–13)."""
+    """Road vehicle in gear, reduced to the crankshaft (Eqs. 10-13); excludes load.resisting_torque."""
 
     mass: _quantity("kg", "vehicle mass m", gt=0)
     wheel_radius: Length("wheel radius r_w")
-    gear_ratio: Ratio("transmission ratio n_t", gt=0)
-    final_drive: Ratio("final-drive ratio n_f", gt=0)
+    gear_ratio: Ratio("transmission ratio n_t: engine turns per driveshaft turn", gt=0)
+    final_drive: Ratio("final-drive ratio n_f: driveshaft turns per wheel turn", gt=0)
     rolling_resistance: Ratio("rolling-resistance coefficient mu_r", ge=0)
-    grade: Ratio("road grade (rise over run, added to mu_r)") = 0.0
+    grade: Ratio("road grade, rise over run (added to mu_r)") = 0.0
     drag_coefficient: Ratio("aerodynamic drag coefficient c_D", ge=0)
     frontal_area: _quantity("m**2", "frontal area A_f", ge=0)
     air_density: _quantity("kg/m**3", "air density rho", ge=0) = 1.2
     gravity: _quantity("m/s**2", "gravitational acceleration g", gt=0) = 9.81
-    driveline_damping: Damping("equivalent viscous damping c_m (gamma0)") = 0.0
-    transmission_inertia: Inertia("transmission inertia I_t") = 0.0
-    driveshaft_inertia: Inertia("driveshaft inertia I_d") = 0.0
-    wheel_inertia: Inertia("inertia I_w of all wheels with axle shafts") = 0.0
+    driveline_damping: Damping("equivalent viscous damping c_m of the driveline at the crankshaft (gamma0 = c_m)") = 0.0
+    transmission_inertia: Inertia("transmission inertia I_t, at engine speed") = 0.0
+    driveshaft_inertia: Inertia("driveshaft inertia I_d, at driveshaft speed") = 0.0
+    wheel_inertia: Inertia("inertia I_w of all wheels with their axle shafts, at wheel speed") = 0.0
 
 
 class ResistingTorque(_Section):
-    """Resisting torque M_R = constant + linear w + quadratic w|w| (Eq. 9)."""
+    """Resisting torque M_R(w) = constant + linear w + quadratic w|w| at load speed w (Eq. 9); excludes load.vehicle."""
 
-    constant: _quantity("N*m", "beta0") = 0.0
-    linear: _quantity("N*m*s/rad", "gamma0", ge=0) = 0.0
-    quadratic: _quantity("N*m*s**2/rad**2", "delta0", ge=0) = 0.0
-    inertia: Inertia("load inertia added to the flywheel") = 0.0
+    constant: _quantity("N*m", "constant term beta0 of M_R") = 0.0
+    linear: _quantity("N*m*s/rad", "linear coefficient gamma0 of M_R", ge=0) = 0.0
+    quadratic: _quantity("N*m*s**2/rad**2", "quadratic coefficient delta0 of M_R", ge=0) = 0.0
+    inertia: Inertia("load inertia, added to load.flywheel_inertia in I_L") = 0.0
 
 
 class Load(_Section):
-    """Flywheel and load: a vehicle, an explicit resisting torque, or none."""
+    """Flywheel and load (docs/model.md section 4): a vehicle, an explicit resisting torque, or neither (M_R = 0)."""
 
-    flywheel_inertia: Inertia("flywheel inertia") = 0.0
-    damping: Damping("absolute damping at the load: c (rigid) or c_L (flexible)") = 0.0
+    flywheel_inertia: Inertia("flywheel inertia, part of the load inertia I_L (Eq. 13)") = 0.0
+    damping: Damping("absolute viscous damping at the load: c (rigid model) or c_L (flexible model)") = 0.0
     vehicle: Vehicle | None = None
     resisting_torque: ResistingTorque | None = None
 
@@ -210,27 +224,34 @@ class Load(_Section):
 
 
 class OperatingPoint(_Section):
-    """Mean effective pressure and per-cylinder misfire levels."""
+    """Mean effective pressure and per-cylinder misfire levels (docs/model.md section 2)."""
 
-    mean_effective_pressure: _quantity("Pa", "mean effective pressure p_eff", ge=0)
-    misfire: list[Ratio("misfire level m_j (0 healthy, 1 complete misfire)", ge=0, le=1)] | None = None
+    mean_effective_pressure: _quantity("Pa", "mean effective pressure p_eff: a healthy cylinder's net work per cycle "
+                                       "is p_eff V_d", ge=0)
+    misfire: list[Ratio("misfire level m_j of each cylinder, in cylinder order 1..N: cylinder j runs with "
+                        "p_eff (1 - m_j); 0 healthy, 1 complete misfire; unset: all 0", ge=0, le=1)] | None = None
 
 
 class Solver(_Section):
-    """Numerical settings; every entry optional, defaults chosen by the solvers."""
+    """Collocation mesh and IPOPT settings of every periodic solution (docs/steady_state.md); unset: the defaults."""
 
-    intervals: int | None = Field(None, ge=1, description="collocation intervals per 720 deg cycle")
-    degree: int | None = Field(None, ge=1, le=9, description="collocation degree")
-    tolerance: float | None = Field(None, gt=0, description="NLP tolerance")
-    max_iterations: int | None = Field(None, ge=1, description="NLP iteration limit")
+    intervals: int | None = Field(None, ge=1, description="collocation intervals per 720 deg cycle; unset: 64")
+    degree: int | None = Field(None, ge=1, le=9, description="collocation degree d; unset: 4")
+    tolerance: float | None = Field(None, gt=0, description="IPOPT tolerance of the collocation system; unset: 1e-13")
+    max_iterations: int | None = Field(None, ge=1, description="IPOPT iteration limit; unset: 200")
 
 
 class Config(_Section):
-    """A complete enginedyn study (SPEC §7), all values in SI units."""
+    """A complete enginedyn study; every number in SI units, or a string with units."""
 
-    name: str = ""
-    model: Literal["rigid", "flexible"]
-    inertia: Literal["exact", "constant"] = "exact"
+    name: str = Field("", description="title of the study, carried into results and plots")
+    model: Literal["rigid", "flexible"] = Field(
+        description="rigid: one angle for the whole crankshaft (Eqs. 3, 6); flexible: one angle per throw and one "
+        "for the load, joined by torsional springs (Eqs. 4, 5, 7; needs crankshaft)"
+    )
+    inertia: Literal["exact", "constant"] = Field(
+        "exact", description="exact: the slider-crank inertia I_E(alpha); constant: its mean I0 (docs/model.md section 5)"
+    )
     engine: Engine
     crankshaft: Crankshaft | None = None
     load: Load
@@ -263,7 +284,7 @@ class Config(_Section):
 
     @property
     def firing_angles(self) -> np.ndarray:
-        """Firing angles phi_j in rad, cylinder order 1..N (SPEC §3)."""
+        """Firing angles phi_j in rad, cylinder order 1..N (docs/model.md section 3)."""
         from .physics.layout import firing_angles
 
         return firing_angles(self.engine.firing_order, self.engine.firing_angles_deg)
