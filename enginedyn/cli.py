@@ -1,6 +1,6 @@
 """Command line: parse arguments, call the API, write results, map errors to exit codes.
 
-Exit status (SPEC §8): 0 success; 2 bad input (one line on stderr, no traceback);
+Exit status (docs/usage.md): 0 success; 2 bad input (one line on stderr, no traceback);
 3 a solver did not converge (its result is still written, marked so).
 """
 

@@ -24,7 +24,7 @@ class SimulationResult:
     outputs
         ``{name: array (m,)}``: speeds, twists, accelerations, torques (model output names).
     summary
-        Scalar results (SPEC §8 ``simulate`` keys ``t``, ``mean_speed``, ...).
+        Scalar results (the ``simulate`` JSON of docs/usage.md: ``t``, ``mean_speed``, ...).
     """
 
     t: np.ndarray
@@ -94,7 +94,7 @@ STEADY_KEYS = (
 
 @dataclass(frozen=True)
 class PeriodicOrbit:
-    """Periodic steady state over one engine cycle (SPEC §6, §8 ``steady``).
+    """Periodic steady state over one engine cycle (docs/steady_state.md).
 
     Speeds are those of the load/flywheel (the crank in the rigid model) [rad/s]; ``period`` [s];
     ``twist_max`` = max |theta_N - psi| [rad]; ``floquet_multipliers`` complex, largest first.
@@ -132,7 +132,7 @@ class PeriodicOrbit:
         return self.mean_speed * 30 / np.pi
 
     def summary(self) -> dict[str, Any]:
-        """The JSON result: SPEC §8 keys first, then solver details."""
+        """The JSON result: the output keys of docs/steady_state.md first, then solver details."""
         mult = np.asarray(self.floquet_multipliers, dtype=complex)
         return {
             "converged": self.converged,
@@ -235,7 +235,7 @@ class SpecialPoint:
 
 @dataclass
 class Branch:
-    """A branch of periodic steady states against one parameter (SPEC §8 ``sweep``)."""
+    """A branch of periodic steady states against one parameter (docs/continuation.md)."""
 
     parameter: str
     start: float
@@ -306,7 +306,7 @@ class Branch:
 
 @dataclass(frozen=True)
 class Sensitivities:
-    """Derivatives of steady-state outputs w.r.t. parameters (SPEC §8 ``sensitivity``).
+    """Derivatives of steady-state outputs w.r.t. parameters (docs/sensitivity.md).
 
     ``values`` {output: y}; ``derivatives`` {output: {dotted key: dy/dkey}} in SI units, for an
     increase of the parameter; ``left_derivatives`` {output: {key: dy/dkey for a decrease}} only
@@ -337,7 +337,7 @@ class Sensitivities:
         return sorted(rows, key=lambda r: (-abs(r[1] or 0.0), -abs(r[2])))
 
     def summary(self) -> dict[str, Any]:
-        """SPEC §8: ``{output: {value, derivatives, elasticities, converged[, left_derivatives]}}``."""
+        """The JSON result (docs/sensitivity.md): ``{output: {value, derivatives, elasticities, converged[, left_derivatives]}}``."""
         out = {}
         for name, value in self.values.items():
             out[name] = {"value": value, "derivatives": dict(self.derivatives.get(name, {})),
@@ -353,7 +353,7 @@ class Sensitivities:
 
 @dataclass(frozen=True)
 class MisfireEstimate:
-    """Misfire levels and load torque fitted to a speed trace (SPEC §8 ``identify``).
+    """Misfire levels and load torque fitted to a speed trace (docs/identification.md).
 
     ``misfire`` one level per cylinder (0 healthy, 1 no combustion), ``misfire_ci95`` one
     ``[low, high]`` per cylinder (clipped to [0, 1]), ``load_torque`` beta0 [N m],
@@ -412,7 +412,7 @@ class MisfireEstimate:
 
 @dataclass(frozen=True)
 class ModalResult:
-    """Natural frequencies and mode shapes of a flexible engine's torsional chain (SPEC §8 ``modes``).
+    """Natural frequencies and mode shapes of a flexible engine's torsional chain (docs/modes.md).
 
     The chain uses mean inertias and no damping. The rigid-body mode (0 Hz, uniform rotation)
     is *excluded* from ``natural_frequencies_hz`` and ``mode_shapes`` and reported apart as

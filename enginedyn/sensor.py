@@ -7,7 +7,7 @@ since the previous edge, nominal angle step over time step. A real wheel's edges
 off their nominal angles (tooth errors ``e_k``, the same every revolution); the sensor does not
 know them, so they distort the speed by ``-v (e_end - e_start) / step``.
 
-A trace (SPEC §8 columns) has one row per edge: the edge's nominal flywheel angle
+A trace (the columns of docs/identification.md) has one row per edge: the edge's nominal flywheel angle
 ``crank_angle_deg`` (cumulative), ``speed_rad_s`` = mean speed since the previous row's edge,
 and ``time_s`` = the edge's timestamp.
 """
@@ -121,7 +121,7 @@ def synthetic_trace(orbit, colloc, *, cycles: int = 4, wheel: CrankWheel = Crank
     per wheel (normal, standard deviation ``tooth_error_deg``, the same every revolution);
     speeds from the exact edge times (time 0 at the edge at 0 deg), then multiplied by ``1 + noise_rel * n`` with white
     normal ``n``. ``draws`` = (standard normal tooth draws (teeth,), noise draws (rows,)) replaces
-    the random ones (e.g. their negatives: antithetic samples). Returns the trace columns (SPEC §8),
+    the random ones (e.g. their negatives: antithetic samples). Returns the trace columns (docs/identification.md),
     the tooth errors [rad] and the draws.
     """
     if cycles < 1:

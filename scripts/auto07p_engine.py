@@ -1,6 +1,6 @@
 """The four-cylinder engine written for AUTO-07p: a Fortran equation file, its build and its run.
 
-Used by ``scripts/bench_auto.py``. The equations are SPEC §1–5, written here a second time in
+Used by ``scripts/bench_auto.py``. The equations are those of docs/model.md sections 1–5, written here a second time in
 Fortran (not generated from enginedyn's CasADi graph), as a boundary-value problem over one
 engine cycle in the angle that enginedyn's steady state uses as independent variable:
 
@@ -23,7 +23,7 @@ NFPR = NBC − NDIM + 1 = 2 free parameters (p_eff, T). Problem type IPS = 7 (bo
 with Floquet multipliers). The angle and τ̂ are neutral states: each adds a trivial multiplier 1
 to the engine's own ones.
 
-The driving torque is piecewise (SPEC §2) with kinks at every dead centre. For the rigid engine
+The driving torque is piecewise (docs/model.md section 2) with kinks at every dead centre. For the rigid engine
 these sit at multiples of π in θ, i.e. on every boundary of a uniform 64-interval mesh (AUTO's
 IAD = 0 keeps it): the same mesh as enginedyn's. For the flexible engine they sit at
 ψ = φ_j + kπ − z_j and move with the twist; a uniform mesh in ψ is not kink-aligned.
@@ -106,7 +106,7 @@ def _f(x: float) -> str:
 # --------------------------------------------------------------------------------------------
 _PHYSICS = """\
 MODULE ENGINE
-  ! Slider-crank, ideal four-stroke cycle and load of one engine (SPEC 1-4), SI units.
+  ! Slider-crank, ideal four-stroke cycle and load of one engine (docs/model.md sections 1-4), SI units.
   IMPLICIT NONE
   DOUBLE PRECISION, PARAMETER :: PI = 3.14159265358979323846d0, FOURPI = 4d0*PI
   DOUBLE PRECISION, PARAMETER :: R = {r}, L = {l}, LAM = R/L

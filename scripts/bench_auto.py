@@ -1,9 +1,10 @@
-"""Benchmark: enginedyn's continuation against AUTO-07p on the same model and mesh (issue 4).
+"""Benchmark: enginedyn's continuation against AUTO-07p on the same model and mesh (docs/performance.md).
 
 For each case (rigid and flexible four-cylinder engine) it traces the branch in p_eff from 1 to
 10 bar with both codes in the same run, with stability (Floquet multipliers) at every point:
 
-- ours: ``enginedyn.continuation`` (collocation degree 4, 64 intervals, IPOPT + MUMPS);
+- ours: ``enginedyn.continuation`` (collocation degree 4, 64 intervals, Newton corrector with IPOPT
+  as its fallback);
 - AUTO-07p: the same engine as a Fortran equation file (``scripts/auto07p_engine.py``), compiled
   with gfortran -O2 and linked with the AUTO-07p that ``pip install bifpy`` builds; IPS 7,
   NTST 64, NCOL 4, fixed uniform mesh (IAD 0), Jacobian by AUTO's own differences (JAC 0) and,

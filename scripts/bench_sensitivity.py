@@ -7,7 +7,7 @@ For each config it measures, in one run:
   first AD - the first call, compiling included
   FD       - the baseline: central finite differences, two steady solves per parameter
              warm-started from the orbit
-and prints AD / solve (issue 6 target: < 3) and FD / AD.
+and prints AD / solve and FD / AD.
 
     python scripts/bench_sensitivity.py [--repeats N]
 """

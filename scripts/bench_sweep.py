@@ -1,7 +1,7 @@
 """Benchmark: 200 points of the p_eff branch from 1 to 10 bar, rigid and flexible four-cylinder.
 
 Prints the wall time, the number of points, the cost per point and its ratio to one steady
-solve after the build (measured in the same run). The comparison with AUTO-07p (issue 4) is
+solve after the build (measured in the same run). The comparison with AUTO-07p is
 scripts/bench_auto.py.
 
     python scripts/bench_sweep.py [--max-points N]

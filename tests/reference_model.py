@@ -1,6 +1,6 @@
-"""Independent plain-numpy reference implementation of SPEC sections 1-5.
+"""Independent plain-numpy reference implementation of docs/model.md sections 1-5.
 
-Written from ``SPEC.md`` alone (not from ``enginedyn.models`` / ``enginedyn.physics``), to check
+Written from ``docs/model.md`` alone (not from ``enginedyn.models`` / ``enginedyn.physics``), to check
 the CasADi models against. Input is the plain dict of a *resolved* config, i.e. what
 ``enginedyn.load_config(...).to_dict()`` returns (all values in SI).
 
@@ -30,7 +30,7 @@ DEFAULT_GRAVITY = 9.81
 
 
 class ReferenceModel:
-    """Rigid or flexible engine model per SPEC sections 1-5."""
+    """Rigid or flexible engine model per docs/model.md sections 1-5."""
 
     def __init__(self, config: Mapping[str, Any]):
         cfg = dict(config)
@@ -40,7 +40,7 @@ class ReferenceModel:
         self.inertia_mode = cfg.get("inertia", "exact")
         eng = cfg["engine"]
 
-        # --- geometry and masses (SPEC 1)
+        # --- geometry and masses (docs/model.md section 1)
         self.r = float(eng["crank_radius"])
         self.l = float(eng["rod_length"])
         self.lam = self.r / self.l
@@ -59,7 +59,7 @@ class ReferenceModel:
         self.I0 = self.I_c + self.m1 * self.r**2 + 0.5 * self.M * self.r**2
         self.eps = self.M * self.r**2 / (2.0 * self.I0)
 
-        # --- thermodynamics (SPEC 2)
+        # --- thermodynamics (docs/model.md section 2)
         self.A = math.pi * self.B**2 / 4.0
         self.Vd = 2.0 * self.r * self.A
         self.rc = float(eng["compression_ratio"])
@@ -67,7 +67,7 @@ class ReferenceModel:
         self.pa = float(eng.get("ambient_pressure", 1.0e5))
         self.Vc = self.Vd / (self.rc - 1.0)
 
-        # --- layout (SPEC 3)
+        # --- layout (docs/model.md section 3)
         if "firing_angles_deg" in eng and eng["firing_angles_deg"] is not None:
             phi = np.radians(np.asarray(eng["firing_angles_deg"], dtype=float))
         else:
@@ -89,7 +89,7 @@ class ReferenceModel:
             raise ValueError("misfire: one level per cylinder expected")
         self.p3 = np.array([self.peak_pressure(self.p_eff * (1.0 - m)) for m in self.misfire])
 
-        # --- load (SPEC 4)
+        # --- load (docs/model.md section 4)
         load = cfg["load"]
         self.c_load = float(load.get("damping", 0.0))
         I_fly = float(load.get("flywheel_inertia", 0.0))
@@ -117,7 +117,7 @@ class ReferenceModel:
             self.delta0 = float(rt.get("quadratic", 0.0) or 0.0)
             self.I_L = I_fly + float(rt.get("inertia", 0.0) or 0.0)
 
-        # --- crankshaft (SPEC 5, flexible)
+        # --- crankshaft (docs/model.md section 5, flexible)
         if self.kind == "flexible":
             cs = cfg.get("crankshaft") or {}
             self.k0 = float(cs["output_stiffness"])
@@ -143,7 +143,7 @@ class ReferenceModel:
             self.state_names = ("theta", "omega")
         self.nx = 2 * self.nq
 
-    # ------------------------------------------------------------------ kinematics (SPEC 1)
+    # ------------------------------------------------------------------ kinematics (docs/model.md section 1)
     def _D(self, a):
         s = np.sin(a)
         return np.sqrt(1.0 - self.lam**2 * s**2)
@@ -186,7 +186,7 @@ class ReferenceModel:
             return np.zeros(np.shape(a)) if np.ndim(a) else 0.0
         return self.dI_E_exact(a)
 
-    # ------------------------------------------------------------------ cycle (SPEC 2)
+    # ------------------------------------------------------------------ cycle (docs/model.md section 2)
     def peak_pressure(self, p_eff):
         k, rc = self.k, self.rc
         return self.pa * rc**k + p_eff * (rc - 1.0) * (k - 1.0) / (1.0 - rc ** (1.0 - k))
@@ -213,11 +213,11 @@ class ReferenceModel:
         beta = np.mod(theta_j - self.phi[j], FOUR_PI)
         return self.single_torque(alpha, beta, self.p3[j])
 
-    # ------------------------------------------------------------------ load (SPEC 4)
+    # ------------------------------------------------------------------ load (docs/model.md section 4)
     def resisting_torque(self, w):
         return self.beta0 + self.gamma0 * w + self.delta0 * w * np.abs(w)
 
-    # ------------------------------------------------------------------ equations (SPEC 5)
+    # ------------------------------------------------------------------ equations (docs/model.md section 5)
     def rhs(self, t, x):
         x = np.asarray(x, dtype=float)
         if self.kind == "rigid":

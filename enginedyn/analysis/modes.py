@@ -6,7 +6,7 @@ generalized symmetric eigenproblem ``K v = w^2 M v`` with ``M = diag(J)`` and th
 ``K``; with ``M`` diagonal it is solved as the standard symmetric problem
 ``(M^-1/2 K M^-1/2) y = w^2 y``, ``v = M^-1/2 y`` (numpy ``eigh``).
 
-For the engine (SPEC §5, flexible model) the chain is throw 1 .. throw N, then the load: each
+For the engine (docs/model.md section 5, flexible model) the chain is throw 1 .. throw N, then the load: each
 throw carries the cycle mean of its ``I_E`` (``I0`` when ``inertia: constant``), throw 1 also
 the valve train ``I_V``; throws are joined by ``k1``, throw N to the load ``I_L`` by ``k0``.
 """

@@ -1,4 +1,4 @@
-"""Measured speed traces (SPEC §8): read CSV or MDF4, validate, write.
+"""Measured speed traces (format: docs/identification.md): read CSV or MDF4, validate, write.
 
 Columns: ``crank_angle_deg`` (flywheel angle, cumulative or modulo 720, 0 = firing TDC of
 cylinder 1), ``speed_rad_s`` (the mean speed since the previous row), optionally ``time_s``.

@@ -1,4 +1,4 @@
-"""EngineModel: named states, parameter vector and CasADi functions of one engine (SPEC §5)."""
+"""EngineModel: named states, parameter vector and CasADi functions of one engine (docs/model.md section 5)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Ideal four-stroke cycle and the gas (driving) torque of one cylinder (Sec. 3, Eq. 8, SPEC §2).
+"""Ideal four-stroke cycle and the gas (driving) torque of one cylinder (Sec. 3, Eq. 8; docs/model.md section 2).
 
 ``beta`` is the cycle angle of the cylinder in [0, 4 pi) [rad], 0 at its firing TDC.
 """

@@ -1,4 +1,4 @@
-"""Slider-crank kinematics and the equivalent inertia of one throw (Sec. 2, SPEC §1).
+"""Slider-crank kinematics and the equivalent inertia of one throw (Sec. 2; docs/model.md section 1).
 
 ``alpha`` is the crank angle of the cylinder [rad], 0 at its top dead centre. Functions accept
 CasADi SX/MX expressions or floats.

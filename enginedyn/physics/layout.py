@@ -1,4 +1,4 @@
-"""Multi-cylinder layout: firing order -> firing angles and crank positions (SPEC §3)."""
+"""Multi-cylinder layout: firing order -> firing angles and crank positions (docs/model.md section 3)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Resisting torque and the vehicle reduced to the crankshaft (Eqs. 9–13, SPEC §4)."""
+"""Resisting torque and the vehicle reduced to the crankshaft (Eqs. 9–13; docs/model.md section 4)."""
 
 from __future__ import annotations
 

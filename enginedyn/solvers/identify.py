@@ -1,4 +1,4 @@
-"""Misfire levels and load torque from a measured speed trace, by least squares (SPEC §8 ``identify``).
+"""Misfire levels and load torque from a measured speed trace, by least squares (docs/identification.md).
 
 One NLP: the collocation unknowns of the periodic steady state, the levels ``m_j`` in [0, 1] and
 the constant load torque ``beta0``, with the collocation equations as constraints and the

@@ -1,4 +1,4 @@
-"""Periodic steady state as a collocation boundary-value problem solved by IPOPT (SPEC §6).
+"""Periodic steady state as a collocation boundary-value problem solved by IPOPT (docs/steady_state.md).
 
 Independent variable: the load/flywheel angle ``s = psi`` (``theta`` for the rigid model) over
 one engine cycle ``[0, 4 pi]``. In it the period is fixed, the phase is fixed (``psi(0) = 0``),

@@ -1,4 +1,4 @@
-"""The command line (SPEC §8): schema, help, argument errors, and a short transient simulation."""
+"""The command line (docs/usage.md): schema, help, argument errors, and a short transient simulation."""
 
 from __future__ import annotations
 

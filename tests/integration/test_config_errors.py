@@ -1,4 +1,4 @@
-"""Bad configs give exit status 2 and one line naming the problem; good ones resolve to SI (SPEC §7, §8).
+"""Bad configs give exit status 2 and one line naming the problem; good ones resolve to SI (docs/config.md, docs/usage.md).
 
 Every broken config is derived from a bundled config and written to ``tmp_path``. Most cases call
 ``enginedyn.cli.main`` in-process (fast); a few run ``python -m enginedyn validate`` in a

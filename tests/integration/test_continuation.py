@@ -1,4 +1,4 @@
-"""Branches of steady states by continuation (SPEC §6, §8 ``sweep``) checked independently.
+"""Branches of steady states by continuation (docs/continuation.md) checked independently.
 
 Every branch number is recomputed another way: branch points by independent steady solves at
 the same parameter, the located fold by the extremum of a densely sampled branch, the

@@ -1,6 +1,6 @@
-"""Check the package's equations of motion against an independent numpy reference (SPEC 1-5).
+"""Check the package's equations of motion against an independent numpy reference (docs/model.md sections 1-5).
 
-The reference, ``tests/reference_model.py``, is written from SPEC.md alone. Here the package
+The reference, ``tests/reference_model.py``, is written from docs/model.md alone. Here the package
 models (``enginedyn.build_model``) are compared with it at random states for rigid and flexible
 models with 1, 4 and 6 cylinders, misfire, explicit resisting torque, absolute damping and
 constant inertia, and in two transients against ``scipy.integrate.solve_ivp``.
@@ -153,7 +153,7 @@ def _assert_rhs_close(got: np.ndarray, want: np.ndarray, nq: int, label: str) ->
 
 
 # ---------------------------------------------------------------------------------------------
-# the reference itself against SPEC statements that do not involve the package
+# the reference itself against statements of docs/model.md that do not involve the package
 
 
 def test_reference_dIE_matches_finite_differences():

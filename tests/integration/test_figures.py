@@ -2,7 +2,7 @@
 
 One run of all figures (fast mode: coarse mesh, few continuation points) into a temporary
 directory, shared by the tests below; then checks of the files and of published or structural
-values: the peak pressures of Fig. 3 (closed form p3, SPEC §2), three coexisting motions at one
+values: the peak pressures of Fig. 3 (closed form p3, docs/model.md section 2), three coexisting motions at one
 p_eff on the Fig. 4 branch and their multiple-scales predictions (Fig. 5), the rigid engine's
 mean speed depending on the total misfire only (Fig. 11) and the flexible one's depending on its
 distribution (Fig. 12).

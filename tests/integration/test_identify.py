@@ -1,4 +1,4 @@
-"""Misfire identification (SPEC §8 ``identify``) judged as an estimator, on seeded synthetic traces.
+"""Misfire identification (docs/identification.md) judged as an estimator, on seeded synthetic traces.
 
 The traces come from the steady state through the crank-wheel sensor model (60-2 wheel, tooth
 errors, white noise, `enginedyn.sensor`). Over 50 traces of one case, the spread of every

@@ -1,4 +1,4 @@
-"""Sensitivities by AD through the collocation solution (SPEC §8 ``sensitivity``), checked by
+"""Sensitivities by AD through the collocation solution (docs/sensitivity.md), checked by
 finite differences of independent steady solves.
 
 Each derivative is compared with Richardson-extrapolated central differences of four steady
@@ -77,7 +77,7 @@ def test_misfire_of_a_healthy_engine_is_a_one_sided_derivative():
 
 
 def test_mean_speed_derivatives_follow_the_drive_ratio():
-    """n = n_t n_f and r_w / n enter the load (SPEC §4) together: the gear ratio and the final
+    """n = n_t n_f and r_w / n enter the load (docs/model.md section 4) together: the gear ratio and the final
     drive have the same elasticity, and the wheel radius the opposite one, up to the inertia
     terms (I_d / n_t^2, I_w / n^2, m r_w^2 / n^2) which the mean speed barely feels."""
     result = sensitivity(load_config(RIGID), outputs="mean_speed")

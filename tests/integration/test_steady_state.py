@@ -1,9 +1,9 @@
-"""Periodic steady state (SPEC §6, §8 ``steady``) checked against independent computations.
+"""Periodic steady state (docs/steady_state.md) checked against independent computations.
 
 The collocation solver works in the load angle with IPOPT; every check here recomputes a number
 another way: time marching with CVODES, a single-shooting Newton in the time domain (written
 here, on ``model.rhs`` only), the monodromy matrix of the time-domain flow, the energy balance
-of one cycle, mesh refinement, closed forms from SPEC §2 and §4, and the command line.
+of one cycle, mesh refinement, closed forms of docs/model.md sections 2 and 4, and the command line.
 """
 
 from __future__ import annotations
@@ -114,7 +114,7 @@ def _cycle_map(model, tol: float = 1e-12, method: str = "adams"):
 
 def _static_twists(model, omega: float) -> np.ndarray:
     """theta_j - psi of the uniformly rotating, loaded shaft (each spring carries the torque
-    of the throws on its free side), from SPEC §5."""
+    of the throws on its free side), from docs/model.md section 5."""
     n = model.cylinders
     p_eff = _get(model, P_EFF)
     v_d = model.derived()["swept_volume"]
@@ -299,7 +299,7 @@ def test_cycle_energy_balance(name):
     s_in = _cycle_integral_in_load_angle(orbit, p_in)
     s_out = {k: _cycle_integral_in_load_angle(orbit, v) for k, v in losses.items()}
     assert abs(s_in - sum(s_out.values())) < 1e-6 * s_in
-    # the work of the gas per cycle is p_eff V_d per firing cylinder (SPEC §2)
+    # the work of the gas per cycle is p_eff V_d per firing cylinder (docs/model.md section 2)
     firing = sum(1 - _get(model, f"operating_point.misfire.{j + 1}") for j in range(model.cylinders))
     assert s_in == pytest.approx(_get(model, P_EFF) * model.derived()["swept_volume"] * firing, rel=1e-6)
     # every loss term matters at this tolerance (leaving one out would break the balance)
@@ -388,7 +388,7 @@ def test_reported_extremes_are_those_of_the_orbit():
 
 
 def _vehicle_load(config_path: Path) -> tuple[float, float, float]:
-    """(beta0, gamma0, delta0) from the vehicle entries, SPEC §4 (g = 9.81)."""
+    """(beta0, gamma0, delta0) from the vehicle entries, docs/model.md section 4 (g = 9.81)."""
     v = load_config(config_path).load.vehicle
     ratio = v.gear_ratio * v.final_drive
     beta0 = v.wheel_radius / ratio * v.mass * 9.81 * (v.rolling_resistance + v.grade)

@@ -83,7 +83,7 @@ def test_four_cylinder_chain_layout():
     inertias, stiffnesses, names = engine_chain(config)
     i0 = mean_throw_inertia(config)
     np.testing.assert_allclose(inertias[:4], [i0 + 1e-3, i0, i0, i0], rtol=1e-14)
-    assert inertias[4] == pytest.approx(4.346795932839488, rel=1e-12)  # I_L of the SPEC vehicle (docs/model.md)
+    assert inertias[4] == pytest.approx(4.346795932839488, rel=1e-12)  # I_L of the bundled vehicle (docs/model.md section 4)
     np.testing.assert_allclose(stiffnesses, [3e5, 3e5, 3e5, 1e5])
     assert names == ("theta_1", "theta_2", "theta_3", "theta_4", "psi")
 
