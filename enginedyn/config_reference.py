@@ -131,7 +131,8 @@ def _non_null(prop: dict) -> dict:
 
 def _type(value: dict) -> str:
     if value.get("type") == "array":
-        return f"list of {_type(value['items'])}s".replace("quantitys", "quantities")
+        item = _type(value["items"])
+        return f"list of {'quantities' if item == 'quantity' else item + 's'}"
     if any(o.get("type") == "string" and "quantity" in o.get("description", "") for o in value.get("anyOf", [])):
         return "quantity"
     if "enum" in value:

@@ -1,7 +1,6 @@
 """The bundled configs: listed, found by file name outside a checkout, shipped by pyproject.toml."""
 
 import tomllib
-from pathlib import Path
 
 import pytest
 
@@ -80,4 +79,4 @@ def test_pyproject_lists_every_package():
     assert packages | {"enginedyn.data.configs"} == set(setuptools["packages"])
     assert setuptools["package-dir"] == {"enginedyn.data.configs": "configs"}
     assert setuptools["package-data"] == {"enginedyn.data.configs": ["*.yaml"]}
-    assert Path(ROOT / setuptools["package-dir"]["enginedyn.data.configs"]) == CONFIGS
+    assert ROOT / setuptools["package-dir"]["enginedyn.data.configs"] == CONFIGS
