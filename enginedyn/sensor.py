@@ -67,7 +67,7 @@ def synthetic_trace(orbit, *, cycles: int = 4, wheel: CrankWheel = CrankWheel(),
     per wheel (normal, standard deviation ``tooth_error_deg``, the same every revolution);
     speeds from the exact edge times (time 0 at the edge at 0 deg), then multiplied by ``1 + noise_rel * n`` with white
     normal ``n``. ``draws`` = (standard normal tooth draws (teeth,), noise draws (rows,)) replaces
-    the random ones (e.g. their negatives: antithetic samples). Returns the trace columns,
+    the random ones (e.g. their negatives: antithetic samples). Returns the trace columns (docs/identification.md),
     the tooth errors [rad] and the draws.
     """
     if cycles < 1:
