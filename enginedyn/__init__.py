@@ -13,7 +13,7 @@ Public API::
 
 from .analysis.modes import chain_modes, modes
 from .config import Config, json_schema, load_config
-from .errors import ConfigError, ConvergenceError, InputError, ModelError, SolverError
+from .errors import ConfigError, ConvergenceError, ConvergenceWarning, InputError, ModelError, SolverError
 from .models import EngineModel, build_model, parameter_table
 from .models.linearized import LinearizedModel, linearize
 from .results import Branch, MisfireEstimate, ModalResult, PeriodicOrbit, Sensitivities, SimulationResult, SpecialPoint
@@ -33,6 +33,7 @@ __all__ = [
     "Config",
     "ConfigError",
     "ConvergenceError",
+    "ConvergenceWarning",
     "EngineModel",
     "InputError",
     "LinearizedModel",
