@@ -18,21 +18,82 @@ from pathlib import Path
 
 from .config import Config
 from .errors import ConvergenceError, InputError, SolverError
-from .io.files import write_text
+from .io.files import to_jsonable, write_json, write_text
 
 TRACE_SUFFIXES = (".csv", ".mf4")
 
 
 @dataclass(frozen=True)
 class BatchReport:
-    """Counts of a batch run and where its summary is."""
+    """Counts of a batch run and where its table is.
+
+    Attributes
+    ----------
+    total
+        Trace files in the directory.
+    fitted
+        Traces fitted in this run.
+    skipped
+        Traces whose result an earlier run left (``resume``).
+    bad_input, failed
+        Traces that could not be read, fits that did not converge.
+    summary_csv
+        ``OUT/summary.csv``: one row per trace.
+    """
 
     total: int
     fitted: int
-    skipped: int  # already done (resume)
+    skipped: int
     bad_input: int
     failed: int
-    summary: Path
+    summary_csv: Path
+
+    def summary(self) -> dict:
+        """The counts and the table's path, as the command line prints them."""
+        return {"traces": self.total, "fitted": self.fitted, "kept_from_earlier_run": self.skipped,
+                "bad_input": self.bad_input, "failed": self.failed, "summary": str(self.summary_csv)}
+
+    def to_dict(self) -> dict:
+        """JSON-ready full content (the summary; the rows are in ``summary_csv``)."""
+        return to_jsonable(self.summary())
+
+    def to_pandas(self):
+        """``summary_csv`` as a ``pandas.DataFrame``, one row per trace."""
+        import pandas as pd
+
+        return pd.read_csv(self.summary_csv)
+
+    def save(self, path: str | Path) -> Path:
+        """Write the summary as JSON (atomically).
+
+        Parameters
+        ----------
+        path : str or Path
+            The JSON file.
+
+        Returns
+        -------
+        Path
+            The JSON written.
+        """
+        return write_json(path, self.summary())
+
+    @classmethod
+    def load(cls, path: str | Path) -> "BatchReport":
+        """Read a report written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : str or Path
+            The JSON file.
+
+        Returns
+        -------
+        BatchReport
+        """
+        data = json.loads(Path(path).read_text())
+        return cls(total=data["traces"], fitted=data["fitted"], skipped=data["kept_from_earlier_run"],
+                   bad_input=data["bad_input"], failed=data["failed"], summary_csv=Path(data["summary"]))
 
 
 def find_traces(directory: str | Path, out: Path | None = None) -> list[Path]:
@@ -92,7 +153,29 @@ def _row_of(summary: dict) -> dict:
 
 def identify_batch(config: Config, directory: str | Path, *, out: str | Path | None = None, jobs: int = 1,
                    resume: bool = False, tooth_error_deg: float = 0.05, progress: bool | None = None) -> BatchReport:
-    """Identify the misfire levels of every trace in ``directory`` with ``jobs`` processes."""
+    """Identify the misfire levels of every trace in ``directory`` with ``jobs`` processes.
+
+    Parameters
+    ----------
+    config : Config
+        The engine of every trace.
+    directory : str or Path
+        Directory of trace files (CSV, MDF4).
+    out : str or Path, optional
+        Result directory (default ``directory/identified``): one JSON per trace and ``summary.csv``.
+    jobs : int
+        Parallel processes, at least 1.
+    resume : bool
+        Keep the results an interrupted run left in ``out``.
+    tooth_error_deg : float
+        Standard deviation of the crank wheel's edge positions [deg], 0 for an ideal encoder.
+    progress : bool, optional
+        Show a progress bar (default: only on a terminal).
+
+    Returns
+    -------
+    BatchReport
+    """
     from tqdm import tqdm
 
     if jobs < 1:
@@ -133,7 +216,7 @@ def identify_batch(config: Config, directory: str | Path, *, out: str | Path | N
         summary = _write_summary(out / "summary.csv", [rows[p.name] for p in traces if p.name in rows])
     statuses = [rows[p.name]["status"] for p in traces if p.name in rows]
     return BatchReport(total=len(traces), fitted=len(todo), skipped=skipped,
-                       bad_input=statuses.count("bad input"), failed=statuses.count("failed"), summary=summary)
+                       bad_input=statuses.count("bad input"), failed=statuses.count("failed"), summary_csv=summary)
 
 
 def _write_summary(path: Path, rows: list[dict]) -> Path:

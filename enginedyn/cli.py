@@ -193,13 +193,13 @@ def _cmd_simulate(args) -> int:
     except ConvergenceError as exc:
         result, code = exc.result, EXIT_SOLVER
         print(f"enginedyn simulate: {exc}", file=sys.stderr)
-    summary = dict(result.summary)
+    summary = result.summary()
     if args.out or args.json_out:
         directory = Path(args.out) if args.out else Path(args.json_out).with_suffix("").with_name(Path(args.json_out).stem + "_histories")
-        paths = result.save(directory, json_path=args.json_out)
-        summary["histories"] = {"csv": str(paths["csv"]), "npz": str(paths["npz"])}
-    if result.summary.get("stalled"):
-        print(f"enginedyn simulate: warning: {result.summary['message']}", file=sys.stderr)
+        written = json.loads(result.save(directory, json_path=args.json_out).read_text())["histories"]
+        summary["histories"] = {"csv": written["csv"], "npz": written["npz"]}
+    if summary.get("stalled"):
+        print(f"enginedyn simulate: warning: {summary['message']}", file=sys.stderr)
     sys.stdout.write(json.dumps(to_jsonable(summary), indent=2) + "\n")
     return code
 
@@ -231,8 +231,7 @@ def _cmd_steady(args) -> int:
         print(f"enginedyn steady: {exc}; the unconverged result is marked converged: false", file=sys.stderr)
     summary = orbit.summary()
     if args.json_out:
-        paths = orbit.save(args.json_out)
-        summary["waveforms"] = {"csv": str(paths["csv"]), "npz": str(paths["npz"])}
+        summary["waveforms"] = json.loads(orbit.save(args.json_out).read_text())["waveforms"]
     if args.plot:
         from .plotting import plot_steady_state
 
@@ -415,14 +414,12 @@ def _identify_batch(config, args) -> int:
         raise InputError("--json and --plot are for one trace; a batch writes one JSON per trace into --out")
     report = identify_batch(config, args.trace, out=args.out, jobs=args.jobs, resume=args.resume,
                             tooth_error_deg=args.tooth_error_deg, progress=False if args.no_progress else None)
-    sys.stdout.write(json.dumps({"traces": report.total, "fitted": report.fitted, "kept_from_earlier_run": report.skipped,
-                                 "bad_input": report.bad_input, "failed": report.failed,
-                                 "summary": str(report.summary)}, indent=2) + "\n")
+    sys.stdout.write(json.dumps(report.summary(), indent=2) + "\n")
     if report.failed:
-        print(f"enginedyn identify: {report.failed} fit(s) failed; see {report.summary}", file=sys.stderr)
+        print(f"enginedyn identify: {report.failed} fit(s) failed; see {report.summary_csv}", file=sys.stderr)
         return EXIT_SOLVER
     if report.bad_input:
-        print(f"enginedyn identify: {report.bad_input} bad trace(s); see {report.summary}", file=sys.stderr)
+        print(f"enginedyn identify: {report.bad_input} bad trace(s); see {report.summary_csv}", file=sys.stderr)
         return EXIT_INPUT
     return EXIT_OK
 

@@ -1,14 +1,33 @@
-"""Result objects of the analyses; save/load JSON + NPZ + CSV. No CasADi here."""
+"""Result objects of the analyses; save/load JSON + NPZ + CSV. No CasADi here.
+
+Every result has ``summary()`` (the scalar results, as the command line prints them),
+``to_dict()`` (its whole content, JSON-ready), ``to_pandas()`` where it is a table, ``save(path)``
+(atomic; returns the JSON written) and the classmethod ``load(path)``, which restores an equal
+result from what ``save`` wrote.
+"""
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .io.files import write_csv, write_json, write_npz
+from .io.files import to_jsonable, write_csv, write_json, write_npz
+
+
+def _float(value) -> float:
+    """A float read from JSON, where ``None`` stands for a non-finite value."""
+    return float("nan") if value is None else float(value)
+
+
+def _sidecar(json_path: Path, recorded: str | None, default: Path) -> Path:
+    """A file written beside ``json_path``: at its recorded path if that exists, else at ``default``."""
+    if recorded is not None and Path(recorded).exists():
+        return Path(recorded)
+    return default
 
 
 @dataclass(frozen=True)
@@ -23,20 +42,31 @@ class SimulationResult:
         ``{name: array (m,)}``: angles [rad] and speeds [rad/s].
     outputs
         ``{name: array (m,)}``: speeds, twists, accelerations, torques (model output names).
-    summary
-        Scalar results (SPEC §8 ``simulate`` keys ``t``, ``mean_speed``, ...).
+    info
+        Scalar results (SPEC §8 ``simulate`` keys ``t``, ``mean_speed``, ...): see :meth:`summary`.
+    reference
+        The angle of the load/flywheel coordinate: ``theta`` (rigid) or ``psi`` (flexible).
     """
 
     t: np.ndarray
     states: dict[str, np.ndarray]
     outputs: dict[str, np.ndarray]
-    summary: dict[str, Any] = field(default_factory=dict)
-    reference: str = "theta"  # angle of the load/flywheel coordinate: "theta" (rigid) or "psi"
+    info: dict[str, Any] = field(default_factory=dict)
+    reference: str = "theta"
 
     @property
     def mean_speed(self) -> float | None:
         """Mean speed of the load/flywheel over the last 720 deg cycle [rad/s]."""
-        return self.summary.get("mean_speed")
+        return self.info.get("mean_speed")
+
+    def summary(self) -> dict[str, Any]:
+        """The scalar results: ``t`` [s], ``mean_speed`` [rad/s], ``stalled``, ``status``, ... (a copy)."""
+        return dict(self.info)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready full content: the summary, ``reference``, ``t`` [s] and every history."""
+        return to_jsonable({**self.info, "reference": self.reference, "t": self.t, "states": self.states,
+                            "outputs": self.outputs})
 
     def columns(self) -> dict[str, np.ndarray]:
         """Every history as a named column, time first."""
@@ -47,12 +77,40 @@ class SimulationResult:
 
     def order_amplitude(self, output: str, order: float, cycles: int = 1) -> float:
         """Amplitude of engine order ``order`` (per revolution) of a history over its last ``cycles``
-        engine cycles: ``|int y exp(-i order a) da| / (2 pi cycles)`` in the reference angle ``a``."""
+        engine cycles: ``|int y exp(-i order a) da| / (2 pi cycles)`` in the reference angle ``a``.
+
+        Parameters
+        ----------
+        output : str
+            Name of an output history.
+        order : float
+            Engine order (per revolution).
+        cycles : int
+            Number of 720 deg engine cycles at the end of the history.
+
+        Returns
+        -------
+        float
+            The amplitude, in the unit of the output.
+        """
         a, y = self._last_cycles(output, cycles)
         return float(abs(_trapezoid(y * np.exp(-1j * order * a), a)) / (2.0 * np.pi * cycles))
 
     def cycle_mean(self, output: str, cycles: int = 1) -> float:
-        """Mean of a history over its last ``cycles`` engine cycles, weighted by the reference angle."""
+        """Mean of a history over its last ``cycles`` engine cycles, weighted by the reference angle.
+
+        Parameters
+        ----------
+        output : str
+            Name of an output history.
+        cycles : int
+            Number of 720 deg engine cycles at the end of the history.
+
+        Returns
+        -------
+        float
+            The mean, in the unit of the output.
+        """
         a, y = self._last_cycles(output, cycles)
         return float(_trapezoid(y, a) / (4.0 * np.pi * cycles))
 
@@ -71,14 +129,56 @@ class SimulationResult:
 
         return pd.DataFrame(self.columns()).set_index("time_s")
 
-    def save(self, directory: str | Path, json_path: str | Path | None = None) -> dict[str, Path]:
-        """Write ``histories.csv``, ``histories.npz`` and ``summary.json`` (atomically)."""
+    def save(self, directory: str | Path, json_path: str | Path | None = None) -> Path:
+        """Write ``histories.csv``, ``histories.npz`` and the summary JSON (atomically).
+
+        Parameters
+        ----------
+        directory : str or Path
+            Directory of ``histories.csv`` and ``histories.npz``.
+        json_path : str or Path, optional
+            The summary JSON (default ``directory/summary.json``); its ``histories`` entry records
+            the two files and which columns are states and outputs.
+
+        Returns
+        -------
+        Path
+            The JSON written.
+        """
         directory = Path(directory)
-        csv = write_csv(directory / "histories.csv", self.columns())
-        npz = write_npz(directory / "histories.npz", self.columns())
-        summary = {**self.summary, "histories": {"csv": str(csv), "npz": str(npz)}}
-        out = write_json(json_path or directory / "summary.json", summary)
-        return {"csv": csv, "npz": npz, "json": out}
+        columns = self.columns()
+        csv = write_csv(directory / "histories.csv", columns)
+        npz = write_npz(directory / "histories.npz", columns)
+        histories = {"csv": str(csv), "npz": str(npz), "reference": self.reference,
+                     "states": list(self.states), "outputs": list(self.outputs)}
+        return write_json(json_path or directory / "summary.json", {**self.info, "histories": histories})
+
+    @classmethod
+    def load(cls, path: str | Path) -> "SimulationResult":
+        """Read a result written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : str or Path
+            The summary JSON, or the directory that holds it as ``summary.json``.
+
+        Returns
+        -------
+        SimulationResult
+            The histories from ``histories.npz`` (at its recorded path, else beside the JSON).
+        """
+        path = Path(path)
+        json_path = path / "summary.json" if path.is_dir() else path
+        info = json.loads(json_path.read_text())
+        histories = info.pop("histories", {})
+        if "states" not in histories:
+            raise ValueError(f"{json_path}: not a SimulationResult.save JSON (no states in its histories entry)")
+        npz = _sidecar(json_path, histories.get("npz"), json_path.parent / "histories.npz")
+        with np.load(npz, allow_pickle=False) as z:
+            states = {name: z[name] for name in histories["states"]}
+            outputs = {name: z[name] if name in z.files else states[name] for name in histories["outputs"]}
+            t = z["time_s"]
+        return cls(t=t, states=states, outputs=outputs, info=info, reference=histories["reference"])
 
 
 def _trapezoid(y: np.ndarray, x: np.ndarray):
@@ -129,6 +229,7 @@ class PeriodicOrbit:
 
     @property
     def mean_speed_rpm(self) -> float:
+        """Mean speed [rpm]."""
         return self.mean_speed * 30 / np.pi
 
     def summary(self) -> dict[str, Any]:
@@ -156,11 +257,29 @@ class PeriodicOrbit:
             "parameters": self.parameters,
         }
 
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready full content: the summary, the waveforms and the orbit states (warm starts)."""
+        return to_jsonable({**self.summary(), "waveforms": self.waveforms, "orbit_state_names": self.orbit_state_names,
+                            "orbit_s": self.orbit_s, "orbit_y": self.orbit_y, "mesh": self.mesh,
+                            "node_values": self.node_values})
+
     def order_amplitude(self, output: str, order: float) -> float:
         """Amplitude of engine order ``order`` (per revolution) of a waveform, e.g. ``twist_1_load``.
 
         ``|(2/T) int_0^T y(t) exp(-i order omega t) dt|`` with the mean speed ``omega = 4 pi/T``,
         by the trapezoid rule on the waveform samples in time.
+
+        Parameters
+        ----------
+        output : str
+            Name of a waveform.
+        order : float
+            Engine order (per revolution).
+
+        Returns
+        -------
+        float
+            The amplitude, in the unit of the waveform.
         """
         t = np.asarray(self.waveforms["time_s"], dtype=float)
         y = np.asarray(self.waveforms[output], dtype=float)
@@ -172,8 +291,19 @@ class PeriodicOrbit:
 
         return pd.DataFrame(self.waveforms).set_index("crank_angle_deg")
 
-    def save(self, json_path: str | Path) -> dict[str, Path]:
-        """Write the JSON result and, beside it, ``<stem>_waveforms.csv`` and ``<stem>.npz``."""
+    def save(self, json_path: str | Path) -> Path:
+        """Write the JSON result and, beside it, ``<stem>_waveforms.csv`` and ``<stem>.npz`` (atomically).
+
+        Parameters
+        ----------
+        json_path : str or Path
+            The JSON result; its ``waveforms`` entry records the two other files.
+
+        Returns
+        -------
+        Path
+            The JSON written.
+        """
         json_path = Path(json_path)
         csv = json_path.with_name(json_path.stem + "_waveforms.csv")
         npz = json_path.with_suffix(".npz")
@@ -183,34 +313,38 @@ class PeriodicOrbit:
         if self.mesh is not None:
             arrays.update(mesh=np.asarray(self.mesh), node_values=np.asarray(self.node_values))
         write_npz(npz, arrays)
-        write_json(json_path, {**self.summary(), "waveforms": {"csv": str(csv), "npz": str(npz)}})
-        return {"json": json_path, "csv": csv, "npz": npz}
+        return write_json(json_path, {**self.summary(), "waveforms": {"csv": str(csv), "npz": str(npz)}})
 
     @classmethod
     def load(cls, json_path: str | Path) -> "PeriodicOrbit":
-        """Read a result written by :meth:`save` (for warm starts and plots)."""
-        import json
+        """Read a result written by :meth:`save` (for warm starts and plots).
 
+        Parameters
+        ----------
+        json_path : str or Path
+            The JSON result; the NPZ is read from its recorded path, else from ``<stem>.npz``.
+
+        Returns
+        -------
+        PeriodicOrbit
+        """
         json_path = Path(json_path)
         data = json.loads(json_path.read_text())
-        npz_path = Path(data.get("waveforms", {}).get("npz", json_path.with_suffix(".npz")))
-        if not npz_path.is_absolute() and not npz_path.exists():
-            npz_path = json_path.with_suffix(".npz")
+        npz_path = _sidecar(json_path, data.get("waveforms", {}).get("npz"), json_path.with_suffix(".npz"))
         with np.load(npz_path, allow_pickle=False) as z:
             waveforms = {k.split("/", 1)[1]: z[k] for k in z.files if k.startswith("waveform/")}
             orbit_s, orbit_y, names = z["orbit_s"], z["orbit_y"], [str(n) for n in z["orbit_state_names"]]
             mesh = z["mesh"] if "mesh" in z.files else None
             node_values = z["node_values"] if "node_values" in z.files else None
-        mult = np.array([complex(re, im) for re, im in data["floquet_multipliers"]])
-        nan = float("nan")
+        mult = np.array([complex(_float(re), _float(im)) for re, im in data["floquet_multipliers"]], dtype=complex)
         return cls(
             converged=bool(data["converged"]),
-            mean_speed=data["mean_speed"] if data["mean_speed"] is not None else nan,
-            period=data["period"] if data["period"] is not None else nan,
-            speed_min=data["speed_min"], speed_max=data["speed_max"],
-            cyclic_irregularity=data["cyclic_irregularity"], twist_max=data["twist_max"],
+            mean_speed=_float(data["mean_speed"]), period=_float(data["period"]),
+            speed_min=_float(data["speed_min"]), speed_max=_float(data["speed_max"]),
+            cyclic_irregularity=_float(data["cyclic_irregularity"]), twist_max=_float(data["twist_max"]),
             stable=bool(data["stable"]), floquet_multipliers=mult,
             status=data.get("status", ""), iterations=data.get("iterations", 0),
+            max_residual=_float(data.get("max_residual")), solve_time=_float(data.get("solve_time_s")),
             intervals=data.get("intervals", 0), degree=data.get("degree", 0), model=data.get("model", ""),
             config_name=data.get("config", ""), parameters=data.get("parameters", {}),
             waveforms=waveforms, orbit_state_names=names, orbit_s=orbit_s, orbit_y=orbit_y,
@@ -248,7 +382,17 @@ class Branch:
     end: str = "max points"  # why the branch ends: reached stop, returned past start, stall, ...
 
     def add_point(self, orbit: "PeriodicOrbit", value: float, extra: dict | None = None) -> None:
-        """Append a point (``extra`` entries, e.g. ``sensitivity``, are stored with it)."""
+        """Append a point (``extra`` entries, e.g. ``sensitivity``, are stored with it).
+
+        Parameters
+        ----------
+        orbit : PeriodicOrbit
+            The steady state at the point.
+        value : float
+            The parameter's value there (SI).
+        extra : dict, optional
+            More entries of the point.
+        """
         mult = np.asarray(orbit.floquet_multipliers, dtype=complex)
         self.points.append({
             "value": float(value),
@@ -265,6 +409,7 @@ class Branch:
         })
 
     def summary(self) -> dict[str, Any]:
+        """The JSON result (SPEC §8 ``sweep``): the parameter, its range, the points, the special points."""
         return {
             "parameter": self.parameter,
             "start": self.start,
@@ -277,7 +422,12 @@ class Branch:
             "wall_time_s": self.wall_time,
         }
 
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready full content (the summary holds every point)."""
+        return to_jsonable(self.summary())
+
     def columns(self) -> dict[str, np.ndarray]:
+        """The points' scalars as named columns (and ``d_<output>/d_<key>`` per point, if stored)."""
         keys = ("value", "mean_speed", "stable", "speed_min", "speed_max", "twist_max", "cyclic_irregularity", "max_multiplier")
         cols = {k: np.array([float(p[k]) for p in self.points]) for k in keys}
         if self.points and "sensitivity" in self.points[0]:  # d output / d key per point
@@ -286,21 +436,51 @@ class Branch:
                     cols[f"d_{output}/d_{key}"] = np.array([p["sensitivity"][output][key] for p in self.points])
         return cols
 
-    def save(self, json_path: str | Path, csv_path: str | Path | None = None) -> None:
-        write_json(json_path, self.summary())
+    def to_pandas(self):
+        """The points as a ``pandas.DataFrame``, one row per point in branch order (:meth:`columns`)."""
+        import pandas as pd
+
+        return pd.DataFrame(self.columns())
+
+    def save(self, json_path: str | Path, csv_path: str | Path | None = None) -> Path:
+        """Write the JSON result and, if asked, the points as CSV (atomically).
+
+        Parameters
+        ----------
+        json_path : str or Path
+            The JSON result.
+        csv_path : str or Path, optional
+            Also write :meth:`columns` here.
+
+        Returns
+        -------
+        Path
+            The JSON written.
+        """
+        path = write_json(json_path, self.summary())
         if csv_path is not None:
             write_csv(csv_path, self.columns())
+        return path
 
     @classmethod
     def load(cls, json_path: str | Path) -> "Branch":
-        import json
+        """Read a result written by :meth:`save` (also a sweep's checkpoint).
 
+        Parameters
+        ----------
+        json_path : str or Path
+            The JSON result.
+
+        Returns
+        -------
+        Branch
+        """
         data = json.loads(Path(json_path).read_text())
         return cls(
             parameter=data["parameter"], start=data["start"], stop=data["stop"], config_name=data.get("config", ""),
             model=data.get("model", ""), points=list(data["points"]),
             special_points=[SpecialPoint(**s) for s in data.get("special_points", [])],
-            end=data.get("end", ""),
+            wall_time=_float(data.get("wall_time_s")), end=data.get("end", ""),
         )
 
 
@@ -326,12 +506,34 @@ class Sensitivities:
     derivative_time: float = float("nan")  # [s] all derivatives after the steady solve
 
     def elasticities(self, output: str) -> dict[str, float | None]:
-        """``key / y * dy/dkey`` (None where the output is 0)."""
+        """``key / y * dy/dkey`` (None where the output is 0).
+
+        Parameters
+        ----------
+        output : str
+            Name of an output, a key of ``values``.
+
+        Returns
+        -------
+        dict
+            ``{dotted key: elasticity}`` (dimensionless).
+        """
         y = self.values[output]
         return {k: (self.parameters[k] * d / y if y != 0 else None) for k, d in self.derivatives.get(output, {}).items()}
 
     def ranked(self, output: str) -> list[tuple[str, float | None, float]]:
-        """``(key, elasticity, derivative)`` by decreasing |elasticity| (then |derivative|)."""
+        """``(key, elasticity, derivative)`` by decreasing |elasticity| (then |derivative|).
+
+        Parameters
+        ----------
+        output : str
+            Name of an output, a key of ``values``.
+
+        Returns
+        -------
+        list of tuple
+            ``(dotted key, elasticity, derivative [output unit / parameter unit])``.
+        """
         elast = self.elasticities(output)
         rows = [(k, elast[k], d) for k, d in self.derivatives.get(output, {}).items()]
         return sorted(rows, key=lambda r: (-abs(r[1] or 0.0), -abs(r[2])))
@@ -347,8 +549,77 @@ class Sensitivities:
                 out[name]["left_derivatives"] = dict(self.left_derivatives[name])
         return out
 
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready full content: values, derivatives, elasticities, parameters and solver details."""
+        return to_jsonable({
+            "values": self.values, "derivatives": self.derivatives, "left_derivatives": self.left_derivatives,
+            "elasticities": {name: self.elasticities(name) for name in self.derivatives},
+            "parameters": self.parameters, "converged": self.converged, "config": self.config_name,
+            "model": self.model, "steady_time_s": self.steady_time, "derivative_time_s": self.derivative_time,
+        })
+
+    def to_pandas(self):
+        """One row per (output, parameter): the parameter's ``value``, ``derivative``, ``elasticity``
+        and ``left_derivative`` (NaN where it equals the derivative), as a ``pandas.DataFrame``."""
+        import pandas as pd
+
+        rows = []
+        for name, derivs in self.derivatives.items():
+            elast, left = self.elasticities(name), self.left_derivatives.get(name, {})
+            for key, d in derivs.items():
+                rows.append({"output": name, "parameter": key, "value": self.parameters[key], "derivative": d,
+                             "elasticity": np.nan if elast[key] is None else elast[key],
+                             "left_derivative": left.get(key, np.nan)})
+        columns = ["output", "parameter", "value", "derivative", "elasticity", "left_derivative"]
+        return pd.DataFrame(rows, columns=columns).set_index(["output", "parameter"])
+
     def save(self, json_path: str | Path) -> Path:
+        """Write the JSON result and, beside it, ``<stem>.npz`` with the parameter values (atomically).
+
+        Parameters
+        ----------
+        json_path : str or Path
+            The JSON result (SPEC §8: one entry per output).
+
+        Returns
+        -------
+        Path
+            The JSON written.
+        """
+        json_path = Path(json_path)
+        write_npz(json_path.with_suffix(".npz"), {
+            "parameter_names": np.array(list(self.parameters), dtype=str),
+            "parameter_values": np.array(list(self.parameters.values()), dtype=float),
+            "converged": np.array(self.converged), "config": np.array(self.config_name), "model": np.array(self.model),
+            "steady_time": np.array(self.steady_time), "derivative_time": np.array(self.derivative_time),
+        })
         return write_json(json_path, self.summary())
+
+    @classmethod
+    def load(cls, json_path: str | Path) -> "Sensitivities":
+        """Read a result written by :meth:`save`.
+
+        Parameters
+        ----------
+        json_path : str or Path
+            The JSON result; ``<stem>.npz`` must be beside it.
+
+        Returns
+        -------
+        Sensitivities
+        """
+        json_path = Path(json_path)
+        data = json.loads(json_path.read_text())
+        with np.load(json_path.with_suffix(".npz"), allow_pickle=False) as z:
+            parameters = dict(zip((str(k) for k in z["parameter_names"]), z["parameter_values"].tolist()))
+            meta = {k: z[k].item() for k in ("converged", "config", "model", "steady_time", "derivative_time")}
+        return cls(
+            values={name: _float(entry["value"]) for name, entry in data.items()},
+            derivatives={name: entry["derivatives"] for name, entry in data.items() if entry["derivatives"]},
+            left_derivatives={name: entry["left_derivatives"] for name, entry in data.items() if "left_derivatives" in entry},
+            parameters=parameters, converged=bool(meta["converged"]), config_name=str(meta["config"]),
+            model=str(meta["model"]), steady_time=float(meta["steady_time"]), derivative_time=float(meta["derivative_time"]),
+        )
 
 
 @dataclass(frozen=True)
@@ -386,6 +657,7 @@ class MisfireEstimate:
     solve_time: float = float("nan")
 
     def summary(self) -> dict[str, Any]:
+        """The JSON result (SPEC §8 ``identify``): levels, intervals, load torque, fit quality."""
         return {
             "converged": self.converged,
             "misfire": self.misfire,
@@ -406,8 +678,65 @@ class MisfireEstimate:
             "solve_time_s": self.solve_time,
         }
 
+    def _fit(self) -> dict[str, np.ndarray]:
+        return {"angle_deg": self.fit_angle_deg, "measured": self.fit_measured, "predicted": self.fit_predicted,
+                "model": self.fit_model}
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready full content: the summary and the fit per interval (``fit``: angle [deg], speeds [rad/s])."""
+        return to_jsonable({**self.summary(), "fit": self._fit()})
+
+    def to_pandas(self):
+        """The fit per interval as a ``pandas.DataFrame`` indexed by the interval's end angle [deg]:
+        ``measured``, ``predicted`` (as the sensor shows it) and ``model`` speeds [rad/s]."""
+        import pandas as pd
+
+        return pd.DataFrame(self._fit()).set_index("angle_deg")
+
     def save(self, json_path: str | Path) -> Path:
+        """Write the JSON result and, beside it, ``<stem>.npz`` with the fit per interval (atomically).
+
+        Parameters
+        ----------
+        json_path : str or Path
+            The JSON result.
+
+        Returns
+        -------
+        Path
+            The JSON written.
+        """
+        json_path = Path(json_path)
+        write_npz(json_path.with_suffix(".npz"), {f"fit_{k}": np.asarray(v) for k, v in self._fit().items()})
         return write_json(json_path, self.summary())
+
+    @classmethod
+    def load(cls, json_path: str | Path) -> "MisfireEstimate":
+        """Read a result written by :meth:`save`.
+
+        Parameters
+        ----------
+        json_path : str or Path
+            The JSON result; ``<stem>.npz`` must be beside it.
+
+        Returns
+        -------
+        MisfireEstimate
+        """
+        json_path = Path(json_path)
+        data = json.loads(json_path.read_text())
+        with np.load(json_path.with_suffix(".npz"), allow_pickle=False) as z:
+            fit = {k: z[f"fit_{k}"] for k in ("angle_deg", "measured", "predicted", "model")}
+        return cls(
+            misfire=data["misfire"], misfire_ci95=data["misfire_ci95"], load_torque=_float(data["load_torque"]),
+            load_torque_ci95=data["load_torque_ci95"], covariance=data["covariance"],
+            residual_rms=_float(data["residual_rms"]), noise_std=_float(data["noise_std"]),
+            converged=bool(data["converged"]), status=data["status"], iterations=data["iterations"],
+            distinguishable=bool(data["distinguishable"]), warnings=data["warnings"], cycles=data["cycles"],
+            rows=data["rows"], config_name=data["config"], source=data["trace"],
+            fit_angle_deg=fit["angle_deg"], fit_measured=fit["measured"], fit_predicted=fit["predicted"],
+            fit_model=fit["model"], solve_time=_float(data["solve_time_s"]),
+        )
 
 
 @dataclass(frozen=True)
@@ -460,6 +789,57 @@ class ModalResult:
             "config": self.config_name,
         }
 
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready full content (the summary holds it all)."""
+        return to_jsonable(self.summary())
+
+    def to_pandas(self):
+        """The elastic modes as a ``pandas.DataFrame`` indexed by mode number (1..N):
+        ``frequency_hz`` [Hz] and the shape's entry for every coordinate."""
+        import pandas as pd
+
+        table = pd.DataFrame(np.asarray(self.mode_shapes, dtype=float), columns=list(self.coordinates),
+                             index=pd.RangeIndex(1, len(self.natural_frequencies_hz) + 1, name="mode"))
+        table.insert(0, "frequency_hz", np.asarray(self.natural_frequencies_hz, dtype=float))
+        return table
+
     def save(self, json_path: str | Path) -> Path:
-        """Write the JSON result (atomically)."""
+        """Write the JSON result (atomically).
+
+        Parameters
+        ----------
+        json_path : str or Path
+            The JSON result.
+
+        Returns
+        -------
+        Path
+            The JSON written.
+        """
         return write_json(json_path, self.summary())
+
+    @classmethod
+    def load(cls, json_path: str | Path) -> "ModalResult":
+        """Read a result written by :meth:`save`.
+
+        Parameters
+        ----------
+        json_path : str or Path
+            The JSON result.
+
+        Returns
+        -------
+        ModalResult
+        """
+        data = json.loads(Path(json_path).read_text())
+        coordinates = tuple(data["coordinates"])
+        return cls(
+            natural_frequencies_hz=np.array(data["natural_frequencies_hz"], dtype=float),
+            mode_shapes=np.array(data["mode_shapes"], dtype=float).reshape(-1, len(coordinates)),
+            coordinates=coordinates,
+            inertias=np.array(data["inertias"], dtype=float),
+            stiffnesses=np.array(data["stiffnesses"], dtype=float),
+            campbell_orders=np.array(data["campbell"]["orders"], dtype=float),
+            campbell=data["campbell"]["crossings"],
+            config_name=data.get("config", ""),
+        )

@@ -61,8 +61,8 @@ def main() -> None:
                 report = identify_batch(config, tmp, out=Path(tmp) / f"out{jobs}", jobs=jobs, progress=False)
                 walls[jobs] = time.perf_counter() - t0
                 if report.failed or report.bad_input:
-                    print(f"  warning: {report.failed} failed, {report.bad_input} bad (see {report.summary})")
-                    for line in open(report.summary).read().splitlines()[1:]:
+                    print(f"  warning: {report.failed} failed, {report.bad_input} bad (see {report.summary_csv})")
+                    for line in open(report.summary_csv).read().splitlines()[1:]:
                         if ",ok," not in line:
                             print("   ", line[:300])
         rows.append((name, build, one, walls[1], walls[2]))

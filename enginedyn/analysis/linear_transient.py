@@ -100,7 +100,7 @@ def simulate_linearized(model: LinearizedModel, p_eff: float, duration: float, x
                "vibration_power": model.vibration_damping(states["omega"]) * states["u_dot"] ** 2}
     summary = {"t": float(t[-1]), "mean_speed": last_cycle_mean_speed(t, states["theta0"], states["omega"]),
                "p_eff": float(p_eff), "fixed_speed": fixed_speed, "model": "linearized", "config": model.config_name}
-    return SimulationResult(t=t, states=states, outputs=outputs, summary=summary, reference="theta0")
+    return SimulationResult(t=t, states=states, outputs=outputs, info=summary, reference="theta0")
 
 
 def steady_response(model: LinearizedModel, p_eff: float, point: ResponsePoint, *, settle: float = 0.2,

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .files import write_csv
+from .files import to_jsonable, write_csv
 
 REQUIRED = ("crank_angle_deg", "speed_rad_s")
 RPM_PER_RAD_S = 30 / math.pi
@@ -39,12 +39,59 @@ class Trace:
         """Number of 720 deg cycles covered."""
         return float((self.crank_angle_deg[-1] - self.crank_angle_deg[0]) / 720.0)
 
-    def save(self, path: str | Path) -> Path:
-        """Write as CSV, or as MDF4 for a ``.mf4`` suffix (atomically)."""
+    def columns(self) -> dict[str, np.ndarray]:
+        """The trace's columns by name: ``crank_angle_deg``, ``speed_rad_s`` and, if known, ``time_s``."""
         cols = {"crank_angle_deg": self.crank_angle_deg, "speed_rad_s": self.speed_rad_s}
         if self.time_s is not None:
             cols["time_s"] = self.time_s
-        return write_trace(path, cols)
+        return cols
+
+    def summary(self) -> dict:
+        """Where the trace is from, its rows, the cycles covered and the angle range [deg]."""
+        return {"source": self.source, "rows": int(self.speed_rad_s.size), "cycles": self.cycles,
+                "crank_angle_deg": [float(self.crank_angle_deg[0]), float(self.crank_angle_deg[-1])],
+                "has_time": self.time_s is not None}
+
+    def to_dict(self) -> dict:
+        """JSON-ready full content: ``source`` and the columns."""
+        return to_jsonable({"source": self.source, **self.columns()})
+
+    def to_pandas(self):
+        """The trace as a ``pandas.DataFrame`` indexed by the cumulative flywheel angle [deg]."""
+        import pandas as pd
+
+        return pd.DataFrame(self.columns()).set_index("crank_angle_deg")
+
+    def save(self, path: str | Path) -> Path:
+        """Write as CSV (10 significant digits), or as MDF4 for a ``.mf4`` suffix (atomically).
+
+        Parameters
+        ----------
+        path : str or Path
+            The trace file.
+
+        Returns
+        -------
+        Path
+            The file written.
+        """
+        return write_trace(path, self.columns())
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Trace":
+        """Read and validate a trace file, as :func:`read_trace`.
+
+        Parameters
+        ----------
+        path : str or Path
+            CSV, or MDF4 (``.mf4``/``.mdf``).
+
+        Returns
+        -------
+        Trace
+            With ``source`` the path.
+        """
+        return read_trace(path)
 
 
 def write_trace(path: str | Path, columns: dict[str, np.ndarray]) -> Path:
@@ -66,7 +113,19 @@ def write_trace(path: str | Path, columns: dict[str, np.ndarray]) -> Path:
 
 
 def read_trace(path: str | Path) -> Trace:
-    """Read and validate a trace from CSV (header row) or MDF4 (``.mf4``/``.mdf``, channels by name)."""
+    """Read and validate a trace from CSV (header row) or MDF4 (``.mf4``/``.mdf``, channels by name).
+
+    Parameters
+    ----------
+    path : str or Path
+        The trace file: columns ``crank_angle_deg`` [deg], ``speed_rad_s`` [rad/s], optionally
+        ``time_s`` [s].
+
+    Returns
+    -------
+    Trace
+        With a cumulative angle; :class:`InputError` names any problem of the file.
+    """
     path = Path(path)
     if not path.exists():
         raise InputError(f"{path}: no such trace file")

@@ -127,7 +127,7 @@ def simulate(
         "config": model.config.name,
         "model": model.kind,
     }
-    result = SimulationResult(t=t, states=states, outputs=outputs, summary=summary, reference=model.coordinate_names[reference])
+    result = SimulationResult(t=t, states=states, outputs=outputs, info=summary, reference=model.coordinate_names[reference])
     if status == "failed":
         raise ConvergenceError(message, result)
     return result

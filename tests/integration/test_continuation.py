@@ -247,7 +247,7 @@ def test_stability_confirmed_by_time_integration(soft_branch, soft_lower):
     for name, orbit in (("upper", upper), ("lower", lower)):
         for factor in (1.001, 0.999):
             run = simulate(model, duration, x0=_state(model, orbit, factor), progress=False)
-            assert run.summary["status"] == "ok" and not run.summary["stalled"]
+            assert run.summary()["status"] == "ok" and not run.summary()["stalled"]
             drift[name, factor] = run.mean_speed / orbit.mean_speed - 1.0
     # stable: the 0.1 % perturbation decays (slowly: multiplier 0.9994 per cycle)
     assert abs(drift["upper", 1.001]) < 2e-3 and drift["upper", 1.001] > 0

@@ -66,7 +66,7 @@ def test_loaded_engine_accelerates_towards_energy_balance_speed():
     start = 0.98 * w_balance
     result = simulate(model, 1.0, initial_speed=start, progress=False)
     assert start < result.mean_speed < w_balance
-    assert not result.summary["stalled"]
+    assert not result.summary()["stalled"]
 
 
 def test_stall_is_reported_when_the_load_wins():
@@ -74,5 +74,5 @@ def test_stall_is_reported_when_the_load_wins():
     raw["operating_point"]["mean_effective_pressure"] = 0.2e5
     raw["load"]["vehicle"]["grade"] = 0.3
     result = simulate(load_config(raw), 2.0, initial_speed=50.0, progress=False)
-    assert result.summary["stalled"]
+    assert result.summary()["stalled"]
     assert result.t[-1] < 2.0

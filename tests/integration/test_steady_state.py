@@ -590,5 +590,5 @@ def test_long_time_march_from_rest_reaches_the_steady_state(name):
     model = build_model(load_config(raw))
     orbit = steady_state(model)
     march = simulate(model, 20.0, dt=1e-4, rtol=1e-11, atol=1e-11, progress=False)
-    assert not march.summary["stalled"]
+    assert not march.summary()["stalled"]
     assert march.mean_speed == pytest.approx(orbit.mean_speed, rel=1e-6)
