@@ -170,9 +170,40 @@ def model_functions(structure: Structure, parameter_names: tuple[str, ...]) -> M
 
 
 def build_model(config: Config) -> EngineModel:
-    """The :class:`EngineModel` of a validated config (symbolic part cached per structure)."""
+    """The :class:`EngineModel` of a validated config (symbolic part cached per structure).
+
+    Parameters
+    ----------
+    config : Config
+        A validated config (:func:`enginedyn.load_config`).
+
+    Returns
+    -------
+    EngineModel
+    """
     if not isinstance(config, Config):
         raise ModelError(f"build_model expects a Config (see enginedyn.load_config), got {type(config).__name__}")
     table = parameter_table(config)
     functions = model_functions(structure_of(config), tuple(table))
     return EngineModel(config=config, functions=functions, p0=np.array(list(table.values())))
+
+
+def model_and_parameters(config: Config | EngineModel,
+                         parameters: Mapping[str, float] | None = None) -> tuple[EngineModel, np.ndarray]:
+    """The model of an analysis and its parameter vector, as the analyses take them.
+
+    Parameters
+    ----------
+    config : Config or EngineModel
+        A validated config (its model is built) or a built model.
+    parameters : dict, optional
+        ``{dotted key: value}`` replacing entries of the model's parameter vector (SI; no rebuild).
+
+    Returns
+    -------
+    model : EngineModel
+    p : ndarray
+        The parameter vector, ordered as ``model.parameter_names``.
+    """
+    model = config if isinstance(config, EngineModel) else build_model(config)
+    return model, model.parameters(parameters)

@@ -9,8 +9,9 @@ import casadi as ca
 import numpy as np
 
 from ..config import Config
-from ..errors import ConvergenceError, InputError
-from ..models import EngineModel, build_model
+from ..errors import InputError, apply_failure_policy, check_failure_policy
+from ..models import EngineModel
+from ..models.base import model_and_parameters
 from ..results import SimulationResult
 
 DEFAULT_INITIAL_ANGLE = math.radians(30.0)  # after cylinder 1's firing TDC: the gas torque turns the engine
@@ -39,10 +40,12 @@ def simulate(
     initial_speed: float = 0.0,
     initial_angle: float = DEFAULT_INITIAL_ANGLE,
     x0: np.ndarray | None = None,
+    parameters: dict[str, float] | None = None,
     dt: float = DEFAULT_DT,
     rtol: float = 1e-10,
     atol: float = 1e-8,
     progress: bool | None = None,
+    on_failure: str = "raise",
 ) -> SimulationResult:
     """March the equations of motion in time.
 
@@ -55,18 +58,29 @@ def simulate(
     initial_speed, initial_angle
         Start with every coordinate at this speed [rad/s] and angle [rad] (default: from rest,
         30 deg after cylinder 1's firing TDC). Ignored when ``x0`` (full state) is given.
+    x0
+        Full initial state, ordered as the model's ``state_names`` (angles [rad], then speeds [rad/s]).
+    parameters
+        ``{dotted key: value}`` replacing entries of the parameter vector (SI; no rebuild).
     dt
         Output sample interval [s]; the integrator chooses its own steps (``rtol``, ``atol``).
+    rtol, atol
+        Relative and absolute tolerances of CVODES (absolute in rad and rad/s).
     progress
         Show a progress bar (default: only on a terminal).
+    on_failure : {"raise", "warn", "ignore"}
+        When CVODES fails or the state becomes non-finite: raise :class:`ConvergenceError` (with
+        ``.result``, the history up to there), warn with :class:`ConvergenceWarning`, or return
+        that history silently (its summary has ``status: failed`` and the ``message``).
 
     Returns
     -------
     SimulationResult
         Histories and a summary with ``t``, ``mean_speed`` (last 720 deg of the load/flywheel),
-        ``stalled`` and ``status``. Raises :class:`ConvergenceError` (with ``.result``) if CVODES fails.
+        ``stalled`` and ``status``. A stall ends the run early; it is no failure.
     """
-    model = config if isinstance(config, EngineModel) else build_model(config)
+    check_failure_policy(on_failure)
+    model, p = model_and_parameters(config, parameters)
     if not (math.isfinite(duration) and duration > 0):
         raise InputError(f"duration: expected a positive number of seconds, got {duration!r}")
     if not (math.isfinite(dt) and 0 < dt <= duration):
@@ -89,7 +103,7 @@ def simulate(
             n = min(_SAMPLES_PER_CALL, steps - done)
             integrator = _integrator(model.functions, float(dt), n, rtol, atol)
             try:
-                xs = np.asarray(integrator(x0=x, p=model.p0)["xf"])
+                xs = np.asarray(integrator(x0=x, p=p)["xf"])
             except RuntimeError as exc:
                 status, message = "failed", f"CVODES failed after t = {times[-1]:.6g} s: {str(exc).splitlines()[-1]}"
                 break
@@ -112,7 +126,7 @@ def simulate(
     t = np.asarray(times)
     xs = np.asarray(samples).T
     states = {name: xs[i] for i, name in enumerate(model.state_names)}
-    outputs = model.evaluate_outputs(xs)
+    outputs = model.evaluate_outputs(xs, p)
     ref_angle = xs[reference]
     ref_speed = xs[model.nq + reference]
     summary = {
@@ -129,7 +143,7 @@ def simulate(
     }
     result = SimulationResult(t=t, states=states, outputs=outputs, info=summary, reference=model.coordinate_names[reference])
     if status == "failed":
-        raise ConvergenceError(message, result)
+        return apply_failure_policy(result, on_failure, message)
     return result
 
 

@@ -1,10 +1,12 @@
 """Transient simulation: conservation laws of the free slider-crank, cycle mean speed."""
 
 import math
+import warnings
 
 import numpy as np
 import pytest
 
+import enginedyn
 from enginedyn import build_model, load_config, simulate
 from enginedyn.solvers.simulate import last_cycle_mean_speed
 from tests.configs import raw_config
@@ -76,3 +78,34 @@ def test_stall_is_reported_when_the_load_wins():
     result = simulate(load_config(raw), 2.0, initial_speed=50.0, progress=False)
     assert result.summary()["stalled"]
     assert result.t[-1] < 2.0
+
+
+def test_parameters_replace_entries_without_a_rebuild():
+    config = load_config(raw_config("four_cylinder_rigid.yaml"))
+    key = "operating_point.mean_effective_pressure"
+    changed = simulate(build_model(config), 0.1, initial_speed=300.0, parameters={key: 6e5}, progress=False)
+    rebuilt = simulate(config.with_overrides({key: 6e5}), 0.1, initial_speed=300.0, progress=False)
+    for name in ("omega", "theta"):
+        np.testing.assert_array_equal(changed.states[name], rebuilt.states[name])
+    np.testing.assert_array_equal(changed.outputs["driving_torque"], rebuilt.outputs["driving_torque"])
+    assert changed.summary() == rebuilt.summary()
+    with pytest.raises(enginedyn.ModelError, match="engine.bor"):
+        simulate(config, 0.1, parameters={"engine.bor": 0.08}, progress=False)
+
+
+def test_failure_policy():
+    """CVODES fails at once on a NaN damping (the config would reject it; ``parameters`` do not)."""
+    model = build_model(load_config(raw_config("four_cylinder_rigid.yaml")))
+    bad = {"load.damping": float("nan")}
+    with pytest.raises(enginedyn.ConvergenceError, match="CVODES failed") as info:
+        simulate(model, 0.1, initial_speed=300.0, parameters=bad, progress=False)
+    assert info.value.result.summary()["status"] == "failed"
+    with pytest.warns(enginedyn.ConvergenceWarning, match="CVODES failed"):
+        result = simulate(model, 0.1, initial_speed=300.0, parameters=bad, progress=False, on_failure="warn")
+    assert result.summary()["status"] == "failed" and result.t.size == 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        result = simulate(model, 0.1, initial_speed=300.0, parameters=bad, progress=False, on_failure="ignore")
+    assert result.summary()["status"] == "failed"
+    with pytest.raises(ValueError, match="on_failure"):
+        simulate(model, 0.1, on_failure="skip")
