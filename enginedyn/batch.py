@@ -179,7 +179,7 @@ def identify_batch(config: Config, directory: str | Path, *, out: str | Path | N
     from tqdm import tqdm
 
     if jobs < 1:
-        raise InputError(f"--jobs: need at least 1, got {jobs}")
+        raise InputError(f"jobs: need at least 1, got {jobs}")
     directory = Path(directory)
     out = Path(out) if out is not None else directory / "identified"
     out.mkdir(parents=True, exist_ok=True)

@@ -17,6 +17,16 @@ from .errors import ConfigError, ConvergenceError, InputError, ModelError, Solve
 
 EXIT_OK, EXIT_INPUT, EXIT_SOLVER = 0, 2, 3
 
+#: Library arguments as the command line spells them: an error of the library that starts with an
+#: argument's name (``jobs: ...``) is reported with its flag (``--jobs: ...``).
+ARGUMENT_FLAGS = {"jobs": "--jobs"}
+
+
+def _with_flag(message: str) -> str:
+    """``message`` with a leading library argument name replaced by its command-line flag."""
+    name, sep, rest = message.partition(": ")
+    return f"{ARGUMENT_FLAGS[name]}{sep}{rest}" if sep and name in ARGUMENT_FLAGS else message
+
 
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors and exit status 2."""
@@ -442,7 +452,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
         return _COMMANDS[args.command](args)
     except (ConfigError, InputError, ModelError) as exc:
-        print(f"enginedyn: error: {exc}", file=sys.stderr)
+        print(f"enginedyn: error: {_with_flag(str(exc))}", file=sys.stderr)
         return EXIT_INPUT
     except SolverError as exc:
         print(f"enginedyn: solver failed: {exc}", file=sys.stderr)

@@ -255,3 +255,18 @@ def test_modes_rigid_config_exit_2():
 def test_modes_bad_max_speed(capsys):
     assert main(["modes", str(FLEXIBLE), "--max-speed", "-5"]) == 2
     _one_line(capsys.readouterr().err, "--max-speed")
+
+
+# ---------------------------------------------------------------------------------------------
+# library errors name the argument; the command line names the flag
+
+
+def test_batch_jobs_error_names_the_argument_and_the_flag(tmp_path, capsys):
+    from enginedyn import load_config
+    from enginedyn.batch import identify_batch
+    from enginedyn.errors import InputError
+
+    with pytest.raises(InputError, match=r"^jobs: need at least 1, got 0$"):
+        identify_batch(load_config(RIGID), tmp_path, jobs=0)
+    assert main(["identify", str(RIGID), str(tmp_path), "--jobs", "0", "--no-progress"]) == 2
+    assert capsys.readouterr().err == "enginedyn: error: --jobs: need at least 1, got 0\n"
