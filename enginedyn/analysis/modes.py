@@ -14,12 +14,14 @@ the valve train ``I_V``; throws are joined by ``k1``, throw N to the load ``I_L`
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
 from ..config import Config
 from ..errors import ModelError
+from ..models import EngineModel
+from ..models.base import model_and_parameters
 
 #: Engine orders of the Campbell diagram: 0.5, 1.0, ..., 12.0 (a four-stroke cycle is two revolutions).
 CAMPBELL_ORDERS = tuple(0.5 * k for k in range(1, 25))
@@ -69,43 +71,63 @@ def chain_modes(inertias: Sequence[float], stiffnesses: Sequence[float]) -> tupl
     return np.sqrt(np.clip(eigenvalues, 0.0, None)), shapes
 
 
-def mean_throw_inertia(config: Config) -> float:
+def mean_throw_inertia(config: Config | EngineModel, parameters: Mapping[str, float] | None = None) -> float:
     """Cycle mean of one throw's equivalent inertia ``I_E`` [kg m^2] (``I0`` for ``inertia: constant``).
 
     The mean of the exact ``I_E(alpha)`` over a revolution (trapezoid rule on 720 points, exact
     to rounding for this smooth periodic function); it differs from the Sec. 4 ``I0`` by the
     rod's residual inertia ``I2 <Lambda^2>`` and terms of order ``lambda^2``.
-    """
-    from ..models import build_model
 
-    if config.inertia == "constant":
-        return build_model(config).derived()["mean_inertia"]
+    Parameters
+    ----------
+    config : Config or EngineModel
+        A validated config or a built model (its parameter vector ``p0``).
+    parameters : dict, optional
+        ``{dotted key: value}`` replacing entries of the parameter vector (SI).
+    """
+    return _mean_throw_inertia(*model_and_parameters(config, parameters))
+
+
+def _mean_throw_inertia(model: EngineModel, p: np.ndarray) -> float:
+    if model.functions.structure.inertia == "constant":
+        return model.derived(p)["mean_inertia"]
     from ..physics.kinematics import sampled_inertia
 
-    return float(np.mean(sampled_inertia(config.engine, np.linspace(0.0, 2.0 * math.pi, 720, endpoint=False))))
+    engine = model.section("engine", p)
+    return float(np.mean(sampled_inertia(engine, np.linspace(0.0, 2.0 * math.pi, 720, endpoint=False))))
 
 
-def engine_chain(config: Config) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+def engine_chain(config: Config | EngineModel,
+                 parameters: Mapping[str, float] | None = None) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
     """The torsional chain of a flexible engine: (inertias [kg m^2], stiffnesses [N m/rad], names).
+
+    Parameters
+    ----------
+    config : Config or EngineModel
+        A validated config or a built model (its parameter vector ``p0``).
+    parameters : dict, optional
+        ``{dotted key: value}`` replacing entries of the parameter vector (SI).
 
     Raises
     ------
     ModelError
         For a rigid config (no flexible chain).
     """
-    from ..models import build_model
+    return _engine_chain(*model_and_parameters(config, parameters))
 
-    if config.model != "flexible":
-        raise ModelError(f"modes: model {config.model!r} has no flexible chain (needs model: flexible with a crankshaft section)")
-    n = config.cylinders
-    i0 = mean_throw_inertia(config)
+
+def _engine_chain(model: EngineModel, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+    if model.kind != "flexible":
+        raise ModelError(f"modes: model {model.kind!r} has no flexible chain (needs model: flexible with a crankshaft section)")
+    n = model.cylinders
+    i0 = _mean_throw_inertia(model, p)
     inertias = np.full(n + 1, i0)
-    inertias[0] += config.engine.valvetrain_inertia
-    inertias[n] = build_model(config).derived()["load_inertia"]
+    inertias[0] += model.section("engine", p).valvetrain_inertia
+    inertias[n] = model.derived(p)["load_inertia"]
     if inertias[n] <= 0.0:
         raise ModelError("modes: the load inertia I_L is 0; give load.flywheel_inertia or a load inertia")
-    cs = config.crankshaft
-    stiffnesses = np.array([cs.throw_stiffness] * (n - 1) + [cs.output_stiffness], dtype=float)
+    cs = model.section("crankshaft", p)
+    stiffnesses = np.array(([cs.throw_stiffness] * (n - 1) if n > 1 else []) + [cs.output_stiffness], dtype=float)
     names = tuple(f"theta_{j + 1}" for j in range(n)) + ("psi",)
     return inertias, stiffnesses, names
 
@@ -131,13 +153,16 @@ def campbell_crossings(frequencies_hz: Sequence[float], orders: Sequence[float] 
     return sorted(rows, key=lambda r: r["speed_rad_s"])
 
 
-def modes(config: Config):
+def modes(config: Config | EngineModel, *, parameters: Mapping[str, float] | None = None):
     """Modal analysis of a flexible engine's torsional chain with mean inertias (``enginedyn modes``).
 
     Parameters
     ----------
     config
-        A validated flexible config.
+        A validated flexible config or its built model (the values of its parameter vector).
+    parameters
+        ``{dotted key: value}`` replacing entries of the parameter vector (SI; no rebuild), e.g.
+        ``{"crankshaft.output_stiffness": 2e5}``.
 
     Returns
     -------
@@ -147,7 +172,8 @@ def modes(config: Config):
     """
     from ..results import ModalResult
 
-    inertias, stiffnesses, names = engine_chain(config)
+    model, p = model_and_parameters(config, parameters)
+    inertias, stiffnesses, names = _engine_chain(model, p)
     omega, shapes = chain_modes(inertias, stiffnesses)
     unit = shapes / np.max(np.abs(shapes), axis=0)
     frequencies_hz = omega[1:] / (2.0 * math.pi)
@@ -159,5 +185,5 @@ def modes(config: Config):
         stiffnesses=stiffnesses,
         campbell_orders=np.array(CAMPBELL_ORDERS),
         campbell=campbell_crossings(frequencies_hz),
-        config_name=config.name,
+        config_name=model.config.name,
     )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import lru_cache
+from types import SimpleNamespace
 from typing import Mapping
 
 import casadi as ca
@@ -102,6 +103,26 @@ class EngineModel:
         for key, value in (updates or {}).items():
             p[self.parameter_index(key)] = float(value)
         return p
+
+    def section(self, name: str, p=None) -> SimpleNamespace:
+        """The entries ``name.*`` of a parameter vector by attribute, e.g. ``section("engine").bore``.
+
+        Parameters
+        ----------
+        name : str
+            A config section: ``engine``, ``crankshaft``, ``load`` or ``operating_point``.
+        p : array_like, optional
+            A parameter vector ordered as ``parameter_names`` (default ``p0``).
+
+        Returns
+        -------
+        types.SimpleNamespace
+            The values [SI] by the key's remainder (``load.vehicle.mass`` as ``"vehicle.mass"``).
+        """
+        prefix = name + "."
+        values = self.p0 if p is None else p
+        return SimpleNamespace(**{key[len(prefix):]: float(v) for key, v in zip(self.parameter_names, values)
+                                  if key.startswith(prefix)})
 
     def parameter_index(self, key: str) -> int:
         try:

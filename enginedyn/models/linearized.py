@@ -23,12 +23,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Mapping
 
 import numpy as np
 
 from ..config import Config
 from ..errors import ModelError
 from ..physics.cycle import Cylinder
+from .base import EngineModel, model_and_parameters
 
 #: Gauss–Legendre nodes per stroke for the Fourier integrals of M_D (smooth inside each stroke).
 _NODES_PER_STROKE = 48
@@ -202,21 +204,33 @@ class LinearizedModel:
         }
 
 
-def linearize(config: Config) -> LinearizedModel:
+def linearize(config: Config | EngineModel, *, parameters: Mapping[str, float] | None = None) -> LinearizedModel:
     """The linearized model of a 2-DOF config (``model: flexible``, one cylinder).
+
+    Parameters
+    ----------
+    config : Config or EngineModel
+        A validated 2-DOF config or its built model (the values of its parameter vector).
+    parameters : dict, optional
+        ``{dotted key: value}`` replacing entries of the parameter vector (SI; no rebuild), e.g.
+        ``{"crankshaft.output_stiffness": 2e5}``.
+
+    Returns
+    -------
+    LinearizedModel
+        Its constants in SI units.
 
     Raises
     ------
     ModelError
         If the config is not the 2-DOF flexible model.
     """
-    from .base import build_model
-
-    if config.model != "flexible" or config.cylinders != 1:
+    model, p = model_and_parameters(config, parameters)
+    if model.kind != "flexible" or model.cylinders != 1:
         raise ModelError(f"linearize: the linearized model (Eq. 14) is the 2-DOF model: needs model: flexible with "
-                         f"one cylinder, got model {config.model!r} with {config.cylinders} cylinders")
-    derived = build_model(config).derived()
-    e = config.engine
+                         f"one cylinder, got model {model.kind!r} with {model.cylinders} cylinders")
+    derived = model.derived(p)
+    e = model.section("engine", p)
     cylinder = Cylinder(B=e.bore, r=e.crank_radius, l=e.rod_length, r_c=e.compression_ratio,
                         k=e.polytropic_index, p_a=e.ambient_pressure)
     gas0, gas1 = _order1_gas_torque(cylinder)
@@ -225,11 +239,11 @@ def linearize(config: Config) -> LinearizedModel:
         epsilon=derived["inertia_variation"],
         J1=derived["mean_inertia"] + e.valvetrain_inertia,
         J2=derived["load_inertia"],
-        I1=_inertia_cos1(config),
-        k0=config.crankshaft.output_stiffness,
+        I1=_inertia_cos1(e),
+        k0=model.section("crankshaft", p).output_stiffness,
         c0=derived["output_damping"],
         c_d=e.cylinder_damping,
-        c_L=config.load.damping,
+        c_L=model.section("load", p).damping,
         beta0=derived["load_constant"],
         gamma0=derived["load_linear"],
         delta0=derived["load_quadratic"],
@@ -237,7 +251,7 @@ def linearize(config: Config) -> LinearizedModel:
         gas0=gas0,
         gas1=gas1,
         cylinder=cylinder,
-        config_name=config.name,
+        config_name=model.config.name,
     )
 
 
@@ -258,9 +272,9 @@ def _order1_gas_torque(cyl: Cylinder) -> tuple[complex, complex]:
     return g0, g1 / 1.0e5
 
 
-def _inertia_cos1(config: Config) -> float:
-    """``cos alpha`` Fourier coefficient of the exact ``I_E`` [kg m^2] (trapezoid: spectral here)."""
+def _inertia_cos1(engine) -> float:
+    """``cos alpha`` Fourier coefficient of the exact ``I_E`` [kg m^2] of an ``engine`` section (trapezoid: spectral here)."""
     from ..physics.kinematics import sampled_inertia
 
     grid = np.linspace(0.0, 2.0 * math.pi, 720, endpoint=False)
-    return float(2.0 * np.mean(sampled_inertia(config.engine, grid) * np.cos(grid)))
+    return float(2.0 * np.mean(sampled_inertia(engine, grid) * np.cos(grid)))

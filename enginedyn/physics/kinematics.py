@@ -74,7 +74,8 @@ def inertia_variation(g: SliderCrank):
 
 
 def sampled_inertia(engine, alpha: np.ndarray) -> np.ndarray:
-    """I_E(alpha) [kg m^2] of one throw of an ``engine`` config section at the angles ``alpha`` [rad]."""
+    """I_E(alpha) [kg m^2] of one throw at the angles ``alpha`` [rad]; ``engine`` is a config's
+    ``engine`` section or a model's ``section("engine")``."""
     throw = SliderCrank(r=engine.crank_radius, l=engine.rod_length, m_p=engine.piston_mass, m_r=engine.rod_mass,
                         l_G=engine.rod_cg_from_crankpin, I_G=engine.rod_inertia_cg, I_c=engine.crank_inertia)
     angle = ca.SX.sym("alpha")

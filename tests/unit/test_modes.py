@@ -104,3 +104,23 @@ def test_campbell_crossings():
     assert row["speed_rpm"] == pytest.approx(3000.0, rel=1e-14)
     assert row["speed_rad_s"] == pytest.approx(100 * math.pi, rel=1e-14)
     assert [r["speed_rad_s"] for r in rows] == sorted(r["speed_rad_s"] for r in rows)
+
+
+def test_modes_take_a_model_and_parameters():
+    config = enginedyn.load_config(raw_config("four_cylinder_flexible.yaml"))
+    model = enginedyn.build_model(config)
+    assert enginedyn.modes(model).summary() == enginedyn.modes(config).summary()
+    changes = {"crankshaft.output_stiffness": 2e5, "engine.crank_inertia": 0.02, "load.flywheel_inertia": 0.3}
+    changed = enginedyn.modes(model, parameters=changes)
+    assert changed.summary() == enginedyn.modes(config.with_overrides(changes)).summary()
+    assert changed.natural_frequencies_hz[0] != enginedyn.modes(model).natural_frequencies_hz[0]
+    assert mean_throw_inertia(model, {"engine.crank_inertia": 0.02}) == mean_throw_inertia(
+        config.with_overrides({"engine.crank_inertia": 0.02}))
+    with pytest.raises(enginedyn.ModelError, match="engine.bor"):
+        enginedyn.modes(model, parameters={"engine.bor": 0.08})
+
+
+def test_two_dof_chain_from_a_model():
+    inertias, stiffnesses, names = engine_chain(enginedyn.build_model(_two_dof()))
+    assert inertias.shape == (2,) and stiffnesses.tolist() == [_two_dof().crankshaft.output_stiffness]
+    assert names == ("theta_1", "psi")

@@ -158,3 +158,13 @@ def test_26_is_stable_where_p_eff_rises_with_the_speed(name, lo, hi, band):
     assert len(folds) >= 1 and np.count_nonzero(~rising) > 10 and np.count_nonzero(rising) > 10
     mismatch = sigma[:-1][stable != rising]
     assert all(np.min(np.abs(folds - s)) < band for s in mismatch)
+
+
+def test_linearize_takes_a_model_and_parameters(model):
+    config = enginedyn.load_config(raw_config(FIG4))
+    built = enginedyn.build_model(config)
+    assert linearize(built) == model
+    changes = {"crankshaft.output_stiffness": 2.5e5, "engine.crank_inertia": 0.02, "load.damping": 0.3}
+    assert linearize(built, parameters=changes) == linearize(config.with_overrides(changes))
+    with pytest.raises(enginedyn.ModelError, match="engine.bor"):
+        linearize(config, parameters={"engine.bor": 0.08})
