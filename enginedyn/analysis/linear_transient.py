@@ -25,7 +25,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from ..errors import ConvergenceError
+from ..errors import apply_failure_policy, check_failure_policy
 from ..models.linearized import LinearizedModel
 from ..physics import cycle
 from ..results import SimulationResult
@@ -104,16 +104,44 @@ def simulate_linearized(model: LinearizedModel, p_eff: float, duration: float, x
 
 
 def steady_response(model: LinearizedModel, p_eff: float, point: ResponsePoint, *, settle: float = 0.2,
-                    cycles: int = 2, dt: float = 1e-4, tol: float = 1e-8) -> SimulationResult:
+                    cycles: int = 2, dt: float = 1e-4, tolerance: float = 1e-8, max_iterations: int = 30,
+                    on_failure: str = "raise") -> SimulationResult:
     """The periodic response of the linearized model with (26) near a constant solution ``point``.
 
     Its mean speed balances the speed equation on the vibration's actual power,
     ``p_eff V_d/(4 pi) = (rigid losses)(Omega) + <c_P u'^2>/Omega`` (secant iteration from
-    ``point.mean_speed`` to relative ``tol``); ``<.>`` is the mean over the last ``cycles`` engine
-    cycles of a run at that fixed speed from the zero-order solution, ``settle`` s long (the
-    vibration decays in ``2 m2/c22`` ~ 0.02 s here). Returns the run at the balanced speed
-    (its ``mean_speed`` [rad/s]); :class:`ConvergenceError` if the iteration does not settle.
+    ``point.mean_speed``); ``<.>`` is the mean over the last ``cycles`` engine cycles of a run at
+    that fixed speed from the zero-order solution, ``settle`` s long (the vibration decays in
+    ``2 m2/c22`` ~ 0.02 s here).
+
+    Parameters
+    ----------
+    model : LinearizedModel
+        The linearized 2-DOF model.
+    p_eff : float
+        Mean effective pressure [Pa].
+    point : ResponsePoint
+        The constant solution of the slow flow to start from.
+    settle : float
+        Length of each run at a fixed speed [s].
+    cycles : int
+        Engine cycles at the end of a run that the power is averaged over.
+    dt : float
+        Output sample interval [s].
+    tolerance : float
+        Relative change of the speed that ends the secant iteration.
+    max_iterations : int
+        Secant steps at most.
+    on_failure : {"raise", "warn", "ignore"}
+        When the iteration does not settle: raise :class:`ConvergenceError` (its ``.result`` the
+        last run), warn with :class:`ConvergenceWarning` and return that run, or return it silently.
+
+    Returns
+    -------
+    SimulationResult
+        The run at the balanced speed (its ``mean_speed`` [rad/s]).
     """
+    check_failure_policy(on_failure)
     def run(omega: float) -> tuple[float, SimulationResult]:
         x0 = initial_state(model, point)
         x0[1] = omega
@@ -123,10 +151,10 @@ def steady_response(model: LinearizedModel, p_eff: float, point: ResponsePoint, 
 
     w0, w1 = point.mean_speed, point.mean_speed * (1.0 + 1e-3)
     (g0, _), (g1, history) = run(w0), run(w1)
-    for _ in range(30):
-        if abs(w1 - w0) <= tol * abs(w1):
+    for _ in range(max_iterations):
+        if abs(w1 - w0) <= tolerance * abs(w1):
             return history
         w0, w1, g0 = w1, w1 - g1 * (w1 - w0) / (g1 - g0), g1
         g1, history = run(w1)
-    raise ConvergenceError(f"steady_response: the speed balance did not converge near {point.mean_speed:.6g} rad/s",
-                           history)
+    return apply_failure_policy(history, on_failure, "steady_response: the speed balance did not converge "
+                                f"near {point.mean_speed:.6g} rad/s")

@@ -89,6 +89,17 @@ def test_speed_equation_settles_where_steady_response_balances(model, solutions)
     assert q.mean_speed + 0.1 < moving.mean_speed < steady.mean_speed
 
 
+def test_steady_response_failure_policy(model, solutions):
+    q = solutions[2]
+    with pytest.raises(enginedyn.ConvergenceError, match="did not converge") as info:
+        steady_response(model, P_EFF, q, max_iterations=0)
+    assert isinstance(info.value.result, SimulationResult)
+    with pytest.warns(enginedyn.ConvergenceWarning, match="did not converge"):
+        assert isinstance(steady_response(model, P_EFF, q, max_iterations=0, on_failure="warn"), SimulationResult)
+    with pytest.raises(ValueError, match="on_failure"):
+        steady_response(model, P_EFF, q, on_failure="quiet")
+
+
 def test_history_order_amplitude_and_cycle_mean():
     # y = 0.2 + 0.03 cos(a - 0.4) + 0.01 sin(2 a), a(t) = 100 t + 0.1 sin(300 t), 3.2 cycles
     t = np.linspace(0.0, 3.2 * 4 * math.pi / 100, 20001)
