@@ -86,6 +86,16 @@ def parameter_table(config: Config) -> dict[str, float]:
     """Ordered ``{dotted key: SI value}`` of every numeric quantity the model of ``config`` uses.
 
     Misfire levels are ``operating_point.misfire.1`` .. ``.N`` (cylinder numbers).
+
+    Parameters
+    ----------
+    config : Config
+        A validated config.
+
+    Returns
+    -------
+    dict
+        The model's parameter vector by dotted key, in its order.
     """
     s = structure_of(config)
     table: dict[str, float] = {f"engine.{k}": getattr(config.engine, k) for k in ENGINE_KEYS}
