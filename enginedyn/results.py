@@ -23,8 +23,8 @@ def _float(value) -> float:
     return float("nan") if value is None else float(value)
 
 
-def _sidecar(json_path: Path, recorded: str | None, default: Path) -> Path:
-    """A file written beside ``json_path``: at its recorded path if that exists, else at ``default``."""
+def _sidecar(recorded: str | None, default: Path) -> Path:
+    """A file written beside a JSON result: at the path the JSON records if that exists, else at ``default``."""
     if recorded is not None and Path(recorded).exists():
         return Path(recorded)
     return default
@@ -173,7 +173,7 @@ class SimulationResult:
         histories = info.pop("histories", {})
         if "states" not in histories:
             raise ValueError(f"{json_path}: not a SimulationResult.save JSON (no states in its histories entry)")
-        npz = _sidecar(json_path, histories.get("npz"), json_path.parent / "histories.npz")
+        npz = _sidecar(histories.get("npz"), json_path.parent / "histories.npz")
         with np.load(npz, allow_pickle=False) as z:
             states = {name: z[name] for name in histories["states"]}
             outputs = {name: z[name] if name in z.files else states[name] for name in histories["outputs"]}
@@ -330,7 +330,7 @@ class PeriodicOrbit:
         """
         json_path = Path(json_path)
         data = json.loads(json_path.read_text())
-        npz_path = _sidecar(json_path, data.get("waveforms", {}).get("npz"), json_path.with_suffix(".npz"))
+        npz_path = _sidecar(data.get("waveforms", {}).get("npz"), json_path.with_suffix(".npz"))
         with np.load(npz_path, allow_pickle=False) as z:
             waveforms = {k.split("/", 1)[1]: z[k] for k in z.files if k.startswith("waveform/")}
             orbit_s, orbit_y, names = z["orbit_s"], z["orbit_y"], [str(n) for n in z["orbit_state_names"]]
