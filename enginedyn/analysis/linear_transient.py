@@ -142,6 +142,7 @@ def steady_response(model: LinearizedModel, p_eff: float, point: ResponsePoint, 
         The run at the balanced speed (its ``mean_speed`` [rad/s]).
     """
     check_failure_policy(on_failure)
+
     def run(omega: float) -> tuple[float, SimulationResult]:
         x0 = initial_state(model, point)
         x0[1] = omega
