@@ -14,7 +14,7 @@ Public API::
 from .analysis.modes import chain_modes, modes
 from .config import Config, json_schema, load_config
 from .data import bundled_config, bundled_configs
-from .errors import ConfigError, ConvergenceError, InputError, ModelError, SolverError
+from .errors import ConfigError, ConvergenceError, ConvergenceWarning, InputError, ModelError, SolverError
 from .models import EngineModel, build_model, parameter_table
 from .models.linearized import LinearizedModel, linearize
 from .results import Branch, MisfireEstimate, ModalResult, PeriodicOrbit, Sensitivities, SimulationResult, SpecialPoint
@@ -34,6 +34,7 @@ __all__ = [
     "Config",
     "ConfigError",
     "ConvergenceError",
+    "ConvergenceWarning",
     "EngineModel",
     "InputError",
     "LinearizedModel",

@@ -10,13 +10,32 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 from pathlib import Path
 from typing import Sequence
 
 from .errors import ConfigError, ConvergenceError, InputError, ModelError, SolverError
+from .sensor import DEFAULT_NOISE_REL, DEFAULT_TOOTH_ERROR_DEG
 
 EXIT_OK, EXIT_INPUT, EXIT_SOLVER = 0, 2, 3
+
+#: Library arguments as the command line spells them: an error of the library that starts with an
+#: argument's name (``jobs: ...``) is reported with its flag (``--jobs: ...``).
+FLAGS = {"param": "--param", "start/stop": "--start/--stop", "resume": "--resume", "cycles": "--cycles",
+         "noise_rel": "--noise-rel", "tooth_error_deg": "--tooth-error-deg", "wheel": "--teeth", "jobs": "--jobs",
+         "override": "--set", "only": "--only", "keys": "--params", "sensitivity_keys": "--sensitivity-params",
+         "outputs": "--outputs"}
+
+
+def as_flags(message: str) -> str:
+    """A library message with the Python argument it starts with (or that follows a file name
+    and a colon) named as the command-line flag."""
+    for name, flag in FLAGS.items():
+        new, count = re.subn(rf"(^|: ){re.escape(name)}(?=[: ])", lambda m: m.group(1) + flag, message, count=1)
+        if count:
+            return new
+    return message
 
 
 class _Parser(argparse.ArgumentParser):
@@ -111,10 +130,11 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(p)
     p.add_argument("--out", required=True, metavar="F", help="trace file to write: CSV, or MDF4 for .mf4")
     p.add_argument("--cycles", type=int, default=4, metavar="N", help="engine cycles (default 4)")
-    p.add_argument("--noise-rel", type=float, default=1e-3, metavar="R", help="relative white speed noise (default 0.001)")
+    p.add_argument("--noise-rel", type=float, default=DEFAULT_NOISE_REL, metavar="R",
+                   help=f"relative white speed noise (default {DEFAULT_NOISE_REL:g})")
     p.add_argument("--teeth", default="60-2", metavar="N-M", help="crank wheel: positions-missing (default 60-2)")
-    p.add_argument("--tooth-error-deg", type=float, default=0.05, metavar="E",
-                   help="standard deviation of the tooth edge positions [deg] (default 0.05)")
+    p.add_argument("--tooth-error-deg", type=float, default=DEFAULT_TOOTH_ERROR_DEG, metavar="E",
+                   help=f"standard deviation of the tooth edge positions [deg] (default {DEFAULT_TOOTH_ERROR_DEG:g})")
     p.add_argument("--seed", type=int, default=None, metavar="S", help="random seed (default: fresh)")
 
     p = sub.add_parser("identify", help="misfire levels and load torque from a speed trace (least squares)")
@@ -122,8 +142,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("trace", help="trace file (CSV or MDF4), or a directory of them (batch)")
     p.add_argument("--json", dest="json_out", metavar="F", help="write the result JSON here (one trace)")
     p.add_argument("--plot", metavar="F", help="measured vs fitted speed and the levels, to this PNG/PDF/SVG (one trace)")
-    p.add_argument("--tooth-error-deg", type=float, default=0.05, metavar="E",
-                   help="standard deviation of the crank wheel's edge positions [deg], 0 for an ideal encoder (default 0.05)")
+    p.add_argument("--tooth-error-deg", type=float, default=DEFAULT_TOOTH_ERROR_DEG, metavar="E",
+                   help="standard deviation of the crank wheel's edge positions [deg], 0 for an ideal encoder "
+                        f"(default {DEFAULT_TOOTH_ERROR_DEG:g})")
     p.add_argument("--jobs", type=int, default=1, metavar="N", help="batch: parallel processes (default 1)")
     p.add_argument("--out", metavar="DIR", help="batch: result directory (default TRACE_DIR/identified)")
     p.add_argument("--resume", action="store_true", help="batch: keep the results of an interrupted run")
@@ -207,13 +228,13 @@ def _cmd_simulate(args) -> int:
     except ConvergenceError as exc:
         result, code = exc.result, EXIT_SOLVER
         print(f"enginedyn simulate: {exc}", file=sys.stderr)
-    summary = dict(result.summary)
+    summary = result.summary()
     if args.out or args.json_out:
         directory = Path(args.out) if args.out else Path(args.json_out).with_suffix("").with_name(Path(args.json_out).stem + "_histories")
-        paths = result.save(directory, json_path=args.json_out)
-        summary["histories"] = {"csv": str(paths["csv"]), "npz": str(paths["npz"])}
-    if result.summary.get("stalled"):
-        print(f"enginedyn simulate: warning: {result.summary['message']}", file=sys.stderr)
+        written = json.loads(result.save(directory, json_path=args.json_out).read_text())["histories"]
+        summary["histories"] = {"csv": written["csv"], "npz": written["npz"]}
+    if summary.get("stalled"):
+        print(f"enginedyn simulate: warning: {summary['message']}", file=sys.stderr)
     sys.stdout.write(json.dumps(to_jsonable(summary), indent=2) + "\n")
     return code
 
@@ -245,8 +266,7 @@ def _cmd_steady(args) -> int:
         print(f"enginedyn steady: {exc}; the unconverged result is marked converged: false", file=sys.stderr)
     summary = orbit.summary()
     if args.json_out:
-        paths = orbit.save(args.json_out)
-        summary["waveforms"] = {"csv": str(paths["csv"]), "npz": str(paths["npz"])}
+        summary["waveforms"] = json.loads(orbit.save(args.json_out).read_text())["waveforms"]
     if args.plot:
         from .plotting import plot_steady_state
 
@@ -284,17 +304,21 @@ def _cmd_sweep(args) -> int:
     branch = continuation(config, args.param, start, stop, max_points=args.max_points, ds_max=args.ds_max,
                           checkpoint=args.json_out,
                           resume=args.resume, progress=False if args.no_progress else None,
-                          sensitivity_outputs=args.sensitivity, sensitivity_params=args.sensitivity_params)
+                          sensitivity_outputs=args.sensitivity, sensitivity_keys=args.sensitivity_params,
+                          on_failure="ignore")
+    code = EXIT_OK if branch.points else EXIT_SOLVER
+    if not branch.points:
+        print(f"enginedyn sweep: {branch.end}", file=sys.stderr)
     if args.json_out or args.csv:
         branch.save(args.json_out or Path(args.csv).with_suffix(".json"), args.csv)
-    if args.plot:
+    if args.plot and branch.points:
         from .plotting import plot_branch
 
         plot_branch(branch, path=args.plot)
     summary = branch.summary()
     sys.stdout.write(json.dumps(to_jsonable({k: v for k, v in summary.items() if k != "points"} |
                                             {"n_points": len(branch.points)}), indent=2) + "\n")
-    return EXIT_OK
+    return code
 
 
 def _cmd_sensitivity(args) -> int:
@@ -305,7 +329,7 @@ def _cmd_sensitivity(args) -> int:
         raise InputError(f"--top: need at least 1, got {args.top}")
     code = EXIT_OK
     try:
-        result = sensitivity(config, outputs=args.outputs, params=args.params)
+        result = sensitivity(config, outputs=args.outputs, keys=args.params)
     except ConvergenceError as exc:
         if exc.result is None:
             raise
@@ -429,14 +453,12 @@ def _identify_batch(config, args) -> int:
         raise InputError("--json and --plot are for one trace; a batch writes one JSON per trace into --out")
     report = identify_batch(config, args.trace, out=args.out, jobs=args.jobs, resume=args.resume,
                             tooth_error_deg=args.tooth_error_deg, progress=False if args.no_progress else None)
-    sys.stdout.write(json.dumps({"traces": report.total, "fitted": report.fitted, "kept_from_earlier_run": report.skipped,
-                                 "bad_input": report.bad_input, "failed": report.failed,
-                                 "summary": str(report.summary)}, indent=2) + "\n")
+    sys.stdout.write(json.dumps(report.summary(), indent=2) + "\n")
     if report.failed:
-        print(f"enginedyn identify: {report.failed} fit(s) failed; see {report.summary}", file=sys.stderr)
+        print(f"enginedyn identify: {report.failed} fit(s) failed; see {report.summary_csv}", file=sys.stderr)
         return EXIT_SOLVER
     if report.bad_input:
-        print(f"enginedyn identify: {report.bad_input} bad trace(s); see {report.summary}", file=sys.stderr)
+        print(f"enginedyn identify: {report.bad_input} bad trace(s); see {report.summary_csv}", file=sys.stderr)
         return EXIT_INPUT
     return EXIT_OK
 
@@ -451,20 +473,6 @@ def _cmd_figures(args) -> int:
 _COMMANDS = {"validate": _cmd_validate, "schema": _cmd_schema, "configs": _cmd_configs, "simulate": _cmd_simulate, "steady": _cmd_steady,
              "sweep": _cmd_sweep, "sensitivity": _cmd_sensitivity, "modes": _cmd_modes, "trace": _cmd_trace,
              "identify": _cmd_identify, "figures": _cmd_figures}
-
-
-# library messages start with the Python argument they are about; the command line names its flag
-FLAGS = {"param": "--param", "start/stop": "--start/--stop", "resume": "--resume", "cycles": "--cycles",
-         "noise_rel": "--noise-rel", "tooth_error_deg": "--tooth-error-deg", "wheel": "--teeth", "jobs": "--jobs",
-         "override": "--set", "only": "--only"}
-
-
-def as_flags(message: str) -> str:
-    """A library message with its leading Python argument named as the command-line flag."""
-    for name, flag in FLAGS.items():
-        if message.startswith((f"{name}:", f"{name} ")):
-            return flag + message[len(name):]
-    return message
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -564,7 +564,7 @@ def parameter_study_figure(out: Path, panels: Sequence[str] = ("a", "b", "c", "d
         for i, value in enumerate(values):
             config = _config(config_name, {key: value}, fast)
             branch = continuation(config, P_EFF, *p_range, max_points=max_points, progress=False,
-                                  sensitivity_outputs="mean_speed", sensitivity_params=[key])
+                                  sensitivity_outputs="mean_speed", sensitivity_keys=[key])
             cols = branch.columns()
             branch.save(out / f"fig9{panel}_{i + 1}.json", out / f"fig9{panel}_{i + 1}.csv")
             files.append(out / f"fig9{panel}_{i + 1}.csv")

@@ -21,8 +21,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
-from .solvers.orbit import passage_times
 
+
+
+DEFAULT_TOOTH_ERROR_DEG = 0.05  # standard deviation of a production wheel's edge positions [deg]
+DEFAULT_NOISE_REL = 1e-3  # relative white noise of a tooth-period speed measurement
 
 
 @dataclass(frozen=True)
@@ -59,7 +62,7 @@ class CrankWheel:
 
 
 def synthetic_trace(orbit, *, cycles: int = 4, wheel: CrankWheel = CrankWheel(),
-                    noise_rel: float = 0.0, tooth_error_deg: float = 0.0, seed: int | None = None,
+                    noise_rel: float = DEFAULT_NOISE_REL, tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG, seed: int | None = None,
                     draws: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
     """A measured speed trace of a steady orbit as a crank-wheel sensor gives it.
 
@@ -89,6 +92,8 @@ def synthetic_trace(orbit, *, cycles: int = 4, wheel: CrankWheel = CrankWheel(),
     nominal = np.concatenate([[last], wheel.edges(revolutions), [2 * math.pi * revolutions]])
     # the steady state and the edges repeat every cycle: the time steps of one cycle, tiled
     one = np.concatenate([[last], wheel.edges(2)]) + np.concatenate([[tooth_errors[-1]], np.tile(tooth_errors, 2)])
+    from .solvers.orbit import passage_times
+
     steps = np.diff(passage_times(orbit, one))  # the gap before 0, then every step of the cycle
     steps = np.concatenate([np.tile(steps, cycles), steps[:1]])
     times = np.concatenate([[0.0], np.cumsum(steps)])

@@ -28,9 +28,17 @@ def bundled_configs() -> list[str]:
 
 
 def bundled_config(name: str) -> Path:
-    """Path of the bundled config ``name`` (``"four_cylinder_rigid"`` or ``"four_cylinder_rigid.yaml"``).
+    """Path of a bundled config.
 
-    Raises :class:`~enginedyn.errors.ConfigError` when there is no bundled config of that name.
+    Parameters
+    ----------
+    name
+        Its file name, with or without ``.yaml`` (``"four_cylinder_rigid"``).
+
+    Raises
+    ------
+    ConfigError
+        When there is no bundled config of that name.
     """
     file = name if name.endswith(".yaml") else f"{name}.yaml"
     if file not in bundled_configs():

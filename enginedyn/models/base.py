@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import lru_cache
+from types import SimpleNamespace
 from typing import Mapping
 
 import casadi as ca
@@ -104,6 +105,26 @@ class EngineModel:
             p[self.parameter_index(key)] = float(value)
         return p
 
+    def section(self, name: str, p=None) -> SimpleNamespace:
+        """The entries ``name.*`` of a parameter vector by attribute, e.g. ``section("engine").bore``.
+
+        Parameters
+        ----------
+        name : str
+            A config section: ``engine``, ``crankshaft``, ``load`` or ``operating_point``.
+        p : array_like, optional
+            A parameter vector ordered as ``parameter_names`` (default ``p0``).
+
+        Returns
+        -------
+        types.SimpleNamespace
+            The values [SI] by the key's remainder (``load.vehicle.mass`` as ``"vehicle.mass"``).
+        """
+        prefix = name + "."
+        values = self.p0 if p is None else p
+        return SimpleNamespace(**{key[len(prefix):]: float(v) for key, v in zip(self.parameter_names, values)
+                                  if key.startswith(prefix)})
+
     def parameter_index(self, key: str) -> int:
         try:
             return self.functions.parameter_names.index(key)
@@ -189,9 +210,40 @@ def model_functions(structure: Structure, parameter_names: tuple[str, ...]) -> M
 
 
 def build_model(config: Config) -> EngineModel:
-    """The :class:`EngineModel` of a validated config (symbolic part cached per structure)."""
+    """The :class:`EngineModel` of a validated config (symbolic part cached per structure).
+
+    Parameters
+    ----------
+    config : Config
+        A validated config (:func:`enginedyn.load_config`).
+
+    Returns
+    -------
+    EngineModel
+    """
     if not isinstance(config, Config):
         raise ModelError(f"build_model expects a Config (see enginedyn.load_config), got {type(config).__name__}")
     table = parameter_table(config)
     functions = model_functions(structure_of(config), tuple(table))
     return EngineModel(config=config, functions=functions, p0=np.array(list(table.values())))
+
+
+def model_and_parameters(config: Config | EngineModel,
+                         parameters: Mapping[str, float] | None = None) -> tuple[EngineModel, np.ndarray]:
+    """The model of an analysis and its parameter vector, as the analyses take them.
+
+    Parameters
+    ----------
+    config : Config or EngineModel
+        A validated config (its model is built) or a built model.
+    parameters : dict, optional
+        ``{dotted key: value}`` replacing entries of the model's parameter vector (SI; no rebuild).
+
+    Returns
+    -------
+    model : EngineModel
+    p : ndarray
+        The parameter vector, ordered as ``model.parameter_names``.
+    """
+    model = config if isinstance(config, EngineModel) else build_model(config)
+    return model, model.parameters(parameters)

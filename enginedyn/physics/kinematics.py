@@ -81,7 +81,8 @@ def inertia_variation(g: SliderCrank):
 
 
 def sampled_inertia(engine, alpha: np.ndarray) -> np.ndarray:
-    """I_E(alpha) [kg m^2] of one throw of an ``engine`` config section at the angles ``alpha`` [rad]."""
+    """I_E(alpha) [kg m^2] of one throw at the angles ``alpha`` [rad]; ``engine`` is a config's
+    ``engine`` section or a model's ``section("engine")``."""
     throw = slider_crank_of(lambda key: getattr(engine, key))
     angle = ca.SX.sym("alpha")
     i_e = ca.Function("I_E", [angle], [equivalent_inertia(angle, throw)])

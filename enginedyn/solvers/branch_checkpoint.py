@@ -62,7 +62,7 @@ def load_checkpoint(path: str | Path, tracer: Tracer, ds: float) -> tuple[Branch
             u = float(z[f"u{i}"])
             start = WarmStart(mesh=z[f"mesh{i}"], node_values=z[f"nodes{i}"], degree=tracer.steady.colloc.degree)
             orbit = periodic.steady_state(tracer.model, parameters={tracer.key: tracer.value(u)}, guess=start,
-                                          raise_on_failure=False)
+                                          on_failure="ignore")
             if orbit.converged:
                 point = tracer.point_from_orbit(orbit, u)
                 if scaled:  # the point exactly as it was (its orbit re-solved)

@@ -21,17 +21,18 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
 
 from ..config import Config
-from ..errors import ConvergenceError, InputError
+from ..errors import ConvergenceError, InputError, apply_failure_policy, check_failure_policy
 from ..io.traces import Trace
 from ..models import EngineModel, build_model
 from ..physics.cycle import CYCLE_DEG
 from ..results import MisfireEstimate
+from ..sensor import DEFAULT_TOOTH_ERROR_DEG
 from . import periodic
 from .layout import VectorLayout
 from .orbit import time_matrices
@@ -245,7 +246,7 @@ def _fresh_start(model: EngineModel, solver: periodic.SteadySolver, pmap: _Param
     n = model.cylinders
     theta0 = np.append(np.full(n, 0.02), _balancing_load(model, pmap, data, 0.02))
     start = periodic.steady_state(model, parameters=dict(zip(model.parameter_names, pmap.parameters(theta0))),
-                                  raise_on_failure=False)
+                                  on_failure="ignore")
     if not start.converged:
         raise ConvergenceError(f"identify: no steady state to start the fit from ({start.status})", None)
     mesh = np.asarray(start.mesh)
@@ -301,9 +302,11 @@ def identify_misfire(
     config: Config | EngineModel,
     trace: Trace,
     *,
-    tooth_error_deg: float = 0.0,
+    parameters: dict[str, float] | None = None,
+    tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG,
     noise_std: float | None = None,
     guess: MisfireEstimate | None = None,
+    on_failure: str = "raise",
 ) -> MisfireEstimate:
     """Fit the misfire level of every cylinder and the constant load torque to a speed trace.
 
@@ -314,8 +317,10 @@ def identify_misfire(
         (its misfire levels and load torque only start the fit).
     trace
         A validated :class:`enginedyn.io.traces.Trace` of the flywheel speed.
+    parameters
+        ``{dotted key: value}`` replacing entries of the parameter vector (no rebuild).
     tooth_error_deg
-        Standard deviation of the crank-wheel edge positions [deg] (0: an ideal wheel).
+        Standard deviation of the crank-wheel edge positions [deg] (0: an ideal wheel or encoder).
     noise_std
         Speed noise standard deviation [rad/s]; default: estimated from the scatter between
         cycles (needs two or more cycles), else from the residuals.
@@ -323,6 +328,9 @@ def identify_misfire(
         A previous estimate of this model on a trace of the same layout (edges, tooth-error
         setting): its solution starts the fit (a few iterations instead of a steady solve and a
         full fit); ignored when it does not match. Default: a fresh start.
+    on_failure
+        When IPOPT does not converge: ``"raise"`` :class:`ConvergenceError` (with ``.result``),
+        ``"warn"`` or ``"ignore"``, then return the estimate marked ``converged=False``.
 
     Returns
     -------
@@ -330,7 +338,10 @@ def identify_misfire(
         Levels, 95 % intervals, load torque [N m], residual RMS [rad/s], warnings.
     """
     t0 = time.perf_counter()
+    check_failure_policy(on_failure)
     model = config if isinstance(config, EngineModel) else build_model(config)
+    if parameters:
+        model = replace(model, p0=model.parameters(parameters))
     if tooth_error_deg < 0:
         raise InputError(f"tooth_error_deg: must not be negative, got {tooth_error_deg}")
     data = TraceData.from_trace(trace)
@@ -420,12 +431,12 @@ def identify_misfire(
         if converged else None,
     )
     if not converged:
-        raise ConvergenceError(f"identify: IPOPT {result.status} after {result.iterations} iterations", result)
+        return apply_failure_policy(result, on_failure, f"identify: IPOPT {result.status} after {result.iterations} iterations")
     return result
 
 
 def cramer_rao_bound(config: Config | EngineModel, trace: Trace, misfire, load_torque: float, *,
-                     noise_std: float, tooth_error_deg: float = 0.0) -> np.ndarray:
+                     noise_std: float, tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG) -> np.ndarray:
     """Cramér–Rao bound: the covariance of (m_1..m_N, beta0) at the true values for the trace's
     sampling (its intervals and counts), white noise ``noise_std`` [rad/s] and tooth errors."""
     model = config if isinstance(config, EngineModel) else build_model(config)

@@ -22,7 +22,7 @@ import casadi as ca
 import numpy as np
 
 from ..config import Config
-from ..errors import ConfigError, ConvergenceError, InputError
+from ..errors import ConfigError, ConvergenceError, InputError, apply_failure_policy, check_failure_policy
 from ..models import EngineModel, build_model
 from ..physics.cycle import CYCLE
 from ..results import PeriodicOrbit, SimulationResult
@@ -401,7 +401,7 @@ def steady_state(
     degree: int | None = None,
     tolerance: float | None = None,
     follow_kinks: bool = True,
-    raise_on_failure: bool = True,
+    on_failure: str = "raise",
 ) -> PeriodicOrbit:
     """Periodic steady state over one engine cycle (720 deg).
 
@@ -422,14 +422,17 @@ def steady_state(
     follow_kinks
         Flexible model: move the mesh onto the kinks of the solution (re-solves, default). With
         ``False`` the boundaries stay on the nominal dead centres (for convergence studies).
-    raise_on_failure
-        Raise :class:`ConvergenceError` (with ``.result``) when IPOPT does not converge.
+    on_failure
+        When IPOPT does not converge: ``"raise"`` :class:`ConvergenceError` (with ``.result``),
+        ``"warn"`` (a :class:`ConvergenceWarning`) or ``"ignore"``, then return the orbit marked
+        ``converged=False``.
 
     Returns
     -------
     PeriodicOrbit
         Mean speed [rad/s], period [s], speed extremes, twist, Floquet multipliers, waveforms.
     """
+    check_failure_policy(on_failure)
     model = config if isinstance(config, EngineModel) else build_model(config)
     p = model.parameters(parameters)
     solver = steady_solver(model, intervals, degree, tolerance)
@@ -469,10 +472,9 @@ def steady_state(
             break
         mesh, rough, min_twist_scale = (mesh if new_mesh is None else new_mesh), False, 1e-4
     orbit = periodic_orbit(model, solver, p, mesh, sol, iterations, time.perf_counter() - t0)
-    if not orbit.converged and raise_on_failure:
-        raise ConvergenceError(
-            f"steady state not found: IPOPT {orbit.status} after {iterations} iterations "
-            f"(max residual {orbit.max_residual:.3g})", orbit)
+    if not orbit.converged:
+        return apply_failure_policy(orbit, on_failure, f"steady state not found: IPOPT {orbit.status} after {iterations} "
+                                    f"iterations (max residual {orbit.max_residual:.3g})")
     return orbit
 
 

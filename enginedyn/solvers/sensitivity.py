@@ -23,7 +23,7 @@ import casadi as ca
 import numpy as np
 
 from ..config import Config
-from ..errors import ConvergenceError, InputError
+from ..errors import InputError, apply_failure_policy, check_failure_policy
 from ..models import EngineModel, build_model
 from ..results import PeriodicOrbit, Sensitivities
 from ..physics.cycle import CYCLE
@@ -86,7 +86,7 @@ def select(names: Sequence[str] | str, known: Sequence[str], what: str) -> list[
         if name not in known:
             close = difflib.get_close_matches(name, list(known), n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else f"; choose from {', '.join(known)}"
-            raise InputError(f"{what}: unknown {what.rstrip('s')} {name!r}{hint}")
+            raise InputError(f"{what}: unknown {what.split('_')[-1].rstrip('s')} {name!r}{hint}")
     if not names:
         raise InputError(f"{what}: empty selection")
     return list(dict.fromkeys(names))
@@ -153,9 +153,10 @@ def sensitivity(
     config: Config | EngineModel,
     *,
     outputs: Sequence[str] | str | None = None,
-    params: Sequence[str] | str = "all",
+    keys: Sequence[str] | str = "all",
     orbit: PeriodicOrbit | None = None,
     parameters: dict[str, float] | None = None,
+    on_failure: str = "raise",
 ) -> Sensitivities:
     """Derivatives of steady-state outputs w.r.t. model parameters by algorithmic differentiation.
 
@@ -166,13 +167,17 @@ def sensitivity(
     outputs
         Names from :data:`OUTPUTS` (list or comma-separated); default mean_speed,
         cyclic_irregularity and twist_max (flexible) or speed_min (rigid).
-    params
-        ``"all"`` or dotted config keys (list or comma-separated) of the parameters.
+    keys
+        ``"all"`` or the dotted config keys (list or comma-separated) of the parameters to
+        differentiate with respect to.
     orbit
         A converged steady state of this model on the default mesh (skips the steady solve; it
         is re-solved from, as a warm start, when its mesh or parameters differ).
     parameters
         ``{dotted key: value}`` replacing entries of the parameter vector.
+    on_failure
+        When the steady state does not converge: ``"raise"`` :class:`ConvergenceError` (with
+        ``.result``: the values, no derivatives), ``"warn"`` or ``"ignore"``, then return that.
 
     Returns
     -------
@@ -180,23 +185,24 @@ def sensitivity(
         Per output its value, ``derivatives`` {key: dy/dkey} in SI units and ``elasticities``
         {key: key/y dy/dkey} (dimensionless).
     """
+    check_failure_policy(on_failure)
     model = config if isinstance(config, EngineModel) else build_model(config)
     outputs = select(outputs or DEFAULT_OUTPUTS[model.kind], OUTPUTS, "outputs")
     if model.kind == "rigid" and "twist_max" in outputs:
         raise InputError("outputs: twist_max needs a flexible model (the rigid crankshaft does not twist)")
-    keys = select(params, model.parameter_names, "params")
+    keys = select(keys, model.parameter_names, "keys")
     p = model.parameters(parameters)
     solver = periodic.steady_solver(model)
     t0 = time.perf_counter()
     if orbit is None or not _matches(orbit, solver, model, p):
-        orbit = periodic.steady_state(model, guess=orbit, parameters=parameters, raise_on_failure=False)
+        orbit = periodic.steady_state(model, guess=orbit, parameters=parameters, on_failure="ignore")
     steady_time = time.perf_counter() - t0
     if not orbit.converged:
         values = {name: getattr(orbit, name, float("nan")) for name in outputs}
         result = Sensitivities(values={k: float(v) for k, v in values.items()}, derivatives={}, left_derivatives={}, parameters={},
                                converged=False, config_name=model.config.name, model=model.kind,
                                steady_time=steady_time, derivative_time=0.0)
-        raise ConvergenceError(f"sensitivity: the steady state did not converge (IPOPT {orbit.status})", result)
+        return apply_failure_policy(result, on_failure, f"sensitivity: the steady state did not converge (IPOPT {orbit.status})")
     t1 = time.perf_counter()
     n_p = p.size
     adj = _adjoint(solver, n_p)

@@ -355,7 +355,7 @@ def test_fine_meshes_converge_at_the_default_tolerance(intervals):
     "cylinder 1 misfiring now converge. Use a warm start (--from) or continuation"))
 def test_resonant_orbit_converges_with_the_defaults():
     model = _model("2dof")
-    reference = steady_state(model, tol=1e-12, parameters={P_EFF: 6e5})
+    reference = steady_state(model, tolerance=1e-12, parameters={P_EFF: 6e5})
     assert reference.status == "Solve_Succeeded"
     orbit = steady_state(model, parameters={P_EFF: 6e5})
     assert orbit.mean_speed == pytest.approx(reference.mean_speed, rel=1e-9)
@@ -590,5 +590,5 @@ def test_long_time_march_from_rest_reaches_the_steady_state(name):
     model = build_model(load_config(raw))
     orbit = steady_state(model)
     march = simulate(model, 20.0, dt=1e-4, rtol=1e-11, atol=1e-11, progress=False)
-    assert not march.summary["stalled"]
+    assert not march.summary()["stalled"]
     assert march.mean_speed == pytest.approx(orbit.mean_speed, rel=1e-6)
