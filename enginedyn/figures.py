@@ -67,9 +67,9 @@ def _subplots(*args, **kwargs):
 
 def _save(fig, path: Path) -> Path:
     """Write ``fig`` to ``path`` atomically and close it."""
-    from .plotting import _finish
+    from .plotting import finish_figure
 
-    _finish(fig, path, created=True)
+    finish_figure(fig, path, created=True)
     return path
 
 
@@ -770,7 +770,7 @@ def select_figures(only: str | Sequence[str] | None) -> list[str]:
     names = [n.strip() for n in (only.split(",") if isinstance(only, str) else only) if n.strip()]
     bad = [n for n in names if n not in FIGURES]
     if bad or not names:
-        raise InputError(f"--only {','.join(bad) or repr(only)}: unknown figure; valid names: {', '.join(FIGURES)}")
+        raise InputError(f"only {','.join(bad) or repr(only)}: unknown figure; valid names: {', '.join(FIGURES)}")
     return [n for n in FIGURES if n in names]
 
 

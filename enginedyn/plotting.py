@@ -31,7 +31,7 @@ def _axes(ax, count: int, **subplots) -> tuple[Figure, list[Axes], bool]:
     return axes[0].figure.figure, axes, False  # the root figure, also of Axes on a subfigure
 
 
-def _finish(fig: Figure, path: str | Path | None, created: bool) -> Figure:
+def finish_figure(fig: Figure, path: str | Path | None, created: bool) -> Figure:
     """Write ``fig`` to ``path`` atomically (the format from its suffix, PNG without one) when
     given, and then close it if it is ``created`` here."""
     if path is not None:
@@ -89,7 +89,7 @@ def plot_steady_state(orbit, *, ax: Axes | Sequence[Axes] | None = None, path: s
         a.set_xlim(0, 720)
         a.set_xticks(np.arange(0, 721, 90))
     axes[-1].set_xlabel("crank angle of the flywheel [deg]")
-    return _finish(fig, path, created)
+    return finish_figure(fig, path, created)
 
 
 def plot_branch(branch, *, ax: Axes | None = None, path: str | Path | None = None) -> Figure:
@@ -128,7 +128,7 @@ def plot_branch(branch, *, ax: Axes | None = None, path: str | Path | None = Non
     ax.set_ylabel("mean speed [rad/s]")
     ax.set_title(f"{branch.config_name}: {len(value)} points (solid stable, dashed unstable)", fontsize=9)
     ax.grid(alpha=0.3)
-    return _finish(fig, path, created)
+    return finish_figure(fig, path, created)
 
 
 def plot_tornado(result, *, ax: Axes | Sequence[Axes] | None = None, path: str | Path | None = None,
@@ -169,7 +169,7 @@ def plot_tornado(result, *, ax: Axes | Sequence[Axes] | None = None, path: str |
     if created:
         fig.suptitle(f"{result.config_name}: sensitivities of the steady state", fontsize=10)
         fig.tight_layout()
-    return _finish(fig, path, created)
+    return finish_figure(fig, path, created)
 
 
 def plot_campbell(result, *, ax: Axes | None = None, path: str | Path | None = None,
@@ -217,7 +217,7 @@ def plot_campbell(result, *, ax: Axes | None = None, path: str | Path | None = N
     ax.set_title(f"{result.config_name or 'Campbell diagram'}: orders 0.5-12 (labels every 2nd)", fontsize=9)
     ax.legend(fontsize=7, loc="upper left")
     ax.grid(alpha=0.3)
-    return _finish(fig, path, created)
+    return finish_figure(fig, path, created)
 
 
 def plot_frequency_response(curves, *, ax: Axes | Sequence[Axes] | None = None, path: str | Path | None = None,
@@ -278,7 +278,7 @@ def plot_frequency_response(curves, *, ax: Axes | Sequence[Axes] | None = None, 
     if created:
         fig.suptitle(f"{title} (solid stable, dashed unstable)", fontsize=9)
         fig.tight_layout(rect=(0, 0, 1, 0.96))
-    return _finish(fig, path, created)
+    return finish_figure(fig, path, created)
 
 
 def plot_response_families(panels, *, ax: Axes | Sequence[Axes] | None = None, path: str | Path | None = None,
@@ -322,7 +322,7 @@ def plot_response_families(panels, *, ax: Axes | Sequence[Axes] | None = None, p
         ax.legend(fontsize=7)
     if created:
         fig.suptitle(f"{title} (solid stable, dashed unstable)", fontsize=9)
-    return _finish(fig, path, created)
+    return finish_figure(fig, path, created)
 
 
 def plot_identification(result, *, ax: Axes | Sequence[Axes] | None = None, path: str | Path | None = None) -> Figure:
@@ -370,4 +370,4 @@ def plot_identification(result, *, ax: Axes | Sequence[Axes] | None = None, path
                    fontsize=8)
     if created:
         fig.tight_layout()
-    return _finish(fig, path, created)
+    return finish_figure(fig, path, created)

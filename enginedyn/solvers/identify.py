@@ -403,7 +403,7 @@ def identify_misfire(
         chi = math.sqrt(misfit / sigma**2 / max(data.start.size - nlp.n_theta, 1))
         if chi > 2.0:
             warnings.append(f"the cycle-mean residuals are {chi:.1f}x what the noise between cycles explains: "
-                            "the model does not fit the trace (tooth errors? give --tooth-error-deg; wrong config?)")
+                            "the model does not fit the trace (tooth errors larger than assumed, or the wrong config?)")
     converged = bool(stats["success"])
     result = MisfireEstimate(
         misfire=[float(v) for v in theta[:n]],
