@@ -15,17 +15,19 @@ import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from .config import Config
 from .errors import ConvergenceError, InputError, SolverError
 from .sensor import DEFAULT_TOOTH_ERROR_DEG
-from .io.files import to_jsonable, write_json, write_text
+from .io.files import write_text
+from .results import Result
 
 TRACE_SUFFIXES = (".csv", ".mf4")
 
 
 @dataclass(frozen=True)
-class BatchReport:
+class BatchReport(Result):
     """Counts of a batch run and where its table is.
 
     Attributes
@@ -54,45 +56,14 @@ class BatchReport:
         return {"traces": self.total, "fitted": self.fitted, "kept_from_earlier_run": self.skipped,
                 "bad_input": self.bad_input, "failed": self.failed, "summary": str(self.summary_csv)}
 
-    def to_dict(self) -> dict:
-        """JSON-ready full content (the summary; the rows are in ``summary_csv``)."""
-        return to_jsonable(self.summary())
-
     def to_pandas(self):
         """``summary_csv`` as a ``pandas.DataFrame``, one row per trace."""
         import pandas as pd
 
         return pd.read_csv(self.summary_csv)
 
-    def save(self, path: str | Path) -> Path:
-        """Write the summary as JSON (atomically).
-
-        Parameters
-        ----------
-        path : str or Path
-            The JSON file.
-
-        Returns
-        -------
-        Path
-            The JSON written.
-        """
-        return write_json(path, self.summary())
-
     @classmethod
-    def load(cls, path: str | Path) -> "BatchReport":
-        """Read a report written by :meth:`save`.
-
-        Parameters
-        ----------
-        path : str or Path
-            The JSON file.
-
-        Returns
-        -------
-        BatchReport
-        """
-        data = json.loads(Path(path).read_text())
+    def _from_json(cls, data: dict[str, Any], npz: Path) -> "BatchReport":
         return cls(total=data["traces"], fitted=data["fitted"], skipped=data["kept_from_earlier_run"],
                    bad_input=data["bad_input"], failed=data["failed"], summary_csv=Path(data["summary"]))
 

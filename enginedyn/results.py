@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 
@@ -28,6 +28,61 @@ def _sidecar(recorded: str | None, default: Path) -> Path:
     if recorded is not None and Path(recorded).exists():
         return Path(recorded)
     return default
+
+
+class Result:
+    """Base of the results: :meth:`to_dict`, :meth:`save` and :meth:`load` built on three hooks.
+
+    ``_json()`` is the JSON that :meth:`save` writes (by default the ``summary()``), ``_arrays()``
+    the arrays it writes beside the JSON as ``<stem>.npz`` (by default none) and the classmethod
+    ``_from_json(data, npz)`` builds the result again from the JSON read and the path of that NPZ.
+    """
+
+    def _json(self) -> dict[str, Any]:
+        return self.summary()
+
+    def _arrays(self) -> dict[str, np.ndarray]:
+        return {}
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready full content: the JSON that :meth:`save` writes."""
+        return to_jsonable(self._json())
+
+    def save(self, json_path: str | Path) -> Path:
+        """Write the JSON result and, where the result has arrays, ``<stem>.npz`` beside it (atomically).
+
+        Parameters
+        ----------
+        json_path : str or Path
+            The JSON file.
+
+        Returns
+        -------
+        Path
+            The JSON written.
+        """
+        json_path = Path(json_path)
+        arrays = self._arrays()
+        if arrays:
+            write_npz(json_path.with_suffix(".npz"), arrays)
+        return write_json(json_path, self._json())
+
+    @classmethod
+    def load(cls, json_path: str | Path) -> Self:
+        """Read a result written by :meth:`save`.
+
+        Parameters
+        ----------
+        json_path : str or Path
+            The JSON file; a result's arrays are read from ``<stem>.npz`` beside it.
+
+        Returns
+        -------
+        Result
+            Of the class ``load`` is called on, equal to the result saved.
+        """
+        json_path = Path(json_path)
+        return cls._from_json(json.loads(json_path.read_text()), json_path.with_suffix(".npz"))
 
 
 @dataclass(frozen=True)
@@ -101,10 +156,8 @@ class SimulationResult:
 
         Parameters
         ----------
-        output : str
-            Name of an output history.
-        cycles : int
-            Number of 720 deg engine cycles at the end of the history.
+        output, cycles
+            As for :meth:`order_amplitude`.
 
         Returns
         -------
@@ -143,7 +196,7 @@ class SimulationResult:
         Returns
         -------
         Path
-            The JSON written.
+            The summary JSON written.
         """
         directory = Path(directory)
         columns = self.columns()
@@ -193,13 +246,14 @@ STEADY_KEYS = (
 
 
 @dataclass(frozen=True)
-class PeriodicOrbit:
+class PeriodicOrbit(Result):
     """Periodic steady state over one engine cycle (docs/steady_state.md).
 
     Speeds are those of the load/flywheel (the crank in the rigid model) [rad/s]; ``period`` [s];
     ``twist_max`` = max |theta_N - psi| [rad]; ``floquet_multipliers`` complex, largest first.
     ``waveforms`` holds every model output vs ``crank_angle_deg`` (load angle, 0..720) and
-    ``time_s``; ``orbit_s``/``orbit_y`` the orbit states for warm starts.
+    ``time_s``; ``orbit_s``/``orbit_y`` the orbit states for warm starts. :meth:`load` reads the
+    NPZ from the path the JSON records, else from ``<stem>.npz``.
     """
 
     converged: bool
@@ -305,33 +359,20 @@ class PeriodicOrbit:
             The JSON written.
         """
         json_path = Path(json_path)
-        csv = json_path.with_name(json_path.stem + "_waveforms.csv")
-        npz = json_path.with_suffix(".npz")
-        write_csv(csv, self.waveforms)
+        csv = write_csv(json_path.with_name(json_path.stem + "_waveforms.csv"), self.waveforms)
+        npz = write_npz(json_path.with_suffix(".npz"), self._arrays())
+        return write_json(json_path, {**self.summary(), "waveforms": {"csv": str(csv), "npz": str(npz)}})
+
+    def _arrays(self) -> dict[str, np.ndarray]:
         arrays = {f"waveform/{k}": np.asarray(v) for k, v in self.waveforms.items()}
         arrays.update(orbit_s=self.orbit_s, orbit_y=self.orbit_y, orbit_state_names=np.array(self.orbit_state_names))
         if self.mesh is not None:
             arrays.update(mesh=np.asarray(self.mesh), node_values=np.asarray(self.node_values))
-        write_npz(npz, arrays)
-        return write_json(json_path, {**self.summary(), "waveforms": {"csv": str(csv), "npz": str(npz)}})
+        return arrays
 
     @classmethod
-    def load(cls, json_path: str | Path) -> "PeriodicOrbit":
-        """Read a result written by :meth:`save` (for warm starts and plots).
-
-        Parameters
-        ----------
-        json_path : str or Path
-            The JSON result; the NPZ is read from its recorded path, else from ``<stem>.npz``.
-
-        Returns
-        -------
-        PeriodicOrbit
-        """
-        json_path = Path(json_path)
-        data = json.loads(json_path.read_text())
-        npz_path = _sidecar(data.get("waveforms", {}).get("npz"), json_path.with_suffix(".npz"))
-        with np.load(npz_path, allow_pickle=False) as z:
+    def _from_json(cls, data: dict[str, Any], npz: Path) -> "PeriodicOrbit":
+        with np.load(_sidecar(data.get("waveforms", {}).get("npz"), npz), allow_pickle=False) as z:
             waveforms = {k.split("/", 1)[1]: z[k] for k in z.files if k.startswith("waveform/")}
             orbit_s, orbit_y, names = z["orbit_s"], z["orbit_y"], [str(n) for n in z["orbit_state_names"]]
             mesh = z["mesh"] if "mesh" in z.files else None
@@ -368,7 +409,7 @@ class SpecialPoint:
 
 
 @dataclass
-class Branch:
+class Branch(Result):
     """A branch of periodic steady states against one parameter (docs/continuation.md)."""
 
     parameter: str
@@ -422,10 +463,6 @@ class Branch:
             "wall_time_s": self.wall_time,
         }
 
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready full content (the summary holds every point)."""
-        return to_jsonable(self.summary())
-
     def columns(self) -> dict[str, np.ndarray]:
         """The points' scalars as named columns (and ``d_<output>/d_<key>`` per point, if stored)."""
         keys = ("value", "mean_speed", "stable", "speed_min", "speed_max", "twist_max", "cyclic_irregularity", "max_multiplier")
@@ -457,25 +494,13 @@ class Branch:
         Path
             The JSON written.
         """
-        path = write_json(json_path, self.summary())
+        path = super().save(json_path)
         if csv_path is not None:
             write_csv(csv_path, self.columns())
         return path
 
     @classmethod
-    def load(cls, json_path: str | Path) -> "Branch":
-        """Read a result written by :meth:`save` (also a sweep's checkpoint).
-
-        Parameters
-        ----------
-        json_path : str or Path
-            The JSON result.
-
-        Returns
-        -------
-        Branch
-        """
-        data = json.loads(Path(json_path).read_text())
+    def _from_json(cls, data: dict[str, Any], npz: Path) -> "Branch":
         return cls(
             parameter=data["parameter"], start=data["start"], stop=data["stop"], config_name=data.get("config", ""),
             model=data.get("model", ""), points=list(data["points"]),
@@ -485,7 +510,7 @@ class Branch:
 
 
 @dataclass(frozen=True)
-class Sensitivities:
+class Sensitivities(Result):
     """Derivatives of steady-state outputs w.r.t. parameters (docs/sensitivity.md).
 
     ``values`` {output: y}; ``derivatives`` {output: {dotted key: dy/dkey}} in SI units, for an
@@ -527,7 +552,7 @@ class Sensitivities:
         Parameters
         ----------
         output : str
-            Name of an output, a key of ``values``.
+            As for :meth:`elasticities`.
 
         Returns
         -------
@@ -573,44 +598,17 @@ class Sensitivities:
         columns = ["output", "parameter", "value", "derivative", "elasticity", "left_derivative"]
         return pd.DataFrame(rows, columns=columns).set_index(["output", "parameter"])
 
-    def save(self, json_path: str | Path) -> Path:
-        """Write the JSON result and, beside it, ``<stem>.npz`` with the parameter values (atomically).
-
-        Parameters
-        ----------
-        json_path : str or Path
-            The JSON result (SPEC §8: one entry per output).
-
-        Returns
-        -------
-        Path
-            The JSON written.
-        """
-        json_path = Path(json_path)
-        write_npz(json_path.with_suffix(".npz"), {
+    def _arrays(self) -> dict[str, np.ndarray]:
+        return {
             "parameter_names": np.array(list(self.parameters), dtype=str),
             "parameter_values": np.array(list(self.parameters.values()), dtype=float),
             "converged": np.array(self.converged), "config": np.array(self.config_name), "model": np.array(self.model),
             "steady_time": np.array(self.steady_time), "derivative_time": np.array(self.derivative_time),
-        })
-        return write_json(json_path, self.summary())
+        }
 
     @classmethod
-    def load(cls, json_path: str | Path) -> "Sensitivities":
-        """Read a result written by :meth:`save`.
-
-        Parameters
-        ----------
-        json_path : str or Path
-            The JSON result; ``<stem>.npz`` must be beside it.
-
-        Returns
-        -------
-        Sensitivities
-        """
-        json_path = Path(json_path)
-        data = json.loads(json_path.read_text())
-        with np.load(json_path.with_suffix(".npz"), allow_pickle=False) as z:
+    def _from_json(cls, data: dict[str, Any], npz: Path) -> "Sensitivities":
+        with np.load(npz, allow_pickle=False) as z:
             parameters = dict(zip((str(k) for k in z["parameter_names"]), z["parameter_values"].tolist()))
             meta = {k: z[k].item() for k in ("converged", "config", "model", "steady_time", "derivative_time")}
         return cls(
@@ -623,7 +621,7 @@ class Sensitivities:
 
 
 @dataclass(frozen=True)
-class MisfireEstimate:
+class MisfireEstimate(Result):
     """Misfire levels and load torque fitted to a speed trace (docs/identification.md).
 
     ``misfire`` one level per cylinder (0 healthy, 1 no combustion), ``misfire_ci95`` one
@@ -659,25 +657,10 @@ class MisfireEstimate:
 
     def summary(self) -> dict[str, Any]:
         """The JSON result (SPEC §8 ``identify``): levels, intervals, load torque, fit quality."""
-        return {
-            "converged": self.converged,
-            "misfire": self.misfire,
-            "misfire_ci95": self.misfire_ci95,
-            "load_torque": self.load_torque,
-            "load_torque_ci95": self.load_torque_ci95,
-            "residual_rms": self.residual_rms,
-            "noise_std": self.noise_std,
-            "distinguishable": self.distinguishable,
-            "warnings": self.warnings,
-            "covariance": self.covariance,
-            "status": self.status,
-            "iterations": self.iterations,
-            "cycles": self.cycles,
-            "rows": self.rows,
-            "config": self.config_name,
-            "trace": self.source,
-            "solve_time_s": self.solve_time,
-        }
+        names = ("converged", "misfire", "misfire_ci95", "load_torque", "load_torque_ci95", "residual_rms", "noise_std",
+                 "distinguishable", "warnings", "covariance", "status", "iterations", "cycles", "rows")
+        return {**{name: getattr(self, name) for name in names}, "config": self.config_name, "trace": self.source,
+                "solve_time_s": self.solve_time}
 
     def _fit(self) -> dict[str, np.ndarray]:
         return {"angle_deg": self.fit_angle_deg, "measured": self.fit_measured, "predicted": self.fit_predicted,
@@ -694,39 +677,12 @@ class MisfireEstimate:
 
         return pd.DataFrame(self._fit()).set_index("angle_deg")
 
-    def save(self, json_path: str | Path) -> Path:
-        """Write the JSON result and, beside it, ``<stem>.npz`` with the fit per interval (atomically).
-
-        Parameters
-        ----------
-        json_path : str or Path
-            The JSON result.
-
-        Returns
-        -------
-        Path
-            The JSON written.
-        """
-        json_path = Path(json_path)
-        write_npz(json_path.with_suffix(".npz"), {f"fit_{k}": np.asarray(v) for k, v in self._fit().items()})
-        return write_json(json_path, self.summary())
+    def _arrays(self) -> dict[str, np.ndarray]:
+        return {f"fit_{k}": np.asarray(v) for k, v in self._fit().items()}
 
     @classmethod
-    def load(cls, json_path: str | Path) -> "MisfireEstimate":
-        """Read a result written by :meth:`save`.
-
-        Parameters
-        ----------
-        json_path : str or Path
-            The JSON result; ``<stem>.npz`` must be beside it.
-
-        Returns
-        -------
-        MisfireEstimate
-        """
-        json_path = Path(json_path)
-        data = json.loads(json_path.read_text())
-        with np.load(json_path.with_suffix(".npz"), allow_pickle=False) as z:
+    def _from_json(cls, data: dict[str, Any], npz: Path) -> "MisfireEstimate":
+        with np.load(npz, allow_pickle=False) as z:
             fit = {k: z[f"fit_{k}"] for k in ("angle_deg", "measured", "predicted", "model")}
         return cls(
             misfire=data["misfire"], misfire_ci95=data["misfire_ci95"], load_torque=_float(data["load_torque"]),
@@ -741,7 +697,7 @@ class MisfireEstimate:
 
 
 @dataclass(frozen=True)
-class ModalResult:
+class ModalResult(Result):
     """Natural frequencies and mode shapes of a flexible engine's torsional chain (docs/modes.md).
 
     The chain uses mean inertias and no damping. The rigid-body mode (0 Hz, uniform rotation)
@@ -790,10 +746,6 @@ class ModalResult:
             "config": self.config_name,
         }
 
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready full content (the summary holds it all)."""
-        return to_jsonable(self.summary())
-
     def to_pandas(self):
         """The elastic modes as a ``pandas.DataFrame`` indexed by mode number (1..N):
         ``frequency_hz`` [Hz] and the shape's entry for every coordinate."""
@@ -804,35 +756,8 @@ class ModalResult:
         table.insert(0, "frequency_hz", np.asarray(self.natural_frequencies_hz, dtype=float))
         return table
 
-    def save(self, json_path: str | Path) -> Path:
-        """Write the JSON result (atomically).
-
-        Parameters
-        ----------
-        json_path : str or Path
-            The JSON result.
-
-        Returns
-        -------
-        Path
-            The JSON written.
-        """
-        return write_json(json_path, self.summary())
-
     @classmethod
-    def load(cls, json_path: str | Path) -> "ModalResult":
-        """Read a result written by :meth:`save`.
-
-        Parameters
-        ----------
-        json_path : str or Path
-            The JSON result.
-
-        Returns
-        -------
-        ModalResult
-        """
-        data = json.loads(Path(json_path).read_text())
+    def _from_json(cls, data: dict[str, Any], npz: Path) -> "ModalResult":
         coordinates = tuple(data["coordinates"])
         return cls(
             natural_frequencies_hz=np.array(data["natural_frequencies_hz"], dtype=float),

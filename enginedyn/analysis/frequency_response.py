@@ -12,16 +12,14 @@ curve numbers as in the paper's Fig. 4:
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, Sequence
+from typing import Any, Literal, Sequence
 
 import numpy as np
 
-from ..io.files import to_jsonable, write_json
 from ..models.linearized import LinearizedModel
-from ..results import Branch
+from ..results import Branch, Result
 from .multiple_scales import frequency_response
 
 CURVE_LABELS = {
@@ -33,7 +31,7 @@ CURVE_LABELS = {
 
 
 @dataclass(frozen=True)
-class ResponseCurve:
+class ResponseCurve(Result):
     """One curve of a frequency-response diagram; arrays of equal length, in curve order.
 
     Attributes
@@ -77,11 +75,11 @@ class ResponseCurve:
         return {"curve": self.number, "label": self.label, "points": int(self.sigma.size),
                 "peak": self.peak() if self.sigma.size else None}
 
-    def to_dict(self) -> dict:
-        """JSON-ready full content: the summary and every point's values (``stable`` as booleans)."""
+    def _json(self) -> dict[str, Any]:
+        """The summary and every point's values (``stable`` as booleans)."""
         arrays = {"sigma": self.sigma, "p_eff": self.p_eff, "mean_speed": self.mean_speed,
                   "twist_amplitude": self.twist_amplitude, "stable": self.stable.astype(bool), "segment": self.segment}
-        return to_jsonable({**self.summary(), **arrays})
+        return {**self.summary(), **arrays}
 
     def to_pandas(self):
         """The points as a ``pandas.DataFrame`` (:meth:`columns`, ``stable`` as booleans), in curve order."""
@@ -89,35 +87,8 @@ class ResponseCurve:
 
         return pd.DataFrame({**self.columns(), "stable": self.stable.astype(bool)})
 
-    def save(self, path: str | Path) -> Path:
-        """Write :meth:`to_dict` as JSON (atomically).
-
-        Parameters
-        ----------
-        path : str or Path
-            The JSON file.
-
-        Returns
-        -------
-        Path
-            The JSON written.
-        """
-        return write_json(path, self.to_dict())
-
     @classmethod
-    def load(cls, path: str | Path) -> "ResponseCurve":
-        """Read a curve written by :meth:`save`.
-
-        Parameters
-        ----------
-        path : str or Path
-            The JSON file.
-
-        Returns
-        -------
-        ResponseCurve
-        """
-        data = json.loads(Path(path).read_text())
+    def _from_json(cls, data: dict[str, Any], npz: Path) -> "ResponseCurve":
         values = {k: np.array([np.nan if v is None else v for v in data[k]], dtype=float)
                   for k in ("sigma", "p_eff", "mean_speed", "twist_amplitude", "segment")}
         return cls(number=int(data["curve"]), stable=np.array(data["stable"], dtype=bool), **values)

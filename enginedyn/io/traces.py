@@ -63,17 +63,17 @@ class Trace:
         return pd.DataFrame(self.columns()).set_index("crank_angle_deg")
 
     def save(self, path: str | Path) -> Path:
-        """Write as CSV (10 significant digits), or as MDF4 for a ``.mf4`` suffix (atomically).
+        """Write the columns to a trace file (atomically).
 
         Parameters
         ----------
         path : str or Path
-            The trace file.
+            The trace file: CSV (10 significant digits), or MDF4 for a ``.mf4`` suffix.
 
         Returns
         -------
         Path
-            The file written.
+            The trace file written.
         """
         return write_trace(path, self.columns())
 

@@ -37,14 +37,15 @@ BOGUS = "not_an_argument"
 
 
 def _public_callables() -> dict[str, object]:
-    """``{name: callable}``: functions of ``enginedyn.__all__``, then ``Class.method`` of the results."""
+    """``{name: callable}``: functions of ``enginedyn.__all__``, then ``Class.method`` of the results
+    (inherited methods included)."""
     found = {}
     for name in enginedyn.__all__:
         obj = getattr(enginedyn, name)
         if inspect.isfunction(obj):
             found[name] = obj
     for cls in ALL_RESULTS:
-        for attr, member in vars(cls).items():
+        for attr, member in {a: m for base in reversed(cls.__mro__[:-1]) for a, m in vars(base).items()}.items():
             if attr.startswith("_"):
                 continue
             if isinstance(member, (classmethod, staticmethod)):
