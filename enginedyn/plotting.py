@@ -43,6 +43,16 @@ def _finish(fig: Figure, path: str | Path | None, created: bool) -> Figure:
     return fig
 
 
+def _complete_doc(plot) -> None:
+    """Write into ``plot``'s docstring what every plot's shares: the ``path`` entry in place of
+    ``{path}`` and the Returns section at its end."""
+    path = "Image file to write the figure to (format from the suffix, e.g. ``.png``, ``.pdf``); a\n" \
+           "        new figure is closed after writing. Default: no file."
+    returns = "\n\n    Returns\n    -------\n    matplotlib.figure.Figure\n        The figure drawn into.\n    "
+    if plot.__doc__ is not None:  # None under python -OO
+        plot.__doc__ = plot.__doc__.replace("{path}", path).rstrip() + returns
+
+
 def plot_steady_state(orbit, *, ax: Axes | Sequence[Axes] | None = None, path: str | Path | None = None) -> Figure:
     """Speed vs crank angle over 720 deg (every coordinate), and the twist for a flexible model.
 
@@ -54,13 +64,7 @@ def plot_steady_state(orbit, *, ax: Axes | Sequence[Axes] | None = None, path: s
         Axes to draw into: one for a rigid model (speed [rad/s]), two for a flexible one (speed
         [rad/s], twist [mrad]). Default: a new figure.
     path
-        Image file to write the figure to (format from the suffix, e.g. ``.png``, ``.pdf``); a
-        new figure is closed after writing. Default: no file.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        The figure drawn into.
+        {path}
     """
     wf = orbit.waveforms
     angle = np.asarray(wf["crank_angle_deg"])
@@ -103,13 +107,7 @@ def plot_branch(branch, *, ax: Axes | None = None, path: str | Path | None = Non
         One Axes to draw into (the parameter in SI units vs the mean speed [rad/s]). Default: a
         new figure.
     path
-        Image file to write the figure to (format from the suffix); a new figure is closed after
-        writing. Default: no file.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        The figure drawn into.
+        {path}
     """
     cols = branch.columns()
     value, speed, stable = cols["value"], cols["mean_speed"], cols["stable"].astype(bool)
@@ -144,15 +142,9 @@ def plot_tornado(result, *, ax: Axes | Sequence[Axes] | None = None, path: str |
         Default: a new figure, titled and laid out; given Axes leave the figure's title and
         layout to the caller.
     path
-        Image file to write the figure to (format from the suffix); a new figure is closed after
-        writing. Default: no file.
+        {path}
     top
         The number of parameters shown per output (those of largest |elasticity|).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        The figure drawn into.
     """
     names = [n for n in result.values if result.derivatives.get(n)]
     fig, axes, created = _axes(ax, len(names), nrows=1, ncols=len(names), figsize=(4.6 * len(names), 0.32 * top + 1.4))
@@ -185,15 +177,9 @@ def plot_campbell(result, *, ax: Axes | None = None, path: str | Path | None = N
     ax
         One Axes to draw into. Default: a new figure.
     path
-        Image file to write the figure to (format from the suffix); a new figure is closed after
-        writing. Default: no file.
+        {path}
     max_speed_rpm
         The largest engine speed shown [rpm].
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        The figure drawn into.
     """
     fig, (ax,), created = _axes(ax, 1, figsize=(7.5, 5))
     rpm = np.array([0.0, max_speed_rpm])
@@ -234,19 +220,13 @@ def plot_frequency_response(curves, *, ax: Axes | Sequence[Axes] | None = None, 
         Two Axes to draw into: (a) and (b). Default: a new figure, titled and laid out; given
         Axes leave the figure's title and layout to the caller.
     path
-        Image file to write the figure to (format from the suffix); a new figure is closed after
-        writing. Default: no file.
+        {path}
     title
         Start of the figure title (new figures only).
     sigma_range
         Detuning range shown (x of (a), y of (b)). Default: the data's.
     rho_per_bar
         rho_hat per bar of p_eff: with it, (b) has a rho_hat axis on top. Default: none.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        The figure drawn into.
     """
     fig, (ax_a, ax_b), created = _axes(ax, 2, nrows=1, ncols=2, figsize=(11, 4.3))
     for curve in curves:
@@ -294,15 +274,9 @@ def plot_response_families(panels, *, ax: Axes | Sequence[Axes] | None = None, p
         Axes to draw into, one per panel. Default: a new figure, titled; given Axes leave the
         figure's title to the caller.
     path
-        Image file to write the figure to (format from the suffix); a new figure is closed after
-        writing. Default: no file.
+        {path}
     title
         Start of the figure title (new figures only).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        The figure drawn into.
     """
     fig, axes, created = _axes(ax, len(panels), nrows=1, ncols=len(panels), figsize=(5.5 * len(panels), 4.2))
     for ax, (panel_title, family) in zip(axes, panels):
@@ -336,13 +310,7 @@ def plot_identification(result, *, ax: Axes | Sequence[Axes] | None = None, path
         Two Axes to draw into: the speeds [rad/s] over the cycle, the misfire level per cylinder.
         Default: a new figure (widths 3:1), laid out; given Axes leave the layout to the caller.
     path
-        Image file to write the figure to (format from the suffix); a new figure is closed after
-        writing. Default: no file.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        The figure drawn into.
+        {path}
     """
     fig, (ax, bars), created = _axes(ax, 2, nrows=1, ncols=2, figsize=(11, 4), gridspec_kw={"width_ratios": [3, 1]})
     angle = np.asarray(result.fit_angle_deg)
@@ -371,3 +339,9 @@ def plot_identification(result, *, ax: Axes | Sequence[Axes] | None = None, path
     if created:
         fig.tight_layout()
     return _finish(fig, path, created)
+
+
+for _plot in (plot_steady_state, plot_branch, plot_tornado, plot_campbell, plot_frequency_response,
+              plot_response_families, plot_identification):
+    _complete_doc(_plot)
+del _plot
