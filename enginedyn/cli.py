@@ -54,6 +54,12 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_json_plot(p: argparse.ArgumentParser, json_help: str, plot_help: str) -> None:
+    """The ``--json F`` (stored as ``json_out``) and ``--plot F`` options of a command, with their help texts."""
+    p.add_argument("--json", dest="json_out", metavar="F", help=json_help)
+    p.add_argument("--plot", metavar="F", help=plot_help)
+
+
 def _quantity_arg(unit: str):
     def parse(text: str) -> float:
         from .units import to_si
@@ -94,8 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("steady", help="periodic steady state (collocation + IPOPT)")
     _add_common(p)
-    p.add_argument("--json", dest="json_out", metavar="F", help="write the result JSON here (waveforms beside it)")
-    p.add_argument("--plot", metavar="F", help="plot speed vs crank angle over 720 deg to this PNG/PDF/SVG")
+    _add_json_plot(p, "write the result JSON here (waveforms beside it)",
+                   "plot speed vs crank angle over 720 deg to this PNG/PDF/SVG")
     p.add_argument("--from", dest="from_result", metavar="RESULT", help="warm start from a previous steady result JSON")
 
     p = sub.add_parser("sweep", help="branch of steady states by pseudo-arclength continuation")
@@ -124,8 +130,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "twist_max (default mean_speed,cyclic_irregularity and twist_max (flexible) or speed_min (rigid))")
     p.add_argument("--params", default="all", metavar="all|KEY,...", help="parameters by dotted config key (default all)")
     p.add_argument("--top", type=int, default=10, metavar="N", help="rows per output in the printed ranking (default 10)")
-    p.add_argument("--json", dest="json_out", metavar="F", help="write values, derivatives and elasticities as JSON")
-    p.add_argument("--plot", metavar="F", help="tornado plot of the elasticities to this PNG/PDF/SVG")
+    _add_json_plot(p, "write values, derivatives and elasticities as JSON",
+                   "tornado plot of the elasticities to this PNG/PDF/SVG")
     p = sub.add_parser("trace", help="synthetic measured crank-speed trace of the steady state (crank-wheel sensor)")
     _add_common(p)
     p.add_argument("--out", required=True, metavar="F", help="trace file to write: CSV, or MDF4 for .mf4")
@@ -140,8 +146,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("identify", help="misfire levels and load torque from a speed trace (least squares)")
     _add_common(p)
     p.add_argument("trace", help="trace file (CSV or MDF4), or a directory of them (batch)")
-    p.add_argument("--json", dest="json_out", metavar="F", help="write the result JSON here (one trace)")
-    p.add_argument("--plot", metavar="F", help="measured vs fitted speed and the levels, to this PNG/PDF/SVG (one trace)")
+    _add_json_plot(p, "write the result JSON here (one trace)",
+                   "measured vs fitted speed and the levels, to this PNG/PDF/SVG (one trace)")
     p.add_argument("--tooth-error-deg", type=float, default=DEFAULT_TOOTH_ERROR_DEG, metavar="E",
                    help="standard deviation of the crank wheel's edge positions [deg], 0 for an ideal encoder "
                         f"(default {DEFAULT_TOOTH_ERROR_DEG:g})")
@@ -152,8 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("modes", help="natural frequencies and mode shapes of the flexible chain (mean inertias)")
     _add_common(p)
-    p.add_argument("--json", dest="json_out", metavar="F", help="write the result JSON here")
-    p.add_argument("--plot", metavar="F", help="Campbell diagram (orders 0.5-12) to this PNG/PDF/SVG")
+    _add_json_plot(p, "write the result JSON here", "Campbell diagram (orders 0.5-12) to this PNG/PDF/SVG")
     p.add_argument("--max-speed", type=_quantity_arg("rad/s"), default=None, metavar="W",
                    help="speed range of the Campbell plot [rad/s or e.g. '6000 rpm'] (default 8000 rpm)")
 

@@ -103,10 +103,8 @@ def engine_chain(config: Config | EngineModel,
 
     Parameters
     ----------
-    config : Config or EngineModel
-        A validated config or a built model (its parameter vector ``p0``).
-    parameters : dict, optional
-        ``{dotted key: value}`` replacing entries of the parameter vector (SI).
+    config, parameters
+        As for :func:`mean_throw_inertia`.
 
     Raises
     ------
