@@ -48,6 +48,20 @@ class FigureOutput:
     files: list[Path]
     numbers: dict[str, float] = field(default_factory=dict)
 
+    def report(self, number_format: str = ".6g", unit: str = "") -> str:
+        """The numbers, a line ``name = value [unit]`` each, then a line ``wrote FILE and FILE ...``.
+
+        Parameters
+        ----------
+        number_format : str
+            Format specification of the values, e.g. ``.6f``.
+        unit : str
+            The unit written after every value, e.g. ``rad/s``; none if empty.
+        """
+        after = f" {unit}" if unit else ""
+        lines = [f"{key} = {value:{number_format}}{after}" for key, value in self.numbers.items()]
+        return "\n".join([*lines, "wrote " + " and ".join(str(p) for p in self.files)])
+
 
 def _config_path(name: str) -> Path:
     """The bundled config file ``name`` (without ``.yaml``)."""

@@ -208,15 +208,20 @@ CONTAINS
 END MODULE ENGINE
 """
 
-_RIGID_FUNC = """\
-SUBROUTINE FUNC(NDIM, U, ICP, PAR, IJAC, F, DFDU, DFDP)
-  ! Rigid engine in t = theta/(4 pi): U = [omega/OMREF, tau, theta], PAR(1) = p_eff [bar].
+# what both models' FUNC declares first: the module used and the arguments of AUTO's FUNC
+_FUNC_ARGUMENTS = """\
   USE ENGINE
   IMPLICIT NONE
   INTEGER, INTENT(IN) :: NDIM, ICP(*), IJAC
   DOUBLE PRECISION, INTENT(IN) :: U(NDIM), PAR(*)
   DOUBLE PRECISION, INTENT(OUT) :: F(NDIM)
   DOUBLE PRECISION, INTENT(INOUT) :: DFDU(NDIM,NDIM), DFDP(NDIM,*)
+"""
+
+_RIGID_FUNC = """\
+SUBROUTINE FUNC(NDIM, U, ICP, PAR, IJAC, F, DFDU, DFDP)
+  ! Rigid engine in t = theta/(4 pi): U = [omega/OMREF, tau, theta], PAR(1) = p_eff [bar].
+""" + _FUNC_ARGUMENTS + """\
   DOUBLE PRECISION OMEGA, TH, INERT, DINERT, IE, DIE, MD, ACC, NET, DDI, DDINERT, DMD, DMDP, GT, GP
   INTEGER J
   OMEGA = OMREF*U(1)
@@ -264,12 +269,7 @@ SUBROUTINE FUNC(NDIM, U, ICP, PAR, IJAC, F, DFDU, DFDP)
   ! Flexible engine in t = psi/(4 pi): U = [ZSCALE z_1..4, omega_1..4 - omega_L, omega_L/OMREF, tau, psi],
   ! z_j = theta_j - psi, speed differences in rad/s (no cancellation of the large mean speed),
   ! PAR(1) = p_eff [bar].
-  USE ENGINE
-  IMPLICIT NONE
-  INTEGER, INTENT(IN) :: NDIM, ICP(*), IJAC
-  DOUBLE PRECISION, INTENT(IN) :: U(NDIM), PAR(*)
-  DOUBLE PRECISION, INTENT(OUT) :: F(NDIM)
-  DOUBLE PRECISION, INTENT(INOUT) :: DFDU(NDIM,NDIM), DFDP(NDIM,*)
+""" + _FUNC_ARGUMENTS + """\
   DOUBLE PRECISION, PARAMETER :: K1 = {k1}, C1 = {c1}, K0 = {k0}, C0 = {c0}
   DOUBLE PRECISION Z(4), D(4), W, WL, PSI, TH, IE, DIE, MJ, FJ, AL, ACC(4)
   INTEGER J, I

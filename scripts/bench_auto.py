@@ -67,13 +67,9 @@ class Run:
     errors: dict
     note: str = ""
 
-    @property
-    def ms_per_point(self) -> float:
-        return 1e3 * self.wall / self.points
-
-    @property
-    def cpu_ms_per_point(self) -> float:
-        return 1e3 * self.cpu / self.points
+    def ms_per_point(self, cpu: bool = False) -> float:
+        """Wall time, or with ``cpu`` CPU time, per point [ms]."""
+        return 1e3 * (self.cpu if cpu else self.wall) / self.points
 
     @property
     def max_error(self) -> float:
@@ -217,11 +213,11 @@ def print_table(results: dict) -> None:
     print(head)
     print("-" * len(head))
     for name, (mine, theirs) in results.items():
-        rows = [(mine, "")] + [(r, f"{mine.ms_per_point / r.ms_per_point:.2f} "
-                                   f"({mine.cpu_ms_per_point / r.cpu_ms_per_point:.2f} CPU)") for r in theirs]
+        rows = [(mine, "")] + [(r, f"{mine.ms_per_point() / r.ms_per_point():.2f} "
+                                   f"({mine.ms_per_point(cpu=True) / r.ms_per_point(cpu=True):.2f} CPU)") for r in theirs]
         for run, ratio in rows:
-            print(f"{name:9s} {run.code:10s} {run.points:6d} {run.wall:9.2f} {run.ms_per_point:9.1f} "
-                  f"{run.cpu_ms_per_point:10.1f} {run.max_error:9.1e} {ratio:>17s}  {run.note}")
+            print(f"{name:9s} {run.code:10s} {run.points:6d} {run.wall:9.2f} {run.ms_per_point():9.1f} "
+                  f"{run.ms_per_point(cpu=True):10.1f} {run.max_error:9.1e} {ratio:>17s}  {run.note}")
     print()
     print("relative error of the mean speed vs the 256-interval steady state, per p_eff [bar]:")
     for name, (mine, theirs) in results.items():

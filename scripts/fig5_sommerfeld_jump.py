@@ -22,9 +22,7 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=60.0, help="simulated time per run [s]")
     args = parser.parse_args()
     result = sommerfeld_figure(Path(args.out), duration=args.duration)
-    for key, value in result.numbers.items():
-        print(f"{key} = {value:.6f} rad/s")
-    print("wrote " + " and ".join(str(p) for p in result.files))
+    print(result.report(".6f", "rad/s"))
 
 
 if __name__ == "__main__":

@@ -22,9 +22,7 @@ def main() -> None:
     parser.add_argument("--out", default="results/fig7", help="output directory")
     args = parser.parse_args()
     result = parameter_effects_figure(Path(args.out), args.config)
-    for key, value in result.numbers.items():
-        print(f"{key} = {value:.6g}")
-    print("wrote " + " and ".join(str(p) for p in result.files))
+    print(result.report())
 
 
 if __name__ == "__main__":
