@@ -366,7 +366,7 @@ def _cmd_modes(args) -> int:
 
 def _cmd_trace(args) -> int:
     from .io.traces import write_trace
-    from .sensor import CrankWheel, synthetic_trace
+    from .sensors import CrankWheel, synthetic_trace
     from .solvers.periodic import steady_state
 
     config = _load(args)

@@ -22,7 +22,7 @@ from pathlib import Path
 import enginedyn
 from enginedyn.batch import identify_batch
 from enginedyn.io.traces import validate_trace, write_trace
-from enginedyn.sensor import synthetic_trace
+from enginedyn.sensors import synthetic_trace
 from enginedyn.solvers.identify import identify_misfire
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -18,7 +18,7 @@ import numpy as np
 
 import enginedyn
 from enginedyn.io.traces import validate_trace
-from enginedyn.sensor import synthetic_trace
+from enginedyn.sensors import synthetic_trace
 from enginedyn.solvers.identify import cramer_rao_bound, identify_misfire
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -7,7 +7,7 @@ Hessian. The data enter through the mean speed of every edge-to-edge interval of
 (rows at the same place in the cycle averaged over the cycles, weighted by their count: the
 same least squares as all rows, since the steady state repeats every cycle).
 
-The statistical model (that of :func:`enginedyn.sensor.synthetic_trace`):
+The statistical model (that of :func:`enginedyn.sensors.synthetic_trace`):
 ``v = f(theta) (1 - (e_end - e_start) / step) + noise``: white noise of standard deviation
 ``sigma`` (estimated from the scatter between cycles) and, optionally, tooth errors ``e_k``
 (one per edge, repeated every revolution) with a known standard deviation (``tooth_error_deg``).

@@ -1,7 +1,7 @@
 """Misfire identification (docs/identification.md) judged as an estimator, on seeded synthetic traces.
 
 The traces come from the steady state through the crank-wheel sensor model (60-2 wheel, tooth
-errors, white noise, `enginedyn.sensor`). Over 50 traces of one case, the spread of every
+errors, white noise, `enginedyn.sensors`). Over 50 traces of one case, the spread of every
 estimate (each level and beta0) is compared with the Cramér–Rao bound from the Fisher
 information at the truth, the 95 % intervals are checked to contain the truth, and the bias is
 measured. The bias uses antithetic pairs (each trace's tooth and noise draws also negated): the
@@ -23,7 +23,7 @@ import pytest
 
 from enginedyn import build_model, load_config, steady_state
 from enginedyn.io.traces import validate_trace
-from enginedyn.sensor import synthetic_trace
+from enginedyn.sensors import synthetic_trace
 from enginedyn.solvers import periodic
 from enginedyn.solvers.identify import cramer_rao_bound, identify_misfire
 

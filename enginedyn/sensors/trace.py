@@ -1,4 +1,4 @@
-"""Crank-wheel speed sensor: tooth edges, edge times on a steady orbit, synthetic traces.
+"""Synthetic speed traces of a steady orbit as a crank-wheel sensor gives them (wheels: :mod:`.wheel`).
 
 A wheel ``"60-2"`` on the flywheel has 60 tooth positions 6 deg apart with the last two missing:
 58 edges per revolution at ``k * 6 deg`` (k = 0..57, edge 0 at cylinder 1's firing TDC) and a
@@ -15,47 +15,12 @@ and ``time_s`` = the edge's timestamp.
 from __future__ import annotations
 
 import math
-import re
-from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
-from .solvers.orbit import passage_times
-
-
-
-@dataclass(frozen=True)
-class CrankWheel:
-    """``positions`` tooth positions per revolution of which the last ``missing`` are absent."""
-
-    positions: int = 60
-    missing: int = 2
-
-    @classmethod
-    def parse(cls, text: str) -> "CrankWheel":
-        """``"60-2"`` (positions-missing) or ``"36"``."""
-        m = re.fullmatch(r"\s*(\d+)\s*(?:-\s*(\d+))?\s*", str(text))
-        if not m:
-            raise InputError(f"wheel {text!r}: expected POSITIONS-MISSING such as 60-2")
-        positions, missing = int(m.group(1)), int(m.group(2) or 0)
-        if positions < 4 or missing < 0 or missing > positions - 3:
-            raise InputError(f"wheel {text!r}: need at least 4 positions and at least 3 teeth left")
-        return cls(positions, missing)
-
-    @property
-    def pitch(self) -> float:
-        """Nominal angle between neighbouring tooth positions [rad]."""
-        return 2 * math.pi / self.positions
-
-    @property
-    def teeth(self) -> int:
-        return self.positions - self.missing
-
-    def edges(self, revolutions: int) -> np.ndarray:
-        """Nominal edge angles [rad] over ``revolutions`` revolutions from 0."""
-        per_rev = np.arange(self.teeth) * self.pitch
-        return (per_rev[None, :] + 2 * math.pi * np.arange(revolutions)[:, None]).ravel()
+from ..errors import InputError
+from ..solvers.orbit import passage_times
+from .wheel import CrankWheel
 
 
 def synthetic_trace(orbit, *, cycles: int = 4, wheel: CrankWheel = CrankWheel(),
