@@ -69,12 +69,13 @@ def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> Path:
     return atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays))
 
 
-def write_csv(path: str | Path, columns: dict[str, np.ndarray]) -> Path:
-    """Columns of equal length as CSV with a header row (full double precision)."""
+def write_csv(path: str | Path, columns: dict[str, np.ndarray], comments: list[str] | None = None) -> Path:
+    """Columns of equal length as CSV with a header row (full double precision), after ``# comment`` lines."""
     names = list(columns)
     data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names]) if names else np.empty((0, 0))
 
     def write(fh):
+        fh.write("".join(f"# {line}\n" for line in comments or []).encode())
         fh.write((",".join(names) + "\n").encode())
         np.savetxt(fh, data, delimiter=",", fmt="%.10g")
 

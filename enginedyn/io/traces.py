@@ -33,6 +33,8 @@ class Trace:
     speed_rad_s: np.ndarray
     time_s: np.ndarray | None
     source: str = ""
+    phase_known: bool = True  # False: which revolution holds cylinder 1's firing is not known (identify fits both)
+    speed_kind: str = "mean"  # "mean": the mean speed since the previous row; "instantaneous": the speed at the row
 
     @property
     def cycles(self) -> float:
@@ -44,20 +46,27 @@ class Trace:
         cols = {"crank_angle_deg": self.crank_angle_deg, "speed_rad_s": self.speed_rad_s}
         if self.time_s is not None:
             cols["time_s"] = self.time_s
-        return write_trace(path, cols)
+        return write_trace(path, cols, phase_known=self.phase_known, speed_kind=self.speed_kind)
 
 
-def write_trace(path: str | Path, columns: dict[str, np.ndarray]) -> Path:
-    """Trace columns to CSV, or to MDF4 (``.mf4``; channels by column name, time as the master)."""
+def write_trace(path: str | Path, columns: dict[str, np.ndarray], *, phase_known: bool = True,
+                speed_kind: str = "mean") -> Path:
+    """Trace columns to CSV, or to MDF4 (``.mf4``; channels by column name, time as the master).
+
+    A trace of unknown phase or of instantaneous speeds says so in ``# key: value`` lines before
+    the CSV header (in the MDF4 file comment)."""
     path = Path(path)
+    meta = _metadata_lines(phase_known, speed_kind)
     if path.suffix.lower() != ".mf4":
-        return write_csv(path, columns)
+        return write_csv(path, columns, comments=meta)
     try:
         from asammdf import MDF, Signal
     except ImportError:
         raise InputError(f"{path}: writing MDF files needs asammdf (pip install 'enginedyn[mdf]')") from None
     time = np.asarray(columns.get("time_s", np.arange(len(columns["speed_rad_s"]), dtype=float)))
     mdf = MDF(version="4.10")
+    if meta:
+        mdf.header.comment = "\n".join(meta)
     mdf.append([Signal(np.asarray(columns[name], dtype=float), time, name=name, unit=unit)
                 for name, unit in (("crank_angle_deg", "deg"), ("speed_rad_s", "rad/s"))])
     written = Path(mdf.save(path.with_name(path.stem + ".tmp.mf4"), overwrite=True))  # asammdf keeps .mf4
@@ -65,8 +74,38 @@ def write_trace(path: str | Path, columns: dict[str, np.ndarray]) -> Path:
     return path
 
 
-def read_trace(path: str | Path) -> Trace:
-    """Read and validate a trace from CSV (header row) or MDF4 (``.mf4``/``.mdf``, channels by name)."""
+SPEED_KINDS = ("mean", "instantaneous")
+
+
+def _metadata_lines(phase_known: bool, speed_kind: str) -> list[str]:
+    if speed_kind not in SPEED_KINDS:
+        raise InputError(f"speed_kind: expected mean or instantaneous, got {speed_kind!r}")
+    return ([] if phase_known else ["phase_known: false"]) + ([] if speed_kind == "mean" else [f"speed_kind: {speed_kind}"])
+
+
+def _parse_metadata(lines: list[str], source: str) -> dict:
+    """``phase_known`` and ``speed_kind`` from ``key: value`` lines (others are ignored)."""
+    meta = {}
+    for line in lines:
+        key, sep, value = line.strip().lstrip("#").partition(":")
+        key, value = key.strip(), value.strip().lower()
+        if not sep or key not in ("phase_known", "speed_kind"):
+            continue
+        if key == "phase_known":
+            if value not in ("true", "false"):
+                raise InputError(f"{source}: phase_known: expected true or false, got {value!r}")
+            meta["phase_known"] = value == "true"
+        else:
+            if value not in SPEED_KINDS:
+                raise InputError(f"{source}: speed_kind: expected mean or instantaneous, got {value!r}")
+            meta["speed_kind"] = value
+    return meta
+
+
+def read_trace(path: str | Path, speed_kind: str | None = None) -> Trace:
+    """Read and validate a trace from CSV (header row) or MDF4 (``.mf4``/``.mdf``, channels by name).
+
+    ``speed_kind`` (``mean`` or ``instantaneous``) overrides what the file declares (default mean)."""
     path = Path(path)
     if not path.exists():
         raise InputError(f"{path}: no such trace file")
@@ -74,13 +113,20 @@ def read_trace(path: str | Path) -> Trace:
         columns = _read_mdf(path)
     else:
         columns = _read_csv(path)
-    return validate_trace(columns, str(path))
+    meta = columns.pop("_meta", {})
+    if speed_kind is not None:
+        if speed_kind not in SPEED_KINDS:
+            raise InputError(f"speed_kind: expected mean or instantaneous, got {speed_kind!r}")
+        meta["speed_kind"] = speed_kind
+    return validate_trace(columns, str(path), **meta)
 
 
 def _read_csv(path: Path) -> dict[str, np.ndarray]:
     try:
         with path.open(newline="") as fh:
-            reader = csv.reader(fh)
+            lines = fh.readlines()
+            comments = [line for line in lines if line.startswith("#")]  # "# key: value" metadata
+            reader = csv.reader(line for line in lines if not line.startswith("#"))
             header = [h.strip() for h in next(reader, [])]
             rows = [row for row in reader if row and any(c.strip() for c in row)]
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
@@ -90,7 +136,10 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
         raise InputError(f"{path}: missing column(s) {', '.join(missing)} (header: {', '.join(header) or 'empty'}); "
                          f"need {', '.join(REQUIRED)} and optionally time_s")
     wanted = [c for c in (*REQUIRED, "time_s") if c in header]
-    columns = {}
+    columns = {"_meta": _parse_metadata(comments, str(path))}
+    if "speed_kind" in header:  # a column of the kind: its first value counts
+        j = header.index("speed_kind")
+        columns["_meta"] |= _parse_metadata([f"speed_kind: {rows[0][j] if rows and j < len(rows[0]) else ''}"], str(path))
     for name in wanted:
         j = header.index(name)
         values = []
@@ -125,10 +174,12 @@ def _read_mdf(path: Path) -> dict[str, np.ndarray]:
             columns["time_s"] = np.asarray(signal.timestamps, dtype=float)
     if "time_s" in names:
         columns["time_s"] = np.asarray(mdf.get("time_s").samples, dtype=float)
+    columns["_meta"] = _parse_metadata(str(getattr(mdf.header, "comment", "") or "").splitlines(), str(path))
     return columns
 
 
-def validate_trace(columns: dict[str, np.ndarray], source: str = "trace") -> Trace:
+def validate_trace(columns: dict[str, np.ndarray], source: str = "trace", *, phase_known: bool = True,
+                   speed_kind: str = "mean") -> Trace:
     """Check a trace's columns and return it with a cumulative angle; InputError names the problem."""
     angle = np.asarray(columns["crank_angle_deg"], dtype=float)
     speed = np.asarray(columns["speed_rad_s"], dtype=float)
@@ -161,7 +212,8 @@ def validate_trace(columns: dict[str, np.ndarray], source: str = "trace") -> Tra
         i = int(np.flatnonzero(speed <= 0)[0])
         raise InputError(f"{source}: speed_rad_s is {speed[i]:g} at row {i + 1}; the engine must turn forward")
     _check_units(angle, speed, time, source)
-    return Trace(crank_angle_deg=angle, speed_rad_s=speed, time_s=time, source=source)
+    return Trace(crank_angle_deg=angle, speed_rad_s=speed, time_s=time, source=source, phase_known=bool(phase_known),
+                 speed_kind=speed_kind)
 
 
 def _unwrap(angle: np.ndarray, source: str) -> np.ndarray:
