@@ -112,22 +112,67 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="F", help="trace file to write: CSV, or MDF4 for .mf4")
     p.add_argument("--cycles", type=int, default=4, metavar="N", help="engine cycles (default 4)")
     p.add_argument("--noise-rel", type=float, default=1e-3, metavar="R", help="relative white speed noise (default 0.001)")
-    p.add_argument("--teeth", default="60-2", metavar="N-M", help="crank wheel: positions-missing (default 60-2)")
-    p.add_argument("--tooth-error-deg", type=float, default=0.05, metavar="E",
-                   help="standard deviation of the tooth edge positions [deg] (default 0.05)")
+    p.add_argument("--teeth", "--wheel", dest="teeth", default=None, metavar="N-M",
+                   help="crank wheel: positions-missing such as 60-2, 36-2-1, or tooth angles (default sensor.wheel, 60-2)")
+    p.add_argument("--tooth-error-deg", type=float, default=None, metavar="E",
+                   help="standard deviation of the tooth edge positions [deg] (default sensor.tooth_error_deg, 0.05)")
     p.add_argument("--seed", type=int, default=None, metavar="S", help="random seed (default: fresh)")
+    p.add_argument("--raw", choices=("analog", "hall", "edges"), default=None,
+                   help="write what a sensor and DAQ record instead of the trace: VR voltage (analog), Hall voltage, "
+                   "or a logic analyser's edge log (docs/decode.md)")
+    p.add_argument("--sample-rate", type=float, default=None, metavar="HZ",
+                   help="--raw: DAQ sample rate, or the edge log's timer rate [Hz] (default 50 kHz analog, 1 MHz edges)")
+    p.add_argument("--tdc-offset-deg", type=float, default=None, metavar="A",
+                   help="--raw: crank angle of cylinder 1's firing TDC after tooth 0 [deg] (default sensor.tdc_offset_deg, 0)")
+    p.add_argument("--cam-deg", type=float, default=None, metavar="C",
+                   help="--raw: add a cam channel rising at this angle of the 720 deg cycle [deg]")
+    p.add_argument("--duration", type=_quantity_arg("s"), default=None, metavar="S",
+                   help="--raw: a transient of this length from --initial-speed (simulate) instead of the steady state")
+    p.add_argument("--initial-speed", type=_quantity_arg("rad/s"), default=None, metavar="W",
+                   help="--raw with --duration: initial speed [rad/s or e.g. '300 rpm']")
 
     p = sub.add_parser("identify", help="misfire levels and load torque from a speed trace (least squares)")
     _add_common(p)
     p.add_argument("trace", help="trace file (CSV or MDF4), or a directory of them (batch)")
     p.add_argument("--json", dest="json_out", metavar="F", help="write the result JSON here (one trace)")
     p.add_argument("--plot", metavar="F", help="measured vs fitted speed and the levels, to this PNG/PDF/SVG (one trace)")
-    p.add_argument("--tooth-error-deg", type=float, default=0.05, metavar="E",
-                   help="standard deviation of the crank wheel's edge positions [deg], 0 for an ideal encoder (default 0.05)")
+    p.add_argument("--tooth-error-deg", type=float, default=None, metavar="E",
+                   help="standard deviation of the crank wheel's edge positions [deg], 0 for an ideal encoder "
+                   "(default sensor.tooth_error_deg, 0.05)")
+    p.add_argument("--speed-kind", choices=("mean", "instantaneous"), default=None,
+                   help="what the trace's speeds are: the mean since the previous row, or instantaneous samples "
+                   "(default: as the trace declares, else mean)")
     p.add_argument("--jobs", type=int, default=1, metavar="N", help="batch: parallel processes (default 1)")
     p.add_argument("--out", metavar="DIR", help="batch: result directory (default TRACE_DIR/identified)")
     p.add_argument("--resume", action="store_true", help="batch: keep the results of an interrupted run")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    p = sub.add_parser("decode", help="decode a raw crank-sensor recording (voltage, edge log, edge times) into a speed trace")
+    p.add_argument("raw", help="recording: delimited text or MDF4 (docs/decode.md)")
+    p.add_argument("--out", required=True, metavar="F", help="trace file to write: CSV, or MDF4 for .mf4")
+    p.add_argument("--wheel", default=None, metavar="N-M|auto",
+                   help="crank wheel: 60-2, 36-1, 36-2-1, tooth angles '0,6,...', or auto (default sensor.wheel, 60-2)")
+    p.add_argument("--format", dest="fmt", choices=("analog", "edges", "times"), default=None,
+                   help="force the kind of recording (default: detected from the content)")
+    p.add_argument("--channel", default=None, metavar="N|NAME", help="crank channel: column number (from 1) or header name "
+                   "(default: the first column after the time column)")
+    p.add_argument("--time-channel", default=None, metavar="N|NAME", help="time column [s] (default: the first)")
+    p.add_argument("--edge", choices=("rising", "falling"), default="rising",
+                   help="crossing that marks a tooth (default rising; a VR signal: the one at the tooth centre)")
+    p.add_argument("--tdc-offset-deg", type=float, default=None, metavar="A",
+                   help="crank angle of cylinder 1's firing TDC after the first edge following the gap [deg] "
+                   "(default sensor.tdc_offset_deg, 0)")
+    p.add_argument("--cam-channel", default=None, metavar="N|NAME", help="cam channel: resolves the phase of the cycle")
+    p.add_argument("--cam-deg", type=float, default=None, metavar="C",
+                   help="angle of the 720 deg cycle, from cylinder 1's firing TDC, at which the cam signal rises [deg] "
+                   "(default: somewhere in 0-360)")
+    p.add_argument("--max-repairs", type=int, default=2, metavar="N",
+                   help="a revolution with more inserted or removed edges is dropped (default 2)")
+    p.add_argument("--json", dest="json_out", metavar="F", help="write the diagnostics JSON here")
+    p.add_argument("--plot", metavar="F", help="speed vs time with the repaired places marked, to this PNG/PDF/SVG")
+    p.add_argument("--config", default=None, metavar="CONFIG", help="read the sensor section of this config")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config entry (with --config), e.g. --set sensor.wheel=36-1")
 
     p = sub.add_parser("modes", help="natural frequencies and mode shapes of the flexible chain (mean inertias)")
     _add_common(p)
@@ -364,23 +409,108 @@ def _cmd_modes(args) -> int:
     return EXIT_OK
 
 
+def _sensor_setting(config, flag_value, key: str, default):
+    """A sensor setting: the flag, else the config's sensor section, else the default."""
+    if flag_value is not None:
+        return flag_value
+    sensor = getattr(config, "sensor", None) if config is not None else None
+    return getattr(sensor, key) if sensor is not None else default
+
+
 def _cmd_trace(args) -> int:
     from .io.traces import write_trace
     from .sensors import CrankWheel, synthetic_trace
     from .solvers.periodic import steady_state
 
     config = _load(args)
-    wheel = CrankWheel.parse(args.teeth)
+    wheel = CrankWheel.parse(_sensor_setting(config, args.teeth, "wheel", "60-2"))
+    tooth_error_deg = _sensor_setting(config, args.tooth_error_deg, "tooth_error_deg", 0.05)
+    if args.raw:
+        return _trace_raw(args, config, wheel, tooth_error_deg)
     from .models import build_model
 
     model = build_model(config)
+    _check_location(config, model)
     orbit = steady_state(model)
     columns = synthetic_trace(orbit, cycles=args.cycles, wheel=wheel,
-                              noise_rel=args.noise_rel, tooth_error_deg=args.tooth_error_deg, seed=args.seed)
+                              noise_rel=args.noise_rel, tooth_error_deg=tooth_error_deg, seed=args.seed)
     path = write_trace(args.out, {k: columns[k] for k in ("crank_angle_deg", "speed_rad_s", "time_s")})
     sys.stdout.write(json.dumps({"trace": str(path), "rows": int(columns["speed_rad_s"].size), "cycles": args.cycles,
                                  "mean_speed": orbit.mean_speed, "misfire": _misfire_levels(model),
                                  "load_torque": model.derived()["load_constant"]}, indent=2) + "\n")
+    return EXIT_OK
+
+
+def _check_location(config, model) -> None:
+    if _sensor_setting(config, None, "location", "flywheel") == "crank" and model.config.model == "flexible":
+        raise InputError("sensor.location crank: steady traces and identification of a flexible engine use the "
+                         "flywheel speed; crank is available for raw transients (trace --raw --duration)")
+
+
+def _trace_raw(args, config, wheel, tooth_error_deg: float) -> int:
+    """``trace --raw``: a synthetic recording of the steady state or of a transient."""
+    import numpy as np
+
+    from .io.files import to_jsonable
+    from .sensors.synthetic import Motion, raw_recording, write_raw
+
+    rate = args.sample_rate or (1e6 if args.raw == "edges" else 50e3)
+    tdc = _sensor_setting(config, args.tdc_offset_deg, "tdc_offset_deg", 0.0)
+    rng = np.random.default_rng(args.seed)
+    tooth_errors = tooth_error_deg * rng.standard_normal(wheel.teeth)  # drawn as the trace command draws them
+    if args.duration is not None:
+        from .solvers.simulate import simulate
+
+        history = simulate(config, args.duration, initial_speed=args.initial_speed or 0.0, dt=1e-4, progress=False)
+        motion = Motion.history(history, location=_sensor_setting(config, None, "location", "flywheel"))
+    else:
+        if args.initial_speed is not None:
+            raise InputError("--initial-speed needs --duration (a transient); without it the steady state is recorded")
+        from .models import build_model
+        from .solvers.periodic import steady_state
+
+        model = build_model(config)
+        _check_location(config, model)
+        # from 90 deg before tooth 0 of the first cycle to the same place after the last
+        start = -tdc - 90.0
+        motion = Motion.steady(steady_state(model), args.cycles + 0.25, start_deg=start)
+    rec = raw_recording(motion, wheel, args.raw, sample_rate=rate, tdc_offset_deg=tdc, tooth_errors_deg=tooth_errors,
+                        cam_deg=args.cam_deg, seed=None if args.seed is None else args.seed + 1)
+    path = write_raw(args.out, rec["columns"])
+    sys.stdout.write(json.dumps(to_jsonable({
+        "raw": str(path), "kind": args.raw, "rows": int(next(iter(rec["columns"].values())).size),
+        "columns": list(rec["columns"]), "sample_rate_hz": rate, "wheel": wheel.name, "edges": int(rec["edge_times"].size),
+        "duration_s": float(motion.time[-1] - motion.time[0]), "tdc_offset_deg": tdc}), indent=2) + "\n")
+    return EXIT_OK
+
+
+def _cmd_decode(args) -> int:
+    from .io.files import to_jsonable, write_json
+    from .sensors.decode import decode, plot_decoded
+
+    config = None
+    if args.config:
+        from .config import load_config
+
+        config = load_config(args.config, args.overrides)
+    elif args.overrides:
+        raise InputError("--set needs --config")
+    result = decode(args.raw, _sensor_setting(config, args.wheel, "wheel", "60-2"), fmt=args.fmt, channel=args.channel,
+                    time_channel=args.time_channel, edge=args.edge,
+                    tdc_offset_deg=_sensor_setting(config, args.tdc_offset_deg, "tdc_offset_deg", 0.0),
+                    cam_channel=args.cam_channel, cam_deg=args.cam_deg, max_repairs=args.max_repairs)
+    path = result.save(args.out)
+    if args.json_out:
+        write_json(args.json_out, result.diagnostics)
+    if args.plot:
+        plot_decoded(result, path=args.plot)
+    d = result.diagnostics
+    brief = {"trace": str(path), **{k: d[k] for k in ("format", "wheel", "wheel_detected", "revolutions", "rows",
+                                                      "phase_known", "speed_mean_rad_s", "speed_min_rad_s",
+                                                      "speed_max_rad_s")},
+             **{k: d[k]["count"] for k in ("edges_rejected", "edges_removed", "edges_inserted")},
+             "revolutions_dropped": len(d["revolutions_dropped"])}
+    sys.stdout.write(json.dumps(to_jsonable(brief), indent=2) + "\n")
     return EXIT_OK
 
 
@@ -399,10 +529,15 @@ def _cmd_identify(args) -> int:
     from .io.traces import read_trace
     from .solvers.identify import identify_misfire
 
-    trace = read_trace(args.trace)
+    trace = read_trace(args.trace, speed_kind=args.speed_kind)
+    tooth_error_deg = _sensor_setting(config, args.tooth_error_deg, "tooth_error_deg", 0.05)
+    from .models import build_model
+
+    model = build_model(config)
+    _check_location(config, model)
     code = EXIT_OK
     try:
-        result = identify_misfire(config, trace, tooth_error_deg=args.tooth_error_deg)
+        result = identify_misfire(model, trace, tooth_error_deg=tooth_error_deg)
     except ConvergenceError as exc:
         if exc.result is None:
             raise
@@ -427,8 +562,11 @@ def _identify_batch(config, args) -> int:
 
     if args.json_out or args.plot:
         raise InputError("--json and --plot are for one trace; a batch writes one JSON per trace into --out")
+    if args.speed_kind is not None:
+        raise InputError("--speed-kind is for one trace; a batch reads what each trace declares")
     report = identify_batch(config, args.trace, out=args.out, jobs=args.jobs, resume=args.resume,
-                            tooth_error_deg=args.tooth_error_deg, progress=False if args.no_progress else None)
+                            tooth_error_deg=_sensor_setting(config, args.tooth_error_deg, "tooth_error_deg", 0.05),
+                            progress=False if args.no_progress else None)
     sys.stdout.write(json.dumps({"traces": report.total, "fitted": report.fitted, "kept_from_earlier_run": report.skipped,
                                  "bad_input": report.bad_input, "failed": report.failed,
                                  "summary": str(report.summary)}, indent=2) + "\n")
@@ -450,13 +588,17 @@ def _cmd_figures(args) -> int:
 
 _COMMANDS = {"validate": _cmd_validate, "schema": _cmd_schema, "configs": _cmd_configs, "simulate": _cmd_simulate, "steady": _cmd_steady,
              "sweep": _cmd_sweep, "sensitivity": _cmd_sensitivity, "modes": _cmd_modes, "trace": _cmd_trace,
-             "identify": _cmd_identify, "figures": _cmd_figures}
+             "identify": _cmd_identify, "figures": _cmd_figures, "decode": _cmd_decode}
 
 
 # library messages start with the Python argument they are about; the command line names its flag
 FLAGS = {"param": "--param", "start/stop": "--start/--stop", "resume": "--resume", "cycles": "--cycles",
          "noise_rel": "--noise-rel", "tooth_error_deg": "--tooth-error-deg", "wheel": "--teeth", "jobs": "--jobs",
          "override": "--set", "only": "--only"}
+FLAGS |= {"wheel": "--wheel", "tdc_offset_deg": "--tdc-offset-deg", "cam_deg": "--cam-deg", "channel": "--channel",
+          "time_channel": "--time-channel", "cam_channel": "--cam-channel", "edge": "--edge", "format": "--format",
+          "sample_rate": "--sample-rate", "speed_kind": "--speed-kind", "max_repairs": "--max-repairs",
+          "raw": "--raw", "history": "--duration"}
 
 
 def as_flags(message: str) -> str:

@@ -241,6 +241,28 @@ class Solver(_Section):
     max_iterations: int | None = Field(None, ge=1, description="IPOPT iteration limit; unset: 200")
 
 
+class Sensor(_Section):
+    """The crank-wheel sensor of measured traces (docs/decode.md), read by decode, trace and identify; their flags override it."""
+
+    wheel: str = Field("60-2", description="crank wheel: POSITIONS-MISSING[-MISSING...] such as 60-2, 36-1, 36-2-1, "
+                       "a list of tooth angles '0,6,12,...' [deg], or auto (decode: found from the recording)")
+    tdc_offset_deg: Annotated[float, BeforeValidator(lambda v: to_si(v, "degree"))] = Field(
+        0.0, description="crank angle of cylinder 1's firing TDC after the first edge following the wheel's gap [deg]")
+    tooth_error_deg: Annotated[float, BeforeValidator(lambda v: to_si(v, "degree"))] = Field(
+        0.05, ge=0, description="standard deviation of the wheel's edge positions, 0 for an ideal encoder [deg]")
+    location: Literal["crank", "flywheel"] = Field(
+        "flywheel", description="where the wheel sits: flywheel (the load coordinate) or crank (throw 1 of a flexible "
+        "crankshaft; the same for a rigid one)")
+
+    @model_validator(mode="after")
+    def _check(self) -> "Sensor":
+        from .sensors.wheel import CrankWheel
+
+        if self.wheel.strip().lower() != "auto":
+            CrankWheel.parse(self.wheel)
+        return self
+
+
 class Config(_Section):
     """A complete enginedyn study; every number in SI units, or a string with units."""
 
@@ -257,6 +279,7 @@ class Config(_Section):
     load: Load
     operating_point: OperatingPoint
     solver: Solver = Solver()
+    sensor: Sensor | None = None
 
     @model_validator(mode="after")
     def _check(self) -> "Config":
@@ -461,7 +484,7 @@ def _format_validation_error(exc: ValidationError) -> str:
 
 _FIELD_NAMES = {
     name
-    for section in (Engine, Crankshaft, Vehicle, ResistingTorque, Load, OperatingPoint, Solver, Config)
+    for section in (Engine, Crankshaft, Vehicle, ResistingTorque, Load, OperatingPoint, Solver, Sensor, Config)
     for name in section.model_fields
 } | {"engine"}
 

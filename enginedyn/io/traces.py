@@ -238,12 +238,14 @@ def _check_units(angle: np.ndarray, speed: np.ndarray, time: np.ndarray | None, 
     median = float(np.median(speed))
     if time is not None:
         implied = np.radians(angle[-1] - angle[0]) / (time[-1] - time[0])  # mean speed from angle and time [rad/s]
-        ratio = median / implied
+        # the time-weighted mean of the rows: the same as angle / time at any speed history
+        mean = float(np.sum(speed[1:] * np.diff(time)) / (time[-1] - time[0]))
+        ratio = mean / implied
         if abs(ratio / RPM_PER_RAD_S - 1) < 0.1:
-            raise InputError(f"{source}: speed_rad_s looks like rpm (median {median:.4g}, while angle and time give "
+            raise InputError(f"{source}: speed_rad_s looks like rpm (time mean {mean:.4g}, while angle and time give "
                              f"{implied:.4g} rad/s); convert with x pi/30")
         if abs(ratio - 1) > 0.1:
-            raise InputError(f"{source}: speed_rad_s (median {median:.4g}) disagrees with angle / time "
+            raise InputError(f"{source}: speed_rad_s (time mean {mean:.4g}) disagrees with angle / time "
                              f"({implied:.4g} rad/s); check the units of the columns")
     elif median > MAX_PLAUSIBLE_SPEED:
         raise InputError(f"{source}: speed_rad_s has median {median:.4g}, which looks like rpm "

@@ -119,7 +119,8 @@ def detect_wheel(pos: np.ndarray, k: np.ndarray, t: np.ndarray) -> CrankWheel:
 
 
 def _orientation(pos: np.ndarray, wheel: CrankWheel) -> tuple[int, float]:
-    """The residue of tooth 0 among the positions, and the share of positions the pattern matches.
+    """The residue of tooth 0 among the positions, and how well the pattern fits (the smaller of the
+    shares of its gap positions found empty and of its teeth found).
 
     Ties (a tooth missing in every revolution next to a gap) go to the placement that has the
     missing tooth right after the gap (tooth 0)."""
@@ -136,7 +137,11 @@ def _orientation(pos: np.ndarray, wheel: CrankWheel) -> tuple[int, float]:
         order = np.cumsum(mask) - 1  # tooth index of each wheel position
         penalty = [np.sum((c - h)[shifts[o]] * mask * order) for o in best]
         best = best[[int(np.argmin(penalty))]]
-    return int(best[0]), float(score.max() / c.sum())
+    o = int(best[0])
+    # the share of the wheel's gap positions that are empty, and of its teeth that are seen
+    absent = (1 - expect[o]) @ (c - h) / max((1 - expect[o]) @ c, 1.0)
+    present = expect[o] @ h / max(expect[o] @ c, 1.0)
+    return o, float(min(absent, present))
 
 
 def _circular(a: np.ndarray) -> np.ndarray:
@@ -184,8 +189,8 @@ def decode_edges(times, wheel: str | CrankWheel = "60-2", *, tdc_offset_deg: flo
             seen = detect_wheel(pos, k, t).name
         except InputError:
             seen = "no recurring gap"
-        raise InputError(f"wheel {w.name}: the tooth count fits no wheel {w.name} ({share:.0%} of the positions "
-                         f"match; the recording looks like {seen}, t = {t[0]:.6g} to {t[-1]:.6g} s); try --wheel auto")
+        raise InputError(f"wheel {w.name}: the tooth count fits no wheel {w.name} (only {share:.0%} of its gaps or "
+                         f"teeth match; the recording looks like {seen}, t = {t[0]:.6g} to {t[-1]:.6g} s); try --wheel auto")
     mask = w.mask
     resid = (pos - o) % n
     # extra edges: at a position where the wheel has no tooth, or a second edge at one position

@@ -225,3 +225,25 @@ def raw_recording(motion: Motion, wheel: CrankWheel, kind: str = "analog", *, sa
         cols["cam_V"] = cam_level(motion, t, cam_deg)
     out["columns"] = cols
     return out
+
+
+def write_raw(path, columns: dict[str, np.ndarray]):
+    """A raw recording to CSV (header row), or to MDF4 for ``.mf4`` (the first column as the time master), atomically."""
+    from pathlib import Path
+
+    from ..io.files import write_csv
+
+    path = Path(path)
+    if path.suffix.lower() != ".mf4":
+        return write_csv(path, columns)
+    try:
+        from asammdf import MDF, Signal
+    except ImportError:
+        raise InputError(f"{path}: writing MDF files needs asammdf (pip install 'enginedyn[mdf]')") from None
+    names = list(columns)
+    time = np.asarray(columns[names[0]], dtype=float)
+    mdf = MDF(version="4.10")
+    mdf.append([Signal(np.asarray(columns[n], dtype=float), time, name=n) for n in names[1:]])
+    written = Path(mdf.save(path.with_name(path.stem + ".tmp.mf4"), overwrite=True))
+    written.replace(path)
+    return path
