@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -174,7 +175,8 @@ def _read_mdf(path: Path) -> dict[str, np.ndarray]:
             columns["time_s"] = np.asarray(signal.timestamps, dtype=float)
     if "time_s" in names:
         columns["time_s"] = np.asarray(mdf.get("time_s").samples, dtype=float)
-    columns["_meta"] = _parse_metadata(str(getattr(mdf.header, "comment", "") or "").splitlines(), str(path))
+    comment = re.sub(r"<[^>]*>", "\n", str(getattr(mdf.header, "comment", "") or ""))  # the file comment may be XML
+    columns["_meta"] = _parse_metadata(comment.splitlines(), str(path))
     return columns
 
 

@@ -65,6 +65,7 @@ class TraceData:
     sigma_dof: int
     rows: int
     scatter: float  # sum of squared deviations of the rows from their interval's mean [rad^2/s^2]
+    instantaneous: bool = False  # the rows are the speed at their angle, not the mean since the previous row
 
     @classmethod
     def from_trace(cls, trace: Trace) -> "TraceData":
@@ -85,12 +86,13 @@ class TraceData:
             start=np.radians(keys[:, 0]), step=np.radians(keys[:, 1]), mean=mean, count=count.astype(float),
             edge_start=edge_index[:n], edge_end=edge_index[n:], n_edges=int(edges.size),
             sigma=math.sqrt(scatter / dof) if dof > 0 else None, sigma_dof=dof, rows=int(values.size), scatter=scatter,
+            instantaneous=getattr(trace, "speed_kind", "mean") == "instantaneous",
         )
 
     @property
     def structure(self) -> bytes:
         """What the compiled NLP depends on (the intervals and edges, not the speeds)."""
-        return b"".join(a.tobytes() for a in (self.start, self.step, self.edge_start, self.edge_end))
+        return b"".join(a.tobytes() for a in (self.start, self.step, self.edge_start, self.edge_end)) + bytes([self.instantaneous])
 
 
 # ------------------------------------------------------------------------------------------
@@ -204,6 +206,8 @@ def _build_identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, d
     omega_nodes = offset[ny - 1] + scale[ny - 1] * w[speed_index.tolist()]
     dt = ca.mtimes(ca.sparsify(ca.DM(wm)), 1.0 / ca.mtimes(ca.sparsify(ca.DM(qm)), omega_nodes))
     predicted = ca.DM(data.step) / dt
+    if data.instantaneous:  # the speed at the row's angle
+        predicted = ca.mtimes(ca.sparsify(ca.DM(_evaluation_matrix(colloc.scheme, mesh, data.start + data.step))), omega_nodes)
     if teeth:
         start_sel = ca.sparsify(ca.DM(np.eye(n_e)[data.edge_start]))
         end_sel = ca.sparsify(ca.DM(np.eye(n_e)[data.edge_end]))
@@ -236,6 +240,18 @@ def _build_identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, d
                                             ca.jacobian(r, e_s) if teeth else ca.MX(r.size1(), 0)])
     res = ca.Function("residuals", [x, q], [fitted, predicted, r])
     return _IdentifyNlp(solver=solver_nlp, jacobians=jac, residuals=res, layout=layout, n_w=n_w, n_theta=n_theta, n_e=n_e)
+
+
+def _evaluation_matrix(scheme, mesh: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """E (m, K (d + 1)): node values of a collocated state -> its values at ``angles`` [rad] (modulo the period)."""
+    mesh = np.asarray(mesh, dtype=float)
+    width = scheme.degree + 1
+    s = mesh[0] + np.mod(np.asarray(angles, dtype=float) - mesh[0], mesh[-1] - mesh[0])
+    k = np.clip(np.searchsorted(mesh, s, side="right") - 1, 0, mesh.size - 2)
+    basis = scheme.interpolation((s - mesh[k]) / (mesh[k + 1] - mesh[k]))  # (d + 1, m)
+    e = np.zeros((s.size, (mesh.size - 1) * width))
+    e[np.arange(s.size)[:, None], k[:, None] * width + np.arange(width)[None, :]] = basis.T
+    return e
 
 
 def _fresh_start(model: EngineModel, solver: periodic.SteadySolver, pmap: _ParameterMap, data: TraceData,
@@ -305,7 +321,58 @@ def identify_misfire(
     noise_std: float | None = None,
     guess: MisfireEstimate | None = None,
 ) -> MisfireEstimate:
-    """Fit the misfire level of every cylinder and the constant load torque to a speed trace.
+    """Fit the misfire level of every cylinder and the constant load torque to a speed trace
+    (arguments and result: :func:`_identify_misfire`).
+
+    A trace of unknown phase (``trace.phase_known`` false: which revolution holds cylinder 1's
+    firing is not known, e.g. decoded without a cam) is fitted as given and shifted by 360 deg;
+    the better fit (smaller residual RMS) is kept and a warning gives both residuals and their
+    ratio.
+    """
+    if getattr(trace, "phase_known", True):
+        return _identify_misfire(config, trace, tooth_error_deg=tooth_error_deg, noise_std=noise_std, guess=guess)
+    import dataclasses
+
+    model = config if isinstance(config, EngineModel) else build_model(config)
+    fits = []
+    for shift in (0.0, 360.0):
+        shifted = dataclasses.replace(trace, crank_angle_deg=trace.crank_angle_deg + shift, phase_known=True)
+        try:
+            fits.append((shift, _identify_misfire(model, shifted, tooth_error_deg=tooth_error_deg, noise_std=noise_std,
+                                                  guess=guess), None))
+        except ConvergenceError as exc:
+            if exc.result is None:
+                raise
+            fits.append((shift, exc.result, exc))
+    fits.sort(key=lambda f: (f[2] is not None, f[1].residual_rms))
+    (shift, best, failure), (_, other, _) = fits
+    ratio = other.residual_rms / best.residual_rms if best.residual_rms > 0 else math.inf
+    note = (f"phase unknown: both phases fitted; kept cylinder 1 firing in the {'second' if shift else 'first'} "
+            f"revolution of the trace (crank angle + {shift:g} deg): residual RMS {best.residual_rms:.4g} vs "
+            f"{other.residual_rms:.4g} rad/s, ratio {ratio:.3g}")
+    if ratio < 1.2:
+        note += "; the phases fit nearly alike, the result is doubtful (give the cam channel to decode)"
+        phi = np.degrees(np.asarray(model.config.firing_angles)) % CYCLE_DEG
+        pairs = [(i + 1, j + 1) for i in range(phi.size) for j in range(i + 1, phi.size)
+                 if abs((phi[j] - phi[i]) % CYCLE_DEG - 360.0) < 1e-6]
+        if pairs:
+            note += (": cylinders that fire 360 deg apart (" + ", ".join(f"{a} and {b}" for a, b in pairs)
+                     + ") look alike in the speed, so their levels may be swapped")
+    result = dataclasses.replace(best, warnings=[*best.warnings, note])
+    if failure is not None:
+        raise ConvergenceError(str(failure), result)
+    return result
+
+
+def _identify_misfire(
+    config: Config | EngineModel,
+    trace: Trace,
+    *,
+    tooth_error_deg: float = 0.0,
+    noise_std: float | None = None,
+    guess: MisfireEstimate | None = None,
+) -> MisfireEstimate:
+    """Fit the misfire level of every cylinder and the constant load torque to a speed trace of known phase.
 
     Parameters
     ----------
@@ -313,7 +380,9 @@ def identify_misfire(
         Validated config or built model: p_eff and every other parameter are taken from it
         (its misfire levels and load torque only start the fit).
     trace
-        A validated :class:`enginedyn.io.traces.Trace` of the flywheel speed.
+        A validated :class:`enginedyn.io.traces.Trace` of the flywheel speed; its ``speed_kind``
+        says whether a row is the mean speed since the previous row (default) or the speed at
+        the row's angle (``instantaneous``: an encoder, no tooth errors fitted).
     tooth_error_deg
         Standard deviation of the crank-wheel edge positions [deg] (0: an ideal wheel).
     noise_std
@@ -338,7 +407,7 @@ def identify_misfire(
     p = model.parameters()
     pmap = _parameter_map(model, p)
     solver = periodic.steady_solver(model)
-    teeth = tooth_error_deg > 0
+    teeth = tooth_error_deg > 0 and not data.instantaneous  # instantaneous samples: an encoder, no tooth steps
     start_key = (solver.colloc.n_unknowns, pmap.base.tobytes(), data.structure, teeth)
     sigma0 = noise_std if noise_std is not None else data.sigma
     provisional = sigma0 is None  # one cycle: the noise from the residuals of a first fit
