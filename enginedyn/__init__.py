@@ -9,6 +9,7 @@ Public API::
     sens = enginedyn.sensitivity(config)              # d(outputs)/d(every parameter) by AD
     chain = enginedyn.modes(config)                 # natural frequencies of the flexible chain
     estimate = enginedyn.identify_misfire(config, enginedyn.read_trace("trace.csv"))  # misfire levels
+    decoded = enginedyn.decode("daq.csv", wheel="60-2")  # raw crank-sensor recording -> .trace, .diagnostics
 """
 
 from .analysis.modes import chain_modes, modes
@@ -24,6 +25,7 @@ from .solvers.identify import identify_misfire
 from .solvers.periodic import NoSteadyState, energy_balance_speed, steady_state
 from .solvers.sensitivity import sensitivity
 from .solvers.simulate import simulate
+from .sensors.decode import decode
 
 __all__ = [
     "Branch",
@@ -31,6 +33,7 @@ __all__ = [
     "SpecialPoint",
     "Trace",
     "continuation",
+    "decode",
     "Config",
     "ConfigError",
     "ConvergenceError",

@@ -216,7 +216,10 @@ def decode_edges(times, wheel: str | CrankWheel = "60-2", *, tdc_offset_deg: flo
 
     every = np.arange(p0, p_end + 1)
     expected = every[mask[(every - o) % n]]
-    missing = np.setdiff1d(expected, pos)
+    seen = np.zeros(p_end - p0 + 1, dtype=bool)
+    inside = pos[(pos >= p0) & (pos <= p_end)]
+    seen[inside - p0] = True
+    missing = expected[~seen[expected - p0]]
     inserted = np.interp(angle(missing), angle(pos), t)
     # repairs and bad intervals per revolution
     rev_of = lambda p: (np.asarray(p) - p0) // n  # noqa: E731

@@ -6,7 +6,8 @@ the local envelope (running maximum and minimum over a few of the slowest tooth 
 centre level and a band of ``hysteresis`` times the half amplitude around it. An edge is armed
 when the signal leaves the band on one side and fires when it leaves it on the other; its time
 is the crossing of the centre level just before, interpolated linearly between the two samples.
-The centre of a VR signal is then refined to its mean over whole tooth periods (its DC offset).
+The centre of a VR signal is its mean over whole tooth periods (its DC offset): the mid-point
+of the extremes is off when the amplitude changes with the speed.
 Everything is vectorised (no Python loop over samples).
 """
 
@@ -31,38 +32,77 @@ class AnalogEdges:
     amplitude: np.ndarray
 
 
-def _block_envelope(x: np.ndarray, block: int) -> tuple[np.ndarray, np.ndarray]:
-    """Running max and min over three blocks of ``block`` samples, interpolated to every sample."""
+def _per_block(x: np.ndarray, block: int, values: np.ndarray, op) -> np.ndarray:
+    """``op(x, values of its block)`` for every sample (block-wise broadcast, no per-sample copy of ``values``)."""
     n = x.size
-    nb = -(-n // block)
-    pad = nb * block - n
-    xp = np.concatenate([x, np.full(pad, x[-1])]) if pad else x
-    blocks = xp.reshape(nb, block)
-    bmax, bmin = blocks.max(axis=1), blocks.min(axis=1)
-    if nb > 2:
+    m = (n // block) * block
+    out = np.empty(n, dtype=bool)
+    if m:
+        out[:m] = op(x[:m].reshape(-1, block), values[: m // block, None]).ravel()
+    if m < n:
+        out[m:] = op(x[m:], values[-1])
+    return out
+
+
+def _block_envelope(x: np.ndarray, block: int) -> tuple[np.ndarray, np.ndarray]:
+    """Maximum and minimum of every block of ``block`` samples and its two neighbours."""
+    n = x.size
+    m = (n // block) * block
+    parts = [x[:m].reshape(-1, block)] if m else []
+    bmax = np.concatenate([p.max(axis=1) for p in parts] + ([np.array([x[m:].max()])] if m < n else []))
+    bmin = np.concatenate([p.min(axis=1) for p in parts] + ([np.array([x[m:].min()])] if m < n else []))
+    if bmax.size > 2:
         bmax = np.maximum(np.maximum(np.r_[bmax[0], bmax[:-1]], bmax), np.r_[bmax[1:], bmax[-1]])
         bmin = np.minimum(np.minimum(np.r_[bmin[0], bmin[:-1]], bmin), np.r_[bmin[1:], bmin[-1]])
-    centres = (np.arange(nb) + 0.5) * block
-    index = np.arange(n, dtype=np.float64)
-    return np.interp(index, centres, bmax), np.interp(index, centres, bmin)
+    return bmax, bmin
 
 
-def _vr_centre(x: np.ndarray, fire: np.ndarray, intervals: int = 5) -> np.ndarray:
-    """A VR signal's centre level at every sample: its mean over ``intervals`` whole tooth
-    periods (trigger to trigger) around it. Over a whole period the speed-weighted flux
-    derivative integrates to zero, leaving the DC offset; the mid-point of the extremes does
-    not, when the amplitude changes with the speed."""
-    cs = np.concatenate([[0.0], np.cumsum(x)])
-    k = min(intervals, fire.size - 1)
-    mean = (cs[fire[k:]] - cs[fire[:-k]]) / (fire[k:] - fire[:-k])  # window j: triggers j .. j + k
-    # interval i (trigger i to i + 1) takes the window centred on it
-    j = np.clip(np.arange(fire.size - 1) - k // 2, 0, mean.size - 1)
-    per_interval = mean[j]
-    centre = np.empty(x.size)
-    centre[: fire[0]] = per_interval[0]
-    centre[fire[0]: fire[-1]] = np.repeat(per_interval, np.diff(fire))
-    centre[fire[-1]:] = per_interval[-1]
-    return centre
+def _triggers(up: np.ndarray, low: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Hysteresis from the zone masks (above the band, below it): the first sample above the band
+    of every rise that came from below it, and the last sample below the band before it."""
+    d = np.diff(up.view(np.int8))
+    enter = np.flatnonzero(d == 1) + 1
+    d = np.diff(low.view(np.int8))
+    leave = np.flatnonzero(d == -1)
+    index = np.concatenate([leave, enter])
+    label = np.concatenate([np.zeros(leave.size, np.int8), np.ones(enter.size, np.int8)])
+    order = np.argsort(index, kind="stable")
+    index, label = index[order], label[order]
+    fire = np.flatnonzero((label[1:] == 1) & (label[:-1] == 0)) + 1
+    return index[fire], index[fire - 1]
+
+
+def _period(x: np.ndarray, chunks: int = 8, length: int = 1 << 17) -> float:
+    """The slowest tooth period [samples] (98th percentile of the trigger spacing), from a pass with
+    fixed thresholds on a few chunks spread over the recording."""
+    sub = x[:: max(1, x.size // 200_000)]
+    p_lo, p_hi = np.percentile(sub, [0.5, 99.5])
+    mid, half = (p_hi + p_lo) / 2, (p_hi - p_lo) / 2
+    if x.size <= chunks * length:
+        pieces = [x]
+    else:
+        starts = np.linspace(0, x.size - length, chunks).astype(int)
+        pieces = [x[a:a + length] for a in starts]
+    spacing = [np.diff(_triggers(p > mid + 0.05 * half, p < mid - 0.05 * half)[0]) for p in pieces]
+    spacing = np.concatenate(spacing)
+    return float(np.percentile(spacing, 98)) if spacing.size >= MIN_EDGES else float("nan")
+
+
+def _crossings(x: np.ndarray, fire: np.ndarray, armed: np.ndarray, level: np.ndarray) -> np.ndarray:
+    """Sub-sample index of the last upward crossing of ``level`` (one per trigger) between the
+    armed sample and the trigger, linear between samples."""
+    span = fire - armed
+    width = int(min(span.max(), max(8, np.percentile(span, 99))))
+    back = fire[:, None] - 1 - np.arange(width)[None, :]  # fire - 1, fire - 2, ...
+    valid = back >= armed[:, None]
+    below = (x[np.maximum(back, 0)] <= level[:, None]) & valid
+    found = below.any(axis=1)
+    k = fire - 1 - np.argmax(below, axis=1)
+    for i in np.flatnonzero(~found):  # a rise longer than the window (rare): searched one by one
+        below_level = np.flatnonzero(x[armed[i]:fire[i]] <= level[i])
+        k[i] = armed[i] + (int(below_level[-1]) if below_level.size else 0)
+    x0, x1 = x[k], x[k + 1]
+    return k + np.clip((level - x0) / (x1 - x0), 0.0, 1.0)
 
 
 def is_two_level(x: np.ndarray) -> bool:
@@ -72,34 +112,21 @@ def is_two_level(x: np.ndarray) -> bool:
     return bool(np.mean((x > bottom + 0.2 * span) & (x < top - 0.2 * span)) <= 0.2)
 
 
-def _triggers(x: np.ndarray, hi, lo, rising: bool) -> np.ndarray:
-    """Indices where the hysteresis state flips to the firing side (first sample beyond it)."""
-    state = np.zeros(x.size, dtype=np.int8)
-    state[x > hi] = 1
-    state[x < lo] = -1
-    last = np.where(state != 0, np.arange(x.size), 0)
-    np.maximum.accumulate(last, out=last)
-    filled = state[last]
-    fire, arm = (1, -1) if rising else (-1, 1)
-    return np.flatnonzero((filled[1:] == fire) & (filled[:-1] == arm)) + 1
-
-
 def check_channel(x: np.ndarray, name: str, time: np.ndarray) -> None:
     """InputError for a flat or clipped channel (a waveform with flat tops at its exact extremes)."""
-    if x.size < 2 or not np.all(np.isfinite(x)):
+    if x.size < 2 or not np.isfinite(x.sum()):
         bad = int(np.flatnonzero(~np.isfinite(x))[0]) if x.size else 0
         raise InputError(f"channel {name}: not a finite number at row {bad + 1}")
     top, bottom = float(x.max()), float(x.min())
     if top - bottom <= 1e-12 * max(1.0, abs(top), abs(bottom)):
         raise InputError(f"channel {name}: flat (every sample {top:g}); no sensor signal")
-    if not is_two_level(x):  # a continuous waveform (a VR signal), not a two-level square wave
+    if not is_two_level(x[:: max(1, x.size // 200_000)]):  # a continuous waveform (VR), not a square wave
         for value, side in ((top, "maximum"), (bottom, "minimum")):
-            at = x == value
-            share = float(np.mean(at))
-            if share > CLIP_SHARE:
-                first = int(np.argmax(at))
-                raise InputError(f"channel {name}: clipped: {share:.1%} of the samples sit at the {side} {value:g} "
-                                 f"(first at t = {time[first]:.6g} s, row {first + 1}); widen the DAQ range")
+            count = np.count_nonzero(x == value)
+            if count > CLIP_SHARE * x.size:
+                first = int(np.argmax(x == value))
+                raise InputError(f"channel {name}: clipped: {count / x.size:.1%} of the samples sit at the {side} "
+                                 f"{value:g} (first at t = {time[first]:.6g} s, row {first + 1}); widen the DAQ range")
 
 
 def analog_edges(time: np.ndarray, x: np.ndarray, *, edge: str = "rising", hysteresis: float = HYSTERESIS,
@@ -117,35 +144,31 @@ def analog_edges(time: np.ndarray, x: np.ndarray, *, edge: str = "rising", hyste
     if not 0 < hysteresis < 1:
         raise InputError(f"hysteresis: expected a share in (0, 1), got {hysteresis}")
     check_channel(x, name, time)
-    rising = edge == "rising"
-    # the slowest tooth period (in samples), from a first pass with fixed thresholds
-    sub = x[:: max(1, x.size // 200_000)]
-    p_lo, p_hi = np.percentile(sub, [0.5, 99.5])
-    mid, half = (p_hi + p_lo) / 2, (p_hi - p_lo) / 2
-    first = _triggers(x, mid + 0.05 * half, mid - 0.05 * half, rising)
-    if first.size < MIN_EDGES:
-        raise InputError(f"channel {name}: {first.size} edges in {x.size} samples; no tooth signal found")
-    period = float(np.percentile(np.diff(first), 98))
-    block = int(min(max(4, 1.5 * period), max(4, x.size // 3)))
+    if edge == "falling":
+        x = -x
+    period = _period(x)
+    if not np.isfinite(period):
+        raise InputError(f"channel {name}: fewer than {MIN_EDGES} edges in {x.size} samples; no tooth signal found")
+    block = int(min(max(4, 2 * period), max(4, x.size // 3)))
     top, bottom = _block_envelope(x, block)
     centre = 0.5 * (top + bottom)
     band = hysteresis * 0.5 * (top - bottom)
-    fire = _triggers(x, centre + band, centre - band, rising)
+    fire, armed = _triggers(_per_block(x, block, centre + band, np.greater),
+                            _per_block(x, block, centre - band, np.less))
     if fire.size < MIN_EDGES:
         raise InputError(f"channel {name}: {fire.size} edges in {x.size} samples; no tooth signal found")
-    if not is_two_level(sub):
-        centre = _vr_centre(x, fire)
-    # the centre crossing before each trigger: the last sample on the armed side of the centre
-    armed_side = (x <= centre) if rising else (x >= centre)
-    last = np.where(armed_side, np.arange(x.size), -1)
-    np.maximum.accumulate(last, out=last)
-    k = last[fire - 1]
-    ok = k >= 0
-    k, fire = k[ok], fire[ok]
-    x0, x1, c = x[k], x[k + 1], centre[k]
-    frac = np.clip((c - x0) / (x1 - x0), 0.0, 1.0)
-    times = time[k] + frac * (time[k + 1] - time[k])
-    return AnalogEdges(times=times, amplitude=0.5 * (top - bottom)[fire])
+    b = np.minimum(fire // block, centre.size - 1)
+    if is_two_level(x[:: max(1, x.size // 200_000)]):
+        level = centre[b]
+    else:  # a VR signal: its mean over whole tooth periods around the edge (its DC offset)
+        cs = np.concatenate([[0.0], np.cumsum(x)])
+        k = min(5, fire.size - 1)
+        lo = np.clip(np.arange(fire.size) - k // 2, 0, fire.size - 1 - k)
+        level = (cs[fire[lo + k]] - cs[fire[lo]]) / (fire[lo + k] - fire[lo])
+    position = _crossings(x, fire, armed, level)
+    i = np.floor(position).astype(np.int64)
+    times = time[i] + (position - i) * (time[np.minimum(i + 1, time.size - 1)] - time[i])
+    return AnalogEdges(times=times, amplitude=0.5 * (top - bottom)[b])
 
 
 def digital_edges(time: np.ndarray, level: np.ndarray, *, edge: str = "rising", name: str = "signal") -> np.ndarray:
