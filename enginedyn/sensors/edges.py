@@ -116,7 +116,10 @@ def check_channel(x: np.ndarray, name: str, time: np.ndarray) -> None:
     """InputError for a flat or clipped channel (a waveform with flat tops at its exact extremes)."""
     if x.size < 2 or not np.isfinite(x.sum()):
         bad = int(np.flatnonzero(~np.isfinite(x))[0]) if x.size else 0
-        raise InputError(f"channel {name}: not a finite number at row {bad + 1}")
+        if np.isinf(x[bad]):
+            raise InputError(f"channel {name}: clipped: over-range marker at data row {bad + 1} (t = {time[bad]:.6g} s); "
+                             "widen the DAQ range")
+        raise InputError(f"channel {name}: not a finite number at data row {bad + 1}")
     top, bottom = float(x.max()), float(x.min())
     if top - bottom <= 1e-12 * max(1.0, abs(top), abs(bottom)):
         raise InputError(f"channel {name}: flat (every sample {top:g}); no sensor signal")

@@ -120,21 +120,42 @@ def _read_text(path: Path) -> tuple[list[str], dict[str, np.ndarray], dict]:
         raise InputError(f"{path}: not a readable delimited text recording ({str(exc).splitlines()[0]})") from None
     frame = frame.dropna(axis=1, how="all")
     names = [str(c).strip() for c in frame.columns] if header else [f"column {j}" for j in range(1, frame.shape[1] + 1)]
-    columns = {}
+    units = {name: _unit(name) for name in names}
     offset = 2 if header else 1
+    if header and len(frame) and all(not _NUMBER.match(str(v).strip()) for v in frame.iloc[0]):
+        # a row of units under the header (an oscilloscope's "(ms)", "(V)")
+        units = {name: _unit(str(v)) or units[name] for name, v in zip(names, frame.iloc[0])}
+        frame = frame.iloc[1:]
+        offset += 1
+    columns = {}
     for name, col in zip(names, frame.columns):
         series = frame[col]
-        values = pd.to_numeric(series, errors="coerce").to_numpy(dtype=np.float64)
+        values = pd.to_numeric(series, errors="coerce").to_numpy(dtype=np.float64, copy=True)
         bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            text = series.astype(str).str.strip().str.lower()
+            over = text.isin(("∞", "+∞", "inf", "+inf", "infinity", "+infinity")).to_numpy()
+            under = text.isin(("-∞", "-inf", "-infinity")).to_numpy()
+            values[over], values[under] = np.inf, -np.inf  # over-range markers: the channel is clipped
+            bad = np.flatnonzero(np.isnan(values))
         if bad.size:
             i = int(bad[0])
             raise InputError(f"{path}: row {i + offset}, column {name!r}: not a number ({series.iloc[i]!r})")
-        columns[name] = values
+        columns[name] = values * _SCALE.get(units[name], 1.0) if units[name] in _SCALE else values
     if not columns or next(iter(columns.values())).size < 2:
         raise InputError(f"{path}: fewer than 2 rows of data")
     info = {"separator": {"\t": "tab", ";": "semicolon", ",": "comma"}.get(sep, "whitespace"),
             "decimal": decimal, "header": header}
     return names, columns, info
+
+
+_SCALE = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "µs": 1e-6, "ns": 1e-9}  # time units, to seconds
+
+
+def _unit(text: str) -> str | None:
+    """The time unit named in a header or unit cell: ``Time [ms]``, ``(us)``, ``t/s``; None for any other."""
+    m = re.search(r"[\[(/]\s*(s|ms|us|µs|ns)\s*[\])]?\s*$", str(text).strip())
+    return m.group(1) if m else None
 
 
 def _read_mdf(path: Path) -> tuple[list[str], dict[str, np.ndarray], dict]:

@@ -307,3 +307,19 @@ def test_wheel_names_and_angle_lists():
     with pytest.raises(InputError, match="POSITIONS-MISSING"):
         CrankWheel.parse("sixty")
     assert CrankWheel.from_present(60, range(57)).name == "60-3"
+
+
+def test_oscilloscope_export_with_a_unit_row_and_over_range_markers(tmp_path, rigid):
+    """An oscilloscope's CSV: a header, a row of units (time in ms), a blank line; an over-range
+    sample written as the infinity sign is a clipped channel."""
+    rec = raw_recording(rigid, CrankWheel.parse("60-2"), "analog", sample_rate=20e3, seed=13)
+    t, x = rec["columns"]["time_s"], rec["columns"]["crank_V"]
+    rows = [f"{a * 1e3:.6f},{b:.5f}" for a, b in zip(t, x)]
+    path = tmp_path / "scope.csv"
+    path.write_text("Time,Channel A\n(ms),(V)\n\n" + "\n".join(rows) + "\n")
+    out = decode(path, "60-2")
+    _check_round_trip(out, rec, 4e-6)
+    rows[700] = rows[700].split(",")[0] + ",∞"
+    path.write_text("Time,Channel A\n(ms),(V)\n\n" + "\n".join(rows) + "\n")
+    with pytest.raises(InputError, match=r"clipped: over-range marker at data row 701 \(t = 0.035 s\)"):
+        decode(path, "60-2")
