@@ -8,7 +8,7 @@ every edge a position; the wheel's pattern of present positions is then placed o
 fits best, which names every tooth. Edges much closer than the tooth period (contact bounce,
 glitches) are rejected first; an edge that splits one interval into two fractional ones is an
 extra edge and removed; an edge missing where the wheel has a tooth is inserted (its time
-interpolated in angle); a revolution with more than ``max_repairs`` of these is dropped (the
+interpolated in angle, by the cubic through the two edges before and after); a revolution with more than ``max_repairs`` of these is dropped (the
 trace keeps the longest run of good revolutions). A cam edge per cycle tells which revolution
 holds cylinder 1's firing; without one the trace is marked phase-unknown.
 """
@@ -144,6 +144,24 @@ def _orientation(pos: np.ndarray, wheel: CrankWheel) -> tuple[int, float]:
     return o, float(min(absent, present))
 
 
+def _interpolate_time(a: np.ndarray, angles: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Time [s] at the angles ``a`` [deg]: the cubic through the two known edges before and the
+    two after (Lagrange; it follows the speed's change across a gap in a run-up)."""
+    if a.size == 0 or angles.size < 4:
+        return np.interp(a, angles, times)
+    j = np.clip(np.searchsorted(angles, a), 2, angles.size - 2)
+    idx = j[:, None] + np.arange(-2, 2)[None, :]
+    xa, ya = angles[idx], times[idx]
+    out = np.zeros(a.size)
+    for m in range(4):
+        term = ya[:, m].copy()
+        for q in range(4):
+            if q != m:
+                term *= (a - xa[:, q]) / (xa[:, m] - xa[:, q])
+        out += term
+    return out
+
+
 def _circular(a: np.ndarray) -> np.ndarray:
     """Angles [deg] onto (-360, 360]."""
     return np.abs((a + 360.0) % 720.0 - 360.0)
@@ -220,7 +238,7 @@ def decode_edges(times, wheel: str | CrankWheel = "60-2", *, tdc_offset_deg: flo
     inside = pos[(pos >= p0) & (pos <= p_end)]
     seen[inside - p0] = True
     missing = expected[~seen[expected - p0]]
-    inserted = np.interp(angle(missing), angle(pos), t)
+    inserted = _interpolate_time(angle(missing), angle(pos), t)
     # repairs and bad intervals per revolution
     rev_of = lambda p: (np.asarray(p) - p0) // n  # noqa: E731
     removed_pos = np.interp(removed, t, pos.astype(float)) if removed.size else np.empty(0)
