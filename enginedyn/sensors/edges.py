@@ -129,7 +129,7 @@ def check_channel(x: np.ndarray, name: str, time: np.ndarray) -> None:
             if count > CLIP_SHARE * x.size:
                 first = int(np.argmax(x == value))
                 raise InputError(f"channel {name}: clipped: {count / x.size:.1%} of the samples sit at the {side} "
-                                 f"{value:g} (first at t = {time[first]:.6g} s, row {first + 1}); widen the DAQ range")
+                                 f"{value:g} (first at t = {time[first]:.6g} s, data row {first + 1}); widen the DAQ range")
 
 
 def analog_edges(time: np.ndarray, x: np.ndarray, *, edge: str = "rising", hysteresis: float = HYSTERESIS,
