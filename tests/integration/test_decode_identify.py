@@ -106,3 +106,34 @@ def test_trace_metadata_round_trips(tmp_path):
     column = tmp_path / "col.csv"
     column.write_text("crank_angle_deg,speed_rad_s,speed_kind\n" + "".join(f"{a},100,instantaneous\n" for a in angle))
     assert read_trace(column).speed_kind == "instantaneous"
+
+
+def test_raw_transient_hall_and_sensor_section(tmp_path, capsys):
+    """trace --raw hall of a coast-down (simulate) with the wheel from the config's sensor section,
+    decoded with --config: the wheel and TDC offset come from the config; a flag overrides them."""
+    from enginedyn.cli import main
+
+    config = tmp_path / "idle.yaml"
+    config.write_text(IDLE.read_text() + "sensor:\n  wheel: 36-1\n  tdc_offset_deg: 30\n  tooth_error_deg: 0\n")
+    raw = tmp_path / "hall.csv"
+    assert main(["trace", str(config), "--set", "operating_point.mean_effective_pressure=0", "--raw", "hall",
+                 "--duration", "0.3", "--initial-speed", "300",
+                 "--sample-rate", "40000", "--out", str(raw), "--seed", "1"]) == 0
+    made = json.loads(capsys.readouterr().out)
+    assert (made["wheel"], made["tdc_offset_deg"], made["columns"]) == ("36-1", 30.0, ["time_s", "crank_V"])
+    assert main(["decode", str(raw), "--config", str(config), "--out", str(tmp_path / "d.csv")]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["wheel"] == "36-1" and out["speed_max_rad_s"] > 1.15 * out["speed_min_rad_s"]
+    trace = read_trace(tmp_path / "d.csv")
+    assert trace.crank_angle_deg[0] % 360.0 == pytest.approx(330.0)  # tooth 0 sits 30 deg before TDC
+    assert main(["decode", str(raw), "--config", str(config), "--wheel", "60-2", "--out", str(tmp_path / "e.csv")]) == 2
+    assert "fits no wheel 60-2" in capsys.readouterr().err
+    assert not (tmp_path / "e.csv").exists()
+
+
+def test_crank_location_of_a_flexible_engine_is_refused(tmp_path, capsys):
+    from enginedyn.cli import main
+
+    flexible = ROOT / "configs" / "four_cylinder_flexible_idle.yaml"
+    code = main(["trace", str(flexible), "--set", "sensor.location=crank", "--out", str(tmp_path / "t.csv")])
+    assert code == 2 and "sensor.location crank" in capsys.readouterr().err
