@@ -105,4 +105,7 @@ def parameter_table(config: Config) -> dict[str, float]:
     table["operating_point.mean_effective_pressure"] = config.operating_point.mean_effective_pressure
     for j, level in enumerate(config.misfire, start=1):
         table[f"operating_point.misfire.{j}"] = level
+    if config.sensor is not None:  # the sensor's numbers (the dynamics do not use them; a fit may)
+        table["sensor.tdc_offset_deg"] = config.sensor.tdc_offset_deg
+        table["sensor.tooth_error_deg"] = config.sensor.tooth_error_deg
     return {k: float(v) for k, v in table.items()}

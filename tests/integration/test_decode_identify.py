@@ -131,6 +131,14 @@ def test_raw_transient_hall_and_sensor_section(tmp_path, capsys):
     assert not (tmp_path / "e.csv").exists()
 
 
+def test_sensor_numbers_are_parameters():
+    from enginedyn import parameter_table
+
+    table = parameter_table(load_config(IDLE, {"sensor.tdc_offset_deg": "0.5 rad"}))
+    assert table["sensor.tdc_offset_deg"] == pytest.approx(28.64788976) and table["sensor.tooth_error_deg"] == 0.05
+    assert not any(k.startswith("sensor.") for k in parameter_table(load_config(IDLE)))
+
+
 def test_crank_location_of_a_flexible_engine_is_refused(tmp_path, capsys):
     from enginedyn.cli import main
 
