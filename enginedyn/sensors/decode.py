@@ -33,6 +33,7 @@ UNRECONCILED = 0.35  # ... and this far off, after repair, drops its revolution
 MIN_REVOLUTIONS = 2
 FIT_SHARE = 0.9  # the wheel's pattern must match this share of the positions covered
 WINDOW = 9  # intervals in the local tooth period
+MIN_SPEED, MAX_SPEED = 0.3, 3000.0  # rad/s: a mean speed outside is a time column not in seconds
 
 
 @dataclass(frozen=True)
@@ -277,6 +278,10 @@ def decode_edges(times, wheel: str | CrankWheel = "60-2", *, tdc_offset_deg: flo
     speed = np.radians(np.diff(nominal)) / dt
     first = np.radians(prev_step) / (edge_t[0] - all_t[before[-1]]) if before.size else speed[0]
     speed = np.concatenate([[first], speed])
+    mean_speed = float(np.radians(nominal[-1]) / (edge_t[-1] - edge_t[0]))
+    if not MIN_SPEED <= mean_speed <= MAX_SPEED:
+        raise InputError(f"{source}: the engine would turn at {mean_speed:.4g} rad/s on average (t = {edge_t[0]:.6g} to "
+                         f"{edge_t[-1]:.6g}); is the time in seconds? (name the unit in the header, e.g. 'Time [ms]')")
     # phase: which revolution holds cylinder 1's firing
     base = (-float(tdc_offset_deg)) % 720.0
     crank0 = base + nominal  # first revolution taken as the firing one
@@ -331,7 +336,7 @@ def decode_edges(times, wheel: str | CrankWheel = "60-2", *, tdc_offset_deg: flo
         "phase_known": phase_known,
         "cam": cam_report,
         "start_angle_deg": float(start),
-        "speed_mean_rad_s": float(np.radians(nominal[-1]) / (edge_t[-1] - edge_t[0])),
+        "speed_mean_rad_s": mean_speed,
         "speed_min_rad_s": float(speed[1:].min()),
         "speed_max_rad_s": float(speed[1:].max()),
         "rows": int(edge_t.size),

@@ -100,33 +100,50 @@ def _read_text(path: Path) -> tuple[list[str], dict[str, np.ndarray], dict]:
 
     try:
         with path.open(encoding="utf-8", errors="replace") as fh:
-            head = []
-            for line in fh:
+            head = []  # (physical line index, text) of the first lines that are not blank or comments
+            for n, line in enumerate(fh):
                 if line.strip() and not line.lstrip().startswith("#"):
-                    head.append(line.rstrip("\r\n"))
-                if len(head) >= 6:
+                    head.append((n, line.rstrip("\r\n")))
+                if len(head) >= 60:
                     break
     except OSError as exc:
         raise InputError(f"{path}: cannot read ({exc.__class__.__name__})") from None
     if not head:
         raise InputError(f"{path}: empty recording")
-    sep, decimal = _sniff(head[1:] if len(head) > 1 else head)
-    first = [c.strip().strip('"') for c in re.split(sep, head[0].strip())]
-    header = not all(_NUMBER.match(c) for c in first if c)
+    texts = [text for _, text in head]
+    sep, decimal = _sniff(texts[-5:] if len(texts) > 5 else texts[1:] or texts)
+    cells = [[c.strip().strip('"') for c in re.split(sep, text.strip()) if c.strip()] for text in texts]
+    numeric = [bool(row) and all(_NUMBER.match(c) for c in row) for row in cells]
+    if not any(numeric):
+        raise InputError(f"{path}: no rows of numbers in its first {len(head)} lines")
+    data = numeric.index(True)
+    top = data - 1  # the header: the line before the data, or before a row of units
+    if top >= 1 and all(c[:1] in "([" for c in cells[top]):
+        top -= 1
+    header = top >= 0
+    skip = [n for n, _ in head[: top if header else data]]  # a DAQ's preamble lines
+    single = all(len(row) == 1 for row, is_data in zip(cells, numeric) if is_data)
+    if single and header and len(cells[top]) > 1:  # one column whose header has spaces ("t [ms]")
+        skip.append(head[top][0])
+        header, single_name = False, texts[top].strip()
+    else:
+        single_name = None
     try:
         frame = pd.read_csv(path, sep=sep, decimal=decimal, header=0 if header else None, comment="#",
-                            skip_blank_lines=True, engine="c", low_memory=False)
+                            skip_blank_lines=True, engine="c", low_memory=False, skiprows=skip)
+        if single_name is not None:
+            frame.columns = [single_name]
+            header = True
     except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
         raise InputError(f"{path}: not a readable delimited text recording ({str(exc).splitlines()[0]})") from None
     frame = frame.dropna(axis=1, how="all")
     names = [str(c).strip() for c in frame.columns] if header else [f"column {j}" for j in range(1, frame.shape[1] + 1)]
     units = {name: _unit(name) for name in names}
-    offset = 2 if header else 1
+    first_line = head[data][0] + 1  # of the first data row, counted from 1
     if header and len(frame) and all(not _NUMBER.match(str(v).strip()) for v in frame.iloc[0]):
         # a row of units under the header (an oscilloscope's "(ms)", "(V)")
         units = {name: _unit(str(v)) or units[name] for name, v in zip(names, frame.iloc[0])}
         frame = frame.iloc[1:]
-        offset += 1
     columns = {}
     for name, col in zip(names, frame.columns):
         series = frame[col]
@@ -140,7 +157,8 @@ def _read_text(path: Path) -> tuple[list[str], dict[str, np.ndarray], dict]:
             bad = np.flatnonzero(np.isnan(values))
         if bad.size:
             i = int(bad[0])
-            raise InputError(f"{path}: row {i + offset}, column {name!r}: not a number ({series.iloc[i]!r})")
+            raise InputError(f"{path}: data row {i + 1} (line {i + first_line}), column {name!r}: not a number "
+                             f"({series.iloc[i]!r})")
         columns[name] = values * _SCALE.get(units[name], 1.0) if units[name] in _SCALE else values
     if not columns or next(iter(columns.values())).size < 2:
         raise InputError(f"{path}: fewer than 2 rows of data")

@@ -323,3 +323,23 @@ def test_oscilloscope_export_with_a_unit_row_and_over_range_markers(tmp_path, ri
     path.write_text("Time,Channel A\n(ms),(V)\n\n" + "\n".join(rows) + "\n")
     with pytest.raises(InputError, match=r"clipped: over-range marker at data row 701 \(t = 0.035 s\)"):
         decode(path, "60-2")
+
+
+def test_daq_preamble_and_time_not_in_seconds(tmp_path, rigid):
+    """Lines of a DAQ's preamble before the header are skipped; a time column in ms without its
+    unit gives an implausible speed and is refused."""
+    rec = raw_recording(rigid, CrankWheel.parse("60-2"), "edges", sample_rate=1e6, bounces=0, seed=14)
+    times = rec["edge_times"]
+    path = tmp_path / "logger.txt"
+    path.write_text("Logger XY export\nDate: 2026-12-17\tRate: 1 MHz\n\nt\n" + "\n".join(f"{v:.7f}" for v in times) + "\n")
+    raw = read_raw(path)
+    assert (raw.kind, raw.names, raw.columns["t"].size) == ("times", ["t"], times.size)
+    _check_round_trip(decode(path, "60-2"), rec, 1e-7)
+    path.write_text("t\n" + "\n".join(f"{v * 1e3:.4f}" for v in times) + "\n")
+    with pytest.raises(InputError, match="is the time in seconds"):
+        decode(path, "60-2")
+    path.write_text("t [ms]\n" + "\n".join(f"{v * 1e3:.4f}" for v in times) + "\n")
+    _check_round_trip(decode(path, "60-2"), rec, 1e-7)
+    path.write_text("t\n" + "\n".join(f"{v:.7f}" for v in times[:100]) + "\nx12\n")
+    with pytest.raises(InputError, match=r"data row 101 \(line 102\), column 't': not a number"):
+        read_raw(path)
