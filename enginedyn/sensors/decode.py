@@ -164,7 +164,7 @@ def _interpolate_time(a: np.ndarray, angles: np.ndarray, times: np.ndarray) -> n
 
 
 def _circular(a: np.ndarray) -> np.ndarray:
-    """Angles [deg] onto (-360, 360]."""
+    """Distance [deg] of angles from 0 modulo 720, in [0, 360]."""
     return np.abs((a + 360.0) % 720.0 - 360.0)
 
 

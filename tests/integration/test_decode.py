@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from enginedyn import InputError, load_config, simulate, steady_state
+from enginedyn.cli import main
 from enginedyn.io.files import write_csv
 from enginedyn.io.traces import read_trace
 from enginedyn.sensors.decode import decode, decode_edges
@@ -125,6 +126,23 @@ def test_coast_down_edges_36_1(coast_down):
     d = out.diagnostics
     assert d["edges_rejected"]["count"] == 5 and d["edges_inserted"]["count"] == 0
     assert d["speed_max_rad_s"] > 1.2 * d["speed_min_rad_s"]
+
+
+@pytest.mark.parametrize("kind", ["analog", "edges"])
+@pytest.mark.parametrize("which", ["rigid", "flexible", "run_up", "coast_down"])
+def test_round_trips_steady_and_transient(request, which, kind):
+    """Every engine and speed history, as a VR recording at 50 kHz (edges to 3 us) and as an edge
+    log with a 1 us timer and three bounces (to the tick); the VR amplitude follows the speed."""
+    motion = request.getfixturevalue(which)
+    rec = raw_recording(motion, CrankWheel.parse("60-2"), kind, sample_rate=1e6 if kind == "edges" else 50e3,
+                        noise=0.005, seed=20)
+    out = decode(_record(rec, kind), "60-2")
+    _check_round_trip(out, rec, 1.01e-6 if kind == "edges" else 3e-6)
+    d = out.diagnostics
+    assert d["edges_rejected"]["count"] == (3 if kind == "edges" else 0) and d["edges_inserted"]["count"] == 0
+    if kind == "analog" and which in ("run_up", "coast_down"):
+        # the amplitude range (over all edges, the trace starts at the first whole revolution) spans the speed's
+        assert d["amplitude_max"] / d["amplitude_min"] > 0.9 * d["speed_max_rad_s"] / d["speed_min_rad_s"] > 1.1
 
 
 def test_multi_gap_wheel_36_2_1(rigid):
@@ -247,7 +265,7 @@ def _csv(t, x) -> str:
     return "time_s,crank_V\n" + "\n".join(f"{a:.9f},{b:.6f}" for a, b in zip(t, x)) + "\n"
 
 
-def test_bad_recordings_exit_2_with_the_problem(tmp_path, rigid):
+def test_bad_recordings_exit_2_with_the_problem(tmp_path, rigid, capsys):
     rec = raw_recording(rigid, CrankWheel.parse("60-2"), "analog", sample_rate=20e3, seed=11)
     t, x = rec["columns"]["time_s"], rec["columns"]["crank_V"]
     back = t.copy()
@@ -267,29 +285,32 @@ def test_bad_recordings_exit_2_with_the_problem(tmp_path, rigid):
     for name, (text, expect) in cases.items():
         with pytest.raises(InputError, match=expect):
             decode(_bad(tmp_path, name, text), "60-2")
-    # on the command line: exit 2, one line, nothing written
-    for name, expect in (("clipped.csv", "clipped: "), ("wheel.txt", "looks like 36-1")):
+    # on the command line: exit 2, one line naming the flag, nothing written
+    for name, expect in (("clipped.csv", "--channel crank_V: clipped: "), ("wheel.txt", "looks like 36-1"),
+                         ("backwards.csv", "data row 501")):
         out = tmp_path / f"{name}.trace.csv"
-        res = run_cli(["decode", str(tmp_path / name), "--wheel", "60-2", "--out", str(out), "--json", str(out) + ".json"])
-        assert res.returncode == 2, (name, res.stderr)
-        one_line(res.stderr, expect)
+        code = main(["decode", str(tmp_path / name), "--wheel", "60-2", "--out", str(out), "--json", str(out) + ".json"])
+        assert code == 2, name
+        one_line(capsys.readouterr().err, expect)
         assert not out.exists() and not Path(str(out) + ".json").exists()
+    res = run_cli(["decode", str(tmp_path / "flat.csv"), "--out", str(tmp_path / "flat.trace.csv")])  # the console script
+    assert res.returncode == 2
+    one_line(res.stderr, "flat")
 
 
-def test_cli_decode_writes_trace_json_and_plot(tmp_path, rigid):
+def test_cli_decode_writes_trace_json_and_plot(tmp_path, rigid, capsys):
     rec = raw_recording(rigid, CrankWheel.parse("60-2"), "edges", sample_rate=1e6, cam_deg=90.0, bounces=2, seed=12)
     path = tmp_path / "log.csv"
     write_csv(path, rec["columns"])
     out, diag, png = tmp_path / "trace.csv", tmp_path / "diag.json", tmp_path / "diag.png"
-    res = run_cli(["decode", str(path), "--wheel", "60-2", "--out", str(out), "--cam-channel", "3",
-                   "--json", str(diag), "--plot", str(png)])
-    assert res.returncode == 0, res.stderr
+    assert main(["decode", str(path), "--wheel", "60-2", "--out", str(out), "--cam-channel", "3",
+                 "--json", str(diag), "--plot", str(png)]) == 0
     trace = read_trace(out)
     summary = json.loads(diag.read_text())
     assert summary["format"] == "edges" and summary["edges_rejected"]["count"] == 2
     assert trace.phase_known and trace.crank_angle_deg.size == summary["rows"] == 5 * 58 + 1
     assert png.stat().st_size > 10_000
-    stdout = json.loads(res.stdout)
+    stdout = json.loads(capsys.readouterr().out)
     assert stdout["revolutions"] == 5
 
 
