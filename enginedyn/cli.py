@@ -10,13 +10,36 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 from pathlib import Path
 from typing import Sequence
 
 from .errors import ConfigError, ConvergenceError, InputError, ModelError, SolverError
+from .sensors import DEFAULT_NOISE_REL, DEFAULT_TOOTH_ERROR_DEG
 
 EXIT_OK, EXIT_INPUT, EXIT_SOLVER = 0, 2, 3
+
+#: Library arguments as the command line spells them: an error of the library that starts with an
+#: argument's name (``jobs: ...``) is reported with its flag (``--jobs: ...``).
+FLAGS = {"param": "--param", "start/stop": "--start/--stop", "resume": "--resume", "cycles": "--cycles",
+         "noise_rel": "--noise-rel", "tooth_error_deg": "--tooth-error-deg", "wheel": "--teeth", "jobs": "--jobs",
+         "override": "--set", "only": "--only", "keys": "--params", "sensitivity_keys": "--sensitivity-params",
+         "outputs": "--outputs"}
+FLAGS |= {"wheel": "--wheel", "tdc_offset_deg": "--tdc-offset-deg", "cam_deg": "--cam-deg", "channel": "--channel",
+          "time_channel": "--time-channel", "cam_channel": "--cam-channel", "edge": "--edge", "format": "--format",
+          "sample_rate": "--sample-rate", "speed_kind": "--speed-kind", "max_repairs": "--max-repairs",
+          "raw": "--raw", "history": "--duration"}  # decode and trace --raw
+
+
+def as_flags(message: str) -> str:
+    """A library message with the Python argument it starts with (or that follows a file name
+    and a colon) named as the command-line flag."""
+    for name, flag in FLAGS.items():
+        new, count = re.subn(rf"(^|: ){re.escape(name)}(?=[: ])", lambda m: m.group(1) + flag, message, count=1)
+        if count:
+            return new
+    return message
 
 
 class _Parser(argparse.ArgumentParser):
@@ -111,11 +134,13 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(p)
     p.add_argument("--out", required=True, metavar="F", help="trace file to write: CSV, or MDF4 for .mf4")
     p.add_argument("--cycles", type=int, default=4, metavar="N", help="engine cycles (default 4)")
-    p.add_argument("--noise-rel", type=float, default=1e-3, metavar="R", help="relative white speed noise (default 0.001)")
+    p.add_argument("--noise-rel", type=float, default=DEFAULT_NOISE_REL, metavar="R",
+                   help=f"relative white speed noise (default {DEFAULT_NOISE_REL:g})")
     p.add_argument("--teeth", "--wheel", dest="teeth", default=None, metavar="N-M",
                    help="crank wheel: positions-missing such as 60-2, 36-2-1, or tooth angles (default sensor.wheel, 60-2)")
     p.add_argument("--tooth-error-deg", type=float, default=None, metavar="E",
-                   help="standard deviation of the tooth edge positions [deg] (default sensor.tooth_error_deg, 0.05)")
+                   help="standard deviation of the tooth edge positions [deg] "
+                   f"(default sensor.tooth_error_deg, {DEFAULT_TOOTH_ERROR_DEG:g})")
     p.add_argument("--seed", type=int, default=None, metavar="S", help="random seed (default: fresh)")
     p.add_argument("--raw", choices=("analog", "hall", "edges"), default=None,
                    help="write what a sensor and DAQ record instead of the trace: VR voltage (analog), Hall voltage, "
@@ -138,7 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="F", help="measured vs fitted speed and the levels, to this PNG/PDF/SVG (one trace)")
     p.add_argument("--tooth-error-deg", type=float, default=None, metavar="E",
                    help="standard deviation of the crank wheel's edge positions [deg], 0 for an ideal encoder "
-                   "(default sensor.tooth_error_deg, 0.05)")
+                        f"(default sensor.tooth_error_deg, {DEFAULT_TOOTH_ERROR_DEG:g})")
     p.add_argument("--speed-kind", choices=("mean", "instantaneous"), default=None,
                    help="what the trace's speeds are: the mean since the previous row, or instantaneous samples "
                    "(default: as the trace declares, else mean)")
@@ -252,13 +277,13 @@ def _cmd_simulate(args) -> int:
     except ConvergenceError as exc:
         result, code = exc.result, EXIT_SOLVER
         print(f"enginedyn simulate: {exc}", file=sys.stderr)
-    summary = dict(result.summary)
+    summary = result.summary()
     if args.out or args.json_out:
         directory = Path(args.out) if args.out else Path(args.json_out).with_suffix("").with_name(Path(args.json_out).stem + "_histories")
-        paths = result.save(directory, json_path=args.json_out)
-        summary["histories"] = {"csv": str(paths["csv"]), "npz": str(paths["npz"])}
-    if result.summary.get("stalled"):
-        print(f"enginedyn simulate: warning: {result.summary['message']}", file=sys.stderr)
+        written = json.loads(result.save(directory, json_path=args.json_out).read_text())["histories"]
+        summary["histories"] = {"csv": written["csv"], "npz": written["npz"]}
+    if summary.get("stalled"):
+        print(f"enginedyn simulate: warning: {summary['message']}", file=sys.stderr)
     sys.stdout.write(json.dumps(to_jsonable(summary), indent=2) + "\n")
     return code
 
@@ -290,8 +315,7 @@ def _cmd_steady(args) -> int:
         print(f"enginedyn steady: {exc}; the unconverged result is marked converged: false", file=sys.stderr)
     summary = orbit.summary()
     if args.json_out:
-        paths = orbit.save(args.json_out)
-        summary["waveforms"] = {"csv": str(paths["csv"]), "npz": str(paths["npz"])}
+        summary["waveforms"] = json.loads(orbit.save(args.json_out).read_text())["waveforms"]
     if args.plot:
         from .plotting import plot_steady_state
 
@@ -329,17 +353,21 @@ def _cmd_sweep(args) -> int:
     branch = continuation(config, args.param, start, stop, max_points=args.max_points, ds_max=args.ds_max,
                           checkpoint=args.json_out,
                           resume=args.resume, progress=False if args.no_progress else None,
-                          sensitivity_outputs=args.sensitivity, sensitivity_params=args.sensitivity_params)
+                          sensitivity_outputs=args.sensitivity, sensitivity_keys=args.sensitivity_params,
+                          on_failure="ignore")
+    code = EXIT_OK if branch.points else EXIT_SOLVER
+    if not branch.points:
+        print(f"enginedyn sweep: {branch.end}", file=sys.stderr)
     if args.json_out or args.csv:
         branch.save(args.json_out or Path(args.csv).with_suffix(".json"), args.csv)
-    if args.plot:
+    if args.plot and branch.points:
         from .plotting import plot_branch
 
         plot_branch(branch, path=args.plot)
     summary = branch.summary()
     sys.stdout.write(json.dumps(to_jsonable({k: v for k, v in summary.items() if k != "points"} |
                                             {"n_points": len(branch.points)}), indent=2) + "\n")
-    return EXIT_OK
+    return code
 
 
 def _cmd_sensitivity(args) -> int:
@@ -350,7 +378,7 @@ def _cmd_sensitivity(args) -> int:
         raise InputError(f"--top: need at least 1, got {args.top}")
     code = EXIT_OK
     try:
-        result = sensitivity(config, outputs=args.outputs, params=args.params)
+        result = sensitivity(config, outputs=args.outputs, keys=args.params)
     except ConvergenceError as exc:
         if exc.result is None:
             raise
@@ -424,7 +452,7 @@ def _cmd_trace(args) -> int:
 
     config = _load(args)
     wheel = CrankWheel.parse(_sensor_setting(config, args.teeth, "wheel", "60-2"))
-    tooth_error_deg = _sensor_setting(config, args.tooth_error_deg, "tooth_error_deg", 0.05)
+    tooth_error_deg = _sensor_setting(config, args.tooth_error_deg, "tooth_error_deg", DEFAULT_TOOTH_ERROR_DEG)
     if args.raw:
         return _trace_raw(args, config, wheel, tooth_error_deg)
     from .models import build_model
@@ -530,7 +558,7 @@ def _cmd_identify(args) -> int:
     from .solvers.identify import identify_misfire
 
     trace = read_trace(args.trace, speed_kind=args.speed_kind)
-    tooth_error_deg = _sensor_setting(config, args.tooth_error_deg, "tooth_error_deg", 0.05)
+    tooth_error_deg = _sensor_setting(config, args.tooth_error_deg, "tooth_error_deg", DEFAULT_TOOTH_ERROR_DEG)
     from .models import build_model
 
     model = build_model(config)
@@ -565,16 +593,15 @@ def _identify_batch(config, args) -> int:
     if args.speed_kind is not None:
         raise InputError("--speed-kind is for one trace; a batch reads what each trace declares")
     report = identify_batch(config, args.trace, out=args.out, jobs=args.jobs, resume=args.resume,
-                            tooth_error_deg=_sensor_setting(config, args.tooth_error_deg, "tooth_error_deg", 0.05),
+                            tooth_error_deg=_sensor_setting(config, args.tooth_error_deg, "tooth_error_deg",
+                                                            DEFAULT_TOOTH_ERROR_DEG),
                             progress=False if args.no_progress else None)
-    sys.stdout.write(json.dumps({"traces": report.total, "fitted": report.fitted, "kept_from_earlier_run": report.skipped,
-                                 "bad_input": report.bad_input, "failed": report.failed,
-                                 "summary": str(report.summary)}, indent=2) + "\n")
+    sys.stdout.write(json.dumps(report.summary(), indent=2) + "\n")
     if report.failed:
-        print(f"enginedyn identify: {report.failed} fit(s) failed; see {report.summary}", file=sys.stderr)
+        print(f"enginedyn identify: {report.failed} fit(s) failed; see {report.summary_csv}", file=sys.stderr)
         return EXIT_SOLVER
     if report.bad_input:
-        print(f"enginedyn identify: {report.bad_input} bad trace(s); see {report.summary}", file=sys.stderr)
+        print(f"enginedyn identify: {report.bad_input} bad trace(s); see {report.summary_csv}", file=sys.stderr)
         return EXIT_INPUT
     return EXIT_OK
 
@@ -589,24 +616,6 @@ def _cmd_figures(args) -> int:
 _COMMANDS = {"validate": _cmd_validate, "schema": _cmd_schema, "configs": _cmd_configs, "simulate": _cmd_simulate, "steady": _cmd_steady,
              "sweep": _cmd_sweep, "sensitivity": _cmd_sensitivity, "modes": _cmd_modes, "trace": _cmd_trace,
              "identify": _cmd_identify, "figures": _cmd_figures, "decode": _cmd_decode}
-
-
-# library messages start with the Python argument they are about; the command line names its flag
-FLAGS = {"param": "--param", "start/stop": "--start/--stop", "resume": "--resume", "cycles": "--cycles",
-         "noise_rel": "--noise-rel", "tooth_error_deg": "--tooth-error-deg", "wheel": "--teeth", "jobs": "--jobs",
-         "override": "--set", "only": "--only"}
-FLAGS |= {"wheel": "--wheel", "tdc_offset_deg": "--tdc-offset-deg", "cam_deg": "--cam-deg", "channel": "--channel",
-          "time_channel": "--time-channel", "cam_channel": "--cam-channel", "edge": "--edge", "format": "--format",
-          "sample_rate": "--sample-rate", "speed_kind": "--speed-kind", "max_repairs": "--max-repairs",
-          "raw": "--raw", "history": "--duration"}
-
-
-def as_flags(message: str) -> str:
-    """A library message with its leading Python argument named as the command-line flag."""
-    for name, flag in FLAGS.items():
-        if message.startswith((f"{name}:", f"{name} ")):
-            return flag + message[len(name):]
-    return message
 
 
 def main(argv: Sequence[str] | None = None) -> int:

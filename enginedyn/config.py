@@ -351,18 +351,18 @@ def apply_overrides(raw: Any, overrides: Mapping[str, Any]) -> dict:
     for key, value in overrides.items():
         parts = key.split(".")
         if not key or any(p == "" for p in parts):
-            raise ConfigError(f"--set {key!r}: not a dotted key")
+            raise ConfigError(f"override {key!r}: not a dotted key")
         node: Any = data
         for depth, part in enumerate(parts):
             last = depth == len(parts) - 1
             where = ".".join(parts[: depth + 1])
             if isinstance(node, list):
                 if not part.isdigit() or not 1 <= int(part) <= len(node):
-                    raise ConfigError(f"--set {key}: {where!r} is not an element 1..{len(node)} of the list")
+                    raise ConfigError(f"override {key}: {where!r} is not an element 1..{len(node)} of the list")
                 index = int(part) - 1
                 if last:
                     if value is None:
-                        raise ConfigError(f"--set {key}: cannot remove a list element")
+                        raise ConfigError(f"override {key}: cannot remove a list element")
                     node[index] = value
                 else:
                     node = node[index]
@@ -377,7 +377,7 @@ def apply_overrides(raw: Any, overrides: Mapping[str, Any]) -> dict:
                         node[part] = {}
                     node = node[part]
             else:
-                raise ConfigError(f"--set {key}: {'.'.join(parts[:depth])!r} is a value, not a section")
+                raise ConfigError(f"override {key}: {'.'.join(parts[:depth])!r} is a value, not a section")
     return data
 
 
@@ -387,8 +387,8 @@ def parse_set_arguments(items: Sequence[str]) -> dict[str, Any]:
     for item in items:
         key, sep, text = item.partition("=")
         if not sep or not key.strip():
-            raise ConfigError(f"--set {item!r}: expected KEY=VALUE")
-        out[key.strip()] = parse_yaml(text, source=f"--set {key.strip()}") if text.strip() else ""
+            raise ConfigError(f"override {item!r}: expected KEY=VALUE")
+        out[key.strip()] = parse_yaml(text, source=f"override {key.strip()}") if text.strip() else ""
     return out
 
 

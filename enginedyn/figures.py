@@ -67,9 +67,9 @@ def _subplots(*args, **kwargs):
 
 def _save(fig, path: Path) -> Path:
     """Write ``fig`` to ``path`` atomically and close it."""
-    from .plotting import _finish
+    from .plotting import finish_figure
 
-    _finish(fig, path, created=True)
+    finish_figure(fig, path, created=True)
     return path
 
 
@@ -564,7 +564,7 @@ def parameter_study_figure(out: Path, panels: Sequence[str] = ("a", "b", "c", "d
         for i, value in enumerate(values):
             config = _config(config_name, {key: value}, fast)
             branch = continuation(config, P_EFF, *p_range, max_points=max_points, progress=False,
-                                  sensitivity_outputs="mean_speed", sensitivity_params=[key])
+                                  sensitivity_outputs="mean_speed", sensitivity_keys=[key])
             cols = branch.columns()
             branch.save(out / f"fig9{panel}_{i + 1}.json", out / f"fig9{panel}_{i + 1}.csv")
             files.append(out / f"fig9{panel}_{i + 1}.csv")
@@ -770,7 +770,7 @@ def select_figures(only: str | Sequence[str] | None) -> list[str]:
     names = [n.strip() for n in (only.split(",") if isinstance(only, str) else only) if n.strip()]
     bad = [n for n in names if n not in FIGURES]
     if bad or not names:
-        raise InputError(f"--only {','.join(bad) or repr(only)}: unknown figure; valid names: {', '.join(FIGURES)}")
+        raise InputError(f"only {','.join(bad) or repr(only)}: unknown figure; valid names: {', '.join(FIGURES)}")
     return [n for n in FIGURES if n in names]
 
 

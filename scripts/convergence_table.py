@@ -25,7 +25,7 @@ def table(name: str, follow_kinks: bool = True) -> None:
     for k in INTERVALS:
         errors = []
         for d in (3, 4, 5):
-            orbit = enginedyn.steady_state(model, intervals=k, degree=d, follow_kinks=follow_kinks, raise_on_failure=False)
+            orbit = enginedyn.steady_state(model, intervals=k, degree=d, follow_kinks=follow_kinks, on_failure="ignore")
             errors.append(abs(orbit.mean_speed - ref) / ref if orbit.converged else float("nan"))
         print(f"| {k} | " + " | ".join(f"{e:.1e}" for e in errors) + " |")
 

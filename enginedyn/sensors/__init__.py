@@ -5,7 +5,7 @@ of a sampled channel; :mod:`.raw_io` reading raw recordings; :mod:`.decode` edge
 trace; :mod:`.synthetic` raw recordings as a sensor and DAQ give them (docs/decode.md).
 """
 
-from .trace import synthetic_trace
+from .trace import DEFAULT_NOISE_REL, DEFAULT_TOOTH_ERROR_DEG, synthetic_trace
 from .wheel import CrankWheel
 
-__all__ = ["CrankWheel", "synthetic_trace"]
+__all__ = ["DEFAULT_NOISE_REL", "DEFAULT_TOOTH_ERROR_DEG", "CrankWheel", "synthetic_trace"]

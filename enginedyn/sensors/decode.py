@@ -49,7 +49,12 @@ class Decoded:
     dropped: list = field(default_factory=list)  # [(start, end)] of dropped revolutions [s]
 
     def save(self, path: str | Path) -> Path:
+        """Write the trace (CSV, or MDF4 for ``.mf4``), atomically; returns the path."""
         return self.trace.save(path)
+
+    def summary(self) -> dict:
+        """The diagnostics."""
+        return self.diagnostics
 
 
 def _local_period(dt: np.ndarray) -> np.ndarray:
@@ -181,7 +186,7 @@ def decode_edges(times, wheel: str | CrankWheel = "60-2", *, tdc_offset_deg: flo
     if t_all.size < 8:
         raise InputError(f"{source}: {t_all.size} edges; too few for a crank wheel")
     if not np.all(np.isfinite(t_all)):
-        raise InputError(f"{source}: edge time not finite at row {int(np.flatnonzero(~np.isfinite(t_all))[0]) + 1}")
+        raise InputError(f"{source}: an edge time is not finite at row {int(np.flatnonzero(~np.isfinite(t_all))[0]) + 1}")
     check_time(t_all, "edge times", source, strict=False)
     if max_repairs < 0:
         raise InputError(f"max_repairs: must not be negative, got {max_repairs}")
@@ -348,12 +353,36 @@ def decode_edges(times, wheel: str | CrankWheel = "60-2", *, tdc_offset_deg: flo
 def decode(recording, wheel: str | CrankWheel = "60-2", *, fmt: str | None = None, channel=None, time_channel=None,
            edge: str = "rising", tdc_offset_deg: float = 0.0, cam_channel=None, cam_deg: float | None = None,
            hysteresis: float = HYSTERESIS, max_repairs: int = 2) -> Decoded:
-    """Decode a raw crank-sensor recording (a path or :class:`RawRecording`) into a speed trace.
+    """Decode a raw crank-sensor recording into a speed trace (docs/decode.md).
 
-    ``fmt`` forces ``analog``/``edges``/``times`` (default: detected); ``channel``,
-    ``time_channel``, ``cam_channel``: column numbers (from 1) or header names (time: the first
-    column; channel: the first other one); ``edge``: ``rising`` or ``falling``; the rest as
-    :func:`decode_edges`. Returns the trace, diagnostics and the repaired places.
+    Parameters
+    ----------
+    recording : str, Path or RawRecording
+        Delimited text or MDF4: sampled voltages, a logic analyser's edge log, or edge times.
+    wheel : str or CrankWheel
+        ``"60-2"``, ``"36-2-1"``, tooth angles ``"0,6,12,..."`` [deg], or ``"auto"``.
+    fmt : str, optional
+        ``analog``, ``edges`` or ``times``: forces the kind (default: detected from the content).
+    channel, time_channel, cam_channel : int or str, optional
+        Column numbers (from 1, as in the file) or header names; default time: the first
+        column, channel: the first other one, cam: none.
+    edge : str
+        ``rising`` or ``falling``: the crossing that marks a tooth.
+    tdc_offset_deg : float
+        Crank angle of cylinder 1's firing TDC after tooth 0 (the first edge after the gap) [deg].
+    cam_deg : float, optional
+        Angle of the 720 deg cycle, from cylinder 1's firing TDC, at which the cam signal rises
+        [deg]; default: somewhere in 0-360.
+    hysteresis : float
+        Band half-width of the analog edge detection, a share of the local half amplitude.
+    max_repairs : int
+        A revolution with more inserted or removed edges is dropped.
+
+    Returns
+    -------
+    Decoded
+        ``trace`` (phase known with a cam channel), ``diagnostics`` (JSON-ready), the edge
+        times and the repaired places [s]. :class:`InputError` names any problem of the recording.
     """
     rec = recording if isinstance(recording, RawRecording) else read_raw(recording, fmt, time_channel=time_channel,
                                                                           channel=channel)
@@ -395,11 +424,12 @@ def decode(recording, wheel: str | CrankWheel = "60-2", *, fmt: str | None = Non
                    removed=result.removed, inserted=result.inserted, dropped=result.dropped)
 
 
-def plot_decoded(result: Decoded, *, path: str | Path | None = None):
-    """Speed [rad/s] against time [s], with rejected, removed and inserted edges and dropped revolutions marked."""
-    from ..plotting import _axes, _finish
+def plot_decoded(result: Decoded, *, ax=None, path: str | Path | None = None):
+    """Speed [rad/s] against time [s], with rejected, removed and inserted edges and dropped
+    revolutions marked, into ``ax`` (default: a new figure), written to ``path`` if given."""
+    from ..plotting import _axes, finish_figure
 
-    fig, (ax,), created = _axes(None, 1, figsize=(9, 4))
+    fig, (ax,), created = _axes(ax, 1, figsize=(9, 4))
     tr = result.trace
     ax.plot(tr.time_s[1:], tr.speed_rad_s[1:], "-", lw=0.7, color="C0", label="speed (mean since the previous edge)")
     speed_at = lambda x: np.interp(x, tr.time_s, tr.speed_rad_s)  # noqa: E731
@@ -415,4 +445,4 @@ def plot_decoded(result: Decoded, *, path: str | Path | None = None):
     ax.set_title(f"{Path(str(d.get('source', ''))).name}: wheel {d['wheel']}, {d['revolutions']} revolutions, "
                  f"phase {'known' if d['phase_known'] else 'unknown'}", fontsize=9)
     ax.legend(fontsize=7, loc="best")
-    return _finish(fig, path, created)
+    return finish_figure(fig, path, created)

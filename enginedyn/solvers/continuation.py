@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
 from ..config import Config
-from ..errors import ConvergenceError, InputError
+from ..errors import InputError, apply_failure_policy, check_failure_policy
 from ..models import EngineModel, build_model
 from ..results import Branch, PeriodicOrbit, SimulationResult, SpecialPoint
 from . import periodic
@@ -39,6 +40,7 @@ def continuation(
     start: float,
     stop: float,
     *,
+    parameters: dict[str, float] | None = None,
     max_points: int = 200,
     ds: float | None = None,
     ds_min: float | None = None,
@@ -49,7 +51,8 @@ def continuation(
     resume: bool = False,
     progress: bool | None = None,
     sensitivity_outputs: Sequence[str] | str | None = None,
-    sensitivity_params: Sequence[str] | str = "all",
+    sensitivity_keys: Sequence[str] | str = "all",
+    on_failure: str = "raise",
 ) -> Branch:
     """Trace the branch of periodic steady states from ``param = start`` towards ``stop``.
 
@@ -62,6 +65,9 @@ def continuation(
         ``operating_point.mean_effective_pressure`` or ``crankshaft.output_stiffness``.
     start, stop
         Parameter range [SI units of the key].
+    parameters
+        ``{dotted key: value}`` replacing entries of the parameter vector for the whole branch
+        (no rebuild); ``param`` itself runs from ``start`` to ``stop``.
     max_points
         Upper bound on the number of branch points.
     ds, ds_min, ds_max
@@ -75,10 +81,16 @@ def continuation(
     checkpoint, resume
         Write the branch after every point to ``checkpoint`` (JSON + NPZ, atomic); with
         ``resume`` continue from it instead of starting again.
-    sensitivity_outputs, sensitivity_params
+    progress
+        Show a progress bar (default: when the output is a terminal).
+    sensitivity_outputs, sensitivity_keys
         With outputs (e.g. ``"mean_speed"``), every point also holds ``sensitivity``
-        {output: {key: d output / d key}} for the parameters ``sensitivity_params``
+        {output: {key: d output / d key}} for the parameters ``sensitivity_keys``
         (see :func:`enginedyn.sensitivity`; derivatives for an increase of the key).
+    on_failure
+        When there is no steady state at ``start`` to begin from: ``"raise"``
+        :class:`ConvergenceError`, ``"warn"`` or ``"ignore"``, then return the empty branch
+        (its ``end`` says why).
 
     Returns
     -------
@@ -88,7 +100,10 @@ def continuation(
     """
     from tqdm import tqdm
 
+    check_failure_policy(on_failure)
     model = config if isinstance(config, EngineModel) else build_model(config)
+    if parameters:
+        model = replace(model, p0=model.parameters(parameters))
     if param not in model.parameter_names:
         raise InputError(f"param {param!r}: not a numeric parameter of this model; one of: {', '.join(model.parameter_names)}")
     if not (math.isfinite(start) and math.isfinite(stop)) or start == stop:
@@ -99,12 +114,12 @@ def continuation(
     tracer = Tracer(model, param, start, stop)
     if sensitivity_outputs:  # validate the selection before the first solve
         sensitivity_outputs = select(sensitivity_outputs, OUTPUTS, "outputs")
-        sensitivity_params = select(sensitivity_params, model.parameter_names, "params")
+        sensitivity_keys = select(sensitivity_keys, model.parameter_names, "sensitivity_keys")
 
     def record(orbit: PeriodicOrbit, value: float) -> None:
         extra = {}
         if sensitivity_outputs:
-            sens = sensitivity(model, orbit=orbit, outputs=sensitivity_outputs, params=sensitivity_params,
+            sens = sensitivity(model, orbit=orbit, outputs=sensitivity_outputs, keys=sensitivity_keys,
                                parameters=orbit.parameters)
             extra["sensitivity"] = sens.derivatives
         branch.add_point(orbit, value, extra)
@@ -115,7 +130,11 @@ def continuation(
     if resume and checkpoint is not None and Path(checkpoint).exists():
         branch, points, control.step = load_checkpoint(checkpoint, tracer, control.step)
     if not points:
-        points = _first_points(tracer, guess, control.step, record)
+        first = periodic.steady_state(model, parameters={param: start}, guess=guess, on_failure="ignore")
+        if not first.converged:
+            branch.end = f"no steady state at {param} = {start:g} to start the branch from ({first.status})"
+            return apply_failure_policy(branch, on_failure, branch.end)
+        points = _first_points(tracer, first, control.step, record)
         save_checkpoint(checkpoint, branch, points, tracer, control.step)
     bar = tqdm(total=max_points, initial=len(branch.points), desc="sweep", unit="pt",
                disable=(None if progress is None else not progress), leave=False)
@@ -138,7 +157,7 @@ def continuation(
             if exact:
                 continue
             if c.u > 1.0:  # passed the end: land exactly on stop
-                end = periodic.steady_state(model, parameters={param: stop}, guess=b.orbit, raise_on_failure=False)
+                end = periodic.steady_state(model, parameters={param: stop}, guess=b.orbit, on_failure="ignore")
                 if end.converged:
                     c = tracer.point_from_orbit(end, 1.0)
             special.check(a, b, c, tangent, len(points))
@@ -162,15 +181,10 @@ def continuation(
     return branch
 
 
-def _first_points(tracer: Tracer, guess, ds: float, record) -> list[Point]:
+def _first_points(tracer: Tracer, first: PeriodicOrbit, ds: float, record) -> list[Point]:
     """The steady state at the start and the next point along the branch's own tangent there (a
     steady solve at the next parameter value may land on a neighbouring branch where branches
     lie close)."""
-    first = periodic.steady_state(tracer.model, parameters={tracer.key: tracer.start}, guess=guess,
-                                  raise_on_failure=False)
-    if not first.converged:
-        raise ConvergenceError(f"no steady state at {tracer.key} = {tracer.start:g} to start the branch from "
-                               f"({first.status})", None)
     points = [tracer.point_from_orbit(first, 0.0)]
     record(first, tracer.start)
     result = tracer.step(points[0], tracer.tangent(points[0]), ds / 2)

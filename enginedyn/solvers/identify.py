@@ -21,17 +21,18 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
 
 from ..config import Config
-from ..errors import ConvergenceError, InputError
+from ..errors import ConvergenceError, InputError, apply_failure_policy, check_failure_policy
 from ..io.traces import Trace
 from ..models import EngineModel, build_model
 from ..physics.cycle import CYCLE_DEG
 from ..results import MisfireEstimate
+from ..sensors.trace import DEFAULT_TOOTH_ERROR_DEG
 from . import periodic
 from .layout import VectorLayout
 from .orbit import time_matrices
@@ -261,7 +262,7 @@ def _fresh_start(model: EngineModel, solver: periodic.SteadySolver, pmap: _Param
     n = model.cylinders
     theta0 = np.append(np.full(n, 0.02), _balancing_load(model, pmap, data, 0.02))
     start = periodic.steady_state(model, parameters=dict(zip(model.parameter_names, pmap.parameters(theta0))),
-                                  raise_on_failure=False)
+                                  on_failure="ignore")
     if not start.converged:
         raise ConvergenceError(f"identify: no steady state to start the fit from ({start.status})", None)
     mesh = np.asarray(start.mesh)
@@ -317,35 +318,61 @@ def identify_misfire(
     config: Config | EngineModel,
     trace: Trace,
     *,
-    tooth_error_deg: float = 0.0,
+    parameters: dict[str, float] | None = None,
+    tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG,
     noise_std: float | None = None,
     guess: MisfireEstimate | None = None,
+    on_failure: str = "raise",
 ) -> MisfireEstimate:
-    """Fit the misfire level of every cylinder and the constant load torque to a speed trace
-    (arguments and result: :func:`_identify_misfire`).
+    """Fit the misfire level of every cylinder and the constant load torque to a speed trace.
 
     A trace of unknown phase (``trace.phase_known`` false: which revolution holds cylinder 1's
-    firing is not known, e.g. decoded without a cam) is fitted as given and shifted by 360 deg;
-    the better fit (smaller residual RMS) is kept and a warning gives both residuals and their
-    ratio.
+    firing is not known, e.g. decoded without a cam signal) is fitted as given and shifted by
+    360 deg; the better fit (smaller residual RMS) is kept and a warning gives both residuals,
+    their ratio and, when they fit alike, the cylinders whose levels may be swapped.
+
+    Parameters
+    ----------
+    config
+        Validated config or built model: p_eff and every other parameter are taken from it
+        (its misfire levels and load torque only start the fit).
+    trace
+        A validated :class:`enginedyn.io.traces.Trace` of the flywheel speed; its ``speed_kind``
+        says whether a row is the mean speed since the previous row (default) or the speed at
+        the row's angle (``instantaneous``: an encoder, no tooth errors fitted).
+    parameters
+        ``{dotted key: value}`` replacing entries of the parameter vector (no rebuild).
+    tooth_error_deg
+        Standard deviation of the crank-wheel edge positions [deg] (0: an ideal wheel or encoder).
+    noise_std
+        Speed noise standard deviation [rad/s]; default: estimated from the scatter between
+        cycles (needs two or more cycles), else from the residuals.
+    guess
+        A previous estimate of this model on a trace of the same layout (edges, tooth-error
+        setting): its solution starts the fit (a few iterations instead of a steady solve and a
+        full fit); ignored when it does not match. Default: a fresh start.
+    on_failure
+        When IPOPT does not converge: ``"raise"`` :class:`ConvergenceError` (with ``.result``),
+        ``"warn"`` or ``"ignore"``, then return the estimate marked ``converged=False``.
+
+    Returns
+    -------
+    MisfireEstimate
+        Levels, 95 % intervals, load torque [N m], residual RMS [rad/s], warnings.
     """
+    kwargs = dict(parameters=parameters, tooth_error_deg=tooth_error_deg, noise_std=noise_std, guess=guess)
     if getattr(trace, "phase_known", True):
-        return _identify_misfire(config, trace, tooth_error_deg=tooth_error_deg, noise_std=noise_std, guess=guess)
+        return _identify_misfire(config, trace, on_failure=on_failure, **kwargs)
     import dataclasses
 
+    check_failure_policy(on_failure)
     model = config if isinstance(config, EngineModel) else build_model(config)
     fits = []
     for shift in (0.0, 360.0):
         shifted = dataclasses.replace(trace, crank_angle_deg=trace.crank_angle_deg + shift, phase_known=True)
-        try:
-            fits.append((shift, _identify_misfire(model, shifted, tooth_error_deg=tooth_error_deg, noise_std=noise_std,
-                                                  guess=guess), None))
-        except ConvergenceError as exc:
-            if exc.result is None:
-                raise
-            fits.append((shift, exc.result, exc))
-    fits.sort(key=lambda f: (f[2] is not None, f[1].residual_rms))
-    (shift, best, failure), (_, other, _) = fits
+        fits.append((shift, _identify_misfire(model, shifted, on_failure="ignore", **kwargs)))
+    fits.sort(key=lambda f: (not f[1].converged, f[1].residual_rms))
+    (shift, best), (_, other) = fits
     ratio = other.residual_rms / best.residual_rms if best.residual_rms > 0 else math.inf
     note = (f"phase unknown: both phases fitted; kept cylinder 1 firing in the {'second' if shift else 'first'} "
             f"revolution of the trace (crank angle + {shift:g} deg): residual RMS {best.residual_rms:.4g} vs "
@@ -359,8 +386,8 @@ def identify_misfire(
             note += (": cylinders that fire 360 deg apart (" + ", ".join(f"{a} and {b}" for a, b in pairs)
                      + ") look alike in the speed, so their levels may be swapped")
     result = dataclasses.replace(best, warnings=[*best.warnings, note])
-    if failure is not None:
-        raise ConvergenceError(str(failure), result)
+    if not result.converged:
+        return apply_failure_policy(result, on_failure, f"identify: IPOPT {result.status} after {result.iterations} iterations")
     return result
 
 
@@ -368,38 +395,18 @@ def _identify_misfire(
     config: Config | EngineModel,
     trace: Trace,
     *,
-    tooth_error_deg: float = 0.0,
+    parameters: dict[str, float] | None = None,
+    tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG,
     noise_std: float | None = None,
     guess: MisfireEstimate | None = None,
+    on_failure: str = "raise",
 ) -> MisfireEstimate:
-    """Fit the misfire level of every cylinder and the constant load torque to a speed trace of known phase.
-
-    Parameters
-    ----------
-    config
-        Validated config or built model: p_eff and every other parameter are taken from it
-        (its misfire levels and load torque only start the fit).
-    trace
-        A validated :class:`enginedyn.io.traces.Trace` of the flywheel speed; its ``speed_kind``
-        says whether a row is the mean speed since the previous row (default) or the speed at
-        the row's angle (``instantaneous``: an encoder, no tooth errors fitted).
-    tooth_error_deg
-        Standard deviation of the crank-wheel edge positions [deg] (0: an ideal wheel).
-    noise_std
-        Speed noise standard deviation [rad/s]; default: estimated from the scatter between
-        cycles (needs two or more cycles), else from the residuals.
-    guess
-        A previous estimate of this model on a trace of the same layout (edges, tooth-error
-        setting): its solution starts the fit (a few iterations instead of a steady solve and a
-        full fit); ignored when it does not match. Default: a fresh start.
-
-    Returns
-    -------
-    MisfireEstimate
-        Levels, 95 % intervals, load torque [N m], residual RMS [rad/s], warnings.
-    """
+    """:func:`identify_misfire` of a trace of known phase."""
     t0 = time.perf_counter()
+    check_failure_policy(on_failure)
     model = config if isinstance(config, EngineModel) else build_model(config)
+    if parameters:
+        model = replace(model, p0=model.parameters(parameters))
     if tooth_error_deg < 0:
         raise InputError(f"tooth_error_deg: must not be negative, got {tooth_error_deg}")
     data = TraceData.from_trace(trace)
@@ -461,7 +468,7 @@ def _identify_misfire(
         chi = math.sqrt(misfit / sigma**2 / max(data.start.size - nlp.n_theta, 1))
         if chi > 2.0:
             warnings.append(f"the cycle-mean residuals are {chi:.1f}x what the noise between cycles explains: "
-                            "the model does not fit the trace (tooth errors? give --tooth-error-deg; wrong config?)")
+                            "the model does not fit the trace (tooth errors larger than assumed, or the wrong config?)")
     converged = bool(stats["success"])
     result = MisfireEstimate(
         misfire=[float(v) for v in theta[:n]],
@@ -489,12 +496,12 @@ def _identify_misfire(
         if converged else None,
     )
     if not converged:
-        raise ConvergenceError(f"identify: IPOPT {result.status} after {result.iterations} iterations", result)
+        return apply_failure_policy(result, on_failure, f"identify: IPOPT {result.status} after {result.iterations} iterations")
     return result
 
 
 def cramer_rao_bound(config: Config | EngineModel, trace: Trace, misfire, load_torque: float, *,
-                     noise_std: float, tooth_error_deg: float = 0.0) -> np.ndarray:
+                     noise_std: float, tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG) -> np.ndarray:
     """Cramér–Rao bound: the covariance of (m_1..m_N, beta0) at the true values for the trace's
     sampling (its intervals and counts), white noise ``noise_std`` [rad/s] and tooth errors."""
     model = config if isinstance(config, EngineModel) else build_model(config)

@@ -87,7 +87,7 @@ def test_instantaneous_speeds_are_fitted_as_such(tmp_path):
     assert trace.speed_kind == "instantaneous" and path.read_text().startswith("# speed_kind: instantaneous\n")
     fit = identify_misfire(load_config(IDLE), trace)
     assert np.abs(np.array(fit.misfire) - LEVELS).max() < 0.02
-    as_mean = identify_misfire(load_config(IDLE), read_trace(path, speed_kind="mean"))
+    as_mean = identify_misfire(load_config(IDLE), read_trace(path, speed_kind="mean"), tooth_error_deg=0.0)  # an encoder
     assert as_mean.residual_rms > 3 * fit.residual_rms
 
 

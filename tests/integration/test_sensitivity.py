@@ -68,7 +68,7 @@ def test_misfire_of_a_healthy_engine_is_a_one_sided_derivative():
     """The four equal speed peaks of the healthy rigid engine: a misfire of cylinder 1 lowers one
     of them more than the others, so speed_min, speed_max and their difference have a kink at 0."""
     model = build_model(load_config(RIGID))
-    result = sensitivity(model, outputs="speed_min,speed_max,mean_speed", params="operating_point.misfire.1")
+    result = sensitivity(model, outputs="speed_min,speed_max,mean_speed", keys="operating_point.misfire.1")
     key = "operating_point.misfire.1"
     for name in ("speed_min", "speed_max"):
         right, left = result.derivatives[name][key], result.left_derivatives[name][key]
@@ -91,7 +91,7 @@ def test_mean_speed_derivatives_follow_the_drive_ratio():
 def test_bad_selection_is_an_input_error():
     config = load_config(RIGID)
     with pytest.raises(InputError, match="did you mean 'operating_point.mean_effective_pressure'"):
-        sensitivity(config, params="operating_point.mean_effective_presure")
+        sensitivity(config, keys="operating_point.mean_effective_presure")
     with pytest.raises(InputError, match="twist_max needs a flexible model"):
         sensitivity(config, outputs="twist_max")
     with pytest.raises(InputError, match="unknown output 'speed'"):
@@ -142,7 +142,7 @@ def test_branch_points_carry_their_sensitivities(tmp_path):
     assert proc.returncode == 0, proc.stderr
     points = json.loads((tmp_path / "b.json").read_text())["points"]
     point = points[len(points) // 2]
-    direct = sensitivity(load_config(RIGID), outputs="mean_speed", params="load.damping",
+    direct = sensitivity(load_config(RIGID), outputs="mean_speed", keys="load.damping",
                          parameters={"operating_point.mean_effective_pressure": point["value"]})
     assert point["sensitivity"]["mean_speed"]["load.damping"] == pytest.approx(
         direct.derivatives["mean_speed"]["load.damping"], rel=1e-7)
