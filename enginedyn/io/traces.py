@@ -50,10 +50,11 @@ class Trace:
         return cols
 
     def summary(self) -> dict:
-        """Where the trace is from, its rows, the cycles covered and the angle range [deg]."""
+        """Where the trace is from, its rows, the cycles covered, the angle range [deg], whether the
+        phase is known and what its speeds are (``mean`` since the previous row or ``instantaneous``)."""
         return {"source": self.source, "rows": int(self.speed_rad_s.size), "cycles": self.cycles,
                 "crank_angle_deg": [float(self.crank_angle_deg[0]), float(self.crank_angle_deg[-1])],
-                "has_time": self.time_s is not None}
+                "has_time": self.time_s is not None, "phase_known": self.phase_known, "speed_kind": self.speed_kind}
 
     def to_dict(self) -> dict:
         """JSON-ready full content: ``source`` and the columns."""
