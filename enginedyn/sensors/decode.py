@@ -1,7 +1,7 @@
 """Edge times of a crank wheel -> a speed trace (docs/decode.md): gaps, tooth indexing, repair, phase.
 
-Every edge interval is divided by the local tooth period (the median of the 9 intervals around
-it) and rounded: the number of tooth positions it spans (1 for neighbouring teeth, 3 across a
+Every edge interval is divided by the local tooth period (the median of it and the two
+intervals each side) and rounded: the number of tooth positions it spans (1 for neighbouring teeth, 3 across a
 60-2 gap, 2 where an edge is missing). This ratio of successive tooth periods does not care
 whether the engine speeds up or slows down. Counting positions through the recording gives
 every edge a position; the wheel's pattern of present positions is then placed on them where it
@@ -32,7 +32,8 @@ OFF_GRID = 0.2  # an interval this far off a whole number of positions is suspec
 UNRECONCILED = 0.35  # ... and this far off, after repair, drops its revolution
 MIN_REVOLUTIONS = 2
 FIT_SHARE = 0.9  # the wheel's pattern must match this share of the positions covered
-WINDOW = 9  # intervals in the local tooth period
+WINDOW = 5  # intervals in the local tooth period: the interval and two each side (robust to acceleration)
+GLITCH_WINDOW = 9  # ... when rejecting glitches (a bounce burst makes several short intervals)
 MIN_SPEED, MAX_SPEED = 0.3, 3000.0  # rad/s: a mean speed outside is a time column not in seconds
 
 
@@ -57,9 +58,9 @@ class Decoded:
         return self.diagnostics
 
 
-def _local_period(dt: np.ndarray) -> np.ndarray:
-    """Median of the ``WINDOW`` intervals centred on each interval."""
-    w = min(WINDOW, dt.size if dt.size % 2 else dt.size - 1)
+def _local_period(dt: np.ndarray, window: int = WINDOW) -> np.ndarray:
+    """Median of the ``window`` intervals centred on each interval."""
+    w = min(window, dt.size if dt.size % 2 else dt.size - 1)
     if w < 3:
         return np.full(dt.size, np.median(dt))
     half = w // 2
@@ -71,7 +72,7 @@ def _reject_glitches(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if t.size < 3:
         return t, np.empty(0)
     dt = np.diff(t)
-    bad = np.concatenate([[False], dt < GLITCH * _local_period(dt)])
+    bad = np.concatenate([[False], dt < GLITCH * _local_period(dt, GLITCH_WINDOW)])
     return t[~bad], t[bad]
 
 

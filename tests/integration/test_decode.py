@@ -364,3 +364,15 @@ def test_daq_preamble_and_time_not_in_seconds(tmp_path, rigid):
     path.write_text("t\n" + "\n".join(f"{v:.7f}" for v in times[:100]) + "\nx12\n")
     with pytest.raises(InputError, match=r"data row 101 \(line 102\), column 't': not a number"):
         read_raw(path)
+
+
+@pytest.mark.parametrize("name", ["12-1", "36-1"])
+def test_few_teeth_in_a_run_up_with_a_large_ripple(run_up, name):
+    """A 12-1 wheel (30 deg pitch) while the speed ripples by tens of percent at low speed: no edge
+    taken for extra or missing."""
+    rec = raw_recording(run_up, CrankWheel.parse(name), "edges", sample_rate=1e6, bounces=0, seed=21)
+    out = decode(_record(rec, "edges"), name)
+    _check_round_trip(out, rec, 1.01e-6)
+    d = out.diagnostics
+    assert d["edges_inserted"]["count"] == d["edges_removed"]["count"] == 0 and not d["revolutions_dropped"]
+    assert decode(_record(rec, "edges"), "auto").diagnostics["wheel_detected"] == name
