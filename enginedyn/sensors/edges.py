@@ -6,8 +6,9 @@ the local envelope (running maximum and minimum over a few of the slowest tooth 
 centre level and a band of ``hysteresis`` times the half amplitude around it. An edge is armed
 when the signal leaves the band on one side and fires when it leaves it on the other; its time
 is the crossing of the centre level just before, interpolated linearly between the two samples.
-The centre of a VR signal is its mean over whole tooth periods (its DC offset): the mid-point
-of the extremes is off when the amplitude changes with the speed.
+The centre of a VR signal is its mean over whole tooth periods (its DC offset; the median of
+seven periods' means): the mid-point of the extremes is off when the amplitude changes with the
+speed.
 Everything is vectorised (no Python loop over samples).
 """
 
@@ -163,11 +164,13 @@ def analog_edges(time: np.ndarray, x: np.ndarray, *, edge: str = "rising", hyste
     b = np.minimum(fire // block, centre.size - 1)
     if is_two_level(x[:: max(1, x.size // 200_000)]):
         level = centre[b]
-    else:  # a VR signal: its mean over whole tooth periods around the edge (its DC offset)
+    else:  # a VR signal: its mean over whole tooth periods (trigger to trigger) around the edge, its
+        # DC offset; the median of seven such means, so that a glitch's split period does not count
         cs = np.concatenate([[0.0], np.cumsum(x)])
-        k = min(5, fire.size - 1)
-        lo = np.clip(np.arange(fire.size) - k // 2, 0, fire.size - 1 - k)
-        level = (cs[fire[lo + k]] - cs[fire[lo]]) / (fire[lo + k] - fire[lo])
+        means = (cs[fire[1:]] - cs[fire[:-1]]) / np.diff(fire)
+        w = min(7, means.size if means.size % 2 else means.size - 1)
+        padded = np.pad(means, (w // 2, w // 2 + 1), mode="edge")
+        level = np.median(np.lib.stride_tricks.sliding_window_view(padded, w), axis=1)[: fire.size]
     position = _crossings(x, fire, armed, level)
     i = np.floor(position).astype(np.int64)
     times = time[i] + (position - i) * (time[np.minimum(i + 1, time.size - 1)] - time[i])

@@ -376,3 +376,23 @@ def test_few_teeth_in_a_run_up_with_a_large_ripple(run_up, name):
     d = out.diagnostics
     assert d["edges_inserted"]["count"] == d["edges_removed"]["count"] == 0 and not d["revolutions_dropped"]
     assert decode(_record(rec, "edges"), "auto").diagnostics["wheel_detected"] == name
+
+
+def test_vr_spike_glitches_are_removed(rigid):
+    """Two bipolar spikes (ignition interference) between teeth of a VR signal: each makes an
+    extra edge, removed; the other edges stay to 2 us."""
+    rec = raw_recording(rigid, CrankWheel.parse("60-2"), "analog", sample_rate=50e3, seed=22)
+    x = rec["columns"]["crank_V"].copy()
+    t = rec["columns"]["time_s"]
+    truth = rec["edge_times"]
+    spikes = []
+    for i in (80, 200):
+        mid = 0.5 * (truth[i] + truth[i + 1])  # between two teeth
+        j = int(np.searchsorted(t, mid))
+        x[j], x[j + 1] = -3.0, 3.0
+        spikes.append(t[j])
+    cols = dict(rec["columns"], crank_V=x)
+    out = decode(RawRecording(kind="analog", names=list(cols), columns=cols, source="spikes"), "60-2")
+    d = out.diagnostics
+    assert d["edges_removed"]["count"] + d["edges_rejected"]["count"] == 2
+    _check_round_trip(out, rec, 2e-6)
