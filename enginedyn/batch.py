@@ -19,7 +19,7 @@ from typing import Any
 
 from .config import Config
 from .errors import ConvergenceError, InputError, SolverError
-from .sensor import DEFAULT_TOOTH_ERROR_DEG
+from .sensors import DEFAULT_TOOTH_ERROR_DEG
 from .io.files import write_text
 from .results import Result
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,6 +34,8 @@ class Trace:
     speed_rad_s: np.ndarray
     time_s: np.ndarray | None
     source: str = ""
+    phase_known: bool = True  # False: which revolution holds cylinder 1's firing is not known (identify fits both)
+    speed_kind: str = "mean"  # "mean": the mean speed since the previous row; "instantaneous": the speed at the row
 
     @property
     def cycles(self) -> float:
@@ -47,10 +50,11 @@ class Trace:
         return cols
 
     def summary(self) -> dict:
-        """Where the trace is from, its rows, the cycles covered and the angle range [deg]."""
+        """Where the trace is from, its rows, the cycles covered, the angle range [deg], whether the
+        phase is known and what its speeds are (``mean`` since the previous row or ``instantaneous``)."""
         return {"source": self.source, "rows": int(self.speed_rad_s.size), "cycles": self.cycles,
                 "crank_angle_deg": [float(self.crank_angle_deg[0]), float(self.crank_angle_deg[-1])],
-                "has_time": self.time_s is not None}
+                "has_time": self.time_s is not None, "phase_known": self.phase_known, "speed_kind": self.speed_kind}
 
     def to_dict(self) -> dict:
         """JSON-ready full content: ``source`` and the columns."""
@@ -75,7 +79,7 @@ class Trace:
         Path
             The trace file written.
         """
-        return write_trace(path, self.columns())
+        return write_trace(path, self.columns(), phase_known=self.phase_known, speed_kind=self.speed_kind)
 
     @classmethod
     def load(cls, path: str | Path) -> "Trace":
@@ -94,17 +98,24 @@ class Trace:
         return read_trace(path)
 
 
-def write_trace(path: str | Path, columns: dict[str, np.ndarray]) -> Path:
-    """Trace columns to CSV, or to MDF4 (``.mf4``; channels by column name, time as the master)."""
+def write_trace(path: str | Path, columns: dict[str, np.ndarray], *, phase_known: bool = True,
+                speed_kind: str = "mean") -> Path:
+    """Trace columns to CSV, or to MDF4 (``.mf4``; channels by column name, time as the master).
+
+    A trace of unknown phase or of instantaneous speeds says so in ``# key: value`` lines before
+    the CSV header (in the MDF4 file comment)."""
     path = Path(path)
+    meta = _metadata_lines(phase_known, speed_kind)
     if path.suffix.lower() != ".mf4":
-        return write_csv(path, columns)
+        return write_csv(path, columns, comments=meta)
     try:
         from asammdf import MDF, Signal
     except ImportError:
         raise InputError(f"{path}: writing MDF files needs asammdf (pip install 'enginedyn[mdf]')") from None
     time = np.asarray(columns.get("time_s", np.arange(len(columns["speed_rad_s"]), dtype=float)))
     mdf = MDF(version="4.10")
+    if meta:
+        mdf.header.comment = "\n".join(meta)
     mdf.append([Signal(np.asarray(columns[name], dtype=float), time, name=name, unit=unit)
                 for name, unit in (("crank_angle_deg", "deg"), ("speed_rad_s", "rad/s"))])
     written = Path(mdf.save(path.with_name(path.stem + ".tmp.mf4"), overwrite=True))  # asammdf keeps .mf4
@@ -112,14 +123,46 @@ def write_trace(path: str | Path, columns: dict[str, np.ndarray]) -> Path:
     return path
 
 
-def read_trace(path: str | Path) -> Trace:
+SPEED_KINDS = ("mean", "instantaneous")
+
+
+def _metadata_lines(phase_known: bool, speed_kind: str) -> list[str]:
+    if speed_kind not in SPEED_KINDS:
+        raise InputError(f"speed_kind: expected mean or instantaneous, got {speed_kind!r}")
+    return ([] if phase_known else ["phase_known: false"]) + ([] if speed_kind == "mean" else [f"speed_kind: {speed_kind}"])
+
+
+def _parse_metadata(lines: list[str], source: str) -> dict:
+    """``phase_known`` and ``speed_kind`` from ``key: value`` lines (others are ignored)."""
+    meta = {}
+    for line in lines:
+        key, sep, value = line.strip().lstrip("#").partition(":")
+        key, value = key.strip(), value.strip().lower()
+        if not sep or key not in ("phase_known", "speed_kind"):
+            continue
+        if key == "phase_known":
+            if value not in ("true", "false"):
+                raise InputError(f"{source}: phase_known: expected true or false, got {value!r}")
+            meta["phase_known"] = value == "true"
+        else:
+            if value not in SPEED_KINDS:
+                raise InputError(f"{source}: speed_kind: expected mean or instantaneous, got {value!r}")
+            meta["speed_kind"] = value
+    return meta
+
+
+def read_trace(path: str | Path, speed_kind: str | None = None) -> Trace:
     """Read and validate a trace from CSV (header row) or MDF4 (``.mf4``/``.mdf``, channels by name).
 
     Parameters
     ----------
     path : str or Path
         The trace file: columns ``crank_angle_deg`` [deg], ``speed_rad_s`` [rad/s], optionally
-        ``time_s`` [s].
+        ``time_s`` [s]; ``# phase_known: false`` and ``# speed_kind: instantaneous`` lines
+        before the CSV header (the MDF4 file comment) are read.
+    speed_kind : str, optional
+        ``mean`` (the mean speed since the previous row) or ``instantaneous`` (the speed at the
+        row): overrides what the file declares (default: as declared, else mean).
 
     Returns
     -------
@@ -133,13 +176,20 @@ def read_trace(path: str | Path) -> Trace:
         columns = _read_mdf(path)
     else:
         columns = _read_csv(path)
-    return validate_trace(columns, str(path))
+    meta = columns.pop("_meta", {})
+    if speed_kind is not None:
+        if speed_kind not in SPEED_KINDS:
+            raise InputError(f"speed_kind: expected mean or instantaneous, got {speed_kind!r}")
+        meta["speed_kind"] = speed_kind
+    return validate_trace(columns, str(path), **meta)
 
 
 def _read_csv(path: Path) -> dict[str, np.ndarray]:
     try:
         with path.open(newline="") as fh:
-            reader = csv.reader(fh)
+            lines = fh.readlines()
+            comments = [line for line in lines if line.startswith("#")]  # "# key: value" metadata
+            reader = csv.reader(line for line in lines if not line.startswith("#"))
             header = [h.strip() for h in next(reader, [])]
             rows = [row for row in reader if row and any(c.strip() for c in row)]
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
@@ -149,7 +199,10 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
         raise InputError(f"{path}: missing column(s) {', '.join(missing)} (header: {', '.join(header) or 'empty'}); "
                          f"need {', '.join(REQUIRED)} and optionally time_s")
     wanted = [c for c in (*REQUIRED, "time_s") if c in header]
-    columns = {}
+    columns = {"_meta": _parse_metadata(comments, str(path))}
+    if "speed_kind" in header:  # a column of the kind: its first value counts
+        j = header.index("speed_kind")
+        columns["_meta"] |= _parse_metadata([f"speed_kind: {rows[0][j] if rows and j < len(rows[0]) else ''}"], str(path))
     for name in wanted:
         j = header.index(name)
         values = []
@@ -184,10 +237,13 @@ def _read_mdf(path: Path) -> dict[str, np.ndarray]:
             columns["time_s"] = np.asarray(signal.timestamps, dtype=float)
     if "time_s" in names:
         columns["time_s"] = np.asarray(mdf.get("time_s").samples, dtype=float)
+    comment = re.sub(r"<[^>]*>", "\n", str(getattr(mdf.header, "comment", "") or ""))  # the file comment may be XML
+    columns["_meta"] = _parse_metadata(comment.splitlines(), str(path))
     return columns
 
 
-def validate_trace(columns: dict[str, np.ndarray], source: str = "trace") -> Trace:
+def validate_trace(columns: dict[str, np.ndarray], source: str = "trace", *, phase_known: bool = True,
+                   speed_kind: str = "mean") -> Trace:
     """Check a trace's columns and return it with a cumulative angle; InputError names the problem."""
     angle = np.asarray(columns["crank_angle_deg"], dtype=float)
     speed = np.asarray(columns["speed_rad_s"], dtype=float)
@@ -220,7 +276,8 @@ def validate_trace(columns: dict[str, np.ndarray], source: str = "trace") -> Tra
         i = int(np.flatnonzero(speed <= 0)[0])
         raise InputError(f"{source}: speed_rad_s is {speed[i]:g} at row {i + 1}; the engine must turn forward")
     _check_units(angle, speed, time, source)
-    return Trace(crank_angle_deg=angle, speed_rad_s=speed, time_s=time, source=source)
+    return Trace(crank_angle_deg=angle, speed_rad_s=speed, time_s=time, source=source, phase_known=bool(phase_known),
+                 speed_kind=speed_kind)
 
 
 def _unwrap(angle: np.ndarray, source: str) -> np.ndarray:
@@ -245,12 +302,14 @@ def _check_units(angle: np.ndarray, speed: np.ndarray, time: np.ndarray | None, 
     median = float(np.median(speed))
     if time is not None:
         implied = np.radians(angle[-1] - angle[0]) / (time[-1] - time[0])  # mean speed from angle and time [rad/s]
-        ratio = median / implied
+        # the time-weighted mean of the rows: the same as angle / time at any speed history
+        mean = float(np.sum(speed[1:] * np.diff(time)) / (time[-1] - time[0]))
+        ratio = mean / implied
         if abs(ratio / RPM_PER_RAD_S - 1) < 0.1:
-            raise InputError(f"{source}: speed_rad_s looks like rpm (median {median:.4g}, while angle and time give "
+            raise InputError(f"{source}: speed_rad_s looks like rpm (time mean {mean:.4g}, while angle and time give "
                              f"{implied:.4g} rad/s); convert with x pi/30")
         if abs(ratio - 1) > 0.1:
-            raise InputError(f"{source}: speed_rad_s (median {median:.4g}) disagrees with angle / time "
+            raise InputError(f"{source}: speed_rad_s (time mean {mean:.4g}) disagrees with angle / time "
                              f"({implied:.4g} rad/s); check the units of the columns")
     elif median > MAX_PLAUSIBLE_SPEED:
         raise InputError(f"{source}: speed_rad_s has median {median:.4g}, which looks like rpm "
