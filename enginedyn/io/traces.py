@@ -216,15 +216,21 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
     return columns
 
 
-def _read_mdf(path: Path) -> dict[str, np.ndarray]:
+def open_mdf(path: Path):
+    """The ``asammdf.MDF`` of an MDF4 file; an :class:`InputError` naming the file when asammdf
+    is missing or the file is not readable."""
     try:
         from asammdf import MDF
     except ImportError:
         raise InputError(f"{path}: reading MDF files needs asammdf (pip install 'enginedyn[mdf]')") from None
     try:
-        mdf = MDF(str(path))
+        return MDF(str(path))
     except Exception as exc:  # asammdf raises many types for a broken file
         raise InputError(f"{path}: not a readable MDF file ({exc.__class__.__name__}: {exc})") from None
+
+
+def _read_mdf(path: Path) -> dict[str, np.ndarray]:
+    mdf = open_mdf(path)
     names = set(mdf.channels_db)
     missing = [c for c in REQUIRED if c not in names]
     if missing:

@@ -177,14 +177,9 @@ def _unit(text: str) -> str | None:
 
 
 def _read_mdf(path: Path) -> tuple[list[str], dict[str, np.ndarray], dict]:
-    try:
-        from asammdf import MDF
-    except ImportError:
-        raise InputError(f"{path}: reading MDF files needs asammdf (pip install 'enginedyn[mdf]')") from None
-    try:
-        mdf = MDF(str(path))
-    except Exception as exc:  # asammdf raises many types for a broken file
-        raise InputError(f"{path}: not a readable MDF file ({exc.__class__.__name__}: {exc})") from None
+    from ..io.traces import open_mdf
+
+    mdf = open_mdf(path)
     names = [n for n in mdf.channels_db if n.lower() not in ("t", "time")]
     if not names:
         raise InputError(f"{path}: no channels")

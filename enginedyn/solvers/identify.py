@@ -360,17 +360,28 @@ def identify_misfire(
     MisfireEstimate
         Levels, 95 % intervals, load torque [N m], residual RMS [rad/s], warnings.
     """
-    kwargs = dict(parameters=parameters, tooth_error_deg=tooth_error_deg, noise_std=noise_std, guess=guess)
-    if getattr(trace, "phase_known", True):
-        return _identify_misfire(config, trace, on_failure=on_failure, **kwargs)
-    import dataclasses
-
     check_failure_policy(on_failure)
     model = config if isinstance(config, EngineModel) else build_model(config)
+    if parameters:
+        model = replace(model, p0=model.parameters(parameters))
+    if getattr(trace, "phase_known", True):
+        result = _fit(model, trace, tooth_error_deg, noise_std, guess)
+    else:
+        result = _fit_either_phase(model, trace, tooth_error_deg, noise_std, guess)
+    if not result.converged:
+        return apply_failure_policy(result, on_failure, f"identify: IPOPT {result.status} after {result.iterations} iterations")
+    return result
+
+
+def _fit_either_phase(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: float | None,
+                      guess: MisfireEstimate | None) -> MisfireEstimate:
+    """The better of the fits of ``trace`` as given and shifted by 360 deg, with a warning on both."""
+    import dataclasses
+
     fits = []
     for shift in (0.0, 360.0):
         shifted = dataclasses.replace(trace, crank_angle_deg=trace.crank_angle_deg + shift, phase_known=True)
-        fits.append((shift, _identify_misfire(model, shifted, on_failure="ignore", **kwargs)))
+        fits.append((shift, _fit(model, shifted, tooth_error_deg, noise_std, guess)))
     fits.sort(key=lambda f: (not f[1].converged, f[1].residual_rms))
     (shift, best), (_, other) = fits
     ratio = other.residual_rms / best.residual_rms if best.residual_rms > 0 else math.inf
@@ -385,28 +396,13 @@ def identify_misfire(
         if pairs:
             note += (": cylinders that fire 360 deg apart (" + ", ".join(f"{a} and {b}" for a, b in pairs)
                      + ") look alike in the speed, so their levels may be swapped")
-    result = dataclasses.replace(best, warnings=[*best.warnings, note])
-    if not result.converged:
-        return apply_failure_policy(result, on_failure, f"identify: IPOPT {result.status} after {result.iterations} iterations")
-    return result
+    return dataclasses.replace(best, warnings=[*best.warnings, note])
 
 
-def _identify_misfire(
-    config: Config | EngineModel,
-    trace: Trace,
-    *,
-    parameters: dict[str, float] | None = None,
-    tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG,
-    noise_std: float | None = None,
-    guess: MisfireEstimate | None = None,
-    on_failure: str = "raise",
-) -> MisfireEstimate:
-    """:func:`identify_misfire` of a trace of known phase."""
+def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: float | None,
+         guess: MisfireEstimate | None) -> MisfireEstimate:
+    """The fit of :func:`identify_misfire` to a trace of known phase (converged or not)."""
     t0 = time.perf_counter()
-    check_failure_policy(on_failure)
-    model = config if isinstance(config, EngineModel) else build_model(config)
-    if parameters:
-        model = replace(model, p0=model.parameters(parameters))
     if tooth_error_deg < 0:
         raise InputError(f"tooth_error_deg: must not be negative, got {tooth_error_deg}")
     data = TraceData.from_trace(trace)
@@ -495,8 +491,6 @@ def _identify_misfire(
         fit_solution=_FitStart(x=x, mesh=start.mesh, scale=start.scale, offset=start.offset, key=start_key)
         if converged else None,
     )
-    if not converged:
-        return apply_failure_policy(result, on_failure, f"identify: IPOPT {result.status} after {result.iterations} iterations")
     return result
 
 

@@ -163,7 +163,7 @@ def sensitivity(
     Parameters
     ----------
     config
-        Validated config or built model.
+        Validated config or built model whose steady state is differentiated.
     outputs
         Names from :data:`OUTPUTS` (list or comma-separated); default mean_speed,
         cyclic_irregularity and twist_max (flexible) or speed_min (rigid).
