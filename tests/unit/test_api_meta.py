@@ -90,13 +90,13 @@ def test_the_callables_are_found():
     assert ANALYSES <= set(CALLABLES) and FALLIBLE <= ANALYSES
 
 
-@pytest.mark.parametrize("func", _cases())
+@pytest.mark.parametrize("func", list(_cases()))
 def test_every_keyword_argument_is_documented(func):
     missing = [name for name in _keyword_parameters(func) if name not in _documented(func)]
     assert not missing, f"{func.__qualname__}: not in the Parameters section of its docstring: {', '.join(missing)}"
 
 
-@pytest.mark.parametrize("func", _cases())
+@pytest.mark.parametrize("func", list(_cases()))
 def test_an_unknown_keyword_is_a_type_error(func):
     parameters = inspect.signature(func).parameters
     kinds = [p.kind for p in parameters.values()]
@@ -106,13 +106,13 @@ def test_an_unknown_keyword_is_a_type_error(func):
         func(*args, **{BOGUS: 1})
 
 
-@pytest.mark.parametrize("func", _cases())
+@pytest.mark.parametrize("func", list(_cases()))
 def test_uniform_argument_names(func):
     old = [name for name in inspect.signature(func).parameters if name in RENAMED]
     assert not old, f"{func.__qualname__}: " + ", ".join(f"{n} is called {RENAMED[n]}" for n in old)
 
 
-@pytest.mark.parametrize("func", _cases(ANALYSES))
+@pytest.mark.parametrize("func", list(_cases(ANALYSES)))
 def test_analyses_take_a_config_or_model_and_parameters(func):
     parameters = inspect.signature(func).parameters
     first = next(iter(parameters.values()))
@@ -120,7 +120,7 @@ def test_analyses_take_a_config_or_model_and_parameters(func):
     assert parameters["parameters"].kind is inspect.Parameter.KEYWORD_ONLY and parameters["parameters"].default is None
 
 
-@pytest.mark.parametrize("func", _cases(FALLIBLE))
+@pytest.mark.parametrize("func", list(_cases(FALLIBLE)))
 def test_fallible_analyses_take_the_failure_policy(func):
     on_failure = inspect.signature(func).parameters["on_failure"]
     assert on_failure.kind is inspect.Parameter.KEYWORD_ONLY and on_failure.default == "raise"
