@@ -25,7 +25,8 @@ EXIT_OK, EXIT_INPUT, EXIT_SOLVER = 0, 2, 3
 FLAGS = {"param": "--param", "start/stop": "--start/--stop", "resume": "--resume", "cycles": "--cycles",
          "noise_rel": "--noise-rel", "tooth_error_deg": "--tooth-error-deg", "wheel": "--teeth", "jobs": "--jobs",
          "override": "--set", "only": "--only", "keys": "--params", "sensitivity_keys": "--sensitivity-params",
-         "outputs": "--outputs"}
+         "outputs": "--outputs", "grid": "--grid", "points": "--points", "scheduler": "--scheduler",
+         "follow": "--follow"}
 
 
 def as_flags(message: str) -> str:
@@ -65,6 +66,18 @@ def _quantity_arg(unit: str):
 
     parse.__name__ = f"quantity in {unit}"
     return parse
+
+
+def _add_scheduler(p: argparse.ArgumentParser, default: str | None) -> None:
+    """The options of batch work: the execution backend, its workers, resume, progress."""
+    p.add_argument("--scheduler", default=default, metavar="none|local|ADDRESS",
+                   help="where the work runs: none (this process), local (a Dask LocalCluster of --jobs processes) "
+                   "or the address of a Dask scheduler, e.g. tcp://10.0.0.5:8786" +
+                   (f" (default {default})" if default else " (default: none for --jobs 1, else local)"))
+    p.add_argument("--jobs", type=int, default=None if default else 1, metavar="N",
+                   help="worker processes of a local cluster (default: " + ("the CPU count)" if default else "1)"))
+    p.add_argument("--resume", action="store_true", help="keep what an interrupted run of the same work wrote")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -149,6 +162,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="batch: result directory (default TRACE_DIR/identified)")
     p.add_argument("--resume", action="store_true", help="batch: keep the results of an interrupted run")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    p = sub.add_parser("map", help="steady states over a grid of operating points and design parameters (Dask)")
+    _add_common(p)
+    p.add_argument("--grid", action="append", default=[], metavar="KEY=START:STOP:N",
+                   help="a grid axis, N values from START to STOP (units allowed; repeatable; the last varies fastest)")
+    p.add_argument("--points", metavar="FILE", help="instead of --grid: a CSV of points whose header names the keys")
+    p.add_argument("--outputs", default=None, metavar="LIST",
+                   help="comma-separated columns: mean_speed, mean_speed_rpm, period, speed_min, speed_max, "
+                   "cyclic_irregularity, twist_max, stable, max_multiplier, floquet_margin, misfire_sensitivity "
+                   "(default mean_speed,cyclic_irregularity,twist_max,stable,floquet_margin)")
+    p.add_argument("--out", required=True, metavar="F", help="the table: Parquet, or CSV for .csv (parts in F.parts/)")
+    p.add_argument("--plot", metavar="F", help="heat map of --plot-output over the two fastest axes, stability boundary drawn")
+    p.add_argument("--plot-output", default=None, metavar="NAME", help="the output of --plot (default the first of --outputs)")
+    p.add_argument("--follow", choices=("auto", "always", "never"), default="auto",
+                   help="continue the rows along the fastest axis: where a warm-started march jumps (auto, default), "
+                   "always, or never")
+    _add_scheduler(p, default="local")
 
     p = sub.add_parser("modes", help="natural frequencies and mode shapes of the flexible chain (mean inertias)")
     _add_common(p)
@@ -463,6 +493,35 @@ def _identify_batch(config, args) -> int:
     return EXIT_OK
 
 
+def _cmd_map(args) -> int:
+    from .io.files import to_jsonable
+    from .scale.engine_map import engine_map
+
+    config = _load(args)
+    if bool(args.grid) == bool(args.points):
+        raise InputError("--grid or --points: give grid axes (--grid KEY=START:STOP:N) or a --points file, not both")
+    jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)
+    result = engine_map(config, args.grid or None, points=args.points, outputs=args.outputs, out=args.out,
+                        scheduler=args.scheduler, jobs=jobs, resume=args.resume, follow=args.follow,
+                        progress=False if args.no_progress else None)
+    if args.plot:
+        from .plotting import plot_map
+
+        if not result.axes:
+            raise InputError("--plot: a heat map needs --grid axes, not --points")
+        output = args.plot_output or result.outputs[0]
+        if output not in result.outputs:
+            raise InputError(f"--plot-output {output!r}: not one of the --outputs ({', '.join(result.outputs)})")
+        plot_map(result, output, path=args.plot)
+    summary = result.summary()
+    sys.stdout.write(json.dumps(to_jsonable({**summary, "table": args.out}), indent=2) + "\n")
+    if summary["failed_points"]:
+        print(f"enginedyn map: {summary['failed_points']} point(s) failed; see the status and message columns of "
+              f"{args.out}", file=sys.stderr)
+        return EXIT_SOLVER
+    return EXIT_OK
+
+
 def _cmd_figures(args) -> int:
     from .figures import make_figures
 
@@ -472,7 +531,7 @@ def _cmd_figures(args) -> int:
 
 _COMMANDS = {"validate": _cmd_validate, "schema": _cmd_schema, "configs": _cmd_configs, "simulate": _cmd_simulate, "steady": _cmd_steady,
              "sweep": _cmd_sweep, "sensitivity": _cmd_sensitivity, "modes": _cmd_modes, "trace": _cmd_trace,
-             "identify": _cmd_identify, "figures": _cmd_figures}
+             "identify": _cmd_identify, "figures": _cmd_figures, "map": _cmd_map}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

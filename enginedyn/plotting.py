@@ -371,3 +371,71 @@ def plot_identification(result, *, ax: Axes | Sequence[Axes] | None = None, path
     if created:
         fig.tight_layout()
     return finish_figure(fig, path, created)
+
+
+def plot_map(result, output: str | None = None, *, x: str | None = None, y: str | None = None, state: int = 0,
+             ax: Axes | None = None, path: str | Path | None = None) -> Figure:
+    """Heat map of one output of an engine map over two grid axes, with the stability boundary.
+
+    Parameters
+    ----------
+    result
+        An :class:`~enginedyn.scale.engine_map.EngineMap` (a map over a grid).
+    output : str, optional
+        The output column drawn (default: the map's first output).
+    x, y : str, optional
+        The grid keys on the axes (default: the fastest key on x, the next on y); any further
+        keys are held at their first value. A map of one key is drawn as a line.
+    state : int
+        Which of coexisting steady states is drawn: 0 the first along the row's branch.
+    ax
+        One Axes to draw into. Default: a new figure.
+    path
+        Image file to write the figure to (format from the suffix); a new figure is closed after
+        writing. Default: no file.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure drawn into; the boundary between stable and unstable states (the 0.5 level of
+        ``stable``) is a white line, failed points are left blank.
+    """
+    keys = list(result.axes)
+    if not keys:
+        raise ValueError("result: a heat map needs a map over a grid (axes), not a list of points")
+    output = output or result.outputs[0]
+    if output not in result.table.columns:
+        raise ValueError(f"output: {output!r} is not a column of this map; one of {', '.join(result.outputs)}")
+    table = result.table[result.table["state"] == state]
+    x = x or keys[-1]
+    fig, (ax,), created = _axes(ax, 1, figsize=(7, 4.8))
+    values = table[output].astype(float)
+    if len(keys) == 1:
+        order = np.argsort(table[x].to_numpy())
+        ax.plot(table[x].to_numpy()[order], values.to_numpy()[order], "k.-")
+        ax.set_xlabel(x)
+        ax.set_ylabel(output)
+        ax.grid(alpha=0.3)
+        return finish_figure(fig, path, created)
+    y = y or next(k for k in reversed(keys) if k != x)
+    for key in keys:
+        if key not in (x, y):
+            table = table[table[key] == result.axes[key][0]]
+    xs, ys = np.asarray(result.axes[x]), np.asarray(result.axes[y])
+    grid = np.full((ys.size, xs.size), np.nan)
+    stable = np.full_like(grid, np.nan)
+    col, row = np.searchsorted(np.sort(xs), table[x]), np.searchsorted(np.sort(ys), table[y])
+    xs, ys = np.sort(xs), np.sort(ys)
+    grid[row, col] = table[output].astype(float).to_numpy()
+    if "stable" in table.columns:
+        stable[row, col] = table["stable"].astype(float).to_numpy()
+    mesh = ax.pcolormesh(xs, ys, np.ma.masked_invalid(grid), shading="nearest", cmap="viridis")
+    fig.colorbar(mesh, ax=ax, label=output)
+    if np.nanmin(stable, initial=np.inf) < 0.5 < np.nanmax(stable, initial=-np.inf) and min(xs.size, ys.size) > 1:
+        ax.contour(xs, ys, np.ma.masked_invalid(stable), levels=[0.5], colors="w", linewidths=1.8)
+        ax.plot([], [], "w-", label="stability boundary")
+        ax.legend(fontsize=8, loc="best", facecolor="0.5")
+    ax.set_xlabel(x)
+    ax.set_ylabel(y)
+    ax.set_title(f"{result.config_name}: {output} (state {state})", fontsize=9)
+    return finish_figure(fig, path, created)
