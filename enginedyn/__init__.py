@@ -9,6 +9,7 @@ Public API::
     sens = enginedyn.sensitivity(config)              # d(outputs)/d(every parameter) by AD
     chain = enginedyn.modes(config)                 # natural frequencies of the flexible chain
     estimate = enginedyn.identify_misfire(config, enginedyn.read_trace("trace.csv"))  # misfire levels
+    grid = enginedyn.engine_map(config, ["operating_point.mean_effective_pressure=2 bar:8 bar:7"], scheduler="local")
 """
 
 from .analysis.modes import chain_modes, modes
@@ -19,6 +20,7 @@ from .models import EngineModel, build_model, parameter_table
 from .models.linearized import LinearizedModel, linearize
 from .results import Branch, MisfireEstimate, ModalResult, PeriodicOrbit, Sensitivities, SimulationResult, SpecialPoint
 from .io.traces import Trace, read_trace
+from .scale.engine_map import EngineMap, engine_map
 from .solvers.continuation import continuation
 from .solvers.identify import identify_misfire
 from .solvers.periodic import NoSteadyState, energy_balance_speed, steady_state
@@ -50,6 +52,8 @@ __all__ = [
     "bundled_configs",
     "chain_modes",
     "energy_balance_speed",
+    "engine_map",
+    "EngineMap",
     "identify_misfire",
     "json_schema",
     "linearize",

@@ -1,4 +1,5 @@
-"""Misfire identification over a directory of traces: parallel, resumable, with a CSV summary.
+"""Misfire identification over a directory of traces: parallel (:mod:`enginedyn.scale.executor`),
+resumable, with a CSV summary.
 
 Every trace's result is written atomically to ``OUT/<trace stem>.json`` as soon as it is done;
 with ``resume`` the traces that already have one are not fitted again, so an interrupted batch
@@ -11,8 +12,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -108,17 +107,8 @@ def find_traces(directory: str | Path, out: Path | None = None) -> list[Path]:
     return files
 
 
-# worker state: one model per process, built by the initializer, and its last estimate
+# worker state: the model of the current config (built once per process) and its last estimate
 _WORKER: dict = {}
-
-
-def _init_worker(config: Config, tooth_error_deg: float) -> None:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    from .models import build_model
-
-    _WORKER.clear()
-    _WORKER["model"] = build_model(config)
-    _WORKER["tooth_error_deg"] = tooth_error_deg
 
 
 def _fit_one(trace_path: str, json_path: str) -> dict:
@@ -147,6 +137,18 @@ def _fit_one(trace_path: str, json_path: str) -> dict:
     return {**row, "status": status, "message": "; ".join(result.warnings), **_row_of(result.summary())}
 
 
+def _fit_chunk(payload: dict) -> list[tuple[str, dict]]:
+    """A group of traces on one worker (any backend): the model built once per worker and config,
+    every trace fitted and its JSON written; ``(trace name, summary row)`` per trace."""
+    from .scale.executor import worker_model
+
+    if _WORKER.get("config") != payload["config"]:
+        _WORKER.clear()
+        _WORKER.update(model=worker_model(payload["config"]), config=payload["config"])
+    _WORKER["tooth_error_deg"] = payload["tooth_error_deg"]
+    return [(Path(trace).name, _fit_one(trace, json_path)) for trace, json_path in payload["traces"]]
+
+
 def _row_of(summary: dict) -> dict:
     row = {"converged": summary["converged"]}
     for j, (m, (lo, hi)) in enumerate(zip(summary["misfire"], summary["misfire_ci95"]), start=1):
@@ -157,8 +159,9 @@ def _row_of(summary: dict) -> dict:
 
 
 def identify_batch(config: Config, directory: str | Path, *, out: str | Path | None = None, jobs: int = 1,
-                   resume: bool = False, tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG, progress: bool | None = None) -> BatchReport:
-    """Identify the misfire levels of every trace in ``directory`` with ``jobs`` processes.
+                   resume: bool = False, tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG, progress: bool | None = None,
+                   scheduler: str | None = None) -> BatchReport:
+    """Identify the misfire levels of every trace in ``directory``, on any execution backend.
 
     Parameters
     ----------
@@ -169,22 +172,25 @@ def identify_batch(config: Config, directory: str | Path, *, out: str | Path | N
     out : str or Path, optional
         Result directory (default ``directory/identified``): one JSON per trace and ``summary.csv``.
     jobs : int
-        Parallel processes, at least 1.
+        Worker processes of a local cluster, at least 1.
     resume : bool
         Keep the results an interrupted run left in ``out``.
     tooth_error_deg : float
         Standard deviation of the crank wheel's edge positions [deg], 0 for an ideal encoder.
     progress : bool, optional
         Show a progress bar (default: only on a terminal).
+    scheduler : str, optional
+        ``"none"`` (this process), ``"local"`` (a Dask LocalCluster of ``jobs`` processes) or the
+        address of a Dask scheduler (its workers must see ``directory`` and ``out``); default
+        ``"none"`` for ``jobs = 1``, else ``"local"``. Traces go to the workers in groups.
 
     Returns
     -------
     BatchReport
     """
-    from tqdm import tqdm
+    from .scale.executor import Executor, check_scheduler, config_text
 
-    if jobs < 1:
-        raise InputError(f"jobs: need at least 1, got {jobs}")
+    scheduler = check_scheduler(scheduler or ("none" if jobs == 1 else "local"), jobs)
     directory = Path(directory)
     out = Path(out) if out is not None else directory / "identified"
     out.mkdir(parents=True, exist_ok=True)
@@ -202,22 +208,26 @@ def identify_batch(config: Config, directory: str | Path, *, out: str | Path | N
                 pass  # unreadable: fit again
         todo.append((path, json_path))
     skipped = len(rows)
-    bar = tqdm(total=len(todo), desc="identify", unit="trace", disable=(None if progress is None else not progress))
+    size = max(1, min(16, -(-len(todo) // (4 * jobs))))  # about four groups per worker
+    text = config_text(config)
+    chunks = [(f"traces_{k:05d}", {"config": text, "tooth_error_deg": tooth_error_deg,
+                                   "traces": [(str(p), str(j)) for p, j in todo[start:start + size]]})
+              for k, start in enumerate(range(0, len(todo), size))]
+    payloads = dict(chunks)
+
+    def on_result(name: str, result: list) -> None:
+        rows.update(result)
+
+    def on_error(name: str, exc: BaseException) -> None:
+        for trace, _ in payloads[name]["traces"]:
+            rows[Path(trace).name] = {"trace": Path(trace).name, "status": "failed",
+                                      "message": f"{exc.__class__.__name__}: {exc}"}
+
     try:
-        if jobs == 1:
-            _init_worker(config, tooth_error_deg)
-            for path, json_path in todo:
-                rows[path.name] = _fit_one(str(path), str(json_path))
-                bar.update(1)
-        else:
-            with ProcessPoolExecutor(max_workers=jobs, initializer=_init_worker,
-                                     initargs=(config, tooth_error_deg)) as pool:
-                futures = {pool.submit(_fit_one, str(p), str(j)): p for p, j in todo}
-                for future in as_completed(futures):
-                    rows[futures[future].name] = future.result()
-                    bar.update(1)
+        with Executor(scheduler, jobs) as executor:
+            executor.run(_fit_chunk, chunks, on_result, on_error, weights=[len(p["traces"]) for _, p in chunks],
+                         progress=progress, desc="identify", unit="trace")
     finally:
-        bar.close()
         summary = _write_summary(out / "summary.csv", [rows[p.name] for p in traces if p.name in rows])
     statuses = [rows[p.name]["status"] for p in traces if p.name in rows]
     return BatchReport(total=len(traces), fitted=len(todo), skipped=skipped,

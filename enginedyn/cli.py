@@ -158,7 +158,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tooth-error-deg", type=float, default=DEFAULT_TOOTH_ERROR_DEG, metavar="E",
                    help="standard deviation of the crank wheel's edge positions [deg], 0 for an ideal encoder "
                         f"(default {DEFAULT_TOOTH_ERROR_DEG:g})")
-    p.add_argument("--jobs", type=int, default=1, metavar="N", help="batch: parallel processes (default 1)")
+    p.add_argument("--jobs", type=int, default=1, metavar="N", help="batch: worker processes (default 1)")
+    p.add_argument("--scheduler", default=None, metavar="none|local|ADDRESS",
+                   help="batch: where the fits run: none (this process), local (a Dask LocalCluster of --jobs "
+                   "processes) or a Dask scheduler address (default: none for --jobs 1, else local)")
     p.add_argument("--out", metavar="DIR", help="batch: result directory (default TRACE_DIR/identified)")
     p.add_argument("--resume", action="store_true", help="batch: keep the results of an interrupted run")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -448,8 +451,8 @@ def _cmd_identify(args) -> int:
     config = _load(args)
     if Path(args.trace).is_dir():
         return _identify_batch(config, args)
-    if args.jobs != 1 or args.out or args.resume:
-        raise InputError("--jobs, --out and --resume are for a directory of traces")
+    if args.jobs != 1 or args.out or args.resume or args.scheduler:
+        raise InputError("--jobs, --scheduler, --out and --resume are for a directory of traces")
     from .io.traces import read_trace
     from .solvers.identify import identify_misfire
 
@@ -481,7 +484,7 @@ def _identify_batch(config, args) -> int:
 
     if args.json_out or args.plot:
         raise InputError("--json and --plot are for one trace; a batch writes one JSON per trace into --out")
-    report = identify_batch(config, args.trace, out=args.out, jobs=args.jobs, resume=args.resume,
+    report = identify_batch(config, args.trace, out=args.out, jobs=args.jobs, resume=args.resume, scheduler=args.scheduler,
                             tooth_error_deg=args.tooth_error_deg, progress=False if args.no_progress else None)
     sys.stdout.write(json.dumps(report.summary(), indent=2) + "\n")
     if report.failed:

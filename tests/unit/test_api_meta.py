@@ -19,7 +19,7 @@ from enginedyn.analysis.frequency_response import ResponseCurve
 from enginedyn.batch import BatchReport
 
 #: Result classes of ``enginedyn.__all__``.
-RESULTS = (enginedyn.Branch, enginedyn.MisfireEstimate, enginedyn.ModalResult, enginedyn.PeriodicOrbit,
+RESULTS = (enginedyn.Branch, enginedyn.EngineMap, enginedyn.MisfireEstimate, enginedyn.ModalResult, enginedyn.PeriodicOrbit,
            enginedyn.Sensitivities, enginedyn.SimulationResult, enginedyn.Trace)
 #: All result classes, also those the package exports from its modules only.
 ALL_RESULTS = RESULTS + (BatchReport, ResponseCurve)
