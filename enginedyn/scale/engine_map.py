@@ -201,10 +201,92 @@ def _failed(message: str) -> dict[str, Any]:
     return {"status": "failed", "message": message}
 
 
-def _solve(model, point: dict[str, float], guess):
-    """The steady state at ``point`` from ``guess`` (then cold if that fails): (orbit or None, message)."""
+@dataclass(frozen=True)
+class _State:
+    """The scalars of a steady state and its polynomials (a warm start): what a map keeps of an
+    orbit solved by :func:`_warm_solve` (no waveforms)."""
+
+    mean_speed: float
+    period: float
+    speed_min: float
+    speed_max: float
+    twist_max: float
+    floquet_multipliers: np.ndarray
+    mesh: np.ndarray
+    node_values: np.ndarray
+    degree: int
+    orbit_state_names: list
+    iterations: int
+
+    @property
+    def mean_speed_rpm(self) -> float:
+        return self.mean_speed * 30 / math.pi
+
+    @property
+    def cyclic_irregularity(self) -> float:
+        return (self.speed_max - self.speed_min) / self.mean_speed
+
+    @property
+    def stable(self) -> bool:
+        mult = np.abs(self.floquet_multipliers)
+        return bool(np.all(np.isfinite(mult)) and np.all(mult < 1.0))
+
+
+def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
+    """The steady state at ``point`` from the polynomials of ``guess`` as
+    :func:`enginedyn.steady_state` solves it from a warm start (same solver, mesh passes and
+    convergence test), without its waveforms: the scalars of a map only. None if not converged."""
+    from ..solvers import orbit as orbits
+    from ..solvers import periodic
+    from ..solvers.orbit import Profile
+
+    solver = periodic.steady_solver(model)
+    colloc = solver.colloc
+    nodes = getattr(guess, "node_values", None)
+    if guess.mesh is None or nodes is None or guess.degree != colloc.degree or np.shape(nodes)[-1] != colloc.ny:
+        return None
+    p = model.parameters(point)
+    profile = Profile.collocated(colloc.scheme, np.asarray(nodes), np.asarray(guess.mesh))
+    mesh = solver.kink_mesh.mesh(profile.twist)
+    passes = periodic.MESH_PASSES if model.kind == "flexible" else 1
+    iterations = 0
+    for n_pass in range(1, passes + 1):
+        sol = periodic.solve_on_mesh(solver, p, profile, mesh)
+        iterations += sol.iterations
+        if not sol.converged:
+            return None
+        profile = Profile.collocated(colloc.scheme, sol.y_nodes, mesh)
+        new_mesh = solver.moved_mesh(sol.y_nodes, mesh) if passes > 1 else None
+        if new_mesh is None or n_pass == passes:
+            break
+        mesh = new_mesh
+    values = colloc.node_values(sol.y_nodes)
+    if model.kind == "flexible":
+        (speed_min, speed_max), (low, high) = orbits.extremes(colloc.scheme, values[:, :, -1],
+                                                              values[:, :, model.cylinders - 1])
+        twist = max(abs(low), abs(high))
+    else:
+        [(speed_min, speed_max)] = orbits.extremes(colloc.scheme, values[:, :, -1])
+        twist = 0.0
+    try:
+        multipliers = periodic.floquet_multipliers(solver, sol.w, sol.p_nlp)
+    except np.linalg.LinAlgError:
+        multipliers = np.array([np.nan])
+    period = float(solver.period(sol.w, sol.p_nlp))
+    return _State(mean_speed=4 * math.pi / period, period=period, speed_min=speed_min, speed_max=speed_max,
+                  twist_max=twist, floquet_multipliers=multipliers, mesh=mesh, node_values=values, degree=colloc.degree,
+                  orbit_state_names=list(periodic.orbit_state_names(model)), iterations=iterations)
+
+
+def _solve(model, point: dict[str, float], guess, outputs: Sequence[str] = ()):
+    """The steady state at ``point`` from ``guess`` (then cold if that fails): (state or None, message)."""
     from ..solvers.periodic import steady_state
 
+    if guess is not None and "misfire_sensitivity" not in outputs:
+        state = _warm_solve(model, point, guess)
+        if state is not None:
+            return state, ""
+        guess = None
     message = ""
     for start in ([guess, None] if guess is not None else [None]):
         try:
@@ -277,7 +359,7 @@ def _march(model, fixed: dict, key: str, values: np.ndarray, outputs) -> list[tu
     for x in values:
         point = {**fixed, key: float(x)}
         t0 = time.perf_counter()
-        orbit, message = _solve(model, point, previous)
+        orbit, message = _solve(model, point, previous, outputs)
         if orbit is None:
             entry = {**_failed(message), **{name: float("nan") for name in outputs}}
         else:
@@ -312,7 +394,7 @@ def _crossing(model, fixed, key, values, crossings, k, guess, outputs) -> tuple[
     branch's values interpolated) when the solve fails or lands on another coexisting state."""
     j, _, scalars = crossings[k]
     point = {**fixed, key: float(values[j])}
-    orbit, message = _solve(model, point, guess)
+    orbit, message = _solve(model, point, guess, outputs)
     targets = [s["mean_speed"] for jj, _, s in crossings if jj == j]
     if orbit is not None and len(targets) > 1:
         nearest = min(targets, key=lambda m: abs(m - orbit.mean_speed))
@@ -393,7 +475,7 @@ def _row_states(model, payload: dict) -> tuple[list[list[dict]], list[dict]]:
         point = {**fixed, key: float(values[j])}
         near = sorted(solved, key=lambda jj: abs(jj - j))
         guess = solved[near[0]][0][1] if near else None
-        orbit, message = _solve(model, point, guess)
+        orbit, message = _solve(model, point, guess, outputs)
         if orbit is None:
             note = f"{message}" + (f" (the branch along {key}: {end})" if end else "")
             entry = {**_failed(note), **{name: float("nan") for name in outputs}}
@@ -412,7 +494,7 @@ def _points_states(model, payload: dict) -> list[list[dict]]:
     for values in payload["values"]:
         point = {**base, **dict(zip(keys, map(float, values)))}
         t0 = time.perf_counter()
-        orbit, message = _solve(model, point, previous)
+        orbit, message = _solve(model, point, previous, outputs)
         if orbit is None:
             entry = {**_failed(message), **{name: float("nan") for name in outputs}}
         else:

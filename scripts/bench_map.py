@@ -1,0 +1,92 @@
+"""Engine-map throughput on this machine (docs/scale.md, docs/performance.md).
+
+Three measurements on the rigid four-cylinder engine over p_eff x gear ratio:
+
+1. Throughput [solves/s] of the same map on a Dask LocalCluster of 1 and of 2 workers (the
+   workers warmed up first: each has built its model), and the speed-up of 2 over 1.
+2. Overhead per task: the wall time of the 1-worker run less the time the worker spent in the
+   chunks, per task, and per point as a fraction of a rigid steady solve.
+3. The warm-started map (rows marched, serial, in-process) against cold solves of the same points.
+
+Usage: ``python scripts/bench_map.py [--rows 8] [--points 12]``; prints one JSON document.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+
+import numpy as np  # noqa: E402
+
+import enginedyn  # noqa: E402
+from enginedyn.scale import engine_map as em  # noqa: E402
+from enginedyn.scale.executor import Executor  # noqa: E402
+
+P_EFF = "operating_point.mean_effective_pressure"
+GEAR = "load.vehicle.gear_ratio"
+
+
+def _grid(rows: int, points: int, shift: float = 0.0) -> list[str]:
+    return [f"{GEAR}={1.0 + shift}:{2.0 + shift}:{rows}", f"{P_EFF}=2 bar:8 bar:{points}"]
+
+
+def _distributed(config, rows: int, points: int, workers: int) -> dict:
+    """One map on a LocalCluster of ``workers``, after a warm-up map that builds every worker's model."""
+    text = em.config_text(config)
+    with Executor("local", workers, announce=lambda line: None) as executor:
+        warm = em._chunks(text, [GEAR, P_EFF], em.grid_points(em.parse_grid(config, _grid(2 * workers, 3, 0.01))),
+                          None, list(em.DEFAULT_OUTPUTS), {}, "auto", 3)
+        executor.run(em.run_chunk, warm, lambda n, r: None, lambda n, e: None, progress=False)
+        axes = em.parse_grid(config, _grid(rows, points))
+        chunks = em._chunks(text, list(axes), em.grid_points(axes), axes, list(em.DEFAULT_OUTPUTS), {}, "auto", 16)
+        results = {}
+        t0 = time.perf_counter()
+        executor.run(em.run_chunk, chunks, lambda n, r: results.__setitem__(n, r),
+                     lambda n, e: (_ for _ in ()).throw(e), progress=False)
+        wall = time.perf_counter() - t0
+    solve = [row["solve_time_s"] for r in results.values() for row in r["rows"]]
+    busy = sum(r["wall_time_s"] for r in results.values())
+    n = sum(len(r["rows"]) for r in results.values())
+    return {"workers": workers, "points": n, "tasks": len(chunks), "wall_s": wall, "solves_per_s": n / wall,
+            "worker_busy_s": busy, "mean_solve_s": float(np.mean(solve))}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rows", type=int, default=8)
+    parser.add_argument("--points", type=int, default=12)
+    args = parser.parse_args()
+    config = enginedyn.load_config("four_cylinder_rigid.yaml")
+    one = _distributed(config, args.rows, args.points, 1)
+    two = _distributed(config, args.rows, args.points, 2)
+    overhead_task = (one["wall_s"] - one["worker_busy_s"]) / one["tasks"]
+    per_point = overhead_task * one["tasks"] / one["points"]
+
+    model = enginedyn.build_model(config)
+    enginedyn.steady_state(model)  # builds the solver
+    axes = em.parse_grid(config, _grid(args.rows, args.points))
+    points = em.grid_points(axes)
+    t0 = time.perf_counter()
+    warm = em.engine_map(config, {k: v for k, v in axes.items()}, scheduler="none", progress=False)
+    t_warm = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    cold = [enginedyn.steady_state(model, parameters={GEAR: g, P_EFF: p}) for g, p in points]
+    t_cold = time.perf_counter() - t0
+    worst = max(abs(a - o.mean_speed) / o.mean_speed for a, o in zip(warm.table["mean_speed"], cold))
+    print(json.dumps({
+        "grid": [args.rows, args.points], "cpu_count": os.cpu_count(),
+        "one_worker": one, "two_workers": two, "speedup_2_over_1": two["solves_per_s"] / one["solves_per_s"],
+        "overhead_per_task_s": overhead_task, "overhead_per_point_s": per_point,
+        "overhead_per_point_vs_rigid_solve": per_point / one["mean_solve_s"],
+        "warm_map_s": t_warm, "cold_solves_s": t_cold, "warm_speedup": t_cold / t_warm,
+        "warm_vs_cold_max_relative_mean_speed_difference": worst,
+    }, indent=2))
+
+
+if __name__ == "__main__":
+    main()
