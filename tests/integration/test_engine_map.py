@@ -205,3 +205,19 @@ def test_coexisting_states_at_a_fold_get_one_row_each():
     assert len(folds) == 1 and folds[0]["value"] == pytest.approx(5.1394e5, rel=1e-3)
     assert upper["mean_speed"].iloc[1] == pytest.approx(steady_state(soft, parameters={P_EFF: 5.6e5}).mean_speed, rel=1e-9)
     assert table["status"].iloc[-1] == "failed" and table["message"].iloc[-1]
+
+
+def test_the_heat_map_is_drawn_and_written(serial, tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from enginedyn.plotting import plot_map
+
+    result, _ = serial
+    path = tmp_path / "map.png"
+    fig = plot_map(result, "mean_speed", path=path)
+    (ax, colorbar) = fig.axes
+    assert ax.get_xlabel() == P_EFF and ax.get_ylabel() == GEAR and colorbar.get_ylabel() == "mean_speed"
+    assert path.stat().st_size > 5_000
+    with pytest.raises(ValueError, match="output: 'nothing'"):
+        plot_map(result, "nothing")
