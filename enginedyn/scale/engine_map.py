@@ -232,10 +232,52 @@ class _State:
         return bool(np.all(np.isfinite(mult)) and np.all(mult < 1.0))
 
 
+NEWTON_MAX_ITER = 8  # a warm solve that needs more goes to IPOPT, as steady_state solves it
+
+
+def _newton(solver, p: np.ndarray, profile, mesh: np.ndarray):
+    """Newton's method on the steady collocation system from ``profile`` (sparse LU, CSparse): a
+    warm start close to the solution converges in a few steps, at a fraction of an IPOPT call.
+    Converged like :func:`enginedyn.solvers.periodic.solve_on_mesh`: max |residual| within 100
+    times the solver's rounding floor, finite, the load angle advancing. None otherwise."""
+    import casadi as ca
+
+    from ..solvers.periodic import MeshSolution
+
+    cached = solver.cache.get("map_newton")
+    if cached is None:
+        jac = solver.colloc.nlp_functions(solver.layout.fields[0][1])["jac_g"]
+        cached = solver.cache["map_newton"] = (jac, ca.Linsol("map_newton", "csparse", jac.sparsity_out(1)))
+    jac, linsol = cached
+    colloc = solver.colloc
+    nodes = profile.at(colloc.nodes(mesh).ravel()).reshape(colloc.intervals, colloc.degree + 1, colloc.ny)
+    w, p_nlp = solver.scaled(nodes, p, mesh)
+    residual = math.inf
+    for iteration in range(NEWTON_MAX_ITER + 1):
+        g, jacobian = jac(w, p_nlp)
+        g = np.asarray(g).ravel()
+        new = float(np.max(np.abs(g)))
+        if not math.isfinite(new) or (iteration > 1 and new > 0.5 * residual and new > 100 * solver.residual_floor):
+            return None  # diverging or stalled above the tolerance
+        residual = new
+        if residual <= solver.residual_floor or iteration == NEWTON_MAX_ITER or \
+                (iteration > 0 and residual <= 100 * solver.residual_floor and new > 0.1 * last):
+            break
+        last = residual
+        linsol.nfact(jacobian)
+        w = w - np.asarray(linsol.solve(jacobian, ca.DM(g))).ravel()
+    y_nodes = solver.node_values(w, p_nlp)
+    if residual > 100 * solver.residual_floor or not np.all(np.isfinite(w)) or not np.all(y_nodes[:, -1] > 0):
+        return None
+    return MeshSolution(w=w, p_nlp=p_nlp, y_nodes=y_nodes.ravel(), residual=residual, converged=True,
+                        status="Newton", iterations=iteration)
+
+
 def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
     """The steady state at ``point`` from the polynomials of ``guess`` as
-    :func:`enginedyn.steady_state` solves it from a warm start (same solver, mesh passes and
-    convergence test), without its waveforms: the scalars of a map only. None if not converged."""
+    :func:`enginedyn.steady_state` solves it from a warm start (same collocation system, mesh
+    passes and convergence test; Newton's method first, IPOPT if that fails), without its
+    waveforms: the scalars of a map only. None if not converged."""
     from ..solvers import orbit as orbits
     from ..solvers import periodic
     from ..solvers.orbit import Profile
@@ -251,7 +293,7 @@ def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
     passes = periodic.MESH_PASSES if model.kind == "flexible" else 1
     iterations = 0
     for n_pass in range(1, passes + 1):
-        sol = periodic.solve_on_mesh(solver, p, profile, mesh)
+        sol = _newton(solver, p, profile, mesh) or periodic.solve_on_mesh(solver, p, profile, mesh)
         iterations += sol.iterations
         if not sol.converged:
             return None
