@@ -3,7 +3,8 @@
 Three measurements on the rigid four-cylinder engine over p_eff x gear ratio:
 
 1. Throughput [solves/s] of the same map on a Dask LocalCluster of 1 and of 2 workers (the
-   workers warmed up first: each has built its model), and the speed-up of 2 over 1.
+   workers warmed up first by a run of the same map: each has built its model and solvers; the
+   fastest of three runs), and the speed-up of 2 over 1.
 2. Overhead per task: the wall time of the 1-worker run less the time the worker spent in the
    chunks, per task, and per point as a fraction of a rigid steady solve.
 3. The warm-started map (rows marched, serial, in-process) against cold solves of the same points.
@@ -35,20 +36,27 @@ def _grid(rows: int, points: int, shift: float = 0.0) -> list[str]:
     return [f"{GEAR}={1.0 + shift}:{2.0 + shift}:{rows}", f"{P_EFF}=2 bar:8 bar:{points}"]
 
 
-def _distributed(config, rows: int, points: int, workers: int) -> dict:
-    """One map on a LocalCluster of ``workers``, after a warm-up map that builds every worker's model."""
+def _distributed(config, rows: int, points: int, workers: int, repeats: int = 3) -> dict:
+    """The map on a LocalCluster of ``workers``: once to warm up (every worker builds its model and
+    solvers), then ``repeats`` timed runs; the fastest is reported (the machine is shared)."""
     text = em.config_text(config)
+    axes = em.parse_grid(config, _grid(rows, points))
+    chunks = em._chunks(text, list(axes), em.grid_points(axes), axes, list(em.DEFAULT_OUTPUTS), {}, "auto", 16)
+
+    def fail(name, exc):
+        raise exc
+
+    best = None
     with Executor("local", workers, announce=lambda line: None) as executor:
-        warm = em._chunks(text, [GEAR, P_EFF], em.grid_points(em.parse_grid(config, _grid(2 * workers, 3, 0.01))),
-                          None, list(em.DEFAULT_OUTPUTS), {}, "auto", 3)
-        executor.run(em.run_chunk, warm, lambda n, r: None, lambda n, e: None, progress=False)
-        axes = em.parse_grid(config, _grid(rows, points))
-        chunks = em._chunks(text, list(axes), em.grid_points(axes), axes, list(em.DEFAULT_OUTPUTS), {}, "auto", 16)
-        results = {}
-        t0 = time.perf_counter()
-        executor.run(em.run_chunk, chunks, lambda n, r: results.__setitem__(n, r),
-                     lambda n, e: (_ for _ in ()).throw(e), progress=False)
-        wall = time.perf_counter() - t0
+        executor.run(em.run_chunk, chunks, lambda n, r: None, fail, progress=False)
+        for _ in range(repeats):
+            results = {}
+            t0 = time.perf_counter()
+            executor.run(em.run_chunk, chunks, results.__setitem__, fail, progress=False)
+            wall = time.perf_counter() - t0
+            if best is None or wall < best[0]:
+                best = (wall, results)
+    wall, results = best
     solve = [row["solve_time_s"] for r in results.values() for row in r["rows"]]
     busy = sum(r["wall_time_s"] for r in results.values())
     n = sum(len(r["rows"]) for r in results.values())
@@ -71,8 +79,9 @@ def main() -> None:
     enginedyn.steady_state(model)  # builds the solver
     axes = em.parse_grid(config, _grid(args.rows, args.points))
     points = em.grid_points(axes)
+    em.engine_map(config, dict(axes), scheduler="none", progress=False)  # builds the Newton and branch solvers
     t0 = time.perf_counter()
-    warm = em.engine_map(config, {k: v for k, v in axes.items()}, scheduler="none", progress=False)
+    warm = em.engine_map(config, dict(axes), scheduler="none", progress=False)
     t_warm = time.perf_counter() - t0
     t0 = time.perf_counter()
     cold = [enginedyn.steady_state(model, parameters={GEAR: g, P_EFF: p}) for g, p in points]
