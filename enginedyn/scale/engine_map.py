@@ -682,6 +682,11 @@ def engine_map(
     if resume and out is None:
         raise InputError("resume: needs out, the table whose parts an earlier run left")
     fixed = {k: float(v) for k, v in (parameters or {}).items()}
+    from ..models import parameter_table
+
+    unknown = [k for k in fixed if k not in parameter_table(config)]
+    if unknown:
+        raise InputError(f"parameters: not numeric parameters of this config: {', '.join(unknown)}")
     if grid is not None:
         axes = parse_grid(config, grid)
         keys, values = list(axes), grid_points(axes)
