@@ -65,9 +65,10 @@ def test_the_serial_map_is_a_tidy_table_of_independent_steady_states(rigid, seri
     assert loaded.axes == result.axes and json.loads(out.with_suffix(".json").read_text())["ok"] == 20
 
 
-def test_a_local_cluster_of_two_workers_gives_the_serial_map(rigid, serial, tmp_path):
+def test_a_local_cluster_of_two_workers_gives_the_serial_map(rigid, serial, tmp_path, capsys):
     out = tmp_path / "map.parquet"
     result = engine_map(rigid, GRID, out=out, scheduler="local", jobs=2, progress=False)
+    assert "Dask LocalCluster of 2 worker(s); dashboard http" in capsys.readouterr().err
     pd.testing.assert_frame_equal(_values(result.table), _values(serial[0].table), rtol=1e-12)
     assert sorted(p.name for p in parts_directory(out).glob("row_*.json")) == [f"row_{r:04d}.json" for r in range(4)]
 
