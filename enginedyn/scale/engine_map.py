@@ -395,18 +395,33 @@ def _interpolated_row(scalars: dict, outputs: Sequence[str], message: str) -> di
     return {"status": "interpolated", "message": message, **{name: values[name] for name in outputs}}
 
 
+def _extrapolated(a, b, ratio: float):
+    """A warm start by the secant of two neighbouring states a, b on one mesh: ``b + ratio (b - a)``
+    in the node values (b itself when their meshes differ)."""
+    from ..solvers.orbit import WarmStart
+
+    if a.mesh is None or b.mesh is None or np.shape(a.node_values) != np.shape(b.node_values) \
+            or not np.allclose(a.mesh, b.mesh, rtol=0, atol=1e-12):
+        return b
+    nodes = np.asarray(b.node_values) + ratio * (np.asarray(b.node_values) - np.asarray(a.node_values))
+    return WarmStart(mesh=np.asarray(b.mesh), node_values=nodes, degree=b.degree)
+
+
 def _march(model, fixed: dict, key: str, values: np.ndarray, outputs) -> list[tuple[Any, dict]]:
     """Every value of a row solved in order, each warm-started from the last converged one."""
-    marched, previous = [], None
-    for x in values:
+    marched, previous, before = [], None, None
+    for j, x in enumerate(values):
         point = {**fixed, key: float(x)}
         t0 = time.perf_counter()
-        orbit, message = _solve(model, point, previous, outputs)
+        guess = previous
+        if before is not None and marched[j - 1][0] is previous and marched[j - 2][0] is before:
+            guess = _extrapolated(before, previous, (x - values[j - 1]) / (values[j - 1] - values[j - 2]))
+        orbit, message = _solve(model, point, guess, outputs)
         if orbit is None:
             entry = {**_failed(message), **{name: float("nan") for name in outputs}}
         else:
             entry = {"status": "ok", "message": "", **_outputs_of(model, orbit, outputs, point)}
-            previous = orbit
+            previous, before = orbit, previous
         entry["solve_time_s"] = time.perf_counter() - t0
         marched.append((orbit, entry))
     return marched
