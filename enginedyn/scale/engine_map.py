@@ -278,7 +278,6 @@ def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
     :func:`enginedyn.steady_state` solves it from a warm start (same collocation system, mesh
     passes and convergence test; Newton's method first, IPOPT if that fails), without its
     waveforms: the scalars of a map only. None if not converged."""
-    from ..solvers import orbit as orbits
     from ..solvers import periodic
     from ..solvers.orbit import Profile
 
@@ -303,13 +302,7 @@ def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
             break
         mesh = new_mesh
     values = colloc.node_values(sol.y_nodes)
-    if model.kind == "flexible":
-        (speed_min, speed_max), (low, high) = orbits.extremes(colloc.scheme, values[:, :, -1],
-                                                              values[:, :, model.cylinders - 1])
-        twist = max(abs(low), abs(high))
-    else:
-        [(speed_min, speed_max)] = orbits.extremes(colloc.scheme, values[:, :, -1])
-        twist = 0.0
+    speed_min, speed_max, twist = periodic.speed_and_twist_extremes(model, colloc.scheme, values)
     try:
         multipliers = periodic.floquet_multipliers(solver, sol.w, sol.p_nlp)
     except np.linalg.LinAlgError:

@@ -44,11 +44,12 @@ def config_text(config) -> str:
     Parameters
     ----------
     config : Config
-        A validated config.
+        The config sent to the workers.
 
     Returns
     -------
     str
+        Its JSON, keys sorted.
     """
     return json.dumps(config.to_dict(), sort_keys=True)
 

@@ -528,13 +528,7 @@ def periodic_orbit(model: EngineModel, solver: SteadySolver, p: np.ndarray, mesh
         signals = {"speed": y[:, -1]}
         if model.kind == "flexible":
             signals[f"twist_{model.cylinders}_load"] = y[:, model.cylinders - 1]
-    if model.kind == "flexible":
-        (speed_min, speed_max), (twist_low, twist_high) = orbits.extremes(colloc.scheme, values[:, :, -1],
-                                                                          values[:, :, model.cylinders - 1])
-        twist_max = max(abs(twist_low), abs(twist_high))
-    else:
-        [(speed_min, speed_max)] = orbits.extremes(colloc.scheme, values[:, :, -1])
-        twist_max = 0.0
+    speed_min, speed_max, twist_max = speed_and_twist_extremes(model, colloc.scheme, values)
     mean_speed = CYCLE / period
     try:
         multipliers = floquet_multipliers(solver, w, p_nlp, sol.blocks)
@@ -568,6 +562,16 @@ def periodic_orbit(model: EngineModel, solver: SteadySolver, p: np.ndarray, mesh
         mesh=mesh,
         node_values=values,
     )
+
+
+def speed_and_twist_extremes(model: EngineModel, scheme, values: np.ndarray) -> tuple[float, float, float]:
+    """``(speed_min, speed_max, twist_max)`` of an orbit with node values ``values`` (K, d + 1, ny):
+    the load speed's extremes [rad/s] and ``max |theta_N - psi|`` [rad] (0 for the rigid model)."""
+    if model.kind == "flexible":
+        (speed_min, speed_max), (low, high) = orbits.extremes(scheme, values[:, :, -1], values[:, :, model.cylinders - 1])
+        return speed_min, speed_max, max(abs(low), abs(high))
+    [(speed_min, speed_max)] = orbits.extremes(scheme, values[:, :, -1])
+    return speed_min, speed_max, 0.0
 
 
 def _from_zero(colloc, y_nodes, mesh, s, y, times, period):
