@@ -450,7 +450,7 @@ class Branch(Result):
         })
 
     def summary(self) -> dict[str, Any]:
-        """The JSON result (SPEC §8 ``sweep``): the parameter, its range, the points, the special points."""
+        """The JSON result (docs/continuation.md): the parameter, its range, the points, the special points."""
         return {
             "parameter": self.parameter,
             "start": self.start,
@@ -656,7 +656,7 @@ class MisfireEstimate(Result):
     fit_solution: Any = field(default=None, repr=False, compare=False)  # the converged NLP solution: a ``guess=`` for the next fit
 
     def summary(self) -> dict[str, Any]:
-        """The JSON result (SPEC §8 ``identify``): levels, intervals, load torque, fit quality."""
+        """The JSON result (docs/identification.md): levels, intervals, load torque, fit quality."""
         names = ("converged", "misfire", "misfire_ci95", "load_torque", "load_torque_ci95", "residual_rms", "noise_std",
                  "distinguishable", "warnings", "covariance", "status", "iterations", "cycles", "rows")
         return {**{name: getattr(self, name) for name in names}, "config": self.config_name, "trace": self.source,
