@@ -182,7 +182,7 @@ def test_sensitivities_round_trip(tmp_path):
     result = _sensitivities()
     path = result.save(tmp_path / "s.json")
     assert path == tmp_path / "s.json"
-    assert list(json.loads(path.read_text())) == ["mean_speed", "speed_min"]  # SPEC: one entry per output
+    assert list(json.loads(path.read_text())) == ["mean_speed", "speed_min"]  # one entry per output
     loaded = Sensitivities.load(path)
     assert loaded == result
     assert loaded.summary() == result.summary()
