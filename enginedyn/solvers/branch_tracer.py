@@ -5,7 +5,10 @@ predicts along a tangent and corrects by Newton's method on the branch system (I
 fallback), moving the mesh onto the kinks as the steady solve does. Points are compared as
 functions on one mesh (the flexible mesh moves with the kinks, so node values on two meshes are
 samples at different angles). :class:`StepControl` grows the step on easy corrections, shrinks
-it on hard ones and halves it on a failed or rejected one.
+it on hard ones and halves it on a failed or rejected one: a point far from its predictor, or a
+step that bends away from the branch's tangent at its end (:func:`bend`, a neighbouring branch
+that crosses the step close to the predictor). A fold ahead (:func:`fold_ahead`) is crossed in
+a step only a little longer than the arclength to it.
 """
 
 from __future__ import annotations
@@ -27,6 +30,8 @@ from .periodic import MeshSolution
 NEWTON_MAX_ITER = 8  # a corrector that needs more falls back to IPOPT
 MAX_MOVE = 0.5  # largest corrector move, in steps: a point farther from its predictor is rejected
 GROW_MOVE, SHRINK_MOVE = 0.15, 0.3  # the step grows below, and shrinks above, this corrector move
+MAX_BEND = MAX_MOVE / 2  # largest bend of a step (see bend): along one branch it is about half the move
+FOLD_APPROACH = 1.5  # a fold ahead is crossed by a step of at most this times the arclength to it
 
 
 @dataclass
@@ -57,6 +62,36 @@ def distance(a: Point, b: Point) -> float:
     return math.sqrt(float(d_w @ d_w) / d_w.size + (b.u - a.u) ** 2)
 
 
+def bend(b: Point, c: Point, tangent: tuple[np.ndarray, float]) -> float:
+    """tan of the angle between the secant b -> c and the unit ``tangent`` at c (on c's mesh), in
+    the arclength metric. On one smooth branch the turn over the step is shared by its two ends:
+    the bend is about half the predictor's error along the previous secant. Where the corrector
+    has landed on another branch that crosses the arclength hyperplane close to the predictor,
+    that branch's tangent is far from the secant (0.9 at the knee of the resonance capture of the
+    low-damping flexible engine, 6.1 bar, with a move of 0.2)."""
+    s_w, s_u = secant(b, c)
+    track = tracked(c.colloc)
+    cos = abs(float(s_w[track] @ tangent[0][track]) / track.size + s_u * tangent[1])
+    if not math.isfinite(cos):
+        return 0.0  # no tangent at c (a singular branch Jacobian): the move decides
+    return math.sqrt(max(0.0, 1.0 - cos * cos)) / cos if cos > 0 else math.inf
+
+
+def fold_ahead(b: Point, c: Point) -> float:
+    """Arclength from c to a fold ahead: where the real multiplier nearest +1 reaches +1, by
+    linear extrapolation from b and c (at a fold it passes +1 linearly in arclength); inf unless
+    it approaches +1."""
+    def nearest(orbit: PeriodicOrbit) -> float:
+        m = np.asarray(orbit.floquet_multipliers)
+        real = m[(np.abs(m.imag) <= 1e-6 * np.abs(m)) & (m.real > 0)].real
+        return float(real[np.argmin(np.abs(real - 1.0))]) - 1.0 if real.size else math.nan
+
+    r_b, r_c = nearest(b.orbit), nearest(c.orbit)
+    if not (r_b * r_c > 0 and abs(r_c) < abs(r_b)):
+        return math.inf
+    return abs(r_c) * distance(b, c) / (abs(r_b) - abs(r_c))
+
+
 @dataclass
 class StepControl:
     """The arclength step [scaled metric] between ``ds_min`` and ``ds_max``."""
@@ -70,11 +105,12 @@ class StepControl:
         self.step /= 2
         return self.step >= self.ds_min
 
-    def rejects(self, move: float) -> bool:
+    def rejects(self, move: float, bent: float) -> bool:
         """True (and the step halved, not below ``ds_min``) when the corrector moved more than
-        ``MAX_MOVE`` steps off its predictor: the branch bends within the step, or the point lies
-        on another branch."""
-        if move > MAX_MOVE and self.step > self.ds_min:
+        ``MAX_MOVE`` steps off its predictor (the branch bends within the step, or the point lies
+        on another branch) or the step bends by more than ``MAX_BEND`` (the point lies on a
+        neighbouring branch that crosses the step close to the predictor)."""
+        if (move > MAX_MOVE or bent > MAX_BEND) and self.step > self.ds_min:
             self.step = max(self.ds_min, self.step / 2)
             return True
         return False
@@ -85,6 +121,12 @@ class StepControl:
             self.step = min(self.ds_max, self.step * 1.5)
         elif iterations > 6 or move > SHRINK_MOVE:
             self.step = max(self.ds_min, self.step * 0.7)
+
+    def approach(self, to_fold: float) -> None:
+        """Cross a fold ``to_fold`` ahead (arclength) in a step of at most ``FOLD_APPROACH`` times
+        that: a longer step past its tip can land on a neighbouring branch next to it (the knee of
+        a resonance capture)."""
+        self.step = min(self.step, max(self.ds_min, FOLD_APPROACH * to_fold))
 
 
 class Tracer:
@@ -189,12 +231,17 @@ class Tracer:
         norm = math.sqrt(float(t[:-1][track] @ t[:-1][track]) / track.size + t[-1] ** 2)
         return t[:-1] / norm, float(t[-1]) / norm
 
-    def step(self, prev: Point, tangent: tuple[np.ndarray, float], ds: float) -> tuple[Point, int, float] | None:
+    def step(self, prev: Point, tangent: tuple[np.ndarray, float], ds: float,
+             with_bend: bool = False) -> tuple[Point, int, float, float | None] | None:
         """Predict along the tangent by ``ds`` and correct; the mesh follows the kinks.
 
-        Returns the point, the corrector's iterations and its move from the predictor in units
-        of ``ds`` (large where the branch bends within the step, or where the corrector has
-        jumped to another branch through the arclength hyperplane).
+        Returns the point, the corrector's iterations, its move from the predictor in units of
+        ``ds`` (large where the branch bends within the step, or where the corrector has jumped
+        to another branch through the arclength hyperplane) and, with ``with_bend``, the bend of
+        the step (:func:`bend`, else None). The bend is taken on ``prev``'s mesh, before the mesh
+        follows the kinks: on one mesh it shrinks with the step, while the secant to a point on
+        its own mesh turns away from the tangent by an angle that does not (12-15 degrees at
+        14 bar on the low-damping flexible engine, twist 0.53 rad).
         """
         t_w, t_u = tangent
         pred_w, pred_u = prev.w + ds * t_w, prev.u + ds * t_u
@@ -203,7 +250,12 @@ class Tracer:
         if result is None:
             return None
         sol, u = result
-        scheme = self.steady.colloc.scheme
+        colloc = self.steady.colloc
+        bent = None
+        if with_bend:
+            first = Point(w=sol.w, u=u, mesh=mesh, orbit=prev.orbit, colloc=colloc)  # (orbit unused)
+            bent = bend(prev, first, self.tangent(first, along=secant(prev, first)))
+        scheme = colloc.scheme
         for _ in range(periodic.MESH_PASSES - 1 if self.model.kind == "flexible" else 0):
             new_mesh = self.steady.moved_mesh(sol.y_nodes, mesh)
             if new_mesh is None:
@@ -218,6 +270,6 @@ class Tracer:
             (sol, u), mesh = result, new_mesh
         orbit = periodic.periodic_orbit(self.model, self.steady, self.parameters(u), mesh, sol, sol.iterations, 0.0,
                                         outputs=False)
-        point = Point(w=sol.w, u=u, mesh=mesh, orbit=orbit, colloc=self.steady.colloc)
-        move = distance(Point(w=pred_w, u=pred_u, mesh=mesh, orbit=orbit, colloc=self.steady.colloc), point) / ds
-        return point, sol.iterations, move
+        point = Point(w=sol.w, u=u, mesh=mesh, orbit=orbit, colloc=colloc)
+        move = distance(Point(w=pred_w, u=pred_u, mesh=mesh, orbit=orbit, colloc=colloc), point) / ds
+        return point, sol.iterations, move, bent

@@ -4,9 +4,10 @@ The branch system (:mod:`.branch_system`) extends the steady-state collocation (
 same compiled interval functions) by the continuation parameter ``u`` and the arclength
 condition; ``p = p_base + e u`` with ``e`` an NLP parameter, so any numeric config key can be
 continued without rebuilding anything. Predictor: secant of the last two points, compared on
-one mesh (the flexible mesh moves with the kinks); a corrector that moves more than half a step
-is rejected and the step retried shorter along the exact tangent; the step size follows the
-corrector's iterations and move (:mod:`.branch_tracer`). Special points are located by
+one mesh (the flexible mesh moves with the kinks); a corrector that moves more than half a step,
+or a step that bends away from the branch's tangent at its end, is rejected and the step retried
+shorter along the exact tangent; a fold ahead is crossed in a short step; the step size follows
+the corrector's iterations and move (:mod:`.branch_tracer`). Special points are located by
 :mod:`.special_points`; checkpoints are written by :mod:`.branch_checkpoint`.
 """
 
@@ -26,7 +27,7 @@ from ..models import EngineModel, build_model
 from ..results import Branch, PeriodicOrbit, SimulationResult, SpecialPoint
 from . import periodic
 from .branch_checkpoint import load_checkpoint, save_checkpoint
-from .branch_tracer import Point, StepControl, Tracer, secant
+from .branch_tracer import Point, StepControl, Tracer, fold_ahead, secant
 from .sensitivity import OUTPUTS, select, sensitivity
 from .special_points import closed_loop, locate_crossing, locate_fold, stall_value, unstable
 
@@ -146,14 +147,14 @@ def continuation(
             if b.u >= 1.0 or b.u < -1e-9 and len(points) > 2:
                 break
             tangent = secant(a, b) if not exact else tracer.tangent(b, along=secant(a, b))
-            result = tracer.step(b, tangent, control.step)
+            result = tracer.step(b, tangent, control.step, with_bend=True)
             if result is None:
                 if not control.halve():
                     branch.end = _lost(branch, tracer, b)
                     break
                 continue
-            c, iterations, move = result
-            exact = control.rejects(move)  # retried shorter, along the exact tangent
+            c, iterations, move, bent = result
+            exact = control.rejects(move, bent)  # retried shorter, along the exact tangent
             if exact:
                 continue
             if c.u > 1.0:  # passed the end: land exactly on stop
@@ -165,6 +166,7 @@ def continuation(
             record(c.orbit, tracer.value(c.u))
             bar.update(1)
             control.adapt(iterations, move)
+            control.approach(fold_ahead(b, c))
             save_checkpoint(checkpoint, branch, points[-2:], tracer, control.step)
             if c.u >= 1.0 or c.u < 0.0 and tangent[1] < 0:
                 branch.end = "reached stop" if c.u >= 1.0 else "returned past start"
