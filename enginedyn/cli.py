@@ -228,8 +228,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--points", metavar="FILE", help="instead of --grid: a CSV of points whose header names the keys")
     p.add_argument("--outputs", default=None, metavar="LIST",
                    help="comma-separated columns: mean_speed, mean_speed_rpm, period, speed_min, speed_max, "
-                   "cyclic_irregularity, twist_max, stable, max_multiplier, floquet_margin, misfire_sensitivity "
-                   "(default mean_speed,cyclic_irregularity,twist_max,stable,floquet_margin)")
+                   "cyclic_irregularity, twist_max, stable, max_multiplier, floquet_margin, misfire_sensitivity, "
+                   "d(OUTPUT)/d(KEY) for any differentiable output and numeric key (default mean_speed,cyclic_irregularity,twist_max,stable,floquet_margin)")
     p.add_argument("--out", required=True, metavar="F", help="the table: Parquet, or CSV for .csv (parts in F.parts/)")
     p.add_argument("--plot", metavar="F", help="heat map of --plot-output over the two fastest axes, stability boundary drawn")
     p.add_argument("--plot-output", default=None, metavar="NAME", help="the output of --plot (default the first of --outputs)")

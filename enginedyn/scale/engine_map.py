@@ -22,6 +22,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -44,6 +45,9 @@ OUTPUTS = {
     "misfire_sensitivity": "rad/s (d mean_speed / d misfire level of cylinder 1)",
 }
 DEFAULT_OUTPUTS = ("mean_speed", "cyclic_irregularity", "twist_max", "stable", "floquet_margin")
+#: A derivative column ``d(OUTPUT)/d(KEY)``: d OUTPUT / d KEY of the steady state (docs/sensitivity.md).
+DERIVATIVE = re.compile(r"^d\((\w+)\)/d\(([\w.]+)\)$")
+ALIASES = {"misfire_sensitivity": "d(mean_speed)/d(operating_point.misfire.1)"}
 #: Points per chunk of a point list.
 POINTS_PER_CHUNK = 16
 STATUSES = ("ok", "interpolated", "failed")
@@ -188,13 +192,21 @@ def _outputs_of(model, orbit, outputs: Sequence[str], point: dict[str, float]) -
               "cyclic_irregularity": orbit.cyclic_irregularity, "twist_max": orbit.twist_max,
               "stable": bool(orbit.stable), "max_multiplier": largest, "floquet_margin": 1.0 - largest}
     row = {name: values[name] for name in outputs if name in values}
-    if "misfire_sensitivity" in outputs:
+    wanted = {name: derivative(name) for name in outputs if derivative(name)}
+    if wanted:
         from ..solvers.sensitivity import sensitivity
 
-        key = "operating_point.misfire.1"
-        sens = sensitivity(model, orbit=orbit, outputs="mean_speed", keys=key, parameters=point, on_failure="ignore")
-        row["misfire_sensitivity"] = float(sens.derivatives.get("mean_speed", {}).get(key, float("nan")))
+        sens = sensitivity(model, orbit=orbit, outputs=sorted({o for o, _ in wanted.values()}),
+                           keys=sorted({k for _, k in wanted.values()}), parameters=point, on_failure="ignore")
+        for name, (output, key) in wanted.items():
+            row[name] = float(sens.derivatives.get(output, {}).get(key, float("nan")))
     return row
+
+
+def derivative(name: str) -> tuple[str, str] | None:
+    """(output, key) of a derivative column (``d(OUTPUT)/d(KEY)`` or an alias of one), else None."""
+    match = DERIVATIVE.match(ALIASES.get(name, name))
+    return (match[1], match[2]) if match else None
 
 
 def _failed(message: str) -> dict[str, Any]:
@@ -317,7 +329,7 @@ def _solve(model, point: dict[str, float], guess, outputs: Sequence[str] = ()):
     """The steady state at ``point`` from ``guess`` (then cold if that fails): (state or None, message)."""
     from ..solvers.periodic import steady_state
 
-    if guess is not None and "misfire_sensitivity" not in outputs:
+    if guess is not None and not any(derivative(name) for name in outputs):  # the adjoint needs a full solve
         state = _warm_solve(model, point, guess)
         if state is not None:
             return state, ""
@@ -384,8 +396,8 @@ def _interpolated_row(scalars: dict, outputs: Sequence[str], message: str) -> di
               "period": 4 * math.pi / scalars["mean_speed"], "speed_min": scalars["speed_min"],
               "speed_max": scalars["speed_max"], "cyclic_irregularity": scalars["cyclic_irregularity"],
               "twist_max": scalars["twist_max"], "stable": scalars["stable"], "max_multiplier": largest,
-              "floquet_margin": 1.0 - largest, "misfire_sensitivity": float("nan")}
-    return {"status": "interpolated", "message": message, **{name: values[name] for name in outputs}}
+              "floquet_margin": 1.0 - largest}
+    return {"status": "interpolated", "message": message, **{name: values.get(name, float("nan")) for name in outputs}}
 
 
 def _extrapolated(a, b, ratio: float):
@@ -684,7 +696,7 @@ def engine_map(
     scheduler = check_scheduler(scheduler, jobs)
     if (grid is None) == (points is None):
         raise InputError("grid: give either grid axes or points, not both or neither")
-    outputs = _select_outputs(outputs)
+    outputs = _select_outputs(outputs, config)
     if follow not in FOLLOW:
         raise InputError(f"follow: expected one of {', '.join(FOLLOW)}, got {follow!r}")
     if resume and out is None:
@@ -744,12 +756,26 @@ def engine_map(
     return result
 
 
-def _select_outputs(outputs) -> list[str]:
-    from ..solvers.sensitivity import select
+def _select_outputs(outputs, config: Config) -> list[str]:
+    """The validated columns: names of :data:`OUTPUTS` and derivative columns ``d(OUTPUT)/d(KEY)``
+    (OUTPUT one of the sensitivity outputs, KEY a numeric parameter of ``config``)."""
+    from ..models import parameter_table
+    from ..solvers.sensitivity import OUTPUTS as DIFFERENTIABLE, select
 
     if outputs is None:
         return list(DEFAULT_OUTPUTS)
-    return select(outputs, list(OUTPUTS), "outputs")
+    names = [n.strip() for n in outputs.split(",") if n.strip()] if isinstance(outputs, str) else list(outputs)
+    plain = [n for n in names if derivative(n) is None]
+    if plain or not names:
+        select(plain, list(OUTPUTS), "outputs")
+    keys = parameter_table(config)
+    for name in names:
+        if derivative(name) is not None:
+            output, key = derivative(name)
+            select([output], list(DIFFERENTIABLE), "outputs")
+            if key not in keys:
+                raise InputError(f"outputs: {name!r}: {key!r} is not a numeric parameter of this config")
+    return list(dict.fromkeys(names))
 
 
 def _prepare_parts(parts: Path, manifest: dict, resume: bool, names: set[str]) -> dict[str, dict]:

@@ -222,3 +222,27 @@ def test_the_heat_map_is_drawn_and_written(serial, tmp_path):
     assert path.stat().st_size > 5_000
     with pytest.raises(ValueError, match="output: 'nothing'"):
         plot_map(result, "nothing")
+
+
+def test_derivative_columns_are_the_slopes_of_the_map(tmp_path, capsys):
+    """``d(mean_speed)/d(KEY)`` columns (the adjoint of each steady state) against central
+    differences of the map's own neighbouring points, along p_eff and along the gear ratio; a
+    derivative of an unknown key or of an output that has none is refused."""
+    h_p, h_g = 0.01e5, 0.002
+    out = tmp_path / "d.csv"
+    code = main(["map", "four_cylinder_rigid.yaml", "--set", "solver.intervals=32", "--no-progress",
+                 "--grid", f"{GEAR}={1.29 - h_g}:{1.29 + h_g}:3", "--grid", f"{P_EFF}={5e5 - h_p}:{5e5 + h_p}:3",
+                 "--outputs", f"mean_speed,d(mean_speed)/d({P_EFF}),d(mean_speed)/d({GEAR}),misfire_sensitivity",
+                 "--scheduler", "none", "--out", str(out)])
+    assert code == 0, capsys.readouterr().err
+    table = pd.read_csv(out).sort_values([GEAR, P_EFF]).reset_index(drop=True)
+    speed = table["mean_speed"].to_numpy().reshape(3, 3)  # [gear, p_eff]
+    middle = table.iloc[4]
+    assert middle[f"d(mean_speed)/d({P_EFF})"] == pytest.approx((speed[1, 2] - speed[1, 0]) / (2 * h_p), rel=1e-4)
+    assert middle[f"d(mean_speed)/d({GEAR})"] == pytest.approx((speed[2, 1] - speed[0, 1]) / (2 * h_g), rel=1e-4)
+    assert middle["misfire_sensitivity"] < 0  # a misfire slows the engine
+    for bad, expect in ((f"d(stable)/d({P_EFF})", "stable"), ("d(mean_speed)/d(engine.nonsense)", "engine.nonsense")):
+        code = main(["map", "four_cylinder_rigid.yaml", "--grid", f"{P_EFF}=2 bar:3 bar:2", "--outputs", bad,
+                     "--out", str(out), "--no-progress"])
+        assert code == 2
+        one_line(capsys.readouterr().err, "--outputs", expect)
