@@ -238,8 +238,8 @@ def test_derivative_columns_are_the_slopes_of_the_map(tmp_path, capsys):
     table = pd.read_csv(out).sort_values([GEAR, P_EFF]).reset_index(drop=True)
     speed = table["mean_speed"].to_numpy().reshape(3, 3)  # [gear, p_eff]
     middle = table.iloc[4]
-    assert middle[f"d(mean_speed)/d({P_EFF})"] == pytest.approx((speed[1, 2] - speed[1, 0]) / (2 * h_p), rel=1e-4)
-    assert middle[f"d(mean_speed)/d({GEAR})"] == pytest.approx((speed[2, 1] - speed[0, 1]) / (2 * h_g), rel=1e-4)
+    assert middle[f"d(mean_speed)/d({P_EFF})"] == pytest.approx((speed[1, 2] - speed[1, 0]) / (2 * h_p), rel=1e-5)
+    assert middle[f"d(mean_speed)/d({GEAR})"] == pytest.approx((speed[2, 1] - speed[0, 1]) / (2 * h_g), rel=1e-5)
     assert middle["misfire_sensitivity"] < 0  # a misfire slows the engine
     for bad, expect in ((f"d(stable)/d({P_EFF})", "stable"), ("d(mean_speed)/d(engine.nonsense)", "engine.nonsense")):
         code = main(["map", "four_cylinder_rigid.yaml", "--grid", f"{P_EFF}=2 bar:3 bar:2", "--outputs", bad,
