@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .blas import single_threaded
 from .config import Config
 from .errors import ConvergenceError, InputError, SolverError
 from .sensors import DEFAULT_TOOTH_ERROR_DEG
@@ -129,6 +130,7 @@ def _row_of(summary: dict) -> dict:
     return row
 
 
+@single_threaded
 def identify_batch(config: Config, directory: str | Path, *, out: str | Path | None = None, jobs: int = 1,
                    resume: bool = False, tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG, progress: bool | None = None,
                    scheduler: str | None = None) -> BatchReport:

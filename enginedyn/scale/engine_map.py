@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from ..blas import single_threaded
 from ..config import Config
 from ..errors import InputError
 from ..io.files import atomic_write, to_jsonable, write_json
@@ -633,6 +634,7 @@ def parts_directory(out: str | Path) -> Path:
     return out.with_name(out.name + ".parts")
 
 
+@single_threaded
 def engine_map(
     config: Config,
     grid: Sequence[str] | Mapping[str, Sequence[float]] | None = None,

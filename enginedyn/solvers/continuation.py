@@ -21,6 +21,7 @@ from typing import Sequence
 
 import numpy as np
 
+from ..blas import single_threaded
 from ..config import Config
 from ..errors import InputError, apply_failure_policy, check_failure_policy
 from ..models import EngineModel, build_model
@@ -35,6 +36,7 @@ RESCALE_LIMIT = 3.0  # largest scaled unknown before the run is rescaled at the 
 STALL_RATIO = 0.2  # speed_min / mean_speed below which a lost branch counts as a stall
 
 
+@single_threaded
 def continuation(
     config: Config | EngineModel,
     param: str,

@@ -26,6 +26,7 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
+from ..blas import single_threaded
 from ..config import Config
 from ..errors import ConvergenceError, InputError, apply_failure_policy, check_failure_policy
 from ..io.traces import Trace
@@ -314,6 +315,7 @@ def _linearized_start(nlp: _IdentifyNlp, x0: np.ndarray, q: np.ndarray, n: int) 
 # API
 
 
+@single_threaded
 def identify_misfire(
     config: Config | EngineModel,
     trace: Trace,
@@ -494,6 +496,7 @@ def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: fl
     return result
 
 
+@single_threaded
 def cramer_rao_bound(config: Config | EngineModel, trace: Trace, misfire, load_torque: float, *,
                      noise_std: float, tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG) -> np.ndarray:
     """Cramér–Rao bound: the covariance of (m_1..m_N, beta0) at the true values for the trace's

@@ -21,6 +21,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from ..blas import single_threaded
 from ..config import Config
 from ..errors import ConfigError, ConvergenceError, InputError, apply_failure_policy, check_failure_policy
 from ..models import EngineModel, build_model
@@ -392,6 +393,7 @@ def _warm_profile(guess: PeriodicOrbit | WarmStart, solver: SteadySolver) -> Pro
 # Solve
 
 
+@single_threaded
 def steady_state(
     config: Config | EngineModel,
     *,

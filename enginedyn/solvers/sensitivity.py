@@ -22,6 +22,7 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
+from ..blas import single_threaded
 from ..config import Config
 from ..errors import InputError, apply_failure_policy, check_failure_policy
 from ..models import EngineModel, build_model
@@ -149,6 +150,7 @@ def _combine(name: str, parts: dict, model: EngineModel) -> tuple[float, np.ndar
     raise InputError(f"outputs: unknown output {name!r}")
 
 
+@single_threaded
 def sensitivity(
     config: Config | EngineModel,
     *,

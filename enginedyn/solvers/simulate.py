@@ -8,6 +8,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from ..blas import single_threaded
 from ..config import Config
 from ..errors import InputError, apply_failure_policy, check_failure_policy
 from ..models import EngineModel
@@ -33,6 +34,7 @@ def initial_state(model: EngineModel, speed: float = 0.0, angle: float = DEFAULT
     return np.concatenate([np.full(model.nq, float(angle)), np.full(model.nq, float(speed))])
 
 
+@single_threaded
 def simulate(
     config: Config | EngineModel,
     duration: float,
