@@ -301,7 +301,7 @@ def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
         return None
     p = model.parameters(point)
     profile = Profile.collocated(colloc.scheme, np.asarray(nodes), np.asarray(guess.mesh))
-    mesh = solver.kink_mesh.mesh(profile.twist)
+    mesh = solver.kink_mesh.mesh(profile.twists)
     passes = periodic.MESH_PASSES if model.kind == "flexible" else 1
     iterations = 0
     for n_pass in range(1, passes + 1):

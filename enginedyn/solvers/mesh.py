@@ -33,15 +33,27 @@ def segment_counts(lengths: np.ndarray, intervals: int) -> np.ndarray:
     return counts
 
 
-def _kink_position(twist: Callable[[float], float], angle: float) -> float:
-    """The load angle psi at which psi + z(psi) = angle, by the secant method from psi = angle - z(angle)."""
-    x0, x1 = angle, angle - twist(angle)
-    f0, f1 = x0 + twist(x0) - angle, x1 + twist(x1) - angle
+def _kink_positions(twists: Callable[[np.ndarray, np.ndarray], np.ndarray], angles: np.ndarray,
+                    owners: np.ndarray) -> np.ndarray:
+    """The load angles psi at which psi + z_j(psi) = angle for every kink (cylinder j = its owner),
+    by the secant method from psi = angle - z_j(angle), all kinks in one call of ``twists`` per
+    iteration; each kink stops on its own test."""
+    def residual(x: np.ndarray, active: np.ndarray) -> np.ndarray:
+        return x + twists(owners[active], x) - angles[active]
+
+    x0 = angles.astype(float).copy()
+    x1 = x0 - twists(owners, x0)
+    every = np.ones(angles.size, dtype=bool)
+    f0, f1 = residual(x0, every), residual(x1, every)
+    active = every.copy()
     for _ in range(30):
-        if f1 == f0 or abs(f1) < 1e-13:
+        active &= (f1 != f0) & (np.abs(f1) >= 1e-13)
+        if not active.any():
             break
-        x0, x1, f0 = x1, x1 - f1 * (x1 - x0) / (f1 - f0), f1
-        f1 = x1 + twist(x1) - angle
+        x_new = x1[active] - f1[active] * (x1[active] - x0[active]) / (f1[active] - f0[active])
+        x0[active], f0[active] = x1[active], f1[active]
+        x1[active] = x_new
+        f1[active] = residual(x_new, active)
     return x1
 
 
@@ -83,31 +95,38 @@ class KinkMesh:
         return segment_counts(np.diff(cuts), self.intervals)
 
     @cached_property
+    def _base(self) -> np.ndarray:
+        """The regular mesh from 0: each nominal kink-to-kink segment in equal intervals."""
+        cuts = np.unique(np.concatenate([[0.0], self.nominal, [CYCLE]]))
+        return np.concatenate([a + (b - a) * np.arange(n) / n for a, b, n in zip(cuts[:-1], cuts[1:], self._counts)])
+
+    @cached_property
+    def _regular(self) -> np.ndarray:
+        """The points of the regular mesh after 0 that are not nominal kinks."""
+        inner = self._base[1:]
+        return inner[~np.any(np.abs(inner[:, None] - self.nominal[None, :]) <= 1e-12, axis=1)]
+
+    @cached_property
     def total(self) -> int:
         """Number of mesh intervals."""
         return self.mesh().size - 1
 
-    def mesh(self, twist_at: Callable[[int, float], float] | None = None) -> np.ndarray:
+    def mesh(self, twists: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None) -> np.ndarray:
         """Mesh boundaries (``total + 1``) over one cycle, from 0 (rigid) or from the first kink
         of the cylinders at 0 (flexible, a few mrad off 0) to 4 pi beyond.
 
-        ``twist_at(j, psi)`` gives ``theta_j - psi`` near ``psi`` (flexible only); each kink is
-        placed where ``psi + z_j(psi)`` equals its nominal angle (secant iteration).
+        ``twists(j, psi)`` gives ``theta_j - psi`` for arrays of cylinders ``j`` and angles
+        ``psi`` (flexible only); each kink is placed where ``psi + z_j(psi)`` equals its nominal
+        angle (secant iteration).
         """
-        cuts = np.unique(np.concatenate([[0.0], self.nominal, [CYCLE]]))
-        base = []
-        for a, b, n in zip(cuts[:-1], cuts[1:], self._counts):
-            base.extend(a + (b - a) * np.arange(n) / n)
         if not self.flexible:
-            return np.append(np.asarray(base), CYCLE)
+            return np.append(self._base, CYCLE)
         angles, owners = self._kinks
-        moved = np.empty(angles.size)
-        for i, (angle, j) in enumerate(zip(angles, owners)):
-            moved[i] = angle if twist_at is None else _kink_position(lambda s, j=int(j): twist_at(j, s), angle)
+        moved = angles.astype(float) if twists is None else _kink_positions(twists, angles, owners)
         # each nominal kink is replaced by its moved copies; the regular points stay. The mesh
         # starts at the first kink of the cluster at 0 (not at 0), so that no kink ever wraps
         # around from one end of the mesh to the other when the twist changes sign.
-        regular = [s for s in base[1:] if not np.any(np.isclose(s, self.nominal, atol=1e-12, rtol=0))]
+        regular = self._regular
         if self.nominal[0] == 0.0:
             first = int(np.argmin(np.where(angles == 0.0, moved, np.inf)))
             start = float(moved[first])
@@ -118,8 +137,9 @@ class KinkMesh:
             start = 0.0
             points = np.sort(np.concatenate([[0.0], regular, moved]))
         mesh = np.append(points, start + CYCLE)
-        for k in range(1, mesh.size):  # keep the intervals ordered and open
-            mesh[k] = max(mesh[k], mesh[k - 1] + MIN_WIDTH)
+        if not np.all(np.diff(mesh) > 2 * MIN_WIDTH):  # keep the intervals ordered and open
+            for k in range(1, mesh.size):
+                mesh[k] = max(mesh[k], mesh[k - 1] + MIN_WIDTH)
         if mesh[-1] > start + CYCLE:  # a kink right before the end: squeeze the tail back
             mesh[-1] = start + CYCLE
             for k in range(mesh.size - 2, 0, -1):

@@ -58,9 +58,11 @@ class Profile:
         values = np.asarray(y_nodes, dtype=float).reshape(np.size(mesh) - 1, scheme.degree + 1, -1)
         return cls(lambda s: interpolate_nodes(scheme, values, mesh, s))
 
-    def twist(self, j: int, s: float) -> float:
-        """Orbit state ``j`` at the angle ``s`` [rad] (the mesh placement reads the twists)."""
-        return float(self.at(np.array([s]))[0, j])
+    def twists(self, j: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Orbit state ``j[i]`` at the angle ``s[i]`` [rad], for arrays ``j`` and ``s`` of one
+        length (the mesh placement reads the twists)."""
+        s = np.asarray(s, dtype=float)
+        return self.at(s)[np.arange(s.size), np.asarray(j, dtype=int)]
 
 
 def resampled(scheme: GaussLegendre, w: np.ndarray, mesh: np.ndarray, target: np.ndarray) -> np.ndarray:

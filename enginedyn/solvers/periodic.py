@@ -147,7 +147,7 @@ class SteadySolver:
         """The mesh through the kinks of the solution ``y_nodes`` on ``mesh``; None when every kink
         lies within ``MESH_TOLERANCE`` of its boundary already (the passes have settled)."""
         profile = Profile.collocated(self.colloc.scheme, y_nodes, mesh)
-        new_mesh = self.kink_mesh.mesh(profile.twist)
+        new_mesh = self.kink_mesh.mesh(profile.twists)
         return None if float(np.max(np.abs(new_mesh - mesh))) < MESH_TOLERANCE else new_mesh
 
 
@@ -450,7 +450,7 @@ def steady_state(
     profile, min_twist_scale = starts[0]()
     passes = MESH_PASSES if model.kind == "flexible" and follow_kinks else 1
     rough = guess is None
-    mesh = solver.kink_mesh.mesh(profile.twist if follow_kinks else None)
+    mesh = solver.kink_mesh.mesh(profile.twists if follow_kinks else None)
     iterations = 0
     n_pass = 0
     while True:
@@ -458,7 +458,7 @@ def steady_state(
         iterations += sol.iterations
         for start in starts[1:] if rough and not sol.converged else ():
             profile, min_twist_scale = start()
-            mesh = solver.kink_mesh.mesh(profile.twist if follow_kinks else None)
+            mesh = solver.kink_mesh.mesh(profile.twists if follow_kinks else None)
             sol = solve_on_mesh(solver, p, profile, mesh, rough=True, min_twist_scale=min_twist_scale)
             iterations += sol.iterations
             if sol.converged:

@@ -16,7 +16,7 @@ def test_flexible_mesh_spans_one_cycle_with_every_kink_on_a_boundary(order, ampl
     mesh_maker = KinkMesh(tuple(phi), 64, True)
 
     def twist(j, psi):  # a large, oscillating twist, different per throw (|dz/dpsi| < 1)
-        return amplitude * (0.5 + 0.5 * math.sin(2 * psi + j)) * (1 if j % 2 else -1)
+        return amplitude * (0.5 + 0.5 * np.sin(2 * psi + j)) * np.where(np.asarray(j) % 2, 1, -1)
 
     mesh = mesh_maker.mesh(twist)
     assert mesh.size == mesh_maker.total + 1  # the structure never changes
