@@ -1,6 +1,6 @@
 """Raw recordings as a crank sensor and a DAQ give them, for tests and docs (docs/decode.md).
 
-A :class:`Motion` is the flywheel angle against time: of a steady orbit (exact passage times of
+A :class:`Motion` is the angle of the wheel (on the flywheel or on throw 1) against time: of a steady orbit (exact passage times of
 its collocation polynomials, tiled over the cycles) or of a simulated transient (cubic Hermite
 interpolation of the sampled angle and speed). From it: the true edge times of a wheel, a VR
 voltage (speed times the derivative of the flux of a smooth tooth profile, with noise and a DC
@@ -24,14 +24,15 @@ GRID_PER_PITCH = 16  # angle grid points per tooth pitch of a motion
 
 @dataclass(frozen=True)
 class Motion:
-    """Flywheel angle ``angle_deg`` [deg, increasing] at ``time`` [s], on a grid fine enough to interpolate linearly."""
+    """The wheel's angle ``angle_deg`` [deg, increasing] at ``time`` [s], on a grid fine enough to interpolate linearly."""
 
     angle_deg: np.ndarray
     time: np.ndarray
 
     @classmethod
-    def steady(cls, orbit, cycles: float, *, start_deg: float = 0.0, extra_deg=()) -> "Motion":
-        """``cycles`` cycles of a steady orbit from the crank angle ``start_deg``; ``extra_deg``: angles put on the grid."""
+    def steady(cls, orbit, cycles: float, *, start_deg: float = 0.0, extra_deg=(), location: str = "flywheel") -> "Motion":
+        """``cycles`` cycles of a steady orbit from the crank angle ``start_deg``; ``extra_deg``: angles put on the grid;
+        ``location``: the angle of the flywheel or of the crank (throw 1, :func:`~enginedyn.solvers.orbit.load_angles`)."""
         from ..solvers.orbit import passage_times
 
         step = 360.0 / 60 / GRID_PER_PITCH
@@ -43,7 +44,7 @@ class Motion:
         n_cycle = np.floor((grid - base) / 720.0)
         frac = np.round(grid - base - 720.0 * n_cycle, 9)  # the same angles of every cycle, once
         distinct, where = np.unique(frac, return_inverse=True)
-        local = passage_times(orbit, np.radians(base + np.concatenate([[0.0], distinct, [720.0]])))
+        local = passage_times(orbit, np.radians(base + np.concatenate([[0.0], distinct, [720.0]])), location)
         exact = local[1:-1][where.ravel()] + n_cycle * local[-1]
         return cls(angle_deg=grid, time=exact - exact[0])
 

@@ -7,7 +7,7 @@ since the previous edge, nominal angle step over time step. A real wheel's edges
 off their nominal angles (tooth errors ``e_k``, the same every revolution); the sensor does not
 know them, so they distort the speed by ``-v (e_end - e_start) / step``.
 
-A trace (the columns of docs/identification.md) has one row per edge: the edge's nominal flywheel angle
+A trace (the columns of docs/identification.md) has one row per edge: the edge's nominal angle (of the flywheel, or of throw 1)
 ``crank_angle_deg`` (cumulative), ``speed_rad_s`` = mean speed since the previous row's edge,
 and ``time_s`` = the edge's timestamp.
 """
@@ -27,15 +27,17 @@ DEFAULT_NOISE_REL = 1e-3  # relative white noise of a tooth-period speed measure
 
 def synthetic_trace(orbit, *, cycles: int = 4, wheel: CrankWheel = CrankWheel(),
                     noise_rel: float = DEFAULT_NOISE_REL, tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG, seed: int | None = None,
-                    draws: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
+                    draws: tuple[np.ndarray, np.ndarray] | None = None, location: str = "flywheel") -> dict:
     """A measured speed trace of a steady orbit as a crank-wheel sensor gives it.
 
     Edges over ``cycles`` engine cycles, each off its nominal angle by a tooth error drawn once
     per wheel (normal, standard deviation ``tooth_error_deg``, the same every revolution);
     speeds from the exact edge times (time 0 at the edge at 0 deg), then multiplied by ``1 + noise_rel * n`` with white
     normal ``n``. ``draws`` = (standard normal tooth draws (teeth,), noise draws (rows,)) replaces
-    the random ones (e.g. their negatives: antithetic samples). Returns the trace columns (docs/identification.md),
-    the tooth errors [rad] and the draws.
+    the random ones (e.g. their negatives: antithetic samples). ``location``: where the wheel
+    sits, ``"flywheel"`` (the load angle) or ``"crank"`` (throw 1 of a flexible crankshaft: the
+    passages of its angle theta_1 = psi + z_1; a rigid orbit has one angle). Returns the trace
+    columns (docs/identification.md), the tooth errors [rad] and the draws.
     """
     if cycles < 1:
         raise InputError(f"cycles: need at least 1, got {cycles}")
@@ -58,7 +60,7 @@ def synthetic_trace(orbit, *, cycles: int = 4, wheel: CrankWheel = CrankWheel(),
     one = np.concatenate([[last], wheel.edges(2)]) + np.concatenate([[tooth_errors[-1]], np.tile(tooth_errors, 2)])
     from ..solvers.orbit import passage_times
 
-    steps = np.diff(passage_times(orbit, one))  # the gap before 0, then every step of the cycle
+    steps = np.diff(passage_times(orbit, one, location))  # the gap before 0, then every step of the cycle
     steps = np.concatenate([np.tile(steps, cycles), steps[:1]])
     times = np.concatenate([[0.0], np.cumsum(steps)])
     speed = np.diff(nominal) / steps

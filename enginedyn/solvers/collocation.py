@@ -429,15 +429,17 @@ def node_angles(scheme: GaussLegendre, mesh: np.ndarray) -> np.ndarray:
     return mesh[:-1, None] + np.diff(mesh)[:, None] * tau[None, :]
 
 
-def interpolate_nodes(scheme: GaussLegendre, values: np.ndarray, mesh: np.ndarray, s: np.ndarray) -> np.ndarray:
+def interpolate_nodes(scheme: GaussLegendre, values: np.ndarray, mesh: np.ndarray, s: np.ndarray,
+                      derivative: int = 0) -> np.ndarray:
     """Polynomials through node values ``values`` (K, d + 1, ny) on ``mesh`` at angles ``s``
-    (taken modulo the period onto the mesh window), shape (m, ny)."""
+    (taken modulo the period onto the mesh window), shape (m, ny); ``derivative``: their
+    derivative of that order in the angle."""
     mesh = np.asarray(mesh, dtype=float)
     period = mesh[-1] - mesh[0]
     s = mesh[0] + np.mod(np.asarray(s, dtype=float) - mesh[0], period)
     k = np.clip(np.searchsorted(mesh, s, side="right") - 1, 0, mesh.size - 2)
-    tau = (s - mesh[k]) / (mesh[k + 1] - mesh[k])
-    basis = scheme.interpolation(tau)  # (d + 1, m)
+    h = mesh[k + 1] - mesh[k]
+    basis = scheme.interpolation((s - mesh[k]) / h, derivative) / h**derivative  # (d + 1, m)
     return np.einsum("mjn,jm->mn", values[k], basis)
 
 

@@ -15,11 +15,14 @@ from typing import Callable
 
 import numpy as np
 
+from ..errors import ConvergenceError, InputError
 from ..physics.cycle import CYCLE
 from .collocation import GaussLegendre, interpolate_nodes, node_angles
 
 EXTREMA_SAMPLES = 64  # per interval, the dense sampling that finds the candidate peaks
 TIME_GAUSS_POINTS = 6  # per piece of an interval: 1/omega is smooth there, this is exact to rounding
+CRANK_NEWTON_STEPS = 30  # at most, for throw 1's passage angles (quadratic convergence: some 5 do)
+CRANK_ANGLE_TOLERANCE = 1e-13  # of those, relative to the largest angle (and 4 pi)
 
 
 @dataclass(frozen=True)
@@ -127,10 +130,40 @@ def time_between(orbit, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
     return w @ (1.0 / (q @ speed_nodes(orbit)))
 
 
-def passage_times(orbit, angles: np.ndarray) -> np.ndarray:
-    """Times [s] at which the orbit passes ``angles`` [rad, increasing], from the first: t[0] = 0."""
-    angles = np.asarray(angles, dtype=float)
-    return np.concatenate([[0.0], np.cumsum(time_between(orbit, angles[:-1], angles[1:]))])
+def passage_times(orbit, angles: np.ndarray, location: str = "flywheel") -> np.ndarray:
+    """Times [s] at which the orbit passes ``angles`` [rad, increasing], from the first: t[0] = 0;
+    the angles of the load/flywheel, or with ``location`` ``"crank"`` those of throw 1 (:func:`load_angles`)."""
+    psi = load_angles(orbit, angles, location)
+    return np.concatenate([[0.0], np.cumsum(time_between(orbit, psi[:-1], psi[1:]))])
+
+
+def load_angles(orbit, angles: np.ndarray, location: str = "flywheel") -> np.ndarray:
+    """The load angles psi [rad] at which the angle a sensor at ``location`` reads passes ``angles`` [rad].
+
+    ``"flywheel"``, or any location on a rigid orbit: the angles themselves. ``"crank"`` on a
+    flexible orbit: the roots of ``theta_1(psi) = psi + z_1(psi) = angle`` (Eq. 4: throw 1's angle,
+    ``z_1`` the orbit's first state) by Newton's method on the collocation polynomials, to rounding.
+    """
+    theta = np.asarray(angles, dtype=float)
+    if location not in ("crank", "flywheel"):
+        raise InputError(f"location: expected crank or flywheel, got {location!r}")
+    values = np.asarray(orbit.node_values)
+    if location == "flywheel" or values.shape[-1] == 1:
+        return theta
+    scheme, mesh = GaussLegendre(int(orbit.degree)), np.asarray(orbit.mesh)
+    z1 = values[:, :, :1]
+    psi = theta - interpolate_nodes(scheme, z1, mesh, theta)[:, 0]
+    tol = CRANK_ANGLE_TOLERANCE * max(float(np.max(np.abs(theta), initial=0.0)), CYCLE)
+    for _ in range(CRANK_NEWTON_STEPS):
+        slope = 1.0 + interpolate_nodes(scheme, z1, mesh, psi, derivative=1)[:, 0]  # d theta_1 / d psi
+        if np.any(slope <= 0):
+            raise InputError("location crank: throw 1 turns back on this orbit; its angle has no single passage time")
+        step = (psi + interpolate_nodes(scheme, z1, mesh, psi)[:, 0] - theta) / slope
+        psi = psi - step
+        if np.max(np.abs(step), initial=0.0) <= tol:
+            return psi
+    raise ConvergenceError(f"location crank: Newton's method for throw 1's passage did not converge in "
+                           f"{CRANK_NEWTON_STEPS} steps (last step {np.max(np.abs(step)):.3g} rad)", None)
 
 
 def cumulative_time(scheme: GaussLegendre, speed: np.ndarray, mesh: np.ndarray, per_interval: int) -> np.ndarray:
