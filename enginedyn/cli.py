@@ -496,21 +496,15 @@ def _cmd_trace(args) -> int:
     from .models import build_model
 
     model = build_model(config)
-    _check_location(config, model)
     orbit = steady_state(model)
-    columns = synthetic_trace(orbit, cycles=args.cycles, wheel=wheel,
-                              noise_rel=args.noise_rel, tooth_error_deg=tooth_error_deg, seed=args.seed)
+    columns = synthetic_trace(orbit, cycles=args.cycles, wheel=wheel, noise_rel=args.noise_rel,
+                              tooth_error_deg=tooth_error_deg, seed=args.seed,
+                              location=_sensor_setting(config, None, "location", "flywheel"))
     path = write_trace(args.out, {k: columns[k] for k in ("crank_angle_deg", "speed_rad_s", "time_s")})
     sys.stdout.write(json.dumps({"trace": str(path), "rows": int(columns["speed_rad_s"].size), "cycles": args.cycles,
                                  "mean_speed": orbit.mean_speed, "misfire": _misfire_levels(model),
                                  "load_torque": model.derived()["load_constant"]}, indent=2) + "\n")
     return EXIT_OK
-
-
-def _check_location(config, model) -> None:
-    if _sensor_setting(config, None, "location", "flywheel") == "crank" and model.config.model == "flexible":
-        raise InputError("sensor.location crank: steady traces and identification of a flexible engine use the "
-                         "flywheel speed; crank is available for raw transients (trace --raw --duration)")
 
 
 def _trace_raw(args, config, wheel, tooth_error_deg: float) -> int:
@@ -535,11 +529,10 @@ def _trace_raw(args, config, wheel, tooth_error_deg: float) -> int:
         from .models import build_model
         from .solvers.periodic import steady_state
 
-        model = build_model(config)
-        _check_location(config, model)
         # from 90 deg before tooth 0 of the first cycle to the same place after the last
         start = -tdc - 90.0
-        motion = Motion.steady(steady_state(model), args.cycles + 0.25, start_deg=start)
+        motion = Motion.steady(steady_state(build_model(config)), args.cycles + 0.25, start_deg=start,
+                               location=_sensor_setting(config, None, "location", "flywheel"))
     rec = raw_recording(motion, wheel, args.raw, sample_rate=rate, tdc_offset_deg=tdc, tooth_errors_deg=tooth_errors,
                         cam_deg=args.cam_deg, seed=None if args.seed is None else args.seed + 1)
     path = write_raw(args.out, rec["columns"])
@@ -600,7 +593,6 @@ def _cmd_identify(args) -> int:
     from .models import build_model
 
     model = build_model(config)
-    _check_location(config, model)
     code = EXIT_OK
     try:
         result = identify_misfire(model, trace, tooth_error_deg=tooth_error_deg)

@@ -627,7 +627,7 @@ class MisfireEstimate(Result):
     ``misfire`` one level per cylinder (0 healthy, 1 no combustion), ``misfire_ci95`` one
     ``[low, high]`` per cylinder (clipped to [0, 1]), ``load_torque`` beta0 [N m],
     ``residual_rms`` [rad/s], ``noise_std`` [rad/s] the noise level used, ``covariance`` of
-    (m_1..m_N, beta0); ``fit_*`` per interval of the cycle (end angle [deg]): the measured
+    (m_1..m_N, beta0), ``location`` the wheel's (flywheel or crank); ``fit_*`` per interval of the cycle (end angle [deg]): the measured
     speed averaged over the cycles, the fit as the sensor shows it (with the fitted tooth
     errors) and the model's own speed.
     """
@@ -653,12 +653,13 @@ class MisfireEstimate(Result):
     fit_predicted: np.ndarray
     fit_model: np.ndarray
     solve_time: float = float("nan")
+    location: str = "flywheel"  # where the wheel sat: the flywheel or throw 1 (crank)
     fit_solution: Any = field(default=None, repr=False, compare=False)  # the converged NLP solution: a ``guess=`` for the next fit
 
     def summary(self) -> dict[str, Any]:
         """The JSON result (docs/identification.md): levels, intervals, load torque, fit quality."""
         names = ("converged", "misfire", "misfire_ci95", "load_torque", "load_torque_ci95", "residual_rms", "noise_std",
-                 "distinguishable", "warnings", "covariance", "status", "iterations", "cycles", "rows")
+                 "distinguishable", "warnings", "covariance", "status", "iterations", "cycles", "rows", "location")
         return {**{name: getattr(self, name) for name in names}, "config": self.config_name, "trace": self.source,
                 "solve_time_s": self.solve_time}
 
@@ -693,6 +694,7 @@ class MisfireEstimate(Result):
             rows=data["rows"], config_name=data["config"], source=data["trace"],
             fit_angle_deg=fit["angle_deg"], fit_measured=fit["measured"], fit_predicted=fit["predicted"],
             fit_model=fit["model"], solve_time=_float(data["solve_time_s"]),
+            location=data.get("location", "flywheel"),
         )
 
 

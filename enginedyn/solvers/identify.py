@@ -30,14 +30,17 @@ from ..config import Config
 from ..errors import ConvergenceError, InputError, apply_failure_policy, check_failure_policy
 from ..io.traces import Trace
 from ..models import EngineModel, build_model
-from ..physics.cycle import CYCLE_DEG
+from ..physics.cycle import CYCLE, CYCLE_DEG
 from ..results import MisfireEstimate
 from ..sensors.trace import DEFAULT_TOOTH_ERROR_DEG
 from . import periodic
 from .layout import VectorLayout
-from .orbit import time_matrices
+from .orbit import TIME_GAUSS_POINTS, time_matrices
+
 WIDE_INTERVAL = 0.2  # a 95 % interval wider than this cannot tell a misfiring cylinder from a healthy one
 Z95 = 1.959963984540054
+TWIST_WINDOW = 0.2  # [rad] the largest twist |theta_1 - psi| a crank-location fit covers (Eq. 4)
+CRANK_NLP_NEWTON = 5  # Newton steps for throw 1's passage angles in the NLP (quadratic: the last is at rounding)
 
 
 # ------------------------------------------------------------------------------------------
@@ -94,6 +97,135 @@ class TraceData:
     def structure(self) -> bytes:
         """What the compiled NLP depends on (the intervals and edges, not the speeds)."""
         return b"".join(a.tobytes() for a in (self.start, self.step, self.edge_start, self.edge_end)) + bytes([self.instantaneous])
+
+
+# ------------------------------------------------------------------------------------------
+# A wheel on throw 1: the NLP's orbit passes a measured angle where theta_1 = psi + z_1(psi) does
+
+
+@dataclass(frozen=True)
+class _CrankPassage:
+    """Where the flexible orbit's throw 1 passes the distinct edge angles ``angle`` [rad, in [0, 4 pi)].
+
+    Every edge is given the mesh pieces that meet ``[u - W, u + W]`` (W = TWIST_WINDOW) as terms
+    (edge, piece, unwrapped bounds ``lo``, ``hi``); ``anchor`` [rad] is the lower bound of its
+    first. On them a continuous piecewise polynomial f is ``f(psi) = sum over the edge's terms of
+    P_k(clip(psi, lo, hi)) - sum over all but the first of P_k(lo)``, exact for psi in the window.
+    """
+
+    angle: np.ndarray  # (n_u,)
+    anchor: np.ndarray  # (n_u,)
+    edge: np.ndarray  # (n_t,) the term's edge
+    piece: np.ndarray  # (n_t,) its interval of the mesh (modulo K)
+    lo: np.ndarray  # (n_t,)
+    hi: np.ndarray  # (n_t,)
+    first: np.ndarray  # (n_t,) bool: the edge's first term
+
+    @classmethod
+    def build(cls, mesh: np.ndarray, angles: np.ndarray) -> "_CrankPassage":
+        mesh = np.asarray(mesh, dtype=float)
+        k_n, period = mesh.size - 1, mesh[-1] - mesh[0]
+
+        def boundary(x: np.ndarray, side: str) -> np.ndarray:
+            """Index m of the periodic mesh boundaries b_m: the last <= x (``right``) or the first >= x (``left``)."""
+            r = np.floor((x - mesh[0]) / period)
+            i = np.searchsorted(mesh, x - r * period, side=side) - (side == "right")
+            return (r * k_n + i).astype(int)
+
+        def bound(m: np.ndarray) -> np.ndarray:
+            return mesh[m % k_n] + period * (m // k_n)
+
+        m_lo, m_hi = boundary(angles - TWIST_WINDOW, "right"), boundary(angles + TWIST_WINDOW, "left")
+        counts = m_hi - m_lo
+        edge = np.repeat(np.arange(angles.size), counts)
+        m = m_lo[edge] + np.arange(edge.size) - np.repeat(np.cumsum(counts) - counts, counts)
+        return cls(angle=angles, anchor=bound(m_lo), edge=edge, piece=m % k_n, lo=bound(m), hi=bound(m + 1),
+                   first=m == m_lo[edge])
+
+    def polynomials(self, scheme, nodes: ca.MX) -> tuple[ca.MX, ca.MX]:
+        """Every term's polynomial in tau (n_t, d + 1; highest power first) from one state's node
+        values (K (d + 1)), and the sum per edge of its pieces' start values but the first's (n_u)."""
+        width = scheme.degree + 1
+        values = ca.reshape(nodes, width, -1).T  # (K, d + 1)
+        coefficients = ca.mtimes(values[self.piece.tolist(), :], ca.DM(scheme.monomial))
+        start = values[self.piece.tolist(), 0]
+        rest = np.zeros((self.angle.size, self.edge.size))
+        rest[self.edge[~self.first], np.flatnonzero(~self.first)] = 1.0
+        return coefficients, ca.mtimes(ca.sparsify(ca.DM(rest)), start)
+
+    def _tau(self, psi: ca.MX) -> ca.MX:
+        """Each term's local coordinate of its edge's ``psi``, clipped to the piece."""
+        at = psi[self.edge.tolist()]
+        return (ca.fmin(ca.fmax(at, self.lo), self.hi) - self.lo) / (self.hi - self.lo)
+
+    def _sum(self, terms: ca.MX) -> ca.MX:
+        """(n_u,) the sum of ``terms`` (n_t) over each edge's."""
+        g = np.zeros((self.angle.size, self.edge.size))
+        g[self.edge, np.arange(self.edge.size)] = 1.0
+        return ca.mtimes(ca.sparsify(ca.DM(g)), terms)
+
+    def value(self, polynomials: tuple[ca.MX, ca.MX], psi: ca.MX) -> ca.MX:
+        """The state with ``polynomials`` at each edge's ``psi`` (n_u, in its window)."""
+        coefficients, base = polynomials
+        return self._sum(_horner(coefficients, self._tau(psi))) - base
+
+    def slope(self, polynomials: tuple[ca.MX, ca.MX], psi: ca.MX) -> ca.MX:
+        """d/dpsi of that state at ``psi``: the derivative of the piece that holds it."""
+        coefficients, _ = polynomials
+        degree = coefficients.size2() - 1
+        derivative = coefficients[:, :degree] * ca.repmat(ca.DM(np.arange(degree, 0, -1)).T, coefficients.size1(), 1)
+        at = psi[self.edge.tolist()]
+        inside = ca.logic_and(at >= self.lo, at < self.hi)
+        return self._sum(inside * _horner(derivative, self._tau(psi)) / (self.hi - self.lo))
+
+    def newton(self, z1: tuple[ca.MX, ca.MX], psi: ca.MX) -> ca.MX:
+        """One Newton step from ``psi`` (n_u) towards theta_1 = psi + z_1(psi) = each edge angle."""
+        return psi - (psi + self.value(z1, psi) - self.angle) / (1 + self.slope(z1, psi))
+
+    def times(self, omega_l: tuple[ca.MX, ca.MX], psi: ca.MX) -> ca.MX:
+        """Time [s] from each edge's anchor to its ``psi``: Gauss quadrature of 1/omega_L on each piece."""
+        coefficients, _ = omega_l
+        tau_end = self._tau(psi)
+        gx, gw = np.polynomial.legendre.leggauss(TIME_GAUSS_POINTS)
+        per_term = 0
+        for x, weight in zip((gx + 1) / 2, gw):
+            per_term = per_term + weight / _horner(coefficients, x * tau_end)
+        return self._sum(tau_end * (self.hi - self.lo) / 2 * per_term)
+
+
+def _horner(coefficients: ca.MX, x: ca.MX) -> ca.MX:
+    """Row-wise polynomials ``coefficients`` (n, m; highest power first) at ``x`` (n,)."""
+    y = coefficients[:, 0]
+    for i in range(1, coefficients.size2()):
+        y = y * x + coefficients[:, i]
+    return y
+
+
+def _crank_intervals(scheme, mesh: np.ndarray, data: TraceData, y_nodes: ca.MX) -> tuple[ca.MX, ca.MX]:
+    """The time [s] of every interval of the trace between throw 1's passages of its edges (Eq. 4:
+    theta_1 = psi + z_1) and throw 1's speed at each interval's end passage, for the orbit's node
+    values ``y_nodes`` (K (d + 1), ny).
+
+    The passages by Newton's method: all steps but the last without derivatives, so that the
+    last gives the derivative of the root (implicit function theorem) at the cost of one step.
+    """
+    ny = y_nodes.size2()
+    end = data.start + data.step
+    keys = np.mod(np.round(np.degrees(np.mod(np.concatenate([data.start, end]), CYCLE)), 6), CYCLE_DEG)
+    edges, inverse = np.unique(keys, return_inverse=True)
+    passage = _CrankPassage.build(mesh, np.radians(edges))
+    i_start, i_end = inverse[:data.start.size], inverse[data.start.size:]
+    wrap = np.round((end - passage.angle[i_end]) / CYCLE)  # the end edge a cycle on
+    z1, omega_1, omega_l = (passage.polynomials(scheme, y_nodes[:, j]) for j in (0, ny // 2, ny - 1))
+    psi = ca.DM(passage.angle) - passage.value(z1, ca.DM(passage.angle))
+    for _ in range(CRANK_NLP_NEWTON - 1):
+        psi = passage.newton(z1, psi)
+    psi = passage.newton(z1, ca.stop_diff(psi, 1))
+    to_psi = passage.times(omega_l, psi)
+    qm, wm = time_matrices(scheme, mesh, passage.anchor[i_start], passage.anchor[i_end] + CYCLE * wrap)
+    anchors = ca.mtimes(ca.sparsify(ca.DM(wm)), 1.0 / ca.mtimes(ca.sparsify(ca.DM(qm)), y_nodes[:, ny - 1]))
+    dt = anchors + to_psi[i_end.tolist()] - to_psi[i_start.tolist()]
+    return dt, passage.value(omega_1, psi)[i_end.tolist()]
 
 
 # ------------------------------------------------------------------------------------------
@@ -173,16 +305,17 @@ class _FitStart:
 
 
 def _identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, data: TraceData, mesh: np.ndarray,
-                  teeth: bool) -> _IdentifyNlp:
-    """The identification NLP for one steady solver, trace structure and mesh (built once, kept on the solver)."""
-    key = ("identify", n_p, n_theta, data.structure, mesh.tobytes(), teeth)
+                  teeth: bool, crank: bool = False) -> _IdentifyNlp:
+    """The identification NLP for one steady solver, trace structure and mesh (built once, kept on
+    the solver); ``crank``: the trace's angles are throw 1's (a flexible orbit)."""
+    key = ("identify", n_p, n_theta, data.structure, mesh.tobytes(), teeth, crank)
     if key not in solver.cache:
-        solver.cache[key] = _build_identify_nlp(solver, n_p, n_theta, data, mesh, teeth)
+        solver.cache[key] = _build_identify_nlp(solver, n_p, n_theta, data, mesh, teeth, crank)
     return solver.cache[key]
 
 
 def _build_identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, data: TraceData, mesh: np.ndarray,
-                        teeth: bool) -> _IdentifyNlp:
+                        teeth: bool, crank: bool) -> _IdentifyNlp:
     colloc = solver.colloc
     ny, n_w = colloc.ny, colloc.n_unknowns
     n_cls = data.start.size
@@ -201,13 +334,18 @@ def _build_identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, d
     x = ca.vertcat(w, theta_s, e_s)
     p = base + ca.mtimes(ca.reshape(embed, n_p, n_theta), theta_scale * theta_s)
     g = fns["g"](w, ca.vertcat(p, scale, offset, mesh_sym))  # collocation residual
+    y_nodes = ca.repmat(offset.T, w.size1() // ny, 1) + ca.reshape(w, ny, -1).T * ca.repmat(scale.T, w.size1() // ny, 1)
+    omega_nodes = y_nodes[:, ny - 1]
     # predicted mean speed of every interval: step / time, time by quadrature of 1/omega
-    qm, wm = time_matrices(colloc.scheme, mesh, data.start, data.start + data.step)
-    speed_index = np.arange(colloc.intervals * (colloc.degree + 1)) * ny + (ny - 1)
-    omega_nodes = offset[ny - 1] + scale[ny - 1] * w[speed_index.tolist()]
-    dt = ca.mtimes(ca.sparsify(ca.DM(wm)), 1.0 / ca.mtimes(ca.sparsify(ca.DM(qm)), omega_nodes))
+    if crank:  # the trace's angles are throw 1's
+        dt, crank_speed = _crank_intervals(colloc.scheme, mesh, data, y_nodes)
+    else:
+        qm, wm = time_matrices(colloc.scheme, mesh, data.start, data.start + data.step)
+        dt = ca.mtimes(ca.sparsify(ca.DM(wm)), 1.0 / ca.mtimes(ca.sparsify(ca.DM(qm)), omega_nodes))
     predicted = ca.DM(data.step) / dt
-    if data.instantaneous:  # the speed at the row's angle
+    if data.instantaneous and crank:  # throw 1's speed at its passage of the row's angle
+        predicted = crank_speed
+    elif data.instantaneous:  # the speed at the row's angle
         predicted = ca.mtimes(ca.sparsify(ca.DM(_evaluation_matrix(colloc.scheme, mesh, data.start + data.step))), omega_nodes)
     if teeth:
         start_sel = ca.sparsify(ca.DM(np.eye(n_e)[data.edge_start]))
@@ -322,6 +460,7 @@ def identify_misfire(
     tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG,
     noise_std: float | None = None,
     guess: MisfireEstimate | None = None,
+    location: str | None = None,
     on_failure: str = "raise",
 ) -> MisfireEstimate:
     """Fit the misfire level of every cylinder and the constant load torque to a speed trace.
@@ -351,6 +490,11 @@ def identify_misfire(
         A previous estimate of this model on a trace of the same layout (edges, tooth-error
         setting): its solution starts the fit (a few iterations instead of a steady solve and a
         full fit); ignored when it does not match. Default: a fresh start.
+    location
+        Where the wheel sits: ``"flywheel"`` (the trace's angles are the load angle psi) or
+        ``"crank"`` (throw 1: its angle theta_1 = psi + z_1, Eq. 4, so the fit compares the
+        passage times of theta_1 of its orbit; twists up to 0.2 rad). The same for a rigid
+        engine. Default: the config's ``sensor.location``, else flywheel.
     on_failure
         When IPOPT does not converge: ``"raise"`` :class:`ConvergenceError` (with ``.result``),
         ``"warn"`` or ``"ignore"``, then return the estimate marked ``converged=False``.
@@ -364,24 +508,35 @@ def identify_misfire(
     model = config if isinstance(config, EngineModel) else build_model(config)
     if parameters:
         model = replace(model, p0=model.parameters(parameters))
+    location = sensor_location(model, location)
     if getattr(trace, "phase_known", True):
-        result = _fit(model, trace, tooth_error_deg, noise_std, guess)
+        result = _fit(model, trace, tooth_error_deg, noise_std, guess, location)
     else:
-        result = _fit_either_phase(model, trace, tooth_error_deg, noise_std, guess)
+        result = _fit_either_phase(model, trace, tooth_error_deg, noise_std, guess, location)
     if not result.converged:
         return apply_failure_policy(result, on_failure, f"identify: IPOPT {result.status} after {result.iterations} iterations")
     return result
 
 
+def sensor_location(model: EngineModel, location: str | None) -> str:
+    """``location`` if given, else the config's ``sensor.location``, else ``"flywheel"`` (checked)."""
+    if location is None:
+        sensor = model.config.sensor
+        location = sensor.location if sensor is not None else "flywheel"
+    if location not in ("crank", "flywheel"):
+        raise InputError(f"location: expected crank or flywheel, got {location!r}")
+    return location
+
+
 def _fit_either_phase(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: float | None,
-                      guess: MisfireEstimate | None) -> MisfireEstimate:
+                      guess: MisfireEstimate | None, location: str) -> MisfireEstimate:
     """The better of the fits of ``trace`` as given and shifted by 360 deg, with a warning on both."""
     import dataclasses
 
     fits = []
     for shift in (0.0, 360.0):
         shifted = dataclasses.replace(trace, crank_angle_deg=trace.crank_angle_deg + shift, phase_known=True)
-        fits.append((shift, _fit(model, shifted, tooth_error_deg, noise_std, guess)))
+        fits.append((shift, _fit(model, shifted, tooth_error_deg, noise_std, guess, location)))
     fits.sort(key=lambda f: (not f[1].converged, f[1].residual_rms))
     (shift, best), (_, other) = fits
     ratio = other.residual_rms / best.residual_rms if best.residual_rms > 0 else math.inf
@@ -400,7 +555,7 @@ def _fit_either_phase(model: EngineModel, trace: Trace, tooth_error_deg: float, 
 
 
 def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: float | None,
-         guess: MisfireEstimate | None) -> MisfireEstimate:
+         guess: MisfireEstimate | None, location: str) -> MisfireEstimate:
     """The fit of :func:`identify_misfire` to a trace of known phase (converged or not)."""
     t0 = time.perf_counter()
     if tooth_error_deg < 0:
@@ -411,14 +566,15 @@ def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: fl
     pmap = _parameter_map(model, p)
     solver = periodic.steady_solver(model)
     teeth = tooth_error_deg > 0 and not data.instantaneous  # instantaneous samples: an encoder, no tooth steps
-    start_key = (solver.colloc.n_unknowns, pmap.base.tobytes(), data.structure, teeth)
+    crank = location == "crank" and model.kind == "flexible"  # a rigid crankshaft has one angle
+    start_key = (solver.colloc.n_unknowns, pmap.base.tobytes(), data.structure, teeth, crank)
     sigma0 = noise_std if noise_std is not None else data.sigma
     provisional = sigma0 is None  # one cycle: the noise from the residuals of a first fit
     tooth = math.radians(tooth_error_deg)
 
     def fit(start: _FitStart):
         x0, mesh, scale, offset = start.x, start.mesh, start.scale, start.offset
-        nlp = _identify_nlp(solver, p.size, n + 1, data, mesh, teeth)
+        nlp = _identify_nlp(solver, p.size, n + 1, data, mesh, teeth, crank)
         lbx = np.concatenate([np.full(nlp.n_w, -np.inf), np.zeros(n), [-np.inf], np.full(nlp.n_e, -np.inf)])
         ubx = np.concatenate([np.full(nlp.n_w, np.inf), np.ones(n), [np.inf], np.full(nlp.n_e, np.inf)])
 
@@ -465,7 +621,12 @@ def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: fl
         if chi > 2.0:
             warnings.append(f"the cycle-mean residuals are {chi:.1f}x what the noise between cycles explains: "
                             "the model does not fit the trace (tooth errors larger than assumed, or the wrong config?)")
-    converged = bool(stats["success"])
+    converged, status = bool(stats["success"]), str(stats["return_status"])
+    if crank:
+        twist = float(np.max(np.abs(start.offset[0] + start.scale[0] * x[:nlp.n_w].reshape(-1, solver.colloc.ny)[:, 0])))
+        if twist >= TWIST_WINDOW:
+            converged, status = False, (f"the fitted twist of throw 1 reaches {twist:.3g} rad, beyond the "
+                                        f"{TWIST_WINDOW} rad a crank-location fit covers")
     result = MisfireEstimate(
         misfire=[float(v) for v in theta[:n]],
         misfire_ci95=misfire_ci,
@@ -475,7 +636,7 @@ def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: fl
         residual_rms=residual_rms,
         noise_std=float(sigma),
         converged=converged,
-        status=str(stats["return_status"]),
+        status=status,
         iterations=int(stats["iter_count"]),
         distinguishable=not wide,
         warnings=warnings,
@@ -483,6 +644,7 @@ def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: fl
         rows=data.rows,
         config_name=model.config.name,
         source=trace.source,
+        location=location,
         fit_angle_deg=np.degrees(data.start + data.step),
         fit_measured=data.mean,
         fit_predicted=fitted,
@@ -495,10 +657,13 @@ def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: fl
 
 
 def cramer_rao_bound(config: Config | EngineModel, trace: Trace, misfire, load_torque: float, *,
-                     noise_std: float, tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG) -> np.ndarray:
+                     noise_std: float, tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG,
+                     location: str | None = None) -> np.ndarray:
     """Cramér–Rao bound: the covariance of (m_1..m_N, beta0) at the true values for the trace's
-    sampling (its intervals and counts), white noise ``noise_std`` [rad/s] and tooth errors."""
+    sampling (its intervals and counts), white noise ``noise_std`` [rad/s] and tooth errors
+    [deg], the wheel at ``location`` (as in :func:`identify_misfire`)."""
     model = config if isinstance(config, EngineModel) else build_model(config)
+    crank = sensor_location(model, location) == "crank" and model.kind == "flexible"
     data = TraceData.from_trace(trace)
     p = model.parameters()
     pmap = _parameter_map(model, p)
@@ -508,7 +673,7 @@ def cramer_rao_bound(config: Config | EngineModel, trace: Trace, misfire, load_t
     mesh = np.asarray(truth.mesh)
     scale, offset = solver.scaling(truth.node_values)
     w, _ = solver.scaled(truth.node_values, pmap.parameters(theta), mesh, scale, offset)
-    nlp = _identify_nlp(solver, p.size, model.cylinders + 1, data, mesh, tooth_error_deg > 0)
+    nlp = _identify_nlp(solver, p.size, model.cylinders + 1, data, mesh, tooth_error_deg > 0, crank)
     q = nlp.parameters(data, noise_std, math.radians(tooth_error_deg), pmap, scale, offset, mesh)
     x = np.concatenate([w, theta / pmap.scale, np.zeros(nlp.n_e)])
     return _covariance(nlp, x, q) * np.outer(pmap.scale, pmap.scale)
