@@ -139,9 +139,36 @@ def test_sensor_numbers_are_parameters():
     assert not any(k.startswith("sensor.") for k in parameter_table(load_config(IDLE)))
 
 
-def test_crank_location_of_a_flexible_engine_is_refused(tmp_path, capsys):
+def test_crank_location_on_the_command_line(tmp_path, capsys):
+    """A flexible engine with ``sensor: {location: crank}``: trace -> identify, and trace --raw
+    analog -> decode -> identify. The decoded edge times are throw 1's (synthetic_trace with
+    location crank), to the jitter of the 10 mV noise on the VR signal at 82 rad/s (rms 1.6 us),
+    not the flywheel's (rms 12 us off); every fitted level lies in its 95 % interval, and the
+    JSON says where the wheel sat."""
     from enginedyn.cli import main
 
-    flexible = ROOT / "configs" / "four_cylinder_flexible_idle.yaml"
-    code = main(["trace", str(flexible), "--set", "sensor.location=crank", "--out", str(tmp_path / "t.csv")])
-    assert code == 2 and "sensor.location crank" in capsys.readouterr().err
+    config = tmp_path / "crank.yaml"
+    config.write_text((ROOT / "configs" / "four_cylinder_flexible_idle.yaml").read_text() + "sensor:\n  location: crank\n")
+    made = ["--set", f"operating_point.misfire={LEVELS}", "--cycles", "2", "--seed", "3"]
+
+    def identified(trace):
+        assert main(["identify", str(config), str(trace)]) == 0
+        result = json.loads(capsys.readouterr().out)
+        assert result["location"] == "crank"
+        for level, (low, high) in zip(LEVELS, result["misfire_ci95"]):
+            assert low <= level <= high
+
+    assert main(["trace", str(config), *made, "--noise-rel", "2e-4", "--out", str(tmp_path / "t.csv")]) == 0
+    capsys.readouterr()
+    identified(tmp_path / "t.csv")
+    assert main(["trace", str(config), *made, "--raw", "analog", "--cam-deg", "90", "--out", str(tmp_path / "raw.csv")]) == 0
+    assert main(["decode", str(tmp_path / "raw.csv"), "--wheel", "60-2", "--cam-channel", "3", "--cam-deg", "90",
+                 "--out", str(tmp_path / "d.csv")]) == 0
+    capsys.readouterr()
+    decoded = read_trace(tmp_path / "d.csv")
+    orbit = steady_state(load_config(config, {"operating_point.misfire": LEVELS}))
+    times = {where: synthetic_trace(orbit, cycles=2, seed=3, location=where)["time_s"] for where in ("crank", "flywheel")}
+    t = decoded.time_s - decoded.time_s[0]
+    rms = {where: np.sqrt(np.mean((t - times[where]) ** 2)) for where in times}
+    assert rms["crank"] < 2.5e-6 and rms["flywheel"] > 1e-5  # measured 1.6 and 12 us
+    identified(tmp_path / "d.csv")
