@@ -252,7 +252,7 @@ class Sensor(_Section):
         0.05, ge=0, description="standard deviation of the wheel's edge positions, 0 for an ideal encoder [deg]")
     location: Literal["crank", "flywheel"] = Field(
         "flywheel", description="where the wheel sits: flywheel (the load coordinate) or crank (throw 1 of a flexible "
-        "crankshaft; the same for a rigid one)")
+        "crankshaft: trace records and identify fits its angle theta_1 = psi + z_1; the same for a rigid one)")
 
     @model_validator(mode="after")
     def _check(self) -> "Sensor":

@@ -627,9 +627,9 @@ class MisfireEstimate(Result):
     ``misfire`` one level per cylinder (0 healthy, 1 no combustion), ``misfire_ci95`` one
     ``[low, high]`` per cylinder (clipped to [0, 1]), ``load_torque`` beta0 [N m],
     ``residual_rms`` [rad/s], ``noise_std`` [rad/s] the noise level used, ``covariance`` of
-    (m_1..m_N, beta0), ``location`` the wheel's (flywheel or crank); ``fit_*`` per interval of the cycle (end angle [deg]): the measured
-    speed averaged over the cycles, the fit as the sensor shows it (with the fitted tooth
-    errors) and the model's own speed.
+    (m_1..m_N, beta0), ``location`` the wheel's (flywheel or crank); ``fit_*`` per interval of
+    the cycle (end angle [deg]): the measured speed averaged over the cycles, the fit as the
+    sensor shows it (with the fitted tooth errors) and the model's own speed.
     """
 
     misfire: list[float]

@@ -1,9 +1,9 @@
 """Raw recordings as a crank sensor and a DAQ give them, for tests and docs (docs/decode.md).
 
-A :class:`Motion` is the angle of the wheel (on the flywheel or on throw 1) against time: of a steady orbit (exact passage times of
-its collocation polynomials, tiled over the cycles) or of a simulated transient (cubic Hermite
-interpolation of the sampled angle and speed). From it: the true edge times of a wheel, a VR
-voltage (speed times the derivative of the flux of a smooth tooth profile, with noise and a DC
+A :class:`Motion` is the wheel's angle (of the flywheel or of throw 1) against time: of a
+steady orbit (exact passage times of its collocation polynomials, tiled over the cycles) or of
+a simulated transient (cubic Hermite interpolation of the sampled angle and speed). From it:
+the true edge times of a wheel, a VR voltage (speed times the derivative of the flux of a smooth tooth profile, with noise and a DC
 offset), a Hall voltage (a square wave with finite rise time), a cam channel, and a logic
 analyser's edge log (timer quantisation, contact bounce). Angles are crank angles [deg] from
 cylinder 1's firing TDC; tooth 0 sits at ``-tdc_offset_deg``.
@@ -31,8 +31,9 @@ class Motion:
 
     @classmethod
     def steady(cls, orbit, cycles: float, *, start_deg: float = 0.0, extra_deg=(), location: str = "flywheel") -> "Motion":
-        """``cycles`` cycles of a steady orbit from the crank angle ``start_deg``; ``extra_deg``: angles put on the grid;
-        ``location``: the angle of the flywheel or of the crank (throw 1, :func:`~enginedyn.solvers.orbit.load_angles`)."""
+        """``cycles`` cycles of a steady orbit from the crank angle ``start_deg``; ``extra_deg``:
+        angles put on the grid; ``location``: the angle of the flywheel or of the crank (throw 1,
+        :func:`~enginedyn.solvers.orbit.load_angles`)."""
         from ..solvers.orbit import passage_times
 
         step = 360.0 / 60 / GRID_PER_PITCH

@@ -7,9 +7,9 @@ since the previous edge, nominal angle step over time step. A real wheel's edges
 off their nominal angles (tooth errors ``e_k``, the same every revolution); the sensor does not
 know them, so they distort the speed by ``-v (e_end - e_start) / step``.
 
-A trace (the columns of docs/identification.md) has one row per edge: the edge's nominal angle (of the flywheel, or of throw 1)
-``crank_angle_deg`` (cumulative), ``speed_rad_s`` = mean speed since the previous row's edge,
-and ``time_s`` = the edge's timestamp.
+A trace (the columns of docs/identification.md) has one row per edge: the edge's nominal angle
+``crank_angle_deg`` (cumulative; of the flywheel, or of throw 1 with the wheel on the crank),
+``speed_rad_s`` = mean speed since the previous row's edge, and ``time_s`` = the edge's timestamp.
 """
 
 from __future__ import annotations

@@ -305,7 +305,7 @@ class _FitStart:
 
 
 def _identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, data: TraceData, mesh: np.ndarray,
-                  teeth: bool, crank: bool = False) -> _IdentifyNlp:
+                  teeth: bool, crank: bool) -> _IdentifyNlp:
     """The identification NLP for one steady solver, trace structure and mesh (built once, kept on
     the solver); ``crank``: the trace's angles are throw 1's (a flexible orbit)."""
     key = ("identify", n_p, n_theta, data.structure, mesh.tobytes(), teeth, crank)
@@ -623,7 +623,8 @@ def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: fl
                             "the model does not fit the trace (tooth errors larger than assumed, or the wrong config?)")
     converged, status = bool(stats["success"]), str(stats["return_status"])
     if crank:
-        twist = float(np.max(np.abs(start.offset[0] + start.scale[0] * x[:nlp.n_w].reshape(-1, solver.colloc.ny)[:, 0])))
+        z1 = start.offset[0] + start.scale[0] * x[:nlp.n_w].reshape(-1, solver.colloc.ny)[:, 0]
+        twist = float(np.max(np.abs(z1)))
         if twist >= TWIST_WINDOW:
             converged, status = False, (f"the fitted twist of throw 1 reaches {twist:.3g} rad, beyond the "
                                         f"{TWIST_WINDOW} rad a crank-location fit covers")

@@ -1,5 +1,5 @@
 """A periodic orbit as piecewise polynomials in the load angle: profiles, extrema, resampling,
-and the time between angles.
+the time between angles, and where throw 1's angle passes given angles.
 
 Every solver that works on a steady state (the steady solve itself, continuation,
 identification, sensitivities, the sensor model) reads the orbit through this module. An

@@ -148,7 +148,8 @@ def test_crank_location_on_the_command_line(tmp_path, capsys):
     from enginedyn.cli import main
 
     config = tmp_path / "crank.yaml"
-    config.write_text((ROOT / "configs" / "four_cylinder_flexible_idle.yaml").read_text() + "sensor:\n  location: crank\n")
+    flexible = (ROOT / "configs" / "four_cylinder_flexible_idle.yaml").read_text()
+    config.write_text(flexible + "sensor:\n  location: crank\n")
     made = ["--set", f"operating_point.misfire={LEVELS}", "--cycles", "2", "--seed", "3"]
 
     def identified(trace):
