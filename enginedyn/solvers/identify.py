@@ -334,10 +334,12 @@ def _build_identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, d
     x = ca.vertcat(w, theta_s, e_s)
     p = base + ca.mtimes(ca.reshape(embed, n_p, n_theta), theta_scale * theta_s)
     g = fns["g"](w, ca.vertcat(p, scale, offset, mesh_sym))  # collocation residual
-    y_nodes = ca.repmat(offset.T, w.size1() // ny, 1) + ca.reshape(w, ny, -1).T * ca.repmat(scale.T, w.size1() // ny, 1)
-    omega_nodes = y_nodes[:, ny - 1]
+    speed_index = np.arange(colloc.intervals * (colloc.degree + 1)) * ny + (ny - 1)
+    omega_nodes = offset[ny - 1] + scale[ny - 1] * w[speed_index.tolist()]
     # predicted mean speed of every interval: step / time, time by quadrature of 1/omega
     if crank:  # the trace's angles are throw 1's
+        n_nodes = speed_index.size
+        y_nodes = ca.repmat(offset.T, n_nodes, 1) + ca.reshape(w, ny, n_nodes).T * ca.repmat(scale.T, n_nodes, 1)
         dt, crank_speed = _crank_intervals(colloc.scheme, mesh, data, y_nodes)
     else:
         qm, wm = time_matrices(colloc.scheme, mesh, data.start, data.start + data.step)
