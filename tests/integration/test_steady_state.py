@@ -39,6 +39,7 @@ CONFIGS = {
     "rigid": ROOT / "configs" / "four_cylinder_rigid.yaml",
     "flexible": ROOT / "configs" / "four_cylinder_flexible.yaml",
     "2dof": ROOT / "configs" / "single_cylinder_2dof.yaml",
+    "bench": ROOT / "configs" / "single_cylinder_bench_generator.yaml",
 }
 CYCLE = 4 * math.pi
 P_EFF = "operating_point.mean_effective_pressure"
@@ -279,7 +280,7 @@ def _cycle_integral_in_load_angle(orbit, values: np.ndarray) -> float:
     return total
 
 
-@pytest.mark.parametrize("name", ["rigid", "flexible", "2dof"])
+@pytest.mark.parametrize("name", ["rigid", "flexible", "2dof", "bench"])
 def test_cycle_energy_balance(name):
     model, orbit = _model(name), _orbit(name)
     wf = orbit.waveforms
@@ -420,6 +421,25 @@ def test_energy_balance_speed_closed_form():
     drive = config.operating_point.mean_effective_pressure * _swept_volume(CONFIGS["2dof"]) / CYCLE
     linear = load.linear + config.load.damping + config.engine.cylinder_damping
     assert energy_balance_speed(_model("2dof")) == pytest.approx((drive - load.constant) / linear, rel=1e-12)
+
+
+def test_bench_generator_runs_at_generator_speed():
+    """The single-cylinder bench engine: 198 cm^3 from bore and stroke, its rated p_eff against the
+    generator's constant + viscous torque balances at 3000-3600 rpm (the linear root of Eq. 19)."""
+    config = load_config(CONFIGS["bench"])
+    v_d = _swept_volume(CONFIGS["bench"])
+    assert v_d == pytest.approx(math.pi / 4 * 0.0677**2 * 0.055, rel=1e-12)
+    load = config.load.resisting_torque
+    drive = config.operating_point.mean_effective_pressure * v_d / CYCLE
+    root = (drive - load.constant) / (load.linear + config.load.damping + config.engine.cylinder_damping)
+    assert energy_balance_speed(_model("bench")) == pytest.approx(root, rel=1e-12)
+    orbit = _orbit("bench")
+    assert orbit.converged and orbit.stable
+    assert 3000 < orbit.mean_speed * 30 / math.pi < 3600
+    # one cylinder and a light flywheel: a ripple of a few per cent, which moves the mean speed
+    # off the balance of uniform rotation by ~1e-4 (measured -5.0e-5)
+    assert 0.01 < orbit.cyclic_irregularity < 0.05
+    assert 1e-6 < abs(orbit.mean_speed / root - 1) < 2e-4
 
 
 def test_no_steady_state_below_the_minimum_mean_effective_pressure():
