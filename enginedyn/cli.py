@@ -26,7 +26,7 @@ FLAGS = {"param": "--param", "start/stop": "--start/--stop", "resume": "--resume
          "noise_rel": "--noise-rel", "tooth_error_deg": "--tooth-error-deg", "wheel": "--teeth", "jobs": "--jobs",
          "override": "--set", "only": "--only", "keys": "--params", "sensitivity_keys": "--sensitivity-params",
          "outputs": "--outputs", "grid": "--grid", "points": "--points", "scheduler": "--scheduler",
-         "follow": "--follow"}
+         "follow": "--follow", "fit": "--fit"}
 FLAGS |= {"wheel": "--wheel", "tdc_offset_deg": "--tdc-offset-deg", "cam_deg": "--cam-deg", "channel": "--channel",
           "time_channel": "--time-channel", "cam_channel": "--cam-channel", "edge": "--edge", "format": "--format",
           "sample_rate": "--sample-rate", "speed_kind": "--speed-kind", "max_repairs": "--max-repairs",
@@ -186,6 +186,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speed-kind", choices=("mean", "instantaneous"), default=None,
                    help="what the trace's speeds are: the mean since the previous row, or instantaneous samples "
                    "(default: as the trace declares, else mean)")
+    p.add_argument("--fit", action="append", default=[], metavar="KEY[=START]",
+                   help="also estimate this numeric config key (dotted, e.g. load.flywheel_inertia), starting at the "
+                   "config's value or START; repeatable; the result's fitted holds value and 95 %% interval")
     p.add_argument("--jobs", type=int, default=1, metavar="N", help="batch: worker processes (default 1)")
     p.add_argument("--scheduler", default=None, metavar="none|local|ADDRESS",
                    help="batch: where the fits run: none (this process), local (a Dask LocalCluster of --jobs "
@@ -603,7 +606,7 @@ def _cmd_identify(args) -> int:
     _check_location(config, model)
     code = EXIT_OK
     try:
-        result = identify_misfire(model, trace, tooth_error_deg=tooth_error_deg)
+        result = identify_misfire(model, trace, tooth_error_deg=tooth_error_deg, fit=args.fit)
     except ConvergenceError as exc:
         if exc.result is None:
             raise
@@ -628,6 +631,8 @@ def _identify_batch(config, args) -> int:
 
     if args.json_out or args.plot:
         raise InputError("--json and --plot are for one trace; a batch writes one JSON per trace into --out")
+    if args.fit:
+        raise InputError("--fit is for one trace (fit a reference trace, then --set the values for the batch)")
     if args.speed_kind is not None:
         raise InputError("--speed-kind is for one trace; a batch reads what each trace declares")
     report = identify_batch(config, args.trace, out=args.out, jobs=args.jobs, resume=args.resume, scheduler=args.scheduler,

@@ -626,8 +626,10 @@ class MisfireEstimate(Result):
 
     ``misfire`` one level per cylinder (0 healthy, 1 no combustion), ``misfire_ci95`` one
     ``[low, high]`` per cylinder (clipped to [0, 1]), ``load_torque`` beta0 [N m],
-    ``residual_rms`` [rad/s], ``noise_std`` [rad/s] the noise level used, ``covariance`` of
-    (m_1..m_N, beta0); ``fit_*`` per interval of the cycle (end angle [deg]): the measured
+    ``residual_rms`` [rad/s], ``noise_std`` [rad/s] the noise level used, ``fitted`` the further
+    parameters estimated (``identify --fit``) by dotted key, ``{"value": v, "ci95": [lo, hi]}`` [SI]
+    (``None`` both where the trace cannot determine them), ``covariance`` of
+    (m_1..m_N, beta0, fitted keys); ``fit_*`` per interval of the cycle (end angle [deg]): the measured
     speed averaged over the cycles, the fit as the sensor shows it (with the fitted tooth
     errors) and the model's own speed.
     """
@@ -653,12 +655,13 @@ class MisfireEstimate(Result):
     fit_predicted: np.ndarray
     fit_model: np.ndarray
     solve_time: float = float("nan")
+    fitted: dict[str, dict] = field(default_factory=dict)  # {key: {"value": v or None, "ci95": [lo, hi] or None}}
     fit_solution: Any = field(default=None, repr=False, compare=False)  # the converged NLP solution: a ``guess=`` for the next fit
 
     def summary(self) -> dict[str, Any]:
         """The JSON result (docs/identification.md): levels, intervals, load torque, fit quality."""
-        names = ("converged", "misfire", "misfire_ci95", "load_torque", "load_torque_ci95", "residual_rms", "noise_std",
-                 "distinguishable", "warnings", "covariance", "status", "iterations", "cycles", "rows")
+        names = ("converged", "misfire", "misfire_ci95", "load_torque", "load_torque_ci95", "fitted", "residual_rms",
+                 "noise_std", "distinguishable", "warnings", "covariance", "status", "iterations", "cycles", "rows")
         return {**{name: getattr(self, name) for name in names}, "config": self.config_name, "trace": self.source,
                 "solve_time_s": self.solve_time}
 
@@ -692,7 +695,7 @@ class MisfireEstimate(Result):
             distinguishable=bool(data["distinguishable"]), warnings=data["warnings"], cycles=data["cycles"],
             rows=data["rows"], config_name=data["config"], source=data["trace"],
             fit_angle_deg=fit["angle_deg"], fit_measured=fit["measured"], fit_predicted=fit["predicted"],
-            fit_model=fit["model"], solve_time=_float(data["solve_time_s"]),
+            fit_model=fit["model"], solve_time=_float(data["solve_time_s"]), fitted=data.get("fitted", {}),
         )
 
 

@@ -22,22 +22,25 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, replace
+from typing import Sequence
 
 import casadi as ca
 import numpy as np
 
 from ..config import Config
-from ..errors import ConvergenceError, InputError, apply_failure_policy, check_failure_policy
+from ..errors import ConfigError, ConvergenceError, InputError, apply_failure_policy, check_failure_policy
 from ..io.traces import Trace
 from ..models import EngineModel, build_model
 from ..physics.cycle import CYCLE_DEG
 from ..results import MisfireEstimate
 from ..sensors.trace import DEFAULT_TOOTH_ERROR_DEG
 from . import periodic
+from .fit_keys import FitKey, constant_load_entry, fit_keys
 from .layout import VectorLayout
 from .orbit import time_matrices
 WIDE_INTERVAL = 0.2  # a 95 % interval wider than this cannot tell a misfiring cylinder from a healthy one
 Z95 = 1.959963984540054
+SINGULAR = 1e-12  # an eigenvalue of the correlation-scaled information below this times the largest: no information
 
 
 # ------------------------------------------------------------------------------------------
@@ -102,40 +105,66 @@ class TraceData:
 
 @dataclass(frozen=True)
 class _ParameterMap:
-    """``p = base + embed @ (scale * x_theta)`` with ``theta = (m_1..m_N, beta0)``."""
+    """``p = base + embed @ theta`` with ``theta = (m_1..m_N, beta0, fitted keys)``; the NLP's unknowns are ``theta / scale``."""
 
     base: np.ndarray
-    embed: np.ndarray  # (n_p, N + 1)
-    scale: np.ndarray  # (N + 1,)
+    embed: np.ndarray  # (n_p, N + 1 + F)
+    scale: np.ndarray  # (N + 1 + F,)
     beta0_config: float
+    fitted: tuple[FitKey, ...] = ()
 
     def parameters(self, theta: np.ndarray) -> np.ndarray:
         return self.base + self.embed @ np.asarray(theta, dtype=float)
 
+    def theta(self, misfire, beta0: float) -> np.ndarray:
+        """theta with the given levels and beta0, the fitted keys at their start values."""
+        return np.concatenate([np.broadcast_to(np.asarray(misfire, dtype=float), (self.cylinders,)), [beta0],
+                               [f.start for f in self.fitted]])
 
-def _parameter_map(model: EngineModel, p: np.ndarray) -> _ParameterMap:
-    n = model.cylinders
-    embed = np.zeros((p.size, n + 1))
+    @property
+    def cylinders(self) -> int:
+        return self.scale.size - 1 - len(self.fitted)
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of the scaled theta: levels in [0, 1], beta0 free, the fitted keys in their schema's range."""
+        n = self.cylinders
+        lower = np.concatenate([np.zeros(n), [-np.inf], [f.lower / f.scale for f in self.fitted]])
+        upper = np.concatenate([np.ones(n), [np.inf], [f.upper / f.scale for f in self.fitted]])
+        return lower, upper
+
+
+def _reserved_keys(model: EngineModel, p: np.ndarray) -> dict[str, str]:
+    """The keys that ``fit`` may not name in the steady fit, with the reason."""
+    reserved = {f"operating_point.misfire.{j + 1}": "the misfire levels are always fitted"
+                for j in range(model.cylinders)}
+    try:
+        reserved[constant_load_entry(model, p)[0]] = "it carries the constant load torque, always fitted (load_torque)"
+    except InputError:
+        pass
+    reserved |= {k: "the steady fit does not use the sensor's numbers" for k in model.parameter_names
+                 if k.startswith("sensor.")}
+    return reserved
+
+
+def _parameter_map(model: EngineModel, p: np.ndarray, fitted: Sequence[FitKey] = ()) -> _ParameterMap:
+    n, k = model.cylinders, len(fitted)
+    embed = np.zeros((p.size, n + 1 + k))
     base = p.copy()
     for j in range(n):
         i = model.parameter_index(f"operating_point.misfire.{j + 1}")
         embed[i, j] = 1.0
         base[i] = 0.0
     beta0 = model.derived(p)["load_constant"]
-    names = model.parameter_names
-    if "load.resisting_torque.constant" in names:
-        i = model.parameter_index("load.resisting_torque.constant")
-        embed[i, n], base[i] = 1.0, 0.0
-    elif "load.vehicle.grade" in names:  # beta0 = (r_w / n) m g (mu_r + grade): linear in the grade
-        i = model.parameter_index("load.vehicle.grade")
-        bumped = p.copy()
-        bumped[i] += 1.0
-        per_grade = model.derived(bumped)["load_constant"] - beta0
-        embed[i, n] = 1.0 / per_grade
-        base[i] = p[i] - beta0 / per_grade
-    else:
-        raise InputError("identify: the config has no constant load torque to fit (give load.resisting_torque or load.vehicle)")
-    return _ParameterMap(base=base, embed=embed, scale=np.append(np.ones(n), max(abs(beta0), 1.0)), beta0_config=beta0)
+    try:
+        key, offset, per_beta0 = constant_load_entry(model, p)
+    except InputError as exc:
+        raise InputError(f"identify: {exc}") from None
+    i = model.parameter_index(key)
+    embed[i, n], base[i] = per_beta0, offset
+    for c, f in enumerate(fitted):
+        embed[f.index, n + 1 + c], base[f.index] = 1.0, 0.0
+    scale = np.concatenate([np.ones(n), [max(abs(beta0), 1.0)], [f.scale for f in fitted]])
+    return _ParameterMap(base=base, embed=embed, scale=scale, beta0_config=beta0, fitted=tuple(fitted))
 
 
 # ------------------------------------------------------------------------------------------
@@ -259,8 +288,7 @@ def _fresh_start(model: EngineModel, solver: periodic.SteadySolver, pmap: _Param
                  teeth: bool, key: tuple) -> _FitStart:
     """Nearly healthy cylinders and the load torque that gives the
     measured mean speed by the energy balance (Eq. 19), with its steady state and mesh."""
-    n = model.cylinders
-    theta0 = np.append(np.full(n, 0.02), _balancing_load(model, pmap, data, 0.02))
+    theta0 = pmap.theta(0.02, _balancing_load(model, pmap, data, 0.02))
     start = periodic.steady_state(model, parameters=dict(zip(model.parameter_names, pmap.parameters(theta0))),
                                   on_failure="ignore")
     if not start.converged:
@@ -276,7 +304,7 @@ def _balancing_load(model: EngineModel, pmap: _ParameterMap, data: TraceData, mi
     """beta0 [N m] at which the energy balance (Eq. 19) gives the trace's mean speed with every
     cylinder at ``misfire``: mean drive = beta0 + linear * w + quadratic * w^2."""
     omega = float(np.sum(data.count * data.step) / np.sum(data.count * data.step / data.mean))  # angle / time
-    p = pmap.parameters(np.append(np.full(model.cylinders, misfire), 0.0))
+    p = pmap.parameters(pmap.theta(misfire, 0.0))
     return model.energy_balance(p).balancing_constant(omega)
 
 
@@ -290,22 +318,49 @@ def _reduced_jacobian(nlp: _IdentifyNlp, x: np.ndarray, q: np.ndarray) -> tuple[
     return j, np.asarray(dw)
 
 
-def _covariance(nlp: _IdentifyNlp, x: np.ndarray, q: np.ndarray) -> np.ndarray:
+def _covariance(nlp: _IdentifyNlp, x: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Gauss–Newton covariance of the scaled theta (the inverse of the Fisher information,
-    the tooth errors marginalized)."""
+    the tooth errors marginalized) and which entries of theta it leaves undetermined."""
     j, _ = _reduced_jacobian(nlp, x, q)
-    return np.linalg.inv(j.T @ j)[:nlp.n_theta, :nlp.n_theta]
+    info = j.T @ j
+    t = nlp.n_theta
+    schur = info[:t, :t]
+    if nlp.n_e:  # the tooth errors' block is positive definite (their prior)
+        schur = schur - info[:t, t:] @ np.linalg.solve(info[t:, t:], info[t:, :t])
+    return information_inverse(schur)
 
 
-def _linearized_start(nlp: _IdentifyNlp, x0: np.ndarray, q: np.ndarray, n: int) -> np.ndarray:
-    """One Gauss–Newton step of the reduced problem from ``x0`` (levels kept inside (0, 1)),
-    the collocation unknowns moved along dw/dtheta: a start close to the optimum, so that
-    IPOPT needs few iterations."""
+def information_inverse(info: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The inverse of a Fisher information matrix where it exists, and the undetermined entries.
+
+    The matrix is scaled to unit diagonal (a correlation-like matrix) and decomposed; its
+    eigenvectors whose eigenvalues lie below ``SINGULAR`` times the largest are combinations the
+    data do not see, and an entry with a weight above 1e-6 in them is undetermined: its
+    variance is ``inf`` and its row and column ``nan``. The others get the pseudo-inverse.
+    """
+    d = np.sqrt(np.maximum(np.diag(info), 0.0))
+    unit = np.where(d > 0, d, 1.0)
+    lam, v = np.linalg.eigh(info / np.outer(unit, unit))
+    null = lam <= SINGULAR * max(lam.max(), 0.0)
+    undetermined = (d == 0) | (np.sum(v[:, null] ** 2, axis=1) > 1e-6)
+    keep = ~null
+    cov = (v[:, keep] / lam[keep]) @ v[:, keep].T / np.outer(unit, unit)
+    cov[undetermined, :] = np.nan
+    cov[:, undetermined] = np.nan
+    cov[undetermined, undetermined] = np.inf
+    return cov, undetermined
+
+
+def _linearized_start(nlp: _IdentifyNlp, x0: np.ndarray, q: np.ndarray, lower: np.ndarray,
+                      upper: np.ndarray) -> np.ndarray:
+    """One Gauss–Newton step of the reduced problem from ``x0`` (theta kept 1e-3 inside its
+    bounds), the collocation unknowns moved along dw/dtheta: a start close to the optimum, so
+    that IPOPT needs few iterations."""
     r = np.asarray(nlp.residuals(x0, q)[2]).ravel()
     j, dw = _reduced_jacobian(nlp, x0, q)
     step = np.linalg.lstsq(j, -r, rcond=None)[0]
     theta = x0[nlp.n_w:nlp.n_w + nlp.n_theta] + step[:nlp.n_theta]
-    theta[:n] = np.clip(theta[:n], 1e-3, 1 - 1e-3)
+    theta = np.clip(theta, lower + 1e-3, upper - 1e-3)
     d_theta = theta - x0[nlp.n_w:nlp.n_w + nlp.n_theta]
     return np.concatenate([x0[:nlp.n_w] + dw @ d_theta, theta, x0[nlp.n_w + nlp.n_theta:] + step[nlp.n_theta:]])
 
@@ -322,6 +377,7 @@ def identify_misfire(
     tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG,
     noise_std: float | None = None,
     guess: MisfireEstimate | None = None,
+    fit: Sequence[str] = (),
     on_failure: str = "raise",
 ) -> MisfireEstimate:
     """Fit the misfire level of every cylinder and the constant load torque to a speed trace.
@@ -351,6 +407,11 @@ def identify_misfire(
         A previous estimate of this model on a trace of the same layout (edges, tooth-error
         setting): its solution starts the fit (a few iterations instead of a steady solve and a
         full fit); ignored when it does not match. Default: a fresh start.
+    fit
+        Further parameters estimated jointly, by dotted key (``model.parameter_names``, e.g.
+        ``load.flywheel_inertia``), each ``KEY`` (start at the config's value) or ``KEY=VALUE``
+        (start there), kept inside the config schema's bounds; in the result's ``fitted`` with
+        their 95 % intervals, or value ``None`` and a warning when the trace does not determine them.
     on_failure
         When IPOPT does not converge: ``"raise"`` :class:`ConvergenceError` (with ``.result``),
         ``"warn"`` or ``"ignore"``, then return the estimate marked ``converged=False``.
@@ -358,30 +419,33 @@ def identify_misfire(
     Returns
     -------
     MisfireEstimate
-        Levels, 95 % intervals, load torque [N m], residual RMS [rad/s], warnings.
+        Levels, 95 % intervals, load torque [N m], fitted parameters, residual RMS [rad/s], warnings.
     """
     check_failure_policy(on_failure)
     model = config if isinstance(config, EngineModel) else build_model(config)
     if parameters:
         model = replace(model, p0=model.parameters(parameters))
+    if isinstance(fit, str):
+        fit = [fit]
+    fitted = tuple(fit_keys(model, fit, reserved=_reserved_keys(model, model.p0)))
     if getattr(trace, "phase_known", True):
-        result = _fit(model, trace, tooth_error_deg, noise_std, guess)
+        result = _fit(model, trace, tooth_error_deg, noise_std, guess, fitted)
     else:
-        result = _fit_either_phase(model, trace, tooth_error_deg, noise_std, guess)
+        result = _fit_either_phase(model, trace, tooth_error_deg, noise_std, guess, fitted)
     if not result.converged:
         return apply_failure_policy(result, on_failure, f"identify: IPOPT {result.status} after {result.iterations} iterations")
     return result
 
 
 def _fit_either_phase(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: float | None,
-                      guess: MisfireEstimate | None) -> MisfireEstimate:
+                      guess: MisfireEstimate | None, fitted: tuple[FitKey, ...]) -> MisfireEstimate:
     """The better of the fits of ``trace`` as given and shifted by 360 deg, with a warning on both."""
     import dataclasses
 
     fits = []
     for shift in (0.0, 360.0):
         shifted = dataclasses.replace(trace, crank_angle_deg=trace.crank_angle_deg + shift, phase_known=True)
-        fits.append((shift, _fit(model, shifted, tooth_error_deg, noise_std, guess)))
+        fits.append((shift, _fit(model, shifted, tooth_error_deg, noise_std, guess, fitted)))
     fits.sort(key=lambda f: (not f[1].converged, f[1].residual_rms))
     (shift, best), (_, other) = fits
     ratio = other.residual_rms / best.residual_rms if best.residual_rms > 0 else math.inf
@@ -400,7 +464,7 @@ def _fit_either_phase(model: EngineModel, trace: Trace, tooth_error_deg: float, 
 
 
 def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: float | None,
-         guess: MisfireEstimate | None) -> MisfireEstimate:
+         guess: MisfireEstimate | None, fitted: tuple[FitKey, ...] = ()) -> MisfireEstimate:
     """The fit of :func:`identify_misfire` to a trace of known phase (converged or not)."""
     t0 = time.perf_counter()
     if tooth_error_deg < 0:
@@ -408,23 +472,25 @@ def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: fl
     data = TraceData.from_trace(trace)
     n = model.cylinders
     p = model.parameters()
-    pmap = _parameter_map(model, p)
+    pmap = _parameter_map(model, p, fitted)
     solver = periodic.steady_solver(model)
     teeth = tooth_error_deg > 0 and not data.instantaneous  # instantaneous samples: an encoder, no tooth steps
-    start_key = (solver.colloc.n_unknowns, pmap.base.tobytes(), data.structure, teeth)
+    start_key = (solver.colloc.n_unknowns, pmap.base.tobytes(), pmap.embed.tobytes(), data.structure, teeth)
+    n_theta = pmap.scale.size
+    theta_lower, theta_upper = pmap.bounds()
     sigma0 = noise_std if noise_std is not None else data.sigma
     provisional = sigma0 is None  # one cycle: the noise from the residuals of a first fit
     tooth = math.radians(tooth_error_deg)
 
     def fit(start: _FitStart):
         x0, mesh, scale, offset = start.x, start.mesh, start.scale, start.offset
-        nlp = _identify_nlp(solver, p.size, n + 1, data, mesh, teeth)
-        lbx = np.concatenate([np.full(nlp.n_w, -np.inf), np.zeros(n), [-np.inf], np.full(nlp.n_e, -np.inf)])
-        ubx = np.concatenate([np.full(nlp.n_w, np.inf), np.ones(n), [np.inf], np.full(nlp.n_e, np.inf)])
+        nlp = _identify_nlp(solver, p.size, n_theta, data, mesh, teeth)
+        lbx = np.concatenate([np.full(nlp.n_w, -np.inf), theta_lower, np.full(nlp.n_e, -np.inf)])
+        ubx = np.concatenate([np.full(nlp.n_w, np.inf), theta_upper, np.full(nlp.n_e, np.inf)])
 
         def solve(sigma_value: float, x_start: np.ndarray):
             q = nlp.parameters(data, sigma_value, tooth, pmap, scale, offset, mesh)
-            x_start = _linearized_start(nlp, x_start, q, n)
+            x_start = _linearized_start(nlp, x_start, q, theta_lower, theta_upper)
             sol = nlp.solver(x0=x_start, p=q, lbg=0, ubg=0, lbx=lbx, ubx=ubx)
             return q, np.asarray(sol["x"]).ravel(), dict(nlp.solver.stats())
 
@@ -446,17 +512,24 @@ def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: fl
     fitted, predicted, _ = (np.asarray(v).ravel() for v in nlp.residuals(x, q))
     theta_s = x[nlp.n_w:nlp.n_w + nlp.n_theta]
     theta = theta_s * pmap.scale
-    cov = _covariance(nlp, x, q) * np.outer(pmap.scale, pmap.scale)
+    cov, undetermined = _covariance(nlp, x, q)
+    cov = cov * np.outer(pmap.scale, pmap.scale)
     std = np.sqrt(np.diag(cov))
     low, high = theta - Z95 * std, theta + Z95 * std
     misfire_ci = [[float(max(lo, 0.0)), float(min(hi, 1.0))] for lo, hi in zip(low[:n], high[:n])]
     misfit = float(np.sum(data.count * (data.mean - fitted) ** 2))  # of the cycle means; the rows add their scatter
     residual_rms = float(np.sqrt((misfit + data.scatter) / data.rows))
     warnings = []
+    names = [f"operating_point.misfire.{j + 1}" for j in range(n)] + ["load_torque"] + [f.key for f in pmap.fitted]
+    if np.any(undetermined):
+        warnings.append("the trace cannot determine " + ", ".join(np.asarray(names)[undetermined])
+                        + ": the information matrix is singular in them (they trade off against each other); "
+                        "fix some of them (fewer --fit keys)")
     wide = [j + 1 for j in range(n) if misfire_ci[j][1] - misfire_ci[j][0] > WIDE_INTERVAL]
     if wide:
         warnings.append(f"the data cannot tell the misfire levels apart: the 95 % intervals of cylinder(s) "
                         f"{', '.join(map(str, wide))} are wider than {WIDE_INTERVAL} (speed ripple too small against the noise)")
+    estimates = _fitted_entries(model, pmap, theta, low, high, undetermined, warnings)
     if theta[n] < 0:
         warnings.append(f"the fitted load torque is negative ({theta[n]:.3g} N m): the trace does not look like this "
                         "config's operating point (p_eff, load); check the config")
@@ -479,6 +552,7 @@ def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: fl
         iterations=int(stats["iter_count"]),
         distinguishable=not wide,
         warnings=warnings,
+        fitted=estimates,
         cycles=trace.cycles,
         rows=data.rows,
         config_name=model.config.name,
@@ -494,21 +568,51 @@ def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: fl
     return result
 
 
+def _fitted_entries(model: EngineModel, pmap: _ParameterMap, theta: np.ndarray, low: np.ndarray, high: np.ndarray,
+                    undetermined: np.ndarray, warnings: list[str]) -> dict[str, dict]:
+    """``{key: {"value", "ci95"}}`` of the fitted keys (``None`` where undetermined); warns of an
+    estimate on its bound and of fitted values that make an invalid config."""
+    out: dict[str, dict] = {}
+    valid: dict[str, float] = {}
+    offset = model.cylinders + 1
+    for c, f in enumerate(pmap.fitted):
+        i = offset + c
+        if undetermined[i]:
+            out[f.key] = {"value": None, "ci95": None}
+            continue
+        value = float(theta[i])
+        out[f.key] = {"value": value, "ci95": [float(max(low[i], f.lower)), float(min(high[i], f.upper))]}
+        valid[f.key] = value
+        if high[i] - low[i] > 2 * Z95 * abs(value):
+            warnings.append(f"{f.key}: the trace hardly determines it: its 95 % interval is wider than its value")
+        if any(math.isfinite(b) and abs(value - b) <= 1e-6 * f.scale for b in (f.lower, f.upper)):
+            warnings.append(f"{f.key}: the estimate {value:.6g} lies on its bound; its interval is not reliable")
+    if valid:
+        try:
+            model.config.with_overrides(valid)
+        except ConfigError as exc:
+            warnings.append(f"the fitted values make an invalid config: {exc}")
+    return out
+
+
 def cramer_rao_bound(config: Config | EngineModel, trace: Trace, misfire, load_torque: float, *,
-                     noise_std: float, tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG) -> np.ndarray:
-    """Cramér–Rao bound: the covariance of (m_1..m_N, beta0) at the true values for the trace's
-    sampling (its intervals and counts), white noise ``noise_std`` [rad/s] and tooth errors."""
+                     noise_std: float, tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG,
+                     fit: dict[str, float] | None = None) -> np.ndarray:
+    """Cramér–Rao bound: the covariance of (m_1..m_N, beta0, fitted keys) at the true values for
+    the trace's sampling (its intervals and counts), white noise ``noise_std`` [rad/s] and tooth
+    errors; ``fit`` {dotted key: true value [SI]} adds parameters estimated with them. Entries
+    the data do not determine are ``inf`` on the diagonal (``nan`` off it)."""
     model = config if isinstance(config, EngineModel) else build_model(config)
     data = TraceData.from_trace(trace)
-    p = model.parameters()
-    pmap = _parameter_map(model, p)
+    p = model.parameters(fit)
+    pmap = _parameter_map(model, p, fit_keys(model, list(fit or {}), p, reserved=_reserved_keys(model, p)))
     solver = periodic.steady_solver(model)
-    theta = np.append(np.asarray(misfire, dtype=float), load_torque)
+    theta = pmap.theta(misfire, load_torque)
     truth = periodic.steady_state(model, parameters=dict(zip(model.parameter_names, pmap.parameters(theta))))
     mesh = np.asarray(truth.mesh)
     scale, offset = solver.scaling(truth.node_values)
     w, _ = solver.scaled(truth.node_values, pmap.parameters(theta), mesh, scale, offset)
-    nlp = _identify_nlp(solver, p.size, model.cylinders + 1, data, mesh, tooth_error_deg > 0)
+    nlp = _identify_nlp(solver, p.size, theta.size, data, mesh, tooth_error_deg > 0)
     q = nlp.parameters(data, noise_std, math.radians(tooth_error_deg), pmap, scale, offset, mesh)
     x = np.concatenate([w, theta / pmap.scale, np.zeros(nlp.n_e)])
-    return _covariance(nlp, x, q) * np.outer(pmap.scale, pmap.scale)
+    return _covariance(nlp, x, q)[0] * np.outer(pmap.scale, pmap.scale)
