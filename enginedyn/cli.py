@@ -30,7 +30,8 @@ FLAGS = {"param": "--param", "start/stop": "--start/--stop", "resume": "--resume
 FLAGS |= {"wheel": "--wheel", "tdc_offset_deg": "--tdc-offset-deg", "cam_deg": "--cam-deg", "channel": "--channel",
           "time_channel": "--time-channel", "cam_channel": "--cam-channel", "edge": "--edge", "format": "--format",
           "sample_rate": "--sample-rate", "speed_kind": "--speed-kind", "max_repairs": "--max-repairs",
-          "raw": "--raw", "history": "--duration"}  # decode and trace --raw
+          "raw": "--raw", "history": "--duration", "misfire_schedule": "--misfire-schedule",
+          "load_step": "--load-step"}  # decode, trace --raw, transients
 
 
 def as_flags(message: str) -> str:
@@ -78,6 +79,31 @@ def _quantity_arg(unit: str):
     return parse
 
 
+def _add_transient(p: argparse.ArgumentParser, prefix: str = "") -> None:
+    """The per-cycle misfire schedule and the load step of a transient (docs/usage.md section 4)."""
+    p.add_argument("--misfire-schedule", default=None, metavar="FILE",
+                   help=prefix + "misfire levels per engine cycle: a CSV 'cycle,1,2,...' of rows K, A:B or A: and a level "
+                   "per cylinder (empty: the config's); unlisted cycles keep the config's levels")
+    p.add_argument("--load-step", default=None, metavar="TIME:TORQUE",
+                   help=prefix + "from TIME [s] on, the constant load torque beta0 is TORQUE [N m], e.g. 0.5:8 or '0.5 s:8 N*m'")
+
+
+def _transient_options(args) -> dict:
+    """``misfire_schedule`` and ``load_step`` of :func:`enginedyn.simulate` from the flags."""
+    from .units import to_si
+
+    step = None
+    if args.load_step is not None:
+        time, sep, torque = args.load_step.partition(":")
+        try:
+            step = (to_si(time, "s"), to_si(torque, "N*m")) if sep else None
+        except ValueError as exc:
+            raise InputError(f"--load-step {args.load_step!r}: {exc}") from None
+        if step is None:
+            raise InputError(f"--load-step {args.load_step!r}: expected TIME:TORQUE, e.g. 0.5:8")
+    return {"misfire_schedule": args.misfire_schedule, "load_step": step}
+
+
 def _add_scheduler(p: argparse.ArgumentParser, default: str | None) -> None:
     """The options of batch work: the execution backend, its workers, resume, progress."""
     p.add_argument("--scheduler", default=default, metavar="none|local|ADDRESS",
@@ -113,6 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dt", type=_quantity_arg("s"), default=None, metavar="S", help="output sample interval [s] (default 2e-4)")
     p.add_argument("--json", dest="json_out", metavar="F", help="write the summary JSON here")
     p.add_argument("--out", metavar="DIR", help="write histories.csv, histories.npz and summary.json here")
+    _add_transient(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("steady", help="periodic steady state (collocation + IPOPT)")
@@ -149,10 +176,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--top", type=int, default=10, metavar="N", help="rows per output in the printed ranking (default 10)")
     _add_json_plot(p, "write values, derivatives and elasticities as JSON",
                    "tornado plot of the elasticities to this PNG/PDF/SVG")
-    p = sub.add_parser("trace", help="synthetic measured crank-speed trace of the steady state (crank-wheel sensor)")
+    p = sub.add_parser("trace", help="synthetic measured crank-speed trace of the steady state or of a transient "
+                       "(crank-wheel sensor)")
     _add_common(p)
     p.add_argument("--out", required=True, metavar="F", help="trace file to write: CSV, or MDF4 for .mf4")
-    p.add_argument("--cycles", type=int, default=4, metavar="N", help="engine cycles (default 4)")
+    p.add_argument("--cycles", type=int, default=None, metavar="N", help="engine cycles of the steady state (default 4)")
     p.add_argument("--noise-rel", type=float, default=DEFAULT_NOISE_REL, metavar="R",
                    help=f"relative white speed noise (default {DEFAULT_NOISE_REL:g})")
     p.add_argument("--teeth", "--wheel", dest="teeth", default=None, metavar="N-M",
@@ -171,9 +199,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cam-deg", type=float, default=None, metavar="C",
                    help="--raw: add a cam channel rising at this angle of the 720 deg cycle [deg]")
     p.add_argument("--duration", type=_quantity_arg("s"), default=None, metavar="S",
-                   help="--raw: a transient of this length from --initial-speed (simulate) instead of the steady state")
+                   help="a transient of this length from --initial-speed (simulate) instead of the steady state")
     p.add_argument("--initial-speed", type=_quantity_arg("rad/s"), default=None, metavar="W",
-                   help="--raw with --duration: initial speed [rad/s or e.g. '300 rpm']")
+                   help="with --duration: initial speed [rad/s or e.g. '300 rpm'] (default: rest)")
+    _add_transient(p, "with --duration: ")
 
     p = sub.add_parser("identify", help="misfire levels and load torque from a speed trace (least squares)")
     _add_common(p)
@@ -314,7 +343,7 @@ def _cmd_simulate(args) -> int:
     )
     code = EXIT_OK
     try:
-        result = simulate(config, args.duration, **kwargs)
+        result = simulate(config, args.duration, **kwargs, **_transient_options(args))
     except ConvergenceError as exc:
         result, code = exc.result, EXIT_SOLVER
         print(f"enginedyn simulate: {exc}", file=sys.stderr)
@@ -494,19 +523,53 @@ def _cmd_trace(args) -> int:
     config = _load(args)
     wheel = CrankWheel.parse(_sensor_setting(config, args.teeth, "wheel", "60-2"))
     tooth_error_deg = _sensor_setting(config, args.tooth_error_deg, "tooth_error_deg", DEFAULT_TOOTH_ERROR_DEG)
+    if args.duration is None:
+        if args.misfire_schedule is not None or args.load_step is not None:
+            raise InputError("--misfire-schedule and --load-step need --duration (a transient)")
+        if args.initial_speed is not None:
+            raise InputError("--initial-speed needs --duration (a transient); without it the steady state is recorded")
+    elif args.cycles is not None:
+        raise InputError("--cycles is for the steady state; a transient lasts --duration")
     if args.raw:
         return _trace_raw(args, config, wheel, tooth_error_deg)
+    if args.duration is not None:
+        return _trace_transient(args, config, wheel, tooth_error_deg)
     from .models import build_model
 
     model = build_model(config)
     _check_location(config, model)
     orbit = steady_state(model)
-    columns = synthetic_trace(orbit, cycles=args.cycles, wheel=wheel,
+    cycles = 4 if args.cycles is None else args.cycles
+    columns = synthetic_trace(orbit, cycles=cycles, wheel=wheel,
                               noise_rel=args.noise_rel, tooth_error_deg=tooth_error_deg, seed=args.seed)
     path = write_trace(args.out, {k: columns[k] for k in ("crank_angle_deg", "speed_rad_s", "time_s")})
-    sys.stdout.write(json.dumps({"trace": str(path), "rows": int(columns["speed_rad_s"].size), "cycles": args.cycles,
+    sys.stdout.write(json.dumps({"trace": str(path), "rows": int(columns["speed_rad_s"].size), "cycles": cycles,
                                  "mean_speed": orbit.mean_speed, "misfire": _misfire_levels(model),
                                  "load_torque": model.derived()["load_constant"]}, indent=2) + "\n")
+    return EXIT_OK
+
+
+def _trace_transient(args, config, wheel, tooth_error_deg: float) -> int:
+    """``trace --duration``: the trace of a simulated transient (a stall ends it)."""
+    from .io.files import to_jsonable
+    from .io.traces import write_trace
+    from .sensors import transient_trace
+    from .solvers.simulate import simulate
+
+    history = simulate(config, args.duration, initial_speed=args.initial_speed or 0.0, dt=1e-4, progress=False,
+                       **_transient_options(args))
+    columns = transient_trace(history, wheel=wheel, noise_rel=args.noise_rel, tooth_error_deg=tooth_error_deg,
+                              seed=args.seed, location=_sensor_setting(config, None, "location", "flywheel"))
+    path = write_trace(args.out, {k: columns[k] for k in ("crank_angle_deg", "speed_rad_s", "time_s")})
+    angle, time = columns["crank_angle_deg"], columns["time_s"]
+    info = history.summary()
+    out = {"trace": str(path), "rows": int(angle.size), "crank_angle_deg": [float(angle[0]), float(angle[-1])],
+           "time_s": [float(time[0]), float(time[-1])], "stalled": columns["stalled"],
+           **{k: info[k] for k in ("misfire_schedule", "load_step") if k in info}}
+    if columns["stalled"]:
+        print(f"enginedyn trace: warning: {info['message'] or 'the engine stopped'}; the trace ends at "
+              f"{angle[-1]:.1f} deg", file=sys.stderr)
+    sys.stdout.write(json.dumps(to_jsonable(out), indent=2) + "\n")
     return EXIT_OK
 
 
@@ -530,11 +593,10 @@ def _trace_raw(args, config, wheel, tooth_error_deg: float) -> int:
     if args.duration is not None:
         from .solvers.simulate import simulate
 
-        history = simulate(config, args.duration, initial_speed=args.initial_speed or 0.0, dt=1e-4, progress=False)
+        history = simulate(config, args.duration, initial_speed=args.initial_speed or 0.0, dt=1e-4, progress=False,
+                           **_transient_options(args))
         motion = Motion.history(history, location=_sensor_setting(config, None, "location", "flywheel"))
     else:
-        if args.initial_speed is not None:
-            raise InputError("--initial-speed needs --duration (a transient); without it the steady state is recorded")
         from .models import build_model
         from .solvers.periodic import steady_state
 
@@ -542,7 +604,7 @@ def _trace_raw(args, config, wheel, tooth_error_deg: float) -> int:
         _check_location(config, model)
         # from 90 deg before tooth 0 of the first cycle to the same place after the last
         start = -tdc - 90.0
-        motion = Motion.steady(steady_state(model), args.cycles + 0.25, start_deg=start)
+        motion = Motion.steady(steady_state(model), (4 if args.cycles is None else args.cycles) + 0.25, start_deg=start)
     rec = raw_recording(motion, wheel, args.raw, sample_rate=rate, tdc_offset_deg=tdc, tooth_errors_deg=tooth_errors,
                         cam_deg=args.cam_deg, seed=None if args.seed is None else args.seed + 1)
     path = write_raw(args.out, rec["columns"])

@@ -154,14 +154,16 @@ class EngineModel:
         return np.asarray(self.rhs(x, self.p0 if p is None else p)).ravel()
 
     def evaluate_outputs(self, x, p=None) -> dict[str, np.ndarray]:
-        """Named outputs at one state (vector) or many states (columns of an nx-by-m array)."""
+        """Named outputs at one state (vector) or many states (columns of an nx-by-m array), at the
+        parameters ``p`` (default ``p0``; for many states also one column per state)."""
         x = np.asarray(x, dtype=float)
         p = self.p0 if p is None else p
         if x.ndim == 1:
             res = self.outputs(x=x, p=p)
             return {k: float(v) for k, v in res.items()}
         mapped = _mapped_outputs(self.functions, x.shape[1])
-        res = mapped(x=x, p=np.repeat(np.reshape(p, (-1, 1)), x.shape[1], axis=1))
+        p = np.asarray(p, dtype=float)
+        res = mapped(x=x, p=p if p.ndim == 2 else np.repeat(np.reshape(p, (-1, 1)), x.shape[1], axis=1))
         return {k: np.asarray(v).ravel() for k, v in res.items()}
 
     def derived(self, p=None) -> dict[str, float]:

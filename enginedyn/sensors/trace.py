@@ -1,4 +1,4 @@
-"""Synthetic speed traces of a steady orbit as a crank-wheel sensor gives them (wheels: :mod:`.wheel`).
+"""Synthetic speed traces of a steady orbit or a simulated transient as a crank-wheel sensor gives them (wheels: :mod:`.wheel`).
 
 A wheel ``"60-2"`` on the flywheel has 60 tooth positions 6 deg apart with the last two missing:
 58 edges per revolution at ``k * 6 deg`` (k = 0..57, edge 0 at cylinder 1's firing TDC) and a
@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from ..errors import InputError
+from ..physics.cycle import CYCLE_DEG
 from .wheel import CrankWheel
 
 DEFAULT_TOOTH_ERROR_DEG = 0.05  # standard deviation of a production wheel's edge positions [deg]
@@ -69,4 +70,57 @@ def synthetic_trace(orbit, *, cycles: int = 4, wheel: CrankWheel = CrankWheel(),
         "time_s": times[1:] - times[1],
         "tooth_errors": tooth_errors,
         "draws": (tooth_draws, noise_draws),
+    }
+
+
+def transient_trace(history, *, wheel: CrankWheel = CrankWheel(), noise_rel: float = DEFAULT_NOISE_REL,
+                    tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG, seed: int | None = None,
+                    location: str = "flywheel") -> dict:
+    """A measured speed trace of a simulated transient (:func:`enginedyn.simulate`) as a crank-wheel sensor gives it.
+
+    The edges of the wheel (tooth 0 at cylinder 1's firing TDC, tooth errors drawn once per
+    wheel as in :func:`synthetic_trace`) wherever the history turns forward: from its first
+    sample of positive speed to the last one before the speed reaches 0 (a stall ends the
+    trace there). Edge times by cubic Hermite interpolation of the sampled angle in time (the
+    speed its derivative); a row per edge after the first, ``speed_rad_s`` the nominal step over
+    the time step since the previous edge, times ``1 + noise_rel * n``; ``time_s`` the
+    simulation's time. ``location`` ``crank`` reads throw 1 of a flexible engine. Returns the
+    trace columns, ``tooth_errors`` [rad], ``draws`` and ``stalled``.
+    """
+    from .synthetic import _hermite, tooth_crank_angles
+
+    if noise_rel < 0 or tooth_error_deg < 0:
+        raise InputError(f"noise_rel and tooth_error_deg must not be negative, got {noise_rel} and {tooth_error_deg}")
+    states = history.states
+    if location == "crank" and "theta_1" in states:
+        angle, speed = states["theta_1"], states["omega_1"]
+    else:
+        angle = states[history.reference]
+        speed = states["omega_L"] if history.reference == "psi" else states["omega"]
+    forward = np.flatnonzero(speed > 0)
+    if forward.size == 0:
+        raise InputError("history: the engine never turns forward; a trace needs it turning")
+    first = int(forward[0])
+    stops = np.flatnonzero(speed[first:] <= 0)
+    last = first + (int(stops[0]) if stops.size else speed.size - first)  # exclusive
+    deg, t, w = np.degrees(angle[first:last]), history.t[first:last], np.degrees(speed[first:last])
+    rng = np.random.default_rng(seed)
+    tooth_draws = rng.standard_normal(wheel.teeth)
+    nominal, index = tooth_crank_angles(wheel, deg[0] - 360.0, deg[-1] + 360.0)
+    actual = nominal + tooth_error_deg * tooth_draws[index]
+    inside = (actual >= deg[0]) & (actual <= deg[-1])
+    nominal, actual = nominal[inside], actual[inside]
+    if nominal.size < 3 or nominal[-1] - nominal[0] < CYCLE_DEG:
+        raise InputError(f"history: the engine turns forward over {deg[-1] - deg[0]:.1f} deg only; a trace needs "
+                         "at least one full 720 deg cycle")
+    times = _hermite(deg, t, 1.0 / w, actual)
+    noise_draws = rng.standard_normal(nominal.size - 1)
+    measured = np.radians(np.diff(nominal)) / np.diff(times) * (1.0 + noise_rel * noise_draws)
+    return {
+        "crank_angle_deg": nominal[1:],
+        "speed_rad_s": measured,
+        "time_s": times[1:],
+        "tooth_errors": math.radians(tooth_error_deg) * tooth_draws,
+        "draws": (tooth_draws, noise_draws),
+        "stalled": bool(stops.size) or bool(history.info.get("stalled", False)),
     }

@@ -1,9 +1,12 @@
-"""Transient simulation with CasADi's CVODES integrator."""
+"""Transient simulation with CasADi's CVODES integrator, optionally with per-cycle misfire levels
+and a load step (:mod:`.schedule`)."""
 
 from __future__ import annotations
 
 import math
 from functools import lru_cache
+from pathlib import Path
+from typing import Mapping, Sequence
 
 import casadi as ca
 import numpy as np
@@ -11,8 +14,11 @@ import numpy as np
 from ..config import Config
 from ..errors import InputError, apply_failure_policy, check_failure_policy
 from ..models import EngineModel
-from ..models.base import model_and_parameters
+from ..models.base import ModelFunctions, model_and_parameters
+from ..physics.cycle import CYCLE
 from ..results import SimulationResult
+from .fit_keys import constant_load_entry
+from .schedule import LoadStep, MisfireSchedule, cylinder_cycles
 
 DEFAULT_INITIAL_ANGLE = math.radians(30.0)  # after cylinder 1's firing TDC: the gas torque turns the engine
 DEFAULT_DT = 2e-4  # output sample interval [s]
@@ -20,12 +26,57 @@ _SAMPLES_PER_CALL = 500
 
 
 @lru_cache(maxsize=32)
-def cvodes_integrator(functions, dt: float, samples: int, rtol: float, atol: float) -> ca.Function:
-    """CVODES over ``samples`` output steps of ``dt``; built once per model structure and grid."""
-    dae = {"x": functions.x, "p": functions.p, "ode": functions.rhs(functions.x, functions.p)}
+def cvodes_integrator(functions, dt: float, samples: int, rtol: float, atol: float,
+                      schedule: MisfireSchedule | None = None) -> ca.Function:
+    """CVODES over ``samples`` output steps of ``dt``; built once per model structure, grid and schedule."""
+    p = functions.p if schedule is None else scheduled_parameters(functions, schedule)
+    dae = {"x": functions.x, "p": functions.p, "ode": functions.rhs(functions.x, p)}
     grid = [dt * (k + 1) for k in range(samples)]
     opts = {"reltol": rtol, "abstol": atol, "max_num_steps": 10_000_000}
     return ca.integrator("transient", "cvodes", dae, 0.0, grid, opts)
+
+
+def _throw_index(functions: ModelFunctions, j: int) -> int:
+    """The state index of the angle that drives cylinder ``j`` (0-based): its throw, or the crank (rigid)."""
+    names = functions.coordinate_names
+    return names.index(f"theta_{j + 1}") if f"theta_{j + 1}" in names else names.index("theta")
+
+
+def scheduled_parameters(functions: ModelFunctions, schedule: MisfireSchedule) -> ca.SX:
+    """The parameter vector with every misfire level replaced by the schedule's level of the cycle
+    of the cylinder's current firing, ``floor((theta_j - phi_j) / 4 pi)`` (SX in x and p)."""
+    x, p = functions.x, functions.p
+    entries = [p[i] for i in range(p.size1())]
+    for j, phi in enumerate(functions.structure.firing_angles):
+        i = functions.parameter_names.index(f"operating_point.misfire.{j + 1}")
+        cycle = ca.floor((x[_throw_index(functions, j)] - phi) / CYCLE)
+        entries[i] = schedule.symbolic_level(j, cycle, p[i])
+    return ca.vertcat(*entries)
+
+
+def _schedule_of(model: EngineModel, schedule) -> MisfireSchedule | None:
+    if schedule is None or isinstance(schedule, MisfireSchedule):
+        result = schedule
+    elif isinstance(schedule, (str, Path)):
+        result = MisfireSchedule.read(schedule, model.cylinders)
+    elif isinstance(schedule, Mapping):
+        result = MisfireSchedule.from_mapping(model.cylinders, schedule)
+    else:
+        raise InputError(f"misfire_schedule: expected a file, a mapping or a MisfireSchedule, got {type(schedule).__name__}")
+    if result is not None and result.cylinders != model.cylinders:
+        raise InputError(f"misfire_schedule: made for {result.cylinders} cylinders, the engine has {model.cylinders}")
+    return result if result is not None and result.rows else None
+
+
+def _sample_parameters(model: EngineModel, xs: np.ndarray, p: np.ndarray, schedule: MisfireSchedule | None) -> np.ndarray:
+    """The parameter vector of every sample (columns): the scheduled levels at each sample's angles."""
+    ps = np.repeat(np.reshape(p, (-1, 1)), xs.shape[1], axis=1)
+    if schedule is not None:
+        f = model.functions
+        angles = np.stack([xs[_throw_index(f, j)] for j in range(model.cylinders)], axis=-1)
+        index = [model.parameter_index(f"operating_point.misfire.{j + 1}") for j in range(model.cylinders)]
+        ps[index] = schedule.levels(cylinder_cycles(angles, f.structure.firing_angles), p[index]).T
+    return ps
 
 
 def initial_state(model: EngineModel, speed: float = 0.0, angle: float = DEFAULT_INITIAL_ANGLE) -> np.ndarray:
@@ -44,6 +95,8 @@ def simulate(
     dt: float = DEFAULT_DT,
     rtol: float = 1e-10,
     atol: float = 1e-8,
+    misfire_schedule: MisfireSchedule | str | Path | Mapping[int | str, Sequence[float | None]] | None = None,
+    load_step: LoadStep | tuple[float, float] | None = None,
     progress: bool | None = None,
     on_failure: str = "raise",
 ) -> SimulationResult:
@@ -66,6 +119,15 @@ def simulate(
         Output sample interval [s]; the integrator chooses its own steps (``rtol``, ``atol``).
     rtol, atol
         Relative and absolute tolerances of CVODES (absolute in rad and rad/s).
+    misfire_schedule
+        Misfire levels per engine cycle (cycle k: crank angles [720 k, 720 (k + 1)) deg from
+        cylinder 1's firing TDC; cylinder j's firing at 720 k + phi_j takes its level of cycle
+        k): a schedule CSV (docs/usage.md section 4), ``{cycle or "A:B" or "A:": levels}`` (one
+        per cylinder, None keeps the config's) or a :class:`MisfireSchedule`. Unlisted cycles
+        keep the config's levels.
+    load_step
+        ``(time [s], torque [N m])``: from ``time`` on the constant load torque beta0 is
+        ``torque`` (``load.resisting_torque.constant``, or for a vehicle the grade that gives it).
     progress
         Show a progress bar (default: only on a terminal).
     on_failure : {"raise", "warn", "ignore"}
@@ -77,7 +139,8 @@ def simulate(
     -------
     SimulationResult
         Histories and a summary with ``t``, ``mean_speed`` (last 720 deg of the load/flywheel),
-        ``stalled`` and ``status``. A stall ends the run early; it is no failure.
+        ``stalled`` and ``status``. A stall ends the run early, at the first sample whose
+        load speed is negative (the history ends there); it is no failure.
     """
     check_failure_policy(on_failure)
     model, p = model_and_parameters(config, parameters)
@@ -88,37 +151,71 @@ def simulate(
     x = initial_state(model, initial_speed, initial_angle) if x0 is None else np.asarray(x0, dtype=float).copy()
     if x.shape != (model.nx,) or not np.all(np.isfinite(x)):
         raise InputError(f"x0: expected {model.nx} finite values ({', '.join(model.state_names)})")
+    schedule = _schedule_of(model, misfire_schedule)
+    steps = max(1, int(round(duration / dt)))
+    p_after, step_sample = p, None
+    if load_step is not None:
+        try:
+            load_step = LoadStep(*(float(v) for v in load_step)) if not isinstance(load_step, LoadStep) else load_step
+        except (TypeError, ValueError):
+            raise InputError(f"load_step: expected (time [s], torque [N m]), got {load_step!r}") from None
+        if not (math.isfinite(load_step.torque) and 0 < load_step.time < steps * dt):
+            raise InputError(f"load_step: the time must lie inside the run (0, {steps * dt:g}) s and the torque be finite, "
+                             f"got {load_step.time:g} s, {load_step.torque:g} N m")
+        try:
+            key, offset, per_beta0 = constant_load_entry(model, p)
+        except InputError as exc:
+            raise InputError(f"load_step: {exc}") from None
+        p_after = p.copy()
+        p_after[model.parameter_index(key)] = offset + per_beta0 * load_step.torque
+        step_sample = int(math.floor(load_step.time / dt + 1e-9))  # the samples at or before the step
 
     from tqdm import tqdm
 
-    steps = max(1, int(round(duration / dt)))
     samples = [x]
     times = [0.0]
+    sample_p = [0]  # per sample: 0 before the load step, 1 after
     reference = model.nq - 1  # load/flywheel coordinate (theta for the rigid model)
     status, message, stalled = "ok", "", False
     bar = tqdm(total=steps, desc="simulate", unit="step", disable=(None if progress is None else not progress), leave=False)
-    done = 0
+    done, p_now, stepped = 0, p, False
+
+    def advance(x_start, h, n, p_run):
+        return np.asarray(cvodes_integrator(model.functions, float(h), n, rtol, atol, schedule)(x0=x_start, p=p_run)["xf"])
+
     try:
         while done < steps:
-            n = min(_SAMPLES_PER_CALL, steps - done)
-            integrator = cvodes_integrator(model.functions, float(dt), n, rtol, atol)
-            try:
-                xs = np.asarray(integrator(x0=x, p=p)["xf"])
-            except RuntimeError as exc:
-                status, message = "failed", f"CVODES failed after t = {times[-1]:.6g} s: {str(exc).splitlines()[-1]}"
-                break
             t0 = times[-1]
+            try:
+                if step_sample is not None and done == step_sample:
+                    # the sample interval holding the step: the old load up to it, the new one after
+                    h1 = load_step.time - dt * done
+                    x_step = advance(x, h1, 1, p_now)[:, -1] if h1 > 1e-12 * dt else x
+                    p_now, step_sample, stepped = p_after, None, True
+                    xs, n = advance(x_step, dt * (done + 1) - load_step.time, 1, p_now), 1
+                else:
+                    n = min(_SAMPLES_PER_CALL, steps - done, (step_sample - done) if step_sample is not None else steps)
+                    xs = advance(x, dt, n, p_now)
+            except RuntimeError as exc:
+                status, message = "failed", f"CVODES failed after t = {t0:.6g} s: {str(exc).splitlines()[-1]}"
+                break
+            backwards = np.flatnonzero(xs[model.nq + reference] < 0.0) if t0 > 0.0 else np.array([], int)
+            if backwards.size:  # a stall: the history ends at the first sample turning backwards
+                xs, n = xs[:, :backwards[0] + 1], int(backwards[0]) + 1
             samples.extend(xs.T)
             times.extend(dt * (done + k + 1) for k in range(n))
+            sample_p.extend([int(stepped)] * n)
             x = xs[:, -1]
             done += n
             bar.update(n)
             if not np.all(np.isfinite(x)):
                 status, message = "failed", f"state became non-finite near t = {times[-1]:.6g} s"
                 break
-            if np.any(xs[model.nq + reference] < 0.0) and t0 > 0.0:
+            if backwards.size:
                 stalled = True
-                message = f"the engine stalled (load speed < 0) before t = {times[-1]:.6g} s"
+                cycle = int(math.floor(x[reference] / CYCLE))
+                message = (f"the engine stalled: the load speed fell below 0 at t = {times[-1]:.6g} s, in cycle {cycle}; "
+                           "the history ends there")
                 break
     finally:
         bar.close()
@@ -126,7 +223,11 @@ def simulate(
     t = np.asarray(times)
     xs = np.asarray(samples).T
     states = {name: xs[i] for i, name in enumerate(model.state_names)}
-    outputs = model.evaluate_outputs(xs, p)
+    ps = _sample_parameters(model, xs, p, schedule)
+    if load_step is not None:
+        after = np.asarray(sample_p, dtype=bool)
+        ps[:, after] = _sample_parameters(model, xs[:, after], p_after, schedule)
+    outputs = model.evaluate_outputs(xs, ps)
     ref_angle = xs[reference]
     ref_speed = xs[model.nq + reference]
     summary = {
@@ -141,6 +242,10 @@ def simulate(
         "config": model.config.name,
         "model": model.kind,
     }
+    if schedule is not None:
+        summary["misfire_schedule"] = schedule.summary()
+    if load_step is not None:
+        summary["load_step"] = {"time_s": load_step.time, "torque_n_m": load_step.torque}
     result = SimulationResult(t=t, states=states, outputs=outputs, info=summary, reference=model.coordinate_names[reference])
     if status == "failed":
         return apply_failure_policy(result, on_failure, message)
