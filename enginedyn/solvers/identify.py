@@ -583,7 +583,7 @@ def _fitted_entries(model: EngineModel, pmap: _ParameterMap, theta: np.ndarray, 
         value = float(theta[i])
         out[f.key] = {"value": value, "ci95": [float(max(low[i], f.lower)), float(min(high[i], f.upper))]}
         valid[f.key] = value
-        if high[i] - low[i] > 2 * Z95 * abs(value):
+        if high[i] - low[i] > abs(value):
             warnings.append(f"{f.key}: the trace hardly determines it: its 95 % interval is wider than its value")
         if any(math.isfinite(b) and abs(value - b) <= 1e-6 * f.scale for b in (f.lower, f.upper)):
             warnings.append(f"{f.key}: the estimate {value:.6g} lies on its bound; its interval is not reliable")

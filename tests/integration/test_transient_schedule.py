@@ -109,7 +109,7 @@ def test_cycle_energy_balance_shows_the_missing_work(idle, plain_and_misfire, cy
     losses, (w_a, w_b) = _losses(misfire, idle, a, b)
     work = _kinetic(idle, b, w_b) - _kinetic(idle, a, w_a) + losses
     per_cylinder = idle.value("operating_point.mean_effective_pressure") * idle.derived()["swept_volume"]
-    assert work == pytest.approx(firing * per_cylinder, rel=1e-6)
+    assert work == pytest.approx(firing * per_cylinder, rel=1e-6)  # measured: -1.7e-8, 5.9e-9, 8.8e-9
 
 
 def test_load_step_settles_at_the_steady_state_of_the_new_load():
