@@ -596,6 +596,9 @@ def _trace_raw(args, config, wheel, tooth_error_deg: float) -> int:
         history = simulate(config, args.duration, initial_speed=args.initial_speed or 0.0, dt=1e-4, progress=False,
                            **_transient_options(args))
         motion = Motion.history(history, location=_sensor_setting(config, None, "location", "flywheel"))
+        if history.summary()["stalled"]:
+            print(f"enginedyn trace: warning: {history.summary()['message']}; the recording ends at "
+                  f"{motion.angle_deg[-1]:.1f} deg", file=sys.stderr)
     else:
         from .models import build_model
         from .solvers.periodic import steady_state

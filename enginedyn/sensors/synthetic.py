@@ -49,23 +49,14 @@ class Motion:
 
     @classmethod
     def history(cls, result, *, location: str = "flywheel", extra_deg=()) -> "Motion":
-        """The angle history of a simulation (``enginedyn.simulate``): flywheel or crank (throw 1)."""
-        states = result.states
-        if location == "crank" and "theta_1" in states:
-            a, w = states["theta_1"], states["omega_1"]
-        else:
-            a = states[result.reference]
-            w = states["omega_L"] if result.reference == "psi" else states["omega"]
-        if np.any(w <= 0):
-            i = int(np.flatnonzero(w <= 0)[0])
-            raise InputError(f"history: the engine stops or turns back at t = {result.t[i]:.4g} s; edges need it turning forward")
-        deg = np.degrees(a)
+        """The angle history of a simulation (``enginedyn.simulate``), flywheel or crank (throw 1),
+        while it turns forward (:func:`forward_history`)."""
+        deg, t, w, _ = forward_history(result, location=location)
         step = 360.0 / 60 / GRID_PER_PITCH
         grid = np.arange(deg[0], deg[-1], step)
         extra = np.asarray(extra_deg, dtype=float)
         grid = np.unique(np.concatenate([grid, extra[(extra >= deg[0]) & (extra <= deg[-1])]]))
-        t = _hermite(deg, result.t, 1.0 / np.degrees(w), grid)
-        return cls(angle_deg=grid, time=t)
+        return cls(angle_deg=grid, time=_hermite(deg, t, 1.0 / w, grid))
 
     def time_at(self, angle_deg) -> np.ndarray:
         return np.interp(angle_deg, self.angle_deg, self.time)
@@ -78,6 +69,27 @@ class Motion:
         slope = np.radians(np.diff(self.angle_deg)) / np.diff(self.time)
         i = np.clip(np.searchsorted(self.time, t) - 1, 0, slope.size - 1)
         return slope[i]
+
+
+def forward_history(result, *, location: str = "flywheel") -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """Angle [deg], time [s] and speed [deg/s] of a simulation's flywheel (or ``crank``: throw 1)
+    from its first sample of positive speed to the last before the speed reaches 0 again, and
+    whether it does (a stall, or a start from rest that never turns)."""
+    states = result.states
+    if location == "crank" and "theta_1" in states:
+        a, w = states["theta_1"], states["omega_1"]
+    else:
+        a = states[result.reference]
+        w = states["omega_L"] if result.reference == "psi" else states["omega"]
+    forward = np.flatnonzero(w > 0)
+    if forward.size < 2:
+        raise InputError("history: the engine does not turn forward; edges need it turning")
+    first = int(forward[0])
+    stops = np.flatnonzero(w[first:] <= 0)
+    last = first + (int(stops[0]) if stops.size else w.size - first)
+    if last - first < 2:
+        raise InputError(f"history: the engine turns forward for one sample only (t = {result.t[first]:.4g} s)")
+    return np.degrees(a[first:last]), result.t[first:last], np.degrees(w[first:last]), bool(stops.size)
 
 
 def _hermite(x, y, dy, xq):

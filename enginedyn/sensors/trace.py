@@ -87,23 +87,11 @@ def transient_trace(history, *, wheel: CrankWheel = CrankWheel(), noise_rel: flo
     simulation's time. ``location`` ``crank`` reads throw 1 of a flexible engine. Returns the
     trace columns, ``tooth_errors`` [rad], ``draws`` and ``stalled``.
     """
-    from .synthetic import _hermite, tooth_crank_angles
+    from .synthetic import _hermite, forward_history, tooth_crank_angles
 
     if noise_rel < 0 or tooth_error_deg < 0:
         raise InputError(f"noise_rel and tooth_error_deg must not be negative, got {noise_rel} and {tooth_error_deg}")
-    states = history.states
-    if location == "crank" and "theta_1" in states:
-        angle, speed = states["theta_1"], states["omega_1"]
-    else:
-        angle = states[history.reference]
-        speed = states["omega_L"] if history.reference == "psi" else states["omega"]
-    forward = np.flatnonzero(speed > 0)
-    if forward.size == 0:
-        raise InputError("history: the engine never turns forward; a trace needs it turning")
-    first = int(forward[0])
-    stops = np.flatnonzero(speed[first:] <= 0)
-    last = first + (int(stops[0]) if stops.size else speed.size - first)  # exclusive
-    deg, t, w = np.degrees(angle[first:last]), history.t[first:last], np.degrees(speed[first:last])
+    deg, t, w, stopped = forward_history(history, location=location)
     rng = np.random.default_rng(seed)
     tooth_draws = rng.standard_normal(wheel.teeth)
     nominal, index = tooth_crank_angles(wheel, deg[0] - 360.0, deg[-1] + 360.0)
@@ -122,5 +110,5 @@ def transient_trace(history, *, wheel: CrankWheel = CrankWheel(), noise_rel: flo
         "time_s": times[1:],
         "tooth_errors": math.radians(tooth_error_deg) * tooth_draws,
         "draws": (tooth_draws, noise_draws),
-        "stalled": bool(stops.size) or bool(history.info.get("stalled", False)),
+        "stalled": stopped or bool(history.info.get("stalled", False)),
     }

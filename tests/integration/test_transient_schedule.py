@@ -208,3 +208,32 @@ def test_bad_transient_flags_are_exit_2(tmp_path, monkeypatch, capsys, argv, wor
     monkeypatch.chdir(tmp_path)
     assert main(argv) == 2
     one_line(capsys.readouterr().err, *words)
+
+
+def test_flexible_schedule_switches_at_the_throws_own_firing():
+    """Flexible idle engine, cylinder 3 (firing at 180 deg) misfiring in cycle 1: the run is the
+    plain one until throw 3 reaches 720 + 180 deg; over its firing window of cycle 1 its gas
+    torque does no net work, over that of cycle 2 a healthy p_eff V_d."""
+    model = build_model(load_config(ROOT / "configs" / "four_cylinder_flexible_idle.yaml"))
+    plain = simulate(model, 0.3, initial_speed=170.0, progress=False)
+    run = simulate(model, 0.3, initial_speed=170.0, misfire_schedule={1: [None, None, 1.0, None]}, progress=False)
+    phi = math.pi
+    before = run.states["theta_3"] < CYCLE + phi
+    np.testing.assert_allclose(run.states["omega_L"][before], plain.states["omega_L"][before], rtol=1e-12)
+    assert run.states["omega_L"][-1] < plain.states["omega_L"][-1] - 0.5
+    per_cylinder = model.value("operating_point.mean_effective_pressure") * model.derived()["swept_volume"]
+    for cycle, work in ((1, 0.0), (2, per_cylinder)):
+        window = (run.states["theta_3"] >= cycle * CYCLE + phi) & (run.states["theta_3"] < (cycle + 1) * CYCLE + phi)
+        assert run.states["theta_3"][-1] > (cycle + 1) * CYCLE + phi
+        integral = np.trapezoid(run.outputs["driving_torque_3"][window], run.states["theta_3"][window])
+        assert integral == pytest.approx(work, abs=0.01 * per_cylinder)
+
+
+def test_raw_recording_of_a_stall_ends_there(tmp_path, capsys):
+    schedule = tmp_path / "cut.csv"
+    schedule.write_text("cycle,1\n0:,1\n")
+    out = tmp_path / "edges.csv"
+    assert main(["trace", str(BENCH), "--raw", "edges", "--duration", "1", "--initial-speed", "150",
+                 "--misfire-schedule", str(schedule), "--out", str(out)]) == 0
+    one_line(capsys.readouterr().err, "warning", "stalled", "the recording ends at")
+    assert out.stat().st_size > 0
