@@ -138,9 +138,17 @@ def _reserved_keys(model: EngineModel, p: np.ndarray) -> dict[str, str]:
     reserved = {f"operating_point.misfire.{j + 1}": "the misfire levels are always fitted"
                 for j in range(model.cylinders)}
     try:
-        reserved[constant_load_entry(model, p)[0]] = "it carries the constant load torque, always fitted (load_torque)"
+        carrier = constant_load_entry(model, p)[0]
     except InputError:
-        pass
+        carrier = None
+    if carrier is not None:
+        reserved[carrier] = "it carries the constant load torque, always fitted (load_torque)"
+        beta0 = model.derived(p)["load_constant"]
+        for i, key in enumerate(model.parameter_names):  # a vehicle's mass, wheel radius, ... move beta0 too
+            bumped = p.copy()
+            bumped[i] += 1e-6 * max(abs(p[i]), 1.0)
+            if key != carrier and model.derived(bumped)["load_constant"] != beta0:
+                reserved[key] = f"it changes the constant load torque, which {carrier} carries in the fit"
     reserved |= {k: "the steady fit does not use the sensor's numbers" for k in model.parameter_names
                  if k.startswith("sensor.")}
     return reserved
