@@ -17,6 +17,7 @@ import pytest
 from enginedyn import build_model, load_config, steady_state
 from enginedyn.cli import main
 from enginedyn.io.traces import validate_trace, write_trace
+from enginedyn.results import MisfireEstimate
 from enginedyn.sensors import synthetic_trace
 from enginedyn.solvers.identify import Z95, cramer_rao_bound, identify_misfire
 from tests.cli_helpers import one_line
@@ -45,7 +46,7 @@ def off_by_ten_percent(config):
     return trace, orbit, identify_misfire(config, trace, fit=[INERTIA])
 
 
-def test_inertia_ten_percent_off_is_recovered(config, off_by_ten_percent):
+def test_inertia_ten_percent_off_is_recovered(config, off_by_ten_percent, tmp_path):
     trace, orbit, result = off_by_ten_percent
     assert result.converged
     entry = result.fitted[INERTIA]
@@ -60,6 +61,7 @@ def test_inertia_ten_percent_off_is_recovered(config, off_by_ten_percent):
     alone = cramer_rao_bound(config, trace, TRUTH, 6.0, noise_std=1e-3 * orbit.mean_speed)
     assert np.all(np.diag(bound)[:4] > 25 * np.diag(alone)[:4])
     assert result.summary()["fitted"] == result.fitted
+    assert MisfireEstimate.load(result.save(tmp_path / "fit.json")).fitted == result.fitted
 
 
 def test_config_value_is_covered(config):
