@@ -435,7 +435,7 @@ def identify_misfire(
         model = replace(model, p0=model.parameters(parameters))
     if isinstance(fit, str):
         fit = [fit]
-    fitted = tuple(fit_keys(model, fit, reserved=_reserved_keys(model, model.p0)))
+    fitted = tuple(fit_keys(model, fit, reserved=_reserved_keys(model, model.p0))) if fit else ()
     if getattr(trace, "phase_known", True):
         result = _fit(model, trace, tooth_error_deg, noise_std, guess, fitted)
     else:
@@ -613,7 +613,7 @@ def cramer_rao_bound(config: Config | EngineModel, trace: Trace, misfire, load_t
     model = config if isinstance(config, EngineModel) else build_model(config)
     data = TraceData.from_trace(trace)
     p = model.parameters(fit)
-    pmap = _parameter_map(model, p, fit_keys(model, list(fit or {}), p, reserved=_reserved_keys(model, p)))
+    pmap = _parameter_map(model, p, fit_keys(model, list(fit), p, reserved=_reserved_keys(model, p)) if fit else ())
     solver = periodic.steady_solver(model)
     theta = pmap.theta(misfire, load_torque)
     truth = periodic.steady_state(model, parameters=dict(zip(model.parameter_names, pmap.parameters(theta))))
