@@ -1,0 +1,389 @@
+"""The figure results quoted in docs/validation.md and docs/linear_analysis.md are those of
+docs/figures/figures.json, to the printed digits.
+
+``NUMBERS`` lists every quoted number that figures.json holds or that follows from its entries
+(a ratio, a relative difference, a detuning): a phrase of the page with each such number in
+braces, and per brace the value it rounds (``n(figure, key)`` an entry, or a derived value). The
+phrase, braces removed, must occur in the page (whitespace collapsed), and each value must lie
+within half a unit of the printed number's last digit. A number read off a CSV or from another
+command is not listed; the page says where it comes from. A second test finds numbers of four or
+more significant digits that equal a figures.json entry but lie outside every listed phrase, so
+a newly quoted result does not escape the table.
+"""
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+DOCS = Path(__file__).resolve().parents[2] / "docs"
+SUMMARY = json.loads((DOCS / "figures" / "figures.json").read_text())
+NUMBER = r"[+−-]?\d+(?:\.\d+)?(?:e[+−-]?\d+)?"
+
+
+def n(figure, key, scale=1.0):
+    """The entry ``key`` of ``figure``'s numbers, times ``scale``."""
+    return lambda s: scale * s[figure]["numbers"][key]
+
+
+def pct(figure, a, b):
+    """|a/b − 1| in percent."""
+    return lambda s: 100.0 * abs(s[figure]["numbers"][a] / s[figure]["numbers"][b] - 1.0)
+
+
+def ratio(figure, a, b):
+    return lambda s: s[figure]["numbers"][a] / s[figure]["numbers"][b]
+
+
+def rel(figure, a, b):
+    """a/b − 1 (signed)."""
+    return lambda s: s[figure]["numbers"][a] / s[figure]["numbers"][b] - 1.0
+
+
+def sigma5(key):
+    """Fig. 5 detuning σ = (Ω/ω0 − 1)/ε of the speed entry ``key``, with ε ω0 and ω0 from the
+    multiple-scales motions 1 and 2 (Ω = ω0 + ε ω0 σ)."""
+    def value(s):
+        m = s["fig5"]["numbers"]
+        eps_w0 = (m["ms_mean_speed_2"] - m["ms_mean_speed_1"]) / (m["ms_sigma_2"] - m["ms_sigma_1"])
+        w0 = m["ms_mean_speed_1"] - eps_w0 * m["ms_sigma_1"]
+        return (m[key] - w0) / eps_w0
+    return value
+
+
+def dsigma5(model, k):
+    """σ of the periodic state of ``model`` minus that of multiple scales, motion ``k``."""
+    return lambda s: sigma5(f"{model}_mean_speed_{k}")(s) - s["fig5"]["numbers"][f"ms_sigma_{k}"]
+
+
+def rho_bar(s):
+    """ρ̂ per bar of the Fig. 4 system."""
+    return s["fig5"]["numbers"]["rho_hat"] / s["fig5"]["numbers"]["p_eff_bar"]
+
+
+def cases12(reduce):
+    """``reduce`` of |relative mean speed| over the one-cylinder's-worth misfires of Fig. 12."""
+    names = ("cylinder2", "cylinder3", "cylinder4", "half_13", "quarter_all")
+    return lambda s: reduce(abs(s["fig12"]["numbers"][f"{c}_relative_to_cylinder1"]) for c in names)
+
+
+def fig9(reduce, key):
+    """``reduce`` of ``key`` over the three k0 of Fig. 9d."""
+    return lambda s: reduce(s["fig9"]["numbers"][f"d{i}_{key}"] for i in (1, 2, 3))
+
+
+def deviation(figure, reduce=max):
+    return lambda s: reduce(s[figure]["numbers"][f"cylinder{j}_max_deviation_from_shifted_cylinder1"] for j in (2, 3, 4))
+
+
+def speed12(a, b):
+    return lambda s: s["fig12"]["numbers"][f"{a}_mean_speed"] - s["fig12"]["numbers"][f"{b}_mean_speed"]
+
+
+def _fig4_rows(figure):
+    return [n(figure, f"curve{c}_{q}") for c in (1, 2, 3, 4) for q in ("peak_twist", "p_eff_at_peak_bar")]
+
+
+V, L = "validation.md", "linear_analysis.md"
+PEAK7 = [n("fig7", f"zeta0_{z}_peak_twist") for z in ("0.03", "0.05", "0.1")]
+UNSTABLE_Z7 = [n("fig7", f"zeta0_{z}_unstable_points") for z in ("0.03", "0.05", "0.1")]
+PEAK_D7 = [n("fig7", f"delta0_{d}_peak_twist") for d in ("0", "2e-06", "5e-06")]
+UNSTABLE_D7 = [n("fig7", f"delta0_{d}_unstable_points") for d in ("0", "2e-06", "5e-06")]
+PEFF7 = [n("fig7", f"zeta0_{z}_p_eff_at_peak_bar") for z in ("0.03", "0.05", "0.1")]
+PEFF_D7 = [n("fig7", f"delta0_{d}_p_eff_at_peak_bar") for d in ("0", "2e-06", "5e-06")]
+NL5 = [n("fig5", f"nonlinear_mean_speed_{k}") for k in (1, 2, 3)]
+LIN5 = [n("fig5", f"linearized_mean_speed_{k}") for k in (1, 2, 3)]
+LIN_VS_NL5 = [pct("fig5", f"linearized_mean_speed_{k}", f"nonlinear_mean_speed_{k}") for k in (1, 2, 3)]
+
+
+def _fig5_table_row(model, k):
+    speed = {"ms": "ms_mean_speed", "linearized": "linearized_mean_speed", "nonlinear": "nonlinear_mean_speed"}[model]
+    return [n("fig5", f"{speed}_{k}"), sigma5(f"{speed}_{k}"),
+            n("fig5", f"{model}_twist_order1_{k}"), n("fig5", f"{model}_twist_order2_{k}")]
+
+
+def _fig9_row(panel):
+    return ([n("fig9", f"{panel}{i}_last_mean_speed") for i in (1, 2, 3)]
+            + [n("fig9", f"{panel}{i}_last_elasticity") for i in (1, 2, 3)])
+
+
+def _fig12_row(case):
+    return [n("fig12", f"{case}_mean_speed"), n("fig12", f"{case}_relative_to_cylinder1")]
+
+
+NUMBERS = [
+    # docs/validation.md: introduction and summary
+    (V, "add up to {31} minutes on two shared cores, {24} of them for **Fig. 9** ({1414} s; its flexible branches have up to {1906} points)",
+     lambda s: sum(e["wall_time_s"] for e in s.values()) / 60, lambda s: s["fig9"]["wall_time_s"] / 60,
+     lambda s: s["fig9"]["wall_time_s"], fig9(max, "points")),
+    (V, "| {74.081} and {47.017} bar |", n("fig3", "peak_pressure_bar_peff_10"), n("fig3", "peak_pressure_bar_peff_5")),
+    (V, "peak twist {0.1248} (26) vs {0.1234} rad (nonlinear)", n("fig4", "curve4_peak_twist"), n("fig4", "curve2_peak_twist")),
+    (V, "{1.4} bar (ρ̂ = {0.395}; 0.05 does not turn our system): {471.8}, {913.6}, {1366.5} rad/s (nonlinear), "
+        "{472.0}, {915.2}, {1406.0} (linearized with (26)); soft coupling: {321}, {618}, {856} rad/s at 6 bar",
+     n("fig5", "p_eff_bar"), n("fig5", "rho_hat"), *NL5, *LIN5,
+     *[n("fig5_soft_coupling", f"from_{w}_steady_mean_speed") for w in (300, 600, 750)]),
+    (V, "agreement with the nonlinear model ({0.05} %, {0.18} %, {2.9} % in speed)", *LIN_VS_NL5),
+    (V, "peak twist {0.3603} / {0.1248} / {0.0544} rad, but the unstable range hardly changes ({814} / {825} / {806} "
+        "unstable points of 1601); δ0 = 0 → 5e-6 N m s²: peak {0.1248} → {0.1379} rad, but a narrower unstable "
+        "range ({825} → {473} points)", *PEAK7, *UNSTABLE_Z7, PEAK_D7[0], PEAK_D7[2], UNSTABLE_D7[0], UNSTABLE_D7[2]),
+    (V, "| {2.5e-7} relative; {5.8e-7}; {0.7205} bar |", n("fig8a", "max_relative_difference_exact_constant"),
+     n("fig8a", "max_relative_difference_energy_balance_exact"), n("fig8a", "minimum_p_eff_energy_balance_bar")),
+    (V, "×{2.9} (loaded), ×{0.53} (idle); idle acceleration ×{5}",
+     ratio("fig8c", "loaded_exact_speed_peak_to_peak", "loaded_constant_speed_peak_to_peak"),
+     ratio("fig8d", "idle_exact_speed_peak_to_peak", "idle_constant_speed_peak_to_peak"),
+     lambda s: s["fig8b"]["numbers"]["idle_exact_acceleration_peak_to_peak"]
+     / s["fig8b"]["numbers"]["loaded_exact_acceleration_peak_to_peak"]),
+    (V, "{798.5} → {397.0}, {815.5} → {774.3}, {854.0} → {721.4} rad/s at 10 bar",
+     *[n("fig9", f"{p}{i}_last_mean_speed") for p in "abc" for i in (1, 3)]),
+    (V, "whole branches with {8}–{10} folds each", fig9(min, "folds"), fig9(max, "folds")),
+    (V, "and {717} rad/s (k0 = 0.3, to beyond 10 bar)", n("fig9", "d2_last_mean_speed")),
+    (V, "but at 10 bar k0 = 0.3 runs at {716.9} rad/s against {797.4} and {794.8} | partly: the captures move the mean "
+        "speed by {10} % |", n("fig9", "d2_last_mean_speed"), n("fig9", "d1_last_mean_speed"), n("fig9", "d3_last_mean_speed"),
+     lambda s: 100 * (1 - s["fig9"]["numbers"]["d2_last_mean_speed"] / s["fig9"]["numbers"]["d1_last_mean_speed"])),
+    (V, "max twist {9.76} / {12.82} mrad, {15} / {25} unstable points of {172} / {205}, {4} / {6} folds",
+     n("fig10", "a_max_twist", 1e3), n("fig10", "b_max_twist", 1e3), n("fig10", "a_unstable_points"),
+     n("fig10", "b_unstable_points"), n("fig10", "a_points"), n("fig10", "b_points"), n("fig10", "a_special_points"),
+     n("fig10", "b_special_points")),
+    (V, "| {3e-9} relative; {6e-13} rad/s |", n("fig11", "half_13_relative_to_cylinder1"), deviation("fig11")),
+    (V, "| {1.1e-4} … {5.3e-4} relative; +{0.24} rad/s |", cases12(min), cases12(max),
+     n("fig12", "healthy_rigid_minus_flexible_mean_speed")),
+    # Fig. 3
+    (V, "**{74.081} bar at p_eff = 10 bar and {47.017} bar at 5 bar**", n("fig3", "peak_pressure_bar_peff_10"),
+     n("fig3", "peak_pressure_bar_peff_5")),
+    # Figs. 4, 6, 7
+    (V, "| Fig. 4 (ε = 0.05): peak twist [rad] at p_eff [bar] | {0.1104} at {0.933} | {0.1234} at {3.121} | {0.0254} at "
+        "{0.936} | {0.1248} at {3.173} |", *_fig4_rows("fig4")),
+    (V, "| Fig. 6 (ε = 0.24): peak twist [rad] at p_eff [bar] | {0.1101} at {1.559} | {0.1587} at {23.24} | {0.0086} at "
+        "{1.519} | {0.1554} at {23.05} |", *_fig4_rows("fig6")),
+    (V, "Fig. 7: peak twist {0.3603} / {0.1248} / {0.0544} rad for ζ0 = 0.03 / 0.05 / 0.10 with {814} / {825} / {806} "
+        "unstable points of 1601, and {0.1248} / {0.1299} / {0.1379} rad for δ0 = 0 / 2e-6 / 5e-6 N m s² with "
+        "{825} / {616} / {473} unstable points.", *PEAK7, *UNSTABLE_Z7, *PEAK_D7, *UNSTABLE_D7),
+    (V, "hardly changes the unstable (Sommerfeld) range, {814} / {825} / {806} points", *UNSTABLE_Z7),
+    # Fig. 5
+    (V, "that is {0.177} bar here", lambda s: 0.05 / rho_bar(s)),
+    (V, "**p_eff = {1.4} bar, ρ̂ = {0.395}**", n("fig5", "p_eff_bar"), n("fig5", "rho_hat")),
+    (V, "({471.76} s, {554.55} u, {913.56} s, {1144.91} u, {1366.28} s rad/s)",
+     *[n("fig5", f"branch_crossing_{i}_mean_speed") for i in range(1, 6)]),
+    (V, "| 1, below ω ≈ 1/2 | (c) multiple scales, (26) | {458.70} | {−10.83} | {0.00577} | {0.0568} |", *_fig5_table_row("ms", 1)),
+    (V, "| | (b) linearized with (26) | {471.98} | {−10.56} | {0.00605} | {0.0547} |", *_fig5_table_row("linearized", 1)),
+    (V, "| | (a) nonlinear | {471.76} | {−10.56} | {0.00553} | {0.0545} |", *_fig5_table_row("nonlinear", 1)),
+    (V, "| 2, lower flank of ω ≈ 1 | (c) | {912.94} | {−1.74} | {0.0541} | {0.0178} |", *_fig5_table_row("ms", 2)),
+    (V, "| | (b) | {915.22} | {−1.70} | {0.0552} | {0.0165} |", *_fig5_table_row("linearized", 2)),
+    (V, "| | (a) | {913.57} | {−1.73} | {0.0549} | {0.0161} |", *_fig5_table_row("nonlinear", 2)),
+    (V, "| 3, above ω ≈ 1 | (c) | {1392.17} | {+7.84} | {0.0183} | {0.0143} |", *_fig5_table_row("ms", 3)),
+    (V, "| | (b) | {1405.98} | {+8.12} | {0.0179} | {0.0139} |", *_fig5_table_row("linearized", 3)),
+    (V, "| | (a) | {1366.51} | {+7.33} | {0.0195} | {0.0144} |", *_fig5_table_row("nonlinear", 3)),
+    (V, "with mean speeds {472}, {914} and {1367} rad/s", *NL5),
+    (V, "polished {471.7624}, {913.5711}, {1366.5135} rad/s against the branch's crossings {471.7601}, {913.5611}, "
+        "{1366.2762} rad/s", *NL5, *[n("fig5", f"branch_mean_speed_{k}") for k in (1, 2, 3)]),
+    (V, "the mean speeds of motions 1 and 2 within {0.05} % and {0.18} %", *LIN_VS_NL5[:2]),
+    (V, "the resonant twist orders within {0.4} % (order 2 of motion 1) and {0.6} % (order 1 of motion 2)",
+     pct("fig5", "linearized_twist_order2_1", "nonlinear_twist_order2_1"),
+     pct("fig5", "linearized_twist_order1_2", "nonlinear_twist_order1_2")),
+    (V, "Motion 3 runs {2.9} % faster in (b)", LIN_VS_NL5[2]),
+    (V, "the smaller twist of (b) ({8} % at order 1, {4} % at order 2", pct("fig5", "linearized_twist_order1_3", "nonlinear_twist_order1_3"),
+     pct("fig5", "linearized_twist_order2_3", "nonlinear_twist_order2_3")),
+    (V, "moves its speed by {39} rad/s", lambda s: s["fig5"]["numbers"]["linearized_mean_speed_3"] - s["fig5"]["numbers"]["nonlinear_mean_speed_3"]),
+    (V, "for the order-1 twist, small there, (a) and (b) differ by {9} %", pct("fig5", "linearized_twist_order1_1", "nonlinear_twist_order1_1")),
+    (V, "near the resonance the speeds agree to Δσ = {0.046} (b) and {0.013} (a)", dsigma5("linearized", 2),
+     lambda s: abs(dsigma5("nonlinear", 2)(s))),
+    (V, "by Δσ = {+0.27} (b) and {+0.26} (a)", dsigma5("linearized", 1), dsigma5("nonlinear", 1)),
+    (V, "order-2 twist {0.0545} against {0.0568}) and {+0.28} (b), {−0.51} (a)", n("fig5", "nonlinear_twist_order2_1"),
+     n("fig5", "ms_twist_order2_1"), dsigma5("linearized", 3), dsigma5("nonlinear", 3)),
+    (V, "(ends at 60 s: {471.762}, {913.571} rad/s (a); {471.979}, {915.221} rad/s (b))",
+     *[n("fig5", f"{m}_end_mean_speed_{k}") for m in ("nonlinear", "linearized") for k in (1, 2)]),
+    (V, "{1392.2} → {1376.6} rad/s (a) and → {1401.0} rad/s (b) at 60 s, towards {1366.5} and {1406.0}.",
+     n("fig5", "ms_mean_speed_3"), n("fig5", "nonlinear_end_mean_speed_3"), n("fig5", "linearized_end_mean_speed_3"),
+     NL5[2], LIN5[2]),
+    (V, "mean speeds within {0.05} % and {0.18} % for motions 1 and 2, {2.9} % for motion 3", *LIN_VS_NL5),
+    (V, "**{321.132}, {618.034}, {856.461} and {856.461} rad/s**",
+     *[n("fig5_soft_coupling", f"from_{w}_steady_mean_speed") for w in (300, 600, 750, 950)]),
+    # Fig. 8
+    (V, "differ by at most **{2.5e-7}** relative", n("fig8a", "max_relative_difference_exact_constant")),
+    (V, "at most **{5.8e-7}** relative off", n("fig8a", "max_relative_difference_energy_balance_exact")),
+    (V, "**minimum p_eff exists: {0.7205} bar**", n("fig8a", "minimum_p_eff_energy_balance_bar")),
+    (V, "*stall* at **{0.7565} bar**", n("fig8a", "exact_branch_lowest_p_eff_bar")),
+    (V, "loaded = the vehicle at 8 bar ({669.187} rad/s), idle = no vehicle at 1 bar ({169.994} rad/s)",
+     n("fig8b", "loaded_exact_mean_speed"), n("fig8b", "idle_exact_mean_speed")),
+    (V, "| loaded, exact inertia | {669.18684} | {0.2136} | {303.6} |", n("fig8c", "loaded_exact_mean_speed"),
+     n("fig8c", "loaded_exact_speed_peak_to_peak"), n("fig8b", "loaded_exact_acceleration_peak_to_peak")),
+    (V, "| loaded, constant inertia | {669.18685} | {0.0725} |", n("fig8c", "loaded_constant_mean_speed"),
+     n("fig8c", "loaded_constant_speed_peak_to_peak")),
+    (V, "| idle, exact inertia | {169.99418} | {2.921} | {1555.8} |", n("fig8d", "idle_exact_mean_speed"),
+     n("fig8d", "idle_exact_speed_peak_to_peak"), n("fig8b", "idle_exact_acceleration_peak_to_peak")),
+    (V, "| idle, constant inertia | {169.97860} | {5.562} |", n("fig8d", "idle_constant_mean_speed"),
+     n("fig8d", "idle_constant_speed_peak_to_peak")),
+    (V, "the crank accelerates **{5.1} times** as much", ratio("fig8b", "idle_exact_acceleration_peak_to_peak",
+                                                             "loaded_exact_acceleration_peak_to_peak")),
+    (V, "({1.5e-8} relative loaded, {9.2e-5} idle)", rel("fig8c", "loaded_constant_mean_speed", "loaded_exact_mean_speed"),
+     rel("fig8d", "idle_exact_mean_speed", "idle_constant_mean_speed")),
+    (V, "the exact inertia gives **{2.9} times** the", ratio("fig8c", "loaded_exact_speed_peak_to_peak", "loaded_constant_speed_peak_to_peak")),
+    (V, "at least {0.214} − {0.072} = {0.14} rad/s", n("fig8c", "loaded_exact_speed_peak_to_peak"),
+     n("fig8c", "loaded_constant_speed_peak_to_peak"),
+     lambda s: s["fig8c"]["numbers"]["loaded_exact_speed_peak_to_peak"] - s["fig8c"]["numbers"]["loaded_constant_speed_peak_to_peak"]),
+    (V, "it gives **{0.53} times**", ratio("fig8d", "idle_exact_speed_peak_to_peak", "idle_constant_speed_peak_to_peak")),
+    # Fig. 9
+    (V, "| 0.02 / 0.1 / 0.2 | {798.5} / {562.0} / {397.0} | {−0.096} / {−0.396} / {−0.609} |", *_fig9_row("a")),
+    (V, "| 0.008 / 0.013 / 0.02 | {815.5} / {798.5} / {774.3} | {−0.033} / {−0.056} / {−0.090} |", *_fig9_row("b")),
+    (V, "| 0.25 / 0.32 / 0.45 | {854.0} / {798.5} / {721.4} | {−0.261} / {−0.283} / {−0.312} |", *_fig9_row("c")),
+    (V, "--only fig9`: {1414} s for the whole figure", lambda s: s["fig9"]["wall_time_s"]),
+    *[(V, f"| {k0} | {{{pts}}} | {{{folds}}} | {{{unstable}}} | {twist} | {{{speed}}}", n("fig9", f"d{i}_points"),
+       n("fig9", f"d{i}_folds"), n("fig9", f"d{i}_unstable_points"), n("fig9", f"d{i}_last_mean_speed"))
+      for i, (k0, pts, folds, unstable, twist, speed) in enumerate(
+          [("0.1", 1271, 10, 51, 186, "797.4"), ("0.3", 1734, 10, 39, 59, "716.9"), ("0.6", 1906, 8, 34, 11, "794.8")], 1)],
+    (V, "its mean speed is {717} rad/s, against {797} and {795} for the other two.",
+     n("fig9", "d2_last_mean_speed"), n("fig9", "d1_last_mean_speed"), n("fig9", "d3_last_mean_speed")),
+    (V, "upper branches are {668.9456} / 669.0423 / 669.1419 rad/s", n("fig12", "healthy_mean_speed")),
+    (V, "against {669.1868} rad/s for the rigid engine.", n("fig11", "healthy_mean_speed")),
+    (V, "at 10 bar the k0 = 0.3 MN m/rad shaft runs at {716.9} rad/s against {797.4} and {794.8} rad/s for the other "
+        "two, {10} % slower.", n("fig9", "d2_last_mean_speed"), n("fig9", "d1_last_mean_speed"),
+     n("fig9", "d3_last_mean_speed"),
+     lambda s: 100 * (1 - s["fig9"]["numbers"]["d2_last_mean_speed"] / s["fig9"]["numbers"]["d1_last_mean_speed"])),
+    # Fig. 10
+    (V, "--only fig10`, {155} s)", lambda s: s["fig10"]["wall_time_s"]),
+    (V, "| max twist [mrad] | {9.76} at {6.332} bar ({534.3} rad/s) | {12.82} at {6.404} bar ({534.3} rad/s) |",
+     *[f(s) for s in "ab" for f in (lambda p: n("fig10", f"{p}_max_twist", 1e3),
+                                    lambda p: n("fig10", f"{p}_p_eff_at_max_twist_bar"),
+                                    lambda p: n("fig10", f"{p}_mean_speed_at_max_twist"))]),
+    (V, "| points, of them unstable | {172}, {15} | {205}, {25} |", n("fig10", "a_points"), n("fig10", "a_unstable_points"),
+     n("fig10", "b_points"), n("fig10", "b_unstable_points")),
+    (V, "| special points | {4} folds:", n("fig10", "a_special_points")),
+    (V, "| {6} folds: the same two pairs", n("fig10", "b_special_points")),
+    (V, "the unstable parts lengthen ({15} → {25} points)", n("fig10", "a_unstable_points"), n("fig10", "b_unstable_points")),
+    # Fig. 11
+    (V, "(healthy: {669.1868} rad/s)", n("fig11", "healthy_mean_speed")),
+    (V, "| cylinder 1, 2, 3 or 4 complete | {525.277231} | {0}, {4e-16}, {−4e-16}, {−9e-16} |", n("fig11", "cylinder1_mean_speed"),
+     *[n("fig11", f"cylinder{j}_relative_to_cylinder1") for j in (1, 2, 3, 4)]),
+    (V, "| 50 % of cylinders 1 and 3 | {525.277232} | {2.9e-9} |", n("fig11", "half_13_mean_speed"),
+     n("fig11", "half_13_relative_to_cylinder1")),
+    (V, "| 25 % of all four (ours) | {525.277234} | {5.1e-9} |", n("fig11", "quarter_all_mean_speed"),
+     n("fig11", "quarter_all_relative_to_cylinder1")),
+    (V, "| 50 % of all four | {360.286646} | {−0.314} |", n("fig11", "half_all_mean_speed"),
+     n("fig11", "half_all_relative_to_cylinder1")),
+    (V, "shifted by j's firing angle to **{6e-13} rad/s**", deviation("fig11")),
+    (V, "agree to **{3e-9} / {5e-9}** relative", n("fig11", "half_13_relative_to_cylinder1"),
+     n("fig11", "quarter_all_relative_to_cylinder1")),
+    (V, "runs at {360.29} rad/s", n("fig11", "half_all_mean_speed")),
+    # Fig. 12
+    (V, "mean {668.9456} rad/s, below the rigid engine's {669.1868} rad/s", n("fig12", "healthy_mean_speed"),
+     n("fig11", "healthy_mean_speed")),
+    (V, "the flywheel turns at {519.1739} rad/s", n("fig12", "half_13_mean_speed")),
+    (V, "| cylinder 1 complete | {519.246226} | 0 |", n("fig12", "cylinder1_mean_speed")),
+    (V, "| cylinder 2 complete | {519.191681} | {−1.05e-4} |", *_fig12_row("cylinder2")),
+    (V, "| cylinder 3 complete | {519.097393} | {−2.87e-4} |", *_fig12_row("cylinder3")),
+    (V, "| cylinder 4 complete | {518.969584} | {−5.33e-4} |", *_fig12_row("cylinder4")),
+    (V, "| 50 % of 1 and 3 | {519.173872} | {−1.39e-4} |", *_fig12_row("half_13")),
+    (V, "| 25 % of all four | {519.128847} | {−2.26e-4} |", *_fig12_row("quarter_all")),
+    (V, "(50 % of all four: {360.1140} rad/s.)", n("fig12", "half_all_mean_speed")),
+    (V, "by up to {5e-4} relative ({0.28} rad/s)", cases12(max), speed12("cylinder1", "cylinder4")),
+    (V, "({0.07}–{0.30} rad/s apart)", deviation("fig12", min), deviation("fig12", max)),
+    (V, "flywheel runs **{0.24} rad/s faster**", n("fig12", "healthy_rigid_minus_flexible_mean_speed")),
+    # docs/linear_analysis.md, section 7 (Fig. 4)
+    (L, "| 1: multiple scales, (19) | {0.1104} | {−0.130} | {0.933} |", n("fig4", "curve1_peak_twist"),
+     n("fig4", "curve1_sigma_at_peak"), n("fig4", "curve1_p_eff_at_peak_bar")),
+    (L, "| 2: nonlinear model (collocation + continuation) | {0.1234} | {−0.101} | {3.121} (fold", n("fig4", "curve2_peak_twist"),
+     n("fig4", "curve2_sigma_at_peak"), n("fig4", "curve2_p_eff_at_peak_bar")),
+    (L, "| 3: constant coefficients, (19) | {0.0254} | {−0.050} | {0.936} |", n("fig4", "curve3_peak_twist"),
+     n("fig4", "curve3_sigma_at_peak"), n("fig4", "curve3_p_eff_at_peak_bar")),
+    (L, "| 4: multiple scales, (26) | {0.1248} | {−0.120} | {3.173} (fold", n("fig4", "curve4_peak_twist"),
+     n("fig4", "curve4_sigma_at_peak"), n("fig4", "curve4_p_eff_at_peak_bar")),
+    (L, "(peak {1} % high,", pct("fig4", "curve4_peak_twist", "curve2_peak_twist")),
+    (L, "(19) puts the peak {11} % low", pct("fig4", "curve1_peak_twist", "curve2_peak_twist")),
+    # section 8 (Fig. 6)
+    (L, "| 1: multiple scales, (19) | {0.1101} | {−0.013} | {1.56} |", n("fig6", "curve1_peak_twist"),
+     n("fig6", "curve1_sigma_at_peak"), n("fig6", "curve1_p_eff_at_peak_bar")),
+    (L, "| 2: nonlinear model | {0.1587} | {+0.011} | {23.24} |", n("fig6", "curve2_peak_twist"),
+     n("fig6", "curve2_sigma_at_peak"), n("fig6", "curve2_p_eff_at_peak_bar")),
+    (L, "| 3: constant coefficients | {0.0086} | {−0.146} | {1.52} |", n("fig6", "curve3_peak_twist"),
+     n("fig6", "curve3_sigma_at_peak"), n("fig6", "curve3_p_eff_at_peak_bar")),
+    (L, "| 4: multiple scales, (26) | {0.1554} | {−0.025} | {23.05} |", n("fig6", "curve4_peak_twist"),
+     n("fig6", "curve4_sigma_at_peak"), n("fig6", "curve4_p_eff_at_peak_bar")),
+    (L, "(26) is still within {2.1} % of the nonlinear model, (19) {31} % low", pct("fig6", "curve4_peak_twist", "curve2_peak_twist"),
+     pct("fig6", "curve1_peak_twist", "curve2_peak_twist")),
+    # section 9 (Fig. 7)
+    (L, "| ζ0 = 0.03 / 0.05 / 0.10 | {0.3603} / {0.1248} / {0.0544} | {11.51} / {3.17} / {2.03} |", *PEAK7, *PEFF7),
+    (L, "| δ0 = 0 / 2e-6 / 5e-6 N m s² | {0.1248} / {0.1299} / {0.1379} | {3.17} / {3.97} / {5.19} |", *PEAK_D7, *PEFF_D7),
+    (L, "at ζ0 = 0.03 the twist is {0.36} rad", PEAK7[0]),
+    (L, "({825} → {473} unstable points of 1601)", UNSTABLE_D7[0], UNSTABLE_D7[2]),
+    # section 10 (Fig. 5)
+    (L, "{0.2824} per bar in the Fig. 4 config. The paper's ρ̂ = 0.05 is then {0.177} bar", rho_bar,
+     lambda s: 0.05 / rho_bar(s)),
+    (L, "(ρ̂ = {0.395};", n("fig5", "rho_hat")),
+    *[(L, f"| {label} | {{{ms}}}, {{{ms_sigma}}} | {{{lin}}}, {{{lin_sigma}}} | {amplitude} / {{{twist}}} |",
+       n("fig5", f"ms_mean_speed_{k}"), n("fig5", f"ms_sigma_{k}"), n("fig5", f"linearized_mean_speed_{k}"),
+       sigma5(f"linearized_mean_speed_{k}"), n("fig5", f"linearized_twist_order1_{k}"))
+      for k, (label, ms, ms_sigma, lin, lin_sigma, amplitude, twist) in enumerate(
+          [("below ω ≈ 1/2", "458.70", "−10.83", "471.98", "−10.56", "0.00598", "0.00605"),
+           ("lower flank of ω ≈ 1", "912.94", "−1.74", "915.22", "−1.70", "0.05538", "0.05517"),
+           ("above ω ≈ 1", "1392.17", "+7.84", "1405.98", "+8.12", "0.01787", "0.01795")], 1)],
+    (L, "the speed to Δσ = {0.05} at the resonance and {0.27}–{0.28} at the motions away from it",
+     dsigma5("linearized", 2), dsigma5("linearized", 1), dsigma5("linearized", 3)),
+]
+
+
+def _flat(text: str) -> str:
+    return " ".join(text.split())
+
+
+PAGES = {name: _flat((DOCS / name).read_text()) for name in (V, L)}
+
+
+def _half_unit(printed: str) -> float:
+    """Half a unit of the last printed digit of ``printed`` (``-0.130`` -> 5e-4, ``2.5e-7`` -> 5e-9)."""
+    mantissa, _, exponent = printed.partition("e")
+    decimals = len(mantissa.partition(".")[2])
+    return 0.5 * 10.0 ** (int(exponent.replace("−", "-") or 0) - decimals)
+
+
+def _value(printed: str) -> float:
+    return float(printed.replace("−", "-"))
+
+
+@pytest.mark.parametrize("page,phrase,values", [(p, t, v) for p, t, *v in NUMBERS],
+                         ids=[f"{p}:{t[:40]}" for p, t, *_ in NUMBERS])
+def test_quoted_number_is_the_result(page, phrase, values):
+    printed = re.findall(r"\{(" + NUMBER + r")\}", phrase)
+    assert len(printed) == len(values) == phrase.count("{"), "one value per braced number"
+    text = phrase.replace("{", "").replace("}", "")
+    assert text in PAGES[page], f"not in docs/{page}: {text!r}"
+    for number, value in zip(printed, values):
+        result = value(SUMMARY)
+        assert abs(result - _value(number)) <= _half_unit(number) * (1 + 1e-9), (number, result)
+
+
+def _listed_spans(page: str) -> list[tuple[int, int]]:
+    spans = []
+    for p, phrase, *_ in NUMBERS:
+        if p == page:
+            text = phrase.replace("{", "").replace("}", "")
+            start = PAGES[page].find(text)
+            if start >= 0:
+                spans.append((start, start + len(text)))
+    return spans
+
+
+def _entries(summary) -> list[float]:
+    values = [e["wall_time_s"] for e in summary.values()]
+    return values + [v for e in summary.values() for v in e["numbers"].values()]
+
+
+@pytest.mark.parametrize("page", [V, L])
+def test_no_unlisted_result(page):
+    """A number of >= 4 significant digits that rounds a figures.json entry is in a listed phrase."""
+    spans, entries = _listed_spans(page), _entries(SUMMARY)
+    unlisted = []
+    for match in re.finditer(r"(?<![\w.])" + NUMBER + r"(?![\w.]*\d)", PAGES[page]):
+        printed = match.group()
+        digits = len(re.sub(r"\D", "", printed.partition("e")[0]).lstrip("0"))
+        if digits < 4 or any(a <= match.start() < b for a, b in spans):
+            continue
+        if any(abs(abs(v) - abs(_value(printed))) <= _half_unit(printed) for v in entries):
+            unlisted.append(printed)
+    assert not unlisted, f"figures.json results quoted in docs/{page} but not in NUMBERS: {unlisted}"
+
+
+def test_half_unit_reads_the_printed_digits():
+    assert _half_unit("−0.130") == pytest.approx(5e-4)
+    assert _half_unit("2.5e-7") == pytest.approx(5e-9)
+    assert _half_unit("1414") == pytest.approx(0.5)
