@@ -161,9 +161,13 @@ class Crankshaft(_Section):
         "torsional stiffness k1 between neighbouring throws; required when N > 1"
     ) | None = None
     throw_damping_ratio: Ratio(
-        "damping ratio zeta1 of k1, c1 = 2 zeta1 sqrt(k1 I0) with the mean throw inertia I0; excludes "
-        "crankshaft.throw_damping (neither given: c1 = 0)", ge=0
+        "damping ratio zeta1 of k1, c1 = 2 zeta1 sqrt(k I0) with the mean throw inertia I0 and k as "
+        "crankshaft.throw_damping_ratio_reference says; excludes crankshaft.throw_damping (neither given: c1 = 0)", ge=0
     ) | None = None
+    throw_damping_ratio_reference: Literal["throw_stiffness", "output_stiffness"] = Field(
+        "throw_stiffness", description="the stiffness k of c1 = 2 zeta1 sqrt(k I0): throw_stiffness (k1, the damping "
+        "ratio of the section) or output_stiffness (k0, as the paper's Sec. 4 refers every damping ratio to "
+        "sqrt(k0 I0)); only with crankshaft.throw_damping_ratio (docs/model.md section 7)")
     throw_damping: Damping("absolute damping c1 between neighbouring throws; excludes crankshaft.throw_damping_ratio") | None = None
     output_stiffness: Stiffness("torsional stiffness k0 between throw N and the load")
     output_damping_ratio: Ratio(
@@ -177,6 +181,8 @@ class Crankshaft(_Section):
         for name in ("throw", "output"):
             if getattr(self, f"{name}_damping_ratio") is not None and getattr(self, f"{name}_damping") is not None:
                 raise ValueError(f"give {name}_damping_ratio or {name}_damping, not both")
+        if self.throw_damping_ratio_reference != "throw_stiffness" and self.throw_damping_ratio is None:
+            raise ValueError("throw_damping_ratio_reference applies to throw_damping_ratio, which is not given")
         return self
 
 

@@ -475,7 +475,7 @@ def fig8a(out: Path, fast: bool = False) -> FigureOutput:
     ax.text(p_min / 1e5, ax.get_ylim()[1] * 0.95, f" minimum p_eff {p_min / 1e5:.3f} bar", fontsize=7, va="top")
     ax.set_xlabel("p_eff [bar]")
     ax.set_ylabel("mean speed [rad/s]")
-    ax.set_title("Fig. 8a: rigid engine, road vehicle in 2nd gear", fontsize=9)
+    ax.set_title("Fig. 8a: rigid engine, road vehicle, gear ratio 1.29", fontsize=9)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     files.insert(0, _save(fig, out / "fig8a.png"))

@@ -13,11 +13,13 @@ import casadi as ca
 from .terms import Equations, Terms
 
 
-def _coupling(t: Terms, kind: str, stiffness_key: str):
-    """(stiffness, damping) of a shaft section; a damping ratio uses the mean throw inertia I0."""
+def _coupling(t: Terms, kind: str, stiffness_key: str, reference_key: str = ""):
+    """(stiffness, damping) of a shaft section; a damping ratio gives c = 2 zeta sqrt(k_ref I0) with
+    the mean throw inertia I0 and k_ref the stiffness ``reference_key`` (default: the section's own)."""
     k = t.p[f"crankshaft.{stiffness_key}"]
     value = t.p[f"crankshaft.{kind}"]
-    c = 2 * value * ca.sqrt(k * t.I0) if kind.endswith("_ratio") else value
+    k_ref = t.p[f"crankshaft.{reference_key or stiffness_key}"]
+    c = 2 * value * ca.sqrt(k_ref * t.I0) if kind.endswith("_ratio") else value
     return k, c
 
 
@@ -36,7 +38,7 @@ def equations(t: Terms, p_vec: ca.SX):
     omega_l = ca.SX.sym("omega_L")
     theta = psi_l + z
     k0, c0 = _coupling(t, s.output_damping, "output_stiffness")
-    k1, c1 = _coupling(t, s.throw_damping, "throw_stiffness") if n > 1 else (0, 0)
+    k1, c1 = _coupling(t, s.throw_damping, "throw_stiffness", s.throw_damping_reference) if n > 1 else (0, 0)
     c_d = t.p["engine.cylinder_damping"]
 
     masses, forces, m_d = [], [], []

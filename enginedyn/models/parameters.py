@@ -53,18 +53,20 @@ class Structure(NamedTuple):
     cylinders: int
     firing_angles: tuple[float, ...]
     throw_damping: str  # "throw_damping" | "throw_damping_ratio" | "" (rigid or N = 1)
+    throw_damping_reference: str  # stiffness key normalising throw_damping_ratio: "throw_stiffness" | "output_stiffness" | ""
     output_damping: str  # "output_damping" | "output_damping_ratio" | "" (rigid)
     load: str  # "vehicle" | "resisting_torque" | "none"
 
 
 def structure_of(config: Config) -> Structure:
     """The graph-shaping part of a config."""
-    throw = output = ""
+    throw = output = reference = ""
     if config.model == "flexible":
         cs = config.crankshaft
         output = "output_damping" if cs.output_damping is not None else "output_damping_ratio"
         if config.cylinders > 1:
             throw = "throw_damping" if cs.throw_damping is not None else "throw_damping_ratio"
+            reference = cs.throw_damping_ratio_reference if throw == "throw_damping_ratio" else ""
     if config.load.vehicle is not None:
         load = "vehicle"
     elif config.load.resisting_torque is not None:
@@ -77,6 +79,7 @@ def structure_of(config: Config) -> Structure:
         cylinders=config.cylinders,
         firing_angles=tuple(float(a) for a in config.firing_angles),
         throw_damping=throw,
+        throw_damping_reference=reference,
         output_damping=output,
         load=load,
     )

@@ -185,6 +185,13 @@ CASES = [
         base="flexible",
     ),
     Case(
+        "throw_damping_reference_without_ratio",
+        update(**{"crankshaft.throw_damping_ratio": None, "crankshaft.throw_damping": 0.5,
+                  "crankshaft.throw_damping_ratio_reference": "output_stiffness"}),
+        ["throw_damping_ratio_reference", "throw_damping_ratio"],
+        base="flexible",
+    ),
+    Case(
         "vehicle_and_resisting_torque",
         setv("load.resisting_torque", {"constant": 1.0}),
         ["vehicle", "resisting_torque"],

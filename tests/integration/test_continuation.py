@@ -424,7 +424,7 @@ def test_soft_branch_from_8_bar_round_the_fold_and_back(soft_model):
 
 
 def test_branch_ends_where_the_engine_stalls(rigid_model):
-    """Rigid engine in 2nd gear from 1.5 bar down: the branch ends in a stall, where the speed
+    """Rigid engine with the vehicle (gear ratio 1.29) from 1.5 bar down: the branch ends in a stall, where the speed
     dips to zero within the cycle while its mean is still a few rad/s, above the energy balance's
     minimum p_eff (0.7205 bar, Fig. 8a). The stall value is the root of speed_min², which is
     linear in p_eff there: an independent steady solve just above it has speed_min² as predicted

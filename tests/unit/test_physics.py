@@ -163,3 +163,24 @@ def test_vehicle_load_of_spec_example():
     assert d["load_linear"] == 0.05
     assert load.resisting_torque(100.0, load.LoadCoefficients(1.0, 0.1, 0.01, 0)) == pytest.approx(1 + 10 + 100)
     assert load.resisting_torque(-100.0, load.LoadCoefficients(1.0, 0.1, 0.01, 0)) == pytest.approx(1 - 10 - 100)
+
+
+def test_throw_damping_ratio_referred_to_k0_is_the_papers_sec4_normalisation():
+    """With throw_damping_ratio_reference: output_stiffness, c1 = 2 zeta1 sqrt(k0 I0): the same
+    equations as the absolute c1 of that value; the default refers zeta1 to k1."""
+    def rhs(crankshaft):
+        raw = raw_config("four_cylinder_flexible.yaml")
+        raw["crankshaft"].update(crankshaft)
+        raw["crankshaft"] = {k: v for k, v in raw["crankshaft"].items() if v is not None}
+        model = build_model(load_config(raw))
+        x = np.random.default_rng(3).normal(size=model.nx) * 0.1 + np.r_[np.zeros(5), np.full(5, 600.0)]
+        return model.evaluate_rhs(x), model.derived()["mean_inertia"]
+
+    cs = load_config(raw_config("four_cylinder_flexible.yaml")).crankshaft
+    zeta1, k0, k1 = cs.throw_damping_ratio, cs.output_stiffness, cs.throw_stiffness
+    paper, i0 = rhs({"throw_damping_ratio_reference": "output_stiffness"})
+    own, _ = rhs({})
+    for k, got in ((k0, paper), (k1, own)):
+        absolute, _ = rhs({"throw_damping_ratio": None, "throw_damping": 2 * zeta1 * math.sqrt(k * i0)})
+        np.testing.assert_allclose(got, absolute, rtol=1e-12, atol=1e-9)
+    assert np.max(np.abs(paper - own)) > 1.0  # k0 != k1: the two choices differ
