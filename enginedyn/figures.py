@@ -96,6 +96,11 @@ def _styled(ax, x, y, stable, color, label=None, lw=1.3):
         ax.plot(x[part], y[part], "-" if stable[lo] else "--", color=color, lw=lw, label=label if n == 0 else None)
 
 
+def _legend_below(ax, ncol: int = 2) -> None:
+    """The legend of ``ax`` under its x-axis label, clear of the data and the tick labels."""
+    ax.legend(fontsize=7, ncol=ncol, loc="upper center", bbox_to_anchor=(0.5, -0.17), frameon=False)
+
+
 def _angle_axis(ax, label="crank angle [deg]"):
     ax.set_xlim(0, 720)
     ax.set_xticks(np.arange(0, 721, 90))
@@ -200,9 +205,11 @@ def frequency_response_figure(out: Path, config_path: str | Path, *, sigma: tupl
     curves = [multiple_scales_curve(model, sigmas, "19"), nonlinear_curve(model, branch),
               constant_coefficient_curve(model, sigmas), multiple_scales_curve(model, sigmas, "26")]
     stem = stem or Path(config_path).stem
-    png = out / f"{stem}.png"
-    plot_frequency_response(curves, path=png, title=config.name, sigma_range=tuple(sigma),
-                            rho_per_bar=model.rho_hat(1e5))
+    fig, axes = _subplots(1, 2, figsize=(11, 4.3))
+    plot_frequency_response(curves, ax=list(axes), sigma_range=tuple(sigma), rho_per_bar=model.rho_hat(1e5))
+    fig.suptitle(f"{config.name} (solid stable, dashed or dotted unstable)", fontsize=9)
+    fig.tight_layout(rect=(0, 0, 1, 0.96))
+    png = _save(fig, out / f"{stem}.png")
     columns = {k: np.concatenate([c.columns()[k] for c in curves]) for k in curves[0].columns()}
     numbers = {}
     for curve in curves:
@@ -237,6 +244,7 @@ def fig6(out: Path, fast: bool = False) -> FigureOutput:
 
 FIG7_ZETA0 = (0.03, 0.05, 0.10)
 FIG7_DELTA0 = (0.0, 2.0e-6, 5.0e-6)  # N m s^2: delta0 omega0^2 = 0, 2, 5 N m against 3 N m of the rest of the load
+FIG7_LINEAR_TWIST = 0.2  # rad: a peak twist above this is marked as outside the linearization of Eq. (14)
 
 
 def parameter_effects_figure(out: Path, config_path: str | Path, samples: int = 1601) -> FigureOutput:
@@ -250,21 +258,30 @@ def parameter_effects_figure(out: Path, config_path: str | Path, samples: int = 
     config = load_config(config_path)
     sigmas = np.linspace(-4.0, 4.0, samples)
     panels, columns, numbers = [], [], {}
-    for panel, (key, values, name) in enumerate([("crankshaft.output_damping_ratio", FIG7_ZETA0, "zeta0"),
-                                                 ("load.resisting_torque.quadratic", FIG7_DELTA0, "delta0")]):
+    for panel, (key, values, name, symbol, unit) in enumerate([
+            ("crankshaft.output_damping_ratio", FIG7_ZETA0, "zeta0", "ζ0", ""),
+            ("load.resisting_torque.quadratic", FIG7_DELTA0, "delta0", "δ0", " N m s²")]):
         family = []
         for value in values:
             curve = multiple_scales_curve(linearize(config.with_overrides({key: value})), sigmas, "26")
-            family.append((f"{name} = {value:g}", curve))
+            family.append((f"{symbol} = {value:g}{unit}", curve))
             columns.append({"panel": np.full(curve.sigma.size, float(panel)), "value": np.full(curve.sigma.size, value),
                             **curve.columns()})
             peak = curve.peak()
             numbers.update({f"{name}_{value:g}_peak_twist": peak["twist_amplitude"],
                             f"{name}_{value:g}_p_eff_at_peak_bar": peak["p_eff"] / 1e5,
                             f"{name}_{value:g}_unstable_points": float(np.sum(~curve.stable))})
-        panels.append((f"({'ab'[panel]}) effect of {name} (multiple scales, Eq. 26)", family))
-    png = out / "fig7_parameter_effects.png"
-    plot_response_families(panels, path=png, title=f"Fig. 7 on {config.name}")
+        panels.append((f"({'ab'[panel]}) effect of {symbol} (multiple scales, Eq. 26)", family))
+    fig, axes = _subplots(1, 2, figsize=(11, 4.4))
+    plot_response_families(panels, ax=list(axes))
+    for ax, (_, family) in zip(axes, panels):
+        beyond = [label for label, curve in family if curve.peak()["twist_amplitude"] > FIG7_LINEAR_TWIST]
+        if beyond:
+            ax.text(0.98, 0.62, f"{', '.join(beyond)}: peak twist beyond {FIG7_LINEAR_TWIST:g} rad,\noutside the "
+                    "linearization (read qualitatively)", transform=ax.transAxes, fontsize=7, va="top", ha="right")
+    fig.suptitle(f"Fig. 7 on {config.name} (solid stable, dashed or dotted unstable)", fontsize=9)
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    png = _save(fig, out / "fig7_parameter_effects.png")
     csv = write_csv(out / "fig7_parameter_effects.csv", {k: np.concatenate([c[k] for c in columns]) for k in columns[0]})
     return FigureOutput([png, csv], numbers)
 
@@ -549,12 +566,16 @@ def fig8d(out: Path, fast: bool = False) -> FigureOutput:
 # Fig. 9: mean speed vs p_eff for several parameter values, with sensitivities
 
 
-FIG9_PANELS = {  # panel: (config, key, values, label); the paper gives no values, these are ours
-    "a": ("four_cylinder_rigid", "load.damping", [0.02, 0.1, 0.2], "c [N m s/rad]"),
-    "b": ("four_cylinder_rigid", "load.vehicle.rolling_resistance", [0.008, 0.013, 0.02], "rolling resistance"),
-    "c": ("four_cylinder_rigid", "load.vehicle.drag_coefficient", [0.25, 0.32, 0.45], "drag coefficient"),
-    "d": ("four_cylinder_flexible", "crankshaft.output_stiffness", [0.1e6, 0.3e6, 0.6e6], "k0 [N m/rad]"),
+FIG9_PANELS = {  # panel: (config, key, values, (quantity, symbol, unit, scale)); the paper gives no values, these are ours
+    "a": ("four_cylinder_rigid", "load.damping", [0.02, 0.1, 0.2], ("external damping", "c", "N m s/rad", 1.0)),
+    "b": ("four_cylinder_rigid", "load.vehicle.rolling_resistance", [0.008, 0.013, 0.02],
+          ("rolling resistance", r"\mu_r", "", 1.0)),
+    "c": ("four_cylinder_rigid", "load.vehicle.drag_coefficient", [0.25, 0.32, 0.45], ("drag coefficient", "c_D", "", 1.0)),
+    "d": ("four_cylinder_flexible", "crankshaft.output_stiffness", [0.1e6, 0.3e6, 0.6e6],
+          ("output stiffness", "k_0", "MN m/rad", 1e-6)),
 }
+FIG9_INSET = ((5.3, 5.85), (470.0, 490.0))  # p_eff [bar] x mean speed [rad/s]: the k0 = 0.3 MN m/rad fold pair of panel d
+FIG9_FOLD_GAP = 0.05  # bar: the elasticity is not drawn this close to a fold, where it is unbounded
 
 
 FIG9_MAX_POINTS = 3000  # the flexible branches need ~1200 points through their resonances
@@ -570,36 +591,104 @@ def parameter_study_figure(out: Path, panels: Sequence[str] = ("a", "b", "c", "d
     """
     from .solvers.continuation import continuation
 
-    fig, axes = _subplots(2, len(panels), figsize=(4.2 * len(panels), 6.5), squeeze=False, sharex=True)
-    files, numbers = [], {}
-    for col, panel in enumerate(panels):
-        config_name, key, values, label = FIG9_PANELS[panel]
-        top, bottom = axes[0, col], axes[1, col]
+    branches = {}
+    for panel in panels:
+        config_name, key, values, _ = FIG9_PANELS[panel]
+        branches[panel] = []
         for i, value in enumerate(values):
             config = _config(config_name, {key: value}, fast)
             branch = continuation(config, P_EFF, *p_range, max_points=max_points, progress=False,
                                   sensitivity_outputs="mean_speed", sensitivity_keys=[key])
-            cols = branch.columns()
             branch.save(out / f"fig9{panel}_{i + 1}.json", out / f"fig9{panel}_{i + 1}.csv")
-            files.append(out / f"fig9{panel}_{i + 1}.csv")
+            branches[panel].append(branch)
+    return _parameter_study_plot(out, branches)
+
+
+def replot_parameter_study(out: Path, panels: Sequence[str] = ("a", "b", "c", "d")) -> FigureOutput:
+    """Redraw ``fig9_parameter_study.png`` from the branches stored in ``out`` (``fig9<panel>_<i>.json``
+    of :func:`parameter_study_figure`), without solving anything; the numbers are recomputed from them."""
+    from .results import Branch
+
+    branches = {}
+    for panel in panels:
+        paths = [out / f"fig9{panel}_{i + 1}.json" for i in range(len(FIG9_PANELS[panel][2]))]
+        missing = [str(q) for q in paths if not q.is_file()]
+        if missing:
+            raise InputError(f"replot: no stored branch {missing[0]}; run the figure first")
+        branches[panel] = [Branch.load(q) for q in paths]
+    return _parameter_study_plot(out, branches)
+
+
+def _fold_values(branch) -> np.ndarray:
+    """p_eff [bar] of the folds of a branch."""
+    return np.array([sp.value / 1e5 for sp in branch.special_points if sp.type == "fold"])
+
+
+def _parameter_study_plot(out: Path, branches: dict) -> FigureOutput:
+    """Fig. 9 from its branches ``{panel: [Branch per value]}``: the PNG and the numbers."""
+    panels = list(branches)
+    fig, axes = _subplots(2, len(panels), figsize=(4.4 * len(panels), 7.0), squeeze=False, sharex=True)
+    numbers = {}
+    for col, panel in enumerate(panels):
+        _, key, values, (quantity, symbol, unit, scale) = FIG9_PANELS[panel]
+        top, bottom = axes[0, col], axes[1, col]
+        inset, drawn = None, []
+        if panel == "d":
+            inset = top.inset_axes([0.5, 0.06, 0.46, 0.36])
+        for i, (value, branch) in enumerate(zip(values, branches[panel])):
+            cols = branch.columns()
             p_bar, speed = cols["value"] / 1e5, cols["mean_speed"]
-            _styled(top, p_bar, speed, cols["stable"], f"C{i}", label=f"{label} = {value:g}", lw=1.2)
+            folds = [sp for sp in branch.special_points if sp.type == "fold"]
+            unit_text = f" {unit}" if unit else ""
+            label = f"${symbol}$ = {value * scale:g}{unit_text}"
+            for ax in (top, inset) if inset is not None else (top,):
+                _styled(ax, p_bar, speed, cols["stable"], f"C{i}", label=label if ax is top else None, lw=1.2)
+                unstable = cols["stable"] == 0
+                ax.plot(p_bar[unstable], speed[unstable], "x", color=f"C{i}", ms=3, mew=0.8)
+                ax.plot([sp.value / 1e5 for sp in folds], [sp.mean_speed for sp in folds], "o", color=f"C{i}",
+                        mfc="none", ms=5, mew=1.0)
             elasticity = value / speed * cols[f"d_mean_speed/d_{key}"]
-            bottom.plot(p_bar, elasticity, color=f"C{i}", lw=1.2)
-            numbers.update({f"{panel}{i + 1}_last_p_eff_bar": float(p_bar[-1]), f"{panel}{i + 1}_last_mean_speed": float(speed[-1]),
-                            f"{panel}{i + 1}_last_elasticity": float(elasticity[-1]), f"{panel}{i + 1}_points": float(len(p_bar)),
-                            f"{panel}{i + 1}_folds": float(sum(sp.type == "fold" for sp in branch.special_points)),
-                            f"{panel}{i + 1}_unstable_points": float(np.sum(cols["stable"] == 0))})
-        top.set_title(f"({panel}) {key.split('.')[-1]}", fontsize=9)
-        top.set_ylabel("mean speed [rad/s]")
-        top.legend(fontsize=7)
+            fold_bar = _fold_values(branch)
+            near = np.any(np.abs(p_bar[:, None] - fold_bar[None, :]) < FIG9_FOLD_GAP, axis=1) if fold_bar.size else \
+                np.zeros(p_bar.size, dtype=bool)
+            drawn.append(np.where(near, np.nan, elasticity))
+            bottom.plot(p_bar, drawn[-1], color=f"C{i}", lw=1.2)
+            n = f"{panel}{i + 1}"
+            numbers.update({f"{n}_last_p_eff_bar": float(p_bar[-1]), f"{n}_last_mean_speed": float(speed[-1]),
+                            f"{n}_last_elasticity": float(elasticity[-1]), f"{n}_points": float(len(p_bar)),
+                            f"{n}_folds": float(len(folds)), f"{n}_unstable_points": float(np.sum(cols["stable"] == 0))})
+        unit_text = f" [{unit}]" if unit else ""
+        top.set_title(f"({panel}) {quantity} ${symbol}${unit_text}", fontsize=9)
+        top.set_ylabel(r"mean speed $\bar\omega$ [rad/s]")
+        top.legend(fontsize=7, loc="upper left")
         top.grid(alpha=0.3)
-        bottom.set_xlabel("p_eff [bar]")
-        bottom.set_ylabel(f"elasticity of mean speed\nw.r.t. {key.split('.')[-1]}", fontsize=8)
+        if inset is not None:
+            (x0, x1), (y0, y1) = FIG9_INSET
+            inset.set_xlim(x0, x1)
+            inset.set_ylim(y0, y1)
+            inset.tick_params(labelsize=6)
+            inset.grid(alpha=0.3)
+            top.indicate_inset_zoom(inset, edgecolor="0.4")
+        bottom.set_xlabel(r"$p_{eff}$ [bar]")
+        bottom.set_ylabel(rf"elasticity $\partial \ln\bar\omega / \partial \ln {symbol}$", fontsize=8)
+        notes = []
+        if any(_fold_values(b).size for b in branches[panel]):
+            notes.append(f"not drawn within {FIG9_FOLD_GAP:g} bar of a fold (unbounded there)")
+        values_drawn = np.concatenate(drawn)
+        values_drawn = values_drawn[np.isfinite(values_drawn)]
+        lo, hi = np.percentile(values_drawn, [1, 99])
+        if values_drawn.min() < lo - 0.5 * (hi - lo) or values_drawn.max() > hi + 0.5 * (hi - lo):
+            pad = 0.5 * (hi - lo)
+            bottom.set_ylim(lo - pad, hi + pad)
+            notes.append(f"clipped: spikes at resonances reach {values_drawn.min():.3g} … {values_drawn.max():.3g}")
+        if notes:
+            bottom.set_title("\n".join(notes), fontsize=7)
         bottom.grid(alpha=0.3)
-    fig.suptitle("mean speed vs p_eff (solid stable, dashed unstable) and its sensitivity (AD)", fontsize=10)
+    fig.suptitle("Fig. 9: mean speed vs $p_{eff}$ (solid stable, dashed and x unstable, o folds) "
+                 "and its elasticity (AD)", fontsize=10)
     fig.tight_layout()
-    files.insert(0, _save(fig, out / "fig9_parameter_study.png"))
+    files = [_save(fig, out / "fig9_parameter_study.png")]
+    files += [out / f"fig9{panel}_{i + 1}.csv" for panel in panels for i in range(len(branches[panel]))]
     return FigureOutput(files, numbers)
 
 
@@ -710,7 +799,7 @@ def fig11(out: Path, fast: bool = False) -> FigureOutput:
     orbits = _misfire_orbits("four_cylinder_rigid", cases, fast)
     config = _config("four_cylinder_rigid")
     cols = _waveform_columns(orbits, ["speed"])
-    fig, (ax_a, ax_b) = _subplots(1, 2, figsize=(12, 4.2))
+    fig, (ax_a, ax_b) = _subplots(1, 2, figsize=(12, 5.0))
     for i, name in enumerate(cases[:4]):
         ax_a.plot(cols["crank_angle_deg"], cols[f"speed_{name}"], color=f"C{i}", lw=1.1,
                   label=f"cylinder {i + 1} misfires: mean {orbits[name].mean_speed:.4f} rad/s")
@@ -718,14 +807,15 @@ def fig11(out: Path, fast: bool = False) -> FigureOutput:
                                ("quarter_all", "C2--", "25 % of all four (ours)")):
         ax_b.plot(cols["crank_angle_deg"], cols[f"speed_{name}"] - orbits[name].mean_speed, style, lw=1.1,
                   label=f"{label}: mean {orbits[name].mean_speed:.4f} rad/s")
-    for ax, title, ylabel in ((ax_a, "(a) complete misfire of one cylinder", "speed [rad/s]"),
-                              (ax_b, "(b) partial misfire: speed about its mean", "speed - mean speed [rad/s]")):
+    for ax, title, ylabel in ((ax_a, "(a) complete misfire of one cylinder", r"speed $\omega$ [rad/s]"),
+                              (ax_b, "(b) partial misfire: speed about its mean", r"$\omega - \bar\omega$ [rad/s]")):
         ax.set_title(title, fontsize=9)
         ax.set_ylabel(ylabel)
-        ax.margins(y=0.3)
-        ax.legend(fontsize=7, ncol=2, loc="upper center")
         _angle_axis(ax)
-    fig.suptitle(f"Fig. 11: rigid engine, p_eff = 8 bar (healthy: {orbits['healthy'].mean_speed:.4f} rad/s)", fontsize=10)
+        _legend_below(ax)
+    fig.suptitle(f"Fig. 11: rigid engine, $p_{{eff}}$ = 8 bar (healthy: {orbits['healthy'].mean_speed:.4f} rad/s)",
+                 fontsize=10)
+    fig.tight_layout()
     files = [_save(fig, out / "fig11.png"), write_csv(out / "fig11.csv", cols)]
     return FigureOutput(files, _misfire_numbers(orbits, np.degrees(config.firing_angles)))
 
@@ -739,7 +829,7 @@ def fig12(out: Path, fast: bool = False) -> FigureOutput:
     config = _config("four_cylinder_flexible")
     outputs = ["speed_1", "speed_2", "speed_3", "speed_4", "speed"]
     cols = _waveform_columns(orbits, outputs)
-    fig, axes = _subplots(1, 3, figsize=(16, 4.4))
+    fig, axes = _subplots(1, 3, figsize=(16, 5.2))
     for ax, name, title in ((axes[0], "healthy", "(a) healthy"), (axes[1], "half_13", "(b) 50 % misfire of 1 and 3")):
         for j in range(4):
             ax.plot(cols["crank_angle_deg"], cols[f"speed_{j + 1}_{name}"], color=f"C{j}", lw=0.9, label=f"throw {j + 1}")
@@ -751,11 +841,11 @@ def fig12(out: Path, fast: bool = False) -> FigureOutput:
                      label=f"{label}: mean {orbits[name].mean_speed:.4f}")
     axes[2].set_title("(c, ours) flywheel, the same total misfire", fontsize=9)
     for ax in axes:
-        ax.set_ylabel("speed [rad/s]")
-        ax.margins(y=0.3)
-        ax.legend(fontsize=7, ncol=2, loc="upper center")
+        ax.set_ylabel(r"speed $\omega$ [rad/s]")
         _angle_axis(ax, "flywheel angle [deg]")
-    fig.suptitle("Fig. 12: flexible engine, k0 = 0.1 MN m/rad, zeta0 = 0.005, p_eff = 8 bar", fontsize=10)
+        _legend_below(ax, ncol=3 if ax is not axes[2] else 1)
+    fig.suptitle(r"Fig. 12: flexible engine, $k_0$ = 0.1 MN m/rad, $\zeta_0$ = 0.005, $p_{eff}$ = 8 bar", fontsize=10)
+    fig.tight_layout()
     files = [_save(fig, out / "fig12.png"), write_csv(out / "fig12.csv", cols)]
     numbers = _misfire_numbers(orbits, np.degrees(config.firing_angles))
     numbers["healthy_rigid_minus_flexible_mean_speed"] = (

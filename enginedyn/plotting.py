@@ -206,11 +206,31 @@ def plot_campbell(result, *, ax: Axes | None = None, path: str | Path | None = N
     return finish_figure(fig, path, created)
 
 
+# Line styles of overlapping curves: a wide pale band under a thin dark line keeps both visible;
+# unstable parts are dashed (dotted on a band), with dash lengths that differ between curves.
+_BAND = {"lw": 4.5, "alpha": 0.35, "unstable": (0, (1.0, 1.0))}
+_THIN = {"lw": 1.2, "alpha": 1.0, "unstable": (0, (4.0, 2.0))}
+_MEDIUM = {"lw": 2.2, "alpha": 0.7, "unstable": (0, (2.5, 1.5))}
+_CURVE_STYLES = {1: _BAND, 2: _BAND, 3: _THIN, 4: _THIN}  # curve numbers of Figs. 4, 6
+_FAMILY_STYLES = (_BAND, _MEDIUM, _THIN)  # the curves of one panel of Fig. 7, in order
+
+
+def _stability_runs(x, y, stable, ax, color, style, label):
+    """Plot ``y(x)``, solid where stable and in ``style["unstable"]`` where not, one line per run of
+    equal stability (runs share their end points, so that dashes show)."""
+    edges = [0, *(np.flatnonzero(stable[1:] != stable[:-1]) + 1), len(stable)]
+    for first, (lo, hi) in enumerate(zip(edges[:-1], edges[1:])):
+        part = slice(max(lo - 1, 0), hi)
+        ax.plot(x[part], y[part], linestyle="-" if stable[lo] else style["unstable"], color=color, lw=style["lw"],
+                alpha=style["alpha"], label=label if first == 0 else None, solid_capstyle="butt")
+
+
 def plot_frequency_response(curves, *, ax: Axes | Sequence[Axes] | None = None, path: str | Path | None = None,
                             title: str = "", sigma_range: tuple[float, float] | None = None,
                             rho_per_bar: float | None = None) -> Figure:
     """Frequency-response diagram (paper Figs. 4, 6): (a) order-1 twist amplitude vs detuning sigma,
-    (b) sigma vs p_eff. Stable parts solid, unstable dashed.
+    (b) sigma vs p_eff. Stable parts solid, unstable dashed; curves 1 and 2 as wide pale bands
+    under the thin lines of curves 3 and 4, so that coinciding curves stay visible.
 
     Parameters
     ----------
@@ -229,34 +249,31 @@ def plot_frequency_response(curves, *, ax: Axes | Sequence[Axes] | None = None, 
         rho_hat per bar of p_eff: with it, (b) has a rho_hat axis on top. Default: none.
     """
     fig, (ax_a, ax_b), created = _axes(ax, 2, nrows=1, ncols=2, figsize=(11, 4.3))
-    for curve in curves:
-        color = f"C{curve.number - 1}"
+    for curve in sorted(curves, key=lambda c: _CURVE_STYLES.get(c.number, _THIN)["lw"], reverse=True):
+        color, style = f"C{curve.number - 1}", _CURVE_STYLES.get(curve.number, _THIN)
         for seg in np.unique(curve.segment):
             mask = curve.segment == seg
-            sig, amp, p, st = curve.sigma[mask], curve.twist_amplitude[mask], curve.p_eff[mask] / 1e5, curve.stable[mask]
-            # runs of equal stability, each drawn as one line (so that dashes show), sharing end points
-            edges = [0, *(np.flatnonzero(st[1:] != st[:-1]) + 1), len(st)]
-            for first, (lo, hi) in enumerate(zip(edges[:-1], edges[1:])):
-                part = slice(max(lo - 1, 0), hi)
-                label = curve.label if (first == 0 and seg == curve.segment.min()) else None
-                style = "-" if st[lo] else "--"
-                ax_a.plot(sig[part], amp[part], style, color=color, lw=1.3, label=label)
-                ax_b.plot(p[part], sig[part], style, color=color, lw=1.3)
+            label = curve.label if seg == curve.segment.min() else None
+            sig, st = curve.sigma[mask], curve.stable[mask]
+            _stability_runs(sig, curve.twist_amplitude[mask], st, ax_a, color, style, label)
+            _stability_runs(curve.p_eff[mask] / 1e5, sig, st, ax_b, color, style, None)
     for ax in (ax_a, ax_b):
         ax.grid(alpha=0.3)
     if sigma_range is not None:
         ax_a.set_xlim(*sigma_range)
         ax_b.set_ylim(*sigma_range)
-    ax_a.set_xlabel("detuning sigma = (omega - 1)/eps")
-    ax_a.set_ylabel("order-1 twist amplitude |theta - psi| [rad]")
-    ax_a.legend(fontsize=7)
-    ax_b.set_xlabel("mean effective pressure [bar]")
-    ax_b.set_ylabel("detuning sigma of the mean speed")
+    ax_a.set_xlabel("detuning σ = (ω − 1)/ε")
+    ax_a.set_ylabel("order-1 twist amplitude |θ − ψ| [rad]")
+    handles, labels = ax_a.get_legend_handles_labels()
+    order = np.argsort(labels)
+    ax_a.legend([handles[i] for i in order], [labels[i] for i in order], fontsize=7)
+    ax_b.set_xlabel("mean effective pressure $p_{eff}$ [bar]")
+    ax_b.set_ylabel("detuning σ of the mean speed")
     if rho_per_bar is not None:
         top = ax_b.secondary_xaxis("top", functions=(lambda p: p * rho_per_bar, lambda r: r / rho_per_bar))
-        top.set_xlabel("rho_hat (the paper's Fig. 4b abscissa)", fontsize=8)
+        top.set_xlabel("ρ̂ (the paper's Fig. 4b abscissa)", fontsize=8)
     if created:
-        fig.suptitle(f"{title} (solid stable, dashed unstable)", fontsize=9)
+        fig.suptitle(f"{title} (solid stable, dashed or dotted unstable)", fontsize=9)
         fig.tight_layout(rect=(0, 0, 1, 0.96))
     return finish_figure(fig, path, created)
 
@@ -264,7 +281,8 @@ def plot_frequency_response(curves, *, ax: Axes | Sequence[Axes] | None = None, 
 def plot_response_families(panels, *, ax: Axes | Sequence[Axes] | None = None, path: str | Path | None = None,
                            title: str = "") -> Figure:
     """Side-by-side frequency responses (paper Fig. 7): order-1 twist amplitude [rad] vs detuning sigma,
-    stable solid, unstable dashed.
+    stable solid, unstable dashed; the curves of a panel in decreasing width (a pale band, a
+    medium and a thin line), so that coinciding parts stay visible.
 
     Parameters
     ----------
@@ -281,21 +299,18 @@ def plot_response_families(panels, *, ax: Axes | Sequence[Axes] | None = None, p
     fig, axes, created = _axes(ax, len(panels), nrows=1, ncols=len(panels), figsize=(5.5 * len(panels), 4.2))
     for ax, (panel_title, family) in zip(axes, panels):
         for n, (label, curve) in enumerate(family):
+            style = _FAMILY_STYLES[min(n, len(_FAMILY_STYLES) - 1)]
             for seg in np.unique(curve.segment):
                 mask = curve.segment == seg
-                sig, amp, st = curve.sigma[mask], curve.twist_amplitude[mask], curve.stable[mask]
-                edges = [0, *(np.flatnonzero(st[1:] != st[:-1]) + 1), len(st)]
-                for first, (lo, hi) in enumerate(zip(edges[:-1], edges[1:])):
-                    part = slice(max(lo - 1, 0), hi)
-                    ax.plot(sig[part], amp[part], "-" if st[lo] else "--", color=f"C{n}", lw=1.3,
-                            label=label if (first == 0 and seg == curve.segment.min()) else None)
+                _stability_runs(curve.sigma[mask], curve.twist_amplitude[mask], curve.stable[mask], ax, f"C{n}", style,
+                                label if seg == curve.segment.min() else None)
         ax.set_title(panel_title, fontsize=9)
-        ax.set_xlabel("detuning sigma = (omega - 1)/eps")
-        ax.set_ylabel("order-1 twist amplitude [rad]")
+        ax.set_xlabel("detuning σ = (ω − 1)/ε")
+        ax.set_ylabel("order-1 twist amplitude |θ − ψ| [rad]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     if created:
-        fig.suptitle(f"{title} (solid stable, dashed unstable)", fontsize=9)
+        fig.suptitle(f"{title} (solid stable, dashed or dotted unstable)", fontsize=9)
     return finish_figure(fig, path, created)
 
 

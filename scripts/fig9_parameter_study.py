@@ -8,11 +8,14 @@ speed with respect to the panel's parameter comes from `enginedyn.sensitivity` (
 collocation solution), drawn as an elasticity in the lower row. The work is
 `enginedyn.figures.parameter_study_figure` (also run by `enginedyn figures`).
 
-    python scripts/fig9_parameter_study.py [--out DIR] [--fast] [--fine] [--only a,b,c,d]
+    python scripts/fig9_parameter_study.py [--out DIR] [--fast] [--coarse] [--only a,b,c,d] [--replot]
 
 Default: 64 mesh intervals and whole branches (as `enginedyn figures`; panel d takes half an
 hour); --fast: at most 60 points per branch; --coarse: 32 intervals (three times faster, but
-under-resolved for the stiff shaft at low p_eff).
+under-resolved for the stiff shaft at low p_eff); --replot: redraw the PNG from the branches stored
+in DIR (fig9<panel>_<i>.json), solving nothing (seconds):
+
+    python scripts/fig9_parameter_study.py --out docs/figures --replot
 
 Writes fig9_parameter_study.png and one CSV per branch (points with d_mean_speed/d_KEY columns).
 """
@@ -21,7 +24,7 @@ import argparse
 import os
 from pathlib import Path
 
-from enginedyn.figures import FIG9_MAX_POINTS, parameter_study_figure
+from enginedyn.figures import FIG9_MAX_POINTS, parameter_study_figure, replot_parameter_study
 
 
 def main() -> None:
@@ -30,10 +33,14 @@ def main() -> None:
     parser.add_argument("--fast", action="store_true", help="at most 60 points per branch")
     parser.add_argument("--coarse", action="store_true", help="32 mesh intervals instead of 64")
     parser.add_argument("--only", default="a,b,c,d", help="comma-separated panels")
+    parser.add_argument("--replot", action="store_true", help="redraw from the branches stored in --out")
     args = parser.parse_args()
     panels = [p.strip() for p in args.only.split(",") if p.strip()]
-    result = parameter_study_figure(Path(args.out), panels, fast=args.coarse,
-                                    max_points=60 if args.fast else FIG9_MAX_POINTS)
+    if args.replot:
+        result = replot_parameter_study(Path(args.out), panels)
+    else:
+        result = parameter_study_figure(Path(args.out), panels, fast=args.coarse,
+                                        max_points=60 if args.fast else FIG9_MAX_POINTS)
     for key, value in result.numbers.items():
         print(f"{key} = {value:.6g}")
     print(f"wrote {result.files[0]}")

@@ -5,7 +5,7 @@ directory, shared by the tests below; then checks of the files and of published 
 values: the peak pressures of Fig. 3 (closed form p3, docs/model.md section 2), three coexisting motions at one
 p_eff on the Fig. 4 branch and their multiple-scales predictions (Fig. 5), the rigid engine's
 mean speed depending on the total misfire only (Fig. 11) and the flexible one's depending on its
-distribution (Fig. 12).
+distribution (Fig. 12); and that no legend covers a tick label of its figure.
 """
 
 import csv
@@ -17,6 +17,7 @@ import pytest
 import enginedyn
 from enginedyn.analysis.multiple_scales import slow_flow
 from enginedyn.cli import main
+from enginedyn import figures
 from enginedyn.figures import FIG5_P_EFF, FIGURES
 from enginedyn.models.linearized import linearize
 
@@ -27,11 +28,36 @@ from tests.configs import raw_config
 FIG5_BRANCH_CROSSINGS = (471.7613, 913.5691, 1366.5067)
 
 
+def _legend_overlaps(fig) -> list[str]:
+    """Tick labels (of any axes of ``fig``, inside its view limits) that a legend's box overlaps."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    boxes = [ax.get_legend().get_window_extent(renderer) for ax in fig.axes if ax.get_legend() is not None]
+    covered = []
+    for ax in fig.axes:
+        for axis, limits in ((ax.xaxis, ax.get_xlim()), (ax.yaxis, ax.get_ylim())):
+            lo, hi = sorted(limits)
+            for tick in axis.get_major_ticks():
+                label = tick.label1
+                if lo <= tick.get_loc() <= hi and label.get_visible() and label.get_text():
+                    extent = label.get_window_extent(renderer)
+                    covered += [label.get_text() for box in boxes if box.overlaps(extent)]
+    return covered
+
+
 @pytest.fixture(scope="module")
 def made(tmp_path_factory):
     out = tmp_path_factory.mktemp("figures")
-    assert main(["figures", "--fast", "--out", str(out)]) == 0
-    return out, json.loads((out / "figures.json").read_text())
+    save, overlaps = figures._save, {}
+
+    def checked_save(fig, path):
+        overlaps[path.name] = _legend_overlaps(fig)
+        return save(fig, path)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(figures, "_save", checked_save)
+        assert main(["figures", "--fast", "--out", str(out)]) == 0
+    return out, json.loads((out / "figures.json").read_text()), overlaps
 
 
 def _column(path, name):
@@ -40,7 +66,7 @@ def _column(path, name):
 
 
 def test_every_figure_writes_png_and_csv(made):
-    out, summary = made
+    out, summary, _ = made
     assert list(summary) == list(FIGURES)
     for name, entry in summary.items():
         files = entry["files"]
@@ -50,8 +76,14 @@ def test_every_figure_writes_png_and_csv(made):
         assert entry["fast"] is True
 
 
+def test_no_legend_covers_a_tick_label(made):
+    overlaps = made[2]
+    assert {"fig9_parameter_study.png", "fig11.png", "fig12.png"} <= set(overlaps)
+    assert {name: labels for name, labels in overlaps.items() if labels} == {}
+
+
 def test_fig3_peak_pressures(made):
-    out, summary = made
+    out, summary, _ = made
     # p3 = p_a r_c^k + p_eff (r_c - 1)(k - 1)/(1 - r_c^(1 - k)), r_c = 10, k = 1.3
     assert _column(out / "fig3.csv", "pressure_bar_peff_5").max() == pytest.approx(47.0169, abs=1e-4)
     assert _column(out / "fig3.csv", "pressure_bar_peff_10").max() == pytest.approx(74.0811, abs=1e-4)
