@@ -168,7 +168,9 @@ def fig3(out: Path, fast: bool = False) -> FigureOutput:
 # ------------------------------------------------------------------------------------------
 # Figs. 4, 6, 7: frequency responses of the 2-DOF model (docs/linear_analysis.md)
 
-FIG4_P_RANGE = (0.7e5, 4.0e5)  # p_eff [Pa] of the nonlinear branch of Figs. 4 and 5
+FIG4_P_RANGE = (0.35e5, 4.0e5)  # p_eff [Pa] of the nonlinear branch of Fig. 4: down to omega = 0.2 (sigma = -16)
+FIG4_SIGMA = (-16.0, 6.0)  # the detunings of Fig. 4: the superharmonic resonances omega ~ 1/4 .. 1/2 and omega ~ 1
+FIG5_P_RANGE = (0.7e5, 4.0e5)  # p_eff [Pa] of the branch whose crossings Fig. 5 compares (omega >= 0.38)
 
 
 def frequency_response_figure(out: Path, config_path: str | Path, *, sigma: tuple[float, float] = (-6.0, 6.0),
@@ -230,9 +232,10 @@ def _two_dof_branch(config_path: str, p_range: tuple[float, float], max_points: 
 
 
 def fig4(out: Path, fast: bool = False) -> FigureOutput:
-    """Fig. 4 (eps = 0.05): frequency response and mean speed vs p_eff, curves 1-4."""
-    return frequency_response_figure(out, _config_path("fig4_two_dof_eps005"), max_points=8 if fast else 400,
-                                     samples=201 if fast else 1201, stem="fig4")
+    """Fig. 4 (eps = 0.05): frequency response and mean speed vs p_eff, curves 1-4, from omega = 0.2
+    through the superharmonic resonances to omega = 1.3 (sigma 0.01 apart)."""
+    return frequency_response_figure(out, _config_path("fig4_two_dof_eps005"), sigma=FIG4_SIGMA, p_range=FIG4_P_RANGE,
+                                     max_points=8 if fast else 800, samples=221 if fast else 2201, stem="fig4")
 
 
 def fig6(out: Path, fast: bool = False) -> FigureOutput:
@@ -352,7 +355,8 @@ def response_histories_figure(out: Path, config_path: str | Path, p_eff: float =
     from the zero-order solutions of the stable constant solutions of multiple scales with (26).
 
     Each nonlinear end state is polished into a periodic steady state (``steady_state``) and, with
-    ``branch_points``, compared with the crossings of the Fig. 4 branch (``FIG4_P_RANGE``); the
+    ``branch_points``, compared with the crossings of the branch of the Fig. 4 system over
+    ``FIG5_P_RANGE``; the
     linearized model's periodic response is :func:`~enginedyn.analysis.linear_transient.steady_response`.
     Writes ``fig5.png`` (twist over the last ``window`` s, load speed over the run), ``fig5.csv``
     (the twist windows, ``dt``), ``fig5_speeds.csv`` (load speeds, ``coarse_dt``) and
@@ -370,7 +374,7 @@ def response_histories_figure(out: Path, config_path: str | Path, p_eff: float =
                "ms_stable_motions": float(len(motions))}
     crossings = None
     if branch_points:
-        crossings, stable = _branch_crossings(_two_dof_branch(str(config_path), FIG4_P_RANGE, branch_points), p_eff)
+        crossings, stable = _branch_crossings(_two_dof_branch(str(config_path), FIG5_P_RANGE, branch_points), p_eff)
         for i, (speed, ok) in enumerate(zip(crossings, stable), 1):
             numbers.update({f"branch_crossing_{i}_mean_speed": float(speed), f"branch_crossing_{i}_stable": float(ok)})
     fig, axes = _subplots(2, 2, figsize=(12, 7.5), sharex="row")

@@ -168,3 +168,10 @@ def test_bad_figure_name_is_one_line_exit_2(tmp_path, capsys):
     line = one_line(capsys.readouterr().err, "fig99", "fig8a", "fig12")
     assert "valid names" in line
     assert not (tmp_path / "fig3.png").exists()
+
+
+def test_fig9_replot_from_stored_branches_gives_the_same_numbers(made, tmp_path):
+    out, summary, _ = made
+    assert figures.replot_parameter_study(out).numbers == pytest.approx(summary["fig9"]["numbers"], rel=1e-12)
+    with pytest.raises(figures.InputError, match="fig9a_1.json"):
+        figures.replot_parameter_study(tmp_path)

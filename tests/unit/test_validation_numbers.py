@@ -12,6 +12,7 @@ a newly quoted result does not escape the table.
 """
 
 import json
+import math
 import re
 from pathlib import Path
 
@@ -114,9 +115,13 @@ def _fig12_row(case):
 
 NUMBERS = [
     # docs/validation.md: introduction and summary
-    (V, "add up to {31} minutes on two shared cores, {24} of them for **Fig. 9** ({1414} s; its flexible branches have up to {1906} points)",
+    (V, "add up to {35} minutes on two shared cores, {24} of them for **Fig. 9** ({1414} s; its flexible branches have up to {1906} points)",
      lambda s: sum(e["wall_time_s"] for e in s.values()) / 60, lambda s: s["fig9"]["wall_time_s"] / 60,
      lambda s: s["fig9"]["wall_time_s"], fig9(max, "points")),
+    (V, "turn and {137} km/h at {669} rad/s, {6390} rpm)",  # gear ratio 1.29, final drive 4.1, wheel radius 0.30 m
+     lambda s: s["fig8b"]["numbers"]["loaded_exact_mean_speed"] / (1.29 * 4.1) * 0.30 * 3.6,
+     n("fig8b", "loaded_exact_mean_speed"), n("fig8b", "loaded_exact_mean_speed", 30 / math.pi)),
+    (V, "idle at {170} rad/s it gives", n("fig8d", "idle_exact_mean_speed")),
     (V, "| {74.081} and {47.017} bar |", n("fig3", "peak_pressure_bar_peff_10"), n("fig3", "peak_pressure_bar_peff_5")),
     (V, "peak twist {0.1248} (26) vs {0.1234} rad (nonlinear)", n("fig4", "curve4_peak_twist"), n("fig4", "curve2_peak_twist")),
     (V, "{1.4} bar (ρ̂ = {0.395}; 0.05 does not turn our system): {471.8}, {913.6}, {1366.5} rad/s (nonlinear), "
@@ -152,7 +157,7 @@ NUMBERS = [
     (V, "**{74.081} bar at p_eff = 10 bar and {47.017} bar at 5 bar**", n("fig3", "peak_pressure_bar_peff_10"),
      n("fig3", "peak_pressure_bar_peff_5")),
     # Figs. 4, 6, 7
-    (V, "| Fig. 4 (ε = 0.05): peak twist [rad] at p_eff [bar] | {0.1104} at {0.933} | {0.1234} at {3.121} | {0.0254} at "
+    (V, "| Fig. 4 (ε = 0.05): peak twist [rad] at p_eff [bar] | {0.1104} at {0.933} | {0.1234} at {3.119} | {0.0254} at "
         "{0.936} | {0.1248} at {3.173} |", *_fig4_rows("fig4")),
     (V, "| Fig. 6 (ε = 0.24): peak twist [rad] at p_eff [bar] | {0.1101} at {1.559} | {0.1587} at {23.24} | {0.0086} at "
         "{1.519} | {0.1554} at {23.05} |", *_fig4_rows("fig6")),
@@ -160,6 +165,7 @@ NUMBERS = [
         "unstable points of 1601, and {0.1248} / {0.1299} / {0.1379} rad for δ0 = 0 / 2e-6 / 5e-6 N m s² with "
         "{825} / {616} / {473} unstable points.", *PEAK7, *UNSTABLE_Z7, *PEAK_D7, *UNSTABLE_D7),
     (V, "hardly changes the unstable (Sommerfeld) range, {814} / {825} / {806} points", *UNSTABLE_Z7),
+    (V, "as outside the linearization (peak twist {0.36} rad)", PEAK7[0]),
     # Fig. 5
     (V, "that is {0.177} bar here", lambda s: 0.05 / rho_bar(s)),
     (V, "**p_eff = {1.4} bar, ρ̂ = {0.395}**", n("fig5", "p_eff_bar"), n("fig5", "rho_hat")),
@@ -282,7 +288,7 @@ NUMBERS = [
     # docs/linear_analysis.md, section 7 (Fig. 4)
     (L, "| 1: multiple scales, (19) | {0.1104} | {−0.130} | {0.933} |", n("fig4", "curve1_peak_twist"),
      n("fig4", "curve1_sigma_at_peak"), n("fig4", "curve1_p_eff_at_peak_bar")),
-    (L, "| 2: nonlinear model (collocation + continuation) | {0.1234} | {−0.101} | {3.121} (fold", n("fig4", "curve2_peak_twist"),
+    (L, "| 2: nonlinear model (collocation + continuation) | {0.1234} | {−0.111} | {3.119} (fold", n("fig4", "curve2_peak_twist"),
      n("fig4", "curve2_sigma_at_peak"), n("fig4", "curve2_p_eff_at_peak_bar")),
     (L, "| 3: constant coefficients, (19) | {0.0254} | {−0.050} | {0.936} |", n("fig4", "curve3_peak_twist"),
      n("fig4", "curve3_sigma_at_peak"), n("fig4", "curve3_p_eff_at_peak_bar")),
