@@ -585,6 +585,14 @@ FIG9_FOLD_GAP = 0.05  # bar: the elasticity is not drawn this close to a fold, w
 FIG9_MAX_POINTS = 3000  # the flexible branches need ~1200 points through their resonances
 
 
+def _fig9_panels(panels: Sequence[str]) -> list[str]:
+    """The Fig. 9 panels asked for; :class:`InputError` naming the valid ones for an unknown one."""
+    bad = [q for q in panels if q not in FIG9_PANELS]
+    if bad or not panels:
+        raise InputError(f"panel {','.join(bad) or repr(panels)}: unknown Fig. 9 panel; valid: {', '.join(FIG9_PANELS)}")
+    return list(panels)
+
+
 def parameter_study_figure(out: Path, panels: Sequence[str] = ("a", "b", "c", "d"), fast: bool = False,
                            max_points: int = FIG9_MAX_POINTS, p_range: tuple[float, float] = (1.5e5, 10e5)) -> FigureOutput:
     """Fig. 9 counterpart: mean speed vs p_eff (continuation) for three values of each panel's
@@ -596,7 +604,7 @@ def parameter_study_figure(out: Path, panels: Sequence[str] = ("a", "b", "c", "d
     from .solvers.continuation import continuation
 
     branches = {}
-    for panel in panels:
+    for panel in _fig9_panels(panels):
         config_name, key, values, _ = FIG9_PANELS[panel]
         branches[panel] = []
         for i, value in enumerate(values):
@@ -614,7 +622,7 @@ def replot_parameter_study(out: Path, panels: Sequence[str] = ("a", "b", "c", "d
     from .results import Branch
 
     branches = {}
-    for panel in panels:
+    for panel in _fig9_panels(panels):
         paths = [out / f"fig9{panel}_{i + 1}.json" for i in range(len(FIG9_PANELS[panel][2]))]
         missing = [str(q) for q in paths if not q.is_file()]
         if missing:

@@ -22,7 +22,10 @@ Writes fig9_parameter_study.png and one CSV per branch (points with d_mean_speed
 
 import argparse
 import os
+import sys
 from pathlib import Path
+
+from enginedyn.errors import InputError
 
 from enginedyn.figures import FIG9_MAX_POINTS, parameter_study_figure, replot_parameter_study
 
@@ -36,11 +39,15 @@ def main() -> None:
     parser.add_argument("--replot", action="store_true", help="redraw from the branches stored in --out")
     args = parser.parse_args()
     panels = [p.strip() for p in args.only.split(",") if p.strip()]
-    if args.replot:
-        result = replot_parameter_study(Path(args.out), panels)
-    else:
-        result = parameter_study_figure(Path(args.out), panels, fast=args.coarse,
-                                        max_points=60 if args.fast else FIG9_MAX_POINTS)
+    try:
+        if args.replot:
+            result = replot_parameter_study(Path(args.out), panels)
+        else:
+            result = parameter_study_figure(Path(args.out), panels, fast=args.coarse,
+                                            max_points=60 if args.fast else FIG9_MAX_POINTS)
+    except InputError as exc:  # an unknown panel, no stored branch: one line, exit 2
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)
     for key, value in result.numbers.items():
         print(f"{key} = {value:.6g}")
     print(f"wrote {result.files[0]}")

@@ -175,3 +175,5 @@ def test_fig9_replot_from_stored_branches_gives_the_same_numbers(made, tmp_path)
     assert figures.replot_parameter_study(out).numbers == pytest.approx(summary["fig9"]["numbers"], rel=1e-12)
     with pytest.raises(figures.InputError, match="fig9a_1.json"):
         figures.replot_parameter_study(tmp_path)
+    with pytest.raises(figures.InputError, match="valid: a, b, c, d"):
+        figures.replot_parameter_study(out, ["e"])
