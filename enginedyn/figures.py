@@ -570,12 +570,15 @@ def fig8d(out: Path, fast: bool = False) -> FigureOutput:
 # Fig. 9: mean speed vs p_eff for several parameter values, with sensitivities
 
 
-FIG9_PANELS = {  # panel: (config, key, values, (quantity, symbol, unit, scale)); the paper gives no values, these are ours
-    "a": ("four_cylinder_rigid", "load.damping", [0.02, 0.1, 0.2], ("external damping", "c", "N m s/rad", 1.0)),
-    "b": ("four_cylinder_rigid", "load.vehicle.rolling_resistance", [0.008, 0.013, 0.02],
+FIG9_PANELS = {  # panel: (config, keys set to each value, values, (quantity, symbol, unit, scale)); the paper
+    # gives no values, these are ours. Panel a: the paper's "c = c1 = c2", the external damper c of Eq. (6) and every
+    # cylinder's c_d at the same value.
+    "a": ("four_cylinder_rigid", ("load.damping", "engine.cylinder_damping"), [0.005, 0.02, 0.04],
+          ("external damping", "c = c_d", "N m s/rad", 1.0)),
+    "b": ("four_cylinder_rigid", ("load.vehicle.rolling_resistance",), [0.008, 0.013, 0.02],
           ("rolling resistance", r"\mu_r", "", 1.0)),
-    "c": ("four_cylinder_rigid", "load.vehicle.drag_coefficient", [0.25, 0.32, 0.45], ("drag coefficient", "c_D", "", 1.0)),
-    "d": ("four_cylinder_flexible", "crankshaft.output_stiffness", [0.1e6, 0.3e6, 0.6e6],
+    "c": ("four_cylinder_rigid", ("load.vehicle.drag_coefficient",), [0.25, 0.32, 0.45], ("drag coefficient", "c_D", "", 1.0)),
+    "d": ("four_cylinder_flexible", ("crankshaft.output_stiffness",), [0.1e6, 0.3e6, 0.6e6],
           ("output stiffness", "k_0", "MN m/rad", 1e-6)),
 }
 FIG9_INSET = ((5.3, 5.85), (470.0, 490.0))  # p_eff [bar] x mean speed [rad/s]: the k0 = 0.3 MN m/rad fold pair of panel d
@@ -605,12 +608,12 @@ def parameter_study_figure(out: Path, panels: Sequence[str] = ("a", "b", "c", "d
 
     branches = {}
     for panel in _fig9_panels(panels):
-        config_name, key, values, _ = FIG9_PANELS[panel]
+        config_name, keys, values, _ = FIG9_PANELS[panel]
         branches[panel] = []
         for i, value in enumerate(values):
-            config = _config(config_name, {key: value}, fast)
+            config = _config(config_name, {key: value for key in keys}, fast)
             branch = continuation(config, P_EFF, *p_range, max_points=max_points, progress=False,
-                                  sensitivity_outputs="mean_speed", sensitivity_keys=[key])
+                                  sensitivity_outputs="mean_speed", sensitivity_keys=list(keys))
             branch.save(out / f"fig9{panel}_{i + 1}.json", out / f"fig9{panel}_{i + 1}.csv")
             branches[panel].append(branch)
     return _parameter_study_plot(out, branches)
@@ -642,7 +645,7 @@ def _parameter_study_plot(out: Path, branches: dict) -> FigureOutput:
     fig, axes = _subplots(2, len(panels), figsize=(4.4 * len(panels), 7.0), squeeze=False, sharex=True)
     numbers = {}
     for col, panel in enumerate(panels):
-        _, key, values, (quantity, symbol, unit, scale) = FIG9_PANELS[panel]
+        _, keys, values, (quantity, symbol, unit, scale) = FIG9_PANELS[panel]
         top, bottom = axes[0, col], axes[1, col]
         inset, drawn = None, []
         if panel == "d":
@@ -659,7 +662,7 @@ def _parameter_study_plot(out: Path, branches: dict) -> FigureOutput:
                 ax.plot(p_bar[unstable], speed[unstable], "x", color=f"C{i}", ms=3, mew=0.8)
                 ax.plot([sp.value / 1e5 for sp in folds], [sp.mean_speed for sp in folds], "o", color=f"C{i}",
                         mfc="none", ms=5, mew=1.0)
-            elasticity = value / speed * cols[f"d_mean_speed/d_{key}"]
+            elasticity = value / speed * sum(cols[f"d_mean_speed/d_{key}"] for key in keys)  # all keys move together
             fold_bar = _fold_values(branch)
             near = np.any(np.abs(p_bar[:, None] - fold_bar[None, :]) < FIG9_FOLD_GAP, axis=1) if fold_bar.size else \
                 np.zeros(p_bar.size, dtype=bool)
@@ -682,7 +685,7 @@ def _parameter_study_plot(out: Path, branches: dict) -> FigureOutput:
             inset.grid(alpha=0.3)
             top.indicate_inset_zoom(inset, edgecolor="0.4")
         bottom.set_xlabel(r"$p_{eff}$ [bar]")
-        bottom.set_ylabel(rf"elasticity $\partial \ln\bar\omega / \partial \ln {symbol}$", fontsize=8)
+        bottom.set_ylabel(rf"elasticity $\partial \ln\bar\omega / \partial \ln {symbol.split(' = ')[0]}$", fontsize=8)
         notes = []
         if any(_fold_values(b).size for b in branches[panel]):
             notes.append(f"not drawn within {FIG9_FOLD_GAP:g} bar of a fold (unbounded there)")

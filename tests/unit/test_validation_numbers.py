@@ -139,7 +139,7 @@ NUMBERS = [
      ratio("fig8d", "idle_exact_speed_peak_to_peak", "idle_constant_speed_peak_to_peak"),
      lambda s: s["fig8b"]["numbers"]["idle_exact_acceleration_peak_to_peak"]
      / s["fig8b"]["numbers"]["loaded_exact_acceleration_peak_to_peak"]),
-    (V, "{798.5} → {397.0}, {815.5} → {774.3}, {854.0} → {721.4} rad/s at 10 bar",
+    (V, "{859.3} → {422.6}, {815.5} → {774.3}, {854.0} → {721.4} rad/s at 10 bar",
      *[n("fig9", f"{p}{i}_last_mean_speed") for p in "abc" for i in (1, 3)]),
     (V, "whole branches with {8}–{10} folds each", fig9(min, "folds"), fig9(max, "folds")),
     (V, "and {717} rad/s (k0 = 0.3, to beyond 10 bar)", n("fig9", "d2_last_mean_speed")),
@@ -230,7 +230,9 @@ NUMBERS = [
      lambda s: s["fig8c"]["numbers"]["loaded_exact_speed_peak_to_peak"] - s["fig8c"]["numbers"]["loaded_constant_speed_peak_to_peak"]),
     (V, "it gives **{0.53} times**", ratio("fig8d", "idle_exact_speed_peak_to_peak", "idle_constant_speed_peak_to_peak")),
     # Fig. 9
-    (V, "| 0.02 / 0.1 / 0.2 | {798.5} / {562.0} / {397.0} | {−0.096} / {−0.396} / {−0.609} |", *_fig9_row("a")),
+    (V, "| 0.005 / 0.02 / 0.04 | {859.3} / {609.6} / {422.6} | {−0.124} / {−0.417} / {−0.641} |", *_fig9_row("a")),
+    (V, "its elasticity is with respect to both together (the sum of the two adjoint derivatives; {−0.4172} at c = 0.02",
+     n("fig9", "a2_last_elasticity")),
     (V, "| 0.008 / 0.013 / 0.02 | {815.5} / {798.5} / {774.3} | {−0.033} / {−0.056} / {−0.090} |", *_fig9_row("b")),
     (V, "| 0.25 / 0.32 / 0.45 | {854.0} / {798.5} / {721.4} | {−0.261} / {−0.283} / {−0.312} |", *_fig9_row("c")),
     (V, "--only fig9`: {1414} s for the whole figure", lambda s: s["fig9"]["wall_time_s"]),
