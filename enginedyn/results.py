@@ -400,12 +400,14 @@ def _output_twist(orbit: PeriodicOrbit) -> str:
 
 @dataclass(frozen=True)
 class SpecialPoint:
-    """A special point of a branch: ``type`` is fold, period_doubling, neimark_sacker or stall."""
+    """A special point of a branch: ``type`` is fold, period_doubling, neimark_sacker or stall;
+    of a fold curve (:class:`FoldCurve`) cusp, with the second parameter's ``value2``."""
 
     type: str
     value: float
     mean_speed: float
     note: str = ""
+    value2: float | None = None
 
 
 @dataclass
@@ -458,7 +460,7 @@ class Branch(Result):
             "config": self.config_name,
             "model": self.model,
             "points": self.points,
-            "special_points": [vars(s) for s in self.special_points],
+            "special_points": [{k: v for k, v in vars(s).items() if v is not None} for s in self.special_points],
             "end": self.end,
             "wall_time_s": self.wall_time,
         }
@@ -507,6 +509,34 @@ class Branch(Result):
             special_points=[SpecialPoint(**s) for s in data.get("special_points", [])],
             wall_time=_float(data.get("wall_time_s")), end=data.get("end", ""),
         )
+
+
+@dataclass
+class FoldCurve(Branch):
+    """A fold of a one-parameter branch continued in a second parameter (docs/continuation.md,
+    "Fold curves"): every point a fold orbit, with ``value`` (``parameter``), ``value2``
+    (``parameter2``), ``stable`` (the multipliers other than the +1 of the fold) and
+    ``quadratic_coefficient`` (of the fold's normal form, scaled unknowns; it changes sign at a
+    cusp); ``start``, ``stop`` are the branch's range, ``start2``, ``stop2`` the second parameter's."""
+
+    parameter2: str = ""
+    start2: float = float("nan")
+    stop2: float = float("nan")
+
+    def summary(self) -> dict[str, Any]:
+        """The JSON result: as :meth:`Branch.summary`, with the second parameter and its range."""
+        return {**super().summary(), "parameter2": self.parameter2, "start2": self.start2, "stop2": self.stop2}
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The points' scalars as named columns, ``value2`` and ``quadratic_coefficient`` too."""
+        cols = super().columns()
+        return {"value": cols.pop("value"), **{k: np.array([float(p[k]) for p in self.points])
+                                             for k in ("value2", "quadratic_coefficient")}, **cols}
+
+    @classmethod
+    def _from_json(cls, data: dict[str, Any], npz: Path) -> "FoldCurve":
+        branch = Branch._from_json(data, npz)
+        return cls(**vars(branch), parameter2=data["parameter2"], start2=data["start2"], stop2=data["stop2"])
 
 
 @dataclass(frozen=True)

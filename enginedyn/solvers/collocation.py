@@ -342,6 +342,33 @@ class PeriodicCollocation:
             self._views[key] = fn.map("interval_evaluations", "serial", self.intervals, [3, 4, 5], [])
         return self._views[key]
 
+    def mapped_fold_gradient(self, columns: tuple[int, ...]) -> ca.Function:
+        """The derivatives of ``H_k = psi_k^T (dres_k/dyb) v_k`` of every interval, in its
+        unknowns ``yb`` and in the parameters ``p[columns]`` (the latter summed over the
+        intervals), by AD: the second derivatives of the collocation residuals contracted with a
+        right vector ``v`` (blocks as ``w``) and a left one ``psi`` (the collocation rows), which
+        the fold test function of :mod:`.fold_system` needs. Built once per ``columns``:
+        (blocks, s0, h, p, scale, offset, v, psi) -> (H_yb (ny (d + 1), K), H_p (len(columns)))."""
+        columns = tuple(int(c) for c in columns)
+        key = ("fold_gradient", columns)
+        if key not in self._views:
+            (yb, _, _, p, *_), res, _, _ = self._interval
+            v, psi = ca.SX.sym("v", yb.size1()), ca.SX.sym("psi", res.size1())
+            h = ca.dot(psi, ca.jtimes(res, yb, v))  # the end values are linear in yb: no second derivative
+            fn = self._interval_view("interval_fold_gradient", {
+                "H_yb": ca.densify(ca.gradient(h, yb)),
+                "H_p": ca.densify(ca.jacobian(h, ca.vertcat(*(p[c] for c in columns))).T)}, {"v": v, "psi": psi})
+            self._views[key] = fn.map("interval_fold_gradients", "serial", self.intervals, [3, 4, 5], [1])
+        return self._views[key]
+
+    def extended_pattern(self, n: int, rows: np.ndarray, cols: np.ndarray) -> tuple[ca.Sparsity, np.ndarray]:
+        """Sparsity (n x n, ``n >= n_unknowns``) of the residual's Jacobian in ``w`` with further
+        entries at (``rows``, ``cols``), and the permutation that takes
+        ``[SystemEvaluation.jacobian_entries(); further entries]`` to its nonzeros."""
+        j_rows, j_cols, _ = self._jacobian_entries()
+        return self._pattern(n, np.concatenate([j_rows, np.asarray(rows, dtype=int)]),
+                             np.concatenate([j_cols, np.asarray(cols, dtype=int)]))
+
     def evaluate_system(self, w: np.ndarray, p: np.ndarray, scale: np.ndarray, offset: np.ndarray,
                         mesh: np.ndarray, columns: tuple[int, ...] = ()) -> "SystemEvaluation":
         """The residual, the per-interval Jacobians, the quadrature and the residual's derivatives

@@ -332,7 +332,11 @@ def _static_twists(model: EngineModel, p: np.ndarray, omega: float) -> np.ndarra
 
 def _constant_guess(model: EngineModel, p: np.ndarray) -> np.ndarray:
     """Orbit state of uniform rotation at the energy-balance speed with the static twist."""
-    omega = _balance_speed(model, p)
+    return uniform_rotation(model, p, _balance_speed(model, p))
+
+
+def uniform_rotation(model: EngineModel, p: np.ndarray, omega: float) -> np.ndarray:
+    """Orbit state of uniform rotation at ``omega`` [rad/s] with the static twist there."""
     if model.kind == "rigid":
         return np.array([omega])
     return np.concatenate([_static_twists(model, p, omega), np.full(model.cylinders + 1, omega)])

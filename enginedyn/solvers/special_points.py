@@ -156,14 +156,28 @@ def locate_crossing(tracer: Tracer, b: Point, c: Point, tangent) -> SpecialPoint
 
 
 def locate_fold(tracer: Tracer, a: Point, b: Point, c: Point) -> SpecialPoint:
-    """The extremum of the parameter along the branch near b: parabolic interpolation of
-    u(sigma) through three points, new points by arclength steps from b, until u settles."""
+    """The extremum of the parameter along the branch near b (:func:`locate_turn`, new points by
+    arclength steps from b along the secant a -> b)."""
     tangent = secant(a, b)
-    pts = [(-distance(a, b), a), (0.0, b), (distance(b, c), c)]
-    best = b
+
+    def step(s: float) -> Point | None:
+        result = tracer.step(b, tangent, s) if s != 0.0 else (b,)
+        return None if result is None else result[0]
+
+    best = locate_turn([(-distance(a, b), a), (0.0, b), (distance(b, c), c)], step, lambda q: q.u, tracer.value)
+    return SpecialPoint("fold", tracer.value(best.u), best.orbit.mean_speed,
+                        f"largest multiplier {np.max(np.abs(best.orbit.floquet_multipliers)):.6g}")
+
+
+def locate_turn(pts: list, step: Callable, coordinate: Callable, value: Callable):
+    """The point where ``coordinate`` (a scaled parameter) of a curve's points turns: parabolic
+    interpolation of it in the arclength sigma through three points ``pts`` [(sigma, point)],
+    new points by ``step(sigma)`` (None: failed), until ``value(coordinate)`` settles to
+    ``LOCATE_TOL`` relative. Returns the last point found (the middle one if none)."""
+    best = sorted(pts, key=lambda q: q[0])[1][1]
     for _ in range(MAX_LOCATE_STEPS):
         (s0, p0), (s1, p1), (s2, p2) = sorted(pts, key=lambda q: q[0])
-        u0, u1, u2 = p0.u, p1.u, p2.u
+        u0, u1, u2 = coordinate(p0), coordinate(p1), coordinate(p2)
         denom = (s0 - s1) * (s0 - s2) * (s1 - s2)
         if denom == 0:
             break
@@ -174,15 +188,13 @@ def locate_fold(tracer: Tracer, a: Point, b: Point, c: Point) -> SpecialPoint:
         s_star = -a1 / (2 * a2)
         if not s0 < s_star < s2:
             s_star = s1
-        result = tracer.step(b, tangent, s_star) if s_star != 0.0 else (b, 0, 0.0)
-        if result is None:
+        point = step(s_star)
+        if point is None:
             break
-        point = result[0]
-        change = abs(tracer.value(point.u) - tracer.value(best.u))
+        change = abs(value(coordinate(point)) - value(coordinate(best)))
         best = point
         # keep the three points closest to the new one
         pts = sorted(pts + [(s_star, point)], key=lambda q: abs(q[0] - s_star))[:3]
-        if change <= LOCATE_TOL * max(abs(tracer.value(point.u)), 1e-300):
+        if change <= LOCATE_TOL * max(abs(value(coordinate(point))), 1e-300):
             break
-    return SpecialPoint("fold", tracer.value(best.u), best.orbit.mean_speed,
-                        f"largest multiplier {np.max(np.abs(best.orbit.floquet_multipliers)):.6g}")
+    return best

@@ -1,0 +1,415 @@
+"""Fold curves: a fold of a one-parameter branch continued in a second parameter.
+
+Pseudo-arclength continuation of the minimally augmented fold system (:mod:`.fold_system`) in
+(w, u1, u2), each parameter scaled by its range (the branch's, and start2..stop2). The start
+re-solves the fold on the branch's mesh: a steady state at the branch point nearest the fold,
+then Newton's method on the fold system with the second parameter held. The predictor is the
+secant of the last two points (one mesh, as for branches), the step control the branch's
+(:class:`.branch_tracer.StepControl`), the flexible mesh follows the kinks at every point. A
+cusp is where the second parameter turns along the curve (two folds of the one-parameter
+branches meet and vanish; the quadratic coefficient of the fold's normal form changes sign).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from ..blas import single_threaded
+from ..config import Config
+from ..errors import InputError, apply_failure_policy, check_failure_policy
+from ..io.files import write_npz
+from ..models import EngineModel, build_model
+from ..results import Branch, FoldCurve, PeriodicOrbit, SpecialPoint
+from . import periodic
+from .branch_checkpoint import state_path
+from .branch_system import tracked
+from .branch_tracer import StepControl, Tracer
+from .collocation import PeriodicCollocation
+from .fold_system import Frame, fold_system
+from .orbit import WarmStart, resampled
+from .periodic import MeshSolution
+from .special_points import locate_turn
+
+START_SPEED_MATCH = 0.02  # relative: the re-solved start must have the branch point's mean speed
+
+
+@dataclass
+class FoldPoint:
+    """A converged point of a fold curve in scaled unknowns on its mesh: ``u`` = (u1, u2), the
+    borders ``b``, ``c`` (unit left and right null vectors of G_w there), its orbit (None for a
+    point restored from a checkpoint) and the normal form's quadratic coefficient."""
+
+    w: np.ndarray
+    u: np.ndarray
+    mesh: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    colloc: PeriodicCollocation
+    orbit: PeriodicOrbit | None = None
+    quadratic: float = math.nan
+
+    def w_on(self, mesh: np.ndarray) -> np.ndarray:
+        return resampled(self.colloc.scheme, self.w, self.mesh, mesh)
+
+
+def secant(a: FoldPoint, b: FoldPoint) -> tuple[np.ndarray, np.ndarray]:
+    """Unit secant from a to b on b's mesh (arclength metric: tracked states, u1, u2)."""
+    norm = distance(a, b)
+    return (b.w - a.w_on(b.mesh)) / norm, (b.u - a.u) / norm
+
+
+def distance(a: FoldPoint, b: FoldPoint) -> float:
+    d_w = (b.w - a.w_on(b.mesh))[tracked(b.colloc)]
+    return math.sqrt(float(d_w @ d_w) / d_w.size + float((b.u - a.u) @ (b.u - a.u)))
+
+
+def _unit(x: np.ndarray) -> np.ndarray:
+    return x / np.linalg.norm(x)
+
+
+def fold_stable(orbit: PeriodicOrbit) -> bool:
+    """Stability of a fold orbit: every multiplier but the one nearest +1 inside the unit circle."""
+    m = np.asarray(orbit.floquet_multipliers)
+    return bool(np.all(np.abs(np.delete(m, np.argmin(np.abs(m - 1.0)))) < 1.0))
+
+
+class FoldTracer:
+    """One fold-curve run: the two parameters' directions, the scaling, the corrector."""
+
+    def __init__(self, model: EngineModel, key: str, start: float, stop: float, key2: str, start2: float, stop2: float):
+        self.tracer = Tracer(model, key, start, stop)  # the scaling and the branch's parameter scale
+        self.model, self.steady = model, self.tracer.steady
+        self.key, self.key2 = key, key2
+        self.i1, self.i2 = model.parameter_index(key), model.parameter_index(key2)
+        self.start2, self.stop2 = float(start2), float(stop2)
+        self.system = fold_system(self.steady, (self.i1, self.i2))
+        self.p_base = self.tracer.p_base.copy()
+        self.p_base[self.i2] = self.start2
+        self.e1 = self.tracer.e
+        self.e2 = np.zeros(len(model.p0))
+        self.e2[self.i2] = self.stop2 - self.start2
+
+    def values(self, u: np.ndarray) -> tuple[float, float]:
+        """(param, param2) at u."""
+        return self.tracer.value(float(u[0])), self.start2 + (self.stop2 - self.start2) * float(u[1])
+
+    def u2(self, value2: float) -> float:
+        return (value2 - self.start2) / (self.stop2 - self.start2)
+
+    def frame(self, mesh, b, c, pred_w, pred_u, t_w, t_u) -> Frame:
+        return Frame(p_base=self.p_base, e1=self.e1, e2=self.e2, scale=self.tracer.scale, offset=self.tracer.offset,
+                     mesh=np.asarray(mesh), b=b, c=c, w_pred=pred_w, u_pred=np.asarray(pred_u, dtype=float),
+                     t_w=t_w, t_u=np.asarray(t_u, dtype=float))
+
+    def refine_borders(self, w: np.ndarray, u: np.ndarray, mesh: np.ndarray, b: np.ndarray, c: np.ndarray,
+                       passes: int = 3) -> tuple[np.ndarray, np.ndarray]:
+        """Borders closer to the null vectors of G_w at (w, u): inverse iteration by the bordered
+        system (its solutions v, psi are G_w^-1 b and G_w^-T c up to a factor)."""
+        zero = np.zeros(2)
+        for _ in range(passes):
+            ev = self.system.evaluate(np.concatenate([w, u]), self.frame(mesh, b, c, w, u, w * 0, zero), False)
+            b, c = _unit(ev.psi), _unit(ev.v)
+        return b, c
+
+    def correct(self, start_w, start_u, pred_w, pred_u, t_w, t_u, mesh, b, c) -> tuple[FoldPoint, int] | None:
+        """Solve the fold system from (start_w, start_u) on ``mesh``, then (flexible) on the mesh
+        through the new kinks, each time from the last solution moved onto it; the point (its
+        borders updated) and the Newton iterations."""
+        steady, scheme = self.steady, self.steady.colloc.scheme
+        floor = 100 * steady.residual_floor
+        iterations, n = 0, steady.colloc.n_unknowns
+        passes = periodic.MESH_PASSES if self.model.kind == "flexible" else 1
+        for k in range(passes):
+            frame = self.frame(mesh, b, c, pred_w, pred_u, t_w, t_u)
+            result = self.system.correct(np.concatenate([start_w, start_u]), frame, floor)
+            if result is None:
+                return None
+            z, ev, its = result
+            iterations += its
+            w, u = z[:n], z[n:]
+            p = frame.parameters(u)
+            p_nlp = steady.layout.pack(p, frame.scale, frame.offset, mesh)
+            y_nodes = steady.node_values(w, p_nlp)
+            if not bool(np.all(y_nodes[:, -1] > 0)):
+                return None
+            b, c = _unit(ev.psi), _unit(ev.v)
+            new_mesh = steady.moved_mesh(y_nodes.ravel(), mesh) if k < passes - 1 else None
+            if new_mesh is None:
+                break
+            start_w, start_u = resampled(scheme, w, mesh, new_mesh), u
+            pred_w, t_w, c = (resampled(scheme, x, mesh, new_mesh) for x in (pred_w, t_w, c))
+            mesh = new_mesh
+        sol = MeshSolution(w=w, p_nlp=p_nlp, y_nodes=y_nodes.ravel(), residual=float(np.max(np.abs(ev.residual))),
+                           converged=True, status="Newton converged", iterations=iterations, period=ev.system.period,
+                           blocks=(ev.system.j_res, ev.system.j_end))
+        orbit = periodic.periodic_orbit(self.model, steady, p, mesh, sol, iterations, 0.0, outputs=False)
+        return FoldPoint(w=w, u=u, mesh=mesh, b=b, c=c, colloc=steady.colloc, orbit=orbit, quadratic=ev.quadratic), iterations
+
+    def tangent(self, point: FoldPoint, along: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """Unit tangent of the fold curve at ``point``, oriented along ``along`` = (t_w, t_u)."""
+        frame = self.frame(point.mesh, point.b, point.c, point.w, point.u, *along)
+        return self.system.tangent(np.concatenate([point.w, point.u]), frame)
+
+    def step(self, prev: FoldPoint, tangent, ds: float) -> tuple[FoldPoint, int, float] | None:
+        """Predict along ``tangent`` by ``ds`` and correct: the point, Newton's iterations and the
+        corrector's move from the predictor in units of ``ds``."""
+        t_w, t_u = tangent
+        pred_w, pred_u = prev.w + ds * t_w, prev.u + ds * t_u
+        result = self.correct(pred_w, pred_u, pred_w, pred_u, t_w, t_u, prev.mesh, prev.b, prev.c)
+        if result is None:
+            return None
+        point, iterations = result
+        predictor = FoldPoint(w=pred_w, u=pred_u, mesh=prev.mesh, b=prev.b, c=prev.c, colloc=prev.colloc)
+        return point, iterations, distance(predictor, point) / ds
+
+    def at_value2(self, point: FoldPoint, u2: float) -> FoldPoint | None:
+        """The fold at the second parameter's scaled value ``u2``, from ``point`` (hyperplane u2 = const)."""
+        u = np.array([point.u[0], u2])
+        result = self.correct(point.w, u, point.w, u, np.zeros_like(point.w), [0.0, 1.0], point.mesh, point.b, point.c)
+        return None if result is None else result[0]
+
+
+@single_threaded
+def continue_special_point(
+    config: Config | EngineModel,
+    branch: Branch | str | Path,
+    point: int,
+    param2: str,
+    start2: float,
+    stop2: float,
+    *,
+    parameters: dict[str, float] | None = None,
+    max_points: int = 200,
+    ds: float | None = None,
+    ds_min: float | None = None,
+    ds_max: float | None = None,
+    checkpoint: str | Path | None = None,
+    resume: bool = False,
+    progress: bool | None = None,
+    on_failure: str = "raise",
+) -> FoldCurve:
+    """Continue a fold of a one-parameter branch in a second parameter (the fold curve).
+
+    Parameters
+    ----------
+    config
+        The validated config or built model the branch was computed with.
+    branch
+        A :class:`~enginedyn.results.Branch` (from :func:`~enginedyn.continuation`) or the path
+        of its JSON (``enginedyn sweep --json``).
+    point
+        The fold to continue: its 1-based index in ``branch.special_points``.
+    param2
+        Dotted config key of the second parameter (a model parameter other than the branch's).
+    start2, stop2
+        Range of the second parameter [SI units of the key]; its config value (that of the
+        branch) must lie in it. The curve starts there and runs towards ``stop2``.
+    parameters
+        ``{dotted key: value}`` replacing entries of the parameter vector (as for the branch).
+    max_points
+        Upper bound on the number of points of the curve.
+    ds, ds_min, ds_max
+        Arclength steps in the scaled metric (each parameter scaled by its range); defaults
+        0.02, 1e-5, 0.1.
+    checkpoint, resume
+        Write the curve after every point to ``checkpoint`` (JSON + NPZ, atomic); with
+        ``resume`` continue from it.
+    progress
+        Show a progress bar (default: when the output is a terminal).
+    on_failure
+        When the fold cannot be re-solved at the start: ``"raise"`` :class:`ConvergenceError`,
+        ``"warn"`` or ``"ignore"``, then return the empty curve (its ``end`` says why).
+
+    Returns
+    -------
+    FoldCurve
+        Points (value, value2, mean_speed, stable, quadratic_coefficient, multipliers) in curve
+        order and special points (cusp).
+    """
+    from tqdm import tqdm
+
+    check_failure_policy(on_failure)
+    model = config if isinstance(config, EngineModel) else build_model(config)
+    if parameters:
+        model = replace(model, p0=model.parameters(parameters))
+    branch = _branch(branch)
+    fold = _fold(branch, point)
+    for key in (branch.parameter, param2):
+        if key not in model.parameter_names:
+            raise InputError(f"{key!r}: not a numeric parameter of this model; one of: {', '.join(model.parameter_names)}")
+    if param2 == branch.parameter:
+        raise InputError(f"param2 {param2!r}: the branch's own parameter; a second one is needed")
+    if not (math.isfinite(start2) and math.isfinite(stop2)) or start2 == stop2:
+        raise InputError(f"start2/stop2: need two different finite values, got {start2!r}, {stop2!r}")
+    value2 = float(model.p0[model.parameter_index(param2)])
+    if not min(start2, stop2) <= value2 <= max(start2, stop2):
+        raise InputError(f"start2/stop2: the branch's {param2} = {value2:g} lies outside {start2:g} .. {stop2:g}")
+    ds_max = 0.1 if ds_max is None else ds_max
+    control = StepControl(step=min(0.02 if ds is None else ds, ds_max), ds_min=1e-5 if ds_min is None else ds_min,
+                          ds_max=ds_max)
+    ft = FoldTracer(model, branch.parameter, branch.start, branch.stop, param2, start2, stop2)
+    curve = FoldCurve(parameter=branch.parameter, start=branch.start, stop=branch.stop, config_name=model.config.name,
+                      model=model.kind, parameter2=param2, start2=float(start2), stop2=float(stop2))
+    t0 = time.perf_counter()
+    points: list[FoldPoint] = []
+    if resume and checkpoint is not None and Path(checkpoint).exists():
+        curve, points, control.step = _load(checkpoint, ft, curve, control.step)
+    if not points:
+        first = _start(ft, branch, fold, value2)
+        if isinstance(first, str):
+            curve.end = first
+            return apply_failure_policy(curve, on_failure, first)
+        _record(curve, ft, first)
+        tangent = ft.tangent(first, (np.zeros_like(first.w), np.array([0.0, 1.0])))  # towards stop2
+        result = ft.step(first, tangent, control.step / 2)
+        points = [first] + ([result[0]] if result is not None else [])
+        if result is not None:
+            _record(curve, ft, result[0])
+        _save(checkpoint, curve, points, ft, control.step)
+    bar = tqdm(total=max_points, initial=len(curve.points), desc="sweep2", unit="pt",
+               disable=(None if progress is None else not progress), leave=False)
+    exact = False
+    try:
+        while len(curve.points) < max_points and len(points) >= 2:
+            a, b = points[-2], points[-1]
+            tangent = secant(a, b) if not exact else ft.tangent(b, secant(a, b))
+            result = ft.step(b, tangent, control.step)
+            if result is None:
+                if not control.halve():
+                    curve.end = f"corrector failed at {ft.key2} = {ft.values(b.u)[1]:.6g} (step below ds_min)"
+                    break
+                continue
+            c, iterations, move = result
+            exact = control.rejects(move, 0.0)
+            if exact:
+                continue
+            if c.u[1] > 1.0 or c.u[1] < 0.0:  # passed an end of the range: land exactly on it
+                end = ft.at_value2(c, 1.0 if c.u[1] > 1.0 else 0.0)
+                c = end if end is not None else c
+            if (c.u[1] - b.u[1]) * (b.u[1] - a.u[1]) < 0:
+                curve.special_points.append(_cusp(ft, a, b, c))
+            points.append(c)
+            _record(curve, ft, c)
+            bar.update(1)
+            control.adapt(iterations, move)
+            _save(checkpoint, curve, points[-2:], ft, control.step)
+            if c.u[1] >= 1.0 or c.u[1] <= 0.0 and tangent[1][1] < 0:
+                curve.end = "reached stop2" if c.u[1] >= 1.0 else "returned to start2"
+                break
+    finally:
+        bar.close()
+    curve.wall_time = time.perf_counter() - t0
+    _save(checkpoint, curve, points[-2:], ft, control.step)
+    return curve
+
+
+def _branch(branch: Branch | str | Path) -> Branch:
+    if isinstance(branch, Branch):
+        return branch
+    path = Path(branch)
+    if not path.is_file():
+        raise InputError(f"branch: no such file {path}")
+    try:
+        return Branch.load(path)
+    except (ValueError, KeyError, TypeError) as exc:
+        raise InputError(f"branch: {path} is not a branch JSON of enginedyn sweep ({exc})") from None
+
+
+def _fold(branch: Branch, point: int) -> SpecialPoint:
+    found = branch.special_points
+    if not isinstance(point, (int, np.integer)) or not 1 <= point <= len(found):
+        raise InputError(f"point {point!r}: the branch has {len(found)} special point(s), numbered from 1")
+    fold = found[point - 1]
+    if fold.type != "fold":
+        raise InputError(f"point {point}: a {fold.type}, not a fold; the folds are "
+                         f"{[k + 1 for k, s in enumerate(found) if s.type == 'fold'] or 'none'}")
+    return fold
+
+
+def _start(ft: FoldTracer, branch: Branch, fold: SpecialPoint, value2: float) -> FoldPoint | str:
+    """The fold re-solved at the branch's second parameter: a steady state at the branch point
+    nearest the fold (from uniform rotation at its mean speed), then Newton's method on the fold
+    system at fixed u2 from there; a message when it fails."""
+    if not branch.points:
+        return "the branch has no points"
+    values = np.array([p["value"] for p in branch.points])
+    speeds = np.array([p["mean_speed"] for p in branch.points])
+    span_v, span_s = max(np.ptp(values), 1e-300), max(np.ptp(speeds), 1e-300)
+    near = branch.points[int(np.argmin(((values - fold.value) / span_v) ** 2 + ((speeds - fold.mean_speed) / span_s) ** 2))]
+    steady, tracer = ft.steady, ft.tracer
+    u1 = (near["value"] - tracer.start) / tracer.lam_scale
+    colloc = steady.colloc
+    state = periodic.uniform_rotation(ft.model, tracer.parameters(u1), near["mean_speed"])
+    guess = WarmStart(mesh=steady.kink_mesh.mesh(None), degree=colloc.degree,
+                      node_values=np.broadcast_to(state, (colloc.intervals, colloc.degree + 1, colloc.ny)).copy())
+    orbit = periodic.steady_state(ft.model, parameters={ft.key: near["value"]}, guess=guess, on_failure="ignore")
+    where = f"{ft.key} = {near['value']:.6g}, {near['mean_speed']:.6g} rad/s"
+    if not orbit.converged or abs(orbit.mean_speed / near["mean_speed"] - 1.0) > START_SPEED_MATCH:
+        return f"the branch point nearest the fold ({where}) could not be re-solved"
+    pt = tracer.point_from_orbit(orbit, u1)
+    u = np.array([u1, ft.u2(value2)])
+    n = pt.w.size
+    b, c = ft.refine_borders(pt.w, u, pt.mesh, np.full(n, n ** -0.5), np.full(n, n ** -0.5))
+    start = FoldPoint(w=pt.w, u=u, mesh=pt.mesh, b=b, c=c, colloc=colloc)
+    first = ft.at_value2(start, u[1])
+    if first is None:
+        return f"the fold system did not converge from the branch point nearest the fold ({where})"
+    return first
+
+
+def _record(curve: FoldCurve, ft: FoldTracer, point: FoldPoint) -> None:
+    value, value2 = ft.values(point.u)
+    curve.add_point(point.orbit, value, {"value2": value2, "stable": fold_stable(point.orbit),
+                                         "quadratic_coefficient": point.quadratic})
+
+
+def _cusp(ft: FoldTracer, a: FoldPoint, b: FoldPoint, c: FoldPoint) -> SpecialPoint:
+    """The turn of the second parameter near b (:func:`.special_points.locate_turn`, new points by
+    arclength steps from b along the secant a -> b)."""
+    tangent = secant(a, b)
+
+    def step(s: float) -> FoldPoint | None:
+        result = ft.step(b, tangent, s) if s != 0.0 else (b,)
+        return None if result is None else result[0]
+
+    best = locate_turn([(-distance(a, b), a), (0.0, b), (distance(b, c), c)], step, lambda q: float(q.u[1]),
+                       lambda u2: ft.values(np.array([0.0, u2]))[1])
+    value, value2 = ft.values(best.u)
+    orbit = best.orbit if best.orbit is not None else c.orbit
+    return SpecialPoint("cusp", value, orbit.mean_speed,
+                        f"{ft.key2} turns at {value2:.9g}; quadratic coefficient {a.quadratic:+.3g} before, "
+                        f"{c.quadratic:+.3g} after", value2=value2)
+
+
+def _save(path, curve: FoldCurve, last: list[FoldPoint], ft: FoldTracer, step: float) -> None:
+    """The curve to ``path`` and the last two points beside it (atomic; nothing without a path)."""
+    if path is None:
+        return
+    curve.save(path)
+    arrays = {"scale": ft.tracer.scale, "offset": ft.tracer.offset, "step": np.array(step)}
+    for i, pt in enumerate(last[-2:]):
+        arrays |= {f"w{i}": pt.w, f"u{i}": pt.u, f"mesh{i}": pt.mesh, f"b{i}": pt.b, f"c{i}": pt.c}
+    write_npz(state_path(path), arrays)
+
+
+def _load(path, ft: FoldTracer, curve: FoldCurve, step: float) -> tuple[FoldCurve, list[FoldPoint], float]:
+    """The curve and its last two points of a checkpoint written by :func:`_save` for the same run."""
+    path = Path(path)
+    saved = FoldCurve.load(path)
+    same = (saved.parameter, saved.start, saved.stop, saved.parameter2, saved.start2, saved.stop2)
+    if same != (curve.parameter, curve.start, curve.stop, curve.parameter2, curve.start2, curve.stop2):
+        raise InputError(f"resume: {path} holds a fold curve in {saved.parameter2} from {saved.start2:g} to "
+                         f"{saved.stop2:g} of a branch in {saved.parameter}, not this one")
+    state = state_path(path)
+    if not state.exists():
+        return saved, [], step
+    with np.load(state) as z:
+        ft.tracer.scale, ft.tracer.offset = z["scale"], z["offset"]
+        points = [FoldPoint(w=z[f"w{i}"], u=z[f"u{i}"], mesh=z[f"mesh{i}"], b=z[f"b{i}"], c=z[f"c{i}"],
+                            colloc=ft.steady.colloc) for i in range(2) if f"w{i}" in z.files]
+        return saved, points, float(z["step"])
