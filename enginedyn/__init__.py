@@ -5,6 +5,8 @@ Public API::
     config = enginedyn.load_config("configs/four_cylinder_rigid.yaml", {"operating_point.mean_effective_pressure": "6 bar"})
     model = enginedyn.build_model(config)
     orbit = enginedyn.steady_state(config)          # periodic steady state, Floquet multipliers
+    branch = enginedyn.continuation(config, "operating_point.mean_effective_pressure", 8e5, 4e5)  # folds ...
+    curve = enginedyn.continue_special_point(config, branch, 1, "crankshaft.output_stiffness", 500.0, 800.0)
     result = enginedyn.simulate(config, duration=5.0)
     sens = enginedyn.sensitivity(config)              # d(outputs)/d(every parameter) by AD
     chain = enginedyn.modes(config)                 # natural frequencies of the flexible chain
@@ -19,10 +21,11 @@ from .data import bundled_config, bundled_configs
 from .errors import ConfigError, ConvergenceError, ConvergenceWarning, InputError, ModelError, SolverError
 from .models import EngineModel, build_model, parameter_table
 from .models.linearized import LinearizedModel, linearize
-from .results import Branch, MisfireEstimate, ModalResult, PeriodicOrbit, Sensitivities, SimulationResult, SpecialPoint
+from .results import Branch, FoldCurve, MisfireEstimate, ModalResult, PeriodicOrbit, Sensitivities, SimulationResult, SpecialPoint
 from .io.traces import Trace, read_trace
 from .scale.engine_map import EngineMap, engine_map
 from .solvers.continuation import continuation
+from .solvers.fold_curve import continue_special_point
 from .solvers.identify import identify_misfire
 from .solvers.periodic import NoSteadyState, energy_balance_speed, steady_state
 from .solvers.sensitivity import sensitivity
@@ -35,6 +38,8 @@ __all__ = [
     "SpecialPoint",
     "Trace",
     "continuation",
+    "continue_special_point",
+    "FoldCurve",
     "decode",
     "Config",
     "ConfigError",

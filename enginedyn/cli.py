@@ -31,6 +31,7 @@ FLAGS |= {"wheel": "--wheel", "tdc_offset_deg": "--tdc-offset-deg", "cam_deg": "
           "time_channel": "--time-channel", "cam_channel": "--cam-channel", "edge": "--edge", "format": "--format",
           "sample_rate": "--sample-rate", "speed_kind": "--speed-kind", "max_repairs": "--max-repairs",
           "raw": "--raw", "history": "--duration"}  # decode and trace --raw
+FLAGS |= {"branch": "--from-branch", "point": "--point", "param2": "--param2", "start2/stop2": "--start2/--stop2"}  # sweep2
 
 
 def as_flags(message: str) -> str:
@@ -138,6 +139,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also store at every point the derivatives of these outputs (comma-separated, e.g. mean_speed) "
                    "w.r.t. --sensitivity-params")
     p.add_argument("--sensitivity-params", metavar="all|KEY,...", default="all", help="parameters of --sensitivity (default all)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    p = sub.add_parser("sweep2", help="a fold of a sweep's branch continued in a second parameter (fold curve)")
+    _add_common(p)
+    p.add_argument("--from-branch", required=True, metavar="F", help="the branch JSON of enginedyn sweep (same config)")
+    p.add_argument("--point", required=True, type=int, metavar="N", help="the fold: the N-th of the branch's special_points, from 1")
+    p.add_argument("--param2", required=True, metavar="KEY", help="dotted config key of the second parameter")
+    p.add_argument("--start2", required=True, metavar="A", help="one end of its range (SI, or with units), holding the config's value")
+    p.add_argument("--stop2", required=True, metavar="B", help="the end the curve runs towards")
+    p.add_argument("--max-points", type=int, default=200, metavar="N", help="at most N curve points (default 200)")
+    p.add_argument("--json", dest="json_out", metavar="F", help="write the fold curve JSON here (also the checkpoint)")
+    p.add_argument("--csv", metavar="F", help="write the curve points as CSV")
+    p.add_argument("--plot", metavar="F", help="plot the curve in the (param, param2) plane, cusps marked")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted sweep2 from its --json checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("sensitivity", help="derivatives of steady outputs w.r.t. the parameters (AD)")
@@ -362,13 +377,14 @@ def _cmd_steady(args) -> int:
     return code
 
 
-def _parameter_value(config, key: str, text: str, flag: str) -> float:
-    """A value for ``key`` given on the command line (number or quantity with units), in SI."""
+def _parameter_value(config, key: str, text: str, flag: str, key_flag: str = "--param") -> float:
+    """A value for ``key`` (given by ``key_flag``) on the command line (number or quantity with
+    units), in SI."""
     from .models import parameter_table
 
     table = parameter_table(config)
     if key not in table:
-        raise InputError(f"--param {key}: not a numeric parameter of this config; one of: {', '.join(table)}")
+        raise InputError(f"{key_flag} {key}: not a numeric parameter of this config; one of: {', '.join(table)}")
     try:
         return parameter_table(config.with_overrides({key: text}))[key]
     except ConfigError as exc:
@@ -405,6 +421,35 @@ def _cmd_sweep(args) -> int:
     summary = branch.summary()
     sys.stdout.write(json.dumps(to_jsonable({k: v for k, v in summary.items() if k != "points"} |
                                             {"n_points": len(branch.points)}), indent=2) + "\n")
+    return code
+
+
+def _cmd_sweep2(args) -> int:
+    from .io.files import to_jsonable
+    from .solvers.fold_curve import continue_special_point
+
+    config = _load(args)
+    start2 = _parameter_value(config, args.param2, args.start2, "--start2", "--param2")
+    stop2 = _parameter_value(config, args.param2, args.stop2, "--stop2", "--param2")
+    if args.max_points < 2:
+        raise InputError(f"--max-points: need at least 2, got {args.max_points}")
+    if args.resume and not args.json_out:
+        raise InputError("--resume needs --json F, the checkpoint of the interrupted sweep2")
+    curve = continue_special_point(config, args.from_branch, args.point, args.param2, start2, stop2,
+                                   max_points=args.max_points, checkpoint=args.json_out, resume=args.resume,
+                                   progress=False if args.no_progress else None, on_failure="ignore")
+    code = EXIT_OK if curve.points else EXIT_SOLVER
+    if not curve.points:
+        print(f"enginedyn sweep2: {curve.end}", file=sys.stderr)
+    if args.json_out or args.csv:
+        curve.save(args.json_out or Path(args.csv).with_suffix(".json"), args.csv)
+    if args.plot and curve.points:
+        from .plotting import plot_fold_curve
+
+        plot_fold_curve(curve, path=args.plot)
+    summary = curve.summary()
+    sys.stdout.write(json.dumps(to_jsonable({k: v for k, v in summary.items() if k != "points"} |
+                                            {"n_points": len(curve.points)}), indent=2) + "\n")
     return code
 
 
@@ -681,7 +726,7 @@ def _cmd_figures(args) -> int:
 
 
 _COMMANDS = {"validate": _cmd_validate, "schema": _cmd_schema, "configs": _cmd_configs, "simulate": _cmd_simulate, "steady": _cmd_steady,
-             "sweep": _cmd_sweep, "sensitivity": _cmd_sensitivity, "modes": _cmd_modes, "trace": _cmd_trace,
+             "sweep": _cmd_sweep, "sweep2": _cmd_sweep2, "sensitivity": _cmd_sensitivity, "modes": _cmd_modes, "trace": _cmd_trace,
              "identify": _cmd_identify, "figures": _cmd_figures, "decode": _cmd_decode, "map": _cmd_map}
 
 

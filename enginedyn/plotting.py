@@ -129,6 +129,38 @@ def plot_branch(branch, *, ax: Axes | None = None, path: str | Path | None = Non
     return finish_figure(fig, path, created)
 
 
+def plot_fold_curve(curve, *, ax: Axes | None = None, path: str | Path | None = None) -> Figure:
+    """A fold curve in the (parameter, parameter2) plane: stable fold orbits solid, unstable
+    dashed, cusps marked.
+
+    Parameters
+    ----------
+    curve
+        A :class:`~enginedyn.results.FoldCurve`.
+    ax
+        One Axes to draw into (both parameters in SI units). Default: a new figure.
+    path
+        {path}
+    """
+    cols = curve.columns()
+    value, value2, stable = cols["value"], cols["value2"], cols["stable"].astype(bool)
+    fig, (ax,), created = _axes(ax, 1, figsize=(7, 4.2))
+    for k in range(len(value) - 1):
+        solid = stable[k] and stable[k + 1]
+        ax.plot(value[k:k + 2], value2[k:k + 2], "k-" if solid else "k--", lw=1.4 if solid else 1.0)
+    for sp in curve.special_points:
+        ax.plot(sp.value, sp.value2, "^", color="C3", ms=8, label=sp.type)
+    handles, labels = ax.get_legend_handles_labels()
+    if labels:
+        unique = dict(zip(labels, handles))
+        ax.legend(unique.values(), unique.keys(), fontsize=8)
+    ax.set_xlabel(curve.parameter)
+    ax.set_ylabel(curve.parameter2)
+    ax.set_title(f"{curve.config_name}: fold curve, {len(value)} points (solid: the other multipliers stable)", fontsize=9)
+    ax.grid(alpha=0.3)
+    return finish_figure(fig, path, created)
+
+
 def plot_tornado(result, *, ax: Axes | Sequence[Axes] | None = None, path: str | Path | None = None,
                  top: int = 12) -> Figure:
     """Tornado plot: the elasticities of every output, largest |elasticity| on top.
@@ -409,7 +441,7 @@ def plot_map(result, output: str | None = None, *, x: str | None = None, y: str 
     return finish_figure(fig, path, created)
 
 
-for _plot in (plot_steady_state, plot_branch, plot_tornado, plot_campbell, plot_frequency_response,
+for _plot in (plot_steady_state, plot_branch, plot_fold_curve, plot_tornado, plot_campbell, plot_frequency_response,
               plot_response_families, plot_identification):
     _complete_doc(_plot)
 del _plot

@@ -119,7 +119,8 @@ class FoldTracer:
     def correct(self, start_w, start_u, pred_w, pred_u, t_w, t_u, mesh, b, c) -> tuple[FoldPoint, int] | None:
         """Solve the fold system from (start_w, start_u) on ``mesh``, then (flexible) on the mesh
         through the new kinks, each time from the last solution moved onto it; the point (its
-        borders updated) and the Newton iterations."""
+        borders updated) and the Newton iterations of the first solve (the correction; the step
+        control follows them)."""
         steady, scheme = self.steady, self.steady.colloc.scheme
         floor = 100 * steady.residual_floor
         iterations, n = 0, steady.colloc.n_unknowns
@@ -130,7 +131,7 @@ class FoldTracer:
             if result is None:
                 return None
             z, ev, its = result
-            iterations += its
+            iterations = its if k == 0 else iterations
             w, u = z[:n], z[n:]
             p = frame.parameters(u)
             p_nlp = steady.layout.pack(p, frame.scale, frame.offset, mesh)
@@ -234,11 +235,11 @@ def continue_special_point(
     from tqdm import tqdm
 
     check_failure_policy(on_failure)
+    branch = _branch(branch)
+    fold = _fold(branch, point)
     model = config if isinstance(config, EngineModel) else build_model(config)
     if parameters:
         model = replace(model, p0=model.parameters(parameters))
-    branch = _branch(branch)
-    fold = _fold(branch, point)
     for key in (branch.parameter, param2):
         if key not in model.parameter_names:
             raise InputError(f"{key!r}: not a numeric parameter of this model; one of: {', '.join(model.parameter_names)}")

@@ -59,13 +59,14 @@ class Frame:
 class FoldEvaluation:
     """The fold system at one z: residual [G; g; arclength], the collocation system, the bordered
     solutions ``v`` (right, c^T v = 1) and ``psi`` (left, b^T psi = 1) and, when asked for, the
-    Jacobian's nonzeros and the quadratic coefficient psi^T G_ww[v, v] / (|psi| |v|^2)."""
+    Jacobian's nonzeros, the gradient of g and the quadratic coefficient psi^T G_ww[v, v] / (|psi| |v|^2)."""
 
     residual: np.ndarray
     system: SystemEvaluation
     v: np.ndarray
     psi: np.ndarray
     jacobian: np.ndarray | None = None
+    g_z: np.ndarray | None = None  # [g_w; g_u1; g_u2]
     quadratic: float = math.nan
 
 
@@ -108,6 +109,7 @@ class FoldSystem:
             h_yb, h_p = self._call("gradient", colloc.mapped_fold_gradient(self.columns), w, mesh[:-1], np.diff(mesh), p,
                                    frame.scale, frame.offset, v, psi[:n_col])
             g_w, g_u = -h_yb, -h_p * lam
+            evaluation.g_z = np.concatenate([g_w, g_u])
             g_u1, g_u2 = system.parameter_derivative(np.array([lam[0], 0.0])), system.parameter_derivative(np.array([0.0, lam[1]]))
             evaluation.jacobian = np.concatenate([
                 entries, g_u1, [g_u[0], frame.t_u[0]], g_u2, [g_u[1], frame.t_u[1]], g_w, frame.t_w[track] / track.size,

@@ -19,17 +19,17 @@ from enginedyn.analysis.frequency_response import ResponseCurve
 from enginedyn.batch import BatchReport
 
 #: Result classes of ``enginedyn.__all__``.
-RESULTS = (enginedyn.Branch, enginedyn.EngineMap, enginedyn.MisfireEstimate, enginedyn.ModalResult, enginedyn.PeriodicOrbit,
+RESULTS = (enginedyn.Branch, enginedyn.FoldCurve, enginedyn.EngineMap, enginedyn.MisfireEstimate, enginedyn.ModalResult, enginedyn.PeriodicOrbit,
            enginedyn.Sensitivities, enginedyn.SimulationResult, enginedyn.Trace)
 #: All result classes, also those the package exports from its modules only.
 ALL_RESULTS = RESULTS + (BatchReport, ResponseCurve)
 
 #: The analyses of ``enginedyn.__all__``: each takes ``config`` (a Config or an EngineModel) first
 #: and ``parameters=`` (dotted key -> value).
-ANALYSES = {"continuation", "energy_balance_speed", "identify_misfire", "linearize", "modes", "sensitivity",
+ANALYSES = {"continuation", "continue_special_point", "energy_balance_speed", "identify_misfire", "linearize", "modes", "sensitivity",
             "simulate", "steady_state"}
 #: The analyses that can fail to converge: they take ``on_failure="raise" | "warn" | "ignore"``.
-FALLIBLE = {"continuation", "identify_misfire", "sensitivity", "simulate", "steady_state"}
+FALLIBLE = {"continuation", "continue_special_point", "identify_misfire", "sensitivity", "simulate", "steady_state"}
 #: Argument names replaced by the uniform ones.
 RENAMED = {"tol": "tolerance", "max_iter": "max_iterations", "raise_on_failure": "on_failure"}
 

@@ -1,0 +1,149 @@
+"""Fold curves (docs/continuation.md, "Fold curves") checked independently.
+
+The fold of the soft-coupling branch in p_eff (5.136 bar on 32 intervals) continued in the
+shaft stiffness k0: points at fixed k0 against folds located by one-parameter sweeps at that
+k0; every point's Floquet multipliers against +1; the AD gradient of the fold test function
+against central differences; the command line's files, --resume and its exit codes.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from enginedyn import InputError, build_model, continuation, continue_special_point, load_config
+from enginedyn.results import Branch, FoldCurve
+from enginedyn.solvers import fold_curve
+from tests.cli_helpers import one_line, run_cli
+
+from .test_continuation import BAR, P_EFF, SOFT
+
+K0 = "crankshaft.output_stiffness"
+OVERRIDES = {"solver.intervals": 32}
+K0_STOP = 560.0
+
+
+@pytest.fixture(scope="module")
+def model():
+    return build_model(load_config(SOFT, OVERRIDES))
+
+
+@pytest.fixture(scope="module")
+def branch(model):
+    branch = continuation(model, P_EFF, 6 * BAR, 4 * BAR, progress=False)
+    assert [s.type for s in branch.special_points] == ["fold"]
+    return branch
+
+
+@pytest.fixture(scope="module")
+def curve(model, branch):
+    curve = continue_special_point(model, branch, 1, K0, 500.0, K0_STOP, progress=False)
+    assert curve.end == "reached stop2", curve.end
+    return curve
+
+
+def _located_fold(model, k0: float) -> float:
+    """The fold of an independent one-parameter sweep at fixed k0 [Pa]."""
+    sweep = continuation(model, P_EFF, 6 * BAR, 4 * BAR, parameters={K0: k0}, progress=False)
+    folds = [s.value for s in sweep.special_points if s.type == "fold"]
+    assert len(folds) == 1
+    return folds[0]
+
+
+def test_fold_curve_agrees_with_one_parameter_folds(model, curve):
+    first, last = curve.points[0], curve.points[-1]
+    assert (first["value2"], last["value2"]) == (500.0, K0_STOP)
+    # locate_fold stops when its parabolic estimate settles to 1e-6: 3.5e-6 relative from the
+    # fold system here, which lies within 1e-8 of the extremum of densely sampled branch points
+    for point in (first, last):
+        assert point["value"] == pytest.approx(_located_fold(model, point["value2"]), rel=1e-5)
+    assert last["value"] > first["value"] + 0.05 * BAR  # the curve moves: a stiffer shaft folds higher
+    values2 = [p["value2"] for p in curve.points]
+    assert np.all(np.diff(values2) > 0)  # no cusp on this stretch
+    assert curve.special_points == []
+
+
+def test_every_point_has_a_floquet_multiplier_at_one(curve):
+    assert len(curve.points) >= 3
+    for point in curve.points:
+        m = np.array([complex(*z) for z in point["floquet_multipliers"]])
+        nearest = m[np.argmin(np.abs(m - 1.0))]
+        assert abs(nearest - 1.0) < 1e-6, (point["value2"], nearest)
+        others = np.delete(m, np.argmin(np.abs(m - 1.0)))
+        assert point["stable"] == bool(np.all(np.abs(others) < 1.0))
+    assert all(p["stable"] for p in curve.points)  # the upper branch's fold: the other multipliers inside
+
+
+def test_fold_gradient_by_ad_matches_central_differences(model, branch):
+    ft = fold_curve.FoldTracer(model, P_EFF, branch.start, branch.stop, K0, 500.0, K0_STOP)
+    start = fold_curve._start(ft, branch, branch.special_points[0], 500.0)
+    n = start.w.size
+    rng = np.random.default_rng(1)
+    w = start.w + 1e-3 * rng.standard_normal(n)  # off the fold: g and its gradient nonzero
+    z = np.concatenate([w, start.u + [2e-3, 0.01]])
+    frame = ft.frame(start.mesh, start.b, start.c, start.w, start.u, np.zeros(n), [0.0, 1.0])
+    ev = ft.system.evaluate(z, frame)
+    assert abs(ev.residual[n]) > 1e-9
+    for direction in (rng.standard_normal(n + 2), np.eye(n + 2)[n], np.eye(n + 2)[n + 1]):
+        h = 1e-3 / np.linalg.norm(direction)  # truncation ~1e-7 relative; shorter steps leave more rounding
+        g = [ft.system.evaluate(z + s * h * direction, frame, False).residual[n] for s in (1, -1)]
+        fd = (g[0] - g[1]) / (2 * h)
+        assert ev.g_z @ direction == pytest.approx(fd, rel=1e-5, abs=1e-10 * np.abs(ev.g_z) @ np.abs(direction))
+
+
+def test_bad_arguments_are_input_errors(model, branch):
+    with pytest.raises(InputError, match="point 2: the branch has 1 special point"):
+        continue_special_point(model, branch, 2, K0, 500.0, 600.0)
+    with pytest.raises(InputError, match="outside"):
+        continue_special_point(model, branch, 1, K0, 550.0, 600.0)
+    with pytest.raises(InputError, match="the branch's own parameter"):
+        continue_special_point(model, branch, 1, P_EFF, 5 * BAR, 6 * BAR)
+
+
+def test_cli_files_resume_and_exit_codes(branch, curve, tmp_path):
+    saved = tmp_path / "branch.json"
+    branch.save(saved)
+    out = tmp_path / "curve.json"
+    common = ["sweep2", str(SOFT), "--set", "solver.intervals=32", "--from-branch", str(saved), "--point", "1",
+              "--param2", K0, "--start2", "500 N*m/rad", "--stop2", f"{K0_STOP}", "--no-progress"]
+    run = run_cli([*common, "--max-points", "3", "--json", str(out), "--csv", str(tmp_path / "c.csv"),
+                   "--plot", str(tmp_path / "c.png")])
+    assert run.returncode == 0, run.stderr
+    first = FoldCurve.load(out)
+    assert len(first.points) == 3 and first.parameter2 == K0
+    with open(tmp_path / "c.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [float(r["value2"]) for r in rows] == pytest.approx([p["value2"] for p in first.points], rel=1e-9)
+    assert (tmp_path / "c.png").stat().st_size > 0
+    run = run_cli([*common, "--max-points", "5", "--json", str(out), "--resume"])
+    assert run.returncode == 0, run.stderr
+    resumed = json.loads(out.read_text())
+    assert len(resumed["points"]) == 5
+    # the same curve as in one run: the points agree with the module's uninterrupted one
+    for got, want in zip(resumed["points"], curve.points[:5]):
+        assert got["value"] == pytest.approx(want["value"], rel=1e-9)
+        assert got["value2"] == pytest.approx(want["value2"], rel=1e-9)
+
+    for argv, text in (([*common[:7], "5", *common[8:]], "--point 5"),
+                       ([*common[:9], "no.such.key", *common[10:]], "--param2 no.such.key"),
+                       ([*common[:5], str(tmp_path / "missing.json"), *common[6:]], "--from-branch: no such file")):
+        bad = run_cli(argv)
+        assert bad.returncode == 2
+        one_line(bad.stderr, text)
+    data = json.loads(saved.read_text())
+    data["special_points"][0]["type"] = "stall"
+    (tmp_path / "stall.json").write_text(json.dumps(data))
+    bad = run_cli([*common[:5], str(tmp_path / "stall.json"), *common[6:]])
+    assert bad.returncode == 2
+    one_line(bad.stderr, "not a fold")
+    for p in data["points"]:  # the fold's neighbours at a speed no steady state near them has
+        p["mean_speed"] *= 0.5
+    data["special_points"][0] |= {"type": "fold", "mean_speed": data["special_points"][0]["mean_speed"] * 0.5}
+    (tmp_path / "off.json").write_text(json.dumps(data))
+    failed = run_cli([*common[:5], str(tmp_path / "off.json"), *common[6:], "--json", str(tmp_path / "f.json")])
+    assert failed.returncode == 3
+    one_line(failed.stderr, "could not be re-solved")
+    assert json.loads((tmp_path / "f.json").read_text())["points"] == []
