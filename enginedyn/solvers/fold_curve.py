@@ -41,7 +41,8 @@ START_SPEED_MATCH = 0.02  # relative: the re-solved start must have the branch p
 @dataclass
 class FoldPoint:
     """A converged point of a fold curve in scaled unknowns on its mesh: ``u`` = (u1, u2), the
-    borders ``b``, ``c`` (unit left and right null vectors of G_w there), its orbit (None for a
+    borders ``b``, ``c`` (the left and right null vectors of G_w there on the borders' entries,
+    normalized), its orbit (None for a
     point restored from a checkpoint) and the normal form's quadratic coefficient."""
 
     w: np.ndarray
@@ -112,9 +113,14 @@ class FoldTracer:
         system (its solutions v, psi are G_w^-1 b and G_w^-T c up to a factor)."""
         zero = np.zeros(2)
         for _ in range(passes):
-            ev = self.system.evaluate(np.concatenate([w, u]), self.frame(mesh, b, c, w, u, w * 0, zero), False)
-            b, c = _unit(ev.psi), _unit(ev.v)
+            ev = self.system.evaluate(np.concatenate([w, u]), self.frame(mesh, b, c, w, u, w * 0, zero))
+            b, c = self.borders(ev)
         return b, c
+
+    def borders(self, ev) -> tuple[np.ndarray, np.ndarray]:
+        """The borders (b, c) from the bordered solutions of an evaluation: psi and v on the
+        borders' entries, normalized."""
+        return _unit(ev.psi[self.system.b_rows]), _unit(ev.v[self.system.c_cols])
 
     def correct(self, start_w, start_u, pred_w, pred_u, t_w, t_u, mesh, b, c) -> tuple[FoldPoint, int] | None:
         """Solve the fold system from (start_w, start_u) on ``mesh``, then (flexible) on the mesh
@@ -138,12 +144,12 @@ class FoldTracer:
             y_nodes = steady.node_values(w, p_nlp)
             if not bool(np.all(y_nodes[:, -1] > 0)):
                 return None
-            b, c = _unit(ev.psi), _unit(ev.v)
+            b, c = self.borders(ev)
             new_mesh = steady.moved_mesh(y_nodes.ravel(), mesh) if k < passes - 1 else None
             if new_mesh is None:
                 break
             start_w, start_u = resampled(scheme, w, mesh, new_mesh), u
-            pred_w, t_w, c = (resampled(scheme, x, mesh, new_mesh) for x in (pred_w, t_w, c))
+            pred_w, t_w = (resampled(scheme, x, mesh, new_mesh) for x in (pred_w, t_w))
             mesh = new_mesh
         sol = MeshSolution(w=w, p_nlp=p_nlp, y_nodes=y_nodes.ravel(), residual=float(np.max(np.abs(ev.residual))),
                            converged=True, status="Newton converged", iterations=iterations, period=ev.system.period,
@@ -354,8 +360,8 @@ def _start(ft: FoldTracer, branch: Branch, fold: SpecialPoint, value2: float) ->
         return f"the branch point nearest the fold ({where}) could not be re-solved"
     pt = tracer.point_from_orbit(orbit, u1)
     u = np.array([u1, ft.u2(value2)])
-    n = pt.w.size
-    b, c = ft.refine_borders(pt.w, u, pt.mesh, np.full(n, n ** -0.5), np.full(n, n ** -0.5))
+    ny = colloc.ny
+    b, c = ft.refine_borders(pt.w, u, pt.mesh, np.full(ny, ny ** -0.5), np.full(ny, ny ** -0.5))
     start = FoldPoint(w=pt.w, u=u, mesh=pt.mesh, b=b, c=c, colloc=colloc)
     first = ft.at_value2(start, u[1])
     if first is None:

@@ -7,7 +7,10 @@ Unknowns ``z = [w; u1; u2]`` with ``p = p_base + e1 u1 + e2 u2``. Equations:
 - ``g(w, p) = 0``: the last component of the solution of the bordered system
   ``[G_w b; c^T 0] [v; g] = [0; 1]`` (``b``, ``c`` approximate left and right null vectors of
   ``G_w``, updated at every point); ``g = 0`` exactly where ``G_w`` is singular, i.e. where a
-  Floquet multiplier is +1;
+  Floquet multiplier is +1. The borders are sparse: ``c`` on the start values ``Y_00`` (a
+  periodic solution of the variational equation is fixed by its initial value), ``b`` on the
+  closing continuity rows ``Y_K0 = Y_00``; dense ones would fill the LU (its ordering sees a
+  dense row as coupling every unknown);
 - the pseudo-arclength condition in (tracked states of w, u1, u2).
 
 Its derivatives ``g_z = -psi^T (G_w v)_z`` with ``psi`` from the transposed bordered system come
@@ -35,7 +38,8 @@ NEWTON_MAX_ITER = 10
 @dataclass
 class Frame:
     """What the fold system at one step is parameterized by: the two parameter directions, the
-    scaling, the mesh, the borders ``b``, ``c`` and the arclength hyperplane through
+    scaling, the mesh, the borders ``b`` (on ``FoldSystem.b_rows``), ``c`` (on
+    ``FoldSystem.c_cols``) and the arclength hyperplane through
     ``(w_pred, u_pred)`` normal to ``(t_w, t_u)`` (``u`` and ``t_u`` of length 2)."""
 
     p_base: np.ndarray
@@ -58,13 +62,13 @@ class Frame:
 @dataclass
 class FoldEvaluation:
     """The fold system at one z: residual [G; g; arclength], the collocation system, the bordered
-    solutions ``v`` (right, c^T v = 1) and ``psi`` (left, b^T psi = 1) and, when asked for, the
-    Jacobian's nonzeros, the gradient of g and the quadratic coefficient psi^T G_ww[v, v] / (|psi| |v|^2)."""
+    solutions ``v`` (right, c^T v = 1) and, when the Jacobian is asked for, ``psi`` (left,
+    b^T psi = 1), the Jacobian's nonzeros, the gradient of g and the quadratic coefficient psi^T G_ww[v, v] / (|psi| |v|^2)."""
 
     residual: np.ndarray
     system: SystemEvaluation
     v: np.ndarray
-    psi: np.ndarray
+    psi: np.ndarray | None
     jacobian: np.ndarray | None = None
     g_z: np.ndarray | None = None  # [g_w; g_u1; g_u2]
     quadratic: float = math.nan
@@ -77,10 +81,13 @@ class FoldSystem:
     steady: SteadySolver
     columns: tuple[int, int]
     track: np.ndarray
-    bordered: ca.Function  # nonzeros of [G_w b; c^T 0] -> (its^-1 e_n, its^-T e_n)
+    bordered: ca.Function  # nonzeros of [G_w b; c^T 0] -> its^-1 e_n
+    bordered_both: ca.Function  # the same -> (its^-1 e_n, its^-T e_n)
     newton: ca.Function  # (nonzeros of the Jacobian, rhs) -> Jacobian^-1 rhs
     m_perm: np.ndarray
     j_perm: np.ndarray
+    b_rows: np.ndarray  # rows of G_w that the border b has entries in (the closing continuity rows)
+    c_cols: np.ndarray  # unknowns that the border c has entries at (the start values Y_00)
     _local: threading.local = field(default_factory=threading.local)
 
     def _call(self, name: str, fn: ca.Function, *args) -> list[np.ndarray]:
@@ -97,8 +104,13 @@ class FoldSystem:
         p = frame.parameters(u)
         system = colloc.evaluate_system(w, p, frame.scale, frame.offset, frame.mesh, self.columns)
         entries = system.jacobian_entries()
-        vg, psih = self._call("bordered", self.bordered, np.concatenate([entries, frame.b, frame.c, [0.0]])[self.m_perm])
-        v, g, psi = vg[:n], float(vg[n]), psih[:n]
+        m_nonzeros = np.concatenate([entries, frame.b, frame.c, [0.0]])[self.m_perm]
+        if with_jacobian:  # psi only for the derivatives
+            vg, psih = self._call("bordered_both", self.bordered_both, m_nonzeros)
+            psi = psih[:n]
+        else:
+            vg, psi = self._call("bordered", self.bordered, m_nonzeros)[0], None
+        v, g = vg[:n], float(vg[n])
         track = self.track
         arc = float(frame.t_w[track] @ (w[track] - frame.w_pred[track])) / track.size + float(frame.t_u @ (u - frame.u_pred))
         evaluation = FoldEvaluation(np.concatenate([system.g, [g, arc]]), system, v, psi)
@@ -173,8 +185,9 @@ def _build(steady: SteadySolver, columns: tuple[int, int]) -> FoldSystem:
     track = tracked(colloc)
     every, collocation = np.arange(n), np.arange(n_col)
     # [G_w b; c^T 0]: entries [jacobian; b (column n); c (row n); corner]
-    m_pattern, m_perm = colloc.extended_pattern(n + 1, np.concatenate([every, np.full(n + 1, n)]),
-                                                np.concatenate([np.full(n, n), every, [n]]))
+    b_rows, c_cols = n - colloc.ny + np.arange(colloc.ny), np.arange(colloc.ny)
+    m_pattern, m_perm = colloc.extended_pattern(n + 1, np.concatenate([b_rows, np.full(c_cols.size + 1, n)]),
+                                                np.concatenate([np.full(b_rows.size, n), c_cols, [n]]))
     # [G_w G_u1 G_u2; g_w g_u1 g_u2; arc_w t_u1 t_u2]: entries [jacobian; column u1 (G_u1, g_u1,
     # t_u1); column u2; g_w (row n); arc_w (row n + 1, tracked states)]
     border = np.concatenate([collocation, [n, n + 1]])
@@ -184,8 +197,11 @@ def _build(steady: SteadySolver, columns: tuple[int, int]) -> FoldSystem:
     nz = ca.MX.sym("nonzeros", m_pattern.nnz())
     matrix, unit = ca.MX(m_pattern, nz), ca.DM.zeros(n + 1)
     unit[n] = 1.0
-    bordered = ca.Function("fold_bordered", [nz], [ca.solve(matrix, unit, "csparse"), ca.solve(matrix.T, unit, "csparse")])
+    bordered = ca.Function("fold_bordered", [nz], [ca.solve(matrix, unit, "csparse")])
+    bordered_both = ca.Function("fold_bordered_both", [nz], [ca.solve(matrix, unit, "csparse"),
+                                                             ca.solve(matrix.T, unit, "csparse")])
     nz, rhs = ca.MX.sym("nonzeros", j_pattern.nnz()), ca.MX.sym("rhs", n + 2)
     newton = ca.Function("fold_newton", [nz, rhs], [ca.solve(ca.MX(j_pattern, nz), rhs, "csparse")])
-    return FoldSystem(steady=steady, columns=columns, track=track, bordered=bordered, newton=newton, m_perm=m_perm,
-                      j_perm=j_perm)
+    return FoldSystem(steady=steady, columns=columns, track=track, bordered=bordered, bordered_both=bordered_both, newton=newton, m_perm=m_perm,
+                      j_perm=j_perm,
+                      b_rows=b_rows, c_cols=c_cols)
