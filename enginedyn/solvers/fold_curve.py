@@ -13,6 +13,7 @@ branches meet and vanish; the quadratic coefficient of the fold's normal form ch
 from __future__ import annotations
 
 import math
+import tempfile
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -339,34 +340,55 @@ def _fold(branch: Branch, point: int) -> SpecialPoint:
 
 
 def _start(ft: FoldTracer, branch: Branch, fold: SpecialPoint, value2: float) -> FoldPoint | str:
-    """The fold re-solved at the branch's second parameter: a steady state at the branch point
-    nearest the fold (from uniform rotation at its mean speed), then Newton's method on the fold
-    system at fixed u2 from there; a message when it fails."""
+    """The fold re-solved at the branch's second parameter, by Newton's method on the fold system
+    at fixed u2 from the branch point nearest the fold: its steady state from uniform rotation
+    at its mean speed or, when that lands elsewhere, its orbit by tracing the branch again up to
+    it (:func:`_retraced`). A message when both fail."""
     if not branch.points:
         return "the branch has no points"
     values = np.array([p["value"] for p in branch.points])
     speeds = np.array([p["mean_speed"] for p in branch.points])
     span_v, span_s = max(np.ptp(values), 1e-300), max(np.ptp(speeds), 1e-300)
-    near = branch.points[int(np.argmin(((values - fold.value) / span_v) ** 2 + ((speeds - fold.mean_speed) / span_s) ** 2))]
-    steady, tracer = ft.steady, ft.tracer
+    index = int(np.argmin(((values - fold.value) / span_v) ** 2 + ((speeds - fold.mean_speed) / span_s) ** 2))
+    near = branch.points[index]
+    steady, tracer, colloc = ft.steady, ft.tracer, ft.steady.colloc
     u1 = (near["value"] - tracer.start) / tracer.lam_scale
-    colloc = steady.colloc
     state = periodic.uniform_rotation(ft.model, tracer.parameters(u1), near["mean_speed"])
     guess = WarmStart(mesh=steady.kink_mesh.mesh(None), degree=colloc.degree,
                       node_values=np.broadcast_to(state, (colloc.intervals, colloc.degree + 1, colloc.ny)).copy())
     orbit = periodic.steady_state(ft.model, parameters={ft.key: near["value"]}, guess=guess, on_failure="ignore")
-    where = f"{ft.key} = {near['value']:.6g}, {near['mean_speed']:.6g} rad/s"
     if not orbit.converged or abs(orbit.mean_speed / near["mean_speed"] - 1.0) > START_SPEED_MATCH:
+        orbit = _retraced(ft, branch, index)
+    where = f"{ft.key} = {near['value']:.6g}, {near['mean_speed']:.6g} rad/s"
+    if orbit is None:
         return f"the branch point nearest the fold ({where}) could not be re-solved"
     pt = tracer.point_from_orbit(orbit, u1)
     u = np.array([u1, ft.u2(value2)])
     ny = colloc.ny
     b, c = ft.refine_borders(pt.w, u, pt.mesh, np.full(ny, ny ** -0.5), np.full(ny, ny ** -0.5))
-    start = FoldPoint(w=pt.w, u=u, mesh=pt.mesh, b=b, c=c, colloc=colloc)
-    first = ft.at_value2(start, u[1])
+    first = ft.at_value2(FoldPoint(w=pt.w, u=u, mesh=pt.mesh, b=b, c=c, colloc=colloc), u[1])
     if first is None:
         return f"the fold system did not converge from the branch point nearest the fold ({where})"
     return first
+
+
+def _retraced(ft: FoldTracer, branch: Branch, index: int) -> WarmStart | None:
+    """The polynomials of the branch's point ``index``, by running its continuation again up to
+    that point (the checkpoint holds the last point); None when the new run does not reach the
+    same point (a branch run with other step options)."""
+    from .continuation import continuation
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "branch.json"
+        again = continuation(ft.model, branch.parameter, branch.start, branch.stop, max_points=index + 1, locate=False,
+                             checkpoint=path, progress=False, on_failure="ignore")
+        want = branch.points[index]
+        if len(again.points) != index + 1 or not math.isclose(again.points[-1]["value"], want["value"], rel_tol=1e-6) \
+                or not math.isclose(again.points[-1]["mean_speed"], want["mean_speed"], rel_tol=1e-6):
+            return None
+        with np.load(state_path(path)) as z:
+            last = 1 if "w1" in z.files else 0
+            return WarmStart(mesh=z[f"mesh{last}"], node_values=z[f"nodes{last}"], degree=ft.steady.colloc.degree)
 
 
 def _record(curve: FoldCurve, ft: FoldTracer, point: FoldPoint) -> None:
