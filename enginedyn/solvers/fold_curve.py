@@ -131,7 +131,7 @@ class FoldTracer:
         steady, scheme = self.steady, self.steady.colloc.scheme
         floor = 100 * steady.residual_floor
         iterations, n = 0, steady.colloc.n_unknowns
-        passes = periodic.MESH_PASSES if self.model.kind == "flexible" else 1
+        passes = 3 * periodic.MESH_PASSES if self.model.kind == "flexible" else 1
         for k in range(passes):
             frame = self.frame(mesh, b, c, pred_w, pred_u, t_w, t_u)
             result = self.system.correct(np.concatenate([start_w, start_u]), frame, floor)

@@ -3,7 +3,8 @@
 The fold of the soft-coupling branch in p_eff (5.136 bar on 32 intervals) continued in the
 shaft stiffness k0: points at fixed k0 against folds located by one-parameter sweeps at that
 k0; every point's Floquet multipliers against +1; the AD gradient of the fold test function
-against central differences; the command line's files, --resume and its exit codes.
+against central differences; the cusp in the shaft damping against one-parameter sweeps either
+side of it; the command line's files, --resume and its exit codes.
 """
 
 from __future__ import annotations
@@ -15,13 +16,15 @@ import numpy as np
 import pytest
 
 from enginedyn import InputError, build_model, continuation, continue_special_point, load_config
-from enginedyn.results import Branch, FoldCurve
+from enginedyn.cli import main
+from enginedyn.results import FoldCurve
 from enginedyn.solvers import fold_curve
 from tests.cli_helpers import one_line, run_cli
 
 from .test_continuation import BAR, P_EFF, SOFT
 
 K0 = "crankshaft.output_stiffness"
+ZETA = "crankshaft.output_damping_ratio"
 OVERRIDES = {"solver.intervals": 32}
 K0_STOP = 560.0
 
@@ -77,6 +80,27 @@ def test_every_point_has_a_floquet_multiplier_at_one(curve):
     assert all(p["stable"] for p in curve.points)  # the upper branch's fold: the other multipliers inside
 
 
+def test_cusp_where_two_folds_meet_and_vanish(model, branch):
+    # the fold rises with the damping until, near 0.115, it meets the S-curve's other fold
+    curve = continue_special_point(model, branch, 1, ZETA, 0.01, 0.3, max_points=34, progress=False)
+    assert [s.type for s in curve.special_points] == ["cusp"]
+    cusp = curve.special_points[0]
+    assert 0.1 < cusp.value2 < 0.13
+    values2 = np.array([p["value2"] for p in curve.points])
+    k = int(np.argmax(values2))
+    assert cusp.value2 >= values2[k] and 3 < k < len(values2) - 3
+    # the normal form's quadratic coefficient changes sign across the cusp
+    quadratic = np.array([p["quadratic_coefficient"] for p in curve.points])
+    assert np.all(quadratic[:k - 1] > 0) and np.all(quadratic[k + 2:] < 0)
+    # independent one-parameter sweeps: two folds just below the cusp's damping, bracketing its
+    # p_eff, and none just above
+    below = continuation(model, P_EFF, 6 * BAR, 5 * BAR, parameters={ZETA: cusp.value2 - 0.005}, progress=False)
+    folds = sorted(s.value for s in below.special_points if s.type == "fold")
+    assert len(folds) == 2 and folds[0] < cusp.value < folds[1] and folds[1] - folds[0] < 0.02 * BAR
+    above = continuation(model, P_EFF, 6 * BAR, 5 * BAR, parameters={ZETA: cusp.value2 + 0.005}, progress=False)
+    assert above.special_points == [] and above.end == "reached stop"
+
+
 def test_fold_gradient_by_ad_matches_central_differences(model, branch):
     ft = fold_curve.FoldTracer(model, P_EFF, branch.start, branch.stop, K0, 500.0, K0_STOP)
     start = fold_curve._start(ft, branch, branch.special_points[0], 500.0)
@@ -103,7 +127,7 @@ def test_bad_arguments_are_input_errors(model, branch):
         continue_special_point(model, branch, 1, P_EFF, 5 * BAR, 6 * BAR)
 
 
-def test_cli_files_resume_and_exit_codes(branch, curve, tmp_path):
+def test_cli_files_resume_and_exit_codes(branch, curve, tmp_path, capsys):
     saved = tmp_path / "branch.json"
     branch.save(saved)
     out = tmp_path / "curve.json"
@@ -127,23 +151,21 @@ def test_cli_files_resume_and_exit_codes(branch, curve, tmp_path):
         assert got["value"] == pytest.approx(want["value"], rel=1e-9)
         assert got["value2"] == pytest.approx(want["value2"], rel=1e-9)
 
-    for argv, text in (([*common[:7], "5", *common[8:]], "--point 5"),
-                       ([*common[:9], "no.such.key", *common[10:]], "--param2 no.such.key"),
-                       ([*common[:5], str(tmp_path / "missing.json"), *common[6:]], "--from-branch: no such file")):
-        bad = run_cli(argv)
-        assert bad.returncode == 2
-        one_line(bad.stderr, text)
+    # bad input, in this process (the console script's main)
     data = json.loads(saved.read_text())
     data["special_points"][0]["type"] = "stall"
     (tmp_path / "stall.json").write_text(json.dumps(data))
-    bad = run_cli([*common[:5], str(tmp_path / "stall.json"), *common[6:]])
-    assert bad.returncode == 2
-    one_line(bad.stderr, "not a fold")
-    for p in data["points"]:  # the fold's neighbours at a speed no steady state near them has
-        p["mean_speed"] *= 0.5
-    data["special_points"][0] |= {"type": "fold", "mean_speed": data["special_points"][0]["mean_speed"] * 0.5}
+    for argv, text in (([*common[:7], "5", *common[8:]], "--point 5"),
+                       ([*common[:9], "no.such.key", *common[10:]], "--param2 no.such.key"),
+                       ([*common[:5], str(tmp_path / "missing.json"), *common[6:]], "--from-branch: no such file"),
+                       ([*common[:5], str(tmp_path / "stall.json"), *common[6:]], "not a fold")):
+        assert main(argv) == 2
+        one_line(capsys.readouterr().err, text)
+    # a fold at the branch's first point, at a speed no steady state there has
+    first_point = data["points"][0] | {"mean_speed": 0.5 * data["points"][0]["mean_speed"]}
+    data |= {"points": [first_point], "special_points": [
+        {"type": "fold", "value": first_point["value"], "mean_speed": first_point["mean_speed"]}]}
     (tmp_path / "off.json").write_text(json.dumps(data))
-    failed = run_cli([*common[:5], str(tmp_path / "off.json"), *common[6:], "--json", str(tmp_path / "f.json")])
-    assert failed.returncode == 3
-    one_line(failed.stderr, "could not be re-solved")
+    assert main([*common[:5], str(tmp_path / "off.json"), *common[6:], "--json", str(tmp_path / "f.json")]) == 3
+    one_line(capsys.readouterr().err, "could not be re-solved")
     assert json.loads((tmp_path / "f.json").read_text())["points"] == []
