@@ -37,6 +37,10 @@ from .periodic import MeshSolution
 from .special_points import locate_turn
 
 START_SPEED_MATCH = 0.02  # relative: the re-solved start must have the branch point's mean speed
+# solves per point (flexible): the mesh is moved onto the kinks until they settle. Near a cusp
+# each pass only halves the kinks' move, and a point on an unsettled mesh is off the curve of the
+# settled ones by 4e-4 in scaled u2 (soft coupling, damping ratio 0.115)
+MESH_PASSES = 12
 
 
 @dataclass
@@ -125,13 +129,14 @@ class FoldTracer:
 
     def correct(self, start_w, start_u, pred_w, pred_u, t_w, t_u, mesh, b, c) -> tuple[FoldPoint, int] | None:
         """Solve the fold system from (start_w, start_u) on ``mesh``, then (flexible) on the mesh
-        through the new kinks, each time from the last solution moved onto it; the point (its
+        through the new kinks until they settle (at most ``MESH_PASSES`` solves), each time from
+        the last solution moved onto it; the point (its
         borders updated) and the Newton iterations of the first solve (the correction; the step
         control follows them)."""
         steady, scheme = self.steady, self.steady.colloc.scheme
         floor = 100 * steady.residual_floor
         iterations, n = 0, steady.colloc.n_unknowns
-        passes = 3 * periodic.MESH_PASSES if self.model.kind == "flexible" else 1
+        passes = MESH_PASSES if self.model.kind == "flexible" else 1
         for k in range(passes):
             frame = self.frame(mesh, b, c, pred_w, pred_u, t_w, t_u)
             result = self.system.correct(np.concatenate([start_w, start_u]), frame, floor)
@@ -145,13 +150,15 @@ class FoldTracer:
             y_nodes = steady.node_values(w, p_nlp)
             if not bool(np.all(y_nodes[:, -1] > 0)):
                 return None
-            b, c = self.borders(ev)
             new_mesh = steady.moved_mesh(y_nodes.ravel(), mesh) if k < passes - 1 else None
             if new_mesh is None:
                 break
             start_w, start_u = resampled(scheme, w, mesh, new_mesh), u
             pred_w, t_w = (resampled(scheme, x, mesh, new_mesh) for x in (pred_w, t_w))
             mesh = new_mesh
+        if ev.psi is None:  # psi (the new border b) and the quadratic coefficient at the point
+            ev = self.system.evaluate(z, frame)
+        b, c = self.borders(ev)
         sol = MeshSolution(w=w, p_nlp=p_nlp, y_nodes=y_nodes.ravel(), residual=float(np.max(np.abs(ev.residual))),
                            converged=True, status="Newton converged", iterations=iterations, period=ev.system.period,
                            blocks=(ev.system.j_res, ev.system.j_end))

@@ -133,8 +133,9 @@ class FoldSystem:
         return self._call("newton", self.newton, jacobian, rhs)[0]
 
     def correct(self, z: np.ndarray, frame: Frame, floor: float):
-        """Newton's method from z on ``frame``'s mesh: (z, the evaluation at z, iterations), or
-        None when it does not converge to max |residual| <= ``floor``. The Jacobian is kept while
+        """Newton's method from z on ``frame``'s mesh: (z, the evaluation at z (with psi and the
+        Jacobian only if its last iteration refreshed them), iterations), or None when it does
+        not converge to max |residual| <= ``floor``. The Jacobian is kept while
         the residual falls at least tenfold per iteration (chord steps)."""
         ev = self.evaluate(z, frame)
         jac = ev.jacobian
@@ -143,8 +144,6 @@ class FoldSystem:
             if not math.isfinite(residual):
                 return None
             if residual <= floor:
-                if ev.jacobian is None:
-                    ev = self.evaluate(z, frame)  # the quadratic coefficient at z
                 return z, ev, iteration
             if iteration == NEWTON_MAX_ITER:
                 return None
