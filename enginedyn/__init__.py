@@ -5,8 +5,9 @@ Public API::
     config = enginedyn.load_config("configs/four_cylinder_rigid.yaml", {"operating_point.mean_effective_pressure": "6 bar"})
     model = enginedyn.build_model(config)
     orbit = enginedyn.steady_state(config)          # periodic steady state, Floquet multipliers
-    branch = enginedyn.continuation(config, "operating_point.mean_effective_pressure", 8e5, 4e5)  # folds ...
-    curve = enginedyn.continue_special_point(config, branch, 1, "crankshaft.output_stiffness", 500.0, 800.0)
+    soft = enginedyn.load_config("configs/single_cylinder_soft_coupling.yaml")
+    branch = enginedyn.continuation(soft, "operating_point.mean_effective_pressure", 6e5, 4e5)  # fold at 5.136 bar
+    curve = enginedyn.continue_special_point(soft, branch, 1, "crankshaft.output_stiffness", 500.0, 1500.0)  # its fold curve
     result = enginedyn.simulate(config, duration=5.0)
     sens = enginedyn.sensitivity(config)              # d(outputs)/d(every parameter) by AD
     chain = enginedyn.modes(config)                 # natural frequencies of the flexible chain

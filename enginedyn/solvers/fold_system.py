@@ -63,7 +63,8 @@ class Frame:
 class FoldEvaluation:
     """The fold system at one z: residual [G; g; arclength], the collocation system, the bordered
     solutions ``v`` (right, c^T v = 1) and, when the Jacobian is asked for, ``psi`` (left,
-    b^T psi = 1), the Jacobian's nonzeros, the gradient of g and the quadratic coefficient psi^T G_ww[v, v] / (|psi| |v|^2)."""
+    b^T psi = 1), the Jacobian's nonzeros, the gradient of g and the quadratic coefficient
+    psi^T G_ww[v, v] / (|psi| |v|^2)."""
 
     residual: np.ndarray
     system: SystemEvaluation
@@ -97,7 +98,8 @@ class FoldSystem:
         return calls[name](*args)
 
     def evaluate(self, z: np.ndarray, frame: Frame, with_jacobian: bool = True) -> FoldEvaluation:
-        """The fold system at z (with the Jacobian's nonzeros on ``pattern`` if asked)."""
+        """The fold system at z; with ``with_jacobian`` also psi, the gradient of g and the
+        Jacobian's nonzeros (on the pattern of [G_w G_u; g_z; arclength row] built here)."""
         colloc = self.steady.colloc
         n = colloc.n_unknowns
         w, u = z[:n], z[n:]
@@ -122,10 +124,10 @@ class FoldSystem:
                                    frame.scale, frame.offset, v, psi[:n_col])
             g_w, g_u = -h_yb, -h_p * lam
             evaluation.g_z = np.concatenate([g_w, g_u])
-            g_u1, g_u2 = system.parameter_derivative(np.array([lam[0], 0.0])), system.parameter_derivative(np.array([0.0, lam[1]]))
+            big_g_u1, big_g_u2 = (system.parameter_derivative(d) for d in (np.array([lam[0], 0.0]), np.array([0.0, lam[1]])))
             evaluation.jacobian = np.concatenate([
-                entries, g_u1, [g_u[0], frame.t_u[0]], g_u2, [g_u[1], frame.t_u[1]], g_w, frame.t_w[track] / track.size,
-            ])[self.j_perm]
+                entries, big_g_u1, [g_u[0], frame.t_u[0]], big_g_u2, [g_u[1], frame.t_u[1]], g_w,
+                frame.t_w[track] / track.size])[self.j_perm]
             evaluation.quadratic = float(h_yb @ v) / (float(np.linalg.norm(psi)) * float(v @ v))
         return evaluation
 
@@ -201,6 +203,5 @@ def _build(steady: SteadySolver, columns: tuple[int, int]) -> FoldSystem:
                                                              ca.solve(matrix.T, unit, "csparse")])
     nz, rhs = ca.MX.sym("nonzeros", j_pattern.nnz()), ca.MX.sym("rhs", n + 2)
     newton = ca.Function("fold_newton", [nz, rhs], [ca.solve(ca.MX(j_pattern, nz), rhs, "csparse")])
-    return FoldSystem(steady=steady, columns=columns, track=track, bordered=bordered, bordered_both=bordered_both, newton=newton, m_perm=m_perm,
-                      j_perm=j_perm,
-                      b_rows=b_rows, c_cols=c_cols)
+    return FoldSystem(steady=steady, columns=columns, track=track, bordered=bordered, bordered_both=bordered_both,
+                      newton=newton, m_perm=m_perm, j_perm=j_perm, b_rows=b_rows, c_cols=c_cols)
