@@ -5,6 +5,9 @@ Public API::
     config = enginedyn.load_config("configs/four_cylinder_rigid.yaml", {"operating_point.mean_effective_pressure": "6 bar"})
     model = enginedyn.build_model(config)
     orbit = enginedyn.steady_state(config)          # periodic steady state, Floquet multipliers
+    soft = enginedyn.load_config("configs/single_cylinder_soft_coupling.yaml")
+    branch = enginedyn.continuation(soft, "operating_point.mean_effective_pressure", 6e5, 4e5)  # fold at 5.136 bar
+    curve = enginedyn.continue_special_point(soft, branch, 1, "crankshaft.output_stiffness", 500.0, 1500.0)  # its fold curve
     result = enginedyn.simulate(config, duration=5.0)
     sens = enginedyn.sensitivity(config)              # d(outputs)/d(every parameter) by AD
     chain = enginedyn.modes(config)                 # natural frequencies of the flexible chain
@@ -19,10 +22,11 @@ from .data import bundled_config, bundled_configs
 from .errors import ConfigError, ConvergenceError, ConvergenceWarning, InputError, ModelError, SolverError
 from .models import EngineModel, build_model, parameter_table
 from .models.linearized import LinearizedModel, linearize
-from .results import Branch, MisfireEstimate, ModalResult, PeriodicOrbit, Sensitivities, SimulationResult, SpecialPoint
+from .results import Branch, FoldCurve, MisfireEstimate, ModalResult, PeriodicOrbit, Sensitivities, SimulationResult, SpecialPoint
 from .io.traces import Trace, read_trace
 from .scale.engine_map import EngineMap, engine_map
 from .solvers.continuation import continuation
+from .solvers.fold_curve import continue_special_point
 from .solvers.identify import identify_misfire
 from .solvers.periodic import NoSteadyState, energy_balance_speed, steady_state
 from .solvers.sensitivity import sensitivity
@@ -35,6 +39,8 @@ __all__ = [
     "SpecialPoint",
     "Trace",
     "continuation",
+    "continue_special_point",
+    "FoldCurve",
     "decode",
     "Config",
     "ConfigError",
