@@ -45,10 +45,62 @@ _Loader.add_implicit_resolver(
 )
 
 
+#: A config is a few kilobytes: larger text, or a document whose aliases expand to more nodes than
+#: this (nested anchors, a "billion laughs" YAML bomb), is refused before any object is built.
+MAX_YAML_CHARS = 1_000_000
+MAX_YAML_NODES = 100_000
+
+
+def _expanded_nodes(root: yaml.Node) -> int:
+    """The number of nodes of the document with every alias expanded (each node counted once per
+    path to it), computed in one pass over the distinct nodes; a cycle (recursive alias) counts as
+    unbounded."""
+    sizes: dict[int, float] = {}
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        key = id(node)
+        children = _children(node)
+        if done:
+            sizes[key] = 1 + sum(sizes.get(id(c), math.inf) for c in children)
+            continue
+        if key in sizes:
+            continue
+        sizes[key] = math.inf  # on the current path: reached again before it is done, a cycle
+        stack.append((node, True))
+        stack.extend((c, False) for c in children if id(c) not in sizes)
+    return sizes[id(root)]
+
+
+def _children(node: yaml.Node) -> list[yaml.Node]:
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    if isinstance(node, yaml.MappingNode):
+        return [n for pair in node.value for n in pair]
+    return []
+
+
 def parse_yaml(text: str, source: str = "<string>") -> Any:
-    """Parse YAML text with the safe loader; errors become one-line ConfigErrors."""
+    """Parse YAML text with the safe loader; errors become one-line ConfigErrors.
+
+    Text longer than :data:`MAX_YAML_CHARS` characters, or with aliases that expand to more than
+    :data:`MAX_YAML_NODES` nodes, is refused before it is turned into Python objects.
+    """
+    if len(text) > MAX_YAML_CHARS:
+        raise ConfigError(f"{source}: {len(text)} characters; a config has at most {MAX_YAML_CHARS}")
+    loader = None
     try:
-        return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader derives from SafeLoader
+        loader = _Loader(text)
+        root = loader.get_single_node()
+        if root is None:
+            return None
+        nodes = _expanded_nodes(root)
+        if math.isinf(nodes):
+            raise ConfigError("an alias refers to its own anchor (a recursive structure); only plain values are allowed")
+        if nodes > MAX_YAML_NODES:
+            raise ConfigError(f"its aliases expand to {nodes:.3g} values (nested anchors); a config has at most "
+                              f"{MAX_YAML_NODES}")
+        return loader.construct_document(root)
     except ConfigError as exc:  # duplicate key, raised by _Loader.construct_mapping
         raise ConfigError(f"{source}: {exc}") from None
     except yaml.constructor.ConstructorError as exc:
@@ -60,6 +112,9 @@ def parse_yaml(text: str, source: str = "<string>") -> Any:
         raise ConfigError(f"{source}: not valid YAML{where}: {_first_line(problem)}") from None
     except ValueError as exc:  # e.g. an integer literal longer than Python's digit limit
         raise ConfigError(f"{source}: not valid YAML: {_first_line(exc)}") from None
+    finally:
+        if loader is not None:
+            loader.dispose()
 
 
 def _first_line(text: object) -> str:
@@ -70,11 +125,28 @@ def _first_line(text: object) -> str:
 # Number types with units
 
 
+#: The largest magnitude of a quantity of each unit: far beyond any engine, well within floating
+#: point (the model's products of lengths, masses and pressures stay finite).
+MAX_MAGNITUDE = {"m": 100.0, "m**2": 1e4, "kg": 1e7, "kg*m**2": 1e7, "kg/m**3": 1e5, "m/s**2": 1e4, "Pa": 1e9,
+                 "N*m": 1e9, "N*m/rad": 1e12, "N*m*s/rad": 1e9, "N*m*s**2/rad**2": 1e9, "dimensionless": 1e6}
+MAX_CYLINDERS = 32
+
+
+def _bounded_si(value: object, unit: str) -> float:
+    """``value`` in ``unit`` (see :func:`~enginedyn.units.to_si`), at most :data:`MAX_MAGNITUDE` in magnitude."""
+    number = to_si(value, unit)
+    limit = MAX_MAGNITUDE[unit]
+    if abs(number) > limit:
+        shown = "" if unit == "dimensionless" else f" {unit}"
+        raise ValueError(f"{number:.4g}{shown} is beyond any engine (magnitude at most {limit:g}{shown})")
+    return number
+
+
 def _quantity(unit: str, description: str, **bounds: float):
     """An SI float field that also accepts strings with units."""
     return Annotated[
         float,
-        BeforeValidator(lambda v: to_si(v, unit)),
+        BeforeValidator(lambda v: _bounded_si(v, unit)),
         Field(description=f"{description} [{unit}]", **bounds),
         WithJsonSchema(
             {
@@ -128,8 +200,11 @@ class Engine(_Section):
     def _check(self) -> "Engine":
         if (self.firing_order is None) == (self.firing_angles_deg is None):
             raise ValueError("give exactly one of firing_order or firing_angles_deg")
+        n = self.cylinders
+        if n > MAX_CYLINDERS:
+            key = "firing_order" if self.firing_order is not None else "firing_angles_deg"
+            raise ValueError(f"{key}: {n} cylinders; an engine has at most {MAX_CYLINDERS}")
         if self.firing_order is not None:
-            n = len(self.firing_order)
             if n == 0 or sorted(self.firing_order) != list(range(1, n + 1)):
                 raise ValueError(f"firing_order: {self.firing_order} is not a permutation of 1..{n}")
         else:
@@ -235,10 +310,10 @@ class OperatingPoint(_Section):
 class Solver(_Section):
     """Collocation mesh and IPOPT settings of every periodic solution (docs/steady_state.md); unset: the defaults."""
 
-    intervals: int | None = Field(None, ge=1, description="collocation intervals per 720 deg cycle; unset: 64")
+    intervals: int | None = Field(None, ge=1, le=4096, description="collocation intervals per 720 deg cycle; unset: 64")
     degree: int | None = Field(None, ge=1, le=9, description="collocation degree d; unset: 4")
     tolerance: float | None = Field(None, gt=0, description="IPOPT tolerance of the collocation system; unset: 1e-13")
-    max_iterations: int | None = Field(None, ge=1, description="IPOPT iteration limit; unset: 200")
+    max_iterations: int | None = Field(None, ge=1, le=100_000, description="IPOPT iteration limit; unset: 200")
 
 
 class Sensor(_Section):

@@ -21,3 +21,16 @@ def one_line(err: str, *expect: str) -> str:
     for text in expect:
         assert text in lines[0], f"{text!r} not in {lines[0]!r}"
     return lines[0]
+
+
+def run_main(argv: list[str]) -> tuple[int, str, str]:
+    """``enginedyn ARGV`` in this process (``enginedyn.cli.main``): ``(exit status, stdout, stderr)``."""
+    import contextlib
+    import io
+
+    from enginedyn.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(argv)
+    return code, out.getvalue(), err.getvalue()

@@ -14,6 +14,7 @@ ones of the autonomous system. They come from the collocation Jacobian by conden
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
@@ -566,7 +567,10 @@ def periodic_orbit(model: EngineModel, solver: SteadySolver, p: np.ndarray, mesh
 
 def speed_and_twist_extremes(model: EngineModel, scheme, values: np.ndarray) -> tuple[float, float, float]:
     """``(speed_min, speed_max, twist_max)`` of an orbit with node values ``values`` (K, d + 1, ny):
-    the load speed's extremes [rad/s] and ``max |theta_N - psi|`` [rad] (0 for the rigid model)."""
+    the load speed's extremes [rad/s] and ``max |theta_N - psi|`` [rad] (0 for the rigid model);
+    NaN for node values that are not all finite (a diverged solve)."""
+    if not np.all(np.isfinite(values)):
+        return math.nan, math.nan, math.nan
     if model.kind == "flexible":
         (speed_min, speed_max), (low, high) = orbits.extremes(scheme, values[:, :, -1], values[:, :, model.cylinders - 1])
         return speed_min, speed_max, max(abs(low), abs(high))
