@@ -19,7 +19,7 @@ from typing import Any
 from .config import Config
 from .errors import ConvergenceError, InputError, SolverError
 from .sensors import DEFAULT_TOOTH_ERROR_DEG
-from .io.files import write_text
+from .io.files import batch_lock, write_text
 from .results import Result
 
 TRACE_SUFFIXES = (".csv", ".mf4")
@@ -159,13 +159,21 @@ def identify_batch(config: Config, directory: str | Path, *, out: str | Path | N
     -------
     BatchReport
     """
-    from .scale.executor import Executor, check_scheduler, config_text
+    from .scale.executor import check_scheduler
 
     scheduler = check_scheduler(scheduler or ("none" if jobs == 1 else "local"), jobs)
     directory = Path(directory)
     out = Path(out) if out is not None else directory / "identified"
-    out.mkdir(parents=True, exist_ok=True)
     traces = find_traces(directory, out)
+    with batch_lock(out):
+        return _identify_all(config, traces, out, jobs, resume, tooth_error_deg, progress, scheduler)
+
+
+def _identify_all(config: Config, traces: list[Path], out: Path, jobs: int, resume: bool, tooth_error_deg: float,
+                  progress: bool | None, scheduler: str) -> BatchReport:
+    """The fits of :func:`identify_batch`, with the lock of ``out`` held."""
+    from .scale.executor import Executor, config_text
+
     rows: dict[str, dict] = {}
     todo = []
     for path in traces:

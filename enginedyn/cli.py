@@ -12,6 +12,7 @@ import math
 import os
 import re
 import sys
+import warnings
 from pathlib import Path
 from typing import Sequence
 
@@ -685,6 +686,11 @@ _COMMANDS = {"validate": _cmd_validate, "schema": _cmd_schema, "configs": _cmd_c
              "identify": _cmd_identify, "figures": _cmd_figures, "decode": _cmd_decode, "map": _cmd_map}
 
 
+def _warning_line(message, category, filename, lineno, file=None, line=None) -> None:
+    """A warning as one stderr line (no source line)."""
+    print(f"enginedyn: warning: {as_flags(str(message))}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``enginedyn`` console script; returns the exit status.
 
@@ -694,7 +700,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     os.environ.setdefault("MPLBACKEND", "Agg")
     try:
         args = build_parser().parse_args(argv)
-        return _COMMANDS[args.command](args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _warning_line
+            return _COMMANDS[args.command](args)
     except (ConfigError, InputError, ModelError) as exc:
         print(f"enginedyn: error: {as_flags(str(exc))}", file=sys.stderr)
         return EXIT_INPUT

@@ -15,7 +15,8 @@ from typing import Any, Self
 
 import numpy as np
 
-from .io.files import to_jsonable, write_csv, write_json, write_npz
+from .errors import InputError
+from .io.files import reading, to_jsonable, write_csv, write_json, write_npz
 
 
 def _float(value) -> float:
@@ -82,7 +83,8 @@ class Result:
             Of the class ``load`` is called on, equal to the result saved.
         """
         json_path = Path(json_path)
-        return cls._from_json(json.loads(json_path.read_text()), json_path.with_suffix(".npz"))
+        with reading(json_path, f"{cls.__name__} result"):
+            return cls._from_json(json.loads(json_path.read_text()), json_path.with_suffix(".npz"))
 
 
 @dataclass(frozen=True)
@@ -222,16 +224,17 @@ class SimulationResult:
         """
         path = Path(path)
         json_path = path / "summary.json" if path.is_dir() else path
-        info = json.loads(json_path.read_text())
-        histories = info.pop("histories", {})
-        if "states" not in histories:
-            raise ValueError(f"{json_path}: not a SimulationResult.save JSON (no states in its histories entry)")
-        npz = _sidecar(histories.get("npz"), json_path.parent / "histories.npz")
-        with np.load(npz, allow_pickle=False) as z:
-            states = {name: z[name] for name in histories["states"]}
-            outputs = {name: z[name] if name in z.files else states[name] for name in histories["outputs"]}
-            t = z["time_s"]
-        return cls(t=t, states=states, outputs=outputs, info=info, reference=histories["reference"])
+        with reading(json_path, "simulation result"):
+            info = json.loads(json_path.read_text())
+            histories = info.pop("histories", {})
+            if "states" not in histories:
+                raise InputError(f"{json_path}: not a SimulationResult.save JSON (no states in its histories entry)")
+            npz = _sidecar(histories.get("npz"), json_path.parent / "histories.npz")
+            with np.load(npz, allow_pickle=False) as z:
+                states = {name: z[name] for name in histories["states"]}
+                outputs = {name: z[name] if name in z.files else states[name] for name in histories["outputs"]}
+                t = z["time_s"]
+            return cls(t=t, states=states, outputs=outputs, info=info, reference=histories["reference"])
 
 
 def _trapezoid(y: np.ndarray, x: np.ndarray):

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from .files import to_jsonable, write_csv
+from .files import atomic_path, to_jsonable, write_csv
 
 REQUIRED = ("crank_angle_deg", "speed_rad_s")
 RPM_PER_RAD_S = 30 / math.pi
@@ -118,8 +118,10 @@ def write_trace(path: str | Path, columns: dict[str, np.ndarray], *, phase_known
         mdf.header.comment = "\n".join(meta)
     mdf.append([Signal(np.asarray(columns[name], dtype=float), time, name=name, unit=unit)
                 for name, unit in (("crank_angle_deg", "deg"), ("speed_rad_s", "rad/s"))])
-    written = Path(mdf.save(path.with_name(path.stem + ".tmp.mf4"), overwrite=True))  # asammdf keeps .mf4
-    written.replace(path)
+    with atomic_path(path) as tmp:  # a unique name: runs writing the same trace never share it
+        written = Path(mdf.save(tmp, overwrite=True))
+        if written != tmp:
+            written.replace(tmp)
     return path
 
 

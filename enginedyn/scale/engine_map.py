@@ -19,6 +19,7 @@ A list of points (no grid) is run in chunks of points, each warm-started from th
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -32,7 +33,7 @@ import numpy as np
 
 from ..config import Config
 from ..errors import InputError
-from ..io.files import atomic_write, to_jsonable, write_json
+from ..io.files import atomic_write, batch_lock, reading, to_jsonable, write_json
 from .executor import Executor, check_scheduler, config_text, worker_model
 from .grid import grid_points, parse_grid, read_points
 
@@ -149,15 +150,16 @@ class EngineMap:
         """
         path = Path(path)
         meta_path = path.with_suffix(".json")
-        meta = json.loads(meta_path.read_text())
-        table_path = Path(meta["table"]) if path.suffix == ".json" else path
-        if not table_path.exists():
-            table_path = meta_path.with_name(Path(meta["table"]).name)
-        return cls(table=read_table(table_path), keys=list(meta["keys"]), outputs=list(meta["outputs"]),
-                   axes={k: list(v) for k, v in meta.get("axes", {}).items()},
-                   special_points=list(meta.get("special_points_list", [])), config_name=meta.get("config", ""),
-                   wall_time=float(meta["wall_time_s"]) if meta.get("wall_time_s") is not None else float("nan"),
-                   kept=int(meta.get("kept_from_earlier_run", 0)))
+        with reading(path, "engine map"):
+            meta = json.loads(meta_path.read_text())
+            table_path = Path(meta["table"]) if path.suffix == ".json" else path
+            if not table_path.exists():
+                table_path = meta_path.with_name(Path(meta["table"]).name)
+            return cls(table=read_table(table_path), keys=list(meta["keys"]), outputs=list(meta["outputs"]),
+                       axes={k: list(v) for k, v in meta.get("axes", {}).items()},
+                       special_points=list(meta.get("special_points_list", [])), config_name=meta.get("config", ""),
+                       wall_time=float(meta["wall_time_s"]) if meta.get("wall_time_s") is not None else float("nan"),
+                       kept=int(meta.get("kept_from_earlier_run", 0)))
 
 
 def write_table(path: Path, table) -> Path:
@@ -710,38 +712,39 @@ def engine_map(
             keys, values = read_points(config, points)
     text = config_text(config)
     chunks = _chunks(text, keys, values, axes, outputs, fixed, follow, POINTS_PER_CHUNK)
-    results: dict[str, dict] = {}
     parts = parts_directory(out) if out is not None else None
-    kept = 0
-    if parts is not None:
-        manifest = _manifest(text, keys, values, outputs, fixed, follow)
-        kept_results = _prepare_parts(parts, manifest, resume, {name for name, _ in chunks})
-        results.update(kept_results)
-        kept = sum(len(set(r["point"] for r in res["rows"])) for res in kept_results.values())
-    todo = [(name, payload) for name, payload in chunks if name not in results]
-    payloads = dict(todo)
-
-    def on_result(name: str, result: dict) -> None:
-        results[name] = result
+    with batch_lock(parts) if parts is not None else contextlib.nullcontext():  # one run at a time writes there
+        results: dict[str, dict] = {}
+        kept = 0
         if parts is not None:
-            write_json(parts / f"{name}.json", result)
+            manifest = _manifest(text, keys, values, outputs, fixed, follow)
+            kept_results = _prepare_parts(parts, manifest, resume, {name for name, _ in chunks})
+            results.update(kept_results)
+            kept = sum(len(set(r["point"] for r in res["rows"])) for res in kept_results.values())
+        todo = [(name, payload) for name, payload in chunks if name not in results]
+        payloads = dict(todo)
 
-    def on_error(name: str, exc: BaseException) -> None:
-        payload = payloads[name]
-        message = f"{exc.__class__.__name__}: {exc}"
-        rows = [{"point": i, "row": payload["row"], **dict(zip(keys, v)), "state": 0, "states": 1,
-                 **_failed(message), **{o: None for o in outputs}, "solve_time_s": None}
-                for i, v in zip(payload["points"], payload["point_values"])]
-        results[name] = {"name": name, "rows": rows, "special_points": [], "wall_time_s": None}
-        # not written as a part: a resumed run tries the chunk again
+        def on_result(name: str, result: dict) -> None:
+            results[name] = result
+            if parts is not None:
+                write_json(parts / f"{name}.json", result)
 
-    with Executor(scheduler, jobs) as executor:
-        executor.run(run_chunk, todo, on_result, on_error, weights=[len(p["points"]) for _, p in todo],
-                     progress=progress, desc="map", unit="pt")
-    result = _assemble(results, chunks, keys, outputs, axes, config.name, time.perf_counter() - t0, kept)
-    if out is not None:
-        result.save(out)
-    return result
+        def on_error(name: str, exc: BaseException) -> None:
+            payload = payloads[name]
+            message = f"{exc.__class__.__name__}: {exc}"
+            rows = [{"point": i, "row": payload["row"], **dict(zip(keys, v)), "state": 0, "states": 1,
+                     **_failed(message), **{o: None for o in outputs}, "solve_time_s": None}
+                    for i, v in zip(payload["points"], payload["point_values"])]
+            results[name] = {"name": name, "rows": rows, "special_points": [], "wall_time_s": None}
+            # not written as a part: a resumed run tries the chunk again
+
+        with Executor(scheduler, jobs) as executor:
+            executor.run(run_chunk, todo, on_result, on_error, weights=[len(p["points"]) for _, p in todo],
+                         progress=progress, desc="map", unit="pt")
+        result = _assemble(results, chunks, keys, outputs, axes, config.name, time.perf_counter() - t0, kept)
+        if out is not None:
+            result.save(out)
+        return result
 
 
 def _select_outputs(outputs) -> list[str]:

@@ -231,7 +231,7 @@ def write_raw(path, columns: dict[str, np.ndarray]):
     """A raw recording to CSV (header row), or to MDF4 for ``.mf4`` (the first column as the time master), atomically."""
     from pathlib import Path
 
-    from ..io.files import write_csv
+    from ..io.files import atomic_path, write_csv
 
     path = Path(path)
     if path.suffix.lower() != ".mf4":
@@ -244,6 +244,8 @@ def write_raw(path, columns: dict[str, np.ndarray]):
     time = np.asarray(columns[names[0]], dtype=float)
     mdf = MDF(version="4.10")
     mdf.append([Signal(np.asarray(columns[n], dtype=float), time, name=n) for n in names[1:]])
-    written = Path(mdf.save(path.with_name(path.stem + ".tmp.mf4"), overwrite=True))
-    written.replace(path)
+    with atomic_path(path) as tmp:  # a unique name: runs writing the same recording never share it
+        written = Path(mdf.save(tmp, overwrite=True))
+        if written != tmp:
+            written.replace(tmp)
     return path

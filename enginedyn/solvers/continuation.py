@@ -81,7 +81,8 @@ def continuation(
         several steady states at ``start``; default: the cold start of ``steady_state``.
     checkpoint, resume
         Write the branch after every point to ``checkpoint`` (JSON + NPZ, atomic); with
-        ``resume`` continue from it instead of starting again.
+        ``resume`` continue from it instead of starting again (a checkpoint that cannot be read:
+        a warning and a fresh start; one of another sweep or engine: :class:`InputError`).
     progress
         Show a progress bar (default: when the output is a terminal).
     sensitivity_outputs, sensitivity_keys
@@ -128,8 +129,9 @@ def continuation(
     branch = Branch(parameter=param, start=float(start), stop=float(stop), config_name=model.config.name, model=model.kind)
     t0 = time.perf_counter()
     points: list[Point] = []
-    if resume and checkpoint is not None and Path(checkpoint).exists():
-        branch, points, control.step = load_checkpoint(checkpoint, tracer, control.step)
+    loaded = load_checkpoint(checkpoint, tracer, control.step) if resume and checkpoint and Path(checkpoint).exists() else None
+    if loaded is not None:
+        branch, points, control.step = loaded
     if not points:
         first = periodic.steady_state(model, parameters={param: start}, guess=guess, on_failure="ignore")
         if not first.converged:

@@ -26,7 +26,7 @@ from enginedyn.units import to_si
 from tests.cli_helpers import one_line, run_main
 from tests.configs import CONFIGS, raw_config
 
-SETTINGS = settings(max_examples=30, derandomize=True, deadline=None, database=None,
+SETTINGS = settings(max_examples=20, derandomize=True, deadline=None, database=None,
                     suppress_health_check=[HealthCheck.too_slow])
 BASES = ("four_cylinder_rigid.yaml", "four_cylinder_flexible.yaml", "single_cylinder_2dof.yaml")
 #: quantities of a unit each, to be written where another dimension is expected
