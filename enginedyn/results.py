@@ -283,6 +283,8 @@ class PeriodicOrbit(Result):
     orbit_y: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
     mesh: np.ndarray | None = field(default=None, repr=False)  # collocation mesh in the load angle [rad]
     node_values: np.ndarray | None = field(default=None, repr=False)  # (K, d + 1, ny) orbit states at the nodes
+    route: str = ""  # how the steady state was found: cold start, warm start, or the continuation that reached it
+    self_check: dict[str, Any] = field(default_factory=dict)  # the checks of docs/reliability.md, with their limits
 
     @property
     def mean_speed_rpm(self) -> float:
@@ -312,6 +314,8 @@ class PeriodicOrbit(Result):
             "model": self.model,
             "config": self.config_name,
             "parameters": self.parameters,
+            "route": self.route,
+            "self_check": self.self_check,
         }
 
     def to_dict(self) -> dict[str, Any]:
@@ -392,7 +396,7 @@ class PeriodicOrbit(Result):
             intervals=data.get("intervals", 0), degree=data.get("degree", 0), model=data.get("model", ""),
             config_name=data.get("config", ""), parameters=data.get("parameters", {}),
             waveforms=waveforms, orbit_state_names=names, orbit_s=orbit_s, orbit_y=orbit_y,
-            mesh=mesh, node_values=node_values,
+            mesh=mesh, node_values=node_values, route=data.get("route", ""), self_check=data.get("self_check", {}),
         )
 
 

@@ -63,3 +63,22 @@ class EnergyBalance:
     def balancing_constant(self, omega: float) -> float:
         """The constant load torque beta0 [N m] with which the balance holds at ``omega`` [rad/s]."""
         return self.drive - self.linear * omega - self.quadratic * omega * abs(omega)
+
+
+@dataclass(frozen=True)
+class CycleWork:
+    """The energy balance of one periodic cycle [J]: kinetic and spring energy return to their start,
+    so the indicated work equals the work taken by the load plus the energy the dampers dissipate.
+
+    At uniform rotation it reduces to Eq. 19 times 4 pi (:class:`EnergyBalance`); on an orbit
+    the fluctuation adds to the damper and load terms.
+    """
+
+    indicated: float  # integral of the gas torques over their throw angles, p_eff V_d sum_j (1 - m_j) exactly
+    load: float  # integral of M_R over the load angle
+    dissipated: float  # integral of the damper powers over time
+
+    @property
+    def closure(self) -> float:
+        """``(indicated - load - dissipated) / |indicated|``: zero on an exact periodic orbit."""
+        return (self.indicated - self.load - self.dissipated) / abs(self.indicated) if self.indicated else math.nan

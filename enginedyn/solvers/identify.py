@@ -314,6 +314,11 @@ def _linearized_start(nlp: _IdentifyNlp, x0: np.ndarray, q: np.ndarray, n: int) 
 # API
 
 
+#: A converged fit whose cycle-mean residuals exceed the noise between cycles by more than this
+#: factor (the square root of chi^2 per degree of freedom) is reported as not converged.
+MAX_NOISE_RATIO = 10.0
+
+
 def identify_misfire(
     config: Config | EngineModel,
     trace: Trace,
@@ -369,7 +374,9 @@ def identify_misfire(
     else:
         result = _fit_either_phase(model, trace, tooth_error_deg, noise_std, guess)
     if not result.converged:
-        return apply_failure_policy(result, on_failure, f"identify: IPOPT {result.status} after {result.iterations} iterations")
+        reason = result.status if result.status.startswith("self-check") else \
+            f"IPOPT {result.status} after {result.iterations} iterations"
+        return apply_failure_policy(result, on_failure, f"identify: {reason}")
     return result
 
 
@@ -460,12 +467,17 @@ def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: fl
     if theta[n] < 0:
         warnings.append(f"the fitted load torque is negative ({theta[n]:.3g} N m): the trace does not look like this "
                         "config's operating point (p_eff, load); check the config")
+    converged = bool(stats["success"])
+    status = str(stats["return_status"])
     if not provisional:  # the fit against the noise: chi^2 per degree of freedom ~ 1 if the model fits
         chi = math.sqrt(misfit / sigma**2 / max(data.start.size - nlp.n_theta, 1))
-        if chi > 2.0:
+        if converged and chi > MAX_NOISE_RATIO:  # self-check: no fit of this model explains the trace
+            converged = False
+            status = (f"self-check failed: the cycle-mean residuals are {chi:.3g}x what the noise between cycles "
+                      f"explains (at most {MAX_NOISE_RATIO:g}x): the model does not fit the trace")
+        elif chi > 2.0:
             warnings.append(f"the cycle-mean residuals are {chi:.1f}x what the noise between cycles explains: "
                             "the model does not fit the trace (tooth errors larger than assumed, or the wrong config?)")
-    converged = bool(stats["success"])
     result = MisfireEstimate(
         misfire=[float(v) for v in theta[:n]],
         misfire_ci95=misfire_ci,
@@ -475,7 +487,7 @@ def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: fl
         residual_rms=residual_rms,
         noise_std=float(sigma),
         converged=converged,
-        status=str(stats["return_status"]),
+        status=status,
         iterations=int(stats["iter_count"]),
         distinguishable=not wide,
         warnings=warnings,

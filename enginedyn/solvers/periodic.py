@@ -473,10 +473,32 @@ def steady_state(
             break
         mesh, rough, min_twist_scale = (mesh if new_mesh is None else new_mesh), False, 1e-4
     orbit = periodic_orbit(model, solver, p, mesh, sol, iterations, time.perf_counter() - t0)
+    route = "cold start" if guess is None else "warm start"
+    orbit = checked(model, solver, replace(orbit, route=route))
     if not orbit.converged:
-        return apply_failure_policy(orbit, on_failure, f"steady state not found: IPOPT {orbit.status} after {iterations} "
-                                    f"iterations (max residual {orbit.max_residual:.3g})")
+        return apply_failure_policy(orbit, on_failure, failure_message(orbit))
     return orbit
+
+
+def checked(model: EngineModel, solver: SteadySolver, orbit: PeriodicOrbit) -> PeriodicOrbit:
+    """``orbit`` with its self-check (:mod:`.selfcheck`) when it converged; one that fails it is
+    marked not converged, the reason in its status."""
+    if not orbit.converged:
+        return orbit
+    from .selfcheck import check_orbit
+
+    check = check_orbit(model, solver, orbit)
+    if check.passed:
+        return replace(orbit, self_check=check.summary())
+    return replace(orbit, converged=False, status=f"self-check failed: {check.reason}", self_check=check.summary())
+
+
+def failure_message(orbit: PeriodicOrbit) -> str:
+    """Why a steady solve failed, one line."""
+    if orbit.status.startswith("self-check failed"):
+        return f"steady state not confirmed: {orbit.status}"
+    return (f"steady state not found: IPOPT {orbit.status} after {orbit.iterations} iterations "
+            f"(max residual {orbit.max_residual:.3g})")
 
 
 def solve_on_mesh(solver: SteadySolver, p: np.ndarray, profile: Profile, mesh: np.ndarray,
