@@ -402,6 +402,7 @@ def steady_state(
     degree: int | None = None,
     tolerance: float | None = None,
     follow_kinks: bool = True,
+    fallback: bool = True,
     on_failure: str = "raise",
 ) -> PeriodicOrbit:
     """Periodic steady state over one engine cycle (720 deg).
@@ -423,6 +424,11 @@ def steady_state(
     follow_kinks
         Flexible model: move the mesh onto the kinks of the solution (re-solves, default). With
         ``False`` the boundaries stay on the nominal dead centres (for convergence studies).
+    fallback
+        When the cold start fails: reach the steady state by continuation from a nearby problem
+        (lower p_eff, more damping, the rigid model; :mod:`.fallback`), the route taken in
+        ``route``; when none does, a bounded march from the best iterate says why (in ``status``).
+        No effect with a ``guess``.
     on_failure
         When IPOPT does not converge: ``"raise"`` :class:`ConvergenceError` (with ``.result``),
         ``"warn"`` (a :class:`ConvergenceWarning`) or ``"ignore"``, then return the orbit marked
@@ -475,6 +481,9 @@ def steady_state(
     orbit = periodic_orbit(model, solver, p, mesh, sol, iterations, time.perf_counter() - t0)
     route = "cold start" if guess is None else "warm start"
     orbit = checked(model, solver, replace(orbit, route=route))
+    if not orbit.converged and guess is None and fallback:
+        orbit = _fall_back(model, p, orbit, dict(intervals=intervals, degree=degree, tolerance=tolerance,
+                                                 follow_kinks=follow_kinks), t0)
     if not orbit.converged:
         return apply_failure_policy(orbit, on_failure, failure_message(orbit))
     return orbit
@@ -499,6 +508,34 @@ def failure_message(orbit: PeriodicOrbit) -> str:
         return f"steady state not confirmed: {orbit.status}"
     return (f"steady state not found: IPOPT {orbit.status} after {orbit.iterations} iterations "
             f"(max residual {orbit.max_residual:.3g})")
+
+
+def _fall_back(model: EngineModel, p: np.ndarray, best: PeriodicOrbit, settings: dict, t0: float) -> PeriodicOrbit:
+    """The routes of :mod:`.fallback` after a failed cold start: the first orbit one reaches, with
+    the route in ``route``; else ``best`` with what a march from it does in ``status``."""
+    from . import fallback
+
+    base = dict(zip(model.parameter_names, p.tolist()))
+    # the steps are warm starts: a few iterations each, or a smaller step
+    stepping = replace(model, config=model.config.with_overrides({"solver.max_iterations": fallback.STEP_ITERATIONS}))
+
+    def solve(parameters, guess):
+        return steady_state(model if guess is None else stepping, guess=guess, parameters=parameters, fallback=False,
+                            on_failure="ignore", **settings)
+
+    iterations = best.iterations
+    for route in fallback.routes(model, p):
+        orbit, _ = fallback.follow(model, route, base, solve)
+        if orbit is not None:
+            return replace(orbit, route=route.name, solve_time=time.perf_counter() - t0)
+    outcome, sentence, history = fallback.march(model, p, best)
+    if outcome == "settles":
+        orbit = solve(base, history)
+        if orbit.converged:
+            return replace(orbit, route="march (CVODES) from the best iterate, then collocation",
+                           solve_time=time.perf_counter() - t0)
+    return replace(best, iterations=iterations, route=f"none: the march {outcome}",
+                   status=f"{best.status}; no fallback route converged; {sentence}", solve_time=time.perf_counter() - t0)
 
 
 def solve_on_mesh(solver: SteadySolver, p: np.ndarray, profile: Profile, mesh: np.ndarray,

@@ -348,17 +348,24 @@ def test_fine_meshes_converge_at_the_default_tolerance(intervals):
     assert orbit.mean_speed == pytest.approx(_shooting("2dof")["mean_speed"], rel=1e-10)  # measured 9e-13
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "KNOWN LIMITATION: a cold start on the 2-DOF config at p_eff = 6 bar, deep in its torsional "
-    "resonance (twist 0.05 rad), does not converge: all three cold starts (uniform rotation with "
-    "two twist scalings, a simulated transient) stall; the flexible four-cylinder at 6 bar and with "
-    "cylinder 1 misfiring now converge. Use a warm start (--from) or continuation"))
-def test_resonant_orbit_converges_with_the_defaults():
+def test_resonant_orbit_is_reached_by_the_fallback():
+    """The 2-DOF config at p_eff = 6 bar, deep in its torsional resonance (twist 0.067 rad): the
+    three cold starts stall; the rigid model of the engine, its shaft then softened from 1000
+    times the stiffness to the target's, reaches the orbit. A march of 30 cycles (CVODES) from
+    the orbit's state at 0 deg returns to it: the same speed and twist, 30 periods later."""
     model = _model("2dof")
-    reference = steady_state(model, tolerance=1e-12, parameters={P_EFF: 6e5})
-    assert reference.status == "Solve_Succeeded"
     orbit = steady_state(model, parameters={P_EFF: 6e5})
-    assert orbit.mean_speed == pytest.approx(reference.mean_speed, rel=1e-9)
+    assert orbit.converged and orbit.route.startswith("rigid model, then continuation in stiffness")
+    assert orbit.stable and orbit.twist_max > 0.05 and orbit.self_check["passed"]
+    assert orbit.parameters[P_EFF] == 6e5
+    x0 = _orbit_start(model, orbit)
+    cycles, per_cycle = 30, 400
+    march = simulate(model, cycles * orbit.period, x0=x0, parameters={P_EFF: 6e5}, dt=orbit.period / per_cycle,
+                     rtol=1e-11, atol=1e-11, progress=False)
+    end = {name: march.states[name][cycles * per_cycle] for name in model.state_names}
+    assert end["psi"] == pytest.approx(cycles * CYCLE, rel=2e-8)  # the period to the mesh accuracy (measured 4e-9)
+    assert end["omega_L"] == pytest.approx(x0[-1], rel=1e-7)
+    assert end["theta_1"] - end["psi"] == pytest.approx(x0[0], abs=1e-6 * orbit.twist_max)
 
 
 def _peak(values: np.ndarray) -> float:
