@@ -121,6 +121,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_json_plot(p, "write the result JSON here (waveforms beside it)",
                    "plot speed vs crank angle over 720 deg to this PNG/PDF/SVG")
     p.add_argument("--from", dest="from_result", metavar="RESULT", help="warm start from a previous steady result JSON")
+    p.add_argument("--no-fallback", action="store_true",
+                   help="when the cold start fails, report it (exit 3) without trying the continuation routes "
+                   "and the march of docs/reliability.md")
 
     p = sub.add_parser("sweep", help="branch of steady states by pseudo-arclength continuation")
     _add_common(p)
@@ -341,7 +344,7 @@ def _cmd_steady(args) -> int:
             raise InputError(f"--from {args.from_result}: not a steady-state result ({exc.__class__.__name__}: {exc})") from None
     code = EXIT_OK
     try:
-        orbit = steady_state(config, guess=guess)
+        orbit = steady_state(config, guess=guess, fallback=not args.no_fallback)
     except NoSteadyState as exc:
         print(f"enginedyn steady: {exc}", file=sys.stderr)
         summary = {"converged": False, "message": str(exc), "minimum_mean_effective_pressure": exc.minimum_p_eff}
