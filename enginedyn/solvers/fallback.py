@@ -100,8 +100,9 @@ def _rigid_guess(model, p: np.ndarray, stiff: dict[str, float]) -> WarmStart | N
     return WarmStart(mesh=np.asarray(orbit.mesh), node_values=values, degree=int(orbit.degree))
 
 
-def follow(model, route: Route, base: dict[str, float], solve) -> tuple[object | None, int]:
-    """The target's orbit reached along ``route`` (None if the route fails) and the solves spent.
+def follow(route: Route, base: dict[str, float], solve):
+    """The target's orbit reached along ``route`` (None if the route fails within
+    :data:`MAX_SOLVES` solves).
 
     ``solve(parameters, guess)`` is a steady solve without fallback at the parameters ``base``
     updated with ``parameters``.
@@ -110,7 +111,7 @@ def follow(model, route: Route, base: dict[str, float], solve) -> tuple[object |
     orbit = solve({**base, **route.start}, guess)
     solves = 1
     if not orbit.converged:
-        return None, solves
+        return None
     lam, step = 0.0, 0.25
     while lam < 1.0 and solves < MAX_SOLVES:
         trial = min(1.0, lam + step)
@@ -121,8 +122,8 @@ def follow(model, route: Route, base: dict[str, float], solve) -> tuple[object |
         else:
             step /= 2
             if step < MIN_STEP:
-                return None, solves
-    return (orbit if lam >= 1.0 else None), solves
+                return None
+    return orbit if lam >= 1.0 else None
 
 
 def march(model, p: np.ndarray, best) -> tuple[str, str, object | None]:

@@ -523,9 +523,8 @@ def _fall_back(model: EngineModel, p: np.ndarray, best: PeriodicOrbit, settings:
         return steady_state(model if guess is None else stepping, guess=guess, parameters=parameters, fallback=False,
                             on_failure="ignore", **settings)
 
-    iterations = best.iterations
     for route in fallback.routes(model, p):
-        orbit, _ = fallback.follow(model, route, base, solve)
+        orbit = fallback.follow(route, base, solve)
         if orbit is not None:
             return replace(orbit, route=route.name, solve_time=time.perf_counter() - t0)
     outcome, sentence, history = fallback.march(model, p, best)
@@ -534,7 +533,7 @@ def _fall_back(model: EngineModel, p: np.ndarray, best: PeriodicOrbit, settings:
         if orbit.converged:
             return replace(orbit, route="march (CVODES) from the best iterate, then collocation",
                            solve_time=time.perf_counter() - t0)
-    return replace(best, iterations=iterations, route=f"none: the march {outcome}",
+    return replace(best, route=f"none: the march {outcome}",
                    status=f"{best.status}; no fallback route converged; {sentence}", solve_time=time.perf_counter() - t0)
 
 
