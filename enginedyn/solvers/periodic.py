@@ -506,8 +506,9 @@ def failure_message(orbit: PeriodicOrbit) -> str:
     """Why a steady solve failed, one line."""
     if orbit.status.startswith("self-check failed"):
         return f"steady state not confirmed: {orbit.status}"
-    return (f"steady state not found: IPOPT {orbit.status} after {orbit.iterations} iterations "
-            f"(max residual {orbit.max_residual:.3g})")
+    ipopt, _, diagnosis = orbit.status.partition("; ")  # the fallback's diagnosis follows IPOPT's status
+    return (f"steady state not found: IPOPT {ipopt} after {orbit.iterations} iterations "
+            f"(max residual {orbit.max_residual:.3g}){'; ' + diagnosis if diagnosis else ''}")
 
 
 def _fall_back(model: EngineModel, p: np.ndarray, best: PeriodicOrbit, settings: dict, t0: float) -> PeriodicOrbit:
