@@ -12,6 +12,7 @@ import math
 import os
 import re
 import sys
+import warnings
 from pathlib import Path
 from typing import Sequence
 
@@ -148,6 +149,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_json_plot(p, "write the result JSON here (waveforms beside it)",
                    "plot speed vs crank angle over 720 deg to this PNG/PDF/SVG")
     p.add_argument("--from", dest="from_result", metavar="RESULT", help="warm start from a previous steady result JSON")
+    p.add_argument("--no-fallback", action="store_true",
+                   help="when the cold start fails, report it (exit 3) without trying the continuation routes "
+                   "and the march of docs/reliability.md")
 
     p = sub.add_parser("sweep", help="branch of steady states by pseudo-arclength continuation")
     _add_common(p)
@@ -387,7 +391,7 @@ def _cmd_steady(args) -> int:
             raise InputError(f"--from {args.from_result}: not a steady-state result ({exc.__class__.__name__}: {exc})") from None
     code = EXIT_OK
     try:
-        orbit = steady_state(config, guess=guess)
+        orbit = steady_state(config, guess=guess, fallback=not args.no_fallback)
     except NoSteadyState as exc:
         print(f"enginedyn steady: {exc}", file=sys.stderr)
         summary = {"converged": False, "message": str(exc), "minimum_mean_effective_pressure": exc.minimum_p_eff}
@@ -792,6 +796,11 @@ _COMMANDS = {"validate": _cmd_validate, "schema": _cmd_schema, "configs": _cmd_c
              "identify": _cmd_identify, "figures": _cmd_figures, "decode": _cmd_decode, "map": _cmd_map}
 
 
+def _warning_line(message, category, filename, lineno, file=None, line=None) -> None:
+    """A warning as one stderr line (no source line)."""
+    print(f"enginedyn: warning: {as_flags(str(message))}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``enginedyn`` console script; returns the exit status.
 
@@ -801,7 +810,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     os.environ.setdefault("MPLBACKEND", "Agg")
     try:
         args = build_parser().parse_args(argv)
-        return _COMMANDS[args.command](args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _warning_line
+            return _COMMANDS[args.command](args)
     except (ConfigError, InputError, ModelError) as exc:
         print(f"enginedyn: error: {as_flags(str(exc))}", file=sys.stderr)
         return EXIT_INPUT

@@ -15,7 +15,8 @@ from typing import Any, Self
 
 import numpy as np
 
-from .io.files import to_jsonable, write_csv, write_json, write_npz
+from .errors import InputError
+from .io.files import reading, to_jsonable, write_csv, write_json, write_npz
 
 
 def _float(value) -> float:
@@ -82,7 +83,8 @@ class Result:
             Of the class ``load`` is called on, equal to the result saved.
         """
         json_path = Path(json_path)
-        return cls._from_json(json.loads(json_path.read_text()), json_path.with_suffix(".npz"))
+        with reading(json_path, f"{cls.__name__} result"):
+            return cls._from_json(json.loads(json_path.read_text()), json_path.with_suffix(".npz"))
 
 
 @dataclass(frozen=True)
@@ -222,16 +224,17 @@ class SimulationResult:
         """
         path = Path(path)
         json_path = path / "summary.json" if path.is_dir() else path
-        info = json.loads(json_path.read_text())
-        histories = info.pop("histories", {})
-        if "states" not in histories:
-            raise ValueError(f"{json_path}: not a SimulationResult.save JSON (no states in its histories entry)")
-        npz = _sidecar(histories.get("npz"), json_path.parent / "histories.npz")
-        with np.load(npz, allow_pickle=False) as z:
-            states = {name: z[name] for name in histories["states"]}
-            outputs = {name: z[name] if name in z.files else states[name] for name in histories["outputs"]}
-            t = z["time_s"]
-        return cls(t=t, states=states, outputs=outputs, info=info, reference=histories["reference"])
+        with reading(json_path, "simulation result"):
+            info = json.loads(json_path.read_text())
+            histories = info.pop("histories", {})
+            if "states" not in histories:
+                raise InputError(f"{json_path}: not a SimulationResult.save JSON (no states in its histories entry)")
+            npz = _sidecar(histories.get("npz"), json_path.parent / "histories.npz")
+            with np.load(npz, allow_pickle=False) as z:
+                states = {name: z[name] for name in histories["states"]}
+                outputs = {name: z[name] if name in z.files else states[name] for name in histories["outputs"]}
+                t = z["time_s"]
+            return cls(t=t, states=states, outputs=outputs, info=info, reference=histories["reference"])
 
 
 def _trapezoid(y: np.ndarray, x: np.ndarray):
@@ -280,6 +283,8 @@ class PeriodicOrbit(Result):
     orbit_y: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)), repr=False)
     mesh: np.ndarray | None = field(default=None, repr=False)  # collocation mesh in the load angle [rad]
     node_values: np.ndarray | None = field(default=None, repr=False)  # (K, d + 1, ny) orbit states at the nodes
+    route: str = ""  # how the steady state was found: cold start, warm start, or the continuation that reached it
+    self_check: dict[str, Any] = field(default_factory=dict)  # the checks of docs/reliability.md, with their limits
 
     @property
     def mean_speed_rpm(self) -> float:
@@ -309,6 +314,8 @@ class PeriodicOrbit(Result):
             "model": self.model,
             "config": self.config_name,
             "parameters": self.parameters,
+            "route": self.route,
+            "self_check": self.self_check,
         }
 
     def to_dict(self) -> dict[str, Any]:
@@ -389,7 +396,7 @@ class PeriodicOrbit(Result):
             intervals=data.get("intervals", 0), degree=data.get("degree", 0), model=data.get("model", ""),
             config_name=data.get("config", ""), parameters=data.get("parameters", {}),
             waveforms=waveforms, orbit_state_names=names, orbit_s=orbit_s, orbit_y=orbit_y,
-            mesh=mesh, node_values=node_values,
+            mesh=mesh, node_values=node_values, route=data.get("route", ""), self_check=data.get("self_check", {}),
         )
 
 

@@ -14,6 +14,7 @@ ones of the autonomous system. They come from the collocation Jacobian by conden
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
@@ -407,6 +408,7 @@ def steady_state(
     degree: int | None = None,
     tolerance: float | None = None,
     follow_kinks: bool = True,
+    fallback: bool = True,
     on_failure: str = "raise",
 ) -> PeriodicOrbit:
     """Periodic steady state over one engine cycle (720 deg).
@@ -428,6 +430,11 @@ def steady_state(
     follow_kinks
         Flexible model: move the mesh onto the kinks of the solution (re-solves, default). With
         ``False`` the boundaries stay on the nominal dead centres (for convergence studies).
+    fallback
+        When the cold start fails: reach the steady state by continuation from a nearby problem
+        (lower p_eff, more damping, the rigid model; :mod:`.fallback`), the route taken in
+        ``route``; when none does, a bounded march from the best iterate says why (in ``status``).
+        No effect with a ``guess``.
     on_failure
         When IPOPT does not converge: ``"raise"`` :class:`ConvergenceError` (with ``.result``),
         ``"warn"`` (a :class:`ConvergenceWarning`) or ``"ignore"``, then return the orbit marked
@@ -478,10 +485,63 @@ def steady_state(
             break
         mesh, rough, min_twist_scale = (mesh if new_mesh is None else new_mesh), False, 1e-4
     orbit = periodic_orbit(model, solver, p, mesh, sol, iterations, time.perf_counter() - t0)
+    route = "cold start" if guess is None else "warm start"
+    orbit = checked(model, solver, replace(orbit, route=route))
+    if not orbit.converged and guess is None and fallback:
+        orbit = _fall_back(model, p, orbit, dict(intervals=intervals, degree=degree, tolerance=tolerance,
+                                                 follow_kinks=follow_kinks), t0)
     if not orbit.converged:
-        return apply_failure_policy(orbit, on_failure, f"steady state not found: IPOPT {orbit.status} after {iterations} "
-                                    f"iterations (max residual {orbit.max_residual:.3g})")
+        return apply_failure_policy(orbit, on_failure, failure_message(orbit))
     return orbit
+
+
+def checked(model: EngineModel, solver: SteadySolver, orbit: PeriodicOrbit) -> PeriodicOrbit:
+    """``orbit`` with its self-check (:mod:`.selfcheck`) when it converged; one that fails it is
+    marked not converged, the reason in its status."""
+    if not orbit.converged:
+        return orbit
+    from .selfcheck import check_orbit
+
+    check = check_orbit(model, solver, orbit)
+    if check.passed:
+        return replace(orbit, self_check=check.summary())
+    return replace(orbit, converged=False, status=f"self-check failed: {check.reason}", self_check=check.summary())
+
+
+def failure_message(orbit: PeriodicOrbit) -> str:
+    """Why a steady solve failed, one line."""
+    if orbit.status.startswith("self-check failed"):
+        return f"steady state not confirmed: {orbit.status}"
+    ipopt, _, diagnosis = orbit.status.partition("; ")  # the fallback's diagnosis follows IPOPT's status
+    return (f"steady state not found: IPOPT {ipopt} after {orbit.iterations} iterations "
+            f"(max residual {orbit.max_residual:.3g}){'; ' + diagnosis if diagnosis else ''}")
+
+
+def _fall_back(model: EngineModel, p: np.ndarray, best: PeriodicOrbit, settings: dict, t0: float) -> PeriodicOrbit:
+    """The routes of :mod:`.fallback` after a failed cold start: the first orbit one reaches, with
+    the route in ``route``; else ``best`` with what a march from it does in ``status``."""
+    from . import fallback
+
+    base = dict(zip(model.parameter_names, p.tolist()))
+    # the steps are warm starts: a few iterations each, or a smaller step
+    stepping = replace(model, config=model.config.with_overrides({"solver.max_iterations": fallback.STEP_ITERATIONS}))
+
+    def solve(parameters, guess):
+        return steady_state(model if guess is None else stepping, guess=guess, parameters=parameters, fallback=False,
+                            on_failure="ignore", **settings)
+
+    for route in fallback.routes(model, p):
+        orbit = fallback.follow(route, base, solve)
+        if orbit is not None:
+            return replace(orbit, route=route.name, solve_time=time.perf_counter() - t0)
+    outcome, sentence, history = fallback.march(model, p, best)
+    if outcome == "settles":
+        orbit = solve(base, history)
+        if orbit.converged:
+            return replace(orbit, route="march (CVODES) from the best iterate, then collocation",
+                           solve_time=time.perf_counter() - t0)
+    return replace(best, route=f"none: the march {outcome}",
+                   status=f"{best.status}; no fallback route converged; {sentence}", solve_time=time.perf_counter() - t0)
 
 
 def solve_on_mesh(solver: SteadySolver, p: np.ndarray, profile: Profile, mesh: np.ndarray,
@@ -572,7 +632,10 @@ def periodic_orbit(model: EngineModel, solver: SteadySolver, p: np.ndarray, mesh
 
 def speed_and_twist_extremes(model: EngineModel, scheme, values: np.ndarray) -> tuple[float, float, float]:
     """``(speed_min, speed_max, twist_max)`` of an orbit with node values ``values`` (K, d + 1, ny):
-    the load speed's extremes [rad/s] and ``max |theta_N - psi|`` [rad] (0 for the rigid model)."""
+    the load speed's extremes [rad/s] and ``max |theta_N - psi|`` [rad] (0 for the rigid model);
+    NaN for node values that are not all finite (a diverged solve)."""
+    if not np.all(np.isfinite(values)):
+        return math.nan, math.nan, math.nan
     if model.kind == "flexible":
         (speed_min, speed_max), (low, high) = orbits.extremes(scheme, values[:, :, -1], values[:, :, model.cylinders - 1])
         return speed_min, speed_max, max(abs(low), abs(high))
