@@ -191,7 +191,8 @@ def test_points_file(tmp_path, capsys, rigid):
 def test_coexisting_states_at_a_fold_get_one_row_each():
     """The soft coupling from 6 bar down: the upper branch folds at 5.14 bar and comes back along
     an unstable branch, so 6, 5.6 and 5.2 bar have two states each, the stable one first; 5 bar,
-    below the fold, is not on the branch."""
+    below the fold, is not on the branch: its state is the one the steady solve's fallback finds
+    there, held at the order-1 resonance (318.7 rad/s), far below the branch."""
     soft = load_config("single_cylinder_soft_coupling.yaml", FAST)
     result = engine_map(soft, {P_EFF: [6e5, 5.6e5, 5.2e5, 5.0e5]}, follow="always", scheduler="none", progress=False)
     table = result.table
@@ -205,7 +206,10 @@ def test_coexisting_states_at_a_fold_get_one_row_each():
     folds = [sp for sp in result.special_points if sp["type"] == "fold"]
     assert len(folds) == 1 and folds[0]["value"] == pytest.approx(5.1394e5, rel=1e-3)
     assert upper["mean_speed"].iloc[1] == pytest.approx(steady_state(soft, parameters={P_EFF: 5.6e5}).mean_speed, rel=1e-9)
-    assert table["status"].iloc[-1] == "failed" and table["message"].iloc[-1]
+    below = steady_state(soft, parameters={P_EFF: 5.0e5})
+    assert below.route.startswith("continuation in p_eff") and below.mean_speed < 400
+    assert table["status"].iloc[-1] == "ok"
+    assert table["mean_speed"].iloc[-1] == pytest.approx(below.mean_speed, rel=1e-9)
 
 
 def test_the_heat_map_is_drawn_and_written(serial, tmp_path):
