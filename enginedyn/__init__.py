@@ -9,6 +9,7 @@ Public API::
     sens = enginedyn.sensitivity(config)              # d(outputs)/d(every parameter) by AD
     chain = enginedyn.modes(config)                 # natural frequencies of the flexible chain
     estimate = enginedyn.identify_misfire(config, enginedyn.read_trace("trace.csv"))  # misfire levels
+    cycles = enginedyn.identify_cycles(config, enginedyn.read_trace("trace.csv"), fit=["load.flywheel_inertia"])  # per cycle
     decoded = enginedyn.decode("daq.csv", wheel="60-2")  # raw crank-sensor recording -> .trace, .diagnostics
     grid = enginedyn.engine_map(config, ["operating_point.mean_effective_pressure=2 bar:8 bar:7"], scheduler="local")
 """
@@ -19,11 +20,12 @@ from .data import bundled_config, bundled_configs
 from .errors import ConfigError, ConvergenceError, ConvergenceWarning, InputError, ModelError, SolverError
 from .models import EngineModel, build_model, parameter_table
 from .models.linearized import LinearizedModel, linearize
-from .results import Branch, MisfireEstimate, ModalResult, PeriodicOrbit, Sensitivities, SimulationResult, SpecialPoint
+from .results import Branch, CycleEstimate, MisfireEstimate, ModalResult, PeriodicOrbit, Sensitivities, SimulationResult, SpecialPoint
 from .io.traces import Trace, read_trace
 from .scale.engine_map import EngineMap, engine_map
 from .solvers.continuation import continuation
 from .solvers.identify import identify_misfire
+from .solvers.transient_fit import identify_cycles
 from .solvers.periodic import NoSteadyState, energy_balance_speed, steady_state
 from .solvers.sensitivity import sensitivity
 from .solvers.simulate import simulate
@@ -31,6 +33,7 @@ from .sensors.decode import decode
 
 __all__ = [
     "Branch",
+    "CycleEstimate",
     "ModalResult",
     "SpecialPoint",
     "Trace",
@@ -57,6 +60,7 @@ __all__ = [
     "energy_balance_speed",
     "engine_map",
     "EngineMap",
+    "identify_cycles",
     "identify_misfire",
     "json_schema",
     "linearize",

@@ -31,6 +31,7 @@ FLAGS |= {"wheel": "--wheel", "tdc_offset_deg": "--tdc-offset-deg", "cam_deg": "
           "time_channel": "--time-channel", "cam_channel": "--cam-channel", "edge": "--edge", "format": "--format",
           "sample_rate": "--sample-rate", "speed_kind": "--speed-kind", "max_repairs": "--max-repairs",
           "raw": "--raw", "history": "--duration"}  # decode and trace --raw
+FLAGS |= {"fit": "--fit"}  # identify --per-cycle
 
 
 def as_flags(message: str) -> str:
@@ -186,6 +187,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speed-kind", choices=("mean", "instantaneous"), default=None,
                    help="what the trace's speeds are: the mean since the previous row, or instantaneous samples "
                    "(default: as the trace declares, else mean)")
+    p.add_argument("--per-cycle", action="store_true",
+                   help="fit the transient motion over the whole trace: the indicated work of every cylinder in every "
+                   "cycle and the load torque (docs/identification.md)")
+    p.add_argument("--fit", action="append", default=[], metavar="KEY",
+                   help="--per-cycle: also estimate this numeric config key, e.g. load.flywheel_inertia (repeatable)")
     p.add_argument("--jobs", type=int, default=1, metavar="N", help="batch: worker processes (default 1)")
     p.add_argument("--scheduler", default=None, metavar="none|local|ADDRESS",
                    help="batch: where the fits run: none (this process), local (a Dask LocalCluster of --jobs "
@@ -589,6 +595,8 @@ def _cmd_identify(args) -> int:
 
     config = _load(args)
     if Path(args.trace).is_dir():
+        if args.per_cycle or args.fit:
+            raise InputError("--per-cycle and --fit: give one trace file, not a directory")
         return _identify_batch(config, args)
     if args.jobs != 1 or args.out or args.resume or args.scheduler:
         raise InputError("--jobs, --scheduler, --out and --resume are for a directory of traces")
@@ -601,6 +609,10 @@ def _cmd_identify(args) -> int:
 
     model = build_model(config)
     _check_location(config, model)
+    if args.per_cycle:
+        return _identify_cycles(model, trace, tooth_error_deg, args)
+    if args.fit:
+        raise InputError("--fit: needs --per-cycle")
     code = EXIT_OK
     try:
         result = identify_misfire(model, trace, tooth_error_deg=tooth_error_deg)
@@ -619,6 +631,34 @@ def _cmd_identify(args) -> int:
         plot_identification(result, path=args.plot)
     summary = result.summary()
     summary.pop("covariance")
+    sys.stdout.write(json.dumps(to_jsonable(summary), indent=2) + "\n")
+    return code
+
+
+def _identify_cycles(model, trace, tooth_error_deg: float, args) -> int:
+    """``identify --per-cycle``: the transient fit of one trace."""
+    from .io.files import to_jsonable
+    from .solvers.transient_fit import identify_cycles
+
+    code = EXIT_OK
+    try:
+        result = identify_cycles(model, trace, fit=args.fit, tooth_error_deg=tooth_error_deg)
+    except ConvergenceError as exc:
+        if exc.result is None:
+            raise
+        result, code = exc.result, EXIT_SOLVER
+        print(f"enginedyn identify: {exc}; the result is marked converged: false", file=sys.stderr)
+    for warning in result.warnings:
+        print(f"enginedyn identify: warning: {warning}", file=sys.stderr)
+    if args.json_out:
+        result.save(args.json_out)
+    if args.plot:
+        from .plotting import plot_cycles
+
+        plot_cycles(result, path=args.plot)
+    summary = result.summary()
+    summary["cycles"] = len(summary["cycles"])
+    summary["misfires"] = [{"cycle": c, "cylinder": j} for c, j in result.misfires()]
     sys.stdout.write(json.dumps(to_jsonable(summary), indent=2) + "\n")
     return code
 

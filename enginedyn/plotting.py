@@ -341,6 +341,48 @@ def plot_identification(result, *, ax: Axes | Sequence[Axes] | None = None, path
     return finish_figure(fig, path, created)
 
 
+def plot_cycles(result, *, ax: Axes | Sequence[Axes] | None = None, path: str | Path | None = None) -> Figure:
+    """Measured and fitted speed over time, and the misfire level of every cylinder in every cycle.
+
+    Parameters
+    ----------
+    result
+        A :class:`~enginedyn.results.CycleEstimate` (``identify --per-cycle``).
+    ax
+        Two Axes to draw into: the speeds [rad/s] against time, the map of the levels (cycles
+        across, cylinders up; a misfired cylinder, whose interval lies above 0.5, marked x).
+        Default: a new figure, laid out; given Axes leave the layout to the caller.
+    path
+        {path}
+    """
+    fig, (ax, levels_ax), created = _axes(ax, 2, nrows=2, ncols=1, figsize=(11, 6), gridspec_kw={"height_ratios": [3, 2]})
+    t = np.asarray(result.fit_time_s)
+    ax.plot(t, np.asarray(result.fit_measured), ".", ms=2, color="0.4", label="measured (mean over each tooth interval)")
+    ax.plot(t, np.asarray(result.fit_predicted), "-", lw=0.8, color="C0", label="fit, as the sensor shows it")
+    for c in result.cycles:
+        ax.axvline(c["start_time_s"], color="0.8", lw=0.5, zorder=0)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("speed [rad/s]")
+    ax.set_title(f"{result.config_name}: residual RMS {result.residual_rms:.3g} rad/s, load torque "
+                 f"{result.load_torque:.4g} N m", fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    m = result.levels()
+    index = [c["index"] for c in result.cycles]
+    image = levels_ax.imshow(m.T, origin="lower", aspect="auto", cmap="viridis", vmin=0.0, vmax=1.0,
+                             extent=(index[0] - 0.5, index[-1] + 0.5, 0.5, m.shape[1] + 0.5), interpolation="nearest")
+    for cycle, cylinder in result.misfires():
+        levels_ax.plot(cycle, cylinder, "x", color="red", ms=9, mew=2)
+    levels_ax.set_xlabel("cycle")
+    levels_ax.set_ylabel("cylinder")
+    levels_ax.set_yticks(np.arange(1, m.shape[1] + 1))
+    levels_ax.set_title(f"misfire level, 1 - imep / p_eff ({len(result.misfires())} misfired: x)", fontsize=9)
+    fig.colorbar(image, ax=levels_ax, label="misfire level")
+    if created:
+        fig.tight_layout()
+    return finish_figure(fig, path, created)
+
+
 def plot_map(result, output: str | None = None, *, x: str | None = None, y: str | None = None, state: int = 0,
              ax: Axes | None = None, path: str | Path | None = None) -> Figure:
     """Heat map of one output of an engine map over two grid axes, with the stability boundary.
@@ -410,6 +452,6 @@ def plot_map(result, output: str | None = None, *, x: str | None = None, y: str 
 
 
 for _plot in (plot_steady_state, plot_branch, plot_tornado, plot_campbell, plot_frequency_response,
-              plot_response_families, plot_identification):
+              plot_response_families, plot_identification, plot_cycles):
     _complete_doc(_plot)
 del _plot

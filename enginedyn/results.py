@@ -697,6 +697,88 @@ class MisfireEstimate(Result):
 
 
 @dataclass(frozen=True)
+class CycleEstimate(Result):
+    """Misfire cycle by cycle: the per-cycle transient fit of a speed trace (docs/identification.md).
+
+    ``cycles``: one entry per complete cycle (from cylinder 1's firing TDC): ``index`` (the
+    cycle's number, crank angle ``720 index`` deg), ``start_time_s`` (the trace's time of that
+    TDC) and per cylinder ``imep_pa`` [Pa], ``imep_ci95``, ``misfire`` (``1 - imep / p_eff``),
+    ``misfire_ci95`` (clipped to [0, 1]) and ``misfired`` (the level's interval lies above 0.5).
+    ``fitted``: ``{key: {"value", "ci95"}}`` (None where the data do not determine the key);
+    ``load_torque`` beta0 [N m]; ``p_eff`` [Pa] the reference of the levels; ``fit_*`` per trace
+    row after the first: its time [s], the measured speed, the fit as the sensor shows it and
+    the model's mean speed over the row's interval [rad/s].
+    """
+
+    cycles: list[dict]
+    fitted: dict[str, dict]
+    load_torque: float
+    load_torque_ci95: list[float]
+    residual_rms: float
+    noise_std: float
+    converged: bool
+    status: str
+    iterations: int
+    warnings: list[str]
+    config_name: str
+    source: str
+    p_eff: float
+    fit_time_s: np.ndarray
+    fit_measured: np.ndarray
+    fit_predicted: np.ndarray
+    fit_model: np.ndarray
+    solve_time: float = float("nan")
+
+    def levels(self) -> np.ndarray:
+        """The misfire levels, one row per cycle, one column per cylinder."""
+        return np.array([c["misfire"] for c in self.cycles], dtype=float)
+
+    def misfires(self) -> list[tuple[int, int]]:
+        """``(cycle index, cylinder number)`` of every misfired cylinder."""
+        return [(c["index"], j + 1) for c in self.cycles for j, flag in enumerate(c["misfired"]) if flag]
+
+    def summary(self) -> dict[str, Any]:
+        """The JSON result: ``cycles``, ``fitted``, ``load_torque``, ``residual_rms``, ``noise_std``,
+        ``converged``, ``warnings`` and the fit's status."""
+        names = ("converged", "cycles", "fitted", "load_torque", "load_torque_ci95", "p_eff", "residual_rms", "noise_std",
+                 "warnings", "status", "iterations")
+        return {**{name: getattr(self, name) for name in names}, "config": self.config_name, "trace": self.source,
+                "solve_time_s": self.solve_time}
+
+    def _fit(self) -> dict[str, np.ndarray]:
+        return {"time_s": self.fit_time_s, "measured": self.fit_measured, "predicted": self.fit_predicted,
+                "model": self.fit_model}
+
+    def to_pandas(self):
+        """The levels as a ``pandas.DataFrame``, one row per cycle and cylinder: ``cycle``, ``cylinder``,
+        ``start_time_s``, ``imep_pa``, ``misfire``, their interval bounds and ``misfired``."""
+        import pandas as pd
+
+        rows = [{"cycle": c["index"], "cylinder": j + 1, "start_time_s": c["start_time_s"], "imep_pa": c["imep_pa"][j],
+                 "imep_low": c["imep_ci95"][j][0], "imep_high": c["imep_ci95"][j][1], "misfire": c["misfire"][j],
+                 "misfire_low": c["misfire_ci95"][j][0], "misfire_high": c["misfire_ci95"][j][1],
+                 "misfired": c["misfired"][j]}
+                for c in self.cycles for j in range(len(c["misfire"]))]
+        return pd.DataFrame(rows)
+
+    def _arrays(self) -> dict[str, np.ndarray]:
+        return {f"fit_{k}": np.asarray(v) for k, v in self._fit().items()}
+
+    @classmethod
+    def _from_json(cls, data: dict[str, Any], npz: Path) -> "CycleEstimate":
+        with np.load(npz, allow_pickle=False) as z:
+            fit = {k: z[f"fit_{k}"] for k in ("time_s", "measured", "predicted", "model")}
+        return cls(
+            cycles=data["cycles"], fitted=data["fitted"], load_torque=_float(data["load_torque"]),
+            load_torque_ci95=data["load_torque_ci95"], residual_rms=_float(data["residual_rms"]),
+            noise_std=_float(data["noise_std"]), converged=bool(data["converged"]), status=data["status"],
+            iterations=data["iterations"], warnings=data["warnings"], config_name=data["config"], source=data["trace"],
+            p_eff=_float(data["p_eff"]), fit_time_s=fit["time_s"], fit_measured=fit["measured"],
+            fit_predicted=fit["predicted"], fit_model=fit["model"], solve_time=_float(data["solve_time_s"]),
+        )
+
+
+@dataclass(frozen=True)
 class ModalResult(Result):
     """Natural frequencies and mode shapes of a flexible engine's torsional chain (docs/modes.md).
 

@@ -1,0 +1,610 @@
+"""Misfire cycle by cycle: the transient motion over a whole trace fitted by least squares (docs/identification.md).
+
+The model's ODE in the flywheel angle (the orbit ODE of :mod:`.periodic`: ``dy/ds`` and
+``dt/ds = 1/omega``) is collocated at Gauss–Legendre points on a mesh over the trace's angle
+span, with a boundary on every edge of the trace, every dead centre of every throw and every
+cycle start; the state at the first edge is free (no periodicity). One NLP, solved by IPOPT with
+the Gauss–Newton Hessian ``J_r^T J_r`` of the whitened residuals:
+
+    min 1/2 sum_i w_i^2 (v_i - (dphi_i / T_i) (1 - (e_end - e_start) / dphi_i))^2 + 1/2 |e|^2 + priors
+    s.t. collocation and continuity equations G(w, p_k(m, beta0, keys)) = 0 on every interval k,
+
+where ``T_i`` is the time of trace interval ``i`` (the sum of the quadratures of its mesh
+intervals), ``e`` the tooth errors (as in :mod:`.identify`), and the parameters of interval ``k``
+carry the misfire level of the firing that each cylinder's expansion stroke there belongs to.
+A firing is cylinder ``j`` in cycle ``c``: its expansion stroke starts at the throw angle
+``4 pi c + phi_j`` (cycle ``c`` starts at cylinder 1's firing TDC, ``4 pi c``). Every firing
+whose expansion stroke overlaps the trace is an unknown; those of the complete cycles are
+reported. The load torque and the ``fit`` keys are constants of the whole trace. Weak priors
+(standard deviation 1000 in level units, 1000 times a key's scale) keep the information matrix
+invertible when the data do not determine something: such a key is reported as undetermined.
+
+The 95 % intervals come from the Gauss–Newton covariance, the corresponding block of the inverse
+of the KKT matrix ``[[J_r^T J_r, G^T], [G, 0]]`` (the node values and tooth errors eliminated).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+from ..config import Config
+from ..errors import InputError, apply_failure_policy, check_failure_policy
+from ..io.traces import Trace
+from ..models import EngineModel, build_model
+from ..physics.cycle import CYCLE
+from ..results import CycleEstimate
+from ..sensors.trace import DEFAULT_TOOTH_ERROR_DEG
+from . import periodic
+from .collocation import GaussLegendre, PeriodicCollocation, node_angles
+from .fit_keys import fit_keys
+from .identify import WIDE_INTERVAL, Z95, _parameter_map
+from .layout import VectorLayout
+
+DEFAULT_DEGREE = 3  # collocation degree: order 6 at the edges, on intervals of one tooth
+MAX_WIDTH = CYCLE / 64  # [rad] wider intervals (a wheel's gap, a coarse wheel) are split
+SAME_ANGLE = 1e-9  # [rad] boundaries closer than this are one
+LEVEL_PRIOR = 1e3  # prior standard deviation of a level around the config's [-]
+UNDETERMINED = 1.0  # a 95 % half-width above this times the value: the data do not determine the key
+MISFIRED = 0.5  # a level whose 95 % interval lies above this is a misfire
+DEFAULT_MAX_ITERATIONS = 100
+COVARIANCE_BLOCK = 256  # right-hand sides per solve with the KKT factors
+
+
+# ------------------------------------------------------------------------------------------
+# The mesh over the trace and the firings it covers
+
+
+@dataclass(frozen=True)
+class _Grid:
+    """Mesh over a trace's angle span and which level each cylinder uses on each interval."""
+
+    mesh: np.ndarray  # (K + 1,) flywheel angle [rad]
+    row_of: np.ndarray  # (K,) the trace interval (row i to row i + 1) each mesh interval lies in
+    firings: np.ndarray  # (n_f, 2) (cycle, cylinder from 0) of every fitted level
+    level_of: np.ndarray  # (K, N) the firing whose level cylinder j has on interval k; -1: the config's
+    cycles: np.ndarray  # the complete cycles
+
+
+def _grid(firing_angles: np.ndarray, angle: np.ndarray) -> _Grid:
+    """The mesh through the edges ``angle`` [rad], the dead centres and the cycle starts, and the firings."""
+    a0, a1 = float(angle[0]), float(angle[-1])
+    phi = np.mod(np.asarray(firing_angles, dtype=float), CYCLE)
+    turns = np.arange(math.floor(a0 / math.pi) - 1, math.ceil(a1 / math.pi) + 2) * math.pi
+    kinks = np.concatenate([(np.mod(phi, math.pi)[:, None] + turns[None, :]).ravel(),
+                            CYCLE * np.arange(math.ceil(a0 / CYCLE), math.floor(a1 / CYCLE) + 1)])
+    kinks = kinks[(kinks > a0 + SAME_ANGLE) & (kinks < a1 - SAME_ANGLE)]
+    points = np.sort(np.concatenate([angle, kinks]))
+    keep = np.concatenate([[True], np.diff(points) > SAME_ANGLE])
+    points = points[keep]
+    parts = np.ceil(np.diff(points) / MAX_WIDTH - 1e-9).astype(int)
+    start = np.repeat(points[:-1], parts)
+    step = np.repeat(np.diff(points) / parts, parts)
+    offset = np.arange(parts.sum()) - np.repeat(np.cumsum(parts) - parts, parts)
+    mesh = np.append(start + offset * step, a1)
+    mid = 0.5 * (mesh[:-1] + mesh[1:])
+    row_of = np.searchsorted(angle, mid) - 1
+    firings = []
+    for j, p in enumerate(phi):
+        for c in range(math.floor((a0 - p - math.pi) / CYCLE) - 1, math.ceil((a1 - p) / CYCLE) + 2):
+            begin = CYCLE * c + p  # the expansion stroke [begin, begin + pi]
+            if begin < a1 - SAME_ANGLE and begin + math.pi > a0 + SAME_ANGLE:
+                firings.append((c, j))
+    firings = np.array(sorted(firings), dtype=int).reshape(-1, 2)
+    index = {(int(c), int(j)): f for f, (c, j) in enumerate(firings)}
+    # cylinder j's cycle c owns its throw angles from pi before its firing TDC to 3 pi after it,
+    # so that its expansion stroke lies inside, however far a twist moves the mesh from the throw
+    owner = np.floor((mid[:, None] - phi[None, :] + math.pi) / CYCLE).astype(int)
+    level_of = np.array([[index.get((int(c), j), -1) for j, c in enumerate(row)] for row in owner], dtype=int)
+    cycles = np.arange(math.ceil(a0 / CYCLE - 1e-9), math.floor(a1 / CYCLE + 1e-9))
+    return _Grid(mesh=mesh, row_of=row_of, firings=firings, level_of=level_of, cycles=cycles)
+
+
+def _tooth_edges(angle_deg: np.ndarray) -> tuple[np.ndarray, int]:
+    """The index of every row's edge among the wheel's edges (angles modulo 360 deg) and their number."""
+    keys = np.round(np.mod(angle_deg, 360.0), 6)
+    keys[keys == 360.0] = 0.0
+    edges, index = np.unique(keys, return_inverse=True)
+    return index.ravel(), int(edges.size)
+
+
+# ------------------------------------------------------------------------------------------
+# The NLP
+
+
+@dataclass(frozen=True, eq=False)
+class _CycleNlp:
+    solver: ca.Function
+    jac_g: ca.Function  # (x, q) -> (g, dg/dx)
+    residuals: ca.Function  # (x, q) -> (r, dr/dx, fitted speeds as measured, model speeds, mesh interval times)
+    layout: VectorLayout  # of q: the measured speeds and their weights, the tooth-error level
+    n_w: int
+    n_f: int
+    n_g: int
+    n_e: int
+
+
+def _pattern(n_rows: int, n_cols: int, rows: np.ndarray, cols: np.ndarray) -> tuple[ca.Sparsity, list[int]]:
+    """The sparsity with entries at (rows, cols) and the permutation taking the entries to its nonzeros."""
+    perm = np.lexsort((rows, cols))
+    colind = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=n_cols))])
+    return ca.Sparsity(n_rows, n_cols, colind.tolist(), rows[perm].tolist()), perm.tolist()
+
+
+def _sparse(n_rows: int, n_cols: int, rows, cols, entries: ca.MX) -> ca.MX:
+    """An MX matrix with ``entries`` (in the order of ``rows``, ``cols``) at those places."""
+    rows, cols = np.asarray(rows, dtype=int), np.asarray(cols, dtype=int)
+    pattern, perm = _pattern(n_rows, n_cols, rows, cols)
+    return ca.MX(pattern, entries[perm])
+
+
+def _build_nlp(model: EngineModel, grid: _Grid, angle: np.ndarray, edge_index: np.ndarray, n_e: int,
+               base: np.ndarray, columns: np.ndarray, scale: np.ndarray, offset: np.ndarray,
+               level_prior: np.ndarray, degree: int, max_iterations: int) -> _CycleNlp:
+    """The NLP of one trace: ``x = [w; levels; scaled keys (load torque first); tooth errors]``.
+
+    ``base`` (n_p, K): the parameters of every interval without the fitted ones; ``columns``
+    (n_p, n_g): the parameter vector's change per unit of each scaled key.
+    """
+    n = model.cylinders
+    mesh = grid.mesh
+    k_n = mesh.size - 1
+    colloc = PeriodicCollocation(ode=periodic._orbit_ode(model.functions).ode, intervals=k_n, degree=degree,
+                                 period=float(mesh[-1] - mesh[0]))
+    ny = colloc.ny
+    width, n_res = ny * (degree + 1), ny * degree
+    n_p, n_g = columns.shape
+    n_f = grid.firings.shape[0]
+    n_d = angle.size - 1
+    n_w = k_n * width
+    (yb, _, _, p, _, _), res, end, quad = colloc._interval
+    a_sym = ca.SX.sym("A", n_p, n_g)
+    misfire = ca.vertcat(*(p[model.parameter_index(f"operating_point.misfire.{j + 1}")] for j in range(n)))
+    dense = lambda outputs: {k: ca.densify(v) for k, v in outputs.items()}  # noqa: E731 - NumPy-ordered nonzeros
+    # three views of an interval: the equations (g), with their Jacobian blocks (jac_g), and the
+    # time over it with its gradient (the objective, which needs only 1/omega at the nodes)
+    views = {
+        "equations": colloc._interval_view("cycle_interval", dense({"res": res, "end": end})),
+        "jacobian": colloc._interval_view("cycle_interval_jacobian", dense({
+            "res": res, "end": end, "J_res": ca.jacobian(res, yb), "J_end": ca.jacobian(end, yb),
+            "J_m": ca.jacobian(res, misfire), "J_g": ca.jtimes(res, p, a_sym)}), {"A": a_sym}),
+        "time": colloc._interval_view("cycle_interval_time", dense({"quad": quad, "J_quad": ca.jacobian(quad, yb)})),
+    }
+    maps = {name: view.map(f"{name}_map", "serial", k_n, [4, 5, 6] if name == "jacobian" else [4, 5], [])
+            for name, view in views.items()}
+
+    layout = VectorLayout("cycle_parameters", (("mean", n_d), ("weights", n_d), ("tooth_error", 1), ("objective_scale", 1)))
+    q, part = layout.symbols()
+    w, levels, keys, e = (ca.MX.sym(name, size) for name, size in (("w", n_w), ("m", n_f), ("k", n_g), ("e", n_e)))
+    x = ca.vertcat(w, levels, keys, e)
+    n_x = x.size1()
+
+    # the parameters of every interval: base + keys + the level each cylinder has there
+    k_idx, j_idx = np.nonzero(grid.level_of >= 0)
+    select = ca.DM(sp.csc_matrix((np.ones(k_idx.size), (k_idx * n + j_idx, grid.level_of[k_idx, j_idx])),
+                                 shape=(k_n * n, n_f)))
+    embed = np.zeros((n_p, n))
+    for j in range(n):
+        embed[model.parameter_index(f"operating_point.misfire.{j + 1}"), j] = 1.0
+    params = (ca.DM(base) + ca.repmat(ca.mtimes(ca.DM(columns), keys), 1, k_n)
+              + ca.mtimes(ca.DM(embed), ca.reshape(ca.mtimes(select, levels), n, k_n)))
+    blocks = ca.reshape(w, width, k_n)
+    s0, h = ca.DM(mesh[:-1]).T, ca.DM(np.diff(mesh)).T
+    sc, off = ca.DM(scale), ca.DM(offset)
+
+    def constraints(res_m, end_m):
+        return ca.vertcat(ca.vec(res_m), ca.vec(blocks[:ny, 1:] - end_m[:, :-1]))
+
+    res_p, end_p = maps["equations"](blocks, s0, h, params, sc, off)
+    res_f, end_f, j_res, j_end, j_m, j_g = maps["jacobian"](blocks, s0, h, params, sc, off, ca.DM(columns))
+    quad_f, j_quad = maps["time"](blocks, s0, h, params, sc, off)
+
+    # the constraint Jacobian from the intervals' blocks
+    r0 = k_n * n_res
+    k, jj, i = np.meshgrid(np.arange(k_n), np.arange(width), np.arange(n_res), indexing="ij")
+    rows = [(k * n_res + i).ravel()]
+    cols = [(k * width + jj).ravel()]
+    order = [((k * width + jj) * n_res + i).ravel()]  # place in vec(J_res)
+    k, jj, i = np.meshgrid(np.arange(k_n - 1), np.arange(width), np.arange(ny), indexing="ij")
+    rows_end, cols_end, order_end = (r0 + k * ny + i).ravel(), (k * width + jj).ravel(), ((k * width + jj) * ny + i).ravel()
+    k, i = np.meshgrid(np.arange(k_n - 1), np.arange(ny), indexing="ij")
+    rows_one, cols_one = (r0 + k * ny + i).ravel(), ((k + 1) * width + i).ravel()
+    kf, jf = np.nonzero(grid.level_of >= 0)
+    i = np.arange(n_res)
+    rows_m = (kf[:, None] * n_res + i[None, :]).ravel()
+    cols_m = np.repeat(n_w + grid.level_of[kf, jf], n_res)
+    order_m = ((kf[:, None] * n + jf[:, None]) * n_res + i[None, :]).ravel()
+    k, gi, i = np.meshgrid(np.arange(k_n), np.arange(n_g), np.arange(n_res), indexing="ij")
+    rows_g, cols_g, order_g = (k * n_res + i).ravel(), (n_w + n_f + gi).ravel(), ((k * n_g + gi) * n_res + i).ravel()
+    rows = np.concatenate([rows[0], rows_end, rows_one, rows_m, rows_g])
+    cols = np.concatenate([cols[0], cols_end, cols_one, cols_m, cols_g])
+    entries = ca.vertcat(ca.vec(j_res)[order[0].tolist()], -ca.vec(j_end)[order_end.tolist()], ca.DM.ones(rows_one.size),
+                         ca.vec(j_m)[order_m.tolist()], ca.vec(j_g)[order_g.tolist()])
+    n_c = r0 + (k_n - 1) * ny
+    g_jac = _sparse(n_c, n_x, rows, cols, entries)
+
+    # the residuals: measured minus predicted mean speed of every trace interval, whitened
+    step = np.diff(angle)
+    sum_rows = ca.DM(sp.csc_matrix((np.ones(k_n), (grid.row_of, np.arange(k_n))), shape=(n_d, k_n)))
+    edges = sp.csc_matrix((np.concatenate([np.ones(n_d), -np.ones(n_d)]),
+                           (np.concatenate([np.arange(n_d)] * 2), np.concatenate([edge_index[1:], edge_index[:-1]]))),
+                          shape=(n_d, n_e)) if n_e else None
+
+    def residual(quad_m):
+        times = ca.mtimes(sum_rows, quad_m.T)
+        predicted = ca.DM(step) / times
+        distortion = part.tooth_error * ca.mtimes(ca.DM(edges), e) / ca.DM(step) if n_e else 0
+        fitted = predicted * (1 - distortion)
+        r = ca.vertcat(part.weights * (part.mean - fitted), e, (levels - ca.DM(level_prior)) / LEVEL_PRIOR)
+        return r, fitted, predicted, times, distortion
+
+    r_f, fitted, predicted, times, distortion = residual(quad_f)
+    coeff = part.weights * predicted * (1 - distortion) / times  # d r_i / d T_i
+    coeff_k = ca.vec(ca.repmat(ca.reshape(coeff[grid.row_of.tolist()], 1, k_n), width, 1))
+    k, jj = np.meshgrid(np.arange(k_n), np.arange(width), indexing="ij")
+    jr_rows = [grid.row_of[k].ravel()]
+    jr_cols = [(k * width + jj).ravel()]
+    jr_entries = [ca.vec(j_quad) * coeff_k]
+    if n_e:
+        tooth = part.weights * predicted * part.tooth_error / ca.DM(step)
+        jr_rows.append(np.concatenate([np.arange(n_d)] * 2))
+        jr_cols.append(n_w + n_f + n_g + np.concatenate([edge_index[1:], edge_index[:-1]]))
+        jr_entries.append(ca.vertcat(tooth, -tooth))
+    n_prior = n_e + n_f
+    jr_rows.append(n_d + np.arange(n_prior))
+    jr_cols.append(np.concatenate([n_w + n_f + n_g + np.arange(n_e), n_w + np.arange(n_f)]))
+    jr_entries.append(ca.DM(np.concatenate([np.ones(n_e), np.full(n_f, 1 / LEVEL_PRIOR)])))
+    # duplicate places (an edge that starts and ends a trace interval of 360 deg) add up
+    jr = _sparse(n_d + n_prior, n_x, np.concatenate(jr_rows), np.concatenate(jr_cols), ca.vertcat(*jr_entries))
+
+    # IPOPT sees the objective times c^2 (c = noise level / its nominal value): the same
+    # tolerances whatever the weights
+    c2 = part.objective_scale ** 2
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_c)
+    opts = {
+        "print_time": False,
+        "grad_f": ca.Function("grad_f", [x, q], [0.5 * c2 * ca.sumsqr(r_f), c2 * ca.mtimes(jr.T, r_f)], ["x", "p"], ["f", "grad_f_x"]),
+        "jac_g": ca.Function("jac_g", [x, q], [constraints(res_f, end_f), g_jac], ["x", "p"], ["g", "jac_g_x"]),
+        "hess_lag": ca.Function("hess_lag", [x, q, lam_f, lam_g], [ca.triu(lam_f * c2 * ca.mtimes(jr.T, jr))],
+                                ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
+        "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-9, "ipopt.constr_viol_tol": 1e-10,
+        "ipopt.max_iter": max_iterations,
+        "ipopt.nlp_scaling_method": "none", "ipopt.mumps_pivot_order": 5,  # METIS: the dense key and tooth-error columns
+    }
+    solver = ca.nlpsol("identify_cycles", "ipopt", {"x": x, "p": q, "f": 0.5 * c2 * ca.sumsqr(r_f),
+                                                     "g": constraints(res_p, end_p)}, opts)
+    return _CycleNlp(
+        solver=solver, jac_g=opts["jac_g"],
+        residuals=ca.Function("residuals", [x, q], [r_f, jr, fitted, predicted, quad_f.T],
+                              ["x", "p"], ["r", "J_r", "fitted", "predicted", "quad"]),
+        layout=layout, n_w=n_w, n_f=n_f, n_g=n_g, n_e=n_e)
+
+
+def _scipy(m: ca.DM) -> sp.csc_matrix:
+    """A CasADi sparse matrix as a SciPy one."""
+    m = ca.DM(m)
+    colind, row = m.sparsity().get_ccs()
+    return sp.csc_matrix((np.asarray(m.nonzeros()), row, colind), shape=m.shape)
+
+
+def _reduced_jacobian(nlp: _CycleNlp, x: np.ndarray, q: np.ndarray, ny: int) -> np.ndarray:
+    """The residuals' Jacobian in (initial state, levels, scaled keys, tooth errors), dense: the other
+    node values eliminated along the equations (one sparse LU of their Jacobian, an initial-value problem)."""
+    g_jac = _scipy(nlp.jac_g(x, q)[1])
+    jr = _scipy(nlp.residuals(x, q)[1])
+    n_w, n_theta = nlp.n_w, nlp.n_f + nlp.n_g
+    theta = np.concatenate([np.arange(ny), n_w + np.arange(n_theta)])
+    lu = splu(g_jac[:, ny:n_w].tocsc())
+    g_theta = g_jac[:, theta].tocsc()
+    jr_rest = jr[:, ny:n_w].tocsr()
+    j = np.asarray(jr[:, theta].todense())
+    for lo in range(0, theta.size, COVARIANCE_BLOCK):
+        cols = slice(lo, lo + COVARIANCE_BLOCK)
+        j[:, cols] -= jr_rest @ lu.solve(np.asarray(g_theta[:, cols].todense()))
+    return np.hstack([j, np.asarray(jr[:, n_w + n_theta:].todense())])
+
+
+def _covariance(j: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """The inverse of the Fisher information ``J^T J`` of the columns ``keep`` (Jacobi-scaled:
+    the levels of firings the trace barely covers carry little information)."""
+    f = j[:, keep].T @ j[:, keep]
+    d = 1.0 / np.sqrt(np.diag(f))
+    return d[:, None] * np.linalg.inv(d[:, None] * f * d[None, :]) * d[None, :]
+
+
+def _confounded(j: np.ndarray, columns: np.ndarray, tol: float = 1e-6) -> np.ndarray:
+    """Which of ``columns`` of ``J`` lie in the span of the others (to ``tol``, relative): the data
+    cannot tell such a parameter from a combination of the others, whatever the noise."""
+    out = np.zeros(columns.size, dtype=bool)
+    for n_c, c in enumerate(columns):
+        others = np.delete(j, columns[n_c:], axis=1)  # the other columns, with the keys before it
+        col = j[:, c]
+        rest = col - others @ np.linalg.lstsq(others, col, rcond=None)[0]
+        out[n_c] = np.linalg.norm(rest) <= tol * np.linalg.norm(col)
+    return out
+
+
+# ------------------------------------------------------------------------------------------
+# Start
+
+
+def _start_nodes(model: EngineModel, p: np.ndarray, nodes_s: np.ndarray, angle: np.ndarray,
+                 speed: np.ndarray) -> np.ndarray:
+    """Orbit states at the node angles from the measured speeds: every speed as measured (each
+    row's mean at the middle of its interval), the twists static."""
+    mid = 0.5 * (angle[:-1] + angle[1:])
+    omega = np.interp(nodes_s, mid, speed[1:])
+    if model.kind == "rigid":
+        return omega[:, None]
+    twist = periodic._static_twists(model, p, float(np.mean(speed[1:])))
+    return np.column_stack([np.broadcast_to(twist, (omega.size, twist.size)), *([omega] * (model.cylinders + 1))])
+
+
+def _scaling(model: EngineModel, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(scale, offset)`` of the unknowns as the steady solver has them: one reference speed, twists by their size."""
+    speed = np.array([not name.startswith("theta") for name in periodic.orbit_state_names(model)])
+    offset = nodes.mean(axis=0)
+    offset[speed] = offset[speed].mean()
+    scale = np.where(speed, np.maximum(np.abs(offset), 1.0), np.maximum(np.abs(nodes).max(axis=0), 1e-4))
+    return scale, offset
+
+
+def _balancing_load(model: EngineModel, p: np.ndarray, angle: np.ndarray, speed: np.ndarray, time_s: np.ndarray) -> float:
+    """beta0 [N m] from the energy balance (Eq. 19) over the trace with the kinetic energy it gains."""
+    omega = float((angle[-1] - angle[0]) / time_s[-1])
+    balance = model.energy_balance(p)
+    d = model.derived(p)
+    inertia = d["load_inertia"] + model.value("engine.valvetrain_inertia", p) + model.cylinders * d["mean_inertia"]
+    gain = 0.5 * inertia * (speed[-1] ** 2 - speed[1] ** 2) / (angle[-1] - angle[0])
+    return balance.balancing_constant(omega) - gain
+
+
+# ------------------------------------------------------------------------------------------
+# API
+
+
+def identify_cycles(
+    config: Config | EngineModel,
+    trace: Trace,
+    *,
+    fit: list[str] | tuple[str, ...] = (),
+    parameters: dict[str, float] | None = None,
+    tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG,
+    noise_std: float | None = None,
+    degree: int = DEFAULT_DEGREE,
+    on_failure: str = "raise",
+) -> CycleEstimate:
+    """Fit the indicated work of every cylinder in every cycle, the load torque and ``fit`` keys to a trace.
+
+    The trace may start and end anywhere in a cycle and need not be steady. Each complete cycle
+    (from cylinder 1's firing TDC, crank angle 0 mod 720 deg) is reported; the firings of the
+    incomplete cycles at the ends are fitted as well but not reported.
+
+    Parameters
+    ----------
+    config
+        Validated config or built model: every parameter not fitted is taken from it, p_eff is
+        the reference of the misfire levels (``1 - imep / p_eff``), its levels start the fit.
+    trace
+        A validated :class:`enginedyn.io.traces.Trace` whose rows are edges: ``speed_rad_s`` the
+        mean speed since the previous row, of known phase.
+    fit
+        Dotted config keys of further numbers to estimate jointly (e.g. ``load.flywheel_inertia``,
+        ``load.damping``); one the data cannot determine is reported with value None and a warning.
+    parameters
+        ``{dotted key: value}`` replacing entries of the parameter vector (no rebuild).
+    tooth_error_deg
+        Standard deviation of the crank-wheel edge positions [deg] (0: an ideal wheel).
+    noise_std
+        Speed noise standard deviation [rad/s]; default: from the residuals of the fit.
+    degree
+        Collocation degree on the intervals between edges (default 3).
+    on_failure
+        When IPOPT does not converge: ``"raise"`` :class:`ConvergenceError` (with ``.result``),
+        ``"warn"`` or ``"ignore"``, then return the estimate marked ``converged=False``.
+
+    Returns
+    -------
+    CycleEstimate
+        Per cycle and cylinder: imep [Pa], misfire level, 95 % intervals, misfired; the fitted
+        keys, load torque [N m], residual RMS [rad/s], noise level [rad/s], warnings.
+    """
+    check_failure_policy(on_failure)
+    t0 = time.perf_counter()
+    model = config if isinstance(config, EngineModel) else build_model(config)
+    p = model.parameters(parameters)
+    if not isinstance(trace, Trace):
+        raise InputError(f"trace: expected a Trace (enginedyn.read_trace), got {type(trace).__name__}")
+    if not getattr(trace, "phase_known", True):
+        raise InputError(f"{trace.source or 'trace'}: phase unknown (decoded without a cam signal); the per-cycle fit "
+                         "needs the phase: decode with --cam-channel")
+    if getattr(trace, "speed_kind", "mean") != "mean":
+        raise InputError(f"{trace.source or 'trace'}: speed_kind {trace.speed_kind}; the per-cycle fit takes the mean "
+                         "speed between edges")
+    if not (math.isfinite(tooth_error_deg) and tooth_error_deg >= 0):
+        raise InputError(f"tooth_error_deg: must not be negative, got {tooth_error_deg}")
+    if noise_std is not None and not (math.isfinite(noise_std) and noise_std > 0):
+        raise InputError(f"noise_std: must be a positive number of rad/s, got {noise_std}")
+    if not (isinstance(degree, int) and 1 <= degree <= 9):
+        raise InputError(f"degree: expected an integer in 1..9, got {degree!r}")
+    if isinstance(fit, str):
+        fit = [fit]
+    keys = fit_keys(model, list(fit), p)
+    own = [k.key for k in keys if k.key.startswith("operating_point.misfire.")
+           or k.key in ("load.resisting_torque.constant", "load.vehicle.grade")]
+    if own:
+        raise InputError(f"fit: {own[0]} is fitted already (the per-cycle levels and the load torque)")
+
+    angle_deg = trace.crank_angle_deg
+    angle = np.radians(angle_deg)
+    speed = trace.speed_rad_s
+    grid = _grid(model.config.firing_angles, angle)
+    if grid.cycles.size == 0:
+        raise InputError(f"{trace.source or 'trace'}: covers {angle_deg[0]:.1f} to {angle_deg[-1]:.1f} deg, no complete "
+                         "cycle (720 deg from cylinder 1's firing TDC, a multiple of 720 deg); the per-cycle fit needs one")
+    n = model.cylinders
+    n_d = speed.size - 1
+    measured_time = np.concatenate([[0.0], np.cumsum(np.diff(angle) / speed[1:])])
+
+    # the parameters: the config's, the load torque and the keys as scaled columns
+    pmap = _parameter_map(model, p)
+    beta0 = _balancing_load(model, p, angle, speed, measured_time)
+    key_scale = np.array([pmap.scale[n]] + [max(abs(k.value), 1e-12) if k.value else 1.0 for k in keys])
+    n_g = 1 + len(keys)
+    columns = np.zeros((p.size, n_g))
+    columns[:, 0] = pmap.embed[:, n] * key_scale[0]
+    base = p.copy()
+    base[np.flatnonzero(pmap.embed[:, n])] = pmap.base[np.flatnonzero(pmap.embed[:, n])]
+    for g, k in enumerate(keys, start=1):
+        columns[k.index, g] = key_scale[g]
+        base[k.index] = 0.0
+    misfire_index = [model.parameter_index(f"operating_point.misfire.{j + 1}") for j in range(n)]
+    config_levels = p[misfire_index]
+    base_k = np.repeat(base[:, None], grid.mesh.size - 1, axis=1)
+    for j, i in enumerate(misfire_index):
+        base_k[i, grid.level_of[:, j] >= 0] = 0.0
+    key_start = np.array([pmap.beta0_config] + [k.value for k in keys]) / key_scale
+    level_start = config_levels[grid.firings[:, 1]]
+
+    teeth = tooth_error_deg > 0
+    edge_index, n_edges = _tooth_edges(angle_deg)
+    n_e = n_edges if teeth else 0
+    nodes_s = node_angles(GaussLegendre(degree), grid.mesh).ravel()
+    nodes = _start_nodes(model, p, nodes_s, angle, speed)
+    scale, offset = _scaling(model, nodes)
+    ny = nodes.shape[1]
+    cfg_iter = model.config.solver.max_iterations
+    nlp = _build_nlp(model, grid, angle, edge_index, n_e, base_k, columns, scale, offset, level_start, degree,
+                     cfg_iter or DEFAULT_MAX_ITERATIONS)
+    w0 = ((nodes - offset) / scale).ravel()
+    start_keys = key_start.copy()
+    start_keys[0] = beta0 / key_scale[0]
+    x0 = np.concatenate([w0, level_start, start_keys, np.zeros(n_e)])
+    lbx, ubx = np.full(x0.size, -np.inf), np.full(x0.size, np.inf)  # no bounds: the keys' ranges are checked after
+    tooth = math.radians(tooth_error_deg)
+
+    nominal_sigma = 1e-3 * float(np.mean(speed))
+
+    def parameters(sigma: float) -> np.ndarray:
+        return nlp.layout.pack(mean=speed[1:], weights=np.full(n_d, 1.0 / sigma), tooth_error=tooth,
+                               objective_scale=sigma / nominal_sigma)
+
+    def solve(sigma: float, x_start: np.ndarray):
+        q = parameters(sigma)
+        sol = nlp.solver(x0=x_start, p=q, lbg=0, ubg=0, lbx=lbx, ubx=ubx)
+        return q, np.asarray(sol["x"]).ravel(), dict(nlp.solver.stats())
+
+    sigma = noise_std if noise_std is not None else nominal_sigma
+    key_columns = ny + nlp.n_f + 1 + np.arange(len(keys))
+    confounded = np.zeros(len(keys), dtype=bool)
+    if keys:  # a key the data cannot tell from the levels and the load torque stays at the config's value
+        confounded = _confounded(_reduced_jacobian(nlp, x0, parameters(sigma), ny), key_columns)
+        fixed = nlp.n_w + nlp.n_f + 1 + np.flatnonzero(confounded)
+        lbx[fixed] = ubx[fixed] = x0[fixed]
+    free = nlp.n_w + nlp.n_f + 1 + np.flatnonzero(~confounded)
+    iterations = 0
+    if free.size:  # first with the keys at the config's values: the Gauss–Newton Hessian, which lacks
+        # the constraints' curvature, then starts the keys' fit near a feasible, well-fitting point
+        lbx_free, ubx_free = lbx[free].copy(), ubx[free].copy()
+        lbx[free] = ubx[free] = x0[free]
+        q, x0, stats = solve(sigma, x0)
+        iterations += int(stats["iter_count"])
+        lbx[free], ubx[free] = lbx_free, ubx_free
+    q, x, stats = solve(sigma, x0)
+    iterations += int(stats["iter_count"])
+    dof = max(n_d - (ny + nlp.n_f + n_g), 1)
+    if noise_std is None and stats["success"] and n_e:  # the noise from the residuals, and the fit again with it
+        # (it weighs the data against the tooth errors' prior; without them the estimate does not depend on it)
+        fitted = np.asarray(nlp.residuals(x, q)[2]).ravel()
+        sigma = max(float(np.sqrt(np.sum((speed[1:] - fitted) ** 2) / dof)), 1e-12 * float(np.mean(speed)))
+        q, x, stats = solve(sigma, x)
+        iterations += int(stats["iter_count"])
+    elif noise_std is None:
+        fitted = np.asarray(nlp.residuals(x, q)[2]).ravel()
+        sigma = float(np.sqrt(np.sum((speed[1:] - fitted) ** 2) / dof))
+        q = parameters(sigma)
+    converged = bool(stats["success"])
+    out = nlp.residuals(x, q)
+    fitted, predicted, quad = (np.asarray(out[i]).ravel() for i in (2, 3, 4))
+
+    levels = x[nlp.n_w:nlp.n_w + nlp.n_f]
+    key_values = x[nlp.n_w + nlp.n_f:nlp.n_w + nlp.n_f + n_g] * key_scale
+    warnings = []
+    std = np.full(nlp.n_f + n_g, np.nan)
+    try:
+        j = _reduced_jacobian(nlp, x, q, ny)
+        keep = np.setdiff1d(np.arange(j.shape[1]), key_columns[confounded])
+        cov = _covariance(j, keep)
+        fitted_at = np.flatnonzero((keep >= ny) & (keep < ny + nlp.n_f + n_g))
+        std[keep[fitted_at] - ny] = np.sqrt(np.maximum(np.diag(cov)[fitted_at], 0.0))
+    except (RuntimeError, np.linalg.LinAlgError) as exc:  # singular far from a solution
+        warnings.append(f"no intervals: the information matrix at the last iterate is singular ({exc})")
+    level_std, key_std = std[:nlp.n_f], std[nlp.n_f:] * key_scale
+
+    fitted_keys, undetermined = {}, []
+    for g, k in enumerate(keys, start=1):
+        half = Z95 * key_std[g]
+        if confounded[g - 1] or not half <= UNDETERMINED * max(abs(key_values[g]), abs(k.value), 1e-300):
+            undetermined.append(k.key)
+            fitted_keys[k.key] = {"value": None, "ci95": None}
+        else:
+            fitted_keys[k.key] = {"value": float(key_values[g]), "ci95": [float(key_values[g] - half), float(key_values[g] + half)]}
+    if undetermined:
+        warnings.append(f"the data do not determine {', '.join(undetermined)} (a combination of the other unknowns, or a 95 % "
+                        "interval wider than the value itself): reported as null")
+    p_eff_key = "operating_point.mean_effective_pressure"
+    p_eff = fitted_keys.get(p_eff_key, {}).get("value") or model.value(p_eff_key, p)
+
+    # the time of every cycle start on the trace's clock: the row before it and the fitted time since
+    mesh_time = np.concatenate([[0.0], np.cumsum(quad)])
+    clock = trace.time_s if trace.time_s is not None else measured_time
+    row_start = np.searchsorted(grid.mesh, angle[:-1] - SAME_ANGLE)
+    cycles, wide = [], 0
+    index = {(int(c), int(j)): f for f, (c, j) in enumerate(grid.firings)}
+    for c in grid.cycles:
+        s = CYCLE * c
+        k = int(np.argmin(np.abs(grid.mesh - s)))
+        i = int(np.searchsorted(angle, s + SAME_ANGLE) - 1)
+        f = [index[(int(c), j)] for j in range(n)]
+        m, half = levels[f], Z95 * level_std[f]
+        lo, hi = np.clip(m - half, 0.0, 1.0), np.clip(m + half, 0.0, 1.0)
+        wide += int(np.sum(hi - lo > WIDE_INTERVAL))
+        cycles.append({
+            "index": int(c),
+            "start_time_s": float(clock[i] + mesh_time[k] - mesh_time[row_start[i]]),
+            "imep_pa": (p_eff * (1 - m)).tolist(),
+            "imep_ci95": [[float(p_eff * (1 - b)), float(p_eff * (1 - a))] for a, b in zip(lo, hi)],
+            "misfire": m.tolist(),
+            "misfire_ci95": [[float(a), float(b)] for a, b in zip(lo, hi)],
+            "misfired": [bool(a > MISFIRED) for a in lo],
+        })
+    if wide:
+        warnings.append(f"{wide} level(s) have 95 % intervals wider than {WIDE_INTERVAL}: the data cannot tell whether "
+                        "those cylinders fired")
+    beta_half = Z95 * key_std[0]
+    if not beta_half <= UNDETERMINED * max(abs(key_values[0]), 1e-300):
+        warnings.append(f"the data hardly determine the load torque ({key_values[0]:.4g} +- {beta_half:.3g} N m)")
+    if noise_std is not None:
+        chi = float(np.sqrt(np.sum((speed[1:] - fitted) ** 2) / dof)) / noise_std
+        if chi > 2.0:
+            warnings.append(f"the residuals are {chi:.1f}x the given noise: the model does not fit the trace "
+                            "(wrong config, or tooth errors larger than assumed?)")
+    result = CycleEstimate(
+        cycles=cycles, fitted=fitted_keys, load_torque=float(key_values[0]),
+        load_torque_ci95=[float(key_values[0] - beta_half), float(key_values[0] + beta_half)],
+        residual_rms=float(np.sqrt(np.mean((speed[1:] - fitted) ** 2))), noise_std=float(sigma),
+        converged=converged, status=str(stats["return_status"]), iterations=iterations, warnings=warnings,
+        config_name=model.config.name, source=trace.source, p_eff=float(p_eff),
+        fit_time_s=clock[1:], fit_measured=speed[1:].copy(), fit_predicted=fitted, fit_model=predicted,
+        solve_time=time.perf_counter() - t0,
+    )
+    if not converged:
+        return apply_failure_policy(result, on_failure, f"identify --per-cycle: IPOPT {result.status} after "
+                                    f"{iterations} iterations")
+    return result

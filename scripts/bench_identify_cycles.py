@@ -1,0 +1,52 @@
+"""Benchmark: the per-cycle identification (identify --per-cycle) over 10, 100 (and 1000) cycles.
+
+The 4-cylinder rigid idle engine, a trace of its steady state with the test levels
+0.3 / 0.1 / 0.5 / 0.2 (60-2 wheel, 116 edges per cycle, 0.05 deg tooth errors, 0.1 % noise).
+Prints per length the wall time of the whole fit (building the NLP, IPOPT, the noise level
+and the fit again, the intervals), the IPOPT iterations and the time per cycle relative to
+the shortest trace (1.0 for linear growth).
+
+    python scripts/bench_identify_cycles.py [--cycles 10 100 1000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+import enginedyn
+from enginedyn.io.traces import validate_trace
+from enginedyn.sensors import synthetic_trace
+from enginedyn.solvers.transient_fit import identify_cycles
+
+ROOT = Path(__file__).resolve().parents[1]
+TRUTH = [0.3, 0.1, 0.5, 0.2]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cycles", type=int, nargs="+", default=[10, 100], help="trace lengths (default 10 100)")
+    args = parser.parse_args()
+    config = enginedyn.load_config(ROOT / "configs" / "four_cylinder_rigid_idle.yaml")
+    orbit = enginedyn.steady_state(config.with_overrides({"operating_point.misfire": TRUTH}))
+    model = enginedyn.build_model(config)
+    print(f"{'cycles':>7} {'edges':>7} {'time [s]':>9} {'iterations':>10} {'s/cycle':>9} {'ratio':>6} {'max |m - truth|':>16}")
+    first = None
+    for cycles in args.cycles:
+        columns = synthetic_trace(orbit, cycles=cycles, noise_rel=1e-3, tooth_error_deg=0.05, seed=cycles)
+        trace = validate_trace({k: columns[k] for k in ("crank_angle_deg", "speed_rad_s", "time_s")})
+        t0 = time.perf_counter()
+        result = identify_cycles(model, trace, tooth_error_deg=0.05, on_failure="warn")
+        wall = time.perf_counter() - t0
+        per_cycle = wall / cycles
+        first = first or per_cycle
+        error = float(np.max(np.abs(result.levels() - np.array(TRUTH))))
+        print(f"{cycles:>7} {trace.speed_rad_s.size:>7} {wall:>9.2f} {result.iterations:>10} {per_cycle:>9.4f} "
+              f"{per_cycle / first:>6.2f} {error:>16.3f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
