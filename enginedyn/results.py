@@ -703,7 +703,8 @@ class CycleEstimate(Result):
     ``cycles``: one entry per complete cycle (from cylinder 1's firing TDC): ``index`` (the
     cycle's number, crank angle ``720 index`` deg), ``start_time_s`` (the trace's time of that
     TDC) and per cylinder ``imep_pa`` [Pa], ``imep_ci95``, ``misfire`` (``1 - imep / p_eff``),
-    ``misfire_ci95`` (clipped to [0, 1]) and ``misfired`` (the level's interval lies above 0.5).
+    ``misfire_ci95`` (not clipped to [0, 1]: the levels are fitted without bounds) and
+    ``misfired`` (the level's interval lies above 0.5).
     ``fitted``: ``{key: {"value", "ci95"}}`` (None where the data do not determine the key);
     ``load_torque`` beta0 [N m]; ``p_eff`` [Pa] the reference of the levels; ``fit_*`` per trace
     row after the first: its time [s], the measured speed, the fit as the sensor shows it and

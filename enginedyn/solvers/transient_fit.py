@@ -54,6 +54,8 @@ LEVEL_PRIOR = 1e3  # prior standard deviation of a level around the config's [-]
 UNDETERMINED = 1.0  # a 95 % half-width above this times the value: the data do not determine the key
 MISFIRED = 0.5  # a level whose 95 % interval lies above this is a misfire
 DEFAULT_MAX_ITERATIONS = 100
+KEY_STEPS = 20  # Gauss–Newton steps of the fit keys at most
+KEY_TOLERANCE = 1e-3  # the steps end when every key moves less than this times its standard deviation
 COVARIANCE_BLOCK = 256  # right-hand sides per solve with the KKT factors
 
 
@@ -120,7 +122,8 @@ def _tooth_edges(angle_deg: np.ndarray) -> tuple[np.ndarray, int]:
 
 @dataclass(frozen=True, eq=False)
 class _CycleNlp:
-    solver: ca.Function
+    solver: ca.Function  # IPOPT on x[own] with the fit keys as parameters after q
+    own: np.ndarray  # the entries of x that are IPOPT's unknowns
     jac_g: ca.Function  # (x, q) -> (g, dg/dx)
     residuals: ca.Function  # (x, q) -> (r, dr/dx, fitted speeds as measured, model speeds, mesh interval times)
     layout: VectorLayout  # of q: the measured speeds and their weights, the tooth-error level
@@ -135,6 +138,13 @@ def _pattern(n_rows: int, n_cols: int, rows: np.ndarray, cols: np.ndarray) -> tu
     perm = np.lexsort((rows, cols))
     colind = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=n_cols))])
     return ca.Sparsity(n_rows, n_cols, colind.tolist(), rows[perm].tolist()), perm.tolist()
+
+
+def _dm(n_rows: int, n_cols: int, rows, cols, values) -> ca.DM:
+    """A sparse DM with ``values`` at (rows, cols), distinct places."""
+    rows, cols = np.asarray(rows, dtype=int), np.asarray(cols, dtype=int)
+    pattern, perm = _pattern(n_rows, n_cols, rows, cols)
+    return ca.DM(pattern, np.asarray(values, dtype=float)[perm])
 
 
 def _sparse(n_rows: int, n_cols: int, rows, cols, entries: ca.MX) -> ca.MX:
@@ -181,14 +191,15 @@ def _build_nlp(model: EngineModel, grid: _Grid, angle: np.ndarray, edge_index: n
 
     layout = VectorLayout("cycle_parameters", (("mean", n_d), ("weights", n_d), ("tooth_error", 1), ("objective_scale", 1)))
     q, part = layout.symbols()
-    w, levels, keys, e = (ca.MX.sym(name, size) for name, size in (("w", n_w), ("m", n_f), ("k", n_g), ("e", n_e)))
+    w, levels, beta, fixed, e = (ca.MX.sym(name, size) for name, size in (
+        ("w", n_w), ("m", n_f), ("beta0", 1), ("keys", n_g - 1), ("e", n_e)))
+    keys = ca.vertcat(beta, fixed)
     x = ca.vertcat(w, levels, keys, e)
     n_x = x.size1()
 
     # the parameters of every interval: base + keys + the level each cylinder has there
     k_idx, j_idx = np.nonzero(grid.level_of >= 0)
-    select = ca.DM(sp.csc_matrix((np.ones(k_idx.size), (k_idx * n + j_idx, grid.level_of[k_idx, j_idx])),
-                                 shape=(k_n * n, n_f)))
+    select = _dm(k_n * n, n_f, k_idx * n + j_idx, grid.level_of[k_idx, j_idx], np.ones(k_idx.size))
     embed = np.zeros((n_p, n))
     for j in range(n):
         embed[model.parameter_index(f"operating_point.misfire.{j + 1}"), j] = 1.0
@@ -231,15 +242,14 @@ def _build_nlp(model: EngineModel, grid: _Grid, angle: np.ndarray, edge_index: n
 
     # the residuals: measured minus predicted mean speed of every trace interval, whitened
     step = np.diff(angle)
-    sum_rows = ca.DM(sp.csc_matrix((np.ones(k_n), (grid.row_of, np.arange(k_n))), shape=(n_d, k_n)))
-    edges = sp.csc_matrix((np.concatenate([np.ones(n_d), -np.ones(n_d)]),
-                           (np.concatenate([np.arange(n_d)] * 2), np.concatenate([edge_index[1:], edge_index[:-1]]))),
-                          shape=(n_d, n_e)) if n_e else None
+    sum_rows = _dm(n_d, k_n, grid.row_of, np.arange(k_n), np.ones(k_n))
+    edges = _dm(n_d, n_e, np.concatenate([np.arange(n_d)] * 2), np.concatenate([edge_index[1:], edge_index[:-1]]),
+                np.concatenate([np.ones(n_d), -np.ones(n_d)])) if n_e else None
 
     def residual(quad_m):
         times = ca.mtimes(sum_rows, quad_m.T)
         predicted = ca.DM(step) / times
-        distortion = part.tooth_error * ca.mtimes(ca.DM(edges), e) / ca.DM(step) if n_e else 0
+        distortion = part.tooth_error * ca.mtimes(edges, e) / ca.DM(step) if n_e else 0
         fitted = predicted * (1 - distortion)
         r = ca.vertcat(part.weights * (part.mean - fitted), e, (levels - ca.DM(level_prior)) / LEVEL_PRIOR)
         return r, fitted, predicted, times, distortion
@@ -266,21 +276,28 @@ def _build_nlp(model: EngineModel, grid: _Grid, angle: np.ndarray, edge_index: n
     # IPOPT sees the objective times c^2 (c = noise level / its nominal value): the same
     # tolerances whatever the weights
     c2 = part.objective_scale ** 2
+    # IPOPT's unknowns: all but the fit keys, which are its parameters (set by the Gauss–Newton
+    # steps of identify_cycles; IPOPT's own steps in them, with a Hessian that lacks the
+    # constraints' curvature, crawl)
+    xs, qs = ca.vertcat(w, levels, beta, e), ca.vertcat(q, fixed)
+    own = np.setdiff1d(np.arange(n_x), n_w + n_f + 1 + np.arange(n_g - 1)).tolist()
+    jr_s = jr[:, own]
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_c)
     opts = {
         "print_time": False,
-        "grad_f": ca.Function("grad_f", [x, q], [0.5 * c2 * ca.sumsqr(r_f), c2 * ca.mtimes(jr.T, r_f)], ["x", "p"], ["f", "grad_f_x"]),
-        "jac_g": ca.Function("jac_g", [x, q], [constraints(res_f, end_f), g_jac], ["x", "p"], ["g", "jac_g_x"]),
-        "hess_lag": ca.Function("hess_lag", [x, q, lam_f, lam_g], [ca.triu(lam_f * c2 * ca.mtimes(jr.T, jr))],
+        "grad_f": ca.Function("grad_f", [xs, qs], [0.5 * c2 * ca.sumsqr(r_f), c2 * ca.mtimes(jr_s.T, r_f)], ["x", "p"],
+                              ["f", "grad_f_x"]),
+        "jac_g": ca.Function("jac_g", [xs, qs], [constraints(res_f, end_f), g_jac[:, own]], ["x", "p"], ["g", "jac_g_x"]),
+        "hess_lag": ca.Function("hess_lag", [xs, qs, lam_f, lam_g], [ca.triu(lam_f * c2 * ca.mtimes(jr_s.T, jr_s))],
                                 ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
         "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-9, "ipopt.constr_viol_tol": 1e-10,
-        "ipopt.max_iter": max_iterations,
-        "ipopt.nlp_scaling_method": "none", "ipopt.mumps_pivot_order": 5,  # METIS: the dense key and tooth-error columns
+        "ipopt.max_iter": max_iterations, "ipopt.nlp_scaling_method": "none",
+        "ipopt.mumps_pivot_order": 5,  # METIS: the dense load-torque and tooth-error columns
     }
-    solver = ca.nlpsol("identify_cycles", "ipopt", {"x": x, "p": q, "f": 0.5 * c2 * ca.sumsqr(r_f),
+    solver = ca.nlpsol("identify_cycles", "ipopt", {"x": xs, "p": qs, "f": 0.5 * c2 * ca.sumsqr(r_f),
                                                      "g": constraints(res_p, end_p)}, opts)
     return _CycleNlp(
-        solver=solver, jac_g=opts["jac_g"],
+        solver=solver, own=np.asarray(own), jac_g=ca.Function("jac_g", [x, q], [constraints(res_f, end_f), g_jac]),
         residuals=ca.Function("residuals", [x, q], [r_f, jr, fitted, predicted, quad_f.T],
                               ["x", "p"], ["r", "J_r", "fitted", "predicted", "quad"]),
         layout=layout, n_w=n_w, n_f=n_f, n_g=n_g, n_e=n_e)
@@ -486,7 +503,6 @@ def identify_cycles(
     start_keys = key_start.copy()
     start_keys[0] = beta0 / key_scale[0]
     x0 = np.concatenate([w0, level_start, start_keys, np.zeros(n_e)])
-    lbx, ubx = np.full(x0.size, -np.inf), np.full(x0.size, np.inf)  # no bounds: the keys' ranges are checked after
     tooth = math.radians(tooth_error_deg)
 
     nominal_sigma = 1e-3 * float(np.mean(speed))
@@ -496,28 +512,39 @@ def identify_cycles(
                                objective_scale=sigma / nominal_sigma)
 
     def solve(sigma: float, x_start: np.ndarray):
+        """IPOPT from ``x_start`` with the fit keys at their values there; the full unknowns."""
         q = parameters(sigma)
-        sol = nlp.solver(x0=x_start, p=q, lbg=0, ubg=0, lbx=lbx, ubx=ubx)
-        return q, np.asarray(sol["x"]).ravel(), dict(nlp.solver.stats())
+        keys_at = np.delete(x_start, nlp.own)
+        sol = nlp.solver(x0=x_start[nlp.own], p=np.concatenate([q, keys_at]), lbg=0, ubg=0)
+        x = x_start.copy()
+        x[nlp.own] = np.asarray(sol["x"]).ravel()
+        return q, x, dict(nlp.solver.stats())
 
     sigma = noise_std if noise_std is not None else nominal_sigma
     key_columns = ny + nlp.n_f + 1 + np.arange(len(keys))
     confounded = np.zeros(len(keys), dtype=bool)
     if keys:  # a key the data cannot tell from the levels and the load torque stays at the config's value
         confounded = _confounded(_reduced_jacobian(nlp, x0, parameters(sigma), ny), key_columns)
-        fixed = nlp.n_w + nlp.n_f + 1 + np.flatnonzero(confounded)
-        lbx[fixed] = ubx[fixed] = x0[fixed]
     free = nlp.n_w + nlp.n_f + 1 + np.flatnonzero(~confounded)
-    iterations = 0
-    if free.size:  # first with the keys at the config's values: the Gauss–Newton Hessian, which lacks
-        # the constraints' curvature, then starts the keys' fit near a feasible, well-fitting point
-        lbx_free, ubx_free = lbx[free].copy(), ubx[free].copy()
-        lbx[free] = ubx[free] = x0[free]
-        q, x0, stats = solve(sigma, x0)
-        iterations += int(stats["iter_count"])
-        lbx[free], ubx[free] = lbx_free, ubx_free
     q, x, stats = solve(sigma, x0)
-    iterations += int(stats["iter_count"])
+    iterations = int(stats["iter_count"])
+    keys_settled = free.size == 0
+    for _ in range(KEY_STEPS if free.size else 0):
+        if not stats["success"]:
+            break
+        j = _reduced_jacobian(nlp, x, q, ny)
+        keep = np.setdiff1d(np.arange(j.shape[1]), key_columns[confounded])
+        r = np.asarray(nlp.residuals(x, q)[0]).ravel()
+        step = np.linalg.lstsq(j[:, keep], -r, rcond=None)[0]
+        step_keys = step[np.searchsorted(keep, key_columns[~confounded])]
+        std_keys = np.sqrt(np.diag(_covariance(j, keep)))[np.searchsorted(keep, key_columns[~confounded])]
+        if np.all(np.abs(step_keys) < KEY_TOLERANCE * std_keys):
+            keys_settled = True
+            break
+        x = x.copy()
+        x[free] += step_keys
+        q, x, stats = solve(sigma, x)
+        iterations += int(stats["iter_count"])
     dof = max(n_d - (ny + nlp.n_f + n_g), 1)
     if noise_std is None and stats["success"] and n_e:  # the noise from the residuals, and the fit again with it
         # (it weighs the data against the tooth errors' prior; without them the estimate does not depend on it)
@@ -529,7 +556,8 @@ def identify_cycles(
         fitted = np.asarray(nlp.residuals(x, q)[2]).ravel()
         sigma = float(np.sqrt(np.sum((speed[1:] - fitted) ** 2) / dof))
         q = parameters(sigma)
-    converged = bool(stats["success"])
+    converged = bool(stats["success"]) and keys_settled
+    status = str(stats["return_status"]) if keys_settled else f"keys not settled after {KEY_STEPS} Gauss-Newton steps"
     out = nlp.residuals(x, q)
     fitted, predicted, quad = (np.asarray(out[i]).ravel() for i in (2, 3, 4))
 
@@ -555,6 +583,11 @@ def identify_cycles(
             fitted_keys[k.key] = {"value": None, "ci95": None}
         else:
             fitted_keys[k.key] = {"value": float(key_values[g]), "ci95": [float(key_values[g] - half), float(key_values[g] + half)]}
+    outside = [k.key for k in keys if fitted_keys[k.key]["value"] is not None
+               and not k.lower <= fitted_keys[k.key]["value"] <= k.upper]
+    if outside:
+        warnings.append(f"the fitted {', '.join(outside)} lie(s) outside the physical range: the model does not fit the "
+                        "trace with physical values (wrong config?)")
     if undetermined:
         warnings.append(f"the data do not determine {', '.join(undetermined)} (a combination of the other unknowns, or a 95 % "
                         "interval wider than the value itself): reported as null")
@@ -573,7 +606,7 @@ def identify_cycles(
         i = int(np.searchsorted(angle, s + SAME_ANGLE) - 1)
         f = [index[(int(c), j)] for j in range(n)]
         m, half = levels[f], Z95 * level_std[f]
-        lo, hi = np.clip(m - half, 0.0, 1.0), np.clip(m + half, 0.0, 1.0)
+        lo, hi = m - half, m + half
         wide += int(np.sum(hi - lo > WIDE_INTERVAL))
         cycles.append({
             "index": int(c),
@@ -599,7 +632,7 @@ def identify_cycles(
         cycles=cycles, fitted=fitted_keys, load_torque=float(key_values[0]),
         load_torque_ci95=[float(key_values[0] - beta_half), float(key_values[0] + beta_half)],
         residual_rms=float(np.sqrt(np.mean((speed[1:] - fitted) ** 2))), noise_std=float(sigma),
-        converged=converged, status=str(stats["return_status"]), iterations=iterations, warnings=warnings,
+        converged=converged, status=status, iterations=iterations, warnings=warnings,
         config_name=model.config.name, source=trace.source, p_eff=float(p_eff),
         fit_time_s=clock[1:], fit_measured=speed[1:].copy(), fit_predicted=fitted, fit_model=predicted,
         solve_time=time.perf_counter() - t0,
