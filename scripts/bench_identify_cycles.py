@@ -2,9 +2,9 @@
 
 The 4-cylinder rigid idle engine, a trace of its steady state with the test levels
 0.3 / 0.1 / 0.5 / 0.2 (60-2 wheel, 116 edges per cycle, 0.05 deg tooth errors, 0.1 % noise).
-Prints per length the wall time of the whole fit (building the NLP, IPOPT, the noise level
-and the fit again, the intervals), the IPOPT iterations and the time per cycle relative to
-the shortest trace (1.0 for linear growth).
+Prints per length the wall and CPU time of the whole fit (building the NLP, IPOPT, the noise
+level and the fit again, the intervals), the IPOPT iterations, the CPU time per cycle and its
+ratio to the shortest trace's (1.0 for linear growth), and the largest level error.
 
     python scripts/bench_identify_cycles.py [--cycles 10 100 1000]
 """
@@ -33,18 +33,19 @@ def main() -> None:
     config = enginedyn.load_config(ROOT / "configs" / "four_cylinder_rigid_idle.yaml")
     orbit = enginedyn.steady_state(config.with_overrides({"operating_point.misfire": TRUTH}))
     model = enginedyn.build_model(config)
-    print(f"{'cycles':>7} {'edges':>7} {'time [s]':>9} {'iterations':>10} {'s/cycle':>9} {'ratio':>6} {'max |m - truth|':>16}")
+    print(f"{'cycles':>7} {'edges':>7} {'wall [s]':>9} {'cpu [s]':>8} {'iterations':>10} {'cpu/cycle':>9} {'ratio':>6} "
+          f"{'max |m - truth|':>16}")
     first = None
     for cycles in args.cycles:
         columns = synthetic_trace(orbit, cycles=cycles, noise_rel=1e-3, tooth_error_deg=0.05, seed=cycles)
         trace = validate_trace({k: columns[k] for k in ("crank_angle_deg", "speed_rad_s", "time_s")})
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         result = identify_cycles(model, trace, tooth_error_deg=0.05, on_failure="warn")
-        wall = time.perf_counter() - t0
-        per_cycle = wall / cycles
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        per_cycle = cpu / cycles
         first = first or per_cycle
         error = float(np.max(np.abs(result.levels() - np.array(TRUTH))))
-        print(f"{cycles:>7} {trace.speed_rad_s.size:>7} {wall:>9.2f} {result.iterations:>10} {per_cycle:>9.4f} "
+        print(f"{cycles:>7} {trace.speed_rad_s.size:>7} {wall:>9.2f} {cpu:>8.2f} {result.iterations:>10} {per_cycle:>9.4f} "
               f"{per_cycle / first:>6.2f} {error:>16.3f}", flush=True)
 
 

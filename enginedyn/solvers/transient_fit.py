@@ -14,13 +14,15 @@ intervals), ``e`` the tooth errors (as in :mod:`.identify`), and the parameters 
 carry the misfire level of the firing that each cylinder's expansion stroke there belongs to.
 A firing is cylinder ``j`` in cycle ``c``: its expansion stroke starts at the throw angle
 ``4 pi c + phi_j`` (cycle ``c`` starts at cylinder 1's firing TDC, ``4 pi c``). Every firing
-whose expansion stroke overlaps the trace is an unknown; those of the complete cycles are
-reported. The load torque and the ``fit`` keys are constants of the whole trace. Weak priors
-(standard deviation 1000 in level units, 1000 times a key's scale) keep the information matrix
-invertible when the data do not determine something: such a key is reported as undetermined.
+whose expansion stroke overlaps the trace is an unknown, not bounded to [0, 1], with a weak prior
+(standard deviation 1000) for those the trace barely covers; the complete cycles' are reported.
+The load torque is a constant of the whole trace; the ``fit`` keys too, moved by Gauss–Newton
+steps of the reduced problem between IPOPT solves (they are IPOPT's parameters). A key whose
+column of the reduced Jacobian lies in the span of the others is reported as undetermined.
 
-The 95 % intervals come from the Gauss–Newton covariance, the corresponding block of the inverse
-of the KKT matrix ``[[J_r^T J_r, G^T], [G, 0]]`` (the node values and tooth errors eliminated).
+The 95 % intervals come from the Gauss–Newton covariance: the inverse of ``J^T J`` for the
+residuals' Jacobian in (initial state, levels, keys, tooth errors), the other node values
+eliminated along the equations (an initial-value problem, one sparse LU).
 """
 
 from __future__ import annotations
@@ -54,9 +56,10 @@ LEVEL_PRIOR = 1e3  # prior standard deviation of a level around the config's [-]
 UNDETERMINED = 1.0  # a 95 % half-width above this times the value: the data do not determine the key
 MISFIRED = 0.5  # a level whose 95 % interval lies above this is a misfire
 DEFAULT_MAX_ITERATIONS = 100
-KEY_STEPS = 20  # Gauss–Newton steps of the fit keys at most
-KEY_TOLERANCE = 1e-3  # the steps end when every key moves less than this times its standard deviation
-COVARIANCE_BLOCK = 256  # right-hand sides per solve with the KKT factors
+OUTER_STEPS = 20  # Gauss–Newton steps of the fit keys and tooth errors at most
+OUTER_TOLERANCE = 1e-3  # the steps end when each moves less than this times its standard deviation
+COVARIANCE_BLOCK = 256  # right-hand sides per solve with the LU factors
+MAX_DENSE_BYTES = 1.5e9  # the dense reduced Jacobian at most (its size grows with the square of the cycles)
 
 
 # ------------------------------------------------------------------------------------------
@@ -122,7 +125,7 @@ def _tooth_edges(angle_deg: np.ndarray) -> tuple[np.ndarray, int]:
 
 @dataclass(frozen=True, eq=False)
 class _CycleNlp:
-    solver: ca.Function  # IPOPT on x[own] with the fit keys as parameters after q
+    solver: ca.Function  # IPOPT on x[own] with the fit keys and tooth errors as parameters after q
     own: np.ndarray  # the entries of x that are IPOPT's unknowns
     jac_g: ca.Function  # (x, q) -> (g, dg/dx)
     residuals: ca.Function  # (x, q) -> (r, dr/dx, fitted speeds as measured, model speeds, mesh interval times)
@@ -276,11 +279,10 @@ def _build_nlp(model: EngineModel, grid: _Grid, angle: np.ndarray, edge_index: n
     # IPOPT sees the objective times c^2 (c = noise level / its nominal value): the same
     # tolerances whatever the weights
     c2 = part.objective_scale ** 2
-    # IPOPT's unknowns: all but the fit keys, which are its parameters (set by the Gauss–Newton
-    # steps of identify_cycles; IPOPT's own steps in them, with a Hessian that lacks the
-    # constraints' curvature, crawl)
-    xs, qs = ca.vertcat(w, levels, beta, e), ca.vertcat(q, fixed)
-    own = np.setdiff1d(np.arange(n_x), n_w + n_f + 1 + np.arange(n_g - 1)).tolist()
+    # IPOPT's unknowns: all but the fit keys and the tooth errors, which are its parameters (set by
+    # the Gauss–Newton steps of identify_cycles)
+    xs, qs = ca.vertcat(w, levels, beta), ca.vertcat(q, fixed, e)
+    own = list(range(n_w + n_f + 1))
     jr_s = jr[:, own]
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_c)
     opts = {
@@ -292,7 +294,7 @@ def _build_nlp(model: EngineModel, grid: _Grid, angle: np.ndarray, edge_index: n
                                 ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
         "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-9, "ipopt.constr_viol_tol": 1e-10,
         "ipopt.max_iter": max_iterations, "ipopt.nlp_scaling_method": "none",
-        "ipopt.mumps_pivot_order": 5,  # METIS: the dense load-torque and tooth-error columns
+        "ipopt.mumps_pivot_order": 5,  # METIS: the dense load-torque column
     }
     solver = ca.nlpsol("identify_cycles", "ipopt", {"x": xs, "p": qs, "f": 0.5 * c2 * ca.sumsqr(r_f),
                                                      "g": constraints(res_p, end_p)}, opts)
@@ -512,7 +514,7 @@ def identify_cycles(
                                objective_scale=sigma / nominal_sigma)
 
     def solve(sigma: float, x_start: np.ndarray):
-        """IPOPT from ``x_start`` with the fit keys at their values there; the full unknowns."""
+        """IPOPT from ``x_start`` with the fit keys and tooth errors at their values there; the full unknowns."""
         q = parameters(sigma)
         keys_at = np.delete(x_start, nlp.own)
         sol = nlp.solver(x0=x_start[nlp.own], p=np.concatenate([q, keys_at]), lbg=0, ubg=0)
@@ -523,41 +525,49 @@ def identify_cycles(
     sigma = noise_std if noise_std is not None else nominal_sigma
     key_columns = ny + nlp.n_f + 1 + np.arange(len(keys))
     confounded = np.zeros(len(keys), dtype=bool)
+    dense_bytes = 8.0 * (n_d + n_e + nlp.n_f) * (ny + nlp.n_f + n_g + n_e)
+    if keys and dense_bytes > MAX_DENSE_BYTES:
+        raise InputError(f"fit: a trace of {grid.cycles.size} cycles is too long to fit keys "
+                         f"({dense_bytes / 1e9:.1f} GB of reduced Jacobian); fit them on a shorter part")
     if keys:  # a key the data cannot tell from the levels and the load torque stays at the config's value
         confounded = _confounded(_reduced_jacobian(nlp, x0, parameters(sigma), ny), key_columns)
-    free = nlp.n_w + nlp.n_f + 1 + np.flatnonzero(~confounded)
+    # the fit keys and the tooth errors by Gauss–Newton steps of the reduced problem, between IPOPT
+    # solves of the rest (they are IPOPT's parameters): IPOPT's own steps in them, with a Hessian
+    # that lacks the constraints' curvature, crawl or run away
+    n_theta = ny + nlp.n_f + n_g
+    outer_columns = np.concatenate([key_columns[~confounded], n_theta + np.arange(n_e)])
+    outer = np.concatenate([nlp.n_w + nlp.n_f + 1 + np.flatnonzero(~confounded), nlp.n_w + nlp.n_f + n_g + np.arange(n_e)])
+    dof = max(n_d - n_theta, 1)
     q, x, stats = solve(sigma, x0)
     iterations = int(stats["iter_count"])
-    keys_settled = free.size == 0
-    for _ in range(KEY_STEPS if free.size else 0):
+    settled = outer.size == 0
+    for _ in range(OUTER_STEPS if outer.size else 0):
         if not stats["success"]:
             break
+        if noise_std is None and n_e:  # the noise from the residuals: it weighs the data against the tooth errors' prior
+            fitted = np.asarray(nlp.residuals(x, q)[2]).ravel()
+            sigma = max(float(np.sqrt(np.sum((speed[1:] - fitted) ** 2) / dof)), 1e-12 * float(np.mean(speed)))
+            q = parameters(sigma)
         j = _reduced_jacobian(nlp, x, q, ny)
         keep = np.setdiff1d(np.arange(j.shape[1]), key_columns[confounded])
         r = np.asarray(nlp.residuals(x, q)[0]).ravel()
-        step = np.linalg.lstsq(j[:, keep], -r, rcond=None)[0]
-        step_keys = step[np.searchsorted(keep, key_columns[~confounded])]
-        std_keys = np.sqrt(np.diag(_covariance(j, keep)))[np.searchsorted(keep, key_columns[~confounded])]
-        if np.all(np.abs(step_keys) < KEY_TOLERANCE * std_keys):
-            keys_settled = True
+        at = np.searchsorted(keep, outer_columns)
+        step = np.linalg.lstsq(j[:, keep], -r, rcond=None)[0][at]
+        std_outer = np.sqrt(np.diag(_covariance(j, keep)))[at]
+        if np.all(np.abs(step) < OUTER_TOLERANCE * std_outer):
+            settled = True
             break
         x = x.copy()
-        x[free] += step_keys
+        x[outer] += step
         q, x, stats = solve(sigma, x)
         iterations += int(stats["iter_count"])
-    dof = max(n_d - (ny + nlp.n_f + n_g), 1)
-    if noise_std is None and stats["success"] and n_e:  # the noise from the residuals, and the fit again with it
-        # (it weighs the data against the tooth errors' prior; without them the estimate does not depend on it)
-        fitted = np.asarray(nlp.residuals(x, q)[2]).ravel()
-        sigma = max(float(np.sqrt(np.sum((speed[1:] - fitted) ** 2) / dof)), 1e-12 * float(np.mean(speed)))
-        q, x, stats = solve(sigma, x)
-        iterations += int(stats["iter_count"])
-    elif noise_std is None:
+    if noise_std is None and not n_e:  # the estimate does not depend on it
         fitted = np.asarray(nlp.residuals(x, q)[2]).ravel()
         sigma = float(np.sqrt(np.sum((speed[1:] - fitted) ** 2) / dof))
         q = parameters(sigma)
-    converged = bool(stats["success"]) and keys_settled
-    status = str(stats["return_status"]) if keys_settled else f"keys not settled after {KEY_STEPS} Gauss-Newton steps"
+    converged = bool(stats["success"]) and settled
+    status = str(stats["return_status"]) if settled or not stats["success"] else \
+        f"keys and tooth errors not settled after {OUTER_STEPS} Gauss-Newton steps"
     out = nlp.residuals(x, q)
     fitted, predicted, quad = (np.asarray(out[i]).ravel() for i in (2, 3, 4))
 
@@ -566,13 +576,15 @@ def identify_cycles(
     warnings = []
     std = np.full(nlp.n_f + n_g, np.nan)
     try:
+        if dense_bytes > MAX_DENSE_BYTES:
+            raise RuntimeError(f"the reduced Jacobian would take {dense_bytes / 1e9:.1f} GB; split the trace")
         j = _reduced_jacobian(nlp, x, q, ny)
         keep = np.setdiff1d(np.arange(j.shape[1]), key_columns[confounded])
         cov = _covariance(j, keep)
         fitted_at = np.flatnonzero((keep >= ny) & (keep < ny + nlp.n_f + n_g))
         std[keep[fitted_at] - ny] = np.sqrt(np.maximum(np.diag(cov)[fitted_at], 0.0))
-    except (RuntimeError, np.linalg.LinAlgError) as exc:  # singular far from a solution
-        warnings.append(f"no intervals: the information matrix at the last iterate is singular ({exc})")
+    except (RuntimeError, np.linalg.LinAlgError) as exc:  # too long a trace, or singular far from a solution
+        warnings.append(f"no intervals: {exc}")
     level_std, key_std = std[:nlp.n_f], std[nlp.n_f:] * key_scale
 
     fitted_keys, undetermined = {}, []
