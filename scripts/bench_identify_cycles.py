@@ -1,12 +1,13 @@
 """Benchmark: the per-cycle identification (identify --per-cycle) over 10, 100 (and 1000) cycles.
 
 The 4-cylinder rigid idle engine, a trace of its steady state with the test levels
-0.3 / 0.1 / 0.5 / 0.2 (60-2 wheel, 116 edges per cycle, 0.05 deg tooth errors, 0.1 % noise).
+0.3 / 0.1 / 0.5 / 0.2 (60-2 wheel, 116 edges per cycle, 0.05 deg tooth errors or as given, fitted
+with that level; 0.1 % noise).
 Prints per length the wall and CPU time of the whole fit (building the NLP, IPOPT, the noise
 level and the fit again, the intervals), the IPOPT iterations, the CPU time per cycle and its
 ratio to the shortest trace's (1.0 for linear growth), and the largest level error.
 
-    python scripts/bench_identify_cycles.py [--cycles 10 100 1000]
+    python scripts/bench_identify_cycles.py [--cycles 10 100] [--tooth-error-deg 0.05]
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ TRUTH = [0.3, 0.1, 0.5, 0.2]
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cycles", type=int, nargs="+", default=[10, 100], help="trace lengths (default 10 100)")
+    parser.add_argument("--tooth-error-deg", type=float, default=0.05, help="tooth errors of the trace and the fit (default 0.05)")
     args = parser.parse_args()
     config = enginedyn.load_config(ROOT / "configs" / "four_cylinder_rigid_idle.yaml")
     orbit = enginedyn.steady_state(config.with_overrides({"operating_point.misfire": TRUTH}))
@@ -37,10 +39,10 @@ def main() -> None:
           f"{'max |m - truth|':>16}")
     first = None
     for cycles in args.cycles:
-        columns = synthetic_trace(orbit, cycles=cycles, noise_rel=1e-3, tooth_error_deg=0.05, seed=cycles)
+        columns = synthetic_trace(orbit, cycles=cycles, noise_rel=1e-3, tooth_error_deg=args.tooth_error_deg, seed=cycles)
         trace = validate_trace({k: columns[k] for k in ("crank_angle_deg", "speed_rad_s", "time_s")})
         t0, c0 = time.perf_counter(), time.process_time()
-        result = identify_cycles(model, trace, tooth_error_deg=0.05, on_failure="warn")
+        result = identify_cycles(model, trace, tooth_error_deg=args.tooth_error_deg, on_failure="warn")
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         per_cycle = cpu / cycles
         first = first or per_cycle

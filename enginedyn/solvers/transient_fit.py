@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 import scipy.sparse as sp
+from scipy.linalg import cho_factor, cho_solve
 from scipy.sparse.linalg import splu
 
 from ..config import Config
@@ -526,9 +527,9 @@ def identify_cycles(
     key_columns = ny + nlp.n_f + 1 + np.arange(len(keys))
     confounded = np.zeros(len(keys), dtype=bool)
     dense_bytes = 8.0 * (n_d + n_e + nlp.n_f) * (ny + nlp.n_f + n_g + n_e)
-    if keys and dense_bytes > MAX_DENSE_BYTES:
-        raise InputError(f"fit: a trace of {grid.cycles.size} cycles is too long to fit keys "
-                         f"({dense_bytes / 1e9:.1f} GB of reduced Jacobian); fit them on a shorter part")
+    if (keys or n_e) and dense_bytes > MAX_DENSE_BYTES:
+        raise InputError(f"{trace.source or 'trace'}: {grid.cycles.size} cycles are too many to fit keys or tooth errors "
+                         f"({dense_bytes / 1e9:.1f} GB of reduced Jacobian); fit a shorter part, or give tooth_error_deg 0")
     if keys:  # a key the data cannot tell from the levels and the load torque stays at the config's value
         confounded = _confounded(_reduced_jacobian(nlp, x0, parameters(sigma), ny), key_columns)
     # the fit keys and the tooth errors by Gauss–Newton steps of the reduced problem, between IPOPT
@@ -552,8 +553,14 @@ def identify_cycles(
         keep = np.setdiff1d(np.arange(j.shape[1]), key_columns[confounded])
         r = np.asarray(nlp.residuals(x, q)[0]).ravel()
         at = np.searchsorted(keep, outer_columns)
-        step = np.linalg.lstsq(j[:, keep], -r, rcond=None)[0][at]
-        std_outer = np.sqrt(np.diag(_covariance(j, keep)))[at]
+        info = j[:, keep].T @ j[:, keep]  # the Fisher information, positive definite with the priors; Jacobi-scaled
+        d = 1.0 / np.sqrt(np.diag(info))
+        try:
+            factor = cho_factor(d[:, None] * info * d[None, :])
+        except np.linalg.LinAlgError:  # not positive definite: far from a solution; marked not converged
+            break
+        step = (d * cho_solve(factor, -d * (j[:, keep].T @ r)))[at]
+        std_outer = d[at] * np.sqrt(cho_solve(factor, np.eye(keep.size)[:, at])[at, np.arange(at.size)])
         if np.all(np.abs(step) < OUTER_TOLERANCE * std_outer):
             settled = True
             break
