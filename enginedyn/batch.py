@@ -1,5 +1,5 @@
 """Misfire identification over a directory of traces: parallel (:mod:`enginedyn.scale.executor`),
-resumable, with a CSV summary.
+resumable, with a CSV summary; steady (``identify_misfire``) or per cycle (``identify_cycles``).
 
 Every trace's result is written atomically to ``OUT/<trace stem>.json`` as soon as it is done;
 with ``resume`` the traces that already have one are not fitted again, so an interrupted batch
@@ -14,7 +14,7 @@ import io
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 from .blas import single_threaded
 from .config import Config
@@ -87,14 +87,17 @@ def _fit_one(trace_path: str, json_path: str) -> dict:
     """Fit one trace and write its JSON; returns its summary row (errors become rows too)."""
     from .io.traces import read_trace
     from .solvers.identify import identify_misfire
+    from .solvers.transient_fit import identify_cycles
 
     row = {"trace": Path(trace_path).name}
     try:
         trace = read_trace(trace_path)
-        # the worker's last fit starts the next (traces of one batch share their layout)
-        result = identify_misfire(_WORKER["model"], trace, tooth_error_deg=_WORKER["tooth_error_deg"],
-                                  guess=_WORKER.get("guess"))
-        _WORKER["guess"] = result
+        if _WORKER["per_cycle"]:
+            result = identify_cycles(_WORKER["model"], trace, fit=_WORKER["fit"], tooth_error_deg=_WORKER["tooth_error_deg"])
+        else:  # the worker's last fit starts the next (traces of one batch share their layout)
+            result = identify_misfire(_WORKER["model"], trace, tooth_error_deg=_WORKER["tooth_error_deg"],
+                                      guess=_WORKER.get("guess"), fit=_WORKER["fit"])
+            _WORKER["guess"] = result
         status = "ok"
     except InputError as exc:
         return {**row, "status": "bad input", "message": str(exc)}
@@ -117,23 +120,38 @@ def _fit_chunk(payload: dict) -> list[tuple[str, dict]]:
     if _WORKER.get("config") != payload["config"]:
         _WORKER.clear()
         _WORKER.update(model=worker_model(payload["config"]), config=payload["config"])
-    _WORKER["tooth_error_deg"] = payload["tooth_error_deg"]
+    _WORKER.update(tooth_error_deg=payload["tooth_error_deg"], per_cycle=payload["per_cycle"], fit=payload["fit"])
     return [(Path(trace).name, _fit_one(trace, json_path)) for trace, json_path in payload["traces"]]
 
 
 def _row_of(summary: dict) -> dict:
+    """The summary row of a result's JSON: the levels of a steady fit, or the cycles and the
+    misfires found (``cycle:cylinder``) of a per-cycle fit; fitted keys as ``fitted_KEY``."""
     row = {"converged": summary["converged"]}
-    for j, (m, (lo, hi)) in enumerate(zip(summary["misfire"], summary["misfire_ci95"]), start=1):
-        row[f"misfire_{j}"], row[f"misfire_{j}_low"], row[f"misfire_{j}_high"] = m, lo, hi
+    if _per_cycle(summary):
+        found = [f"{c['index']}:{j + 1}" for c in summary["cycles"] for j, flag in enumerate(c["misfired"]) if flag]
+        row.update(cycles=len(summary["cycles"]), misfires=" ".join(found))
+    else:
+        for j, (m, (lo, hi)) in enumerate(zip(summary["misfire"], summary["misfire_ci95"]), start=1):
+            row[f"misfire_{j}"], row[f"misfire_{j}_low"], row[f"misfire_{j}_high"] = m, lo, hi
+    for key, entry in (summary.get("fitted") or {}).items():
+        row[f"fitted_{key}"] = entry["value"]
     row.update(load_torque=summary["load_torque"], residual_rms=summary["residual_rms"],
-               distinguishable=summary["distinguishable"], solve_time_s=summary["solve_time_s"])
+               solve_time_s=summary["solve_time_s"])
+    if "distinguishable" in summary:
+        row["distinguishable"] = summary["distinguishable"]
     return row
+
+
+def _per_cycle(summary: dict) -> bool:
+    """Whether a result's JSON is that of a per-cycle fit (its ``cycles`` a list of cycles)."""
+    return isinstance(summary.get("cycles"), list)
 
 
 @single_threaded
 def identify_batch(config: Config, directory: str | Path, *, out: str | Path | None = None, jobs: int = 1,
                    resume: bool = False, tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG, progress: bool | None = None,
-                   scheduler: str | None = None) -> BatchReport:
+                   scheduler: str | None = None, per_cycle: bool = False, fit: Sequence[str] = ()) -> BatchReport:
     """Identify the misfire levels of every trace in ``directory``, on any execution backend.
 
     Parameters
@@ -156,6 +174,12 @@ def identify_batch(config: Config, directory: str | Path, *, out: str | Path | N
         ``"none"`` (this process), ``"local"`` (a Dask LocalCluster of ``jobs`` processes) or the
         address of a Dask scheduler (its workers must see ``directory`` and ``out``); default
         ``"none"`` for ``jobs = 1``, else ``"local"``. Traces go to the workers in groups.
+    per_cycle : bool
+        Fit every trace cycle by cycle (:func:`enginedyn.identify_cycles`) instead of as one
+        steady state (:func:`enginedyn.identify_misfire`).
+    fit : sequence of str
+        Config keys estimated with the levels in every trace (``KEY`` or ``KEY=START``, as the
+        ``fit`` of either function).
 
     Returns
     -------
@@ -164,15 +188,23 @@ def identify_batch(config: Config, directory: str | Path, *, out: str | Path | N
     from .scale.executor import check_scheduler
 
     scheduler = check_scheduler(scheduler or ("none" if jobs == 1 else "local"), jobs)
+    fit = [fit] if isinstance(fit, str) else list(fit)
+    if fit:  # a bad key is one error before the batch, not one per trace
+        from .models import build_model
+        from .solvers.fit_keys import fit_keys
+        from .solvers.identify import _reserved_keys
+
+        model = build_model(config)
+        fit_keys(model, fit, reserved=_reserved_keys(model, model.p0))
     directory = Path(directory)
     out = Path(out) if out is not None else directory / "identified"
     traces = find_traces(directory, out)
     with batch_lock(out):
-        return _identify_all(config, traces, out, jobs, resume, tooth_error_deg, progress, scheduler)
+        return _identify_all(config, traces, out, jobs, resume, tooth_error_deg, progress, scheduler, per_cycle, fit)
 
 
 def _identify_all(config: Config, traces: list[Path], out: Path, jobs: int, resume: bool, tooth_error_deg: float,
-                  progress: bool | None, scheduler: str) -> BatchReport:
+                  progress: bool | None, scheduler: str, per_cycle: bool, fit: list[str]) -> BatchReport:
     """The fits of :func:`identify_batch`, with the lock of ``out`` held."""
     from .scale.executor import Executor, config_text
 
@@ -182,16 +214,17 @@ def _identify_all(config: Config, traces: list[Path], out: Path, jobs: int, resu
         json_path = out / f"{path.stem}.json"
         if resume and json_path.exists():
             try:
-                rows[path.name] = {"trace": path.name, "status": "ok (earlier run)",
-                                   **_row_of(json.loads(json_path.read_text()))}
-                continue
-            except (ValueError, KeyError):
+                earlier = json.loads(json_path.read_text())
+                if _per_cycle(earlier) == per_cycle:  # a result of the other kind: fit again
+                    rows[path.name] = {"trace": path.name, "status": "ok (earlier run)", **_row_of(earlier)}
+                    continue
+            except (ValueError, KeyError, TypeError):
                 pass  # unreadable: fit again
         todo.append((path, json_path))
     skipped = len(rows)
     size = max(1, min(16, -(-len(todo) // (4 * jobs))))  # about four groups per worker
     text = config_text(config)
-    chunks = [(f"traces_{k:05d}", {"config": text, "tooth_error_deg": tooth_error_deg,
+    chunks = [(f"traces_{k:05d}", {"config": text, "tooth_error_deg": tooth_error_deg, "per_cycle": per_cycle, "fit": fit,
                                    "traces": [(str(p), str(j)) for p, j in todo[start:start + size]]})
               for k, start in enumerate(range(0, len(todo), size))]
     payloads = dict(chunks)

@@ -773,14 +773,12 @@ def _identify_batch(config, args) -> int:
 
     if args.json_out or args.plot:
         raise InputError("--json and --plot are for one trace; a batch writes one JSON per trace into --out")
-    if args.fit:
-        raise InputError("--fit is for one trace (fit a reference trace, then --set the values for the batch)")
     if args.speed_kind is not None:
         raise InputError("--speed-kind is for one trace; a batch reads what each trace declares")
     report = identify_batch(config, args.trace, out=args.out, jobs=args.jobs, resume=args.resume, scheduler=args.scheduler,
                             tooth_error_deg=_sensor_setting(config, args.tooth_error_deg, "tooth_error_deg",
                                                             DEFAULT_TOOTH_ERROR_DEG),
-                            progress=False if args.no_progress else None)
+                            progress=False if args.no_progress else None, per_cycle=args.per_cycle, fit=args.fit)
     sys.stdout.write(json.dumps(report.summary(), indent=2) + "\n")
     if report.failed:
         print(f"enginedyn identify: {report.failed} fit(s) failed; see {report.summary_csv}", file=sys.stderr)

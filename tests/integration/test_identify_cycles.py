@@ -158,3 +158,30 @@ def test_cli_bad_input(idle, tmp_path):
                     "solver.max_iterations=1", "--json", str(out)])
     assert proc.returncode == 3
     assert json.loads(out.read_text())["converged"] is False
+
+
+def test_a_directory_of_traces_is_fitted_cycle_by_cycle(idle, noisy_fit, tmp_path, monkeypatch):
+    """``identify DIRECTORY --per-cycle``: every trace's JSON is the per-cycle result of that trace
+    alone, the summary lists the misfires as cycle:cylinder, a resumed batch fits nothing again
+    and a steady batch over the same output fits every trace again."""
+    from enginedyn import batch
+
+    _, _, clean, noisy = idle
+    traces = tmp_path / "traces"
+    traces.mkdir()
+    noisy.save(traces / "a.csv")
+    keep = clean.crank_angle_deg <= 5 * 720.0 + 50.0  # complete cycles 1..4
+    enginedyn.io.traces.write_trace(traces / "b.csv", {k: v[keep] for k, v in clean.columns().items()})
+    config = enginedyn.load_config(IDLE)
+    report = batch.identify_batch(config, traces, per_cycle=True, tooth_error_deg=0.0, progress=False)
+    assert (report.total, report.fitted, report.failed, report.bad_input) == (2, 2, 0, 0)
+    table = report.to_pandas().set_index("trace")
+    assert list(table["misfires"]) == ["3:3", "3:3"] and list(table["cycles"]) == [6, 4]
+    alone = json.loads((traces / "identified" / "a.json").read_text())
+    assert np.array([c["misfire"] for c in alone["cycles"]]) == pytest.approx(noisy_fit.levels(), abs=1e-6)  # the CSV rounds the trace
+    calls = []
+    monkeypatch.setattr(batch, "_fit_one", lambda *args: calls.append(args) or {"status": "ok"})
+    again = batch.identify_batch(config, traces, per_cycle=True, resume=True, progress=False)
+    assert (again.skipped, again.fitted, calls) == (2, 0, [])
+    steady = batch.identify_batch(config, traces, resume=True, progress=False)
+    assert steady.fitted == 2 and len(calls) == 2
