@@ -34,6 +34,7 @@ FLAGS |= {"wheel": "--wheel", "tdc_offset_deg": "--tdc-offset-deg", "cam_deg": "
           "raw": "--raw", "history": "--duration", "misfire_schedule": "--misfire-schedule",
           "load_step": "--load-step"}  # decode, trace --raw, transients
 FLAGS |= {"branch": "--from-branch", "point": "--point", "param2": "--param2", "start2/stop2": "--start2/--stop2"}  # sweep2
+FLAGS |= {"fit": "--fit"}  # identify
 
 
 def as_flags(message: str) -> str:
@@ -234,6 +235,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speed-kind", choices=("mean", "instantaneous"), default=None,
                    help="what the trace's speeds are: the mean since the previous row, or instantaneous samples "
                    "(default: as the trace declares, else mean)")
+    p.add_argument("--per-cycle", action="store_true",
+                   help="fit the transient motion over the whole trace: the indicated work of every cylinder in every "
+                   "cycle and the load torque (docs/identification.md)")
     p.add_argument("--fit", action="append", default=[], metavar="KEY[=START]",
                    help="also estimate this numeric config key (dotted, e.g. load.flywheel_inertia), starting at the "
                    "config's value or START; repeatable; the result's fitted holds value and 95 %% interval")
@@ -699,6 +703,8 @@ def _cmd_identify(args) -> int:
 
     config = _load(args)
     if Path(args.trace).is_dir():
+        if args.per_cycle or args.fit:
+            raise InputError("--per-cycle and --fit: give one trace file, not a directory")
         return _identify_batch(config, args)
     if args.jobs != 1 or args.out or args.resume or args.scheduler:
         raise InputError("--jobs, --scheduler, --out and --resume are for a directory of traces")
@@ -710,6 +716,8 @@ def _cmd_identify(args) -> int:
     from .models import build_model
 
     model = build_model(config)
+    if args.per_cycle:
+        return _identify_cycles(model, trace, tooth_error_deg, args)
     code = EXIT_OK
     try:
         result = identify_misfire(model, trace, tooth_error_deg=tooth_error_deg, fit=args.fit)
@@ -732,19 +740,45 @@ def _cmd_identify(args) -> int:
     return code
 
 
+def _identify_cycles(model, trace, tooth_error_deg: float, args) -> int:
+    """``identify --per-cycle``: the transient fit of one trace."""
+    from .io.files import to_jsonable
+    from .solvers.transient_fit import identify_cycles
+
+    code = EXIT_OK
+    try:
+        result = identify_cycles(model, trace, fit=args.fit, tooth_error_deg=tooth_error_deg)
+    except ConvergenceError as exc:
+        if exc.result is None:
+            raise
+        result, code = exc.result, EXIT_SOLVER
+        print(f"enginedyn identify: {exc}; the result is marked converged: false", file=sys.stderr)
+    for warning in result.warnings:
+        print(f"enginedyn identify: warning: {warning}", file=sys.stderr)
+    if args.json_out:
+        result.save(args.json_out)
+    if args.plot:
+        from .plotting import plot_cycles
+
+        plot_cycles(result, path=args.plot)
+    summary = result.summary()
+    summary["cycles"] = len(summary["cycles"])
+    summary["misfires"] = [{"cycle": c, "cylinder": j} for c, j in result.misfires()]
+    sys.stdout.write(json.dumps(to_jsonable(summary), indent=2) + "\n")
+    return code
+
+
 def _identify_batch(config, args) -> int:
     from .batch import identify_batch
 
     if args.json_out or args.plot:
         raise InputError("--json and --plot are for one trace; a batch writes one JSON per trace into --out")
-    if args.fit:
-        raise InputError("--fit is for one trace (fit a reference trace, then --set the values for the batch)")
     if args.speed_kind is not None:
         raise InputError("--speed-kind is for one trace; a batch reads what each trace declares")
     report = identify_batch(config, args.trace, out=args.out, jobs=args.jobs, resume=args.resume, scheduler=args.scheduler,
                             tooth_error_deg=_sensor_setting(config, args.tooth_error_deg, "tooth_error_deg",
                                                             DEFAULT_TOOTH_ERROR_DEG),
-                            progress=False if args.no_progress else None)
+                            progress=False if args.no_progress else None, per_cycle=args.per_cycle, fit=args.fit)
     sys.stdout.write(json.dumps(report.summary(), indent=2) + "\n")
     if report.failed:
         print(f"enginedyn identify: {report.failed} fit(s) failed; see {report.summary_csv}", file=sys.stderr)

@@ -267,7 +267,7 @@ class _ParameterMap:
 
 
 def _reserved_keys(model: EngineModel, p: np.ndarray) -> dict[str, str]:
-    """The keys that ``fit`` may not name in the steady fit, with the reason."""
+    """The keys that ``fit`` may not name (steady and per-cycle fits), with the reason."""
     reserved = {f"operating_point.misfire.{j + 1}": "the misfire levels are always fitted"
                 for j in range(model.cylinders)}
     try:
@@ -282,7 +282,7 @@ def _reserved_keys(model: EngineModel, p: np.ndarray) -> dict[str, str]:
             bumped[i] += 1e-6 * max(abs(p[i]), 1.0)
             if key != carrier and model.derived(bumped)["load_constant"] != beta0:
                 reserved[key] = f"it changes the constant load torque, which {carrier} carries in the fit"
-    reserved |= {k: "the steady fit does not use the sensor's numbers" for k in model.parameter_names
+    reserved |= {k: "the fits take the trace's angles as given" for k in model.parameter_names
                  if k.startswith("sensor.")}
     return reserved
 
