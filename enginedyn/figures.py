@@ -14,6 +14,7 @@ come from different analyses).
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -314,7 +315,8 @@ def _branch_crossings(branch, p_eff: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _fig5_runs(model, linear, p_eff: float, point, duration: float, window: float, dt: float, coarse_dt: float) -> dict:
-    """Both models from the zero-order solution of the constant solution ``point``:
+    """The nonlinear and the reduced linearized model with (26) from the zero-order solution of the
+    constant solution ``point``:
     ``{name: (run to duration - window at coarse_dt, the last window at dt, periodic state, twist output)}``."""
     from .analysis.linear_transient import STATE_NAMES, initial_state, simulate_linearized, steady_response
     from .analysis.multiple_scales import zero_order_solution
@@ -328,15 +330,15 @@ def _fig5_runs(model, linear, p_eff: float, point, duration: float, window: floa
     x, dx = zero_order_solution(linear, point, 0.0)
     nonlinear = march(lambda d, x0, h: simulate(model, d, x0=x0, dt=h, progress=False),
                       np.concatenate([x[:, 0], point.mean_speed + dx[:, 0]]), model.state_names)
-    linearized = march(lambda d, x0, h: simulate_linearized(linear, p_eff, d, x0, dt=h),
-                       initial_state(linear, point), STATE_NAMES)
+    reduced = march(lambda d, x0, h: simulate_linearized(linear, p_eff, d, x0, dt=h),
+                    initial_state(linear, point), STATE_NAMES)
     return {"nonlinear": (*nonlinear, steady_state(model, guess=nonlinear[1]), "twist_1_load"),
-            "linearized": (*linearized, steady_response(linear, p_eff, point), "twist")}
+            "reduced": (*reduced, steady_response(linear, p_eff, point), "twist")}
 
 
 def _fig5_row(linear, point, runs: dict) -> dict[str, float]:
     """Mean speeds [rad/s] and order-1, -2 twist amplitudes [rad] of one motion: multiple scales
-    (``ms_``), the linearized model's periodic response and the end of its run, the nonlinear
+    (``ms_``), the reduced linearized model's periodic response and the end of its run, the nonlinear
     steady state and the end of its run."""
     forced = linear.inertia_response(point.mean_speed)
     row = {"ms_sigma": point.sigma, "ms_mean_speed": point.mean_speed, "ms_twist_order1": point.twist_amplitude,
@@ -348,16 +350,40 @@ def _fig5_row(linear, point, runs: dict) -> dict[str, float]:
     return row
 
 
+FIG5_EQ14_TIMES = (0.3, 1.0)  # s: Eq. (14) is run to these times; its orders are taken at each end
+
+
+def _fig5_eq14(linear, p_eff: float, point, dt: float) -> tuple[list, dict[str, float]]:
+    """Eq. (14) at the speed of (26) from the zero-order solution of ``point``: the runs to each of
+    :data:`FIG5_EQ14_TIMES` (continued) and their numbers: mean load speed and order-1, -2 twist
+    over the last engine cycle of the second run, and ``growth`` [1/s], the log rate of the order-1
+    (or, if larger, order-2) twist between the two ends (0 for a steady response)."""
+    from .analysis.linear_transient import EQ14_STATE_NAMES, eq14_initial_state, simulate_eq14
+
+    runs, x0, t0 = [], eq14_initial_state(linear, point), 0.0
+    for t1 in FIG5_EQ14_TIMES:
+        run = simulate_eq14(linear, p_eff, point.mean_speed, t1 - t0, x0, dt=dt)
+        runs.append(run)
+        x0, t0 = np.array([run.states[n][-1] for n in EQ14_STATE_NAMES]), t1
+    amp = [max(r.order_amplitude("twist", 1), r.order_amplitude("twist", 2)) for r in runs]
+    last = runs[-1]
+    return runs, {"eq14_mean_speed": last.mean_speed, "eq14_twist_order1": last.order_amplitude("twist", 1),
+                  "eq14_twist_order2": last.order_amplitude("twist", 2),
+                  "eq14_growth": math.log(amp[1] / amp[0]) / (FIG5_EQ14_TIMES[1] - FIG5_EQ14_TIMES[0])}
+
+
 def response_histories_figure(out: Path, config_path: str | Path, p_eff: float = FIG5_P_EFF, *, duration: float = 60.0,
                               window: float = 0.05, dt: float = 1e-4, coarse_dt: float = 1e-2,
                               branch_points: int | None = 400) -> FigureOutput:
-    """Fig. 5a-b: at one p_eff, the nonlinear (a) and the linearized model with (26) (b), each
-    from the zero-order solutions of the stable constant solutions of multiple scales with (26).
+    """Fig. 5a-b: at one p_eff, the nonlinear model (a), Eq. (14) at the speed of (26) (b) and the
+    reduced linearized model with (26), each from the zero-order solutions of the stable constant
+    solutions of multiple scales with (26).
 
     Each nonlinear end state is polished into a periodic steady state (``steady_state``) and, with
     ``branch_points``, compared with the crossings of the branch of the Fig. 4 system over
     ``FIG5_P_RANGE``; the
-    linearized model's periodic response is :func:`~enginedyn.analysis.linear_transient.steady_response`.
+    reduced model's periodic response is :func:`~enginedyn.analysis.linear_transient.steady_response`;
+    Eq. (14) is :func:`_fig5_eq14`.
     Writes ``fig5.png`` (twist over the last ``window`` s, load speed over the run), ``fig5.csv``
     (the twist windows, ``dt``), ``fig5_speeds.csv`` (load speeds, ``coarse_dt``) and
     ``fig5_motions.csv`` (one row per motion: :func:`_fig5_row`).
@@ -377,16 +403,18 @@ def response_histories_figure(out: Path, config_path: str | Path, p_eff: float =
         crossings, stable = _branch_crossings(_two_dof_branch(str(config_path), FIG5_P_RANGE, branch_points), p_eff)
         for i, (speed, ok) in enumerate(zip(crossings, stable), 1):
             numbers.update({f"branch_crossing_{i}_mean_speed": float(speed), f"branch_crossing_{i}_stable": float(ok)})
-    fig, axes = _subplots(2, 2, figsize=(12, 7.5), sharex="row")
+    fig, axes = _subplots(2, 3, figsize=(16, 7.5))
     twists, speeds, rows = {}, {}, []
     for k, point in enumerate(motions, 1):
         runs = _fig5_runs(model, linear, p_eff, point, duration, window, dt, coarse_dt)
         row = _fig5_row(linear, point, runs)
+        eq14_runs, eq14_numbers = _fig5_eq14(linear, p_eff, point, dt)
+        row.update(eq14_numbers)
         if crossings is not None:
             row["branch_mean_speed"] = float(crossings[np.argmin(np.abs(crossings - row["nonlinear_mean_speed"]))])
         rows.append(row)
         numbers.update({f"{key}_{k}": float(value) for key, value in row.items()})
-        for col, (name, (head, tail, steady, twist)) in enumerate(runs.items()):
+        for col, (name, (head, tail, steady, twist)) in zip((0, 2), runs.items()):
             t = head.t[-1] + tail.t
             twists["time_s"], speeds["time_s"] = t, head.t
             twists[f"twist_{name}_{k}"], speeds[f"speed_{name}_{k}"] = tail.outputs[twist], head.outputs["speed"]
@@ -396,11 +424,25 @@ def response_histories_figure(out: Path, config_path: str | Path, p_eff: float =
             axes[1, col].plot(head.t, head.outputs["speed"], color=f"C{k - 1}", lw=0.8)
             axes[1, col].axhline(steady.mean_speed, color=f"C{k - 1}", ls=":", lw=0.8)
             axes[1, col].axhline(point.mean_speed, color="0.4", ls="--", lw=0.6)
-    for col, title in enumerate(("(a) nonlinear model (Eqs. 4, 5)", "(b) linearized model (Eq. 14) with (26)")):
-        axes[0, col].set_title(f"{title}: twist, last {1e3 * window:.0f} ms", fontsize=9)
+        first, second = eq14_runs
+        shown = first.t >= first.t[-1] - window
+        growth = eq14_numbers["eq14_growth"]
+        label = f"at {point.mean_speed:.1f} rad/s" + (f": grows, {growth:.1f}/s" if growth > 0.1 else "")
+        axes[0, 1].plot(first.t[shown], first.outputs["twist"][shown], color=f"C{k - 1}", lw=0.9, label=label)
+        axes[1, 1].plot(np.concatenate([first.t, first.t[-1] + second.t]),
+                        np.concatenate([first.outputs["speed"], second.outputs["speed"]]), color=f"C{k - 1}", lw=0.8)
+        axes[1, 1].axhline(point.mean_speed, color="0.4", ls="--", lw=0.6)
+    axes[1, 1].set_ylim(axes[1, 0].get_ylim())
+    titles = ("(a) nonlinear model (Eqs. 4, 5)", "(b) Eq. (14) at the speed of (26)",
+              "reduced linearized model with (26)")
+    for col, title in enumerate(titles):
+        span = f"{1e3 * window:.0f} ms to {FIG5_EQ14_TIMES[0]:g} s" if col == 1 else f"last {1e3 * window:.0f} ms"
+        axes[0, col].set_title(f"{title}: twist, {span}", fontsize=9)
         axes[0, col].set_ylabel("twist theta - psi [rad]")
-        axes[0, col].legend(fontsize=7, title="periodic state: mean speed", title_fontsize=7)
-        axes[1, col].set_title("load speed (dotted: periodic state; dashed: multiple scales, the start)", fontsize=9)
+        axes[0, col].legend(fontsize=7, title="mean speed" if col == 1 else "periodic state: mean speed",
+                            title_fontsize=7)
+        axes[1, col].set_title("load speed (dashed: multiple scales with (26)" + ("" if col == 1 else
+                               "; dotted: periodic state") + ")", fontsize=9)
         axes[1, col].set_ylabel("load speed [rad/s]")
         for ax in axes[:, col]:
             ax.set_xlabel("time [s]")

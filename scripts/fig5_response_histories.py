@@ -1,14 +1,15 @@
 """Fig. 5a-b: response histories at one p_eff on the Fig. 4 system (Sommerfeld effect, paper Sec. 5.1).
 
-At 1.4 bar (rho_hat = 0.395) multiple scales with (26) has three stable motions; (a) the nonlinear
-model and (b) the linearized model with (26), each started from their zero-order solutions, stay
-on three motions with different mean speeds and twist amplitudes. Every nonlinear end state is
-polished into a periodic steady state and compared with the Fig. 4 branch.
+At 1.4 bar (rho_hat = 0.395) multiple scales with (26) has three stable motions; from their
+zero-order solutions (a) the nonlinear model, (b) Eq. (14) as printed at the speed of (26) and the
+reduced linearized model with (26) (shaft mode and a speed equation) are marched. Every nonlinear
+end state is polished into a periodic steady state and compared with the Fig. 4 branch.
 
     python scripts/fig5_response_histories.py [--out DIR] [--fast]
 
 Writes fig5.png, fig5.csv (twist windows), fig5_speeds.csv (load speeds) and fig5_motions.csv
-(per motion: mean speed and twist amplitudes of the nonlinear, linearized and multiple-scales results).
+(per motion: mean speed and twist amplitudes of the nonlinear, Eq. (14), reduced and multiple-scales
+results).
 """
 
 import os

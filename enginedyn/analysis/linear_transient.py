@@ -1,8 +1,25 @@
-"""Response histories of the linearized 2-DOF model with the mean-speed equation (26) (paper Fig. 5b).
+"""The linearized 2-DOF model in time (paper Fig. 5b): Eq. (14) as printed, and a reduced variant.
 
-The shaft mode ``x = (1, -r) u`` of Eq. (14) about the rotation ``theta0`` (twist ``(1 + r) u``),
-whose mean speed ``Omega`` is a state that obeys (26) (``SpeedEquation`` of
-:mod:`enginedyn.analysis.multiple_scales`)::
+**Eq. (14)** (:func:`simulate_eq14`): both coordinates ``x1 = theta - theta0``, ``x2 = psi - theta0``
+about the rigid rotation ``theta0 = Omega t`` at a *given* speed ``Omega`` (the paper's omega; for
+Fig. 5b the speed of (26)), ``E = eps I0``::
+
+    (J1 - E cos 2 theta0) x1'' + c0 (x1' - x2') + k0 (x1 - x2) = M_D(theta0) - c_d Omega
+        - E Omega^2 sin 2 theta0 - E (2 Omega sin 2 theta0 x1' + 2 Omega^2 cos 2 theta0 x1)
+        + 1/2 I_1 Omega^2 sin theta0 + 3/2 I_3 Omega^2 sin 3 theta0
+    J2 x2'' + c0 (x2' - x1') + k0 (x2 - x1) = -M_R(Omega) - c_L Omega
+
+(``f_0``, ``f_1`` of Eq. 14 in SI units; ``I_1``, ``I_3`` the exact ``I_E``'s coefficients, the
+paper's ``lambda (3 sin 3 theta0 - sin theta0)`` term). It is the first-order expansion of Eqs.
+(4), (5) in ``x`` except for the terms of the paper's higher orders: the gas stiffness
+``M_D'(theta0) x1``, the absolute dampers ``c_d x1'``, ``(c_L + M_R'(Omega)) x2'`` and the ``lambda``
+parts of the parametric terms. Off the speed of (19) its rigid mode gets a constant net torque,
+which only the mean of the parametric terms on the response can take (docs/linear_analysis.md
+section 10: near and above omega ~ 1 it does; below omega ~ 1/2 the response is unbounded).
+
+**Reduced model with (26)** (:func:`simulate_linearized`): the shaft mode ``x = (1, -r) u`` of
+Eq. (14) (twist ``(1 + r) u``) and, in place of the rigid mode, the mean speed ``Omega`` as a state
+that obeys (26) (``SpeedEquation`` of :mod:`enginedyn.analysis.multiple_scales`)::
 
     (m2 - E cos 2 theta0) u'' + c22(Omega) u' + k0 (1 + r)^2 u = M_D(theta0) - c_d Omega
         - E Omega^2 sin 2 theta0 + 1/2 I_1 Omega^2 sin theta0 + r (M_R(Omega) + c_L Omega)
@@ -10,11 +27,10 @@ whose mean speed ``Omega`` is a state that obeys (26) (``SpeedEquation`` of
     (J1 + J2) Omega' = p_eff V_d / (4 pi) - (rigid losses)(Omega) - c_P(Omega) u'^2 / Omega
     theta0' = Omega
 
-``M_D`` is the whole ideal-cycle torque, ``E = eps I0``, ``c_P u'^2`` the dampers' power on the
-vibration (:meth:`LinearizedModel.vibration_damping`; its cycle mean is the vibration term of (26)).
-The rigid mode of Eq. (14) is replaced by the speed equation: the linear model's own rigid mode
-has no periodic solution at the speed of (26) (the gas torque's reaction on it is of higher order).
-With ``fixed_speed`` the speed equation is off: Eq. (14) at a given ``omega``, as in the paper.
+``M_D`` is the whole ideal-cycle torque, ``c_P u'^2`` the dampers' power on the vibration
+(:meth:`LinearizedModel.vibration_damping`; its cycle mean is the vibration term of (26)). It
+drops the ``E cos 2 theta0`` coupling of the modes and the ``sin 3 theta0`` term and cannot drift.
+With ``fixed_speed`` the speed equation is off.
 """
 
 from __future__ import annotations
@@ -25,7 +41,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from ..errors import apply_failure_policy, check_failure_policy
+from ..errors import InputError, apply_failure_policy, check_failure_policy
 from ..models.linearized import LinearizedModel
 from ..physics import cycle
 from ..results import SimulationResult
@@ -33,6 +49,8 @@ from ..solvers.simulate import cvodes_integrator, last_cycle_mean_speed
 from .multiple_scales import ResponsePoint, zero_order_solution
 
 STATE_NAMES = ("theta0", "omega", "u", "u_dot")
+#: States of :func:`simulate_eq14`.
+EQ14_STATE_NAMES = ("theta0", "x1", "x2", "x1_dot", "x2_dot")
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,6 +81,73 @@ def _ode(model: LinearizedModel) -> _Ode:
     return _Ode(x=x, p=p, rhs=ca.Function("linearized", [x, p], [rhs], ["x", "p"], ["x_dot"]))
 
 
+def eq14_rhs(model: LinearizedModel) -> ca.Function:
+    """Eq. (14) (module docstring) as ``x' = rhs(x, p)``, ``x`` = :data:`EQ14_STATE_NAMES`,
+    ``p = (p_eff [Pa], Omega [rad/s])``."""
+    return _eq14_ode(model).rhs
+
+
+@lru_cache(maxsize=8)
+def _eq14_ode(model: LinearizedModel) -> _Ode:
+    """Eq. (14) in CasADi SX, built once per model; ``theta0`` is a state with ``theta0' = Omega``."""
+    theta0, x1, x2, v1, v2 = (ca.SX.sym(n) for n in EQ14_STATE_NAMES)
+    p_eff, omega = ca.SX.sym("p_eff"), ca.SX.sym("Omega")
+    e, c0, k0 = model.epsilon * model.I0, model.c0, model.k0
+    s2, c2 = ca.sin(2 * theta0), ca.cos(2 * theta0)
+    throw = (cycle.driving_torque(cycle.cycle_angle(theta0, 0.0), p_eff, model.cylinder) - model.c_d * omega
+             - e * omega**2 * s2 - e * (2 * omega * s2 * v1 + 2 * omega**2 * c2 * x1)
+             + 0.5 * model.I1 * omega**2 * ca.sin(theta0) + 1.5 * model.I3 * omega**2 * ca.sin(3 * theta0)
+             - c0 * (v1 - v2) - k0 * (x1 - x2))
+    load = -(model.rigid_losses(omega) - model.c_d * omega) - c0 * (v2 - v1) - k0 * (x2 - x1)
+    x, p = ca.vertcat(theta0, x1, x2, v1, v2), ca.vertcat(p_eff, omega)
+    rhs = ca.vertcat(omega, v1, v2, throw / (model.J1 - e * c2), load / model.J2)
+    return _Ode(x=x, p=p, rhs=ca.Function("eq14", [x, p], [rhs], ["x", "p"], ["x_dot"]))
+
+
+def eq14_initial_state(model: LinearizedModel, point: ResponsePoint) -> np.ndarray:
+    """:data:`EQ14_STATE_NAMES` at the firing TDC on the zero-order solution of a constant solution."""
+    x, dx = zero_order_solution(model, point, 0.0)
+    return np.array([0.0, x[0, 0], x[1, 0], dx[0, 0], dx[1, 0]])
+
+
+def simulate_eq14(model: LinearizedModel, p_eff: float, omega: float, duration: float, x0: np.ndarray, *,
+                  dt: float = 1e-4, rtol: float = 1e-10, atol: float = 1e-10) -> SimulationResult:
+    """March Eq. (14) at the speed ``omega`` [rad/s] from ``x0`` (:data:`EQ14_STATE_NAMES`, e.g.
+    :func:`eq14_initial_state`).
+
+    Parameters
+    ----------
+    p_eff
+        Mean effective pressure [Pa].
+    omega
+        Speed of the rigid rotation ``theta0 = omega t`` [rad/s].
+    duration, dt
+        Simulated time and output sample interval [s].
+    rtol, atol
+        CVODES tolerances.
+
+    Returns
+    -------
+    SimulationResult
+        States, outputs ``twist`` (``x1 - x2`` [rad]) and ``speed`` (load, ``omega + x2'`` [rad/s]),
+        summary ``mean_speed`` (of the load over the last 720 deg of ``theta0``).
+    """
+    if not omega > 0:
+        raise InputError(f"simulate_eq14: omega must be > 0 rad/s, got {omega!r}")
+    steps = max(1, round(duration / dt))
+    integrator = cvodes_integrator(_eq14_ode(model), float(dt), steps, rtol, atol)
+    xs = np.asarray(integrator(x0=x0, p=[p_eff, omega])["xf"])
+    xs = np.column_stack([np.asarray(x0, dtype=float), xs])
+    t = dt * np.arange(steps + 1)
+    states = dict(zip(EQ14_STATE_NAMES, xs))
+    speed = omega + states["x2_dot"]
+    outputs = {"twist": states["x1"] - states["x2"], "speed": speed}
+    summary = {"t": float(t[-1]), "mean_speed": last_cycle_mean_speed(t, states["theta0"], speed),
+               "omega": float(omega), "p_eff": float(p_eff), "model": "eq14",
+               "config": model.config_name}
+    return SimulationResult(t=t, states=states, outputs=outputs, info=summary, reference="theta0")
+
+
 def initial_state(model: LinearizedModel, point: ResponsePoint) -> np.ndarray:
     """``(theta0, Omega, u, u')`` at the firing TDC on the zero-order solution of a constant solution."""
     x, dx = zero_order_solution(model, point, 0.0)
@@ -73,7 +158,7 @@ def initial_state(model: LinearizedModel, point: ResponsePoint) -> np.ndarray:
 def simulate_linearized(model: LinearizedModel, p_eff: float, duration: float, x0: np.ndarray, *,
                         fixed_speed: bool = False, dt: float = 1e-4, rtol: float = 1e-10,
                         atol: float = 1e-10) -> SimulationResult:
-    """March the linearized model with (26) from ``x0`` (:data:`STATE_NAMES`, e.g. :func:`initial_state`).
+    """March the reduced linearized model with (26) from ``x0`` (:data:`STATE_NAMES`, e.g. :func:`initial_state`).
 
     Parameters
     ----------
@@ -99,7 +184,7 @@ def simulate_linearized(model: LinearizedModel, p_eff: float, duration: float, x
     outputs = {"twist": (1.0 + model.ratio) * states["u"], "speed": states["omega"] - model.ratio * states["u_dot"],
                "vibration_power": model.vibration_damping(states["omega"]) * states["u_dot"] ** 2}
     summary = {"t": float(t[-1]), "mean_speed": last_cycle_mean_speed(t, states["theta0"], states["omega"]),
-               "p_eff": float(p_eff), "fixed_speed": fixed_speed, "model": "linearized", "config": model.config_name}
+               "p_eff": float(p_eff), "fixed_speed": fixed_speed, "model": "reduced", "config": model.config_name}
     return SimulationResult(t=t, states=states, outputs=outputs, info=summary, reference="theta0")
 
 

@@ -8,11 +8,13 @@ with ``I_E ~ I0 (1 - eps cos 2 theta)`` is linearized about the rigid rotation
     J1 x1'' + c0 (x1' - x2') + c_d x1' + k0 (x1 - x2) = M_D(Omega t) - c_d Omega
         - E Omega^2 sin 2 Omega t                                   (inertia torque, Eq. 14 f0)
         + E [cos 2 Omega t x1'' - 2 Omega sin 2 Omega t x1' - 2 Omega^2 cos 2 Omega t x1]
-        + 1/2 I_1 Omega^2 sin Omega t                               (odd orders of the exact I_E)
+        + 1/2 I_1 Omega^2 sin Omega t + 3/2 I_3 Omega^2 sin 3 Omega t   (odd orders of the exact I_E)
     J2 x2'' + c0 (x2' - x1') + (c_L + M_R'(Omega)) x2' + k0 (x2 - x1) = -M_R(Omega) - c_L Omega
 
-``I_1`` is the ``cos alpha`` Fourier coefficient of the exact ``I_E`` (of order ``eps lambda I0``,
-the paper's ``lambda`` term of ``f_11``); only its resonant order-1 part is kept. The gas torque is
+``I_1``, ``I_3`` are the ``cos alpha``, ``cos 3 alpha`` Fourier coefficients of the exact ``I_E``
+(``+-eps lambda I0`` to first order in ``lambda``: the paper's ``lambda`` term of ``f_11``); the
+frequency domain keeps the resonant order 1, the time-domain Eq. (14)
+(:mod:`enginedyn.analysis.linear_transient`) both. The gas torque is
 taken on the rigid rotation, ``M_D(Omega t)``. Derivation and orderings: ``docs/linear_analysis.md``.
 
 The **constant-coefficient model** (Fig. 4 curve 3) sets ``I_E = I0``: no inertia torque, no
@@ -47,8 +49,8 @@ class LinearizedModel:
         Mean throw inertia [kg m^2] and inertia variation (Sec. 4): ``I_E ~ I0 (1 - eps cos 2 alpha)``.
     J1, J2
         Throw inertia ``I0 + I_V`` and load inertia ``I_L`` [kg m^2].
-    I1
-        ``cos alpha`` Fourier coefficient of the exact ``I_E`` [kg m^2].
+    I1, I3
+        ``cos alpha`` and ``cos 3 alpha`` Fourier coefficients of the exact ``I_E`` [kg m^2].
     k0, c0
         Shaft stiffness [N m/rad] and damping [N m s/rad].
     c_d, c_L
@@ -71,6 +73,7 @@ class LinearizedModel:
     J1: float
     J2: float
     I1: float
+    I3: float
     k0: float
     c0: float
     c_d: float
@@ -244,7 +247,8 @@ def linearize(config: Config | EngineModel, *, parameters: Mapping[str, float] |
         epsilon=derived["inertia_variation"],
         J1=derived["mean_inertia"] + e.valvetrain_inertia,
         J2=derived["load_inertia"],
-        I1=_inertia_cos1(e),
+        I1=_inertia_cos(e, 1),
+        I3=_inertia_cos(e, 3),
         k0=model.section("crankshaft", p).output_stiffness,
         c0=derived["output_damping"],
         c_d=e.cylinder_damping,
@@ -277,9 +281,9 @@ def _order1_gas_torque(cyl: Cylinder) -> tuple[complex, complex]:
     return g0, g1 / 1.0e5
 
 
-def _inertia_cos1(engine) -> float:
-    """``cos alpha`` Fourier coefficient of the exact ``I_E`` [kg m^2] of an ``engine`` section (trapezoid: spectral here)."""
+def _inertia_cos(engine, n: int) -> float:
+    """``cos n alpha`` Fourier coefficient of the exact ``I_E`` [kg m^2] of an ``engine`` section (trapezoid: spectral here)."""
     from ..physics.kinematics import sampled_inertia
 
     grid = np.linspace(0.0, 2.0 * math.pi, 720, endpoint=False)
-    return float(2.0 * np.mean(sampled_inertia(engine, grid) * np.cos(grid)))
+    return float(2.0 * np.mean(sampled_inertia(engine, grid) * np.cos(n * grid)))

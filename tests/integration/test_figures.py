@@ -106,19 +106,19 @@ def test_fig5_multiple_scales_predicts_both_models(made):
     sigma = lambda speed: (speed / linear.omega0 - 1) / linear.epsilon  # noqa: E731
     for k in (1, 2, 3):
         # the slow flow's amplitude at the linearized model's own speed, to first order (2 %)
-        a, _ = slow_flow(linear, n[f"linearized_mean_speed_{k}"], FIG5_P_EFF).constant_solution()
-        assert n[f"linearized_twist_order1_{k}"] == pytest.approx((1 + linear.ratio) * a, rel=0.02)
+        a, _ = slow_flow(linear, n[f"reduced_mean_speed_{k}"], FIG5_P_EFF).constant_solution()
+        assert n[f"reduced_twist_order1_{k}"] == pytest.approx((1 + linear.ratio) * a, rel=0.02)
         # mean speeds: sigma to O(eps) near omega ~ 1 (motion 2); beyond the scaling of (20) at
         # sigma = -10.8 and 7.8 (omega ~ 0.46 and 1.39) the first-order speed is off by up to 0.5
         tolerance = 2 * linear.epsilon if k == 2 else 0.6
-        for model in ("linearized", "nonlinear"):
+        for model in ("reduced", "nonlinear"):
             assert abs(sigma(n[f"{model}_mean_speed_{k}"]) - n[f"ms_sigma_{k}"]) < tolerance, (model, k)
     # the linearized model with (26) follows the nonlinear one: speeds within 0.5 % below the top
     # motion, whose p_eff(speed) is nearly flat; the resonant twist orders within 2 %
     for k in (1, 2):
-        assert n[f"linearized_mean_speed_{k}"] == pytest.approx(n[f"nonlinear_mean_speed_{k}"], rel=0.005)
-    assert n["linearized_twist_order2_1"] == pytest.approx(n["nonlinear_twist_order2_1"], rel=0.02)  # omega ~ 1/2
-    assert n["linearized_twist_order1_2"] == pytest.approx(n["nonlinear_twist_order1_2"], rel=0.02)  # omega ~ 1
+        assert n[f"reduced_mean_speed_{k}"] == pytest.approx(n[f"nonlinear_mean_speed_{k}"], rel=0.005)
+    assert n["reduced_twist_order2_1"] == pytest.approx(n["nonlinear_twist_order2_1"], rel=0.02)  # omega ~ 1/2
+    assert n["reduced_twist_order1_2"] == pytest.approx(n["nonlinear_twist_order1_2"], rel=0.02)  # omega ~ 1
 
 
 def test_fig8a_minimum_p_eff_and_energy_balance(made):

@@ -94,12 +94,14 @@ UNSTABLE_D7 = [n("fig7", f"delta0_{d}_unstable_points") for d in ("0", "2e-06", 
 PEFF7 = [n("fig7", f"zeta0_{z}_p_eff_at_peak_bar") for z in ("0.03", "0.05", "0.1")]
 PEFF_D7 = [n("fig7", f"delta0_{d}_p_eff_at_peak_bar") for d in ("0", "2e-06", "5e-06")]
 NL5 = [n("fig5", f"nonlinear_mean_speed_{k}") for k in (1, 2, 3)]
-LIN5 = [n("fig5", f"linearized_mean_speed_{k}") for k in (1, 2, 3)]
-LIN_VS_NL5 = [pct("fig5", f"linearized_mean_speed_{k}", f"nonlinear_mean_speed_{k}") for k in (1, 2, 3)]
+LIN5 = [n("fig5", f"reduced_mean_speed_{k}") for k in (1, 2, 3)]
+EQ14_VS_NL5 = [pct("fig5", f"eq14_twist_order1_{k}", f"nonlinear_twist_order1_{k}") for k in (2, 3)]
+LIN_VS_NL5 = [pct("fig5", f"reduced_mean_speed_{k}", f"nonlinear_mean_speed_{k}") for k in (1, 2, 3)]
 
 
 def _fig5_table_row(model, k):
-    speed = {"ms": "ms_mean_speed", "linearized": "linearized_mean_speed", "nonlinear": "nonlinear_mean_speed"}[model]
+    speed = {"ms": "ms_mean_speed", "reduced": "reduced_mean_speed", "eq14": "eq14_mean_speed",
+             "nonlinear": "nonlinear_mean_speed"}[model]
     return [n("fig5", f"{speed}_{k}"), sigma5(f"{speed}_{k}"),
             n("fig5", f"{model}_twist_order1_{k}"), n("fig5", f"{model}_twist_order2_{k}")]
 
@@ -115,7 +117,7 @@ def _fig12_row(case):
 
 NUMBERS = [
     # docs/validation.md: introduction and summary
-    (V, "add up to {35} minutes on two shared cores, {24} of them for **Fig. 9** ({1414} s; its flexible branches have up to {1906} points)",
+    (V, "add up to {40} minutes on two shared cores, {24} of them for **Fig. 9** ({1414} s; its flexible branches have up to {1906} points)",
      lambda s: sum(e["wall_time_s"] for e in s.values()) / 60, lambda s: s["fig9"]["wall_time_s"] / 60,
      lambda s: s["fig9"]["wall_time_s"], fig9(max, "points")),
     (V, "turn and {137} km/h at {669} rad/s, {6390} rpm)",  # gear ratio 1.29, final drive 4.1, wheel radius 0.30 m
@@ -125,10 +127,11 @@ NUMBERS = [
     (V, "| {74.081} and {47.017} bar |", n("fig3", "peak_pressure_bar_peff_10"), n("fig3", "peak_pressure_bar_peff_5")),
     (V, "peak twist {0.1248} (26) vs {0.1234} rad (nonlinear)", n("fig4", "curve4_peak_twist"), n("fig4", "curve2_peak_twist")),
     (V, "{1.4} bar (ρ̂ = {0.395}; 0.05 does not turn our system): {471.8}, {913.6}, {1366.5} rad/s (nonlinear), "
-        "{472.0}, {915.2}, {1406.0} (linearized with (26)); soft coupling: {321}, {618}, {856} rad/s at 6 bar",
-     n("fig5", "p_eff_bar"), n("fig5", "rho_hat"), *NL5, *LIN5,
+        "{472.0}, {915.2}, {1406.0} (reduced with (26)); Eq. (14) at the speeds of (26) twists within {5.3} % and {9.6} % "
+        "of the nonlinear model at the upper two, unbounded at the lowest; soft coupling: {321}, {618}, {856} rad/s at 6 bar",
+     n("fig5", "p_eff_bar"), n("fig5", "rho_hat"), *NL5, *LIN5, *EQ14_VS_NL5,
      *[n("fig5_soft_coupling", f"from_{w}_steady_mean_speed") for w in (300, 600, 750)]),
-    (V, "agreement with the nonlinear model ({0.05} %, {0.18} %, {2.9} % in speed)", *LIN_VS_NL5),
+    (V, "agreement with the nonlinear model (reduced: {0.05} %, {0.18} %, {2.9} % in speed)", *LIN_VS_NL5),
     (V, "peak twist {0.3603} / {0.1248} / {0.0544} rad, but the unstable range hardly changes ({814} / {825} / {806} "
         "unstable points of 1601); δ0 = 0 → 5e-6 N m s²: peak {0.1248} → {0.1379} rad, but a narrower unstable "
         "range ({825} → {473} points)", *PEAK7, *UNSTABLE_Z7, PEAK_D7[0], PEAK_D7[2], UNSTABLE_D7[0], UNSTABLE_D7[2]),
@@ -169,40 +172,52 @@ NUMBERS = [
     # Fig. 5
     (V, "that is {0.177} bar here", lambda s: 0.05 / rho_bar(s)),
     (V, "**p_eff = {1.4} bar, ρ̂ = {0.395}**", n("fig5", "p_eff_bar"), n("fig5", "rho_hat")),
-    (V, "({471.76} s, {554.55} u, {913.56} s, {1144.91} u, {1366.28} s rad/s)",
+    (V, "({471.76} s, {554.56} u, {913.56} s, {1145.19} u, {1366.37} s rad/s)",
      *[n("fig5", f"branch_crossing_{i}_mean_speed") for i in range(1, 6)]),
     (V, "| 1, below ω ≈ 1/2 | (c) multiple scales, (26) | {458.70} | {−10.83} | {0.00577} | {0.0568} |", *_fig5_table_row("ms", 1)),
-    (V, "| | (b) linearized with (26) | {471.98} | {−10.56} | {0.00605} | {0.0547} |", *_fig5_table_row("linearized", 1)),
+    (V, "| | (r) reduced with (26) | {471.98} | {−10.56} | {0.00605} | {0.0547} |", *_fig5_table_row("reduced", 1)),
+    (V, "| | (b) Eq. (14) at the speed of (26) | unbounded: twist grows {8.5} per s |", n("fig5", "eq14_growth_1")),
+    (V, "| | (b) | {912.94} | {−1.74} | {0.0520} | {0.0166} |", *_fig5_table_row("eq14", 2)),
+    (V, "| | (b) | {1392.17} | {+7.84} | {0.0176} | {0.0139} |", *_fig5_table_row("eq14", 3)),
+    (V, "order-1 twist {5.3} % below (a), order 2 {2.7} % above; motion 3: {9.6} % and {3.3} % below", EQ14_VS_NL5[0],
+     pct("fig5", "eq14_twist_order2_2", "nonlinear_twist_order2_2"), EQ14_VS_NL5[1],
+     pct("fig5", "eq14_twist_order2_3", "nonlinear_twist_order2_3")),
+    (V, "({0.07} % below (a) at motion 2, {1.9} % above at motion 3)", pct("fig5", "eq14_mean_speed_2", "nonlinear_mean_speed_2"),
+     pct("fig5", "eq14_mean_speed_3", "nonlinear_mean_speed_3")),
+    (V, "neither grows nor decays ({−0.00013} and {−0.0011} per s)", n("fig5", "eq14_growth_2"), n("fig5", "eq14_growth_3")),
+    (V, "its twist growing e-fold every {0.12} s to an order-2 amplitude of {97} rad at 1 s",
+     lambda s: 1 / s["fig5"]["numbers"]["eq14_growth_1"], n("fig5", "eq14_twist_order2_1")),
+    (V, "(b) within {5.3} % (motion 2) and {9.6} % (motion 3) in order-1 twist", *EQ14_VS_NL5),
     (V, "| | (a) nonlinear | {471.76} | {−10.56} | {0.00553} | {0.0545} |", *_fig5_table_row("nonlinear", 1)),
     (V, "| 2, lower flank of ω ≈ 1 | (c) | {912.94} | {−1.74} | {0.0541} | {0.0178} |", *_fig5_table_row("ms", 2)),
-    (V, "| | (b) | {915.22} | {−1.70} | {0.0552} | {0.0165} |", *_fig5_table_row("linearized", 2)),
+    (V, "| | (r) | {915.22} | {−1.70} | {0.0552} | {0.0165} |", *_fig5_table_row("reduced", 2)),
     (V, "| | (a) | {913.57} | {−1.73} | {0.0549} | {0.0161} |", *_fig5_table_row("nonlinear", 2)),
     (V, "| 3, above ω ≈ 1 | (c) | {1392.17} | {+7.84} | {0.0183} | {0.0143} |", *_fig5_table_row("ms", 3)),
-    (V, "| | (b) | {1405.98} | {+8.12} | {0.0179} | {0.0139} |", *_fig5_table_row("linearized", 3)),
+    (V, "| | (r) | {1405.98} | {+8.12} | {0.0179} | {0.0139} |", *_fig5_table_row("reduced", 3)),
     (V, "| | (a) | {1366.51} | {+7.33} | {0.0195} | {0.0144} |", *_fig5_table_row("nonlinear", 3)),
     (V, "with mean speeds {472}, {914} and {1367} rad/s", *NL5),
-    (V, "polished {471.7624}, {913.5711}, {1366.5135} rad/s against the branch's crossings {471.7601}, {913.5611}, "
-        "{1366.2762} rad/s", *NL5, *[n("fig5", f"branch_mean_speed_{k}") for k in (1, 2, 3)]),
+    (V, "polished {471.7624}, {913.5711}, {1366.5135} rad/s against the branch's crossings {471.7590}, {913.5575}, "
+        "{1366.3678} rad/s", *NL5, *[n("fig5", f"branch_mean_speed_{k}") for k in (1, 2, 3)]),
     (V, "the mean speeds of motions 1 and 2 within {0.05} % and {0.18} %", *LIN_VS_NL5[:2]),
     (V, "the resonant twist orders within {0.4} % (order 2 of motion 1) and {0.6} % (order 1 of motion 2)",
-     pct("fig5", "linearized_twist_order2_1", "nonlinear_twist_order2_1"),
-     pct("fig5", "linearized_twist_order1_2", "nonlinear_twist_order1_2")),
-    (V, "Motion 3 runs {2.9} % faster in (b)", LIN_VS_NL5[2]),
-    (V, "the smaller twist of (b) ({8} % at order 1, {4} % at order 2", pct("fig5", "linearized_twist_order1_3", "nonlinear_twist_order1_3"),
-     pct("fig5", "linearized_twist_order2_3", "nonlinear_twist_order2_3")),
-    (V, "moves its speed by {39} rad/s", lambda s: s["fig5"]["numbers"]["linearized_mean_speed_3"] - s["fig5"]["numbers"]["nonlinear_mean_speed_3"]),
-    (V, "for the order-1 twist, small there, (a) and (b) differ by {9} %", pct("fig5", "linearized_twist_order1_1", "nonlinear_twist_order1_1")),
-    (V, "near the resonance the speeds agree to Δσ = {0.046} (b) and {0.013} (a)", dsigma5("linearized", 2),
+     pct("fig5", "reduced_twist_order2_1", "nonlinear_twist_order2_1"),
+     pct("fig5", "reduced_twist_order1_2", "nonlinear_twist_order1_2")),
+    (V, "Motion 3 runs {2.9} % faster in (r)", LIN_VS_NL5[2]),
+    (V, "the smaller twist of (r) ({8} % at order 1, {4} % at order 2", pct("fig5", "reduced_twist_order1_3", "nonlinear_twist_order1_3"),
+     pct("fig5", "reduced_twist_order2_3", "nonlinear_twist_order2_3")),
+    (V, "moves its speed by {39} rad/s", lambda s: s["fig5"]["numbers"]["reduced_mean_speed_3"] - s["fig5"]["numbers"]["nonlinear_mean_speed_3"]),
+    (V, "for the order-1 twist, small there, (a) and (r) differ by {9} %", pct("fig5", "reduced_twist_order1_1", "nonlinear_twist_order1_1")),
+    (V, "near the resonance the speeds agree to Δσ = {0.046} (r) and {0.013} (a)", dsigma5("reduced", 2),
      lambda s: abs(dsigma5("nonlinear", 2)(s))),
-    (V, "by Δσ = {+0.27} (b) and {+0.26} (a)", dsigma5("linearized", 1), dsigma5("nonlinear", 1)),
-    (V, "order-2 twist {0.0545} against {0.0568}) and {+0.28} (b), {−0.51} (a)", n("fig5", "nonlinear_twist_order2_1"),
-     n("fig5", "ms_twist_order2_1"), dsigma5("linearized", 3), dsigma5("nonlinear", 3)),
-    (V, "(ends at 60 s: {471.762}, {913.571} rad/s (a); {471.979}, {915.221} rad/s (b))",
-     *[n("fig5", f"{m}_end_mean_speed_{k}") for m in ("nonlinear", "linearized") for k in (1, 2)]),
-    (V, "{1392.2} → {1376.6} rad/s (a) and → {1401.0} rad/s (b) at 60 s, towards {1366.5} and {1406.0}.",
-     n("fig5", "ms_mean_speed_3"), n("fig5", "nonlinear_end_mean_speed_3"), n("fig5", "linearized_end_mean_speed_3"),
+    (V, "by Δσ = {+0.27} (r) and {+0.26} (a)", dsigma5("reduced", 1), dsigma5("nonlinear", 1)),
+    (V, "order-2 twist {0.0545} against {0.0568}) and {+0.28} (r), {−0.51} (a)", n("fig5", "nonlinear_twist_order2_1"),
+     n("fig5", "ms_twist_order2_1"), dsigma5("reduced", 3), dsigma5("nonlinear", 3)),
+    (V, "(ends at 60 s: {471.762}, {913.571} rad/s (a); {471.979}, {915.221} rad/s (r))",
+     *[n("fig5", f"{m}_end_mean_speed_{k}") for m in ("nonlinear", "reduced") for k in (1, 2)]),
+    (V, "{1392.2} → {1376.6} rad/s (a) and → {1401.0} rad/s (r) at 60 s, towards {1366.5} and {1406.0}.",
+     n("fig5", "ms_mean_speed_3"), n("fig5", "nonlinear_end_mean_speed_3"), n("fig5", "reduced_end_mean_speed_3"),
      NL5[2], LIN5[2]),
-    (V, "mean speeds within {0.05} % and {0.18} % for motions 1 and 2, {2.9} % for motion 3", *LIN_VS_NL5),
+    (V, "(r) within {0.05} % and {0.18} % in speed for motions 1 and 2, {2.9} % for motion 3", *LIN_VS_NL5),
     (V, "**{321.132}, {618.034}, {856.461} and {856.461} rad/s**",
      *[n("fig5_soft_coupling", f"from_{w}_steady_mean_speed") for w in (300, 600, 750, 950)]),
     # Fig. 8
@@ -319,14 +334,19 @@ NUMBERS = [
      lambda s: 0.05 / rho_bar(s)),
     (L, "(ρ̂ = {0.395};", n("fig5", "rho_hat")),
     *[(L, f"| {label} | {{{ms}}}, {{{ms_sigma}}} | {{{lin}}}, {{{lin_sigma}}} | {amplitude} / {{{twist}}} |",
-       n("fig5", f"ms_mean_speed_{k}"), n("fig5", f"ms_sigma_{k}"), n("fig5", f"linearized_mean_speed_{k}"),
-       sigma5(f"linearized_mean_speed_{k}"), n("fig5", f"linearized_twist_order1_{k}"))
+       n("fig5", f"ms_mean_speed_{k}"), n("fig5", f"ms_sigma_{k}"), n("fig5", f"reduced_mean_speed_{k}"),
+       sigma5(f"reduced_mean_speed_{k}"), n("fig5", f"reduced_twist_order1_{k}"))
       for k, (label, ms, ms_sigma, lin, lin_sigma, amplitude, twist) in enumerate(
           [("below ω ≈ 1/2", "458.70", "−10.83", "471.98", "−10.56", "0.00598", "0.00605"),
            ("lower flank of ω ≈ 1", "912.94", "−1.74", "915.22", "−1.70", "0.05538", "0.05517"),
            ("above ω ≈ 1", "1392.17", "+7.84", "1405.98", "+8.12", "0.01787", "0.01795")], 1)],
+    (L, "(log growth rate {−0.00013} and {−0.0011} per s of its larger order) and the mean load speed stays at Ω "
+        "({912.94} and {1392.17} rad/s)", n("fig5", "eq14_growth_2"), n("fig5", "eq14_growth_3"),
+     n("fig5", "eq14_mean_speed_2"), n("fig5", "eq14_mean_speed_3")),
+    (L, "its twist grows e-fold every {0.12} s ({8.5} per s) to an order-2 amplitude of {97} rad at 1 s",
+     lambda s: 1 / s["fig5"]["numbers"]["eq14_growth_1"], n("fig5", "eq14_growth_1"), n("fig5", "eq14_twist_order2_1")),
     (L, "the speed to Δσ = {0.05} at the resonance and {0.27}–{0.28} at the motions away from it",
-     dsigma5("linearized", 2), dsigma5("linearized", 1), dsigma5("linearized", 3)),
+     dsigma5("reduced", 2), dsigma5("reduced", 1), dsigma5("reduced", 3)),
 ]
 
 
