@@ -7,7 +7,8 @@ the numbers a reader checks against the paper. ``enginedyn figures`` runs them
 ones (:func:`enginedyn.data.bundled_config`), so the figures run from an installed package too.
 
 Names: ``fig3``, ``fig4``, ``fig5``, ``fig5_soft_coupling`` (the Sommerfeld effect of Fig. 5 on
-another system), ``fig6``, ``fig7``, ``fig8a`` .. ``fig8d``, ``fig9``, ``fig10``, ``fig11``, ``fig12``
+another system), ``fig6``, ``fig6_fig4_shaft`` (Fig. 6's eps on Fig. 4's shaft), ``fig7``,
+``fig8a`` .. ``fig8e``, ``fig9``, ``fig10``, ``fig11``, ``fig12``
 (a figure with panels a, b, ... writes one PNG with all of them, except Fig. 8, whose panels
 come from different analyses).
 """
@@ -176,7 +177,8 @@ FIG5_P_RANGE = (0.7e5, 4.0e5)  # p_eff [Pa] of the branch whose crossings Fig. 5
 
 def frequency_response_figure(out: Path, config_path: str | Path, *, sigma: tuple[float, float] = (-6.0, 6.0),
                               p_range: tuple[float, float] = FIG4_P_RANGE, max_points: int = 200,
-                              samples: int = 1201, stem: str | None = None) -> FigureOutput:
+                              samples: int = 1201, stem: str | None = None, order2: bool = False,
+                              initial_speed: float | None = None) -> FigureOutput:
     """Figs. 4 and 6: order-1 twist vs detuning sigma and sigma vs p_eff, curves 1-4 of the paper.
 
     Parameters
@@ -196,6 +198,13 @@ def frequency_response_figure(out: Path, config_path: str | Path, *, sigma: tupl
         Detuning values of the multiple-scales curves.
     stem
         File name stem (default: the config's).
+    order2
+        Add panel (c), the order-2 twist vs sigma (the omega ~ 1/2 resonance, where the inertia
+        torque's order 2 meets the shaft mode) of curve 2 (the branch points' ``twist_order_2``)
+        and curve 4 (the damped inertia response ``|X1 - X2|`` of the zero-order solution), and
+        its numbers ``curve{2,4}_order2_peak_twist``, ``..._order2_sigma_at_peak``.
+    initial_speed
+        Start the branch from a run from this speed [rad/s] (default: from the model's own start).
     """
     from .analysis.frequency_response import constant_coefficient_curve, multiple_scales_curve, nonlinear_curve
     from .models.linearized import linearize
@@ -204,17 +213,17 @@ def frequency_response_figure(out: Path, config_path: str | Path, *, sigma: tupl
     config = load_config(config_path)
     model = linearize(config)
     sigmas = np.linspace(sigma[0], sigma[1], samples)
-    branch = _two_dof_branch(str(config_path), tuple(p_range), max_points)
+    branch = _two_dof_branch(str(config_path), tuple(p_range), max_points, initial_speed)
     curves = [multiple_scales_curve(model, sigmas, "19"), nonlinear_curve(model, branch),
               constant_coefficient_curve(model, sigmas), multiple_scales_curve(model, sigmas, "26")]
     stem = stem or Path(config_path).stem
-    fig, axes = _subplots(1, 2, figsize=(11, 4.3))
-    plot_frequency_response(curves, ax=list(axes), sigma_range=tuple(sigma), rho_per_bar=model.rho_hat(1e5))
+    fig, axes = _subplots(1, 3 if order2 else 2, figsize=(16.5 if order2 else 11, 4.3))
+    plot_frequency_response(curves, ax=list(axes[:2]), sigma_range=tuple(sigma), rho_per_bar=model.rho_hat(1e5))
+    numbers = _order2_panel(axes[2], model, branch, curves[3], sigma) if order2 else {}
     fig.suptitle(f"{config.name} (solid stable, dashed or dotted unstable)", fontsize=9)
     fig.tight_layout(rect=(0, 0, 1, 0.96))
     png = _save(fig, out / f"{stem}.png")
     columns = {k: np.concatenate([c.columns()[k] for c in curves]) for k in curves[0].columns()}
-    numbers = {}
     for curve in curves:
         inside = (curve.sigma >= sigma[0]) & (curve.sigma <= sigma[1])
         k = int(np.argmax(np.where(inside, curve.twist_amplitude, -np.inf)))
@@ -224,12 +233,49 @@ def frequency_response_figure(out: Path, config_path: str | Path, *, sigma: tupl
     return FigureOutput([png, write_csv(out / f"{stem}.csv", columns)], numbers)
 
 
-@lru_cache(maxsize=4)
-def _two_dof_branch(config_path: str, p_range: tuple[float, float], max_points: int):
-    """The nonlinear branch in p_eff of a 2-DOF config (Fig. 4 curve 2; shared by Figs. 4 and 5)."""
-    from .solvers.continuation import continuation
+def _order2_panel(ax, model, branch, curve4, sigma: tuple[float, float]) -> dict[str, float]:
+    """Panel (c) of :func:`frequency_response_figure`: order-2 twist vs sigma of the nonlinear branch
+    (curve 2) and of multiple scales with (26) (curve 4); solid stable, dashed unstable."""
+    speed = np.array([q["mean_speed"] for q in branch.points])
+    data = {2: ((speed / model.omega0 - 1.0) / model.epsilon, np.array([q["twist_order_2"] for q in branch.points]),
+                np.array([q["stable"] for q in branch.points], dtype=bool)),
+            4: (curve4.sigma, np.array([abs(x[0] - x[1]) for x in map(model.inertia_response, curve4.mean_speed)]),
+                np.asarray(curve4.stable, dtype=bool))}
+    numbers = {}
+    for number, (sig, twist, stable) in data.items():
+        color, lw = f"C{number - 1}", (3.0 if number == 2 else 1.0)
+        alpha = 0.45 if number == 2 else 1.0
+        ax.plot(sig, np.where(stable, twist, np.nan), color=color, lw=lw, alpha=alpha,
+                label="2: nonlinear model" if number == 2 else "4: multiple scales, (26): |X1 - X2|")
+        ax.plot(sig, np.where(stable, np.nan, twist), color=color, lw=lw, alpha=alpha, ls="--")
+        inside = (sig >= sigma[0]) & (sig <= sigma[1])
+        k = int(np.argmax(np.where(inside, twist, -np.inf)))
+        numbers.update({f"curve{number}_order2_peak_twist": float(twist[k]),
+                        f"curve{number}_order2_sigma_at_peak": float(sig[k])})
+    ax.axvline(-0.5 / model.epsilon, color="0.5", ls=":", lw=0.8)
+    ax.set_xlim(*sigma)
+    ax.set_xlabel("detuning σ = (ω − 1)/ε (dotted: ω = 1/2)")
+    ax.set_ylabel("order-2 twist amplitude [rad]")
+    ax.set_title("(c) order-2 twist (ω ≈ 1/2 resonance)", fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    return numbers
 
-    return continuation(load_config(config_path), P_EFF, *p_range, max_points=max_points, ds_max=0.02, progress=False)
+
+@lru_cache(maxsize=4)
+def _two_dof_branch(config_path: str, p_range: tuple[float, float], max_points: int, initial_speed: float | None = None):
+    """The nonlinear branch in p_eff of a 2-DOF config (Fig. 4 curve 2; shared by Figs. 4 and 5);
+    with ``initial_speed`` [rad/s] its first point is polished from a 10 s run from that speed."""
+    from .models import build_model
+    from .solvers.continuation import continuation
+    from .solvers.simulate import simulate
+
+    guess = None
+    if initial_speed is not None:
+        guess = simulate(build_model(load_config(config_path, {P_EFF: p_range[0]})), 10.0, initial_speed=initial_speed,
+                         dt=1e-3, progress=False)
+    return continuation(load_config(config_path), P_EFF, *p_range, max_points=max_points, ds_max=0.02, guess=guess,
+                        progress=False)
 
 
 def fig4(out: Path, fast: bool = False) -> FigureOutput:
@@ -240,10 +286,19 @@ def fig4(out: Path, fast: bool = False) -> FigureOutput:
 
 
 def fig6(out: Path, fast: bool = False) -> FigureOutput:
-    """Fig. 6 (eps = 0.24): as Fig. 4."""
+    """Fig. 6 (eps = 0.24): as Fig. 4, with the order-2 twist (panel c)."""
     return frequency_response_figure(out, _config_path("fig6_two_dof_eps024"), sigma=(-2.5, 2.5),
                                      p_range=(0.7e5, 30e5), max_points=8 if fast else 400,
-                                     samples=201 if fast else 1201, stem="fig6")
+                                     samples=201 if fast else 1201, stem="fig6", order2=True)
+
+
+def fig6_fig4_shaft(out: Path, fast: bool = False) -> FigureOutput:
+    """Fig. 6's eps = 0.24 on Fig. 4's shaft (zeta0 = 0.05, omega0 = 1000 rad/s): against Fig. 4
+    only eps changes."""
+    return frequency_response_figure(out, _config_path("fig6_two_dof_eps024_fig4_shaft"), sigma=(-2.5, 2.5),
+                                     p_range=(1.0e5, 12e5), max_points=8 if fast else 400,
+                                     samples=201 if fast else 1201, stem="fig6_fig4_shaft", order2=True,
+                                     initial_speed=900.0)
 
 
 FIG7_ZETA0 = (0.03, 0.05, 0.10)
@@ -608,6 +663,51 @@ def fig8d(out: Path, fast: bool = False) -> FigureOutput:
                            "speed [rad/s]", "Fig. 8d: idling engine (no vehicle, 1 bar)")
 
 
+FIG8E_P_EFF = (1.0e5, 2.0e5, 4.0e5, 6.0e5, 8.0e5, 10.0e5)  # Pa: the p_eff of the inertia comparison, both systems
+
+
+def fig8e(out: Path, fast: bool = False) -> FigureOutput:
+    """Figs. 8c, d separated: the speed fluctuation (max - min over the cycle) for exact and constant
+    inertia against p_eff, loaded (vehicle) and idle (no vehicle) at the same p_eff, so that the
+    effects of p_eff and of the load are apart. Numbers per system and p_eff:
+    ``{system}_{bar}bar_{mean_speed, fluctuation_exact, fluctuation_constant}``."""
+    from .solvers.periodic import steady_state
+
+    grid = FIG8E_P_EFF[::2] if fast else FIG8E_P_EFF
+    systems = {"loaded": "four_cylinder_rigid", "idle": "four_cylinder_rigid_idle"}
+    fig, axes = _subplots(1, 2, figsize=(11, 4.2))
+    numbers, cols = {}, {"p_eff_bar": np.array(grid) / 1e5}
+    for (system, config), color in zip(systems.items(), ("k", "C3")):
+        rows = []
+        for p in grid:
+            orbits = {kind: steady_state(_config(config, {"inertia": kind, P_EFF: p}, fast)) for kind in ("exact", "constant")}
+            pp = {kind: float(np.ptp(o.waveforms["speed"])) for kind, o in orbits.items()}
+            rows.append((orbits["exact"].mean_speed, pp["exact"], pp["constant"]))
+            tag = f"{system}_{p / 1e5:g}bar"
+            numbers.update({f"{tag}_mean_speed": orbits["exact"].mean_speed, f"{tag}_fluctuation_exact": pp["exact"],
+                            f"{tag}_fluctuation_constant": pp["constant"]})
+        speed, exact, constant = (np.array(c) for c in zip(*rows))
+        cols.update({f"{system}_mean_speed": speed, f"{system}_fluctuation_exact": exact,
+                     f"{system}_fluctuation_constant": constant})
+        axes[0].plot(cols["p_eff_bar"], exact, "-o", color=color, ms=4, label=f"{system}, exact inertia")
+        axes[0].plot(cols["p_eff_bar"], constant, "--s", color=color, ms=4, mfc="none", label=f"{system}, constant inertia")
+        axes[1].plot(cols["p_eff_bar"], exact / constant, "-o", color=color, ms=4, label=system)
+    axes[0].set_yscale("log")
+    axes[0].set_ylabel("speed max - min over the cycle [rad/s]")
+    axes[0].set_title("(a) speed fluctuation", fontsize=9)
+    axes[1].axhline(1.0, color="0.5", lw=0.8)
+    axes[1].set_yscale("log")
+    axes[1].set_ylabel("fluctuation, exact over constant inertia")
+    axes[1].set_title("(b) the variable inertia's effect on the fluctuation", fontsize=9)
+    for ax in axes:
+        ax.set_xlabel("p_eff [bar]")
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    fig.suptitle("Fig. 8c, d by p_eff and load: rigid four-cylinder engine with and without the vehicle", fontsize=9)
+    fig.tight_layout()
+    return FigureOutput([_save(fig, out / "fig8e.png"), write_csv(out / "fig8e.csv", cols)], numbers)
+
+
 # ------------------------------------------------------------------------------------------
 # Fig. 9: mean speed vs p_eff for several parameter values, with sensitivities
 
@@ -915,8 +1015,9 @@ def fig12(out: Path, fast: bool = False) -> FigureOutput:
 
 
 FIGURES: dict[str, Callable[[Path, bool], FigureOutput]] = {
-    "fig3": fig3, "fig4": fig4, "fig5": fig5, "fig5_soft_coupling": fig5_soft_coupling, "fig6": fig6, "fig7": fig7,
-    "fig8a": fig8a, "fig8b": fig8b, "fig8c": fig8c, "fig8d": fig8d,
+    "fig3": fig3, "fig4": fig4, "fig5": fig5, "fig5_soft_coupling": fig5_soft_coupling, "fig6": fig6,
+    "fig6_fig4_shaft": fig6_fig4_shaft, "fig7": fig7,
+    "fig8a": fig8a, "fig8b": fig8b, "fig8c": fig8c, "fig8d": fig8d, "fig8e": fig8e,
     "fig9": fig9, "fig10": fig10, "fig11": fig11, "fig12": fig12,
 }
 

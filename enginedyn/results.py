@@ -443,6 +443,7 @@ class Branch(Result):
             "speed_max": orbit.speed_max,
             "twist_max": orbit.twist_max,
             "twist_order_1": orbit.order_amplitude(_output_twist(orbit), 1.0) if orbit.model == "flexible" else 0.0,
+            "twist_order_2": orbit.order_amplitude(_output_twist(orbit), 2.0) if orbit.model == "flexible" else 0.0,
             "cyclic_irregularity": orbit.cyclic_irregularity,
             "max_multiplier": float(np.max(np.abs(mult))) if mult.size else float("nan"),
             "floquet_multipliers": [[float(m.real), float(m.imag)] for m in mult],

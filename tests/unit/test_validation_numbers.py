@@ -115,6 +115,17 @@ def _fig12_row(case):
     return [n("fig12", f"{case}_mean_speed"), n("fig12", f"{case}_relative_to_cylinder1")]
 
 
+def _fig8e_row(bar):
+    f = lambda key: n("fig8e", key)  # noqa: E731
+    r = lambda system: ratio("fig8e", f"{system}_{bar}bar_fluctuation_exact", f"{system}_{bar}bar_fluctuation_constant")  # noqa: E731
+    return [f(f"loaded_{bar}bar_mean_speed"), r("loaded"), f(f"idle_{bar}bar_mean_speed"), r("idle")]
+
+
+def _fig8e_difference(bar):
+    return lambda s: (s["fig8e"]["numbers"][f"loaded_{bar}bar_fluctuation_exact"]
+                      - s["fig8e"]["numbers"][f"loaded_{bar}bar_fluctuation_constant"])
+
+
 NUMBERS = [
     # docs/validation.md: introduction and summary
     (V, "add up to {40} minutes on two shared cores, {24} of them for **Fig. 9** ({1414} s; its flexible branches have up to {1906} points)",
@@ -168,7 +179,30 @@ NUMBERS = [
         "unstable points of 1601, and {0.1248} / {0.1299} / {0.1379} rad for δ0 = 0 / 2e-6 / 5e-6 N m s² with "
         "{825} / {616} / {473} unstable points.", *PEAK7, *UNSTABLE_Z7, *PEAK_D7, *UNSTABLE_D7),
     (V, "hardly changes the unstable (Sommerfeld) range, {814} / {825} / {806} points", *UNSTABLE_Z7),
+    (V, "the nonlinear model peaks at {0.1191} rad at σ = {−1.94} (ω = {0.535}), against its order-1 peak of {0.1587} "
+        "rad at ω ≈ 1, which is {33} % larger", n("fig6", "curve2_order2_peak_twist"), n("fig6", "curve2_order2_sigma_at_peak"),
+     lambda s: 1 + 0.24 * s["fig6"]["numbers"]["curve2_order2_sigma_at_peak"], n("fig6", "curve2_peak_twist"),
+     pct("fig6", "curve2_peak_twist", "curve2_order2_peak_twist")),
+    (V, "multiple scales with (26) peaks at {0.4881} rad at {7.67} bar and passes the resonance, while the nonlinear "
+        "model is still held at it at the end of its branch, {12} bar (σ = {−0.18}, {0.6269} rad); at ω ≈ 1/2 its "
+        "order-2 twist peaks at {0.3013} rad (σ = {−2.05}) against (26)'s {0.5728} rad",
+     n("fig6_fig4_shaft", "curve4_peak_twist"), n("fig6_fig4_shaft", "curve4_p_eff_at_peak_bar"),
+     n("fig6_fig4_shaft", "curve2_p_eff_at_peak_bar"), n("fig6_fig4_shaft", "curve2_sigma_at_peak"),
+     n("fig6_fig4_shaft", "curve2_peak_twist"), n("fig6_fig4_shaft", "curve2_order2_peak_twist"),
+     n("fig6_fig4_shaft", "curve2_order2_sigma_at_peak"), n("fig6_fig4_shaft", "curve4_order2_peak_twist")),
+    (V, "peaks at {0.1463} rad at σ = {−1.98}, its order-1 peak {6} % larger", n("fig6", "curve4_order2_peak_twist"),
+     n("fig6", "curve4_order2_sigma_at_peak"), pct("fig6", "curve4_peak_twist", "curve4_order2_peak_twist")),
     (V, "as outside the linearization (peak twist {0.36} rad)", PEAK7[0]),
+    *[(V, f"| {bar} | {{{a}}} | {{{b}}} | {{{c}}} | {{{d}}} |", *_fig8e_row(bar))
+      for bar, a, b, c, d in [(1, "38.53", "0.975", "169.99", "0.525"), (2, "160.82", "0.620", "489.99", "2.572"),
+                              (4, "360.29", "0.646", "1129.97", "14.394"), (6, "525.28", "1.835", "1769.95", "30.748"),
+                              (8, "669.19", "2.948", "2409.93", "49.734"), (10, "798.48", "3.927", "3049.91", "70.354")]],
+    (V, "exact minus constant inertia {−0.0345} rad/s at 4 bar, {+0.2024} at 10 bar", _fig8e_difference(4),
+     _fig8e_difference(10)),
+    (V, "the idle engine turns {3.0}–{4.4} times as fast",
+     lambda s: min(s["fig8e"]["numbers"][f"idle_{b}bar_mean_speed"] / s["fig8e"]["numbers"][f"loaded_{b}bar_mean_speed"] for b in (1, 2, 4, 6, 8, 10)),
+     lambda s: max(s["fig8e"]["numbers"][f"idle_{b}bar_mean_speed"] / s["fig8e"]["numbers"][f"loaded_{b}bar_mean_speed"] for b in (1, 2, 4, 6, 8, 10))),
+    (V, "loaded at 2 bar ({160.82} rad/s) {0.620}, idle at 1 bar ({169.99} rad/s) {0.525}", *_fig8e_row(2)[:2], *_fig8e_row(1)[2:]),
     # Fig. 5
     (V, "that is {0.177} bar here", lambda s: 0.05 / rho_bar(s)),
     (V, "**p_eff = {1.4} bar, ρ̂ = {0.395}**", n("fig5", "p_eff_bar"), n("fig5", "rho_hat")),
