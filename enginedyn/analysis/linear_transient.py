@@ -28,8 +28,9 @@ that obeys (26) (``SpeedEquation`` of :mod:`enginedyn.analysis.multiple_scales`)
     theta0' = Omega
 
 ``M_D`` is the whole ideal-cycle torque, ``c_P u'^2`` the dampers' power on the vibration
-(:meth:`LinearizedModel.vibration_damping`; its cycle mean is the vibration term of (26)). It
-drops the ``E cos 2 theta0`` coupling of the modes and the ``sin 3 theta0`` term and cannot drift.
+(:meth:`LinearizedModel.vibration_damping`; its cycle mean is the vibration term of (26)). Without
+the rigid mode it has no ``E cos 2 theta0`` coupling between the modes; it also drops the
+``sin 3 theta0`` term.
 With ``fixed_speed`` the speed equation is off.
 """
 
@@ -134,10 +135,13 @@ def simulate_eq14(model: LinearizedModel, p_eff: float, omega: float, duration: 
     """
     if not omega > 0:
         raise InputError(f"simulate_eq14: omega must be > 0 rad/s, got {omega!r}")
+    x0 = np.asarray(x0, dtype=float)
+    if x0.shape != (len(EQ14_STATE_NAMES),) or not np.all(np.isfinite(x0)):
+        raise InputError(f"simulate_eq14: x0 must be {len(EQ14_STATE_NAMES)} finite values ({', '.join(EQ14_STATE_NAMES)})")
     steps = max(1, round(duration / dt))
     integrator = cvodes_integrator(_eq14_ode(model), float(dt), steps, rtol, atol)
     xs = np.asarray(integrator(x0=x0, p=[p_eff, omega])["xf"])
-    xs = np.column_stack([np.asarray(x0, dtype=float), xs])
+    xs = np.column_stack([x0, xs])
     t = dt * np.arange(steps + 1)
     states = dict(zip(EQ14_STATE_NAMES, xs))
     speed = omega + states["x2_dot"]

@@ -207,3 +207,5 @@ def test_eq14_at_the_speed_of_26(model, solutions):
     assert low[1].order_amplitude("twist", 2) > 3 * low[0].order_amplitude("twist", 2)
     with pytest.raises(enginedyn.InputError, match="omega must be > 0"):
         simulate_eq14(model, P_EFF, 0.0, 0.1, eq14_initial_state(model, q))
+    with pytest.raises(enginedyn.InputError, match="x0 must be 5 finite values"):
+        simulate_eq14(model, P_EFF, q.mean_speed, 0.1, np.zeros(4))
