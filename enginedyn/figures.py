@@ -519,7 +519,7 @@ def fig5(out: Path, fast: bool = False) -> FigureOutput:
     return response_histories_figure(out, config)
 
 
-def sommerfeld_figure(out: Path, duration: float = 60.0, initial_speeds: Sequence[float] = (300.0, 600.0, 750.0, 950.0),
+def sommerfeld_figure(out: Path, duration: float = 240.0, initial_speeds: Sequence[float] = (300.0, 600.0, 750.0, 950.0),
                       dt: float = 2e-3) -> FigureOutput:
     """Fig. 5a counterpart on another system: transients of the single cylinder on its soft
     coupling at 6 bar from several initial speeds, each polished into a periodic steady state.
@@ -540,10 +540,13 @@ def sommerfeld_figure(out: Path, duration: float = 60.0, initial_speeds: Sequenc
         orbit = steady_state(model, guess=history)
         rows.append((w0, history.mean_speed, orbit.mean_speed, orbit.stable))
         numbers[f"from_{w0:g}_steady_mean_speed"] = orbit.mean_speed
-        ax.plot(history.t, history.outputs["speed"], lw=0.6, label=f"from {w0:.0f} rad/s")
+        numbers[f"from_{w0:g}_transient_mean_speed"] = history.mean_speed
+        line, = ax.plot(history.t, history.outputs["speed"], lw=0.6, label=f"from {w0:.0f} rad/s")
+        ax.axhline(orbit.mean_speed, color=line.get_color(), ls=":", lw=1.0)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("load speed [rad/s]")
-    ax.set_title("single cylinder, soft coupling, p_eff = 6 bar: Sommerfeld jump", fontsize=9)
+    ax.set_title("single cylinder, soft coupling, p_eff = 6 bar: coexisting steady motions "
+                 "(dotted: the polished periodic states)", fontsize=9)
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     png = _save(fig, out / "fig5_sommerfeld_jump.png")
@@ -554,8 +557,8 @@ def sommerfeld_figure(out: Path, duration: float = 60.0, initial_speeds: Sequenc
 
 
 def fig5_soft_coupling(out: Path, fast: bool = False) -> FigureOutput:
-    """The soft-coupling counterpart of Fig. 5a (60 s transients; fast: 2 s, so the end states are rougher)."""
-    return sommerfeld_figure(out, duration=2.0 if fast else 60.0, dt=5e-3 if fast else 2e-3)
+    """The soft-coupling counterpart of Fig. 5a (240 s transients; fast: 2 s, so the end states are rougher)."""
+    return sommerfeld_figure(out, duration=2.0 if fast else 240.0, dt=5e-3 if fast else 2e-3)
 
 
 # ------------------------------------------------------------------------------------------

@@ -19,7 +19,7 @@ from enginedyn.figures import sommerfeld_figure
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="results/fig5", help="output directory")
-    parser.add_argument("--duration", type=float, default=60.0, help="simulated time per run [s]")
+    parser.add_argument("--duration", type=float, default=240.0, help="simulated time per run [s]")
     args = parser.parse_args()
     result = sommerfeld_figure(Path(args.out), duration=args.duration)
     print(result.report(".6f", "rad/s"))

@@ -128,7 +128,7 @@ def _fig8e_difference(bar):
 
 NUMBERS = [
     # docs/validation.md: introduction and summary
-    (V, "add up to {40} minutes on two shared cores, {24} of them for **Fig. 9** ({1414} s; its flexible branches have up to {1906} points)",
+    (V, "add up to {48} minutes on two shared cores, {24} of them for **Fig. 9** ({1414} s; its flexible branches have up to {1906} points)",
      lambda s: sum(e["wall_time_s"] for e in s.values()) / 60, lambda s: s["fig9"]["wall_time_s"] / 60,
      lambda s: s["fig9"]["wall_time_s"], fig9(max, "points")),
     (V, "turn and {137} km/h at {669} rad/s, {6390} rpm)",  # gear ratio 1.29, final drive 4.1, wheel radius 0.30 m
@@ -254,6 +254,8 @@ NUMBERS = [
     (V, "(r) within {0.05} % and {0.18} % in speed for motions 1 and 2, {2.9} % for motion 3", *LIN_VS_NL5),
     (V, "**{321.132}, {618.034}, {856.461} and {856.461} rad/s**",
      *[n("fig5_soft_coupling", f"from_{w}_steady_mean_speed") for w in (300, 600, 750, 950)]),
+    (V, "their last-cycle mean speeds are {321.132}, {618.034}, {856.452} and {856.469}",
+     *[n("fig5_soft_coupling", f"from_{w}_transient_mean_speed") for w in (300, 600, 750, 950)]),
     # Fig. 8
     (V, "differ by at most **{2.5e-7}** relative", n("fig8a", "max_relative_difference_exact_constant")),
     (V, "at most **{5.8e-7}** relative off", n("fig8a", "max_relative_difference_energy_balance_exact")),
