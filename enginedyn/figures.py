@@ -7,13 +7,15 @@ the numbers a reader checks against the paper. ``enginedyn figures`` runs them
 ones (:func:`enginedyn.data.bundled_config`), so the figures run from an installed package too.
 
 Names: ``fig3``, ``fig4``, ``fig5``, ``fig5_soft_coupling`` (the Sommerfeld effect of Fig. 5 on
-another system), ``fig6``, ``fig7``, ``fig8a`` .. ``fig8d``, ``fig9``, ``fig10``, ``fig11``, ``fig12``
+another system), ``fig6``, ``fig6_fig4_shaft`` (Fig. 6's eps on Fig. 4's shaft), ``fig7``,
+``fig8a`` .. ``fig8e``, ``fig9``, ``fig10``, ``fig11``, ``fig12``
 (a figure with panels a, b, ... writes one PNG with all of them, except Fig. 8, whose panels
 come from different analyses).
 """
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -175,7 +177,8 @@ FIG5_P_RANGE = (0.7e5, 4.0e5)  # p_eff [Pa] of the branch whose crossings Fig. 5
 
 def frequency_response_figure(out: Path, config_path: str | Path, *, sigma: tuple[float, float] = (-6.0, 6.0),
                               p_range: tuple[float, float] = FIG4_P_RANGE, max_points: int = 200,
-                              samples: int = 1201, stem: str | None = None) -> FigureOutput:
+                              samples: int = 1201, stem: str | None = None, order2: bool = False,
+                              initial_speed: float | None = None) -> FigureOutput:
     """Figs. 4 and 6: order-1 twist vs detuning sigma and sigma vs p_eff, curves 1-4 of the paper.
 
     Parameters
@@ -195,6 +198,13 @@ def frequency_response_figure(out: Path, config_path: str | Path, *, sigma: tupl
         Detuning values of the multiple-scales curves.
     stem
         File name stem (default: the config's).
+    order2
+        Add panel (c), the order-2 twist vs sigma (the omega ~ 1/2 resonance, where the inertia
+        torque's order 2 meets the shaft mode) of curve 2 (the branch points' ``twist_order_2``)
+        and curve 4 (the damped inertia response ``|X1 - X2|`` of the zero-order solution), and
+        its numbers ``curve{2,4}_order2_peak_twist``, ``..._order2_sigma_at_peak``.
+    initial_speed
+        Start the branch from a run from this speed [rad/s] (default: from the model's own start).
     """
     from .analysis.frequency_response import constant_coefficient_curve, multiple_scales_curve, nonlinear_curve
     from .models.linearized import linearize
@@ -203,17 +213,17 @@ def frequency_response_figure(out: Path, config_path: str | Path, *, sigma: tupl
     config = load_config(config_path)
     model = linearize(config)
     sigmas = np.linspace(sigma[0], sigma[1], samples)
-    branch = _two_dof_branch(str(config_path), tuple(p_range), max_points)
+    branch = _two_dof_branch(str(config_path), tuple(p_range), max_points, initial_speed)
     curves = [multiple_scales_curve(model, sigmas, "19"), nonlinear_curve(model, branch),
               constant_coefficient_curve(model, sigmas), multiple_scales_curve(model, sigmas, "26")]
     stem = stem or Path(config_path).stem
-    fig, axes = _subplots(1, 2, figsize=(11, 4.3))
-    plot_frequency_response(curves, ax=list(axes), sigma_range=tuple(sigma), rho_per_bar=model.rho_hat(1e5))
+    fig, axes = _subplots(1, 3 if order2 else 2, figsize=(16.5 if order2 else 11, 4.3))
+    plot_frequency_response(curves, ax=list(axes[:2]), sigma_range=tuple(sigma), rho_per_bar=model.rho_hat(1e5))
+    numbers = _order2_panel(axes[2], model, branch, curves[3], sigma) if order2 else {}
     fig.suptitle(f"{config.name} (solid stable, dashed or dotted unstable)", fontsize=9)
     fig.tight_layout(rect=(0, 0, 1, 0.96))
     png = _save(fig, out / f"{stem}.png")
     columns = {k: np.concatenate([c.columns()[k] for c in curves]) for k in curves[0].columns()}
-    numbers = {}
     for curve in curves:
         inside = (curve.sigma >= sigma[0]) & (curve.sigma <= sigma[1])
         k = int(np.argmax(np.where(inside, curve.twist_amplitude, -np.inf)))
@@ -223,12 +233,49 @@ def frequency_response_figure(out: Path, config_path: str | Path, *, sigma: tupl
     return FigureOutput([png, write_csv(out / f"{stem}.csv", columns)], numbers)
 
 
-@lru_cache(maxsize=4)
-def _two_dof_branch(config_path: str, p_range: tuple[float, float], max_points: int):
-    """The nonlinear branch in p_eff of a 2-DOF config (Fig. 4 curve 2; shared by Figs. 4 and 5)."""
-    from .solvers.continuation import continuation
+def _order2_panel(ax, model, branch, curve4, sigma: tuple[float, float]) -> dict[str, float]:
+    """Panel (c) of :func:`frequency_response_figure`: order-2 twist vs sigma of the nonlinear branch
+    (curve 2) and of multiple scales with (26) (curve 4); solid stable, dashed unstable."""
+    speed = np.array([q["mean_speed"] for q in branch.points])
+    data = {2: ((speed / model.omega0 - 1.0) / model.epsilon, np.array([q["twist_order_2"] for q in branch.points]),
+                np.array([q["stable"] for q in branch.points], dtype=bool)),
+            4: (curve4.sigma, np.array([abs(x[0] - x[1]) for x in map(model.inertia_response, curve4.mean_speed)]),
+                np.asarray(curve4.stable, dtype=bool))}
+    numbers = {}
+    for number, (sig, twist, stable) in data.items():
+        color, lw = f"C{number - 1}", (3.0 if number == 2 else 1.0)
+        alpha = 0.45 if number == 2 else 1.0
+        ax.plot(sig, np.where(stable, twist, np.nan), color=color, lw=lw, alpha=alpha,
+                label="2: nonlinear model" if number == 2 else "4: multiple scales, (26): |X1 - X2|")
+        ax.plot(sig, np.where(stable, np.nan, twist), color=color, lw=lw, alpha=alpha, ls="--")
+        inside = (sig >= sigma[0]) & (sig <= sigma[1])
+        k = int(np.argmax(np.where(inside, twist, -np.inf)))
+        numbers.update({f"curve{number}_order2_peak_twist": float(twist[k]),
+                        f"curve{number}_order2_sigma_at_peak": float(sig[k])})
+    ax.axvline(-0.5 / model.epsilon, color="0.5", ls=":", lw=0.8)
+    ax.set_xlim(*sigma)
+    ax.set_xlabel("detuning σ = (ω − 1)/ε (dotted: ω = 1/2)")
+    ax.set_ylabel("order-2 twist amplitude [rad]")
+    ax.set_title("(c) order-2 twist (ω ≈ 1/2 resonance)", fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    return numbers
 
-    return continuation(load_config(config_path), P_EFF, *p_range, max_points=max_points, ds_max=0.02, progress=False)
+
+@lru_cache(maxsize=4)
+def _two_dof_branch(config_path: str, p_range: tuple[float, float], max_points: int, initial_speed: float | None = None):
+    """The nonlinear branch in p_eff of a 2-DOF config (Fig. 4 curve 2; shared by Figs. 4 and 5);
+    with ``initial_speed`` [rad/s] its first point is polished from a 10 s run from that speed."""
+    from .models import build_model
+    from .solvers.continuation import continuation
+    from .solvers.simulate import simulate
+
+    guess = None
+    if initial_speed is not None:
+        guess = simulate(build_model(load_config(config_path, {P_EFF: p_range[0]})), 10.0, initial_speed=initial_speed,
+                         dt=1e-3, progress=False)
+    return continuation(load_config(config_path), P_EFF, *p_range, max_points=max_points, ds_max=0.02, guess=guess,
+                        progress=False)
 
 
 def fig4(out: Path, fast: bool = False) -> FigureOutput:
@@ -239,10 +286,19 @@ def fig4(out: Path, fast: bool = False) -> FigureOutput:
 
 
 def fig6(out: Path, fast: bool = False) -> FigureOutput:
-    """Fig. 6 (eps = 0.24): as Fig. 4."""
+    """Fig. 6 (eps = 0.24): as Fig. 4, with the order-2 twist (panel c)."""
     return frequency_response_figure(out, _config_path("fig6_two_dof_eps024"), sigma=(-2.5, 2.5),
                                      p_range=(0.7e5, 30e5), max_points=8 if fast else 400,
-                                     samples=201 if fast else 1201, stem="fig6")
+                                     samples=201 if fast else 1201, stem="fig6", order2=True)
+
+
+def fig6_fig4_shaft(out: Path, fast: bool = False) -> FigureOutput:
+    """Fig. 6's eps = 0.24 on Fig. 4's shaft (zeta0 = 0.05, omega0 = 1000 rad/s): against Fig. 4
+    only eps changes."""
+    return frequency_response_figure(out, _config_path("fig6_two_dof_eps024_fig4_shaft"), sigma=(-2.5, 2.5),
+                                     p_range=(1.0e5, 12e5), max_points=8 if fast else 400,
+                                     samples=201 if fast else 1201, stem="fig6_fig4_shaft", order2=True,
+                                     initial_speed=900.0)
 
 
 FIG7_ZETA0 = (0.03, 0.05, 0.10)
@@ -314,7 +370,8 @@ def _branch_crossings(branch, p_eff: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _fig5_runs(model, linear, p_eff: float, point, duration: float, window: float, dt: float, coarse_dt: float) -> dict:
-    """Both models from the zero-order solution of the constant solution ``point``:
+    """The nonlinear and the reduced linearized model with (26) from the zero-order solution of the
+    constant solution ``point``:
     ``{name: (run to duration - window at coarse_dt, the last window at dt, periodic state, twist output)}``."""
     from .analysis.linear_transient import STATE_NAMES, initial_state, simulate_linearized, steady_response
     from .analysis.multiple_scales import zero_order_solution
@@ -328,15 +385,15 @@ def _fig5_runs(model, linear, p_eff: float, point, duration: float, window: floa
     x, dx = zero_order_solution(linear, point, 0.0)
     nonlinear = march(lambda d, x0, h: simulate(model, d, x0=x0, dt=h, progress=False),
                       np.concatenate([x[:, 0], point.mean_speed + dx[:, 0]]), model.state_names)
-    linearized = march(lambda d, x0, h: simulate_linearized(linear, p_eff, d, x0, dt=h),
-                       initial_state(linear, point), STATE_NAMES)
+    reduced = march(lambda d, x0, h: simulate_linearized(linear, p_eff, d, x0, dt=h),
+                    initial_state(linear, point), STATE_NAMES)
     return {"nonlinear": (*nonlinear, steady_state(model, guess=nonlinear[1]), "twist_1_load"),
-            "linearized": (*linearized, steady_response(linear, p_eff, point), "twist")}
+            "reduced": (*reduced, steady_response(linear, p_eff, point), "twist")}
 
 
 def _fig5_row(linear, point, runs: dict) -> dict[str, float]:
     """Mean speeds [rad/s] and order-1, -2 twist amplitudes [rad] of one motion: multiple scales
-    (``ms_``), the linearized model's periodic response and the end of its run, the nonlinear
+    (``ms_``), the reduced linearized model's periodic response and the end of its run, the nonlinear
     steady state and the end of its run."""
     forced = linear.inertia_response(point.mean_speed)
     row = {"ms_sigma": point.sigma, "ms_mean_speed": point.mean_speed, "ms_twist_order1": point.twist_amplitude,
@@ -348,16 +405,40 @@ def _fig5_row(linear, point, runs: dict) -> dict[str, float]:
     return row
 
 
+FIG5_EQ14_TIMES = (0.3, 1.0)  # s: Eq. (14) is run to these times; its orders are taken at each end
+
+
+def _fig5_eq14(linear, p_eff: float, point, dt: float) -> tuple[list, dict[str, float]]:
+    """Eq. (14) at the speed of (26) from the zero-order solution of ``point``: the runs to each of
+    :data:`FIG5_EQ14_TIMES` (continued) and their numbers: mean load speed and order-1, -2 twist
+    over the last engine cycle of the second run, and ``growth`` [1/s], the log rate of the order-1
+    (or, if larger, order-2) twist between the two ends (0 for a steady response)."""
+    from .analysis.linear_transient import EQ14_STATE_NAMES, eq14_initial_state, simulate_eq14
+
+    runs, x0, t0 = [], eq14_initial_state(linear, point), 0.0
+    for t1 in FIG5_EQ14_TIMES:
+        run = simulate_eq14(linear, p_eff, point.mean_speed, t1 - t0, x0, dt=dt)
+        runs.append(run)
+        x0, t0 = np.array([run.states[n][-1] for n in EQ14_STATE_NAMES]), t1
+    amp = [max(r.order_amplitude("twist", 1), r.order_amplitude("twist", 2)) for r in runs]
+    last = runs[-1]
+    return runs, {"eq14_mean_speed": last.mean_speed, "eq14_twist_order1": last.order_amplitude("twist", 1),
+                  "eq14_twist_order2": last.order_amplitude("twist", 2),
+                  "eq14_growth": math.log(amp[1] / amp[0]) / (FIG5_EQ14_TIMES[1] - FIG5_EQ14_TIMES[0])}
+
+
 def response_histories_figure(out: Path, config_path: str | Path, p_eff: float = FIG5_P_EFF, *, duration: float = 60.0,
                               window: float = 0.05, dt: float = 1e-4, coarse_dt: float = 1e-2,
                               branch_points: int | None = 400) -> FigureOutput:
-    """Fig. 5a-b: at one p_eff, the nonlinear (a) and the linearized model with (26) (b), each
-    from the zero-order solutions of the stable constant solutions of multiple scales with (26).
+    """Fig. 5a-b: at one p_eff, the nonlinear model (a), Eq. (14) at the speed of (26) (b) and the
+    reduced linearized model with (26), each from the zero-order solutions of the stable constant
+    solutions of multiple scales with (26).
 
     Each nonlinear end state is polished into a periodic steady state (``steady_state``) and, with
     ``branch_points``, compared with the crossings of the branch of the Fig. 4 system over
     ``FIG5_P_RANGE``; the
-    linearized model's periodic response is :func:`~enginedyn.analysis.linear_transient.steady_response`.
+    reduced model's periodic response is :func:`~enginedyn.analysis.linear_transient.steady_response`;
+    Eq. (14) is :func:`_fig5_eq14`.
     Writes ``fig5.png`` (twist over the last ``window`` s, load speed over the run), ``fig5.csv``
     (the twist windows, ``dt``), ``fig5_speeds.csv`` (load speeds, ``coarse_dt``) and
     ``fig5_motions.csv`` (one row per motion: :func:`_fig5_row`).
@@ -377,16 +458,18 @@ def response_histories_figure(out: Path, config_path: str | Path, p_eff: float =
         crossings, stable = _branch_crossings(_two_dof_branch(str(config_path), FIG5_P_RANGE, branch_points), p_eff)
         for i, (speed, ok) in enumerate(zip(crossings, stable), 1):
             numbers.update({f"branch_crossing_{i}_mean_speed": float(speed), f"branch_crossing_{i}_stable": float(ok)})
-    fig, axes = _subplots(2, 2, figsize=(12, 7.5), sharex="row")
+    fig, axes = _subplots(2, 3, figsize=(16, 7.5))
     twists, speeds, rows = {}, {}, []
     for k, point in enumerate(motions, 1):
         runs = _fig5_runs(model, linear, p_eff, point, duration, window, dt, coarse_dt)
         row = _fig5_row(linear, point, runs)
+        eq14_runs, eq14_numbers = _fig5_eq14(linear, p_eff, point, dt)
+        row.update(eq14_numbers)
         if crossings is not None:
             row["branch_mean_speed"] = float(crossings[np.argmin(np.abs(crossings - row["nonlinear_mean_speed"]))])
         rows.append(row)
         numbers.update({f"{key}_{k}": float(value) for key, value in row.items()})
-        for col, (name, (head, tail, steady, twist)) in enumerate(runs.items()):
+        for col, (name, (head, tail, steady, twist)) in zip((0, 2), runs.items()):
             t = head.t[-1] + tail.t
             twists["time_s"], speeds["time_s"] = t, head.t
             twists[f"twist_{name}_{k}"], speeds[f"speed_{name}_{k}"] = tail.outputs[twist], head.outputs["speed"]
@@ -396,11 +479,25 @@ def response_histories_figure(out: Path, config_path: str | Path, p_eff: float =
             axes[1, col].plot(head.t, head.outputs["speed"], color=f"C{k - 1}", lw=0.8)
             axes[1, col].axhline(steady.mean_speed, color=f"C{k - 1}", ls=":", lw=0.8)
             axes[1, col].axhline(point.mean_speed, color="0.4", ls="--", lw=0.6)
-    for col, title in enumerate(("(a) nonlinear model (Eqs. 4, 5)", "(b) linearized model (Eq. 14) with (26)")):
-        axes[0, col].set_title(f"{title}: twist, last {1e3 * window:.0f} ms", fontsize=9)
+        first, second = eq14_runs
+        shown = first.t >= first.t[-1] - window
+        growth = eq14_numbers["eq14_growth"]
+        label = f"at {point.mean_speed:.1f} rad/s" + (f": grows, {growth:.1f}/s" if growth > 0.1 else "")
+        axes[0, 1].plot(first.t[shown], first.outputs["twist"][shown], color=f"C{k - 1}", lw=0.9, label=label)
+        axes[1, 1].plot(np.concatenate([first.t, first.t[-1] + second.t]),
+                        np.concatenate([first.outputs["speed"], second.outputs["speed"]]), color=f"C{k - 1}", lw=0.8)
+        axes[1, 1].axhline(point.mean_speed, color="0.4", ls="--", lw=0.6)
+    axes[1, 1].set_ylim(axes[1, 0].get_ylim())
+    titles = ("(a) nonlinear model (Eqs. 4, 5)", "(b) Eq. (14) at the speed of (26)",
+              "reduced linearized model with (26)")
+    for col, title in enumerate(titles):
+        span = f"{1e3 * window:.0f} ms to {FIG5_EQ14_TIMES[0]:g} s" if col == 1 else f"last {1e3 * window:.0f} ms"
+        axes[0, col].set_title(f"{title}: twist, {span}", fontsize=9)
         axes[0, col].set_ylabel("twist theta - psi [rad]")
-        axes[0, col].legend(fontsize=7, title="periodic state: mean speed", title_fontsize=7)
-        axes[1, col].set_title("load speed (dotted: periodic state; dashed: multiple scales, the start)", fontsize=9)
+        axes[0, col].legend(fontsize=7, title="mean speed" if col == 1 else "periodic state: mean speed",
+                            title_fontsize=7)
+        axes[1, col].set_title("load speed (dashed: multiple scales with (26)" + ("" if col == 1 else
+                               "; dotted: periodic state") + ")", fontsize=9)
         axes[1, col].set_ylabel("load speed [rad/s]")
         for ax in axes[:, col]:
             ax.set_xlabel("time [s]")
@@ -422,7 +519,7 @@ def fig5(out: Path, fast: bool = False) -> FigureOutput:
     return response_histories_figure(out, config)
 
 
-def sommerfeld_figure(out: Path, duration: float = 60.0, initial_speeds: Sequence[float] = (300.0, 600.0, 750.0, 950.0),
+def sommerfeld_figure(out: Path, duration: float = 240.0, initial_speeds: Sequence[float] = (300.0, 600.0, 750.0, 950.0),
                       dt: float = 2e-3) -> FigureOutput:
     """Fig. 5a counterpart on another system: transients of the single cylinder on its soft
     coupling at 6 bar from several initial speeds, each polished into a periodic steady state.
@@ -443,10 +540,13 @@ def sommerfeld_figure(out: Path, duration: float = 60.0, initial_speeds: Sequenc
         orbit = steady_state(model, guess=history)
         rows.append((w0, history.mean_speed, orbit.mean_speed, orbit.stable))
         numbers[f"from_{w0:g}_steady_mean_speed"] = orbit.mean_speed
-        ax.plot(history.t, history.outputs["speed"], lw=0.6, label=f"from {w0:.0f} rad/s")
+        numbers[f"from_{w0:g}_transient_mean_speed"] = history.mean_speed
+        line, = ax.plot(history.t, history.outputs["speed"], lw=0.6, label=f"from {w0:.0f} rad/s")
+        ax.axhline(orbit.mean_speed, color=line.get_color(), ls=":", lw=1.0)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("load speed [rad/s]")
-    ax.set_title("single cylinder, soft coupling, p_eff = 6 bar: Sommerfeld jump", fontsize=9)
+    ax.set_title("single cylinder, soft coupling, p_eff = 6 bar: coexisting steady motions "
+                 "(dotted: the polished periodic states)", fontsize=9)
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     png = _save(fig, out / "fig5_sommerfeld_jump.png")
@@ -457,8 +557,8 @@ def sommerfeld_figure(out: Path, duration: float = 60.0, initial_speeds: Sequenc
 
 
 def fig5_soft_coupling(out: Path, fast: bool = False) -> FigureOutput:
-    """The soft-coupling counterpart of Fig. 5a (60 s transients; fast: 2 s, so the end states are rougher)."""
-    return sommerfeld_figure(out, duration=2.0 if fast else 60.0, dt=5e-3 if fast else 2e-3)
+    """The soft-coupling counterpart of Fig. 5a (240 s transients; fast: 2 s, so the end states are rougher)."""
+    return sommerfeld_figure(out, duration=2.0 if fast else 240.0, dt=5e-3 if fast else 2e-3)
 
 
 # ------------------------------------------------------------------------------------------
@@ -564,6 +664,51 @@ def fig8d(out: Path, fast: bool = False) -> FigureOutput:
     return _fig8_histories(out, fast, "d", "speed",
                            {"idle_exact": "exact inertia I_E(theta)", "idle_constant": "constant inertia I0"},
                            "speed [rad/s]", "Fig. 8d: idling engine (no vehicle, 1 bar)")
+
+
+FIG8E_P_EFF = (1.0e5, 2.0e5, 4.0e5, 6.0e5, 8.0e5, 10.0e5)  # Pa: the p_eff of the inertia comparison, both systems
+
+
+def fig8e(out: Path, fast: bool = False) -> FigureOutput:
+    """Figs. 8c, d separated: the speed fluctuation (max - min over the cycle) for exact and constant
+    inertia against p_eff, loaded (vehicle) and idle (no vehicle) at the same p_eff, so that the
+    effects of p_eff and of the load are apart. Numbers per system and p_eff:
+    ``{system}_{bar}bar_{mean_speed, fluctuation_exact, fluctuation_constant}``."""
+    from .solvers.periodic import steady_state
+
+    grid = FIG8E_P_EFF[::2] if fast else FIG8E_P_EFF
+    systems = {"loaded": "four_cylinder_rigid", "idle": "four_cylinder_rigid_idle"}
+    fig, axes = _subplots(1, 2, figsize=(11, 4.2))
+    numbers, cols = {}, {"p_eff_bar": np.array(grid) / 1e5}
+    for (system, config), color in zip(systems.items(), ("k", "C3")):
+        rows = []
+        for p in grid:
+            orbits = {kind: steady_state(_config(config, {"inertia": kind, P_EFF: p}, fast)) for kind in ("exact", "constant")}
+            pp = {kind: float(np.ptp(o.waveforms["speed"])) for kind, o in orbits.items()}
+            rows.append((orbits["exact"].mean_speed, pp["exact"], pp["constant"]))
+            tag = f"{system}_{p / 1e5:g}bar"
+            numbers.update({f"{tag}_mean_speed": orbits["exact"].mean_speed, f"{tag}_fluctuation_exact": pp["exact"],
+                            f"{tag}_fluctuation_constant": pp["constant"]})
+        speed, exact, constant = (np.array(c) for c in zip(*rows))
+        cols.update({f"{system}_mean_speed": speed, f"{system}_fluctuation_exact": exact,
+                     f"{system}_fluctuation_constant": constant})
+        axes[0].plot(cols["p_eff_bar"], exact, "-o", color=color, ms=4, label=f"{system}, exact inertia")
+        axes[0].plot(cols["p_eff_bar"], constant, "--s", color=color, ms=4, mfc="none", label=f"{system}, constant inertia")
+        axes[1].plot(cols["p_eff_bar"], exact / constant, "-o", color=color, ms=4, label=system)
+    axes[0].set_yscale("log")
+    axes[0].set_ylabel("speed max - min over the cycle [rad/s]")
+    axes[0].set_title("(a) speed fluctuation", fontsize=9)
+    axes[1].axhline(1.0, color="0.5", lw=0.8)
+    axes[1].set_yscale("log")
+    axes[1].set_ylabel("fluctuation, exact over constant inertia")
+    axes[1].set_title("(b) the variable inertia's effect on the fluctuation", fontsize=9)
+    for ax in axes:
+        ax.set_xlabel("p_eff [bar]")
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+    fig.suptitle("Fig. 8c, d by p_eff and load: rigid four-cylinder engine with and without the vehicle", fontsize=9)
+    fig.tight_layout()
+    return FigureOutput([_save(fig, out / "fig8e.png"), write_csv(out / "fig8e.csv", cols)], numbers)
 
 
 # ------------------------------------------------------------------------------------------
@@ -873,8 +1018,9 @@ def fig12(out: Path, fast: bool = False) -> FigureOutput:
 
 
 FIGURES: dict[str, Callable[[Path, bool], FigureOutput]] = {
-    "fig3": fig3, "fig4": fig4, "fig5": fig5, "fig5_soft_coupling": fig5_soft_coupling, "fig6": fig6, "fig7": fig7,
-    "fig8a": fig8a, "fig8b": fig8b, "fig8c": fig8c, "fig8d": fig8d,
+    "fig3": fig3, "fig4": fig4, "fig5": fig5, "fig5_soft_coupling": fig5_soft_coupling, "fig6": fig6,
+    "fig6_fig4_shaft": fig6_fig4_shaft, "fig7": fig7,
+    "fig8a": fig8a, "fig8b": fig8b, "fig8c": fig8c, "fig8d": fig8d, "fig8e": fig8e,
     "fig9": fig9, "fig10": fig10, "fig11": fig11, "fig12": fig12,
 }
 
