@@ -120,13 +120,19 @@ def test_history_order_amplitude_and_cycle_mean():
 
 def _long_rod_config():
     """The Fig. 4 system with a massless rod 10^4 cranks long: I_E = I0 - E cos 2 alpha to O(1e-4),
-    and absolute dampers, so that Eq. (14)'s terms and the ones it drops are all exercised."""
+    and absolute dampers, so that Eq. (14)'s terms and the ones it drops are all exercised (an
+    idealisation beyond the config's 100 m limit on lengths, lifted for it)."""
+    from unittest import mock
+
+    from enginedyn import config as config_module
+
     raw = raw_config("fig4_two_dof_eps005.yaml")
     raw["engine"].update(rod_length="400 m", rod_mass=0.0, rod_inertia_cg=0.0, rod_cg_from_crankpin=0.0,
                          piston_mass=0.9, cylinder_damping=0.01)
     raw["load"]["damping"] = 0.02
     raw["operating_point"]["mean_effective_pressure"] = "1.4 bar"  # = P_EFF
-    return enginedyn.load_config(raw)
+    with mock.patch.dict(config_module.MAX_MAGNITUDE, {"m": 1e3}):
+        return enginedyn.load_config(raw)
 
 
 def _nonlinear_residual(model, p, engine, state, accel):
