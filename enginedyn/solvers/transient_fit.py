@@ -14,8 +14,9 @@ intervals), ``e`` the tooth errors (as in :mod:`.identify`), and the parameters 
 carry the misfire level of the firing that each cylinder's expansion stroke there belongs to.
 A firing is cylinder ``j`` in cycle ``c``: its expansion stroke starts at the throw angle
 ``4 pi c + phi_j`` (cycle ``c`` starts at cylinder 1's firing TDC, ``4 pi c``). Every firing
-whose expansion stroke overlaps the trace is an unknown, not bounded to [0, 1], with a weak prior
-(standard deviation 1000) for those the trace barely covers; the complete cycles' are reported.
+whose expansion stroke the trace covers for at least 45 deg is an unknown, not bounded to [0, 1],
+with a weak prior (standard deviation 1000) for those the trace covers little; the others keep
+the config's level; the complete cycles' are reported.
 The load torque is a constant of the whole trace; the ``fit`` keys too, moved by Gauss–Newton
 steps of the reduced problem between IPOPT solves (they are IPOPT's parameters). A key whose
 column of the reduced Jacobian lies in the span of the others is reported as undetermined.
@@ -53,6 +54,7 @@ from .layout import VectorLayout
 DEFAULT_DEGREE = 3  # collocation degree: order 6 at the edges, on intervals of one tooth
 MAX_WIDTH = CYCLE / 64  # [rad] wider intervals (a wheel's gap, a coarse wheel) are split
 SAME_ANGLE = 1e-9  # [rad] boundaries closer than this are one
+MIN_OVERLAP = math.pi / 4  # [rad] a firing whose expansion stroke overlaps the trace by less keeps the config's level
 LEVEL_PRIOR = 1e3  # prior standard deviation of a level around the config's [-]
 UNDETERMINED = 1.0  # a 95 % half-width above this times the value: the data do not determine the key
 MISFIRED = 0.5  # a level whose 95 % interval lies above this is a misfire
@@ -100,7 +102,7 @@ def _grid(firing_angles: np.ndarray, angle: np.ndarray) -> _Grid:
     for j, p in enumerate(phi):
         for c in range(math.floor((a0 - p - math.pi) / CYCLE) - 1, math.ceil((a1 - p) / CYCLE) + 2):
             begin = CYCLE * c + p  # the expansion stroke [begin, begin + pi]
-            if begin < a1 - SAME_ANGLE and begin + math.pi > a0 + SAME_ANGLE:
+            if min(begin + math.pi, a1) - max(begin, a0) >= MIN_OVERLAP:  # the trace sees enough of its stroke
                 firings.append((c, j))
     firings = np.array(sorted(firings), dtype=int).reshape(-1, 2)
     index = {(int(c), int(j)): f for f, (c, j) in enumerate(firings)}
