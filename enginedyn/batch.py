@@ -192,10 +192,10 @@ def identify_batch(config: Config, directory: str | Path, *, out: str | Path | N
     if fit:  # a bad key is one error before the batch, not one per trace
         from .models import build_model
         from .solvers.fit_keys import fit_keys
-        from .solvers.identify import _reserved_keys
+        from .solvers.identify import reserved_keys
 
         model = build_model(config)
-        fit_keys(model, fit, reserved=_reserved_keys(model, model.p0))
+        fit_keys(model, fit, reserved=reserved_keys(model, model.p0))
     directory = Path(directory)
     out = Path(out) if out is not None else directory / "identified"
     traces = find_traces(directory, out)

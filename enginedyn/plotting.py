@@ -19,7 +19,7 @@ from matplotlib.figure import Figure
 from .io.files import atomic_write
 
 
-def _axes(ax, count: int, **subplots) -> tuple[Figure, list[Axes], bool]:
+def axes_for(ax, count: int, **subplots) -> tuple[Figure, list[Axes], bool]:
     """The figure, the ``count`` Axes to draw into and whether the figure is new: those of
     ``ax`` (one Axes or a sequence or array of them), else of ``plt.subplots(**subplots)``."""
     if ax is None:
@@ -69,7 +69,7 @@ def plot_steady_state(orbit, *, ax: Axes | Sequence[Axes] | None = None, path: s
     wf = orbit.waveforms
     angle = np.asarray(wf["crank_angle_deg"])
     flexible = orbit.model == "flexible"
-    fig, axes, created = _axes(ax, 2 if flexible else 1, nrows=2 if flexible else 1, ncols=1,
+    fig, axes, created = axes_for(ax, 2 if flexible else 1, nrows=2 if flexible else 1, ncols=1,
                                figsize=(8, 6 if flexible else 3.8), sharex=True)
     ax = axes[0]
     speeds = sorted(k for k in wf if k.startswith("speed_") and k != "speed_load")
@@ -111,7 +111,7 @@ def plot_branch(branch, *, ax: Axes | None = None, path: str | Path | None = Non
     """
     cols = branch.columns()
     value, speed, stable = cols["value"], cols["mean_speed"], cols["stable"].astype(bool)
-    fig, (ax,), created = _axes(ax, 1, figsize=(7, 4.2))
+    fig, (ax,), created = axes_for(ax, 1, figsize=(7, 4.2))
     for k in range(len(value) - 1):
         solid = stable[k] and stable[k + 1]
         ax.plot(value[k:k + 2], speed[k:k + 2], "k-" if solid else "k--", lw=1.4 if solid else 1.0)
@@ -144,7 +144,7 @@ def plot_fold_curve(curve, *, ax: Axes | None = None, path: str | Path | None = 
     """
     cols = curve.columns()
     value, value2, stable = cols["value"], cols["value2"], cols["stable"].astype(bool)
-    fig, (ax,), created = _axes(ax, 1, figsize=(7, 4.2))
+    fig, (ax,), created = axes_for(ax, 1, figsize=(7, 4.2))
     for k in range(len(value) - 1):
         solid = stable[k] and stable[k + 1]
         ax.plot(value[k:k + 2], value2[k:k + 2], "k-" if solid else "k--", lw=1.4 if solid else 1.0)
@@ -179,7 +179,7 @@ def plot_tornado(result, *, ax: Axes | Sequence[Axes] | None = None, path: str |
         The number of parameters shown per output (those of largest |elasticity|).
     """
     names = [n for n in result.values if result.derivatives.get(n)]
-    fig, axes, created = _axes(ax, len(names), nrows=1, ncols=len(names), figsize=(4.6 * len(names), 0.32 * top + 1.4))
+    fig, axes, created = axes_for(ax, len(names), nrows=1, ncols=len(names), figsize=(4.6 * len(names), 0.32 * top + 1.4))
     for ax, name in zip(axes, names):
         rows = [r for r in result.ranked(name) if r[1] is not None][:top][::-1]
         labels = [key.split(".", 1)[-1] for key, _, _ in rows]
@@ -213,7 +213,7 @@ def plot_campbell(result, *, ax: Axes | None = None, path: str | Path | None = N
     max_speed_rpm
         The largest engine speed shown [rpm].
     """
-    fig, (ax,), created = _axes(ax, 1, figsize=(7.5, 5))
+    fig, (ax,), created = axes_for(ax, 1, figsize=(7.5, 5))
     rpm = np.array([0.0, max_speed_rpm])
     f = np.asarray(result.natural_frequencies_hz, dtype=float)
     f_top = 1.1 * max(float(f.max()), float(max(result.campbell_orders)) * max_speed_rpm / 60.0)
@@ -280,7 +280,7 @@ def plot_frequency_response(curves, *, ax: Axes | Sequence[Axes] | None = None, 
     rho_per_bar
         rho_hat per bar of p_eff: with it, (b) has a rho_hat axis on top. Default: none.
     """
-    fig, (ax_a, ax_b), created = _axes(ax, 2, nrows=1, ncols=2, figsize=(11, 4.3))
+    fig, (ax_a, ax_b), created = axes_for(ax, 2, nrows=1, ncols=2, figsize=(11, 4.3))
     for curve in sorted(curves, key=lambda c: _CURVE_STYLES.get(c.number, _THIN)["lw"], reverse=True):
         color, style = f"C{curve.number - 1}", _CURVE_STYLES.get(curve.number, _THIN)
         for seg in np.unique(curve.segment):
@@ -328,7 +328,7 @@ def plot_response_families(panels, *, ax: Axes | Sequence[Axes] | None = None, p
     title
         Start of the figure title (new figures only).
     """
-    fig, axes, created = _axes(ax, len(panels), nrows=1, ncols=len(panels), figsize=(5.5 * len(panels), 4.2))
+    fig, axes, created = axes_for(ax, len(panels), nrows=1, ncols=len(panels), figsize=(5.5 * len(panels), 4.2))
     for ax, (panel_title, family) in zip(axes, panels):
         for n, (label, curve) in enumerate(family):
             style = _FAMILY_STYLES[min(n, len(_FAMILY_STYLES) - 1)]
@@ -359,7 +359,7 @@ def plot_identification(result, *, ax: Axes | Sequence[Axes] | None = None, path
     path
         {path}
     """
-    fig, (ax, bars), created = _axes(ax, 2, nrows=1, ncols=2, figsize=(11, 4), gridspec_kw={"width_ratios": [3, 1]})
+    fig, (ax, bars), created = axes_for(ax, 2, nrows=1, ncols=2, figsize=(11, 4), gridspec_kw={"width_ratios": [3, 1]})
     angle = np.asarray(result.fit_angle_deg)
     order = np.argsort(angle)
     ax.plot(angle[order], np.asarray(result.fit_measured)[order], ".", ms=3, color="0.4", label="measured (mean over cycles)")
@@ -402,7 +402,7 @@ def plot_cycles(result, *, ax: Axes | Sequence[Axes] | None = None, path: str | 
     path
         {path}
     """
-    fig, (ax, levels_ax), created = _axes(ax, 2, nrows=2, ncols=1, figsize=(11, 6), gridspec_kw={"height_ratios": [3, 2]})
+    fig, (ax, levels_ax), created = axes_for(ax, 2, nrows=2, ncols=1, figsize=(11, 6), gridspec_kw={"height_ratios": [3, 2]})
     t = np.asarray(result.fit_time_s)
     ax.plot(t, np.asarray(result.fit_measured), ".", ms=2, color="0.4", label="measured (mean over each tooth interval)")
     ax.plot(t, np.asarray(result.fit_predicted), "-", lw=0.8, color="C0", label="fit, as the sensor shows it")
@@ -465,7 +465,7 @@ def plot_map(result, output: str | None = None, *, x: str | None = None, y: str 
         raise ValueError(f"output: {output!r} is not a column of this map; one of {', '.join(result.outputs)}")
     table = result.table[result.table["state"] == state]
     x = x or keys[-1]
-    fig, (ax,), created = _axes(ax, 1, figsize=(7, 4.8))
+    fig, (ax,), created = axes_for(ax, 1, figsize=(7, 4.8))
     values = table[output].astype(float)
     if len(keys) == 1:
         order = np.argsort(table[x].to_numpy())

@@ -428,9 +428,9 @@ def decode(recording, wheel: str | CrankWheel = "60-2", *, fmt: str | None = Non
 def plot_decoded(result: Decoded, *, ax=None, path: str | Path | None = None):
     """Speed [rad/s] against time [s], with rejected, removed and inserted edges and dropped
     revolutions marked, into ``ax`` (default: a new figure), written to ``path`` if given."""
-    from ..plotting import _axes, finish_figure
+    from ..plotting import axes_for, finish_figure
 
-    fig, (ax,), created = _axes(ax, 1, figsize=(9, 4))
+    fig, (ax,), created = axes_for(ax, 1, figsize=(9, 4))
     tr = result.trace
     ax.plot(tr.time_s[1:], tr.speed_rad_s[1:], "-", lw=0.7, color="C0", label="speed (mean since the previous edge)")
     speed_at = lambda x: np.interp(x, tr.time_s, tr.speed_rad_s)  # noqa: E731

@@ -58,7 +58,7 @@ class Motion:
         grid = np.arange(deg[0], deg[-1], step)
         extra = np.asarray(extra_deg, dtype=float)
         grid = np.unique(np.concatenate([grid, extra[(extra >= deg[0]) & (extra <= deg[-1])]]))
-        return cls(angle_deg=grid, time=_hermite(deg, t, 1.0 / w, grid))
+        return cls(angle_deg=grid, time=hermite(deg, t, 1.0 / w, grid))
 
     def time_at(self, angle_deg) -> np.ndarray:
         return np.interp(angle_deg, self.angle_deg, self.time)
@@ -94,7 +94,7 @@ def forward_history(result, *, location: str = "flywheel") -> tuple[np.ndarray, 
     return np.degrees(a[first:last]), result.t[first:last], np.degrees(w[first:last]), bool(stops.size)
 
 
-def _hermite(x, y, dy, xq):
+def hermite(x, y, dy, xq):
     """Cubic Hermite interpolation of y(x) with derivatives dy at increasing nodes x."""
     i = np.clip(np.searchsorted(x, xq) - 1, 0, x.size - 2)
     h = x[i + 1] - x[i]

@@ -89,7 +89,7 @@ def transient_trace(history, *, wheel: CrankWheel = CrankWheel(), noise_rel: flo
     simulation's time. ``location`` ``crank`` reads throw 1 of a flexible engine. Returns the
     trace columns, ``tooth_errors`` [rad], ``draws`` and ``stalled``.
     """
-    from .synthetic import _hermite, forward_history, tooth_crank_angles
+    from .synthetic import hermite, forward_history, tooth_crank_angles
 
     if noise_rel < 0 or tooth_error_deg < 0:
         raise InputError(f"noise_rel and tooth_error_deg must not be negative, got {noise_rel} and {tooth_error_deg}")
@@ -103,7 +103,7 @@ def transient_trace(history, *, wheel: CrankWheel = CrankWheel(), noise_rel: flo
     if nominal.size < 3 or nominal[-1] - nominal[0] < CYCLE_DEG:
         raise InputError(f"history: the engine turns forward over {deg[-1] - deg[0]:.1f} deg only; a trace needs "
                          "at least one full 720 deg cycle")
-    times = _hermite(deg, t, 1.0 / w, actual)
+    times = hermite(deg, t, 1.0 / w, actual)
     noise_draws = rng.standard_normal(nominal.size - 1)
     measured = np.radians(np.diff(nominal)) / np.diff(times) * (1.0 + noise_rel * noise_draws)
     return {

@@ -85,7 +85,7 @@ def _rigid_guess(model, p: np.ndarray, stiff: dict[str, float]) -> WarmStart | N
     """The steady state of the rigid model of the engine, with the static twists of the stiffened
     shaft, as a warm start of the flexible one (None when the rigid model has none)."""
     from ..models import build_model
-    from .periodic import _balance_speed, _static_twists, steady_state
+    from .periodic import balance_speed, static_twists, steady_state
 
     rigid = build_model(model.config.with_overrides({"model": "rigid"}))
     shared = {k: float(p[model.parameter_index(k)]) for k in rigid.parameter_names if k in model.parameter_names}
@@ -93,7 +93,7 @@ def _rigid_guess(model, p: np.ndarray, stiff: dict[str, float]) -> WarmStart | N
     if not orbit.converged:
         return None
     p_stiff = model.parameters({**dict(zip(model.parameter_names, p)), **stiff})
-    twists = _static_twists(model, p_stiff, _balance_speed(model, p_stiff))
+    twists = static_twists(model, p_stiff, balance_speed(model, p_stiff))
     speed = np.asarray(orbit.node_values)[:, :, :1]
     n = model.cylinders
     values = np.concatenate([np.broadcast_to(twists, speed.shape[:2] + (n,)), np.repeat(speed, n + 1, axis=2)], axis=2)
@@ -129,11 +129,11 @@ def follow(route: Route, base: dict[str, float], solve):
 def march(model, p: np.ndarray, best) -> tuple[str, str, object | None]:
     """``(outcome, sentence, history)`` of a bounded march from the best iterate ``best`` (an
     unconverged PeriodicOrbit): ``settles``, ``diverges``, ``stalls`` or ``aperiodic``."""
-    from .periodic import NoSteadyState, _balance_speed
+    from .periodic import NoSteadyState, balance_speed
     from .simulate import simulate
 
     try:
-        omega = _balance_speed(model, p)
+        omega = balance_speed(model, p)
     except NoSteadyState as exc:
         return "stalls", str(exc), None
     y0 = np.asarray(best.node_values)[0, 0] if best.node_values is not None else None

@@ -266,7 +266,7 @@ class _ParameterMap:
         return lower, upper
 
 
-def _reserved_keys(model: EngineModel, p: np.ndarray) -> dict[str, str]:
+def reserved_keys(model: EngineModel, p: np.ndarray) -> dict[str, str]:
     """The keys that ``fit`` may not name (steady and per-cycle fits), with the reason."""
     reserved = {f"operating_point.misfire.{j + 1}": "the misfire levels are always fitted"
                 for j in range(model.cylinders)}
@@ -287,7 +287,7 @@ def _reserved_keys(model: EngineModel, p: np.ndarray) -> dict[str, str]:
     return reserved
 
 
-def _parameter_map(model: EngineModel, p: np.ndarray, fitted: Sequence[FitKey] = ()) -> _ParameterMap:
+def parameter_map(model: EngineModel, p: np.ndarray, fitted: Sequence[FitKey] = ()) -> _ParameterMap:
     n, k = model.cylinders, len(fitted)
     embed = np.zeros((p.size, n + 1 + k))
     base = p.copy()
@@ -589,7 +589,7 @@ def identify_misfire(
     location = sensor_location(model, location)
     if isinstance(fit, str):
         fit = [fit]
-    fitted = tuple(fit_keys(model, fit, reserved=_reserved_keys(model, model.p0))) if fit else ()
+    fitted = tuple(fit_keys(model, fit, reserved=reserved_keys(model, model.p0))) if fit else ()
     if getattr(trace, "phase_known", True):
         result = _fit(model, trace, tooth_error_deg, noise_std, guess, location, fitted)
     else:
@@ -647,7 +647,7 @@ def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: fl
     data = TraceData.from_trace(trace)
     n = model.cylinders
     p = model.parameters()
-    pmap = _parameter_map(model, p, free)  # the further parameters fitted
+    pmap = parameter_map(model, p, free)  # the further parameters fitted
     solver = periodic.steady_solver(model)
     teeth = tooth_error_deg > 0 and not data.instantaneous  # instantaneous samples: an encoder, no tooth steps
     crank = location == "crank" and model.kind == "flexible"  # a rigid crankshaft has one angle
@@ -796,7 +796,7 @@ def cramer_rao_bound(config: Config | EngineModel, trace: Trace, misfire, load_t
     crank = sensor_location(model, location) == "crank" and model.kind == "flexible"
     data = TraceData.from_trace(trace)
     p = model.parameters(fit)
-    pmap = _parameter_map(model, p, fit_keys(model, list(fit), p, reserved=_reserved_keys(model, p)) if fit else ())
+    pmap = parameter_map(model, p, fit_keys(model, list(fit), p, reserved=reserved_keys(model, p)) if fit else ())
     solver = periodic.steady_solver(model)
     theta = pmap.theta(misfire, load_torque)
     truth = periodic.steady_state(model, parameters=dict(zip(model.parameter_names, pmap.parameters(theta))))

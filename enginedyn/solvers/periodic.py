@@ -190,14 +190,14 @@ class _StructureView:
 
 
 @lru_cache(maxsize=32)
-def _orbit_ode(model_functions) -> _OrbitOde:
+def compiled_orbit_ode(model_functions) -> _OrbitOde:
     view = _StructureView(model_functions)
     return _OrbitOde(orbit_ode(view), tuple(orbit_state_names(view)))
 
 
 def clear_caches() -> None:
     """Forget the compiled orbit ODEs and steady solvers (benchmarks measure their build)."""
-    _orbit_ode.cache_clear()
+    compiled_orbit_ode.cache_clear()
     _build_solver.cache_clear()
 
 
@@ -205,7 +205,7 @@ def clear_caches() -> None:
 def _build_solver(model_functions, intervals: int, degree: int, tol: float, max_iter: int) -> SteadySolver:
     t0 = time.perf_counter()
     structure = model_functions.structure
-    orbit = _orbit_ode(model_functions)
+    orbit = compiled_orbit_ode(model_functions)
     kink_mesh = KinkMesh(structure.firing_angles, intervals, structure.model == "flexible")
     colloc = PeriodicCollocation(ode=orbit.ode, intervals=kink_mesh.total, degree=degree)
     # rounding in the residuals grows with the interval count and the degree (|C| / h_nom):
@@ -296,10 +296,10 @@ def energy_balance_speed(config: Config | EngineModel, *, parameters: dict[str, 
         When no positive root exists, with the minimum p_eff.
     """
     model = config if isinstance(config, EngineModel) else build_model(config)
-    return _balance_speed(model, model.parameters(parameters))
+    return balance_speed(model, model.parameters(parameters))
 
 
-def _balance_speed(model: EngineModel, p: np.ndarray) -> float:
+def balance_speed(model: EngineModel, p: np.ndarray) -> float:
     balance = model.energy_balance(p)
     omega = balance.speed()
     if omega is not None:
@@ -315,7 +315,7 @@ def _balance_speed(model: EngineModel, p: np.ndarray) -> float:
     raise NoSteadyState("no finite steady speed: the load absorbs no power (no damping, no speed-dependent load)")
 
 
-def _static_twists(model: EngineModel, p: np.ndarray, omega: float) -> np.ndarray:
+def static_twists(model: EngineModel, p: np.ndarray, omega: float) -> np.ndarray:
     """theta_j - psi of the loaded, uniformly rotating shaft (mean torques through the springs)."""
     n = model.cylinders
     k0 = model.value("crankshaft.output_stiffness", p)
@@ -333,14 +333,14 @@ def _static_twists(model: EngineModel, p: np.ndarray, omega: float) -> np.ndarra
 
 def _constant_guess(model: EngineModel, p: np.ndarray) -> np.ndarray:
     """Orbit state of uniform rotation at the energy-balance speed with the static twist."""
-    return uniform_rotation(model, p, _balance_speed(model, p))
+    return uniform_rotation(model, p, balance_speed(model, p))
 
 
 def uniform_rotation(model: EngineModel, p: np.ndarray, omega: float) -> np.ndarray:
     """Orbit state of uniform rotation at ``omega`` [rad/s] with the static twist there."""
     if model.kind == "rigid":
         return np.array([omega])
-    return np.concatenate([_static_twists(model, p, omega), np.full(model.cylinders + 1, omega)])
+    return np.concatenate([static_twists(model, p, omega), np.full(model.cylinders + 1, omega)])
 
 
 def _transient_profile(model: EngineModel, p: np.ndarray, start: np.ndarray, cycles: int = 30) -> Profile:
@@ -589,7 +589,7 @@ def periodic_orbit(model: EngineModel, solver: SteadySolver, p: np.ndarray, mesh
     if mesh[0] != 0.0:  # the flexible mesh starts at a kink a little off 0: report from 0 to 720 deg
         s, y, times = _from_zero(colloc, y_nodes, mesh, s, y, times, period)
     if outputs:
-        signals = model.evaluate_outputs(_full_states(model, s, y), p)
+        signals = model.evaluate_outputs(full_states(model, s, y), p)
     else:
         signals = {"speed": y[:, -1]}
         if model.kind == "flexible":
@@ -657,7 +657,7 @@ def _from_zero(colloc, y_nodes, mesh, s, y, times, period):
     return s_new[keep], y_new[keep], t_new[keep]
 
 
-def _full_states(model: EngineModel, s: np.ndarray, y: np.ndarray) -> np.ndarray:
+def full_states(model: EngineModel, s: np.ndarray, y: np.ndarray) -> np.ndarray:
     if model.kind == "rigid":
         return np.vstack([s, y[:, 0]])
     n = model.cylinders

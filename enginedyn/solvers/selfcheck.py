@@ -86,9 +86,9 @@ def _evaluate_ode(ode: ca.Function, s: np.ndarray, ref: np.ndarray, y: np.ndarra
 def check_orbit(model, solver, orbit) -> OrbitCheck:
     """The self-check of ``orbit`` (a :class:`~enginedyn.results.PeriodicOrbit` of ``model``,
     solved with ``solver``, a :class:`~.periodic.SteadySolver`)."""
-    from .periodic import _orbit_ode
+    from .periodic import compiled_orbit_ode
 
-    ode = _orbit_ode(model.functions).ode
+    ode = compiled_orbit_ode(model.functions).ode
     scheme = GaussLegendre(int(orbit.degree))
     values = np.asarray(orbit.node_values, dtype=float)  # (K, d + 1, ny)
     mesh = np.asarray(orbit.mesh, dtype=float)
@@ -117,7 +117,7 @@ def cycle_work(model, scheme: GaussLegendre, values: np.ndarray, mesh: np.ndarra
     ``values`` (K, d + 1, ny) on ``mesh``, by Gauss quadrature on its polynomials (angle ``s`` of
     the load; ``dt = ds / omega_L``); and the work of the magnitude of the defect power
     ``|sum_i v_i (M_i dv_i/dt - f_i)|``, relative to the indicated work."""
-    from .periodic import _full_states
+    from .periodic import full_states
 
     x, wq = np.polynomial.legendre.leggauss(QUADRATURE_POINTS)
     tau, wq = (x + 1) / 2, wq / 2
@@ -127,7 +127,7 @@ def cycle_work(model, scheme: GaussLegendre, values: np.ndarray, mesh: np.ndarra
     ny = values.shape[-1]
     y = np.einsum("kjn,jm->kmn", values, scheme.interpolation(tau)).reshape(-1, ny)
     dy = (np.einsum("kjn,jm->kmn", values, scheme.interpolation(tau, derivative=1)) / h[:, None, None]).reshape(-1, ny)
-    states = _full_states(model, s, y)
+    states = full_states(model, s, y)
     out = model.evaluate_outputs(states, p)
     n = model.cylinders
     omega_l = y[:, -1]

@@ -48,7 +48,7 @@ from ..sensors.trace import DEFAULT_TOOTH_ERROR_DEG
 from . import periodic
 from .collocation import GaussLegendre, PeriodicCollocation, node_angles
 from .fit_keys import fit_keys
-from .identify import WIDE_INTERVAL, Z95, _parameter_map, _reserved_keys
+from .identify import WIDE_INTERVAL, Z95, parameter_map, reserved_keys
 from .layout import VectorLayout
 
 DEFAULT_DEGREE = 3  # collocation degree: order 6 at the edges, on intervals of one tooth
@@ -171,7 +171,7 @@ def _build_nlp(model: EngineModel, grid: _Grid, angle: np.ndarray, edge_index: n
     n = model.cylinders
     mesh = grid.mesh
     k_n = mesh.size - 1
-    colloc = PeriodicCollocation(ode=periodic._orbit_ode(model.functions).ode, intervals=k_n, degree=degree,
+    colloc = PeriodicCollocation(ode=periodic.compiled_orbit_ode(model.functions).ode, intervals=k_n, degree=degree,
                                  period=float(mesh[-1] - mesh[0]))
     ny = colloc.ny
     width, n_res = ny * (degree + 1), ny * degree
@@ -364,7 +364,7 @@ def _start_nodes(model: EngineModel, p: np.ndarray, nodes_s: np.ndarray, angle: 
     omega = np.interp(nodes_s, mid, speed[1:])
     if model.kind == "rigid":
         return omega[:, None]
-    twist = periodic._static_twists(model, p, float(np.mean(speed[1:])))
+    twist = periodic.static_twists(model, p, float(np.mean(speed[1:])))
     return np.column_stack([np.broadcast_to(twist, (omega.size, twist.size)), *([omega] * (model.cylinders + 1))])
 
 
@@ -460,7 +460,7 @@ def identify_cycles(
         raise InputError(f"degree: expected an integer in 1..9, got {degree!r}")
     if isinstance(fit, str):
         fit = [fit]
-    keys = fit_keys(model, list(fit), p, reserved=_reserved_keys(model, p))
+    keys = fit_keys(model, list(fit), p, reserved=reserved_keys(model, p))
 
     angle_deg = trace.crank_angle_deg
     angle = np.radians(angle_deg)
@@ -474,7 +474,7 @@ def identify_cycles(
     measured_time = np.concatenate([[0.0], np.cumsum(np.diff(angle) / speed[1:])])
 
     # the parameters: the config's, the load torque and the keys as scaled columns
-    pmap = _parameter_map(model, p)
+    pmap = parameter_map(model, p)
     beta0 = _balancing_load(model, p, angle, speed, measured_time)
     key_scale = np.array([pmap.scale[n]] + [max(abs(k.start), 1e-12) if k.start else 1.0 for k in keys])
     n_g = 1 + len(keys)

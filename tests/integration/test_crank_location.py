@@ -13,7 +13,7 @@ from enginedyn.io.traces import validate_trace
 from enginedyn.sensors import synthetic_trace
 from enginedyn.solvers import periodic
 from enginedyn.solvers.collocation import GaussLegendre, interpolate_nodes
-from enginedyn.solvers.identify import TraceData, _identify_nlp, _parameter_map
+from enginedyn.solvers.identify import TraceData, _identify_nlp, parameter_map
 
 ROOT = Path(__file__).resolve().parents[2]
 FLEXIBLE_IDLE = ROOT / "configs" / "four_cylinder_flexible_idle.yaml"
@@ -70,7 +70,7 @@ def test_the_fit_predicts_the_generators_crank_speeds(flexible):
     cols = synthetic_trace(orbit, cycles=1, noise_rel=0.0, tooth_error_deg=0.0, location="crank")
     data = TraceData.from_trace(validate_trace({k: cols[k] for k in COLUMNS}))
     solver = periodic.steady_solver(model)
-    pmap = _parameter_map(model, model.parameters())
+    pmap = parameter_map(model, model.parameters())
     theta = np.append(LEVELS, model.derived()["load_constant"])
     scale, offset = solver.scaling(orbit.node_values)
     mesh = np.asarray(orbit.mesh)

@@ -113,7 +113,7 @@ def _cycle_map(model, tol: float = 1e-12, method: str = "adams"):
     return evaluate
 
 
-def _static_twists(model, omega: float) -> np.ndarray:
+def static_twists(model, omega: float) -> np.ndarray:
     """theta_j - psi of the uniformly rotating, loaded shaft (each spring carries the torque
     of the throws on its free side), from docs/model.md section 5."""
     n = model.cylinders
@@ -144,7 +144,7 @@ def _shooting(name: str):
     period = CYCLE / omega
     u = np.zeros(nx)
     if model.kind == "flexible":
-        u[:model.cylinders] = _static_twists(model, omega)
+        u[:model.cylinders] = static_twists(model, omega)
     free = [i for i in range(nx) if i != nq - 1]
     history, converged = [], False
     for _ in range(12):
