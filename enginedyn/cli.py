@@ -685,9 +685,9 @@ def _cmd_decode(args) -> int:
     if args.plot:
         plot_decoded(result, path=args.plot)
     d = result.diagnostics
-    brief = {"trace": str(path), **{k: d[k] for k in ("format", "wheel", "wheel_detected", "revolutions", "rows",
-                                                      "phase_known", "speed_mean_rad_s", "speed_min_rad_s",
-                                                      "speed_max_rad_s")},
+    brief = {"trace": str(path), **{k: d[k] for k in ("format", "wheel", "wheel_detected", "revolutions", "edges",
+                                                      "rejected", "inserted", "mean_speed", "rows", "phase_known",
+                                                      "speed_mean_rad_s", "speed_min_rad_s", "speed_max_rad_s")},
              **{k: d[k]["count"] for k in ("edges_rejected", "edges_removed", "edges_inserted")},
              "revolutions_dropped": len(d["revolutions_dropped"])}
     sys.stdout.write(json.dumps(to_jsonable(brief), indent=2) + "\n")
@@ -703,8 +703,6 @@ def _cmd_identify(args) -> int:
 
     config = _load(args)
     if Path(args.trace).is_dir():
-        if args.per_cycle or args.fit:
-            raise InputError("--per-cycle and --fit: give one trace file, not a directory")
         return _identify_batch(config, args)
     if args.jobs != 1 or args.out or args.resume or args.scheduler:
         raise InputError("--jobs, --scheduler, --out and --resume are for a directory of traces")
@@ -717,10 +715,19 @@ def _cmd_identify(args) -> int:
 
     model = build_model(config)
     if args.per_cycle:
-        return _identify_cycles(model, trace, tooth_error_deg, args)
+        from .plotting import plot_cycles as plot
+        from .solvers.transient_fit import identify_cycles
+
+        def fit():
+            return identify_cycles(model, trace, fit=args.fit, tooth_error_deg=tooth_error_deg)
+    else:
+        from .plotting import plot_identification as plot
+
+        def fit():
+            return identify_misfire(model, trace, tooth_error_deg=tooth_error_deg, fit=args.fit)
     code = EXIT_OK
     try:
-        result = identify_misfire(model, trace, tooth_error_deg=tooth_error_deg, fit=args.fit)
+        result = fit()
     except ConvergenceError as exc:
         if exc.result is None:
             raise
@@ -731,39 +738,13 @@ def _cmd_identify(args) -> int:
     if args.json_out:
         result.save(args.json_out)
     if args.plot:
-        from .plotting import plot_identification
-
-        plot_identification(result, path=args.plot)
+        plot(result, path=args.plot)
     summary = result.summary()
-    summary.pop("covariance")
-    sys.stdout.write(json.dumps(to_jsonable(summary), indent=2) + "\n")
-    return code
-
-
-def _identify_cycles(model, trace, tooth_error_deg: float, args) -> int:
-    """``identify --per-cycle``: the transient fit of one trace."""
-    from .io.files import to_jsonable
-    from .solvers.transient_fit import identify_cycles
-
-    code = EXIT_OK
-    try:
-        result = identify_cycles(model, trace, fit=args.fit, tooth_error_deg=tooth_error_deg)
-    except ConvergenceError as exc:
-        if exc.result is None:
-            raise
-        result, code = exc.result, EXIT_SOLVER
-        print(f"enginedyn identify: {exc}; the result is marked converged: false", file=sys.stderr)
-    for warning in result.warnings:
-        print(f"enginedyn identify: warning: {warning}", file=sys.stderr)
-    if args.json_out:
-        result.save(args.json_out)
-    if args.plot:
-        from .plotting import plot_cycles
-
-        plot_cycles(result, path=args.plot)
-    summary = result.summary()
-    summary["cycles"] = len(summary["cycles"])
-    summary["misfires"] = [{"cycle": c, "cylinder": j} for c, j in result.misfires()]
+    if args.per_cycle:  # the cycles are in --json F; the terminal gets their count and the misfires
+        summary["cycles"] = len(summary["cycles"])
+        summary["misfires"] = [{"cycle": c, "cylinder": j} for c, j in result.misfires()]
+    else:
+        summary.pop("covariance")
     sys.stdout.write(json.dumps(to_jsonable(summary), indent=2) + "\n")
     return code
 

@@ -347,6 +347,9 @@ def decode_edges(times, wheel: str | CrankWheel = "60-2", *, tdc_offset_deg: flo
         "speed_max_rad_s": float(speed[1:].max()),
         "rows": int(edge_t.size),
     }
+    # the short keys other tools read (docs/decode.md): counts and the mean speed [rad/s]
+    diagnostics.update(edges=int(t_all.size), rejected=int(rejected.size), inserted=int(inserted.size),
+                       mean_speed=mean_speed)
     return Decoded(trace=trace, diagnostics=diagnostics, edge_times=edge_t, rejected=rejected, removed=removed,
                    inserted=inserted, dropped=[(a, b) for a, b, _ in dropped])
 

@@ -248,6 +248,9 @@ def test_mdf4_and_edge_times_column(tmp_path, rigid):
     path = Path(mdf.save(tmp_path / "rec.mf4", overwrite=True))
     out = decode(path, "60-2")
     assert out.diagnostics["format"] == "analog"
+    d = out.diagnostics  # the short keys other tools read
+    assert (d["edges"], d["rejected"], d["inserted"], d["mean_speed"]) == (
+        d["edges_found"], d["edges_rejected"]["count"], d["edges_inserted"]["count"], d["speed_mean_rad_s"])
     _check_round_trip(out, rec, 4e-6)
     times = tmp_path / "edges.txt"
     times.write_text("\n".join(f"{v:.9f}" for v in rec["edge_times"]) + "\n")

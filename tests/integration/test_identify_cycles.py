@@ -184,3 +184,15 @@ def test_a_directory_of_traces_is_fitted_cycle_by_cycle(idle, noisy_fit, tmp_pat
     assert (again.skipped, again.fitted, calls) == (2, 0, [])
     steady = batch.identify_batch(config, traces, resume=True, progress=False)
     assert steady.fitted == 2 and len(calls) == 2
+
+
+def test_cli_directory_takes_per_cycle_and_checks_fit_keys_first(idle, tmp_path):
+    """``identify DIRECTORY --per-cycle --fit KEY`` reaches the batch, which refuses a bad key in
+    one line before any trace is fitted."""
+    _, _, _, noisy = idle
+    (tmp_path / "traces").mkdir()
+    noisy.save(tmp_path / "traces" / "a.csv")
+    proc = run_cli(["identify", str(IDLE), str(tmp_path / "traces"), "--per-cycle", "--fit", "load.nope", "--no-progress"])
+    assert proc.returncode == 2
+    one_line(proc.stderr, "--fit: load.nope: not a numeric parameter")
+    assert not (tmp_path / "traces" / "identified" / "a.json").exists()
