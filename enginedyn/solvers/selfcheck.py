@@ -70,15 +70,16 @@ class OrbitCheck:
                 "dissipated_j": self.work.dissipated, "reason": self.reason}
 
 
-@lru_cache(maxsize=32)
-def _mapped_ode(ode: ca.Function, n: int) -> ca.Function:
-    return ode.map(n)
+@lru_cache(maxsize=64)
+def _mapped(function: ca.Function, n: int) -> ca.Function:
+    """``function`` mapped over ``n`` columns, built once per function and size."""
+    return function.map(n)
 
 
 def _evaluate_ode(ode: ca.Function, s: np.ndarray, ref: np.ndarray, y: np.ndarray, p: np.ndarray) -> np.ndarray:
     """dy/ds of the orbit ODE at the angles ``s`` (m,) and states ``y`` (m, ny): (m, ny)."""
     m = s.size
-    dy, _ = _mapped_ode(ode, m)(s[None, :], np.repeat(ref[:, None], m, axis=1), (y - ref).T,
+    dy, _ = _mapped(ode, m)(s[None, :], np.repeat(ref[:, None], m, axis=1), (y - ref).T,
                                 np.repeat(np.asarray(p, float)[:, None], m, axis=1))
     return np.asarray(dy).T
 
@@ -146,7 +147,7 @@ def cycle_work(model, scheme: GaussLegendre, values: np.ndarray, mesh: np.ndarra
             power = power + c1 * np.sum(np.diff(omega, axis=1) ** 2, axis=1)
         loss = power / omega_l
         speeds, d_speeds = y[:, n:], dy[:, n:]
-    mass, force = (np.asarray(f.map(s.size)(states, np.repeat(p[:, None], s.size, axis=1))).T
+    mass, force = (np.asarray(_mapped(f, s.size)(states, np.repeat(p[:, None], s.size, axis=1))).T
                    for f in (model.functions.mass, model.functions.force))
     defect_power = np.sum(speeds * (mass * d_speeds * omega_l[:, None] - force), axis=1)  # [W]
     work = CycleWork(indicated=float(weights @ drive), load=float(weights @ out["resisting_torque"]),
