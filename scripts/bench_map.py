@@ -8,6 +8,9 @@ Three measurements on the rigid four-cylinder engine over p_eff x gear ratio:
 2. Overhead per task: the wall time of the 1-worker run less the time the worker spent in the
    chunks, per task, and per point as a fraction of a rigid steady solve.
 3. The warm-started map (rows marched, serial, in-process) against cold solves of the same points.
+4. The machine's own ceiling for this work: the same chunks run without Dask by one process, and
+   by two processes at once (started together at a barrier); the throughput of two over one is the
+   speed-up that any scheduler could reach on these two cores at this moment.
 
 Usage: ``python scripts/bench_map.py [--rows 8] [--points 12]``; prints one JSON document.
 """
@@ -16,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import os
 import time
 
@@ -64,6 +68,43 @@ def _distributed(config, rows: int, points: int, workers: int, repeats: int = 3)
             "worker_busy_s": busy, "mean_solve_s": float(np.mean(solve))}
 
 
+def _plain_chunks(rows: int, points: int):
+    config = enginedyn.load_config("four_cylinder_rigid.yaml")
+    axes = em.parse_grid(config, _grid(rows, points))
+    return em._chunks(em.config_text(config), list(axes), em.grid_points(axes), axes, list(em.DEFAULT_OUTPUTS), {},
+                      "auto", 16)
+
+
+def _plain_worker(rows: int, points: int, barrier, queue) -> None:
+    """One process of the ceiling measurement: warm up on the chunks, wait for the others, time them."""
+    chunks = _plain_chunks(rows, points)
+    for _, payload in chunks:
+        em.run_chunk(payload)
+    barrier.wait()
+    t0 = time.perf_counter()
+    for _, payload in chunks:
+        em.run_chunk(payload)
+    queue.put(time.perf_counter() - t0)
+
+
+def _ceiling(rows: int, points: int, processes: int, repeats: int = 3) -> float:
+    """Throughput [solves/s] of ``processes`` plain processes each running every chunk at once
+    (no Dask); the best of ``repeats``."""
+    n = rows * points
+    context = multiprocessing.get_context("spawn")
+    best = 0.0
+    for _ in range(repeats):
+        barrier, queue = context.Barrier(processes), context.Queue()
+        workers = [context.Process(target=_plain_worker, args=(rows, points, barrier, queue)) for _ in range(processes)]
+        for worker in workers:
+            worker.start()
+        times = [queue.get() for _ in workers]
+        for worker in workers:
+            worker.join()
+        best = max(best, processes * n / max(times))
+    return best
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rows", type=int, default=8)
@@ -87,9 +128,15 @@ def main() -> None:
     cold = [enginedyn.steady_state(model, parameters={GEAR: g, P_EFF: p}) for g, p in points]
     t_cold = time.perf_counter() - t0
     worst = max(abs(a - o.mean_speed) / o.mean_speed for a, o in zip(warm.table["mean_speed"], cold))
+    plain_one = _ceiling(args.rows, args.points, 1)
+    plain_two = _ceiling(args.rows, args.points, 2)
+    speedup = two["solves_per_s"] / one["solves_per_s"]
     print(json.dumps({
         "grid": [args.rows, args.points], "cpu_count": os.cpu_count(),
-        "one_worker": one, "two_workers": two, "speedup_2_over_1": two["solves_per_s"] / one["solves_per_s"],
+        "one_worker": one, "two_workers": two, "speedup_2_over_1": speedup,
+        "machine_ceiling": {"one_process_solves_per_s": plain_one, "two_processes_solves_per_s": plain_two,
+                            "speedup_2_over_1": plain_two / plain_one},
+        "dask_share_of_ceiling": speedup / (plain_two / plain_one),
         "overhead_per_task_s": overhead_task, "overhead_per_point_s": per_point,
         "overhead_per_point_vs_rigid_solve": per_point / one["mean_solve_s"],
         "warm_map_s": t_warm, "cold_solves_s": t_cold, "warm_speedup": t_cold / t_warm,

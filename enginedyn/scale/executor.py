@@ -31,6 +31,9 @@ from ..errors import InputError
 
 #: Environment variables that set the thread counts of BLAS and OpenMP: one per worker.
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+#: Dask settings of the workers of a local cluster: no statistical profiler sampling every thread's
+#: stack every 10 ms (it competes with the solves for the GIL and the cores).
+LOCAL_WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
 #: How often a chunk is run again after its worker died (Dask ``retries``).
 DEFAULT_RETRIES = 3
 
@@ -148,12 +151,14 @@ class Executor:
     def __enter__(self) -> "Executor":
         if self.scheduler == "none":
             return self
+        import dask
         from distributed import Client, LocalCluster
 
         if self.scheduler == "local":
             env = {name: "1" for name in THREAD_VARIABLES}
-            self.cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
-                                        dashboard_address=":0", env=env)
+            with dask.config.set(LOCAL_WORKER_CONFIG):  # the nannies hand this config to their workers
+                self.cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
+                                            dashboard_address=":0", env=env)
             self.client = Client(self.cluster)
             self.announce(f"enginedyn: Dask LocalCluster of {self.jobs} worker(s); dashboard {self.client.dashboard_link}")
         else:
