@@ -5,7 +5,8 @@ For each config it measures, in one run:
   solve   - one steady solve after the build (median of several)
   march   - CVODES from rest until the mean speed of a 720 deg cycle is within 1e-6
             (relative) of the steady value and stays there (checked every 10 s simulated)
-and prints the ratio march / solve.
+and prints the ratio march / solve; where the march never settled (or, for the stiff flexible
+engine, is extrapolated from a shorter run) the ratio is printed as a lower bound and says so.
 
     python scripts/bench_steady.py [--quick]
 """
@@ -23,6 +24,8 @@ import enginedyn
 from enginedyn.solvers import periodic
 
 ROOT = Path(__file__).resolve().parents[1]
+#: Simulated time [s] after which a march that has not settled is stopped.
+LIMIT_S = 800.0
 
 
 def time_steady(config, repeats: int):
@@ -92,7 +95,11 @@ def main() -> None:
             march = march_lower_bound(model, needed, rtol=1e-10)
             print(f"{name:32s} {build:10.3f} {solve * 1e3:11.1f} {march:10.1f} {needed:14.0f} {march / solve:8.0f}x  (lower bound)")
             continue
-        march, simulated = time_march(model, orbit.mean_speed, 1e-6, chunk=10.0, limit=800.0, rtol=args.rtol)
+        march, simulated = time_march(model, orbit.mean_speed, 1e-6, chunk=10.0, limit=LIMIT_S, rtol=args.rtol)
+        if np.isnan(simulated):  # never settled: its cost so far is only a lower bound
+            print(f"{name:32s} {build:10.3f} {solve * 1e3:11.1f} {march:10.1f} {'> ' + str(int(LIMIT_S)):>14s} "
+                  f"{march / solve:8.0f}x  (lower bound: not within 1e-6 after {LIMIT_S:.0f} s simulated)")
+            continue
         needed = needed or simulated
         print(f"{name:32s} {build:10.3f} {solve * 1e3:11.1f} {march:10.1f} {simulated:14.0f} {march / solve:8.0f}x")
 
