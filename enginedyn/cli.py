@@ -153,6 +153,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-fallback", action="store_true",
                    help="when the cold start fails, report it (exit 3) without trying the continuation routes "
                    "and the march of docs/reliability.md")
+    p.add_argument("--error-tolerance", type=float, metavar="TOL",
+                   help="largest relative discretization error: the intervals are halved or doubled until the "
+                   "estimate (the difference to the orbit on twice the intervals) holds (solver.error_tolerance)")
+    p.add_argument("--error-estimate", action="store_true",
+                   help="report the discretization error of the orbit on the configured mesh (one re-solve on "
+                   "twice the intervals)")
 
     p = sub.add_parser("sweep", help="branch of steady states by pseudo-arclength continuation")
     _add_common(p)
@@ -395,7 +401,8 @@ def _cmd_steady(args) -> int:
             raise InputError(f"--from {args.from_result}: not a steady-state result ({exc.__class__.__name__}: {exc})") from None
     code = EXIT_OK
     try:
-        orbit = steady_state(config, guess=guess, fallback=not args.no_fallback)
+        orbit = steady_state(config, guess=guess, fallback=not args.no_fallback, error_tolerance=args.error_tolerance,
+                             estimate_error=args.error_estimate)
     except NoSteadyState as exc:
         print(f"enginedyn steady: {exc}", file=sys.stderr)
         summary = {"converged": False, "message": str(exc), "minimum_mean_effective_pressure": exc.minimum_p_eff}

@@ -285,6 +285,7 @@ class PeriodicOrbit(Result):
     node_values: np.ndarray | None = field(default=None, repr=False)  # (K, d + 1, ny) orbit states at the nodes
     route: str = ""  # how the steady state was found: cold start, warm start, or the continuation that reached it
     self_check: dict[str, Any] = field(default_factory=dict)  # the checks of docs/reliability.md, with their limits
+    discretization_error: float | None = None  # relative, against the orbit on twice the intervals (docs/steady_state.md)
 
     @property
     def mean_speed_rpm(self) -> float:
@@ -316,6 +317,7 @@ class PeriodicOrbit(Result):
             "parameters": self.parameters,
             "route": self.route,
             "self_check": self.self_check,
+            "discretization_error": self.discretization_error,
         }
 
     def to_dict(self) -> dict[str, Any]:
@@ -397,6 +399,7 @@ class PeriodicOrbit(Result):
             config_name=data.get("config", ""), parameters=data.get("parameters", {}),
             waveforms=waveforms, orbit_state_names=names, orbit_s=orbit_s, orbit_y=orbit_y,
             mesh=mesh, node_values=node_values, route=data.get("route", ""), self_check=data.get("self_check", {}),
+            discretization_error=data.get("discretization_error"),
         )
 
 

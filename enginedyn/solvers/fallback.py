@@ -85,11 +85,12 @@ def _rigid_guess(model, p: np.ndarray, stiff: dict[str, float]) -> WarmStart | N
     """The steady state of the rigid model of the engine, with the static twists of the stiffened
     shaft, as a warm start of the flexible one (None when the rigid model has none)."""
     from ..models import build_model
-    from .periodic import balance_speed, static_twists, steady_state
+    from .periodic import balance_speed, static_twists, steady_state_on_mesh
 
     rigid = build_model(model.config.with_overrides({"model": "rigid"}))
     shared = {k: float(p[model.parameter_index(k)]) for k in rigid.parameter_names if k in model.parameter_names}
-    orbit = steady_state(rigid, parameters=shared, on_failure="ignore", fallback=False)
+    orbit = steady_state_on_mesh(rigid, guess=None, parameters=shared, intervals=None, degree=None, tolerance=None,
+                                 follow_kinks=True, fallback=False)
     if not orbit.converged:
         return None
     p_stiff = model.parameters({**dict(zip(model.parameter_names, p)), **stiff})

@@ -32,6 +32,7 @@ from . import orbit as orbits
 from .collocation import PeriodicCollocation
 from .layout import VectorLayout
 from .mesh import KinkMesh
+from .mesh_error import meeting_tolerance, with_estimate
 from .orbit import Profile, WarmStart
 
 DEFAULT_DEGREE = 4
@@ -409,6 +410,8 @@ def steady_state(
     tolerance: float | None = None,
     follow_kinks: bool = True,
     fallback: bool = True,
+    error_tolerance: float | None = None,
+    estimate_error: bool = False,
     on_failure: str = "raise",
 ) -> PeriodicOrbit:
     """Periodic steady state over one engine cycle (720 deg).
@@ -435,6 +438,13 @@ def steady_state(
         (lower p_eff, more damping, the rigid model; :mod:`.fallback`), the route taken in
         ``route``; when none does, a bounded march from the best iterate says why (in ``status``).
         No effect with a ``guess``.
+    error_tolerance
+        Largest relative discretization error (:mod:`.mesh_error`: the difference to the orbit on
+        twice the intervals): the interval count is halved while the estimate holds or doubled
+        until it does (default: the config's ``solver.error_tolerance``, else no control).
+    estimate_error
+        Estimate the discretization error on the given mesh (one warm re-solve on twice the
+        intervals) without changing the mesh; implied by an error tolerance.
     on_failure
         When IPOPT does not converge: ``"raise"`` :class:`ConvergenceError` (with ``.result``),
         ``"warn"`` (a :class:`ConvergenceWarning`) or ``"ignore"``, then return the orbit marked
@@ -447,6 +457,34 @@ def steady_state(
     """
     check_failure_policy(on_failure)
     model = config if isinstance(config, EngineModel) else build_model(config)
+    if error_tolerance is None:
+        error_tolerance = model.config.solver.error_tolerance
+    if error_tolerance is not None and not error_tolerance > 0:
+        raise InputError(f"error tolerance: must be > 0, got {error_tolerance}")
+    settings = dict(parameters=parameters, degree=degree, tolerance=tolerance, follow_kinks=follow_kinks)
+    orbit = steady_state_on_mesh(model, guess=guess, intervals=intervals, fallback=fallback, **settings)
+    if orbit.converged and (error_tolerance is not None or estimate_error):
+        first = intervals if intervals is not None else (model.config.solver.intervals or DEFAULT_INTERVALS)
+
+        def solve(n: int, start: PeriodicOrbit | None) -> PeriodicOrbit:
+            if start is None:
+                return orbit
+            return steady_state_on_mesh(model, guess=start, intervals=n, fallback=False, **settings)
+
+        if error_tolerance is not None:
+            orbit = meeting_tolerance(solve, first, error_tolerance)
+        else:
+            fine = solve(2 * first, orbit)
+            orbit = with_estimate(orbit, fine) if fine.converged else orbit
+    if not orbit.converged:
+        return apply_failure_policy(orbit, on_failure, failure_message(orbit))
+    return orbit
+
+
+def steady_state_on_mesh(model: EngineModel, *, guess, parameters, intervals, degree, tolerance, follow_kinks,
+                  fallback) -> PeriodicOrbit:
+    """The steady state on one mesh size: :func:`steady_state` without the error control and
+    without the failure policy (an orbit that failed comes back with ``converged`` False)."""
     p = model.parameters(parameters)
     solver = steady_solver(model, intervals, degree, tolerance)
     t0 = time.perf_counter()
@@ -490,8 +528,6 @@ def steady_state(
     if not orbit.converged and guess is None and fallback:
         orbit = _fall_back(model, p, orbit, dict(intervals=intervals, degree=degree, tolerance=tolerance,
                                                  follow_kinks=follow_kinks), t0)
-    if not orbit.converged:
-        return apply_failure_policy(orbit, on_failure, failure_message(orbit))
     return orbit
 
 
@@ -527,8 +563,8 @@ def _fall_back(model: EngineModel, p: np.ndarray, best: PeriodicOrbit, settings:
     stepping = replace(model, config=model.config.with_overrides({"solver.max_iterations": fallback.STEP_ITERATIONS}))
 
     def solve(parameters, guess):
-        return steady_state(model if guess is None else stepping, guess=guess, parameters=parameters, fallback=False,
-                            on_failure="ignore", **settings)
+        return steady_state_on_mesh(model if guess is None else stepping, guess=guess, parameters=parameters,
+                                    fallback=False, **settings)
 
     for route in fallback.routes(model, p):
         orbit = fallback.follow(route, base, solve)
