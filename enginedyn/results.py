@@ -430,6 +430,7 @@ class Branch(Result):
     special_points: list[SpecialPoint] = field(default_factory=list)
     wall_time: float = float("nan")
     end: str = "max points"  # why the branch ends: reached stop, returned past start, stall, ...
+    cycles: int = 1  # the orbits' period in engine cycles (2: a period-2 branch)
 
     def add_point(self, orbit: "PeriodicOrbit", value: float, extra: dict | None = None) -> None:
         """Append a point (``extra`` entries, e.g. ``sensitivity``, are stored with it).
@@ -470,6 +471,7 @@ class Branch(Result):
             "points": self.points,
             "special_points": [{k: v for k, v in vars(s).items() if v is not None} for s in self.special_points],
             "end": self.end,
+            "cycles": self.cycles,
             "wall_time_s": self.wall_time,
         }
 
@@ -515,7 +517,7 @@ class Branch(Result):
             parameter=data["parameter"], start=data["start"], stop=data["stop"], config_name=data.get("config", ""),
             model=data.get("model", ""), points=list(data["points"]),
             special_points=[SpecialPoint(**s) for s in data.get("special_points", [])],
-            wall_time=_float(data.get("wall_time_s")), end=data.get("end", ""),
+            wall_time=_float(data.get("wall_time_s")), end=data.get("end", ""), cycles=int(data.get("cycles", 1)),
         )
 
 

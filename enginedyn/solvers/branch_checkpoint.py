@@ -80,7 +80,7 @@ def load_checkpoint(path: str | Path, tracer: Tracer, ds: float) -> tuple[Branch
         if start.node_values.shape[-1] != tracer.steady.colloc.ny:
             raise InputError(f"resume: {path} is the checkpoint of another engine (other orbit states)")
         orbit = periodic.steady_state(tracer.model, parameters={tracer.key: tracer.value(u)}, guess=start,
-                                      on_failure="ignore")
+                                      cycles=tracer.cycles, on_failure="ignore")
         if orbit.converged:
             point = tracer.point_from_orbit(orbit, u)
             if scaled:  # the point exactly as it was (its orbit re-solved)

@@ -130,15 +130,17 @@ class StepControl:
 
 
 class Tracer:
-    """State of one continuation run: scaling, parameter direction, corrector."""
+    """State of one continuation run: scaling, parameter direction, corrector; the orbits'
+    period in engine cycles ``cycles`` (2: a period-2 branch)."""
 
-    def __init__(self, model: EngineModel, key: str, start: float, stop: float):
+    def __init__(self, model: EngineModel, key: str, start: float, stop: float, cycles: int = 1):
         self.model = model
         self.key = key
         self.index = model.parameter_index(key)
         self.start, self.stop = float(start), float(stop)
         self.lam_scale = self.stop - self.start  # signed: u runs from 0 (start) to 1 (stop)
-        self.steady = periodic.steady_solver(model)
+        self.cycles = cycles
+        self.steady = periodic.steady_solver(model, cycles=cycles)
         self.branch = branch_solver(self.steady, len(model.p0))
         self.p_base = model.p0.copy()
         self.p_base[self.index] = self.start

@@ -17,7 +17,7 @@ import math
 import time
 from dataclasses import replace
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -29,6 +29,7 @@ from ..results import Branch, PeriodicOrbit, SimulationResult, SpecialPoint
 from . import periodic
 from .branch_checkpoint import load_checkpoint, save_checkpoint
 from .branch_tracer import Point, StepControl, Tracer, fold_ahead, secant
+from .orbit import cycle_difference
 from .sensitivity import OUTPUTS, select, sensitivity
 from .special_points import closed_loop, locate_crossing, locate_fold, stall_value, unstable
 
@@ -55,6 +56,8 @@ def continuation(
     progress: bool | None = None,
     sensitivity_outputs: Sequence[str] | str | None = None,
     sensitivity_keys: Sequence[str] | str = "all",
+    cycles: int = 1,
+    first_points: Callable[[Tracer], list[Point]] | None = None,
     on_failure: str = "raise",
 ) -> Branch:
     """Trace the branch of periodic steady states from ``param = start`` towards ``stop``.
@@ -91,6 +94,11 @@ def continuation(
         With outputs (e.g. ``"mean_speed"``), every point also holds ``sensitivity``
         {output: {key: d output / d key}} for the parameters ``sensitivity_keys``
         (see :func:`enginedyn.sensitivity`; derivatives for an increase of the key).
+    cycles
+        The orbits' period in engine cycles (2: a period-2 branch, from ``first_points``).
+    first_points
+        ``tracer -> [a, b]``: the branch's first two points, instead of a steady solve at
+        ``start`` and a step along the tangent (branch switching, :func:`~enginedyn.switch_branch`).
     on_failure
         When there is no steady state at ``start`` to begin from: ``"raise"``
         :class:`ConvergenceError`, ``"warn"`` or ``"ignore"``, then return the empty branch
@@ -115,25 +123,31 @@ def continuation(
     ds_max = 0.1 if ds_max is None else ds_max
     control = StepControl(step=min(0.02 if ds is None else ds, ds_max), ds_min=1e-5 if ds_min is None else ds_min,
                           ds_max=ds_max)
-    tracer = Tracer(model, param, start, stop)
+    tracer = Tracer(model, param, start, stop, cycles)
     if sensitivity_outputs:  # validate the selection before the first solve
         sensitivity_outputs = select(sensitivity_outputs, OUTPUTS, "outputs")
         sensitivity_keys = select(sensitivity_keys, model.parameter_names, "sensitivity_keys")
 
     def record(orbit: PeriodicOrbit, value: float) -> None:
-        extra = {}
+        extra = {"cycle_difference": cycle_difference(orbit)} if cycles > 1 else {}
         if sensitivity_outputs:
             sens = sensitivity(model, orbit=orbit, outputs=sensitivity_outputs, keys=sensitivity_keys,
                                parameters=orbit.parameters)
             extra["sensitivity"] = sens.derivatives
         branch.add_point(orbit, value, extra)
 
-    branch = Branch(parameter=param, start=float(start), stop=float(stop), config_name=model.config.name, model=model.kind)
+    branch = Branch(parameter=param, start=float(start), stop=float(stop), config_name=model.config.name, model=model.kind,
+                    cycles=cycles)
     t0 = time.perf_counter()
     points: list[Point] = []
     loaded = load_checkpoint(checkpoint, tracer, control.step) if resume and checkpoint and Path(checkpoint).exists() else None
     if loaded is not None:
         branch, points, control.step = loaded
+    if not points and first_points is not None:
+        points = first_points(tracer)
+        for point in points:
+            record(point.orbit, tracer.value(point.u))
+        save_checkpoint(checkpoint, branch, points, tracer, control.step)
     if not points:
         first = periodic.steady_state(model, parameters={param: start}, guess=guess, on_failure="ignore")
         if not first.converged:
@@ -162,7 +176,8 @@ def continuation(
             if exact:
                 continue
             if c.u > 1.0:  # passed the end: land exactly on stop
-                end = periodic.steady_state(model, parameters={param: stop}, guess=b.orbit, on_failure="ignore")
+                end = periodic.steady_state(model, parameters={param: stop}, guess=b.orbit, cycles=cycles,
+                                            on_failure="ignore")
                 if end.converged:
                     c = tracer.point_from_orbit(end, 1.0)
             special.check(a, b, c, tangent, len(points))

@@ -249,8 +249,8 @@ def continue_special_point(
     from tqdm import tqdm
 
     check_failure_policy(on_failure)
-    branch = _branch(branch)
-    fold = _fold(branch, point)
+    branch = load_branch(branch)
+    fold = special_point(branch, point, ("fold",))
     model = config if isinstance(config, EngineModel) else build_model(config)
     if parameters:
         model = replace(model, p0=model.parameters(parameters))
@@ -323,7 +323,8 @@ def continue_special_point(
     return curve
 
 
-def _branch(branch: Branch | str | Path) -> Branch:
+def load_branch(branch: Branch | str | Path) -> Branch:
+    """The branch itself, or the one in a branch JSON (``enginedyn sweep --json``)."""
     if isinstance(branch, Branch):
         return branch
     path = Path(branch)
@@ -335,15 +336,17 @@ def _branch(branch: Branch | str | Path) -> Branch:
         raise InputError(f"branch: {path} is not a branch JSON of enginedyn sweep ({exc})") from None
 
 
-def _fold(branch: Branch, point: int) -> SpecialPoint:
+def special_point(branch: Branch, point: int, types: tuple[str, ...]) -> SpecialPoint:
+    """The branch's special point ``point`` (from 1), which must be of one of ``types``."""
     found = branch.special_points
     if not isinstance(point, (int, np.integer)) or not 1 <= point <= len(found):
         raise InputError(f"point {point!r}: the branch has {len(found)} special point(s), numbered from 1")
-    fold = found[point - 1]
-    if fold.type != "fold":
-        raise InputError(f"point {point}: a {fold.type}, not a fold; the folds are "
-                         f"{[k + 1 for k, s in enumerate(found) if s.type == 'fold'] or 'none'}")
-    return fold
+    chosen = found[point - 1]
+    if chosen.type not in types:
+        names = " or ".join(t.replace("_", " ") for t in types)
+        raise InputError(f"point {point}: a {chosen.type}, not a {names}; those are "
+                         f"{[k + 1 for k, s in enumerate(found) if s.type in types] or 'none'}")
+    return chosen
 
 
 def _start(ft: FoldTracer, branch: Branch, fold: SpecialPoint, value2: float) -> FoldPoint | str:

@@ -59,24 +59,32 @@ def _kink_positions(twists: Callable[[np.ndarray, np.ndarray], np.ndarray], angl
 
 @dataclass(frozen=True)
 class KinkMesh:
-    """Mesh of one cycle ``[0, 4 pi]`` for firing angles ``phi`` [rad].
+    """Mesh of ``cycles`` engine cycles ``[0, 4 pi cycles]`` for firing angles ``phi`` [rad].
 
-    ``intervals`` is the number spread over the nominal kink-to-kink segments; a flexible
-    engine adds one short interval for each kink that a twist moves off a shared nominal angle
-    (``total`` intervals in all, a fixed number, so the NLP keeps its structure).
+    ``intervals`` per cycle is the number spread over the nominal kink-to-kink segments; a
+    flexible engine adds one short interval for each kink that a twist moves off a shared
+    nominal angle (``total`` intervals in all, a fixed number, so the NLP keeps its structure).
+    Over several cycles (a period-2 orbit) the regular mesh is that of one cycle repeated, and
+    each cycle's kinks follow that cycle's twist.
     """
 
     firing_angles: tuple[float, ...]
     intervals: int
     flexible: bool
+    cycles: int = 1
+
+    @property
+    def length(self) -> float:
+        """The span of the mesh [rad]."""
+        return CYCLE * self.cycles
 
     @cached_property
     def _kinks(self) -> tuple[np.ndarray, np.ndarray]:
-        """(nominal angle, cylinder index) of every kink in the cycle."""
+        """(nominal angle, cylinder index) of every kink in the span."""
         phi = np.asarray(self.firing_angles)
-        angles = np.mod(np.add.outer(phi, np.arange(4) * math.pi), CYCLE).ravel()
-        angles[angles > CYCLE - 1e-9] = 0.0
-        owners = np.repeat(np.arange(phi.size), 4)
+        angles = np.mod(np.add.outer(phi, np.arange(4 * self.cycles) * math.pi), self.length).ravel()
+        angles[angles > self.length - 1e-9] = 0.0
+        owners = np.repeat(np.arange(phi.size), 4 * self.cycles)
         # angles that agree to 1e-9 rad are one nominal kink: use one representative value
         order = np.argsort(angles)
         for a, b in zip(order[:-1], order[1:]):
@@ -86,19 +94,21 @@ class KinkMesh:
 
     @cached_property
     def nominal(self) -> np.ndarray:
-        """Distinct nominal kink angles in [0, 4 pi), sorted."""
+        """Distinct nominal kink angles in [0, 4 pi cycles), sorted."""
         return np.unique(self._kinks[0])
 
     @cached_property
     def _counts(self) -> np.ndarray:
-        cuts = np.unique(np.concatenate([[0.0], self.nominal, [CYCLE]]))
+        cuts = np.unique(np.concatenate([[0.0], self.nominal[self.nominal < CYCLE], [CYCLE]]))
         return segment_counts(np.diff(cuts), self.intervals)
 
     @cached_property
     def _base(self) -> np.ndarray:
-        """The regular mesh from 0: each nominal kink-to-kink segment in equal intervals."""
-        cuts = np.unique(np.concatenate([[0.0], self.nominal, [CYCLE]]))
-        return np.concatenate([a + (b - a) * np.arange(n) / n for a, b, n in zip(cuts[:-1], cuts[1:], self._counts)])
+        """The regular mesh from 0: each nominal kink-to-kink segment of the first cycle in equal
+        intervals, repeated in every cycle."""
+        cuts = np.unique(np.concatenate([[0.0], self.nominal[self.nominal < CYCLE], [CYCLE]]))
+        one = np.concatenate([a + (b - a) * np.arange(n) / n for a, b, n in zip(cuts[:-1], cuts[1:], self._counts)])
+        return np.concatenate([one + CYCLE * k for k in range(self.cycles)])
 
     @cached_property
     def _regular(self) -> np.ndarray:
@@ -112,15 +122,15 @@ class KinkMesh:
         return self.mesh().size - 1
 
     def mesh(self, twists: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None) -> np.ndarray:
-        """Mesh boundaries (``total + 1``) over one cycle, from 0 (rigid) or from the first kink
-        of the cylinders at 0 (flexible, a few mrad off 0) to 4 pi beyond.
+        """Mesh boundaries (``total + 1``) over the span, from 0 (rigid) or from the first kink
+        of the cylinders at 0 (flexible, a few mrad off 0) to ``length`` beyond.
 
         ``twists(j, psi)`` gives ``theta_j - psi`` for arrays of cylinders ``j`` and angles
         ``psi`` (flexible only); each kink is placed where ``psi + z_j(psi)`` equals its nominal
         angle (secant iteration).
         """
         if not self.flexible:
-            return np.append(self._base, CYCLE)
+            return np.append(self._base, self.length)
         angles, owners = self._kinks
         moved = angles.astype(float) if twists is None else _kink_positions(twists, angles, owners)
         # each nominal kink is replaced by its moved copies; the regular points stay. The mesh
@@ -131,17 +141,17 @@ class KinkMesh:
             first = int(np.argmin(np.where(angles == 0.0, moved, np.inf)))
             start = float(moved[first])
             others = np.concatenate([regular, np.delete(moved, first)])
-            others = start + np.mod(others - start, CYCLE)  # every point inside [start, start + 4 pi)
+            others = start + np.mod(others - start, self.length)  # every point inside [start, start + length)
             points = np.sort(np.concatenate([[start], others]))
         else:
             start = 0.0
             points = np.sort(np.concatenate([[0.0], regular, moved]))
-        mesh = np.append(points, start + CYCLE)
+        mesh = np.append(points, start + self.length)
         if not np.all(np.diff(mesh) > 2 * MIN_WIDTH):  # keep the intervals ordered and open
             for k in range(1, mesh.size):
                 mesh[k] = max(mesh[k], mesh[k - 1] + MIN_WIDTH)
-        if mesh[-1] > start + CYCLE:  # a kink right before the end: squeeze the tail back
-            mesh[-1] = start + CYCLE
+        if mesh[-1] > start + self.length:  # a kink right before the end: squeeze the tail back
+            mesh[-1] = start + self.length
             for k in range(mesh.size - 2, 0, -1):
                 mesh[k] = min(mesh[k], mesh[k + 1] - MIN_WIDTH)
         return mesh

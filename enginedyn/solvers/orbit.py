@@ -77,6 +77,16 @@ def resampled(scheme: GaussLegendre, w: np.ndarray, mesh: np.ndarray, target: np
     return interpolate_nodes(scheme, values, mesh, node_angles(scheme, target).ravel()).ravel()
 
 
+def cycle_difference(orbit, samples: int = 4096) -> float:
+    """max |omega(s + 4 pi) - omega(s)| [rad/s] of the speed that advances the angle, over the
+    first cycle of an orbit (PeriodicOrbit or :class:`WarmStart`) of several cycles, on its
+    collocation polynomials at ``samples`` angles: 0 on a period-1 orbit repeated."""
+    scheme, mesh = GaussLegendre(int(orbit.degree)), np.asarray(orbit.mesh, dtype=float)
+    speed = np.asarray(orbit.node_values)[:, :, -1:]
+    s = mesh[0] + np.arange(samples) * (CYCLE / samples)
+    return float(np.max(np.abs(interpolate_nodes(scheme, speed, mesh, s + CYCLE) - interpolate_nodes(scheme, speed, mesh, s))))
+
+
 # ------------------------------------------------------------------------------------------
 # Time between angles
 

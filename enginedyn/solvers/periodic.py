@@ -202,15 +202,16 @@ def clear_caches() -> None:
 
 
 @lru_cache(maxsize=32)
-def _build_solver(model_functions, intervals: int, degree: int, tol: float, max_iter: int) -> SteadySolver:
+def _build_solver(model_functions, intervals: int, degree: int, tol: float, max_iter: int, cycles: int = 1
+                  ) -> SteadySolver:
     t0 = time.perf_counter()
     structure = model_functions.structure
     orbit = compiled_orbit_ode(model_functions)
-    kink_mesh = KinkMesh(structure.firing_angles, intervals, structure.model == "flexible")
-    colloc = PeriodicCollocation(ode=orbit.ode, intervals=kink_mesh.total, degree=degree)
-    # rounding in the residuals grows with the interval count and the degree (|C| / h_nom):
+    kink_mesh = KinkMesh(structure.firing_angles, intervals, structure.model == "flexible", cycles)
+    colloc = PeriodicCollocation(ode=orbit.ode, intervals=kink_mesh.total, degree=degree, period=kink_mesh.length)
+    # rounding in the residuals grows with the interval count per cycle and the degree (|C| / h_nom):
     # IPOPT aims at ``tol`` but accepts, and we call converged, a residual above that floor
-    floor = tol * max(1.0, colloc.intervals / 64) * max(1.0, degree / 4) ** 2
+    floor = tol * max(1.0, colloc.intervals / cycles / 64) * max(1.0, degree / 4) ** 2
     layout = colloc.layout(len(model_functions.parameter_names))
     fns = colloc.nlp_functions(layout.fields[0][1])
     w = ca.MX.sym("w", colloc.n_unknowns)
@@ -258,10 +259,11 @@ def _build_solver(model_functions, intervals: int, degree: int, tol: float, max_
 
 
 def steady_solver(model: EngineModel, intervals: int | None = None, degree: int | None = None,
-                  tolerance: float | None = None, max_iterations: int | None = None) -> SteadySolver:
+                  tolerance: float | None = None, max_iterations: int | None = None, cycles: int = 1) -> SteadySolver:
     """The cached solver for this model's structure and mesh size (built on first use); each
-    setting defaults to the config's ``solver:`` section, else 64 intervals, degree 4, 1e-13,
-    200 iterations."""
+    setting defaults to the config's ``solver:`` section, else 64 intervals (per cycle), degree
+    4, 1e-13, 200 iterations. ``cycles``: the orbit's period in engine cycles (2: period-2 orbits
+    over 1440 deg)."""
     cfg = model.config.solver
     intervals = intervals if intervals is not None else (cfg.intervals or DEFAULT_INTERVALS)
     degree = degree if degree is not None else (cfg.degree or DEFAULT_DEGREE)
@@ -271,7 +273,7 @@ def steady_solver(model: EngineModel, intervals: int | None = None, degree: int 
     if intervals < segments:
         raise ConfigError(f"solver.intervals: {intervals} intervals cannot resolve the {segments} "
                           f"kink-to-kink segments of this engine; use at least {segments}")
-    return _build_solver(model.functions, int(intervals), int(degree), float(tol), int(max_iter))
+    return _build_solver(model.functions, int(intervals), int(degree), float(tol), int(max_iter), int(cycles))
 
 
 # ------------------------------------------------------------------------------------------
@@ -409,9 +411,10 @@ def steady_state(
     tolerance: float | None = None,
     follow_kinks: bool = True,
     fallback: bool = True,
+    cycles: int = 1,
     on_failure: str = "raise",
 ) -> PeriodicOrbit:
-    """Periodic steady state over one engine cycle (720 deg).
+    """Periodic steady state over one engine cycle (720 deg), or over ``cycles`` of them.
 
     Parameters
     ----------
@@ -435,6 +438,9 @@ def steady_state(
         (lower p_eff, more damping, the rigid model; :mod:`.fallback`), the route taken in
         ``route``; when none does, a bounded march from the best iterate says why (in ``status``).
         No effect with a ``guess``.
+    cycles
+        The orbit's period in engine cycles (2: a period-2 orbit over 1440 deg, from a
+        ``guess`` over as many cycles; the mean speed and period are over all of them).
     on_failure
         When IPOPT does not converge: ``"raise"`` :class:`ConvergenceError` (with ``.result``),
         ``"warn"`` (a :class:`ConvergenceWarning`) or ``"ignore"``, then return the orbit marked
@@ -448,7 +454,9 @@ def steady_state(
     check_failure_policy(on_failure)
     model = config if isinstance(config, EngineModel) else build_model(config)
     p = model.parameters(parameters)
-    solver = steady_solver(model, intervals, degree, tolerance)
+    if cycles != 1 and (guess is None or isinstance(guess, SimulationResult)):
+        raise InputError(f"cycles {cycles!r}: an orbit over several cycles needs a guess over as many (an orbit)")
+    solver = steady_solver(model, intervals, degree, tolerance, cycles=cycles)
     t0 = time.perf_counter()
     # a cold start first solves roughly (a poor scaling of the guess cannot stall it at the
     # rounding floor), then re-solves tightly, rescaled from that solution
@@ -595,7 +603,7 @@ def periodic_orbit(model: EngineModel, solver: SteadySolver, p: np.ndarray, mesh
         if model.kind == "flexible":
             signals[f"twist_{model.cylinders}_load"] = y[:, model.cylinders - 1]
     speed_min, speed_max, twist_max = speed_and_twist_extremes(model, colloc.scheme, values)
-    mean_speed = CYCLE / period
+    mean_speed = colloc.period / period
     try:
         multipliers = floquet_multipliers(solver, w, p_nlp, sol.blocks)
     except np.linalg.LinAlgError:
@@ -644,12 +652,14 @@ def speed_and_twist_extremes(model: EngineModel, scheme, values: np.ndarray) -> 
 
 
 def _from_zero(colloc, y_nodes, mesh, s, y, times, period):
-    """Samples over [s0, s0 + 4 pi] (s0 a few mrad off 0) as samples over [0, 4 pi]: the
-    samples taken modulo 4 pi and sorted, with the orbit evaluated at exactly 0 and 4 pi."""
-    t_zero = float(np.interp(0.0, s, times)) if s[0] < 0.0 else float(np.interp(CYCLE, s, times)) - period
-    wrapped = np.mod(s[:-1], CYCLE)
+    """Samples over [s0, s0 + L] (s0 a few mrad off 0, L the orbit's span: 4 pi per cycle) as
+    samples over [0, L]: the samples taken modulo L and sorted, with the orbit evaluated at
+    exactly 0 and L."""
+    span = colloc.period
+    t_zero = float(np.interp(0.0, s, times)) if s[0] < 0.0 else float(np.interp(span, s, times)) - period
+    wrapped = np.mod(s[:-1], span)
     order = np.argsort(wrapped)
-    s_new = np.concatenate([[0.0], wrapped[order], [CYCLE]])
+    s_new = np.concatenate([[0.0], wrapped[order], [span]])
     y0 = colloc.interpolate(y_nodes, mesh, np.array([0.0]))
     y_new = np.vstack([y0, y[:-1][order], y0])
     t_new = np.concatenate([[0.0], np.mod(times[:-1][order] - t_zero, period), [period]])

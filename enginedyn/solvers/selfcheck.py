@@ -26,7 +26,6 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from ..physics.cycle import CYCLE
 from ..physics.energy import CycleWork
 from .collocation import GaussLegendre
 
@@ -96,7 +95,7 @@ def check_orbit(model, solver, orbit) -> OrbitCheck:
     p = np.array([orbit.parameters[name] for name in model.parameter_names])
     k_n, width, ny = values.shape
     h = np.diff(mesh)
-    h_nom = CYCLE / k_n
+    h_nom = solver.colloc.nominal_width
     scale, ref = solver.scaling(values.reshape(-1, ny))
     # collocation: (sum_j C_jr Y_kj - h f(s_kr, Y_kr)) / (scale h_nom) at the Gauss points
     s_gauss = (mesh[:-1, None] + h[:, None] * scheme.points[None, :]).ravel()
