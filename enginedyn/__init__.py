@@ -8,6 +8,7 @@ Public API::
     soft = enginedyn.load_config("configs/single_cylinder_soft_coupling.yaml")
     branch = enginedyn.continuation(soft, "operating_point.mean_effective_pressure", 6e5, 4e5)  # fold at 5.136 bar
     curve = enginedyn.continue_special_point(soft, branch, 1, "crankshaft.output_stiffness", 500.0, 1500.0)  # its fold curve
+    period2 = enginedyn.switch_branch(config, branch, 1)  # the period-2 branch at a period doubling (special point 1)
     result = enginedyn.simulate(config, duration=5.0)
     sens = enginedyn.sensitivity(config)              # d(outputs)/d(every parameter) by AD
     chain = enginedyn.modes(config)                 # natural frequencies of the flexible chain
@@ -28,6 +29,7 @@ from .results import (Branch, CycleEstimate, FoldCurve, MisfireEstimate, ModalRe
 from .io.traces import Trace, read_trace
 from .scale.engine_map import EngineMap, engine_map
 from .solvers.continuation import continuation
+from .solvers.branch_switch import switch_branch
 from .solvers.fold_curve import continue_special_point
 from .solvers.identify import identify_misfire
 from .solvers.transient_fit import identify_cycles
@@ -44,6 +46,7 @@ __all__ = [
     "Trace",
     "continuation",
     "continue_special_point",
+    "switch_branch",
     "FoldCurve",
     "decode",
     "Config",

@@ -156,9 +156,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sweep", help="branch of steady states by pseudo-arclength continuation")
     _add_common(p)
-    p.add_argument("--param", required=True, metavar="KEY", help="dotted config key, e.g. operating_point.mean_effective_pressure")
-    p.add_argument("--start", required=True, metavar="A", help="start value (SI, or with units: '1 bar')")
-    p.add_argument("--stop", required=True, metavar="B", help="stop value (SI, or with units: '10 bar')")
+    p.add_argument("--param", metavar="KEY", help="dotted config key, e.g. operating_point.mean_effective_pressure")
+    p.add_argument("--start", metavar="A", help="start value (SI, or with units: '1 bar')")
+    p.add_argument("--stop", metavar="B", help="stop value (SI, or with units: '10 bar'); with --switch, "
+                   "default the end of the branch's range on the side the new branch goes")
+    p.add_argument("--from-branch", metavar="F", help="with --switch: the branch JSON of enginedyn sweep (same config)")
+    p.add_argument("--switch", type=int, metavar="N", help="switch onto the branch that bifurcates at the N-th of "
+                   "--from-branch's special_points, from 1 (a period_doubling: the period-2 branch)")
     p.add_argument("--max-points", type=int, default=200, metavar="N", help="at most N branch points (default 200)")
     p.add_argument("--ds-max", type=float, default=None, metavar="S",
                    help="largest arclength step, in the scaled metric (parameter range = 1; default 0.1): "
@@ -436,19 +440,26 @@ def _cmd_sweep(args) -> int:
     from .solvers.continuation import continuation
 
     config = _load(args)
-    start = _parameter_value(config, args.param, args.start, "--start")
-    stop = _parameter_value(config, args.param, args.stop, "--stop")
     if args.max_points < 2:
         raise InputError(f"--max-points: need at least 2, got {args.max_points}")
     if args.ds_max is not None and not (0 < args.ds_max <= 1):
         raise InputError(f"--ds-max: need a step in (0, 1], got {args.ds_max:g}")
     if args.resume and not args.json_out:
         raise InputError("--resume needs --json F, the checkpoint of the interrupted sweep")
-    branch = continuation(config, args.param, start, stop, max_points=args.max_points, ds_max=args.ds_max,
-                          checkpoint=args.json_out,
-                          resume=args.resume, progress=False if args.no_progress else None,
-                          sensitivity_outputs=args.sensitivity, sensitivity_keys=args.sensitivity_params,
-                          on_failure="ignore")
+    if args.switch is not None or args.from_branch is not None:
+        branch = _switched(config, args)
+    else:
+        missing = [flag for flag, value in (("--param", args.param), ("--start", args.start), ("--stop", args.stop))
+                   if value is None]
+        if missing:
+            raise InputError(f"{', '.join(missing)}: required (or --from-branch F --switch N)")
+        start = _parameter_value(config, args.param, args.start, "--start")
+        stop = _parameter_value(config, args.param, args.stop, "--stop")
+        branch = continuation(config, args.param, start, stop, max_points=args.max_points, ds_max=args.ds_max,
+                              checkpoint=args.json_out,
+                              resume=args.resume, progress=False if args.no_progress else None,
+                              sensitivity_outputs=args.sensitivity, sensitivity_keys=args.sensitivity_params,
+                              on_failure="ignore")
     code = EXIT_OK if branch.points else EXIT_SOLVER
     if not branch.points:
         print(f"enginedyn sweep: {branch.end}", file=sys.stderr)
@@ -462,6 +473,25 @@ def _cmd_sweep(args) -> int:
     sys.stdout.write(json.dumps(to_jsonable({k: v for k, v in summary.items() if k != "points"} |
                                             {"n_points": len(branch.points)}), indent=2) + "\n")
     return code
+
+
+def _switched(config, args):
+    """The branch of ``sweep --from-branch F --switch N``."""
+    from .solvers.branch_switch import switch_branch
+    from .solvers.fold_curve import load_branch
+
+    if args.switch is None or args.from_branch is None:
+        raise InputError("--from-branch and --switch: each needs the other")
+    if args.param is not None or args.start is not None:
+        raise InputError("--param/--start: not with --switch (the branch's parameter, from its special point)")
+    branch = load_branch(args.from_branch)
+    stop = None if args.stop is None else _parameter_value(config, branch.parameter, args.stop, "--stop")
+    try:
+        return switch_branch(config, branch, args.switch, stop=stop, max_points=args.max_points, ds_max=args.ds_max,
+                             checkpoint=args.json_out, resume=args.resume, progress=False if args.no_progress else None,
+                             on_failure="ignore")
+    except InputError as exc:  # the special point is --switch here, not --point
+        raise InputError(re.sub(r"^point ", "--switch ", str(exc))) from None
 
 
 def _cmd_sweep2(args) -> int:

@@ -26,10 +26,11 @@ ALL_RESULTS = RESULTS + (BatchReport, ResponseCurve)
 
 #: The analyses of ``enginedyn.__all__``: each takes ``config`` (a Config or an EngineModel) first
 #: and ``parameters=`` (dotted key -> value).
-ANALYSES = {"continuation", "continue_special_point", "energy_balance_speed", "identify_misfire", "linearize", "modes", "sensitivity",
-            "simulate", "steady_state"}
+ANALYSES = {"continuation", "continue_special_point", "switch_branch", "energy_balance_speed", "identify_misfire",
+            "linearize", "modes", "sensitivity", "simulate", "steady_state"}
 #: The analyses that can fail to converge: they take ``on_failure="raise" | "warn" | "ignore"``.
-FALLIBLE = {"continuation", "continue_special_point", "identify_misfire", "sensitivity", "simulate", "steady_state"}
+FALLIBLE = {"continuation", "continue_special_point", "switch_branch", "identify_misfire", "sensitivity", "simulate",
+            "steady_state"}
 #: Argument names replaced by the uniform ones.
 RENAMED = {"tol": "tolerance", "max_iter": "max_iterations", "raise_on_failure": "on_failure"}
 
