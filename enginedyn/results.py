@@ -407,7 +407,7 @@ def _output_twist(orbit: PeriodicOrbit) -> str:
 
 @dataclass(frozen=True)
 class SpecialPoint:
-    """A special point of a branch: ``type`` is fold, period_doubling, neimark_sacker or stall;
+    """A special point of a branch: ``type`` is fold, branch_point, period_doubling, neimark_sacker or stall;
     of a fold curve (:class:`FoldCurve`) cusp, with the second parameter's ``value2``."""
 
     type: str

@@ -31,7 +31,7 @@ from .branch_checkpoint import load_checkpoint, save_checkpoint
 from .branch_tracer import Point, StepControl, Tracer, fold_ahead, secant
 from .orbit import cycle_difference
 from .sensitivity import OUTPUTS, select, sensitivity
-from .special_points import closed_loop, locate_crossing, locate_fold, stall_value, unstable
+from .special_points import closed_loop, is_branch_point, locate_crossing, locate_fold, stall_value, unstable
 
 RESCALE_LIMIT = 3.0  # largest scaled unknown before the run is rescaled at the current point
 STALL_RATIO = 0.2  # speed_min / mean_speed below which a lost branch counts as a stall
@@ -95,7 +95,8 @@ def continuation(
         {output: {key: d output / d key}} for the parameters ``sensitivity_keys``
         (see :func:`enginedyn.sensitivity`; derivatives for an increase of the key).
     cycles
-        The orbits' period in engine cycles (2: a period-2 branch, from ``first_points``).
+        The orbits' period in engine cycles (2: over 1440 deg, from a ``guess`` over two cycles
+        or ``first_points``).
     first_points
         ``tracer -> [a, b]``: the branch's first two points, instead of a steady solve at
         ``start`` and a step along the tangent (branch switching, :func:`~enginedyn.switch_branch`).
@@ -149,7 +150,7 @@ def continuation(
             record(point.orbit, tracer.value(point.u))
         save_checkpoint(checkpoint, branch, points, tracer, control.step)
     if not points:
-        first = periodic.steady_state(model, parameters={param: start}, guess=guess, on_failure="ignore")
+        first = periodic.steady_state(model, parameters={param: start}, guess=guess, cycles=cycles, on_failure="ignore")
         if not first.converged:
             branch.end = f"no steady state at {param} = {start:g} to start the branch from ({first.status})"
             return apply_failure_policy(branch, on_failure, branch.end)
@@ -246,7 +247,8 @@ class _SpecialPointLog:
     """Folds and stability changes of a branch as its steps are taken.
 
     A fold shows both as the turn of u and as a real multiplier through +1, in the same step or
-    in adjacent ones: it is recorded once (the turn of u locates it).
+    in adjacent ones: it is recorded once (the turn of u locates it). A real multiplier through
+    +1 where u does not turn is a branch point (:func:`.special_points.is_branch_point`).
     """
 
     def __init__(self, branch: Branch, tracer: Tracer, locate_points: bool):
@@ -266,6 +268,9 @@ class _SpecialPointLog:
             self.turn_at = n
         if self.locate and unstable(c.orbit) != unstable(b.orbit):
             point = locate_crossing(self.tracer, b, c, tangent)
+            if point is not None and point.type == "fold" and self.turn_at < n - 1 \
+                    and is_branch_point(self.tracer, a, b, c):
+                point = replace(point, type="branch_point")
             if point is not None and not (point.type == "fold" and self.turn_at >= n - 1):
                 found.append(point)
                 if point.type == "fold":

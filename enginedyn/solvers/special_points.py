@@ -1,7 +1,9 @@
-"""Special points of a branch: folds, period doubling, Neimark–Sacker, the stall, a closed loop.
+"""Special points of a branch: folds, branch points, period doubling, Neimark–Sacker, the stall,
+a closed loop.
 
 Folds are located at the turn of the parameter (its extremum by parabolic interpolation along
-the branch); period doubling and Neimark–Sacker by a change in the number of Floquet
+the branch); branch points (a real multiplier through +1 where the parameter does not turn),
+period doubling and Neimark–Sacker by a change in the number of Floquet
 multipliers outside the unit circle, located by bracketed regula falsi on a test function; the
 stall where the minimum speed reaches zero; a closed loop where the branch comes back onto
 itself.
@@ -90,7 +92,8 @@ def unstable(orbit: PeriodicOrbit) -> int:
 
 def crossing(a: PeriodicOrbit, b: PeriodicOrbit) -> tuple[str, Callable[[PeriodicOrbit], float]]:
     """Type of the stability change between two orbits and its test function, negative on the
-    stable side: |mu| - 1 of the crossing multiplier, or -det(I + M) for a period doubling."""
+    stable side: |mu| - 1 of the crossing pair (Neimark–Sacker), -det(I + M) for a period
+    doubling, -det(I - M) for a real multiplier through +1."""
     mult = np.asarray(b.floquet_multipliers if unstable(b) > unstable(a) else a.floquet_multipliers)
     outside = mult[np.abs(mult) > 1.0] if np.any(np.abs(mult) > 1.0) else mult
     mu = outside[np.argmin(np.abs(np.abs(outside) - 1.0))]
@@ -108,10 +111,12 @@ def crossing(a: PeriodicOrbit, b: PeriodicOrbit) -> tuple[str, Callable[[Periodi
             # before, as |mu| - 1), and stays continuous where that multiplier is half of a complex
             # pair on the other side (a pair meets on the negative axis before one passes -1)
             return float(-np.real(np.prod(1.0 + m)))
-        if kind == "neimark_sacker":
-            cands = m[np.abs(m.imag) > 1e-6 * np.abs(m)]
-        else:
-            cands = m[(np.abs(m.imag) <= 1e-6 * np.abs(m)) & (m.real > 0)]
+        if kind == "fold":
+            # -det(I - monodromy), likewise: continuous where another real multiplier lies nearer +1
+            # than the crossing one on one side (the speed mode at 0.9992 beside a pair at a
+            # branch point of the doubled orbit)
+            return float(-np.real(np.prod(1.0 - m)))
+        cands = m[np.abs(m.imag) > 1e-6 * np.abs(m)]
         if cands.size == 0:
             return float("nan")
         return float(np.abs(cands[np.argmin(np.abs(np.abs(cands) - 1.0))]) - 1.0)
@@ -153,6 +158,16 @@ def locate_crossing(tracer: Tracer, b: Point, c: Point, tangent) -> SpecialPoint
             break
     return SpecialPoint(kind, tracer.value(best.u), best.orbit.mean_speed,
                         f"multipliers {', '.join(f'{m:.6g}' for m in best.orbit.floquet_multipliers[:3])}")
+
+
+def is_branch_point(tracer: Tracer, a: Point, b: Point, c: Point) -> bool:
+    """Whether the real multiplier that passes +1 between b and c does so at a branch point: the
+    parameter component of the exact tangent (oriented along the branch, regular at a fold) keeps
+    its sign from b to c, so u does not turn there (at a fold it changes sign where the
+    multiplier passes +1)."""
+    t_b = tracer.tangent(b, along=secant(a, b))
+    t_c = tracer.tangent(c, along=secant(b, c))
+    return t_b[1] * t_c[1] > 0
 
 
 def locate_fold(tracer: Tracer, a: Point, b: Point, c: Point) -> SpecialPoint:

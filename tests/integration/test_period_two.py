@@ -5,7 +5,8 @@ The low-damping soft coupling on 32 intervals: its branch in p_eff has a period 
 8.483 bar. The switched branch starts there on the kernel of the doubled orbit (the Floquet
 eigenvector for -1, its sign flipped on the second cycle); its 1440 deg orbit at 8.66 bar is
 checked against CVODES: one march over its period from its start state closes, and a long march
-from the unstable period-1 orbit there settles on it.
+from the unstable period-1 orbit there settles on it. The period-1 orbits continued over two
+cycles have a branch point (not a fold) at the period doubling.
 """
 
 from __future__ import annotations
@@ -16,10 +17,11 @@ import json
 import numpy as np
 import pytest
 
-from enginedyn import Branch, build_model, load_config, simulate, steady_state, switch_branch
+from enginedyn import Branch, build_model, continuation, load_config, simulate, steady_state, switch_branch
 from enginedyn.physics.cycle import CYCLE
 from enginedyn.solvers import branch_switch
 from enginedyn.solvers.branch_tracer import Tracer
+from enginedyn.solvers.orbit import WarmStart
 
 from tests.cli_helpers import one_line, run_main
 
@@ -144,3 +146,20 @@ def test_cli_sweep_switch(base, tmp_path):
     code, _, err = run_main(["sweep", str(SOFT_PD), "--switch", "1"])
     assert code == 2
     one_line(err, "--from-branch and --switch: each needs the other")
+
+
+def test_branch_point_of_the_doubled_orbit_is_the_period_doubling(model, base):
+    """The period-1 orbits continued as 1440 deg orbits (each twice): at the period doubling their
+    multiplier -1 is +1 over two cycles, and the period-2 branch crosses there (a pitchfork)
+    while p_eff does not turn. It is reported as a branch point, not a fold, at the period
+    doubling's value located on the period-1 branch by -det(I + M) (to 1e-6)."""
+    flip = base[0].special_points[0]
+    one = steady_state(model, parameters={P_EFF: 8.44 * BAR}, guess=base[1][0])
+    mesh = np.asarray(one.mesh)
+    doubled = WarmStart(mesh=np.concatenate([mesh[:-1], mesh + CYCLE]), degree=one.degree,
+                        node_values=np.concatenate([np.asarray(one.node_values)] * 2))
+    branch = continuation(model, P_EFF, 8.44 * BAR, 8.54 * BAR, cycles=2, guess=doubled, progress=False)
+    assert branch.end == "reached stop"
+    assert max(p["cycle_difference"] for p in branch.points) < 1e-6  # still the period-1 orbits
+    assert [s.type for s in branch.special_points] == ["branch_point"]
+    assert branch.special_points[0].value == pytest.approx(flip.value, rel=1e-6)
