@@ -14,7 +14,9 @@ def _orbit(*multipliers):
 
 
 @pytest.mark.parametrize("before, after, kind, value_after", [
-    ((0.99, 0.5), (1.02, 0.5), "fold", 0.02),
+    ((0.99, 0.5), (1.02, 0.5), "fold", (1.02 - 1) * (1 - 0.5)),  # -det(I - M)
+    # another real multiplier nearer +1 on one side (a branch point of a doubled orbit)
+    ((0.9992, 0.995, 0.3), (0.9992, 1.005, 0.3), "fold", (1 - 0.9992) * (1.005 - 1) * (1 - 0.3)),
     ((-0.98, 0.3), (-1.03, 0.3), "period_doubling", (1.03 - 1) * 1.3),  # -det(I + M)
     ((-0.98 + 0.05j, -0.98 - 0.05j, 0.3), (-1.03, -0.94, 0.3), "period_doubling", (1.03 - 1) * (1 - 0.94) * 1.3),
     ((0.6 + 0.79j, 0.6 - 0.79j, 0.2), (0.6 + 0.81j, 0.6 - 0.81j, 0.2), "neimark_sacker", abs(0.6 + 0.81j) - 1),
