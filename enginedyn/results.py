@@ -532,10 +532,12 @@ class FoldCurve(Branch):
     parameter2: str = ""
     start2: float = float("nan")
     stop2: float = float("nan")
+    kind: str = "fold"  # or period_doubling: every point a period-doubling orbit (stable: all but its -1)
 
     def summary(self) -> dict[str, Any]:
-        """The JSON result: as :meth:`Branch.summary`, with the second parameter and its range."""
-        return {**super().summary(), "parameter2": self.parameter2, "start2": self.start2, "stop2": self.stop2}
+        """The JSON result: as :meth:`Branch.summary`, with the second parameter, its range and the kind."""
+        return {**super().summary(), "parameter2": self.parameter2, "start2": self.start2, "stop2": self.stop2,
+                "kind": self.kind}
 
     def columns(self) -> dict[str, np.ndarray]:
         """The points' scalars as named columns, ``value2`` and ``quadratic_coefficient`` too."""
@@ -546,7 +548,8 @@ class FoldCurve(Branch):
     @classmethod
     def _from_json(cls, data: dict[str, Any], npz: Path) -> "FoldCurve":
         branch = Branch._from_json(data, npz)
-        return cls(**vars(branch), parameter2=data["parameter2"], start2=data["start2"], stop2=data["stop2"])
+        return cls(**vars(branch), parameter2=data["parameter2"], start2=data["start2"], stop2=data["stop2"],
+                   kind=data.get("kind", "fold"))
 
 
 @dataclass(frozen=True)

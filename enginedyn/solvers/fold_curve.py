@@ -1,4 +1,5 @@
-"""Fold curves: a fold of a one-parameter branch continued in a second parameter.
+"""Fold and period-doubling curves: a fold or a period doubling of a one-parameter branch
+continued in a second parameter.
 
 Pseudo-arclength continuation of the minimally augmented fold system (:mod:`.fold_system`) in
 (w, u1, u2), each parameter scaled by its range (the branch's, and start2..stop2). The start
@@ -7,7 +8,8 @@ then Newton's method on the fold system with the second parameter held. The pred
 secant of the last two points (one mesh, as for branches), the step control the branch's
 (:class:`.branch_tracer.StepControl`), the flexible mesh follows the kinks at every point. A
 cusp is where the second parameter turns along the curve (two folds of the one-parameter
-branches meet and vanish; the quadratic coefficient of the fold's normal form changes sign).
+branches meet and vanish; the quadratic coefficient of the fold's normal form changes sign). A
+period doubling is continued the same way on the anti-periodic bordered system (``flip``).
 """
 
 from __future__ import annotations
@@ -78,22 +80,26 @@ def _unit(x: np.ndarray) -> np.ndarray:
     return x / np.linalg.norm(x)
 
 
-def fold_stable(orbit: PeriodicOrbit) -> bool:
-    """Stability of a fold orbit: every multiplier but the one nearest +1 inside the unit circle."""
+def fold_stable(orbit: PeriodicOrbit, critical: float = 1.0) -> bool:
+    """Stability of a fold (``critical`` +1) or period-doubling (-1) orbit: every multiplier but
+    the one nearest ``critical`` inside the unit circle."""
     m = np.asarray(orbit.floquet_multipliers)
-    return bool(np.all(np.abs(np.delete(m, np.argmin(np.abs(m - 1.0)))) < 1.0))
+    return bool(np.all(np.abs(np.delete(m, np.argmin(np.abs(m - critical)))) < 1.0))
 
 
 class FoldTracer:
-    """One fold-curve run: the two parameters' directions, the scaling, the corrector."""
+    """One fold-curve run (``flip``: a period-doubling curve): the two parameters' directions, the
+    scaling, the corrector."""
 
-    def __init__(self, model: EngineModel, key: str, start: float, stop: float, key2: str, start2: float, stop2: float):
+    def __init__(self, model: EngineModel, key: str, start: float, stop: float, key2: str, start2: float, stop2: float,
+                 flip: bool = False):
         self.tracer = Tracer(model, key, start, stop)  # the scaling and the branch's parameter scale
         self.model, self.steady = model, self.tracer.steady
         self.key, self.key2 = key, key2
         self.i1, self.i2 = model.parameter_index(key), model.parameter_index(key2)
         self.start2, self.stop2 = float(start2), float(stop2)
-        self.system = fold_system(self.steady, (self.i1, self.i2))
+        self.flip = flip
+        self.system = fold_system(self.steady, (self.i1, self.i2), flip)
         self.p_base = self.tracer.p_base.copy()
         self.p_base[self.i2] = self.start2
         self.e1 = self.tracer.e
@@ -208,7 +214,8 @@ def continue_special_point(
     progress: bool | None = None,
     on_failure: str = "raise",
 ) -> FoldCurve:
-    """Continue a fold of a one-parameter branch in a second parameter (the fold curve).
+    """Continue a fold or a period doubling of a one-parameter branch in a second parameter (the
+    fold or period-doubling curve).
 
     Parameters
     ----------
@@ -218,7 +225,7 @@ def continue_special_point(
         A :class:`~enginedyn.results.Branch` (from :func:`~enginedyn.continuation`) or the path
         of its JSON (``enginedyn sweep --json``).
     point
-        The fold to continue: its 1-based index in ``branch.special_points``.
+        The fold or period doubling to continue: its 1-based index in ``branch.special_points``.
     param2
         Dotted config key of the second parameter (a model parameter other than the branch's).
     start2, stop2
@@ -243,14 +250,14 @@ def continue_special_point(
     Returns
     -------
     FoldCurve
-        Points (value, value2, mean_speed, stable, quadratic_coefficient, multipliers) in curve
-        order and special points (cusp).
+        Points (value, value2, mean_speed, stable, quadratic_coefficient (folds), multipliers) in
+        curve order, special points (cusp) and ``kind`` (fold or period_doubling).
     """
     from tqdm import tqdm
 
     check_failure_policy(on_failure)
     branch = load_branch(branch)
-    fold = special_point(branch, point, ("fold",))
+    fold = special_point(branch, point, ("fold", "period_doubling"))
     model = config if isinstance(config, EngineModel) else build_model(config)
     if parameters:
         model = replace(model, p0=model.parameters(parameters))
@@ -267,8 +274,10 @@ def continue_special_point(
     ds_max = 0.1 if ds_max is None else ds_max
     control = StepControl(step=min(0.02 if ds is None else ds, ds_max), ds_min=1e-5 if ds_min is None else ds_min,
                           ds_max=ds_max)
-    ft = FoldTracer(model, branch.parameter, branch.start, branch.stop, param2, start2, stop2)
+    ft = FoldTracer(model, branch.parameter, branch.start, branch.stop, param2, start2, stop2,
+                    flip=fold.type == "period_doubling")
     curve = FoldCurve(parameter=branch.parameter, start=branch.start, stop=branch.stop, config_name=model.config.name,
+                      kind=fold.type,
                       model=model.kind, parameter2=param2, start2=float(start2), stop2=float(stop2))
     t0 = time.perf_counter()
     points: list[FoldPoint] = []
@@ -306,7 +315,7 @@ def continue_special_point(
             if c.u[1] > 1.0 or c.u[1] < 0.0:  # passed an end of the range: land exactly on it
                 end = ft.at_value2(c, 1.0 if c.u[1] > 1.0 else 0.0)
                 c = end if end is not None else c
-            if (c.u[1] - b.u[1]) * (b.u[1] - a.u[1]) < 0:
+            if not ft.flip and (c.u[1] - b.u[1]) * (b.u[1] - a.u[1]) < 0:
                 curve.special_points.append(_cusp(ft, a, b, c))
             points.append(c)
             _record(curve, ft, c)
@@ -403,8 +412,8 @@ def _retraced(ft: FoldTracer, branch: Branch, index: int) -> WarmStart | None:
 
 def _record(curve: FoldCurve, ft: FoldTracer, point: FoldPoint) -> None:
     value, value2 = ft.values(point.u)
-    curve.add_point(point.orbit, value, {"value2": value2, "stable": fold_stable(point.orbit),
-                                         "quadratic_coefficient": point.quadratic})
+    curve.add_point(point.orbit, value, {"value2": value2, "stable": fold_stable(point.orbit, -1.0 if ft.flip else 1.0),
+                                         "quadratic_coefficient": math.nan if ft.flip else point.quadratic})
 
 
 def _cusp(ft: FoldTracer, a: FoldPoint, b: FoldPoint, c: FoldPoint) -> SpecialPoint:

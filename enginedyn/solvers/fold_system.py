@@ -13,6 +13,11 @@ Unknowns ``z = [w; u1; u2]`` with ``p = p_base + e1 u1 + e2 u2``. Equations:
   dense row as coupling every unknown);
 - the pseudo-arclength condition in (tracked states of w, u1, u2).
 
+The period-doubling (flip) system is the same with ``G_w`` in the bordered system replaced by
+the Jacobian of the variational equation's anti-periodic problem ``x(4 pi) = -x(0)``: the
+closing continuity rows read ``Y_K0 = -Y_00``. It is singular exactly where a multiplier is
+-1. The closing rows are constant in ``w``, so ``g_z`` comes from the same AD call.
+
 Its derivatives ``g_z = -psi^T (G_w v)_z`` with ``psi`` from the transposed bordered system come
 from one mapped AD call of the interval residual's second derivative
 (:meth:`.PeriodicCollocation.mapped_fold_gradient`); the continuity rows are linear in ``w``.
@@ -77,10 +82,12 @@ class FoldEvaluation:
 
 @dataclass(frozen=True, eq=False)
 class FoldSystem:
-    """The fold system of one steady solver and two parameter indices (built once, kept on it)."""
+    """The fold system of one steady solver and two parameter indices (built once, kept on it);
+    with ``flip`` the period-doubling system."""
 
     steady: SteadySolver
     columns: tuple[int, int]
+    flip: bool
     track: np.ndarray
     bordered: ca.Function  # nonzeros of [G_w b; c^T 0] -> its^-1 e_n
     bordered_both: ca.Function  # the same -> (its^-1 e_n, its^-T e_n)
@@ -106,7 +113,11 @@ class FoldSystem:
         p = frame.parameters(u)
         system = colloc.evaluate_system(w, p, frame.scale, frame.offset, frame.mesh, self.columns)
         entries = system.jacobian_entries()
-        m_nonzeros = np.concatenate([entries, frame.b, frame.c, [0.0]])[self.m_perm]
+        bordered = entries
+        if self.flip:  # the closing rows' ones at Y_00 (the last ny entries): Y_K0 = -Y_00
+            bordered = entries.copy()
+            bordered[-colloc.ny:] = -1.0
+        m_nonzeros = np.concatenate([bordered, frame.b, frame.c, [0.0]])[self.m_perm]
         if with_jacobian:  # psi only for the derivatives
             vg, psih = self._call("bordered_both", self.bordered_both, m_nonzeros)
             psi = psih[:n]
@@ -172,15 +183,16 @@ class FoldSystem:
         return x[:n] / norm, x[n:] / norm
 
 
-def fold_system(steady: SteadySolver, columns: tuple[int, int]) -> FoldSystem:
-    """The fold system of ``steady`` in the parameters ``p[columns]`` (built once, kept on ``steady``)."""
-    key = ("fold", tuple(int(c) for c in columns))
+def fold_system(steady: SteadySolver, columns: tuple[int, int], flip: bool = False) -> FoldSystem:
+    """The fold system (with ``flip``: the period-doubling system) of ``steady`` in the
+    parameters ``p[columns]`` (built once, kept on ``steady``)."""
+    key = ("flip" if flip else "fold", tuple(int(c) for c in columns))
     if key not in steady.cache:
-        steady.cache[key] = _build(steady, key[1])
+        steady.cache[key] = _build(steady, key[1], flip)
     return steady.cache[key]
 
 
-def _build(steady: SteadySolver, columns: tuple[int, int]) -> FoldSystem:
+def _build(steady: SteadySolver, columns: tuple[int, int], flip: bool) -> FoldSystem:
     colloc = steady.colloc
     n, n_col = colloc.n_unknowns, colloc.intervals * colloc.degree * colloc.ny
     track = tracked(colloc)
@@ -203,5 +215,5 @@ def _build(steady: SteadySolver, columns: tuple[int, int]) -> FoldSystem:
                                                              ca.solve(matrix.T, unit, "csparse")])
     nz, rhs = ca.MX.sym("nonzeros", j_pattern.nnz()), ca.MX.sym("rhs", n + 2)
     newton = ca.Function("fold_newton", [nz, rhs], [ca.solve(ca.MX(j_pattern, nz), rhs, "csparse")])
-    return FoldSystem(steady=steady, columns=columns, track=track, bordered=bordered, bordered_both=bordered_both,
+    return FoldSystem(steady=steady, columns=columns, flip=flip, track=track, bordered=bordered, bordered_both=bordered_both,
                       newton=newton, m_perm=m_perm, j_perm=j_perm, b_rows=b_rows, c_cols=c_cols)

@@ -6,7 +6,8 @@ The low-damping soft coupling on 32 intervals: its branch in p_eff has a period 
 eigenvector for -1, its sign flipped on the second cycle); its 1440 deg orbit at 8.66 bar is
 checked against CVODES: one march over its period from its start state closes, and a long march
 from the unstable period-1 orbit there settles on it. The period-1 orbits continued over two
-cycles have a branch point (not a fold) at the period doubling.
+cycles have a branch point (not a fold) at the period doubling. The period doubling continued
+in the shaft damping lands on the one of a sweep at the other damping.
 """
 
 from __future__ import annotations
@@ -17,7 +18,8 @@ import json
 import numpy as np
 import pytest
 
-from enginedyn import Branch, build_model, continuation, load_config, simulate, steady_state, switch_branch
+from enginedyn import (Branch, build_model, continuation, continue_special_point, load_config, simulate, steady_state,
+                       switch_branch)
 from enginedyn.physics.cycle import CYCLE
 from enginedyn.solvers import branch_switch
 from enginedyn.solvers.branch_tracer import Tracer
@@ -25,9 +27,10 @@ from enginedyn.solvers.orbit import WarmStart
 
 from tests.cli_helpers import one_line, run_main
 
-from .test_continuation import BAR, P_EFF, SOFT_PD, _recorded, _state
+from .test_continuation import BAR, P_EFF, SOFT, SOFT_PD, _recorded, _state
 
 OVERRIDES = {"solver.intervals": 32}
+ZETA = "crankshaft.output_damping_ratio"
 STOP = 8.66 * BAR
 
 
@@ -125,7 +128,8 @@ def test_long_march_from_the_period_one_orbit_settles_on_it(model, period2):
 
 def test_cli_sweep_switch(base, tmp_path):
     """``sweep --from-branch F --switch N``: the period-2 branch's files, its start at the period
-    doubling; a point that is no period doubling, or a missing flag, is one line and exit 2."""
+    doubling; a point that is no period doubling, or a missing flag, is one line and exit 2.
+    ``sweep2 --point N`` on the period doubling: a period-doubling curve."""
     source = tmp_path / "branch.json"
     base[0].save(source)
     out = tmp_path / "p2.json"
@@ -143,6 +147,10 @@ def test_cli_sweep_switch(base, tmp_path):
         code, _, err = run_main([*common, *args])
         assert code == 2
         one_line(err, expect)
+    code, stdout, _ = run_main(["sweep2", str(SOFT_PD), "--set", "solver.intervals=32", "--from-branch", str(source),
+                                "--point", "1", "--param2", ZETA, "--start2", "0.005", "--stop2", "0.0051",
+                                "--no-progress"])
+    assert code == 0 and json.loads(stdout)["kind"] == "period_doubling"
     code, _, err = run_main(["sweep", str(SOFT_PD), "--switch", "1"])
     assert code == 2
     one_line(err, "--from-branch and --switch: each needs the other")
@@ -163,3 +171,23 @@ def test_branch_point_of_the_doubled_orbit_is_the_period_doubling(model, base):
     assert max(p["cycle_difference"] for p in branch.points) < 1e-6  # still the period-1 orbits
     assert [s.type for s in branch.special_points] == ["branch_point"]
     assert branch.special_points[0].value == pytest.approx(flip.value, rel=1e-6)
+
+
+def test_period_doubling_curve_in_the_shaft_damping(model, base):
+    """The period doubling at 8.483 bar (zeta0 = 0.005) continued in zeta0 up to the soft
+    coupling's 0.01: at every point a multiplier lies at -1 (to 1e-8), the curve starts on the
+    branch's period doubling and ends on the one an independent sweep of the zeta0 = 0.01 config
+    locates, each to 1e-6 relative; its orbits are stable apart from the -1."""
+    curve = continue_special_point(model, base[0], 1, ZETA, 0.005, 0.01, progress=False)
+    assert curve.kind == "period_doubling" and curve.end == "reached stop2"
+    for p in curve.points:
+        mu = np.array([complex(*m) for m in p["floquet_multipliers"]])
+        assert np.min(np.abs(mu + 1.0)) < 1e-8
+        assert p["stable"]
+    soft, _ = _recorded(build_model(load_config(SOFT, OVERRIDES)), P_EFF, 8 * BAR, 9.0 * BAR)
+    first, last = curve.points[0], curve.points[-1]
+    assert (first["value2"], last["value2"]) == (0.005, 0.01)
+    assert first["value"] == pytest.approx(base[0].special_points[0].value, rel=1e-6)
+    assert last["value"] == pytest.approx(soft.special_points[0].value, rel=1e-6)
+    assert soft.special_points[0].type == "period_doubling"
+    assert last["value"] - first["value"] > 2e3  # the curve moves by far more than the tolerance
