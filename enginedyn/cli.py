@@ -485,6 +485,8 @@ def _switched(config, args):
         raise InputError("--from-branch and --switch: each needs the other")
     if args.param is not None or args.start is not None:
         raise InputError("--param/--start: not with --switch (the branch's parameter, from its special point)")
+    if args.sensitivity:
+        raise InputError("--sensitivity: not with --switch")
     branch = load_branch(args.from_branch)
     stop = None if args.stop is None else _parameter_value(config, branch.parameter, args.stop, "--stop")
     try:

@@ -25,12 +25,12 @@ from ..config import Config
 from ..errors import InputError, apply_failure_policy, check_failure_policy
 from ..models import EngineModel, build_model
 from ..physics.cycle import CYCLE
-from ..results import Branch, PeriodicOrbit, SpecialPoint
+from ..results import Branch, PeriodicOrbit
 from . import periodic
 from .branch_system import tracked
 from .branch_tracer import Point, Tracer
-from .fold_curve import START_SPEED_MATCH, load_branch, special_point
-from .orbit import WarmStart, cycle_difference
+from .fold_curve import load_branch, special_point, steady_near
+from .orbit import cycle_difference
 from .periodic import MeshSolution
 
 CYCLES = 2  # the period of the switched branch, in engine cycles
@@ -117,7 +117,7 @@ def switch_branch(
         return continuation(model, key, saved.start, saved.stop, max_points=max_points, ds=ds, ds_min=ds_min,
                             ds_max=ds_max, checkpoint=checkpoint, resume=True, progress=progress, cycles=CYCLES,
                             on_failure=on_failure)
-    orbit = _period_one(model, key, flip)
+    orbit = steady_near(model, key, flip.value, flip.mean_speed)
     if orbit is None:
         return failed(f"the period doubling at {key} = {flip.value:.9g} could not be re-solved")
     ends = (branch.start, branch.stop)
@@ -130,9 +130,8 @@ def switch_branch(
         return failed(f"no period-2 orbit found next to the period doubling at {key} = {flip.value:.9g}")
     second = result[0]
     value = probe.value(second.u)
-    if stop is None and (value - flip.value) * (probe.stop - flip.value) < 0:  # it bifurcates to the other side
-        stop = min(ends, key=lambda v: (v - flip.value) * (value - flip.value) <= 0)
-    stop = probe.stop if stop is None else float(stop)
+    if stop is None:  # the end of the branch's range on the side the period-2 orbits go
+        stop = next((v for v in ends if (v - flip.value) * (value - flip.value) > 0), probe.stop)
 
     def first_points(tracer: Tracer) -> list[Point]:
         tracer.scale, tracer.offset = probe.scale, probe.offset  # the scaling of the two points' w
@@ -141,21 +140,6 @@ def switch_branch(
     return continuation(model, key, flip.value, stop, max_points=max_points, ds=ds, ds_min=ds_min, ds_max=ds_max,
                         checkpoint=checkpoint, progress=progress, cycles=CYCLES, first_points=first_points,
                         on_failure=on_failure)
-
-
-def _period_one(model: EngineModel, key: str, flip: SpecialPoint) -> PeriodicOrbit | None:
-    """The period-1 orbit at the period doubling: a steady state from uniform rotation at its
-    mean speed, which must match the located point's (None if it does not)."""
-    steady = periodic.steady_solver(model)
-    colloc = steady.colloc
-    p = model.parameters({key: flip.value})
-    state = periodic.uniform_rotation(model, p, flip.mean_speed)
-    guess = WarmStart(mesh=steady.kink_mesh.mesh(None), degree=colloc.degree,
-                      node_values=np.broadcast_to(state, (colloc.intervals, colloc.degree + 1, colloc.ny)).copy())
-    orbit = periodic.steady_state(model, parameters={key: flip.value}, guess=guess, on_failure="ignore")
-    if not orbit.converged or abs(orbit.mean_speed / flip.mean_speed - 1.0) > START_SPEED_MATCH:
-        return None
-    return orbit
 
 
 def doubled_point(tracer: Tracer, orbit: PeriodicOrbit) -> Point:

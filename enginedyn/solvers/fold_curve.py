@@ -370,13 +370,10 @@ def _start(ft: FoldTracer, branch: Branch, fold: SpecialPoint, value2: float) ->
     span_v, span_s = max(np.ptp(values), 1e-300), max(np.ptp(speeds), 1e-300)
     index = int(np.argmin(((values - fold.value) / span_v) ** 2 + ((speeds - fold.mean_speed) / span_s) ** 2))
     near = branch.points[index]
-    steady, tracer, colloc = ft.steady, ft.tracer, ft.steady.colloc
+    tracer, colloc = ft.tracer, ft.steady.colloc
     u1 = (near["value"] - tracer.start) / tracer.lam_scale
-    state = periodic.uniform_rotation(ft.model, tracer.parameters(u1), near["mean_speed"])
-    guess = WarmStart(mesh=steady.kink_mesh.mesh(None), degree=colloc.degree,
-                      node_values=np.broadcast_to(state, (colloc.intervals, colloc.degree + 1, colloc.ny)).copy())
-    orbit = periodic.steady_state(ft.model, parameters={ft.key: near["value"]}, guess=guess, on_failure="ignore")
-    if not orbit.converged or abs(orbit.mean_speed / near["mean_speed"] - 1.0) > START_SPEED_MATCH:
+    orbit = steady_near(ft.model, ft.key, near["value"], near["mean_speed"])
+    if orbit is None:
         orbit = _retraced(ft, branch, index)
     where = f"{ft.key} = {near['value']:.6g}, {near['mean_speed']:.6g} rad/s"
     if orbit is None:
@@ -389,6 +386,20 @@ def _start(ft: FoldTracer, branch: Branch, fold: SpecialPoint, value2: float) ->
     if first is None:
         return f"the fold system did not converge from the branch point nearest the fold ({where})"
     return first
+
+
+def steady_near(model: EngineModel, key: str, value: float, mean_speed: float) -> PeriodicOrbit | None:
+    """The steady state at ``key`` = ``value`` from uniform rotation at ``mean_speed`` [rad/s]
+    (a branch point's), if it converges there to within ``START_SPEED_MATCH``; else None."""
+    steady = periodic.steady_solver(model)
+    colloc = steady.colloc
+    state = periodic.uniform_rotation(model, model.parameters({key: value}), mean_speed)
+    guess = WarmStart(mesh=steady.kink_mesh.mesh(None), degree=colloc.degree,
+                      node_values=np.broadcast_to(state, (colloc.intervals, colloc.degree + 1, colloc.ny)).copy())
+    orbit = periodic.steady_state(model, parameters={key: value}, guess=guess, on_failure="ignore")
+    if not orbit.converged or abs(orbit.mean_speed / mean_speed - 1.0) > START_SPEED_MATCH:
+        return None
+    return orbit
 
 
 def _retraced(ft: FoldTracer, branch: Branch, index: int) -> WarmStart | None:

@@ -34,8 +34,9 @@ BAR = 1e5
 FOLD_P_EFF = 5.1358e5  # known fold of the soft-coupling branch [Pa]
 
 
-def _recorded(model, *args, **kwargs) -> tuple[Branch, list]:
-    """A continuation run, with the orbit of every branch point (``Branch.add_point`` wrapped)."""
+def _recorded(model, *args, run=continuation, **kwargs) -> tuple[Branch, list]:
+    """A continuation run (or another ``run`` that builds a branch), with the orbit of every
+    branch point (``Branch.add_point`` wrapped)."""
     orbits = []
     add_point = Branch.add_point
 
@@ -45,7 +46,7 @@ def _recorded(model, *args, **kwargs) -> tuple[Branch, list]:
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(Branch, "add_point", recording)
-        branch = continuation(model, *args, progress=False, **kwargs)
+        branch = run(model, *args, progress=False, **kwargs)
     assert len(orbits) == len(branch.points)
     return branch, orbits
 

@@ -18,7 +18,7 @@ import json
 import numpy as np
 import pytest
 
-from enginedyn import (Branch, build_model, continuation, continue_special_point, load_config, simulate, steady_state,
+from enginedyn import (build_model, continuation, continue_special_point, load_config, simulate, steady_state,
                        switch_branch)
 from enginedyn.physics.cycle import CYCLE
 from enginedyn.solvers import branch_switch
@@ -49,18 +49,7 @@ def base(model):
 @pytest.fixture(scope="module")
 def period2(model, base):
     """The period-2 branch from the first period doubling to 8.66 bar, with every point's orbit."""
-    orbits = []
-    add_point = Branch.add_point
-
-    def recording(self, orbit, value, extra=None):
-        orbits.append(orbit)
-        add_point(self, orbit, value, extra)
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(Branch, "add_point", recording)
-        branch = switch_branch(model, base[0], 1, stop=STOP, progress=False)
-    assert len(orbits) == len(branch.points)
-    return branch, orbits
+    return _recorded(model, base[0], 1, run=switch_branch, stop=STOP)
 
 
 def test_switch_starts_on_the_flip_eigenvector(model, base, period2):
