@@ -117,7 +117,8 @@ def test_long_march_from_the_period_one_orbit_settles_on_it(model, period2):
 
 def test_cli_sweep_switch(base, tmp_path):
     """``sweep --from-branch F --switch N``: the period-2 branch's files, its start at the period
-    doubling; a point that is no period doubling, or a missing flag, is one line and exit 2.
+    doubling, ``--resume`` continuing it; a point that is no period doubling, or a missing flag,
+    is one line and exit 2.
     ``sweep2 --point N`` on the period doubling: a period-doubling curve."""
     source = tmp_path / "branch.json"
     base[0].save(source)
@@ -131,6 +132,11 @@ def test_cli_sweep_switch(base, tmp_path):
     assert saved["start"] == base[0].special_points[0].value == saved["points"][0]["value"]
     with open(tmp_path / "p2.csv") as f:
         assert len(list(csv.DictReader(f))) == 3
+    code, _, _ = run_main([*common, "--switch", "1", "--max-points", "4", "--json", str(out), "--resume"])
+    resumed = json.loads(out.read_text())
+    assert code == 0 and resumed["cycles"] == 2 and len(resumed["points"]) == 4
+    assert resumed["points"][:3] == saved["points"]
+    assert resumed["points"][3]["cycle_difference"] > saved["points"][2]["cycle_difference"]
     for args, expect in ((["--switch", "3"], "--switch 3: the branch has 2 special point(s)"),
                          (["--switch", "1", "--param", P_EFF], "--param/--start: not with --switch")):
         code, _, err = run_main([*common, *args])
