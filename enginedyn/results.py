@@ -408,7 +408,8 @@ def _output_twist(orbit: PeriodicOrbit) -> str:
 @dataclass(frozen=True)
 class SpecialPoint:
     """A special point of a branch: ``type`` is fold, branch_point, period_doubling, neimark_sacker or stall;
-    of a fold curve (:class:`FoldCurve`) cusp, with the second parameter's ``value2``."""
+    of a fold or period-doubling curve (:class:`FoldCurve`) cusp, fold_flip or resonance_1_2, with
+    the second parameter's ``value2``."""
 
     type: str
     value: float
@@ -523,11 +524,13 @@ class Branch(Result):
 
 @dataclass
 class FoldCurve(Branch):
-    """A fold of a one-parameter branch continued in a second parameter (docs/continuation.md,
-    "Fold curves"): every point a fold orbit, with ``value`` (``parameter``), ``value2``
-    (``parameter2``), ``stable`` (the multipliers other than the +1 of the fold) and
+    """A fold (or, ``kind`` period_doubling, a period doubling) of a one-parameter branch continued
+    in a second parameter (docs/continuation.md, "Fold curves", "Period-doubling curves"): every
+    point a fold (period-doubling) orbit, with ``value`` (``parameter``), ``value2``
+    (``parameter2``), ``stable`` (the multipliers other than the +1 of the fold, or the -1) and
     ``quadratic_coefficient`` (of the fold's normal form, scaled unknowns; it changes sign at a
-    cusp); ``start``, ``stop`` are the branch's range, ``start2``, ``stop2`` the second parameter's."""
+    cusp; NaN on a period-doubling curve); ``start``, ``stop`` are the branch's range, ``start2``,
+    ``stop2`` the second parameter's."""
 
     parameter2: str = ""
     start2: float = float("nan")

@@ -36,7 +36,7 @@ from .collocation import PeriodicCollocation
 from .fold_system import Frame, fold_system
 from .orbit import WarmStart, resampled
 from .periodic import MeshSolution
-from .special_points import locate_turn
+from .special_points import codimension_two_tests, locate_turn
 
 START_SPEED_MATCH = 0.02  # relative: the re-solved start must have the branch point's mean speed
 # solves per point (flexible): the mesh is moved onto the kinks until they settle. Near a cusp
@@ -317,6 +317,7 @@ def continue_special_point(
                 c = end if end is not None else c
             if not ft.flip and (c.u[1] - b.u[1]) * (b.u[1] - a.u[1]) < 0:
                 curve.special_points.append(_cusp(ft, a, b, c))
+            curve.special_points.extend(codimension_two(ft, b, c))
             points.append(c)
             _record(curve, ft, c)
             bar.update(1)
@@ -445,6 +446,25 @@ def _cusp(ft: FoldTracer, a: FoldPoint, b: FoldPoint, c: FoldPoint) -> SpecialPo
                         f"{c.quadratic:+.3g} after", value2=value2)
 
 
+def codimension_two(ft: FoldTracer, b: FoldPoint, c: FoldPoint) -> list[SpecialPoint]:
+    """The codimension-two points between the curve points b and c
+    (:func:`.special_points.codimension_two_tests`): where a test function changes sign, at the
+    root of its linear interpolation in (value, value2, mean_speed), i.e. to the step size."""
+    if b.orbit is None or c.orbit is None:  # a point restored from a checkpoint
+        return []
+    found = []
+    for kind, test in codimension_two_tests(-1.0 if ft.flip else 1.0).items():
+        f_b, f_c = test(np.asarray(b.orbit.floquet_multipliers)), test(np.asarray(c.orbit.floquet_multipliers))
+        if not f_b * f_c < 0:
+            continue
+        x = f_b / (f_b - f_c)
+        (v_b, v2_b), (v_c, v2_c) = ft.values(b.u), ft.values(c.u)
+        found.append(SpecialPoint(kind, v_b + x * (v_c - v_b), b.orbit.mean_speed + x * (c.orbit.mean_speed - b.orbit.mean_speed),
+                                  f"between curve points at {ft.key2} = {v2_b:.9g} and {v2_c:.9g} (linear interpolation "
+                                  f"of its test function)", value2=v2_b + x * (v2_c - v2_b)))
+    return found
+
+
 def _save(path, curve: FoldCurve, last: list[FoldPoint], ft: FoldTracer, step: float) -> None:
     """The curve to ``path`` and the last two points beside it (atomic; nothing without a path)."""
     if path is None:
@@ -460,9 +480,9 @@ def _load(path, ft: FoldTracer, curve: FoldCurve, step: float) -> tuple[FoldCurv
     """The curve and its last two points of a checkpoint written by :func:`_save` for the same run."""
     path = Path(path)
     saved = FoldCurve.load(path)
-    same = (saved.parameter, saved.start, saved.stop, saved.parameter2, saved.start2, saved.stop2)
-    if same != (curve.parameter, curve.start, curve.stop, curve.parameter2, curve.start2, curve.stop2):
-        raise InputError(f"resume: {path} holds a fold curve in {saved.parameter2} from {saved.start2:g} to "
+    same = (saved.parameter, saved.start, saved.stop, saved.parameter2, saved.start2, saved.stop2, saved.kind)
+    if same != (curve.parameter, curve.start, curve.stop, curve.parameter2, curve.start2, curve.stop2, curve.kind):
+        raise InputError(f"resume: {path} holds a {saved.kind} curve in {saved.parameter2} from {saved.start2:g} to "
                          f"{saved.stop2:g} of a branch in {saved.parameter}, not this one")
     state = state_path(path)
     if not state.exists():

@@ -124,6 +124,23 @@ def crossing(a: PeriodicOrbit, b: PeriodicOrbit) -> tuple[str, Callable[[Periodi
     return kind, test
 
 
+def codimension_two_tests(critical: float) -> dict[str, Callable[[np.ndarray], float]]:
+    """Test functions of the codimension-two points on a curve of folds (``critical`` +1) or of
+    period doublings (-1), of the multipliers ``m`` of a curve point, each changing sign there:
+    fold_flip where another real multiplier passes the opposite of ``critical`` (-det(I + M) on a
+    fold curve, -det(I - M) on a period-doubling curve, where the critical factor stays 2), and
+    on a period-doubling curve resonance_1_2 where a second multiplier reaches -1 (the product
+    of 1 + mu over the others: continuous where a complex pair meets at -1 and splits on the
+    real axis)."""
+    def others(m: np.ndarray) -> np.ndarray:
+        return np.delete(m, np.argmin(np.abs(m - critical)))
+
+    tests = {"fold_flip": lambda m: float(-np.real(np.prod(1.0 + critical * np.asarray(m))))}
+    if critical < 0:
+        tests["resonance_1_2"] = lambda m: float(np.real(np.prod(1.0 + others(np.asarray(m)))))
+    return tests
+
+
 def locate_crossing(tracer: Tracer, b: Point, c: Point, tangent) -> SpecialPoint | None:
     """Root of the crossing's test function along the step from b to c: regula falsi with the
     Illinois modification in the offset s of the arclength hyperplane (b at 0, c at its step),

@@ -127,3 +127,21 @@ def test_a_narrow_s_curve_is_not_aclosed_loop():
     first = next(n for n in range(3, 61) if revisited(circle[:n]) is not None)
     closed = next(n for n in range(3, 61) if closed_loop(circle[:n]) is not None)
     assert closed == first + RETURNS_TO_CLOSE - 1
+
+
+@pytest.mark.parametrize("critical, before, after, kind", [
+    (1.0, (1.0, -0.98, 0.3), (1.0, -1.02, 0.3), "fold_flip"),  # on a fold curve a multiplier passes -1
+    (-1.0, (-1.0, 0.99, 0.3), (-1.0, 1.01, 0.3), "fold_flip"),  # on a period-doubling curve one passes +1
+    (-1.0, (-1.0, -0.97, 0.3), (-1.0, -1.03, 0.3), "resonance_1_2"),  # a second -1
+    (-1.0, (-1.0, -0.99 + 0.05j, -0.99 - 0.05j), (-1.0, -1.06, -0.95), "resonance_1_2"),  # a pair meets at -1
+])
+def test_codimension_two_test_functions_change_sign_only_at_their_point(critical, before, after, kind):
+    """Each test function changes sign across its own point and keeps its sign across the other
+    one's, with the critical multiplier (+1 or -1) on both sides."""
+    from enginedyn.solvers.special_points import codimension_two_tests
+
+    tests = codimension_two_tests(critical)
+    for name, test in tests.items():
+        f_before, f_after = test(np.array(before, dtype=complex)), test(np.array(after, dtype=complex))
+        assert (f_before * f_after < 0) == (name == kind), name
+    assert set(tests) == ({"fold_flip"} if critical > 0 else {"fold_flip", "resonance_1_2"})
