@@ -459,9 +459,10 @@ def codimension_two(ft: FoldTracer, b: FoldPoint, c: FoldPoint) -> list[SpecialP
             continue
         x = f_b / (f_b - f_c)
         (v_b, v2_b), (v_c, v2_c) = ft.values(b.u), ft.values(c.u)
-        found.append(SpecialPoint(kind, v_b + x * (v_c - v_b), b.orbit.mean_speed + x * (c.orbit.mean_speed - b.orbit.mean_speed),
-                                  f"between curve points at {ft.key2} = {v2_b:.9g} and {v2_c:.9g} (linear interpolation "
-                                  f"of its test function)", value2=v2_b + x * (v2_c - v2_b)))
+        speed = b.orbit.mean_speed + x * (c.orbit.mean_speed - b.orbit.mean_speed)
+        found.append(SpecialPoint(kind, v_b + x * (v_c - v_b), speed,
+                                  f"between curve points at {ft.key2} = {v2_b:.9g} and {v2_c:.9g} "
+                                  "(linear interpolation of its test function)", value2=v2_b + x * (v2_c - v2_b)))
     return found
 
 

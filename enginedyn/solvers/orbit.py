@@ -84,7 +84,8 @@ def cycle_difference(orbit, samples: int = 4096) -> float:
     scheme, mesh = GaussLegendre(int(orbit.degree)), np.asarray(orbit.mesh, dtype=float)
     speed = np.asarray(orbit.node_values)[:, :, -1:]
     s = mesh[0] + np.arange(samples) * (CYCLE / samples)
-    return float(np.max(np.abs(interpolate_nodes(scheme, speed, mesh, s + CYCLE) - interpolate_nodes(scheme, speed, mesh, s))))
+    later, first = (interpolate_nodes(scheme, speed, mesh, x) for x in (s + CYCLE, s))
+    return float(np.max(np.abs(later - first)))
 
 
 # ------------------------------------------------------------------------------------------
