@@ -410,8 +410,9 @@ def _output_twist(orbit: PeriodicOrbit) -> str:
 
 @dataclass(frozen=True)
 class SpecialPoint:
-    """A special point of a branch: ``type`` is fold, period_doubling, neimark_sacker or stall;
-    of a fold curve (:class:`FoldCurve`) cusp, with the second parameter's ``value2``."""
+    """A special point of a branch: ``type`` is fold, branch_point, period_doubling, neimark_sacker or stall;
+    of a fold or period-doubling curve (:class:`FoldCurve`) cusp, fold_flip or resonance_1_2, with
+    the second parameter's ``value2``."""
 
     type: str
     value: float
@@ -433,6 +434,7 @@ class Branch(Result):
     special_points: list[SpecialPoint] = field(default_factory=list)
     wall_time: float = float("nan")
     end: str = "max points"  # why the branch ends: reached stop, returned past start, stall, ...
+    cycles: int = 1  # the orbits' period in engine cycles (2: a period-2 branch)
 
     def add_point(self, orbit: "PeriodicOrbit", value: float, extra: dict | None = None) -> None:
         """Append a point (``extra`` entries, e.g. ``sensitivity``, are stored with it).
@@ -473,6 +475,7 @@ class Branch(Result):
             "points": self.points,
             "special_points": [{k: v for k, v in vars(s).items() if v is not None} for s in self.special_points],
             "end": self.end,
+            "cycles": self.cycles,
             "wall_time_s": self.wall_time,
         }
 
@@ -518,25 +521,29 @@ class Branch(Result):
             parameter=data["parameter"], start=data["start"], stop=data["stop"], config_name=data.get("config", ""),
             model=data.get("model", ""), points=list(data["points"]),
             special_points=[SpecialPoint(**s) for s in data.get("special_points", [])],
-            wall_time=_float(data.get("wall_time_s")), end=data.get("end", ""),
+            wall_time=_float(data.get("wall_time_s")), end=data.get("end", ""), cycles=int(data.get("cycles", 1)),
         )
 
 
 @dataclass
 class FoldCurve(Branch):
-    """A fold of a one-parameter branch continued in a second parameter (docs/continuation.md,
-    "Fold curves"): every point a fold orbit, with ``value`` (``parameter``), ``value2``
-    (``parameter2``), ``stable`` (the multipliers other than the +1 of the fold) and
+    """A fold (or, ``kind`` period_doubling, a period doubling) of a one-parameter branch continued
+    in a second parameter (docs/continuation.md, "Fold curves", "Period-doubling curves"): every
+    point a fold (period-doubling) orbit, with ``value`` (``parameter``), ``value2``
+    (``parameter2``), ``stable`` (the multipliers other than the +1 of the fold, or the -1) and
     ``quadratic_coefficient`` (of the fold's normal form, scaled unknowns; it changes sign at a
-    cusp); ``start``, ``stop`` are the branch's range, ``start2``, ``stop2`` the second parameter's."""
+    cusp; NaN on a period-doubling curve); ``start``, ``stop`` are the branch's range, ``start2``,
+    ``stop2`` the second parameter's."""
 
     parameter2: str = ""
     start2: float = float("nan")
     stop2: float = float("nan")
+    kind: str = "fold"  # or period_doubling: every point a period-doubling orbit (stable: all but its -1)
 
     def summary(self) -> dict[str, Any]:
-        """The JSON result: as :meth:`Branch.summary`, with the second parameter and its range."""
-        return {**super().summary(), "parameter2": self.parameter2, "start2": self.start2, "stop2": self.stop2}
+        """The JSON result: as :meth:`Branch.summary`, with the second parameter, its range and the kind."""
+        return {**super().summary(), "parameter2": self.parameter2, "start2": self.start2, "stop2": self.stop2,
+                "kind": self.kind}
 
     def columns(self) -> dict[str, np.ndarray]:
         """The points' scalars as named columns, ``value2`` and ``quadratic_coefficient`` too."""
@@ -547,7 +554,8 @@ class FoldCurve(Branch):
     @classmethod
     def _from_json(cls, data: dict[str, Any], npz: Path) -> "FoldCurve":
         branch = Branch._from_json(data, npz)
-        return cls(**vars(branch), parameter2=data["parameter2"], start2=data["start2"], stop2=data["stop2"])
+        return cls(**vars(branch), parameter2=data["parameter2"], start2=data["start2"], stop2=data["stop2"],
+                   kind=data.get("kind", "fold"))
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,5 @@
-"""Fold curves: a fold of a one-parameter branch continued in a second parameter.
+"""Fold and period-doubling curves: a fold or a period doubling of a one-parameter branch
+continued in a second parameter.
 
 Pseudo-arclength continuation of the minimally augmented fold system (:mod:`.fold_system`) in
 (w, u1, u2), each parameter scaled by its range (the branch's, and start2..stop2). The start
@@ -7,7 +8,8 @@ then Newton's method on the fold system with the second parameter held. The pred
 secant of the last two points (one mesh, as for branches), the step control the branch's
 (:class:`.branch_tracer.StepControl`), the flexible mesh follows the kinks at every point. A
 cusp is where the second parameter turns along the curve (two folds of the one-parameter
-branches meet and vanish; the quadratic coefficient of the fold's normal form changes sign).
+branches meet and vanish; the quadratic coefficient of the fold's normal form changes sign). A
+period doubling is continued the same way on the anti-periodic bordered system (``flip``).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from .collocation import PeriodicCollocation
 from .fold_system import Frame, fold_system
 from .orbit import WarmStart, resampled
 from .periodic import MeshSolution
-from .special_points import locate_turn
+from .special_points import codimension_two_tests, locate_turn
 
 START_SPEED_MATCH = 0.02  # relative: the re-solved start must have the branch point's mean speed
 # solves per point (flexible): the mesh is moved onto the kinks until they settle. Near a cusp
@@ -78,22 +80,26 @@ def _unit(x: np.ndarray) -> np.ndarray:
     return x / np.linalg.norm(x)
 
 
-def fold_stable(orbit: PeriodicOrbit) -> bool:
-    """Stability of a fold orbit: every multiplier but the one nearest +1 inside the unit circle."""
+def fold_stable(orbit: PeriodicOrbit, critical: float = 1.0) -> bool:
+    """Stability of a fold (``critical`` +1) or period-doubling (-1) orbit: every multiplier but
+    the one nearest ``critical`` inside the unit circle."""
     m = np.asarray(orbit.floquet_multipliers)
-    return bool(np.all(np.abs(np.delete(m, np.argmin(np.abs(m - 1.0)))) < 1.0))
+    return bool(np.all(np.abs(np.delete(m, np.argmin(np.abs(m - critical)))) < 1.0))
 
 
 class FoldTracer:
-    """One fold-curve run: the two parameters' directions, the scaling, the corrector."""
+    """One fold-curve run (``flip``: a period-doubling curve): the two parameters' directions, the
+    scaling, the corrector."""
 
-    def __init__(self, model: EngineModel, key: str, start: float, stop: float, key2: str, start2: float, stop2: float):
+    def __init__(self, model: EngineModel, key: str, start: float, stop: float, key2: str, start2: float, stop2: float,
+                 flip: bool = False):
         self.tracer = Tracer(model, key, start, stop)  # the scaling and the branch's parameter scale
         self.model, self.steady = model, self.tracer.steady
         self.key, self.key2 = key, key2
         self.i1, self.i2 = model.parameter_index(key), model.parameter_index(key2)
         self.start2, self.stop2 = float(start2), float(stop2)
-        self.system = fold_system(self.steady, (self.i1, self.i2))
+        self.flip = flip
+        self.system = fold_system(self.steady, (self.i1, self.i2), flip)
         self.p_base = self.tracer.p_base.copy()
         self.p_base[self.i2] = self.start2
         self.e1 = self.tracer.e
@@ -208,7 +214,8 @@ def continue_special_point(
     progress: bool | None = None,
     on_failure: str = "raise",
 ) -> FoldCurve:
-    """Continue a fold of a one-parameter branch in a second parameter (the fold curve).
+    """Continue a fold or a period doubling of a one-parameter branch in a second parameter (the
+    fold or period-doubling curve).
 
     Parameters
     ----------
@@ -218,7 +225,7 @@ def continue_special_point(
         A :class:`~enginedyn.results.Branch` (from :func:`~enginedyn.continuation`) or the path
         of its JSON (``enginedyn sweep --json``).
     point
-        The fold to continue: its 1-based index in ``branch.special_points``.
+        The fold or period doubling to continue: its 1-based index in ``branch.special_points``.
     param2
         Dotted config key of the second parameter (a model parameter other than the branch's).
     start2, stop2
@@ -243,14 +250,14 @@ def continue_special_point(
     Returns
     -------
     FoldCurve
-        Points (value, value2, mean_speed, stable, quadratic_coefficient, multipliers) in curve
-        order and special points (cusp).
+        Points (value, value2, mean_speed, stable, quadratic_coefficient (folds), multipliers) in
+        curve order, special points (cusp) and ``kind`` (fold or period_doubling).
     """
     from tqdm import tqdm
 
     check_failure_policy(on_failure)
-    branch = _branch(branch)
-    fold = _fold(branch, point)
+    branch = load_branch(branch)
+    fold = special_point(branch, point, ("fold", "period_doubling"))
     model = config if isinstance(config, EngineModel) else build_model(config)
     if parameters:
         model = replace(model, p0=model.parameters(parameters))
@@ -267,8 +274,10 @@ def continue_special_point(
     ds_max = 0.1 if ds_max is None else ds_max
     control = StepControl(step=min(0.02 if ds is None else ds, ds_max), ds_min=1e-5 if ds_min is None else ds_min,
                           ds_max=ds_max)
-    ft = FoldTracer(model, branch.parameter, branch.start, branch.stop, param2, start2, stop2)
+    ft = FoldTracer(model, branch.parameter, branch.start, branch.stop, param2, start2, stop2,
+                    flip=fold.type == "period_doubling")
     curve = FoldCurve(parameter=branch.parameter, start=branch.start, stop=branch.stop, config_name=model.config.name,
+                      kind=fold.type,
                       model=model.kind, parameter2=param2, start2=float(start2), stop2=float(stop2))
     t0 = time.perf_counter()
     points: list[FoldPoint] = []
@@ -306,8 +315,9 @@ def continue_special_point(
             if c.u[1] > 1.0 or c.u[1] < 0.0:  # passed an end of the range: land exactly on it
                 end = ft.at_value2(c, 1.0 if c.u[1] > 1.0 else 0.0)
                 c = end if end is not None else c
-            if (c.u[1] - b.u[1]) * (b.u[1] - a.u[1]) < 0:
+            if not ft.flip and (c.u[1] - b.u[1]) * (b.u[1] - a.u[1]) < 0:
                 curve.special_points.append(_cusp(ft, a, b, c))
+            curve.special_points.extend(codimension_two(ft, b, c))
             points.append(c)
             _record(curve, ft, c)
             bar.update(1)
@@ -323,7 +333,8 @@ def continue_special_point(
     return curve
 
 
-def _branch(branch: Branch | str | Path) -> Branch:
+def load_branch(branch: Branch | str | Path) -> Branch:
+    """The branch itself, or the one in a branch JSON (``enginedyn sweep --json``)."""
     if isinstance(branch, Branch):
         return branch
     path = Path(branch)
@@ -335,15 +346,17 @@ def _branch(branch: Branch | str | Path) -> Branch:
         raise InputError(f"branch: {path} is not a branch JSON of enginedyn sweep ({exc})") from None
 
 
-def _fold(branch: Branch, point: int) -> SpecialPoint:
+def special_point(branch: Branch, point: int, types: tuple[str, ...]) -> SpecialPoint:
+    """The branch's special point ``point`` (from 1), which must be of one of ``types``."""
     found = branch.special_points
     if not isinstance(point, (int, np.integer)) or not 1 <= point <= len(found):
         raise InputError(f"point {point!r}: the branch has {len(found)} special point(s), numbered from 1")
-    fold = found[point - 1]
-    if fold.type != "fold":
-        raise InputError(f"point {point}: a {fold.type}, not a fold; the folds are "
-                         f"{[k + 1 for k, s in enumerate(found) if s.type == 'fold'] or 'none'}")
-    return fold
+    chosen = found[point - 1]
+    if chosen.type not in types:
+        names = " or ".join(t.replace("_", " ") for t in types)
+        raise InputError(f"point {point}: a {chosen.type}, not a {names}; those are "
+                         f"{[k + 1 for k, s in enumerate(found) if s.type in types] or 'none'}")
+    return chosen
 
 
 def _start(ft: FoldTracer, branch: Branch, fold: SpecialPoint, value2: float) -> FoldPoint | str:
@@ -358,13 +371,10 @@ def _start(ft: FoldTracer, branch: Branch, fold: SpecialPoint, value2: float) ->
     span_v, span_s = max(np.ptp(values), 1e-300), max(np.ptp(speeds), 1e-300)
     index = int(np.argmin(((values - fold.value) / span_v) ** 2 + ((speeds - fold.mean_speed) / span_s) ** 2))
     near = branch.points[index]
-    steady, tracer, colloc = ft.steady, ft.tracer, ft.steady.colloc
+    tracer, colloc = ft.tracer, ft.steady.colloc
     u1 = (near["value"] - tracer.start) / tracer.lam_scale
-    state = periodic.uniform_rotation(ft.model, tracer.parameters(u1), near["mean_speed"])
-    guess = WarmStart(mesh=steady.kink_mesh.mesh(None), degree=colloc.degree,
-                      node_values=np.broadcast_to(state, (colloc.intervals, colloc.degree + 1, colloc.ny)).copy())
-    orbit = periodic.steady_state(ft.model, parameters={ft.key: near["value"]}, guess=guess, on_failure="ignore")
-    if not orbit.converged or abs(orbit.mean_speed / near["mean_speed"] - 1.0) > START_SPEED_MATCH:
+    orbit = steady_near(ft.model, ft.key, near["value"], near["mean_speed"])
+    if orbit is None:
         orbit = _retraced(ft, branch, index)
     where = f"{ft.key} = {near['value']:.6g}, {near['mean_speed']:.6g} rad/s"
     if orbit is None:
@@ -377,6 +387,20 @@ def _start(ft: FoldTracer, branch: Branch, fold: SpecialPoint, value2: float) ->
     if first is None:
         return f"the fold system did not converge from the branch point nearest the fold ({where})"
     return first
+
+
+def steady_near(model: EngineModel, key: str, value: float, mean_speed: float) -> PeriodicOrbit | None:
+    """The steady state at ``key`` = ``value`` from uniform rotation at ``mean_speed`` [rad/s]
+    (a branch point's), if it converges there to within ``START_SPEED_MATCH``; else None."""
+    steady = periodic.steady_solver(model)
+    colloc = steady.colloc
+    state = periodic.uniform_rotation(model, model.parameters({key: value}), mean_speed)
+    guess = WarmStart(mesh=steady.kink_mesh.mesh(None), degree=colloc.degree,
+                      node_values=np.broadcast_to(state, (colloc.intervals, colloc.degree + 1, colloc.ny)).copy())
+    orbit = periodic.steady_state(model, parameters={key: value}, guess=guess, on_failure="ignore")
+    if not orbit.converged or abs(orbit.mean_speed / mean_speed - 1.0) > START_SPEED_MATCH:
+        return None
+    return orbit
 
 
 def _retraced(ft: FoldTracer, branch: Branch, index: int) -> WarmStart | None:
@@ -400,8 +424,8 @@ def _retraced(ft: FoldTracer, branch: Branch, index: int) -> WarmStart | None:
 
 def _record(curve: FoldCurve, ft: FoldTracer, point: FoldPoint) -> None:
     value, value2 = ft.values(point.u)
-    curve.add_point(point.orbit, value, {"value2": value2, "stable": fold_stable(point.orbit),
-                                         "quadratic_coefficient": point.quadratic})
+    curve.add_point(point.orbit, value, {"value2": value2, "stable": fold_stable(point.orbit, -1.0 if ft.flip else 1.0),
+                                         "quadratic_coefficient": math.nan if ft.flip else point.quadratic})
 
 
 def _cusp(ft: FoldTracer, a: FoldPoint, b: FoldPoint, c: FoldPoint) -> SpecialPoint:
@@ -422,6 +446,26 @@ def _cusp(ft: FoldTracer, a: FoldPoint, b: FoldPoint, c: FoldPoint) -> SpecialPo
                         f"{c.quadratic:+.3g} after", value2=value2)
 
 
+def codimension_two(ft: FoldTracer, b: FoldPoint, c: FoldPoint) -> list[SpecialPoint]:
+    """The codimension-two points between the curve points b and c
+    (:func:`.special_points.codimension_two_tests`): where a test function changes sign, at the
+    root of its linear interpolation in (value, value2, mean_speed), i.e. to the step size."""
+    if b.orbit is None or c.orbit is None:  # a point restored from a checkpoint
+        return []
+    found = []
+    for kind, test in codimension_two_tests(-1.0 if ft.flip else 1.0).items():
+        f_b, f_c = test(np.asarray(b.orbit.floquet_multipliers)), test(np.asarray(c.orbit.floquet_multipliers))
+        if not f_b * f_c < 0:
+            continue
+        x = f_b / (f_b - f_c)
+        (v_b, v2_b), (v_c, v2_c) = ft.values(b.u), ft.values(c.u)
+        speed = b.orbit.mean_speed + x * (c.orbit.mean_speed - b.orbit.mean_speed)
+        found.append(SpecialPoint(kind, v_b + x * (v_c - v_b), speed,
+                                  f"between curve points at {ft.key2} = {v2_b:.9g} and {v2_c:.9g} "
+                                  "(linear interpolation of its test function)", value2=v2_b + x * (v2_c - v2_b)))
+    return found
+
+
 def _save(path, curve: FoldCurve, last: list[FoldPoint], ft: FoldTracer, step: float) -> None:
     """The curve to ``path`` and the last two points beside it (atomic; nothing without a path)."""
     if path is None:
@@ -437,9 +481,9 @@ def _load(path, ft: FoldTracer, curve: FoldCurve, step: float) -> tuple[FoldCurv
     """The curve and its last two points of a checkpoint written by :func:`_save` for the same run."""
     path = Path(path)
     saved = FoldCurve.load(path)
-    same = (saved.parameter, saved.start, saved.stop, saved.parameter2, saved.start2, saved.stop2)
-    if same != (curve.parameter, curve.start, curve.stop, curve.parameter2, curve.start2, curve.stop2):
-        raise InputError(f"resume: {path} holds a fold curve in {saved.parameter2} from {saved.start2:g} to "
+    same = (saved.parameter, saved.start, saved.stop, saved.parameter2, saved.start2, saved.stop2, saved.kind)
+    if same != (curve.parameter, curve.start, curve.stop, curve.parameter2, curve.start2, curve.stop2, curve.kind):
+        raise InputError(f"resume: {path} holds a {saved.kind} curve in {saved.parameter2} from {saved.start2:g} to "
                          f"{saved.stop2:g} of a branch in {saved.parameter}, not this one")
     state = state_path(path)
     if not state.exists():
