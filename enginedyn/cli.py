@@ -32,7 +32,7 @@ FLAGS |= {"wheel": "--wheel", "tdc_offset_deg": "--tdc-offset-deg", "cam_deg": "
           "time_channel": "--time-channel", "cam_channel": "--cam-channel", "edge": "--edge", "format": "--format",
           "sample_rate": "--sample-rate", "speed_kind": "--speed-kind", "max_repairs": "--max-repairs",
           "raw": "--raw", "history": "--duration", "misfire_schedule": "--misfire-schedule",
-          "load_step": "--load-step"}  # decode, trace --raw, transients
+          "load_step": "--load-step", "ramp": "--ramp"}  # decode, trace --raw, transients
 FLAGS |= {"branch": "--from-branch", "point": "--point", "param2": "--param2", "start2/stop2": "--start2/--stop2"}  # sweep2
 FLAGS |= {"fit": "--fit"}  # identify
 
@@ -89,10 +89,16 @@ def _add_transient(p: argparse.ArgumentParser, prefix: str = "") -> None:
                    "per cylinder (empty: the config's); unlisted cycles keep the config's levels")
     p.add_argument("--load-step", default=None, metavar="TIME:TORQUE",
                    help=prefix + "from TIME [s] on, the constant load torque beta0 is TORQUE [N m], e.g. 0.5:8 or '0.5 s:8 N*m'")
+    p.add_argument("--ramp", action="append", default=[], metavar="KEY=START:STOP:DURATION",
+                   help=prefix + "the numeric parameter KEY goes linearly from START to STOP (SI or with units) over the "
+                   "first DURATION [s], then stays at STOP (repeatable, one per key), e.g. "
+                   "--ramp 'operating_point.mean_effective_pressure=5 bar:8 bar:600'")
 
 
-def _transient_options(args) -> dict:
-    """``misfire_schedule`` and ``load_step`` of :func:`enginedyn.simulate` from the flags."""
+def _transient_options(args, config) -> dict:
+    """``misfire_schedule``, ``load_step`` and ``ramp`` of :func:`enginedyn.simulate` from the flags."""
+    from .solvers.schedule import ParameterRamp
+
     from .units import to_si
 
     step = None
@@ -104,7 +110,9 @@ def _transient_options(args) -> dict:
             raise InputError(f"--load-step {args.load_step!r}: {exc}") from None
         if step is None:
             raise InputError(f"--load-step {args.load_step!r}: expected TIME:TORQUE, e.g. 0.5:8")
-    return {"misfire_schedule": args.misfire_schedule, "load_step": step}
+    ramps = [ParameterRamp.parse(text, lambda key, value: _parameter_value(config, key, value, "--ramp", "--ramp"))
+             for text in args.ramp]
+    return {"misfire_schedule": args.misfire_schedule, "load_step": step, "ramp": ramps or None}
 
 
 def _add_scheduler(p: argparse.ArgumentParser, default: str | None) -> None:
@@ -366,7 +374,7 @@ def _cmd_simulate(args) -> int:
     )
     code = EXIT_OK
     try:
-        result = simulate(config, args.duration, **kwargs, **_transient_options(args))
+        result = simulate(config, args.duration, **kwargs, **_transient_options(args, config))
     except ConvergenceError as exc:
         result, code = exc.result, EXIT_SOLVER
         print(f"enginedyn simulate: {exc}", file=sys.stderr)
@@ -577,8 +585,8 @@ def _cmd_trace(args) -> int:
     wheel = CrankWheel.parse(_sensor_setting(config, args.teeth, "wheel", "60-2"))
     tooth_error_deg = _sensor_setting(config, args.tooth_error_deg, "tooth_error_deg", DEFAULT_TOOTH_ERROR_DEG)
     if args.duration is None:
-        if args.misfire_schedule is not None or args.load_step is not None:
-            raise InputError("--misfire-schedule and --load-step need --duration (a transient)")
+        if args.misfire_schedule is not None or args.load_step is not None or args.ramp:
+            raise InputError("--misfire-schedule, --load-step and --ramp need --duration (a transient)")
         if args.initial_speed is not None:
             raise InputError("--initial-speed needs --duration (a transient); without it the steady state is recorded")
     elif args.cycles is not None:
@@ -610,7 +618,7 @@ def _trace_transient(args, config, wheel, tooth_error_deg: float) -> int:
     from .solvers.simulate import simulate
 
     history = simulate(config, args.duration, initial_speed=args.initial_speed or 0.0, dt=1e-4, progress=False,
-                       **_transient_options(args))
+                       **_transient_options(args, config))
     columns = transient_trace(history, wheel=wheel, noise_rel=args.noise_rel, tooth_error_deg=tooth_error_deg,
                               seed=args.seed, location=_sensor_setting(config, None, "location", "flywheel"))
     path = write_trace(args.out, {k: columns[k] for k in ("crank_angle_deg", "speed_rad_s", "time_s")})
@@ -618,7 +626,7 @@ def _trace_transient(args, config, wheel, tooth_error_deg: float) -> int:
     info = history.summary()
     out = {"trace": str(path), "rows": int(angle.size), "crank_angle_deg": [float(angle[0]), float(angle[-1])],
            "time_s": [float(time[0]), float(time[-1])], "stalled": columns["stalled"],
-           **{k: info[k] for k in ("misfire_schedule", "load_step") if k in info}}
+           **{k: info[k] for k in ("misfire_schedule", "load_step", "ramp") if k in info}}
     if columns["stalled"]:
         print(f"enginedyn trace: warning: {info['message'] or 'the engine stopped'}; the trace ends at "
               f"{angle[-1]:.1f} deg", file=sys.stderr)
@@ -641,7 +649,7 @@ def _trace_raw(args, config, wheel, tooth_error_deg: float) -> int:
         from .solvers.simulate import simulate
 
         history = simulate(config, args.duration, initial_speed=args.initial_speed or 0.0, dt=1e-4, progress=False,
-                           **_transient_options(args))
+                           **_transient_options(args, config))
         motion = Motion.history(history, location=_sensor_setting(config, None, "location", "flywheel"))
         if history.summary()["stalled"]:
             print(f"enginedyn trace: warning: {history.summary()['message']}; the recording ends at "

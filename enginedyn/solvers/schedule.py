@@ -1,4 +1,5 @@
-"""Per-cycle misfire levels and a load step for transient simulations (docs/usage.md section 4).
+"""Per-cycle misfire levels, a load step and parameter ramps for transient simulations
+(docs/usage.md section 4).
 
 Engine cycle ``k`` (from 0) is the 720 deg of crank angle ``[720 k, 720 (k + 1))`` from cylinder
 1's firing TDC. Cylinder ``j`` fires in cycle ``k`` at ``720 k + phi_j``, and the level of that
@@ -157,3 +158,53 @@ class LoadStep:
 
     time: float
     torque: float
+
+
+@dataclass(frozen=True)
+class ParameterRamp:
+    """The parameter entry ``key`` goes linearly from ``start`` to ``stop`` (SI) over the first
+    ``duration`` [s] of a run and then stays at ``stop``: ``p(t) = start + (stop - start) min(t /
+    duration, 1)``. Hashable (a cache key of the integrator)."""
+
+    key: str
+    start: float
+    stop: float
+    duration: float
+
+    def __post_init__(self):
+        for name in ("start", "stop", "duration"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise InputError(f"ramp {self.key}: {name} must be a finite number, got {value!r}")
+        if self.duration <= 0:
+            raise InputError(f"ramp {self.key}: the duration must be positive, got {self.duration:g} s")
+
+    @classmethod
+    def parse(cls, text: str, value_of) -> "ParameterRamp":
+        """``KEY=START:STOP:DURATION``, e.g. ``operating_point.mean_effective_pressure=5 bar:8 bar:600 s``:
+        ``value_of(key, text)`` gives START and STOP in SI; DURATION is in s or has a unit."""
+        from ..units import to_si
+
+        key, sep, rest = text.partition("=")
+        parts = rest.split(":")
+        if not sep or not key.strip() or len(parts) != 3 or not all(q.strip() for q in parts):
+            raise InputError(f"ramp {text!r}: expected KEY=START:STOP:DURATION, "
+                             "e.g. operating_point.mean_effective_pressure=5e5:8e5:600")
+        key = key.strip()
+        try:
+            duration = to_si(parts[2], "s")
+        except ValueError as exc:
+            raise InputError(f"ramp {text!r}: duration {parts[2].strip()!r}: {exc}") from None
+        return cls(key, value_of(key, parts[0]), value_of(key, parts[1]), duration)
+
+    def value(self, t):
+        """The entry at times ``t`` [s] (array or float)."""
+        return self.start + (self.stop - self.start) * np.clip(np.asarray(t, dtype=float) / self.duration, 0.0, 1.0)
+
+    def symbolic_value(self, t):
+        """The entry at the (symbolic) time ``t`` [s]."""
+        return self.start + (self.stop - self.start) * ca.fmin(ca.fmax(t / self.duration, 0.0), 1.0)
+
+    def summary(self) -> dict:
+        """``{"key", "start", "stop", "duration_s"}`` (SI)."""
+        return {"key": self.key, "start": self.start, "stop": self.stop, "duration_s": self.duration}

@@ -1,5 +1,5 @@
-"""Transient simulation with CasADi's CVODES integrator, optionally with per-cycle misfire levels
-and a load step (:mod:`.schedule`)."""
+"""Transient simulation with CasADi's CVODES integrator, optionally with per-cycle misfire levels,
+a load step and parameter ramps (:mod:`.schedule`)."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from ..models.base import ModelFunctions, model_and_parameters
 from ..physics.cycle import CYCLE
 from ..results import SimulationResult
 from .fit_keys import constant_load_entry
-from .schedule import LoadStep, MisfireSchedule, cylinder_cycles
+from .schedule import LoadStep, MisfireSchedule, ParameterRamp, cylinder_cycles
 
 DEFAULT_INITIAL_ANGLE = math.radians(30.0)  # after cylinder 1's firing TDC: the gas torque turns the engine
 DEFAULT_DT = 2e-4  # output sample interval [s]
@@ -28,10 +28,17 @@ _SAMPLES_PER_CALL = 500
 
 @lru_cache(maxsize=32)
 def cvodes_integrator(functions, dt: float, samples: int, rtol: float, atol: float,
-                      schedule: MisfireSchedule | None = None) -> ca.Function:
-    """CVODES over ``samples`` output steps of ``dt``; built once per model structure, grid and schedule."""
+                      schedule: MisfireSchedule | None = None, ramps: tuple[ParameterRamp, ...] = ()) -> ca.Function:
+    """CVODES over ``samples`` output steps of ``dt``; built once per model structure, grid, schedule
+    and ramps. With ``ramps`` its parameter is the parameter vector followed by the start time [s]
+    of the call (the ramps run on the time of the whole simulation)."""
     p = functions.p if schedule is None else scheduled_parameters(functions, schedule)
-    dae = {"x": functions.x, "p": functions.p, "ode": functions.rhs(functions.x, p)}
+    dae = {"x": functions.x, "p": functions.p}
+    if ramps:
+        t, t_start = ca.SX.sym("t"), ca.SX.sym("t_start")
+        p = ramped_parameters(functions, p, ramps, t + t_start)
+        dae.update(t=t, p=ca.vertcat(functions.p, t_start))
+    dae["ode"] = functions.rhs(functions.x, p)
     grid = [dt * (k + 1) for k in range(samples)]
     opts = {"reltol": rtol, "abstol": atol, "max_num_steps": 10_000_000}
     return ca.integrator("transient", "cvodes", dae, 0.0, grid, opts)
@@ -53,6 +60,40 @@ def scheduled_parameters(functions: ModelFunctions, schedule: MisfireSchedule) -
         cycle = ca.floor((x[_throw_index(functions, j)] - phi) / CYCLE)
         entries[i] = schedule.symbolic_level(j, cycle, p[i])
     return ca.vertcat(*entries)
+
+
+def ramped_parameters(functions: ModelFunctions, p: ca.SX, ramps: Sequence[ParameterRamp], t) -> ca.SX:
+    """The parameter vector ``p`` (SX) with the entry of every ramp replaced by its value at the
+    (symbolic) time ``t`` [s]."""
+    entries = [p[i] for i in range(p.size1())]
+    for ramp in ramps:
+        entries[functions.parameter_names.index(ramp.key)] = ramp.symbolic_value(t)
+    return ca.vertcat(*entries)
+
+
+def _ramps_of(model: EngineModel, ramp) -> tuple[ParameterRamp, ...]:
+    """The ramps of ``simulate(ramp=...)`` checked against the model: known keys, at most one per key."""
+    if ramp is None:
+        return ()
+    items = [ramp] if isinstance(ramp, ParameterRamp) or (isinstance(ramp, tuple) and ramp and isinstance(ramp[0], str)) \
+        else list(ramp)
+    ramps = []
+    for item in items:
+        if isinstance(item, ParameterRamp):
+            ramps.append(item)
+            continue
+        try:
+            key, start, stop, duration = item
+            ramps.append(ParameterRamp(str(key), float(start), float(stop), float(duration)))
+        except (TypeError, ValueError):
+            raise InputError(f"ramp: expected (key, start, stop, duration [s]) or a ParameterRamp, got {item!r}") from None
+    keys = [r.key for r in ramps]
+    for key in keys:
+        if key not in model.parameter_names:
+            raise InputError(f"ramp {key}: not a numeric parameter of this model (`enginedyn validate` lists the keys)")
+        if keys.count(key) > 1:
+            raise InputError(f"ramp {key}: more than one ramp of this key")
+    return tuple(ramps)
 
 
 def _schedule_of(model: EngineModel, schedule) -> MisfireSchedule | None:
@@ -99,6 +140,7 @@ def simulate(
     atol: float = 1e-8,
     misfire_schedule: MisfireSchedule | str | Path | Mapping[int | str, Sequence[float | None]] | None = None,
     load_step: LoadStep | tuple[float, float] | None = None,
+    ramp: ParameterRamp | tuple[str, float, float, float] | Sequence | None = None,
     progress: bool | None = None,
     on_failure: str = "raise",
 ) -> SimulationResult:
@@ -130,6 +172,11 @@ def simulate(
     load_step
         ``(time [s], torque [N m])``: from ``time`` on the constant load torque beta0 is
         ``torque`` (``load.resisting_torque.constant``, or for a vehicle the grade that gives it).
+    ramp
+        ``(key, start, stop, duration)`` or a :class:`ParameterRamp`, or a list of them (one per
+        key): the parameter entry ``key`` (dotted, SI) goes linearly from ``start`` to ``stop``
+        over the first ``duration`` [s] of the run, then stays at ``stop`` (docs/usage.md
+        section 4). Not on an entry that the load step or the misfire schedule sets.
     progress
         Show a progress bar (default: only on a terminal).
     on_failure : {"raise", "warn", "ignore"}
@@ -141,7 +188,7 @@ def simulate(
     -------
     SimulationResult
         Histories and a summary with ``t``, ``mean_speed`` (last 720 deg of the load/flywheel),
-        ``stalled`` and ``status``. A stall ends the run early, at the first sample whose
+        ``stalled`` and ``status`` (and ``ramp``, the ramps' key, start, stop and duration). A stall ends the run early, at the first sample whose
         load speed is negative (the history ends there); it is no failure.
     """
     check_failure_policy(on_failure)
@@ -154,6 +201,9 @@ def simulate(
     if x.shape != (model.nx,) or not np.all(np.isfinite(x)):
         raise InputError(f"x0: expected {model.nx} finite values ({', '.join(model.state_names)})")
     schedule = _schedule_of(model, misfire_schedule)
+    ramps = _ramps_of(model, ramp)
+    if schedule is not None and any(r.key.startswith("operating_point.misfire.") for r in ramps):
+        raise InputError("ramp: a misfire level is ramped and scheduled at once; give one of the two")
     steps = max(1, int(round(duration / dt)))
     p_after, step_sample = p, None
     if load_step is not None:
@@ -168,6 +218,8 @@ def simulate(
             key, offset, per_beta0 = constant_load_entry(model, p)
         except InputError as exc:
             raise InputError(f"load_step: {exc}") from None
+        if any(r.key == key for r in ramps):
+            raise InputError(f"ramp {key}: the load step sets this entry too; give one of the two")
         p_after = p.copy()
         p_after[model.parameter_index(key)] = offset + per_beta0 * load_step.torque
         step_sample = int(math.floor(load_step.time / dt + 1e-9))  # the samples at or before the step
@@ -182,8 +234,11 @@ def simulate(
     bar = tqdm(total=steps, desc="simulate", unit="step", disable=(None if progress is None else not progress), leave=False)
     done, p_now, stepped = 0, p, False
 
-    def advance(x_start, h, n, p_run):
-        return np.asarray(cvodes_integrator(model.functions, float(h), n, rtol, atol, schedule)(x0=x_start, p=p_run)["xf"])
+    def advance(x_start, h, n, p_run, t_start):
+        if ramps:
+            p_run = np.append(p_run, t_start)
+        integrator = cvodes_integrator(model.functions, float(h), n, rtol, atol, schedule, ramps)
+        return np.asarray(integrator(x0=x_start, p=p_run)["xf"])
 
     try:
         while done < steps:
@@ -192,12 +247,12 @@ def simulate(
                 if step_sample is not None and done == step_sample:
                     # the sample interval holding the step: the old load up to it, the new one after
                     h1 = load_step.time - dt * done
-                    x_step = advance(x, h1, 1, p_now)[:, -1] if h1 > 1e-12 * dt else x
+                    x_step = advance(x, h1, 1, p_now, t0)[:, -1] if h1 > 1e-12 * dt else x
                     p_now, step_sample, stepped = p_after, None, True
-                    xs, n = advance(x_step, dt * (done + 1) - load_step.time, 1, p_now), 1
+                    xs, n = advance(x_step, dt * (done + 1) - load_step.time, 1, p_now, load_step.time), 1
                 else:
                     n = min(_SAMPLES_PER_CALL, steps - done, (step_sample - done) if step_sample is not None else steps)
-                    xs = advance(x, dt, n, p_now)
+                    xs = advance(x, dt, n, p_now, t0)
             except RuntimeError as exc:
                 status, message = "failed", f"CVODES failed after t = {t0:.6g} s: {str(exc).splitlines()[-1]}"
                 break
@@ -229,6 +284,8 @@ def simulate(
     if load_step is not None:
         after = np.asarray(sample_p, dtype=bool)
         ps[:, after] = _sample_parameters(model, xs[:, after], p_after, schedule)
+    for r in ramps:
+        ps[model.parameter_index(r.key)] = r.value(t)
     outputs = model.evaluate_outputs(xs, ps)
     ref_angle = xs[reference]
     ref_speed = xs[model.nq + reference]
@@ -248,6 +305,8 @@ def simulate(
         summary["misfire_schedule"] = schedule.summary()
     if load_step is not None:
         summary["load_step"] = {"time_s": load_step.time, "torque_n_m": load_step.torque}
+    if ramps:
+        summary["ramp"] = [r.summary() for r in ramps]
     result = SimulationResult(t=t, states=states, outputs=outputs, info=summary, reference=model.coordinate_names[reference])
     if status == "failed":
         return apply_failure_policy(result, on_failure, message)

@@ -1,9 +1,11 @@
-"""Transients with per-cycle misfire levels, a load step and a stall (docs/usage.md section 4).
+"""Transients with per-cycle misfire levels, a load step, a parameter ramp and a stall
+(docs/usage.md section 4).
 
 Checked against independent numbers: a plain simulation (cycles before the scheduled misfire),
 the energy balance of one cycle (kinetic energy change = indicated work - losses, the indicated
 work p_eff V_d per firing cylinder, docs/model.md section 2), the periodic steady state at the new
-load (collocation), and the steady trace from the collocation polynomials.
+load (collocation), the closed-form lag of a linear first-order system behind a ramp, and the
+steady trace from the collocation polynomials.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from enginedyn import build_model, load_config, simulate, steady_state
 from enginedyn.cli import main
 from enginedyn.io.traces import read_trace
 from enginedyn.sensors import synthetic_trace, transient_trace
+from enginedyn.solvers.periodic import energy_balance_speed
 from enginedyn.solvers.schedule import MisfireSchedule
 from tests.cli_helpers import one_line
 
@@ -128,6 +131,43 @@ def test_load_step_settles_at_the_steady_state_of_the_new_load():
     assert result.summary()["load_step"] == {"time_s": 0.10005, "torque_n_m": 20.0}
 
 
+P_EFF = "operating_point.mean_effective_pressure"
+
+
+def test_slow_ramp_trails_the_energy_balance_by_the_time_constant(capsys):
+    """Constant inertia I and linear losses c omega: averaged over a cycle, I omega' = A p_eff(t) -
+    beta0 - c omega (A p_eff the mean gas torque of Eq. 19), so under p_eff = p0 + k t the mean
+    speed settles on the steady speed of the pressure I/c earlier, omega_ss(p_eff(t - I/c)), a lag
+    of A k I/c^2 = 9.2 rad/s behind the steady branch (collocation; linear in p_eff, as Eq. 19);
+    the CLI's --ramp gives the same run."""
+    overrides = {"inertia": "constant", "load.flywheel_inertia": 0.02, "load.damping": 0.3}
+    model = build_model(load_config(IDLE, overrides))
+    d = model.derived()
+    c = model.value("load.damping") + model.cylinders * model.value("engine.cylinder_damping") + d["load_linear"]
+    tau = float(model.functions.mass([0.0, 250.0], model.p0)) / c  # 0.115 s
+    start = energy_balance_speed(model, parameters={P_EFF: 6e5})
+    result = simulate(model, 1.0, initial_speed=start, ramp=(P_EFF, 6e5, 8e5, 1.0), progress=False)
+    theta, t = result.states["theta"], result.t
+    starts = np.interp(np.arange(CYCLE, theta[-1], CYCLE), theta, t)  # when each cycle starts
+    middle, speed = 0.5 * (starts[1:] + starts[:-1]), CYCLE / np.diff(starts)
+    settled = middle > 0.7  # the start's offset decays as exp(-t / tau): below 0.003 of it here
+    ends = np.array([6.5e5, 7.8e5])
+    branch = np.array([steady_state(model, parameters={P_EFF: p}).mean_speed for p in ends])
+    lag = tau * 2e5 * (branch[1] - branch[0]) / (ends[1] - ends[0])
+    assert lag == pytest.approx(9.2, abs=0.1)
+    lagged = np.interp(6e5 + 2e5 * (middle[settled] - tau), ends, branch)
+    np.testing.assert_allclose(speed[settled], lagged, atol=0.01 * lag)  # measured: up to 0.03 rad/s
+    assert result.summary()["ramp"] == [{"key": P_EFF, "start": 6e5, "stop": 8e5, "duration_s": 1.0}]
+    # the CLI: the same ramp with units, and the ramped entry reaches the outputs
+    argv = ["simulate", str(IDLE), *[a for key, v in overrides.items() for a in ("--set", f"{key}={v}")],
+            "--duration", "0.2", "--initial-speed", str(start), "--no-progress", "--ramp", f"{P_EFF}=6 bar:8 bar:1 s"]
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["ramp"] == [{"key": P_EFF, "start": 6e5, "stop": 8e5, "duration_s": 1.0}]
+    end = np.interp(0.2, t, theta)  # the CLI's last cycle, on the API's run
+    assert summary["mean_speed"] == pytest.approx(CYCLE / (0.2 - np.interp(end - CYCLE, theta, t)), rel=1e-6)
+
+
 def test_ignition_cut_coasts_down_to_a_stall(tmp_path):
     """All levels 1 from cycle 3 on: the bench engine coasts down; the run ends at the first
     sample turning backwards, marked stalled, and its trace ends before it."""
@@ -202,6 +242,15 @@ def test_bad_schedule_is_exit_2(tmp_path, capsys, text, words):
     (["simulate", str(BENCH), "--duration", "0.01", "--load-step", "soon:8"], ["--load-step", "'soon:8'"]),
     (["simulate", str(BENCH), "--duration", "0.01", "--misfire-schedule", "missing.csv"], ["--misfire-schedule", "missing.csv"]),
     (["trace", str(BENCH), "--out", "t.csv", "--load-step", "0.1:8"], ["--duration"]),
+    (["trace", str(BENCH), "--out", "t.csv", "--ramp", f"{P_EFF}=5e5:6e5:1"], ["--ramp", "--duration"]),
+    (["simulate", str(BENCH), "--duration", "0.01", "--ramp", f"{P_EFF}=5e5:6e5"], ["--ramp", "KEY=START:STOP:DURATION"]),
+    (["simulate", str(BENCH), "--duration", "0.01", "--ramp", "engine.pistons=1:2:1"], ["--ramp engine.pistons", "not a numeric"]),
+    (["simulate", str(BENCH), "--duration", "0.01", "--ramp", f"{P_EFF}=5 barr:6e5:1"], ["--ramp '5 barr'"]),
+    (["simulate", str(BENCH), "--duration", "0.01", "--ramp", f"{P_EFF}=5e5:6e5:0"], ["--ramp", "duration must be positive"]),
+    (["simulate", str(BENCH), "--duration", "0.01", "--ramp", f"{P_EFF}=5e5:6e5:1", "--ramp", f"{P_EFF}=5e5:7e5:1"],
+     ["--ramp", "more than one ramp"]),
+    (["simulate", str(BENCH), "--duration", "0.01", "--load-step", "0.005:5", "--ramp", "load.resisting_torque.constant=4:5:1"],
+     ["--ramp load.resisting_torque.constant", "load step"]),
     (["trace", str(BENCH), "--out", "t.csv", "--duration", "0.1", "--cycles", "3"], ["--cycles"]),
 ])
 def test_bad_transient_flags_are_exit_2(tmp_path, monkeypatch, capsys, argv, words):
