@@ -427,21 +427,36 @@ def _fig5_eq14(linear, p_eff: float, point, dt: float) -> tuple[list, dict[str, 
                   "eq14_growth": math.log(amp[1] / amp[0]) / (FIG5_EQ14_TIMES[1] - FIG5_EQ14_TIMES[0])}
 
 
+def _running_mean_speed(history, window: float) -> tuple[np.ndarray, np.ndarray]:
+    """Times [s] and mean speeds [rad/s] of the reference coordinate over the ``window`` [s]
+    before each sample (angle difference over time difference: exact at the samples)."""
+    angle, t = history.states[history.reference], history.t
+    n = max(1, int(round(window / (t[1] - t[0]))))
+    return t[n:], (angle[n:] - angle[:-n]) / (t[n:] - t[:-n])
+
+
+FIG5_SPEED_WINDOW = 1.0  # s: the running mean of the load speed panels (about 40-200 engine cycles)
+FIG5_RHO005_CONFIG = "fig5_two_dof_eps005_light_load"  # Fig. 4's shaft, M_R = 0.00136 N m s * w: the paper's rho_hat
+FIG5_RHO005_P_RANGE = (0.10e5, 0.30e5)  # p_eff [Pa] of its branch: omega ~ 0.2-0.35, the superharmonics of orders 3-5
+
+
 def response_histories_figure(out: Path, config_path: str | Path, p_eff: float = FIG5_P_EFF, *, duration: float = 60.0,
                               window: float = 0.05, dt: float = 1e-4, coarse_dt: float = 1e-2,
-                              branch_points: int | None = 400) -> FigureOutput:
+                              branch_points: int | None = 400, rho005_config: str | Path | None = None) -> FigureOutput:
     """Fig. 5a-b: at one p_eff, the nonlinear model (a), Eq. (14) at the speed of (26) (b) and the
     reduced linearized model with (26), each from the zero-order solutions of the stable constant
-    solutions of multiple scales with (26).
+    solutions of multiple scales with (26); with ``rho005_config`` a third row at the paper's
+    rho_hat = 0.05 (:func:`_fig5_rho005`).
 
     Each nonlinear end state is polished into a periodic steady state (``steady_state``) and, with
     ``branch_points``, compared with the crossings of the branch of the Fig. 4 system over
     ``FIG5_P_RANGE``; the
     reduced model's periodic response is :func:`~enginedyn.analysis.linear_transient.steady_response`;
     Eq. (14) is :func:`_fig5_eq14`.
-    Writes ``fig5.png`` (twist over the last ``window`` s, load speed over the run), ``fig5.csv``
-    (the twist windows, ``dt``), ``fig5_speeds.csv`` (load speeds, ``coarse_dt``) and
-    ``fig5_motions.csv`` (one row per motion: :func:`_fig5_row`).
+    Writes ``fig5.png`` (twist over the last ``window`` s; the load speed's running mean over
+    :data:`FIG5_SPEED_WINDOW` against the periodic states), ``fig5.csv`` (the twist windows,
+    ``dt``), ``fig5_speeds.csv`` (load speeds, ``coarse_dt``) and ``fig5_motions.csv`` (one row
+    per motion: :func:`_fig5_row`).
     """
     from .analysis.multiple_scales import constant_solutions_at
     from .models import build_model
@@ -458,7 +473,7 @@ def response_histories_figure(out: Path, config_path: str | Path, p_eff: float =
         crossings, stable = _branch_crossings(_two_dof_branch(str(config_path), FIG5_P_RANGE, branch_points), p_eff)
         for i, (speed, ok) in enumerate(zip(crossings, stable), 1):
             numbers.update({f"branch_crossing_{i}_mean_speed": float(speed), f"branch_crossing_{i}_stable": float(ok)})
-    fig, axes = _subplots(2, 3, figsize=(16, 7.5))
+    fig, axes = _subplots(3 if rho005_config else 2, 3, figsize=(16, 11.5 if rho005_config else 7.8))
     twists, speeds, rows = {}, {}, []
     for k, point in enumerate(motions, 1):
         runs = _fig5_runs(model, linear, p_eff, point, duration, window, dt, coarse_dt)
@@ -469,24 +484,42 @@ def response_histories_figure(out: Path, config_path: str | Path, p_eff: float =
             row["branch_mean_speed"] = float(crossings[np.argmin(np.abs(crossings - row["nonlinear_mean_speed"]))])
         rows.append(row)
         numbers.update({f"{key}_{k}": float(value) for key, value in row.items()})
+        periodic = runs["nonlinear"][2].mean_speed  # the reference of every speed panel
+        color = f"C{k - 1}"
         for col, (name, (head, tail, steady, twist)) in zip((0, 2), runs.items()):
             t = head.t[-1] + tail.t
             twists["time_s"], speeds["time_s"] = t, head.t
             twists[f"twist_{name}_{k}"], speeds[f"speed_{name}_{k}"] = tail.outputs[twist], head.outputs["speed"]
             sigma = (steady.mean_speed / linear.omega0 - 1) / linear.epsilon
-            axes[0, col].plot(t, tail.outputs[twist], color=f"C{k - 1}", lw=0.9,
+            axes[0, col].plot(t, tail.outputs[twist], color=color, lw=0.9,
                               label=f"{steady.mean_speed:.1f} rad/s (sigma {sigma:+.2f})")
-            axes[1, col].plot(head.t, head.outputs["speed"], color=f"C{k - 1}", lw=0.8)
-            axes[1, col].axhline(steady.mean_speed, color=f"C{k - 1}", ls=":", lw=0.8)
-            axes[1, col].axhline(point.mean_speed, color="0.4", ls="--", lw=0.6)
+            t_mean, mean = _running_mean_speed(head, FIG5_SPEED_WINDOW)
+            axes[1, col].plot(t_mean, mean - periodic, color=color, lw=1.2, label=f"motion {k}: {periodic:.1f} rad/s")
+            axes[1, col].axhline(point.mean_speed - periodic, color=color, ls="--", lw=1.0)
+            if name == "reduced":
+                axes[1, col].axhline(steady.mean_speed - periodic, color=color, ls="-.", lw=1.0)
         first, second = eq14_runs
         shown = first.t >= first.t[-1] - window
         growth = eq14_numbers["eq14_growth"]
         label = f"at {point.mean_speed:.1f} rad/s" + (f": grows, {growth:.1f}/s" if growth > 0.1 else "")
-        axes[0, 1].plot(first.t[shown], first.outputs["twist"][shown], color=f"C{k - 1}", lw=0.9, label=label)
-        axes[1, 1].plot(np.concatenate([first.t, first.t[-1] + second.t]),
-                        np.concatenate([first.outputs["speed"], second.outputs["speed"]]), color=f"C{k - 1}", lw=0.8)
-        axes[1, 1].axhline(point.mean_speed, color="0.4", ls="--", lw=0.6)
+        axes[0, 1].plot(first.t[shown], first.outputs["twist"][shown], color=color, lw=0.9, label=label)
+        if growth <= 0.1:  # a bounded response: its mean speed over one engine cycle
+            for part, t0 in ((first, 0.0), (second, first.t[-1])):
+                t_mean, mean = _running_mean_speed(part, 4 * math.pi / point.mean_speed)
+                axes[1, 1].plot(t0 + t_mean, mean - periodic, color=color, lw=1.2,
+                                label=f"motion {k}" if part is first else None)
+            axes[1, 1].axhline(point.mean_speed - periodic, color=color, ls="--", lw=1.0)
+    for col in range(3):
+        ax = axes[1, col]
+        ax.axhline(0.0, color="k", ls=":", lw=1.2)
+        handles = [*ax.get_legend_handles_labels()[0]]
+        from matplotlib.lines import Line2D
+
+        handles += [Line2D([], [], color="k", ls=":", lw=1.2, label="0: periodic state of (a)"),
+                    Line2D([], [], color="0.3", ls="--", lw=1.0, label="speed of (26), multiple scales")]
+        if col == 2:
+            handles.append(Line2D([], [], color="0.3", ls="-.", lw=1.0, label="periodic state of the reduced model"))
+        ax.legend(handles=handles, fontsize=7, loc="lower right")
     axes[1, 1].set_ylim(axes[1, 0].get_ylim())
     titles = ("(a) nonlinear model (Eqs. 4, 5)", "(b) Eq. (14) at the speed of (26)",
               "reduced linearized model with (26)")
@@ -496,14 +529,18 @@ def response_histories_figure(out: Path, config_path: str | Path, p_eff: float =
         axes[0, col].set_ylabel("twist theta - psi [rad]")
         axes[0, col].legend(fontsize=7, title="mean speed" if col == 1 else "periodic state: mean speed",
                             title_fontsize=7)
-        axes[1, col].set_title("load speed (dashed: multiple scales with (26)" + ("" if col == 1 else
-                               "; dotted: periodic state") + ")", fontsize=9)
-        axes[1, col].set_ylabel("load speed [rad/s]")
-        for ax in axes[:, col]:
+        mean_over = "one engine cycle (motion 1 unbounded: not drawn)" if col == 1 else f"{FIG5_SPEED_WINDOW:g} s"
+        axes[1, col].set_title(f"load speed, mean over {mean_over}", fontsize=9)
+        axes[1, col].set_ylabel("mean load speed minus the periodic state of (a) [rad/s]", fontsize=8)
+        for ax in axes[:2, col]:
             ax.set_xlabel("time [s]")
             ax.grid(alpha=0.3)
+    if rho005_config:
+        numbers.update(_fig5_rho005(axes[2], rho005_config, str(config_path), duration, window, dt, coarse_dt,
+                                    branch_points))
     fig.suptitle(f"Fig. 5 on {config.name}: p_eff = {p_eff / 1e5:g} bar (rho_hat = {linear.rho_hat(p_eff):.3f}), "
-                 "from the zero-order solutions of multiple scales with (26)", fontsize=10)
+                 "from the zero-order solutions of multiple scales with (26)"
+                 + ("; bottom row: the paper's rho_hat = 0.05 with a lighter load" if rho005_config else ""), fontsize=10)
     fig.tight_layout()
     table = {"motion": np.arange(1.0, len(rows) + 1), **{key: np.array([r[key] for r in rows]) for key in rows[0]}}
     files = [_save(fig, out / "fig5.png"), write_csv(out / "fig5.csv", twists), write_csv(out / "fig5_speeds.csv", speeds),
@@ -511,54 +548,233 @@ def response_histories_figure(out: Path, config_path: str | Path, p_eff: float =
     return FigureOutput(files, numbers)
 
 
-def fig5(out: Path, fast: bool = False) -> FigureOutput:
-    """Fig. 5a-b on the Fig. 4 config at 1.4 bar: 60 s runs (fast: 0.3 s, no branch check)."""
-    config = _config_path("fig4_two_dof_eps005")
-    if fast:
-        return response_histories_figure(out, config, duration=0.3, coarse_dt=1e-3, branch_points=None)
-    return response_histories_figure(out, config)
+def _fig5_rho005(axes, config_path: str | Path, fig4_config: str, duration: float, window: float, dt: float,
+                 coarse_dt: float, branch_points: int | None) -> dict[str, float]:
+    """The bottom row of Fig. 5: the paper's rho_hat = 0.05 on the light-load config.
 
-
-def sommerfeld_figure(out: Path, duration: float = 240.0, initial_speeds: Sequence[float] = (300.0, 600.0, 750.0, 950.0),
-                      dt: float = 2e-3) -> FigureOutput:
-    """Fig. 5a counterpart on another system: transients of the single cylinder on its soft
-    coupling at 6 bar from several initial speeds, each polished into a periodic steady state.
-
-    Writes ``fig5_sommerfeld_jump.png`` (load speed vs time) and ``.csv`` (one row per run:
-    initial_speed, transient_mean_speed, steady_mean_speed, stable).
+    (c) its nonlinear branch against rho_hat (the paper's Fig. 4b axis) with the crossings of 0.05;
+    (d) the nonlinear model from rigid rotation at the speed of each stable crossing, the running
+    mean of its load speed minus its polished periodic state; (e) the twist over the last
+    ``window`` s. Numbers ``rho005_*``, and ``no_load_trough_rho_hat``: with no load at all, the
+    least rho_hat at which (26) has a motion between the omega ~ 1/2 and omega ~ 1 resonances.
     """
+    from .analysis.multiple_scales import constant_solutions_at, frequency_response
     from .models import build_model
+    from .models.linearized import linearize
     from .solvers.periodic import steady_state
     from .solvers.simulate import simulate
 
-    config = load_config(_config_path("single_cylinder_soft_coupling"), {P_EFF: "6 bar"})
+    light = load_config(config_path)
+    linear = linearize(light)
+    p_eff = 0.05 / linear.rho_hat(1.0)  # rho_hat is proportional to p_eff
+    model = build_model(light.with_overrides({P_EFF: p_eff}))
+    no_load = linearize(load_config(fig4_config, {"load.resisting_torque.constant": 0.0,
+                                                  "load.resisting_torque.linear": 0.0}))
+    between = [q for q in frequency_response(no_load, np.arange(-9.0, -0.995, 0.01), "26")]
+    trough = min(between, key=lambda q: q.p_eff)
+    numbers = {"rho005_p_eff_bar": p_eff / 1e5, "rho005_load_linear": light.load.resisting_torque.linear,
+               "rho005_ms_motions": float(len(constant_solutions_at(linear, p_eff, FIG5_SIGMAS))),
+               "no_load_trough_rho_hat": float(no_load.rho_hat(trough.p_eff)),
+               "no_load_trough_mean_speed": float(trough.mean_speed)}
+    ax_b, ax_s, ax_t = axes
+    starts = []
+    if branch_points:
+        branch = _two_dof_branch(str(config_path), FIG5_RHO005_P_RANGE, 2 * branch_points)
+        cols = branch.columns()
+        _styled(ax_b, linear.rho_hat(cols["value"]), cols["mean_speed"], cols["stable"], "k")
+        crossings, stable = _branch_crossings(branch, p_eff)
+        for i, (speed, ok) in enumerate(zip(crossings, stable), 1):
+            numbers.update({f"rho005_crossing_{i}_mean_speed": float(speed), f"rho005_crossing_{i}_stable": float(ok)})
+            ax_b.plot(0.05, speed, "o" if ok else "x", color="C3", ms=6, mfc="none")
+        starts = [float(w) for w, ok in zip(crossings, stable) if ok]
+        ax_b.axvline(0.05, color="C3", ls=":", lw=1.0)
+    ax_b.set_xlabel("rho_hat (our normalization, docs/linear_analysis.md section 10)")
+    ax_b.set_ylabel("mean load speed [rad/s]")
+    ax_b.set_title(f"(c) rho_hat = 0.05 ({p_eff / 1e5:.3f} bar), M_R = {light.load.resisting_torque.linear:g} N m s * w: "
+                   "branch (solid stable), o/x crossings", fontsize=8)
+    for k, w0 in enumerate(starts, 1):
+        head = simulate(model, duration - window, initial_speed=w0, dt=coarse_dt, progress=False)
+        tail = simulate(model, window, x0=np.array([head.states[n][-1] for n in model.state_names]), dt=dt, progress=False)
+        steady = steady_state(model, guess=tail)
+        numbers.update({f"rho005_nonlinear_mean_speed_{k}": steady.mean_speed, f"rho005_end_mean_speed_{k}": tail.mean_speed,
+                        f"rho005_nonlinear_stable_{k}": float(steady.stable),
+                        f"rho005_twist_max_{k}": float(np.max(np.abs(tail.outputs["twist_1_load"])))})
+        color = f"C{k - 1}"
+        t_mean, mean = _running_mean_speed(head, FIG5_SPEED_WINDOW)
+        ax_s.plot(t_mean, mean - steady.mean_speed, color=color, lw=1.2,
+                  label=f"from {w0:.1f} rad/s: periodic state {steady.mean_speed:.2f} rad/s")
+        ax_t.plot(head.t[-1] + tail.t, tail.outputs["twist_1_load"], color=color, lw=0.9, label=f"{steady.mean_speed:.1f} rad/s")
+    ax_s.axhline(0.0, color="k", ls=":", lw=1.2, label="0: its periodic state")
+    ax_s.set_title(f"(d) nonlinear model at rho_hat = 0.05 from rigid rotation: mean over {FIG5_SPEED_WINDOW:g} s", fontsize=9)
+    ax_s.set_ylabel("mean load speed minus periodic state [rad/s]", fontsize=8)
+    ax_t.set_title(f"(e) twist, last {1e3 * window:.0f} ms", fontsize=9)
+    ax_t.set_ylabel("twist theta - psi [rad]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+    for ax in (ax_s, ax_t):
+        ax.set_xlabel("time [s]")
+    return numbers
+
+
+def fig5(out: Path, fast: bool = False) -> FigureOutput:
+    """Fig. 5a-b on the Fig. 4 config at 1.4 bar and, bottom row, at the paper's rho_hat = 0.05 on
+    the light-load config: 60 s runs (fast: 0.3 s, no branches)."""
+    config = _config_path("fig4_two_dof_eps005")
+    light = _config_path(FIG5_RHO005_CONFIG)
+    if fast:
+        return response_histories_figure(out, config, duration=0.3, coarse_dt=1e-3, branch_points=None, rho005_config=light)
+    return response_histories_figure(out, config, rho005_config=light)
+
+
+FIG5_JUMP_ZETA0 = 0.07  # zeta0 of the soft coupling in the jump figure: one S-curve, folds 0.3 bar apart
+FIG5_JUMP_RANGE = (5.35e5, 6.05e5)  # Pa: the ramps run between these p_eff, across both folds (5.55, 5.86 bar)
+FIG5_JUMP_RAMP_S = 280.0  # s per ramp: 0.0025 bar/s, the lag tau dp/dt ~ 0.06 bar with tau = I_L/gamma0 ~ 25 s
+FIG5_JUMP_HOLD_S = 100.0  # s at the end value after each ramp (four time constants)
+
+
+def _cycle_means(history) -> tuple[np.ndarray, np.ndarray]:
+    """Mid times [s] and mean load speeds [rad/s] of the whole 720 deg cycles of a history
+    (cycle starts interpolated in the load angle)."""
+    angle = history.states[history.reference]
+    starts = np.interp(np.arange(angle[0] + 4 * math.pi, angle[-1], 4 * math.pi), angle, history.t)
+    return 0.5 * (starts[1:] + starts[:-1]), 4 * math.pi / np.diff(starts)
+
+
+def _stable_speed(cols: dict, p_eff: float, near: float) -> float:
+    """Mean speed [rad/s] of the stable part of a branch (columns) at ``p_eff`` nearest ``near``
+    (linear between its points); nan if none crosses."""
+    value, speed, stable = cols["value"], cols["mean_speed"], cols["stable"].astype(bool)
+    k = np.flatnonzero((value[:-1] - p_eff) * (value[1:] - p_eff) <= 0.0)
+    k = k[stable[k] & stable[k + 1]]
+    if not k.size:
+        return math.nan
+    w = speed[k] + (p_eff - value[k]) / (value[k + 1] - value[k]) * (speed[k + 1] - speed[k])
+    return float(w[np.argmin(np.abs(w - near))])
+
+
+def _jump(speed: np.ndarray, window: int = 51) -> int:
+    """Index of the steepest change of the cycle means ``speed`` along a ramp (the jump), in
+    their moving mean over ``window`` cycles (about 1 s; fewer on a short run)."""
+    n = max(1, min(window, speed.size // 3))
+    smooth = np.convolve(speed, np.ones(n) / n, mode="valid")
+    return int(np.argmax(np.abs(np.gradient(smooth)))) + n // 2
+
+
+def sommerfeld_figure(out: Path, *, ramp_s: float = FIG5_JUMP_RAMP_S, hold_s: float = FIG5_JUMP_HOLD_S,
+                      intervals: int | None = None, max_points: int = 400, rtol: float = 1e-8) -> FigureOutput:
+    """The Sommerfeld jump in time: the single cylinder on its soft coupling (zeta0 =
+    :data:`FIG5_JUMP_ZETA0`), p_eff ramped slowly up across :data:`FIG5_JUMP_RANGE` from the lower
+    branch and back down from where the up ramp ended, drawn over the branch of steady states.
+
+    Parameters
+    ----------
+    out
+        Output directory: ``fig5_sommerfeld_jump.png``, ``fig5_sommerfeld_jump.csv`` (cycle means of
+        both ramps, thinned to every 10th cycle: ramp, time_s, p_eff, mean_speed) and
+        ``fig5_sommerfeld_branch.csv`` (the branch, :meth:`Branch.columns`).
+    ramp_s, hold_s
+        Duration of each ramp [s] and of the hold at its end value after it [s].
+    intervals
+        Collocation intervals of the branch (default: the config's).
+    max_points
+        At most this many branch points (8 to 4.8 bar).
+    rtol
+        Relative tolerance of CVODES.
+    """
+    from .models import build_model
+    from .solvers.continuation import continuation
+    from .solvers.periodic import steady_state
+    from .solvers.schedule import ParameterRamp
+    from .solvers.simulate import simulate
+
+    overrides = {"crankshaft.output_damping_ratio": FIG5_JUMP_ZETA0, P_EFF: 8e5,
+                 **({"solver.intervals": intervals} if intervals else {})}
+    config = load_config(_config_path("single_cylinder_soft_coupling"), overrides)
     model = build_model(config)
-    fig, ax = _subplots(figsize=(7, 4))
-    rows, numbers = [], {}
-    for w0 in initial_speeds:
-        history = simulate(model, duration, initial_speed=w0, dt=dt, progress=False)
-        orbit = steady_state(model, guess=history)
-        rows.append((w0, history.mean_speed, orbit.mean_speed, orbit.stable))
-        numbers[f"from_{w0:g}_steady_mean_speed"] = orbit.mean_speed
-        numbers[f"from_{w0:g}_transient_mean_speed"] = history.mean_speed
-        line, = ax.plot(history.t, history.outputs["speed"], lw=0.6, label=f"from {w0:.0f} rad/s")
-        ax.axhline(orbit.mean_speed, color=line.get_color(), ls=":", lw=1.0)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("load speed [rad/s]")
-    ax.set_title("single cylinder, soft coupling, p_eff = 6 bar: coexisting steady motions "
-                 "(dotted: the polished periodic states)", fontsize=9)
-    ax.legend(fontsize=7)
+    branch = continuation(model, P_EFF, 8e5, 4.8e5, max_points=max_points, progress=False)
+    cols = branch.columns()
+    folds = sorted((sp for sp in branch.special_points if sp.type == "fold"), key=lambda sp: sp.value)
+    low, high = FIG5_JUMP_RANGE
+    start = steady_state(model, parameters={P_EFF: low})  # the cold start lands on the lower branch
+    y0 = start.orbit_y[0]  # (theta_1 - psi, omega_1, omega_L) at psi = 0
+    x = np.array([y0[0], 0.0, y0[1], y0[2]])
+    runs, numbers = {}, {"zeta0": FIG5_JUMP_ZETA0, "ramp_rate_bar_per_s": (high - low) / 1e5 / ramp_s,
+                         "start_mean_speed": start.mean_speed}
+    for name, (a, b) in (("up", (low, high)), ("down", (high, low))):
+        ramp = ParameterRamp(P_EFF, a, b, ramp_s)
+        history = simulate(model, ramp_s + hold_s, x0=x, ramp=ramp, dt=5e-3, rtol=rtol, atol=1e-6, progress=False)
+        x = np.array([history.states[n][-1] for n in model.state_names])
+        t, speed = _cycle_means(history)
+        runs[name] = (t, ramp.value(t), speed)
+        k = _jump(speed)
+        numbers.update({f"{name}_jump_p_eff_bar": float(ramp.value(t[k]) / 1e5), f"{name}_jump_time_s": float(t[k]),
+                        f"{name}_end_mean_speed": history.mean_speed,
+                        f"{name}_end_branch_mean_speed": _stable_speed(cols, b, history.mean_speed)})
+    for sp, tag in zip(folds, ("lower", "upper")):
+        numbers.update({f"fold_{tag}_p_eff_bar": sp.value / 1e5, f"fold_{tag}_mean_speed": sp.mean_speed})
+    # quasi-steady: the ramps against the stable branch at p_eff away from the folds
+    for name, p_check in (("up", 5.45e5), ("down", 5.95e5)):
+        t, p_ramp, speed = runs[name]
+        inside = t < ramp_s
+        k = int(np.argmin(np.abs(np.where(inside, p_ramp, np.inf) - p_check)))
+        numbers[f"{name}_minus_branch_at_{p_check / 1e5:g}bar"] = float(speed[k] - _stable_speed(cols, p_check, speed[k]))
+
+    numbers = {key: value for key, value in numbers.items() if math.isfinite(value)}  # no branch there (fast mode)
+    fig, (ax, ax_t) = _subplots(1, 2, figsize=(12.5, 4.8), gridspec_kw={"width_ratios": [1.6, 1]})
+    p_bar = cols["value"] / 1e5
+    stable = cols["stable"].astype(bool)
+    ax.plot(p_bar, np.where(stable, cols["mean_speed"], np.nan), "k-", lw=2.2, label="steady states, stable")
+    ax.plot(p_bar, np.where(stable, np.nan, cols["mean_speed"]), "k--", lw=1.2, label="steady states, unstable")
+    for sp in folds:
+        ax.plot(sp.value / 1e5, sp.mean_speed, "o", color="C3", ms=7, mfc="none", mew=1.5)
+        ax.annotate(f"fold {sp.value / 1e5:.3f} bar", (sp.value / 1e5, sp.mean_speed), textcoords="offset points",
+                    xytext=(6, -12 if sp is folds[-1] else 6), fontsize=7, color="C3")
+    for name, color in (("up", "C0"), ("down", "C1")):
+        t, p_ramp, speed = runs[name]
+        label = f"ramp {name}: jump at {numbers[f'{name}_jump_p_eff_bar']:.3f} bar"
+        ax.plot(p_ramp / 1e5, speed, color=color, lw=1.0, label=label)
+        k = _jump(speed)
+        ax.annotate("", xy=(p_ramp[k + 20] / 1e5, speed[k + 20]), xytext=(p_ramp[k] / 1e5, speed[k]),
+                    arrowprops={"arrowstyle": "->", "color": color, "lw": 1.5})
+        ax_t.plot(t, speed, color=color, lw=1.0, label=f"ramp {name}")
+    ax.set_xlim(low / 1e5 - 0.05, high / 1e5 + 0.05)
+    ax.set_xlabel("p_eff [bar]")
+    ax.set_ylabel("mean load speed over each cycle [rad/s]")
+    ax.set_title(f"(a) ramps of {numbers['ramp_rate_bar_per_s']:g} bar/s over the branch (o: folds)", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left")
     ax.grid(alpha=0.3)
+    twin = ax_t.twinx()
+    for name, color in (("up", "C0"), ("down", "C1")):
+        t, p_ramp, _ = runs[name]
+        twin.plot(t, p_ramp / 1e5, color=color, ls=":", lw=1.0)
+    twin.set_ylabel("p_eff [bar] (dotted)")
+    ax_t.set_xlabel("time from the start of the ramp [s]")
+    ax_t.set_ylabel("mean load speed [rad/s]")
+    ax_t.set_title(f"(b) in time: {ramp_s:g} s ramp, then {hold_s:g} s at the end value", fontsize=9)
+    ax_t.legend(fontsize=7, loc="upper left")
+    ax_t.grid(alpha=0.3)
+    fig.suptitle(f"Sommerfeld jump: single cylinder, soft coupling (k0 = 500 N m/rad, zeta0 = {FIG5_JUMP_ZETA0:g}), "
+                 "p_eff ramped up and down", fontsize=10)
+    fig.tight_layout()
     png = _save(fig, out / "fig5_sommerfeld_jump.png")
-    data = np.array(rows, dtype=float)
-    csv = write_csv(out / "fig5_sommerfeld_jump.csv", dict(zip(
-        ("initial_speed", "transient_mean_speed", "steady_mean_speed", "stable"), data.T)))
-    return FigureOutput([png, csv], numbers)
+    every = slice(None, None, 10)
+    table = {key: np.concatenate([col[every] for col in columns]) for key, columns in (
+        ("ramp", [np.full(runs[n][0].size, float(i)) for i, n in enumerate(runs)]),
+        ("time_s", [runs[n][0] for n in runs]), ("p_eff", [runs[n][1] for n in runs]),
+        ("mean_speed", [runs[n][2] for n in runs]))}
+    files = [png, write_csv(out / "fig5_sommerfeld_jump.csv", table), write_csv(out / "fig5_sommerfeld_branch.csv", cols)]
+    return FigureOutput(files, numbers)
 
 
 def fig5_soft_coupling(out: Path, fast: bool = False) -> FigureOutput:
-    """The soft-coupling counterpart of Fig. 5a (240 s transients; fast: 2 s, so the end states are rougher)."""
-    return sommerfeld_figure(out, duration=2.0 if fast else 240.0, dt=5e-3 if fast else 2e-3)
+    """The Sommerfeld jump on the soft coupling: 280 s ramps of p_eff up and down (0.0025 bar/s),
+    each held 100 s at its end value (fast: 2 s ramps on a 32-interval branch of 6 points, so
+    there is no jump)."""
+    if fast:
+        return sommerfeld_figure(out, ramp_s=2.0, hold_s=0.5, intervals=32, max_points=6, rtol=1e-6)
+    return sommerfeld_figure(out)
 
 
 # ------------------------------------------------------------------------------------------

@@ -3,7 +3,9 @@
 At 1.4 bar (rho_hat = 0.395) multiple scales with (26) has three stable motions; from their
 zero-order solutions (a) the nonlinear model, (b) Eq. (14) as printed at the speed of (26) and the
 reduced linearized model with (26) (shaft mode and a speed equation) are marched. Every nonlinear
-end state is polished into a periodic steady state and compared with the Fig. 4 branch.
+end state is polished into a periodic steady state and compared with the Fig. 4 branch. The bottom
+row runs the nonlinear model at the paper's rho_hat = 0.05 on the Fig. 4 system with a lighter
+load (configs/fig5_two_dof_eps005_light_load.yaml), from the three stable motions of its branch.
 
     python scripts/fig5_response_histories.py [--out DIR] [--fast]
 

@@ -1,30 +1,19 @@
-"""The soft-coupling counterpart of Fig. 5a: the Sommerfeld jump in time (`fig5_soft_coupling`).
+"""The Sommerfeld jump on the soft coupling: p_eff ramped through the folds (`fig5_soft_coupling`).
 
-At one p_eff (6 bar) the single cylinder on its soft coupling has two stable steady states,
-below and above the torsional resonance (and an unstable one between). Transients from
-different initial speeds land on one or the other; each end state, polished into a periodic
-steady state, matches a branch point of `enginedyn sweep`. The work is
-`enginedyn.figures.sommerfeld_figure` (also run by `enginedyn figures`).
+The single cylinder on its soft coupling (zeta0 = 0.07: one S-shaped branch, folds at 5.55 and
+5.86 bar) is marched while p_eff rises slowly from 5.2 to 6.2 bar along the lower branch and then
+falls back from where it ended: the mean speed follows the stable branch, jumps up past the upper
+fold and down past the lower one, and the two ramps draw the hysteresis loop over the branch of
+steady states (`enginedyn sweep`). The work is `enginedyn.figures.sommerfeld_figure` (also run by
+`enginedyn figures`).
 
-    python scripts/fig5_sommerfeld_jump.py [--out DIR] [--duration S]
+    python scripts/fig5_sommerfeld_jump.py [--out DIR] [--fast]
 """
 
-import argparse
 import os
-from pathlib import Path
 
-from enginedyn.figures import sommerfeld_figure
-
-
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="results/fig5", help="output directory")
-    parser.add_argument("--duration", type=float, default=240.0, help="simulated time per run [s]")
-    args = parser.parse_args()
-    result = sommerfeld_figure(Path(args.out), duration=args.duration)
-    print(result.report(".6f", "rad/s"))
-
+from enginedyn.figures import script_main
 
 if __name__ == "__main__":
     os.environ.setdefault("MPLBACKEND", "Agg")  # the figures go to files
-    main()
+    script_main(["fig5_soft_coupling"], __doc__.splitlines()[0])
