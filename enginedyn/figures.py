@@ -570,7 +570,7 @@ def _fig5_rho005(axes, config_path: str | Path, fig4_config: str, duration: floa
     model = build_model(light.with_overrides({P_EFF: p_eff}))
     no_load = linearize(load_config(fig4_config, {"load.resisting_torque.constant": 0.0,
                                                   "load.resisting_torque.linear": 0.0}))
-    between = [q for q in frequency_response(no_load, np.arange(-9.0, -0.995, 0.01), "26")]
+    between = frequency_response(no_load, np.arange(-9.0, -0.995, 0.01), "26")  # sigma: omega = 0.55 .. 0.95
     trough = min(between, key=lambda q: q.p_eff)
     numbers = {"rho005_p_eff_bar": p_eff / 1e5, "rho005_load_linear": light.load.resisting_torque.linear,
                "rho005_ms_motions": float(len(constant_solutions_at(linear, p_eff, FIG5_SIGMAS))),

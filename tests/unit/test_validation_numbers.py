@@ -97,6 +97,8 @@ NL5 = [n("fig5", f"nonlinear_mean_speed_{k}") for k in (1, 2, 3)]
 LIN5 = [n("fig5", f"reduced_mean_speed_{k}") for k in (1, 2, 3)]
 EQ14_VS_NL5 = [pct("fig5", f"eq14_twist_order1_{k}", f"nonlinear_twist_order1_{k}") for k in (2, 3)]
 LIN_VS_NL5 = [pct("fig5", f"reduced_mean_speed_{k}", f"nonlinear_mean_speed_{k}") for k in (1, 2, 3)]
+RHO5 = [n("fig5", f"rho005_nonlinear_mean_speed_{k}") for k in (1, 2, 3)]
+SOFT = "fig5_soft_coupling"
 
 
 def _fig5_table_row(model, k):
@@ -137,11 +139,15 @@ NUMBERS = [
     (V, "idle at {170} rad/s it gives", n("fig8d", "idle_exact_mean_speed")),
     (V, "| {74.081} and {47.017} bar |", n("fig3", "peak_pressure_bar_peff_10"), n("fig3", "peak_pressure_bar_peff_5")),
     (V, "peak twist {0.1248} (26) vs {0.1234} rad (nonlinear)", n("fig4", "curve4_peak_twist"), n("fig4", "curve2_peak_twist")),
-    (V, "{1.4} bar (ρ̂ = {0.395}; 0.05 does not turn our system): {471.8}, {913.6}, {1366.5} rad/s (nonlinear), "
+    (V, "{1.4} bar (ρ̂ = {0.395}): {471.8}, {913.6}, {1366.5} rad/s (nonlinear), "
         "{472.0}, {915.2}, {1406.0} (reduced with (26)); Eq. (14) at the speeds of (26) twists within {5.3} % and {9.6} % "
-        "of the nonlinear model at the upper two, unbounded at the lowest; soft coupling: {321}, {618}, {856} rad/s at 6 bar",
-     n("fig5", "p_eff_bar"), n("fig5", "rho_hat"), *NL5, *LIN5, *EQ14_VS_NL5,
-     *[n("fig5_soft_coupling", f"from_{w}_steady_mean_speed") for w in (300, 600, 750)]),
+        "of the nonlinear model at the upper two, unbounded at the lowest; at the paper's ρ̂ = 0.05, with a lighter load, "
+        "three stable motions at {@RHO_W1@}, {@RHO_W2@}, {@RHO_W3@} rad/s (nonlinear, superharmonics of orders 4 and 3.5); "
+        "soft coupling: ramps of {0.0025} bar/s jump up at {@UP_JUMP@} and down at {@DOWN_JUMP@} bar, past the folds at "
+        "{@FOLD_HI@} and {@FOLD_LO@} bar",
+     n("fig5", "p_eff_bar"), n("fig5", "rho_hat"), *NL5, *LIN5, *EQ14_VS_NL5, *RHO5,
+     n(SOFT, "ramp_rate_bar_per_s"), n(SOFT, "up_jump_p_eff_bar"), n(SOFT, "down_jump_p_eff_bar"),
+     n(SOFT, "fold_upper_p_eff_bar"), n(SOFT, "fold_lower_p_eff_bar")),
     (V, "agreement with the nonlinear model (reduced: {0.05} %, {0.18} %, {2.9} % in speed)", *LIN_VS_NL5),
     (V, "peak twist {0.3603} / {0.1248} / {0.0544} rad, but the unstable range hardly changes ({814} / {825} / {806} "
         "unstable points of 1601); δ0 = 0 → 5e-6 N m s²: peak {0.1248} → {0.1379} rad, but a narrower unstable "
@@ -205,7 +211,7 @@ NUMBERS = [
     (V, "loaded at 2 bar ({160.82} rad/s) {0.620}, idle at 1 bar ({169.99} rad/s) {0.525}", *_fig8e_row(2)[:2], *_fig8e_row(1)[2:]),
     # Fig. 5
     (V, "that is {0.177} bar here", lambda s: 0.05 / rho_bar(s)),
-    (V, "**p_eff = {1.4} bar, ρ̂ = {0.395}**", n("fig5", "p_eff_bar"), n("fig5", "rho_hat")),
+    (V, "**Top rows, p_eff = {1.4} bar, ρ̂ = {0.395}**", n("fig5", "p_eff_bar"), n("fig5", "rho_hat")),
     (V, "({471.76} s, {554.56} u, {913.56} s, {1145.19} u, {1366.37} s rad/s)",
      *[n("fig5", f"branch_crossing_{i}_mean_speed") for i in range(1, 6)]),
     (V, "| 1, below ω ≈ 1/2 | (c) multiple scales, (26) | {458.70} | {−10.83} | {0.00577} | {0.0568} |", *_fig5_table_row("ms", 1)),
@@ -252,10 +258,32 @@ NUMBERS = [
      n("fig5", "ms_mean_speed_3"), n("fig5", "nonlinear_end_mean_speed_3"), n("fig5", "reduced_end_mean_speed_3"),
      NL5[2], LIN5[2]),
     (V, "(r) within {0.05} % and {0.18} % in speed for motions 1 and 2, {2.9} % for motion 3", *LIN_VS_NL5),
-    (V, "**{321.132}, {618.034}, {856.461} and {856.461} rad/s**",
-     *[n("fig5_soft_coupling", f"from_{w}_steady_mean_speed") for w in (300, 600, 750, 950)]),
-    (V, "their last-cycle mean speeds are {321.132}, {618.034}, {856.452} and {856.469}",
-     *[n("fig5_soft_coupling", f"from_{w}_transient_mean_speed") for w in (300, 600, 750, 950)]),
+    (V, "(26) needs ρ̂ ≥ {@TROUGH_RHO@} (at {@TROUGH_SPEED@} rad/s) to turn", n("fig5", "no_load_trough_rho_hat"),
+     n("fig5", "no_load_trough_mean_speed")),
+    (V, "has {@RHO_MS@} motion there, so the linearized models", n("fig5", "rho005_ms_motions")),
+    (V, "**Bottom row: the paper's ρ̂ = 0.05** ({@RHO_P@} bar, the light-load config)", n("fig5", "rho005_p_eff_bar")),
+    (V, "crosses 0.05 five times, stable and unstable in turn: {@RHO_C1@} s, {@RHO_C2@} u, {@RHO_C3@} s, {@RHO_C4@} u, "
+        "{@RHO_C5@} s rad/s", *[n("fig5", f"rho005_crossing_{i}_mean_speed") for i in range(1, 6)]),
+    (V, "the end states are **{@RHO_W1@}, {@RHO_W2@} and {@RHO_W3@} rad/s**", *RHO5),
+    (V, "with twists up to {@RHO_TW1@}, {@RHO_TW2@} and {@RHO_TW3@} rad (e)", *[n("fig5", f"rho005_twist_max_{k}") for k in (1, 2, 3)]),
+    (V, "at {@RHO_E1@}, {@RHO_E2@} and {@RHO_E3@} rad/s. Multiple scales (first order) has {@RHO_MS@} motion",
+     *[n("fig5", f"rho005_end_mean_speed_{k}") for k in (1, 2, 3)], n("fig5", "rho005_ms_motions")),
+    (V, "comes down to a fold at **{@FOLD_LO@} bar** ({@FOLD_LO_W@} rad/s), the unstable middle strand runs back up to a "
+        "fold at **{@FOLD_HI@} bar** ({@FOLD_HI_W@} rad/s)", n(SOFT, "fold_lower_p_eff_bar"), n(SOFT, "fold_lower_mean_speed"),
+     n(SOFT, "fold_upper_p_eff_bar"), n(SOFT, "fold_upper_mean_speed")),
+    (V, "periodic state at 5.35 bar ({@START_W@} rad/s, the cold start's)", n(SOFT, "start_mean_speed")),
+    (V, "6.05 bar in 280 s (**{0.0025} bar/s**)", n(SOFT, "ramp_rate_bar_per_s")),
+    (V, "the ramp runs {@UP_DEV@} rad/s from the lower branch, at 5.95 bar on the way down {@DOWN_DEV@} rad/s",
+     n(SOFT, "up_minus_branch_at_5.45bar"), n(SOFT, "down_minus_branch_at_5.95bar")),
+    (V, "lies at **{@UP_JUMP@} bar** on the way up and **{@DOWN_JUMP@} bar** on the way down, {@UP_PAST@} bar past "
+        "{@FOLD_HI@} and {@DOWN_PAST@} bar past {@FOLD_LO@} bar", n(SOFT, "up_jump_p_eff_bar"), n(SOFT, "down_jump_p_eff_bar"),
+     lambda s: s[SOFT]["numbers"]["up_jump_p_eff_bar"] - s[SOFT]["numbers"]["fold_upper_p_eff_bar"],
+     n(SOFT, "fold_upper_p_eff_bar"),
+     lambda s: s[SOFT]["numbers"]["fold_lower_p_eff_bar"] - s[SOFT]["numbers"]["down_jump_p_eff_bar"],
+     n(SOFT, "fold_lower_p_eff_bar")),
+    (V, "the last cycles run at {@UP_END@} rad/s (6.05 bar, upper branch {@UP_END_BR@}) and {@DOWN_END@} rad/s "
+        "(5.35 bar, lower branch {@DOWN_END_BR@})", n(SOFT, "up_end_mean_speed"), n(SOFT, "up_end_branch_mean_speed"),
+     n(SOFT, "down_end_mean_speed"), n(SOFT, "down_end_branch_mean_speed")),
     # Fig. 8
     (V, "differ by at most **{2.5e-7}** relative", n("fig8a", "max_relative_difference_exact_constant")),
     (V, "at most **{5.8e-7}** relative off", n("fig8a", "max_relative_difference_energy_balance_exact")),
@@ -368,7 +396,8 @@ NUMBERS = [
     # section 10 (Fig. 5)
     (L, "{0.2824} per bar in the Fig. 4 config. The paper's ρ̂ = 0.05 is then {0.177} bar", rho_bar,
      lambda s: 0.05 / rho_bar(s)),
-    (L, "(ρ̂ = {0.395};", n("fig5", "rho_hat")),
+    (L, "(26) still needs ρ̂ = {0.063} to turn between", n("fig5", "no_load_trough_rho_hat")),
+    (L, "1.4 bar (ρ̂ = {0.395}) for the comparison", n("fig5", "rho_hat")),
     *[(L, f"| {label} | {{{ms}}}, {{{ms_sigma}}} | {{{lin}}}, {{{lin_sigma}}} | {amplitude} / {{{twist}}} |",
        n("fig5", f"ms_mean_speed_{k}"), n("fig5", f"ms_sigma_{k}"), n("fig5", f"reduced_mean_speed_{k}"),
        sigma5(f"reduced_mean_speed_{k}"), n("fig5", f"reduced_twist_order1_{k}"))
