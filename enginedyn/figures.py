@@ -6,9 +6,9 @@ the numbers a reader checks against the paper. ``enginedyn figures`` runs them
 (:func:`make_figures`); ``scripts/fig*.py`` call the same functions. The configs are the bundled
 ones (:func:`enginedyn.data.bundled_config`), so the figures run from an installed package too.
 
-Names: ``fig3``, ``fig4``, ``fig5``, ``fig5_soft_coupling`` (the Sommerfeld effect of Fig. 5 on
-another system), ``fig6``, ``fig6_fig4_shaft`` (Fig. 6's eps on Fig. 4's shaft), ``fig7``,
-``fig8a`` .. ``fig8e``, ``fig9``, ``fig10``, ``fig11``, ``fig12``
+Names: ``fig3``, ``fig4``, ``fig5``, ``fig5_rho005`` (Fig. 5 at the paper's rho_hat = 0.05, with a
+lighter load), ``fig5_soft_coupling`` (the Sommerfeld jump on another system), ``fig6``,
+``fig6_fig4_shaft`` (Fig. 6's eps on Fig. 4's shaft), ``fig7``, ``fig8a`` .. ``fig8e``, ``fig9``, ``fig10``, ``fig11``, ``fig12``
 (a figure with panels a, b, ... writes one PNG with all of them, except Fig. 8, whose panels
 come from different analyses).
 """
@@ -442,11 +442,10 @@ FIG5_RHO005_P_RANGE = (0.10e5, 0.30e5)  # p_eff [Pa] of its branch: omega ~ 0.2-
 
 def response_histories_figure(out: Path, config_path: str | Path, p_eff: float = FIG5_P_EFF, *, duration: float = 60.0,
                               window: float = 0.05, dt: float = 1e-4, coarse_dt: float = 1e-2,
-                              branch_points: int | None = 400, rho005_config: str | Path | None = None) -> FigureOutput:
+                              branch_points: int | None = 400) -> FigureOutput:
     """Fig. 5a-b: at one p_eff, the nonlinear model (a), Eq. (14) at the speed of (26) (b) and the
     reduced linearized model with (26), each from the zero-order solutions of the stable constant
-    solutions of multiple scales with (26); with ``rho005_config`` a third row at the paper's
-    rho_hat = 0.05 (:func:`_fig5_rho005`).
+    solutions of multiple scales with (26) (the paper's rho_hat = 0.05: :func:`rho005_figure`).
 
     Each nonlinear end state is polished into a periodic steady state (``steady_state``) and, with
     ``branch_points``, compared with the crossings of the branch of the Fig. 4 system over
@@ -473,7 +472,7 @@ def response_histories_figure(out: Path, config_path: str | Path, p_eff: float =
         crossings, stable = _branch_crossings(_two_dof_branch(str(config_path), FIG5_P_RANGE, branch_points), p_eff)
         for i, (speed, ok) in enumerate(zip(crossings, stable), 1):
             numbers.update({f"branch_crossing_{i}_mean_speed": float(speed), f"branch_crossing_{i}_stable": float(ok)})
-    fig, axes = _subplots(3 if rho005_config else 2, 3, figsize=(16, 11.5 if rho005_config else 7.8))
+    fig, axes = _subplots(2, 3, figsize=(16, 7.8))
     twists, speeds, rows = {}, {}, []
     for k, point in enumerate(motions, 1):
         runs = _fig5_runs(model, linear, p_eff, point, duration, window, dt, coarse_dt)
@@ -535,12 +534,8 @@ def response_histories_figure(out: Path, config_path: str | Path, p_eff: float =
         for ax in axes[:2, col]:
             ax.set_xlabel("time [s]")
             ax.grid(alpha=0.3)
-    if rho005_config:
-        numbers.update(_fig5_rho005(axes[2], rho005_config, str(config_path), duration, window, dt, coarse_dt,
-                                    branch_points))
     fig.suptitle(f"Fig. 5 on {config.name}: p_eff = {p_eff / 1e5:g} bar (rho_hat = {linear.rho_hat(p_eff):.3f}), "
-                 "from the zero-order solutions of multiple scales with (26)"
-                 + ("; bottom row: the paper's rho_hat = 0.05 with a lighter load" if rho005_config else ""), fontsize=10)
+                 "from the zero-order solutions of multiple scales with (26)", fontsize=10)
     fig.tight_layout()
     table = {"motion": np.arange(1.0, len(rows) + 1), **{key: np.array([r[key] for r in rows]) for key in rows[0]}}
     files = [_save(fig, out / "fig5.png"), write_csv(out / "fig5.csv", twists), write_csv(out / "fig5_speeds.csv", speeds),
@@ -548,15 +543,19 @@ def response_histories_figure(out: Path, config_path: str | Path, p_eff: float =
     return FigureOutput(files, numbers)
 
 
-def _fig5_rho005(axes, config_path: str | Path, fig4_config: str, duration: float, window: float, dt: float,
-                 coarse_dt: float, branch_points: int | None) -> dict[str, float]:
-    """The bottom row of Fig. 5: the paper's rho_hat = 0.05 on the light-load config.
+def rho005_figure(out: Path, config_path: str | Path, fig4_config: str | Path, *, duration: float = 60.0,
+                  window: float = 0.1, dt: float = 1e-4, coarse_dt: float = 1e-2,
+                  branch_points: int | None = 800) -> FigureOutput:
+    """Fig. 5 at the paper's rho_hat = 0.05 on the light-load config ``config_path``.
 
-    (c) its nonlinear branch against rho_hat (the paper's Fig. 4b axis) with the crossings of 0.05;
-    (d) the nonlinear model from rigid rotation at the speed of each stable crossing, the running
-    mean of its load speed minus its polished periodic state; (e) the twist over the last
-    ``window`` s. Numbers ``rho005_*``, and ``no_load_trough_rho_hat``: with no load at all, the
-    least rho_hat at which (26) has a motion between the omega ~ 1/2 and omega ~ 1 resonances.
+    (a) Its nonlinear branch against rho_hat (the paper's Fig. 4b axis, over
+    :data:`FIG5_RHO005_P_RANGE`, at most ``branch_points``) with the crossings of 0.05; (b) the
+    nonlinear model from rigid rotation at the speed of each stable crossing, ``duration`` [s] at
+    ``coarse_dt`` then ``window`` at ``dt``: the running mean of its load speed minus its polished
+    periodic state; (c) the twist over the last ``window`` s. Writes ``fig5_rho005.png`` and
+    ``fig5_rho005.csv`` (the twists). Numbers ``rho005_*``, and ``no_load_trough_rho_hat``: on
+    ``fig4_config`` with no load at all, the least rho_hat at which (26) has a motion between the
+    omega ~ 1/2 and omega ~ 1 resonances.
     """
     from .analysis.multiple_scales import constant_solutions_at, frequency_response
     from .models import build_model
@@ -576,10 +575,12 @@ def _fig5_rho005(axes, config_path: str | Path, fig4_config: str, duration: floa
                "rho005_ms_motions": float(len(constant_solutions_at(linear, p_eff, FIG5_SIGMAS))),
                "no_load_trough_rho_hat": float(no_load.rho_hat(trough.p_eff)),
                "no_load_trough_mean_speed": float(trough.mean_speed)}
+    fig, axes = _subplots(1, 3, figsize=(16, 4.6))
     ax_b, ax_s, ax_t = axes
+    twists = {}
     starts = []
     if branch_points:
-        branch = _two_dof_branch(str(config_path), FIG5_RHO005_P_RANGE, 2 * branch_points)
+        branch = _two_dof_branch(str(config_path), FIG5_RHO005_P_RANGE, branch_points)
         cols = branch.columns()
         _styled(ax_b, linear.rho_hat(cols["value"]), cols["mean_speed"], cols["stable"], "k")
         crossings, stable = _branch_crossings(branch, p_eff)
@@ -590,7 +591,7 @@ def _fig5_rho005(axes, config_path: str | Path, fig4_config: str, duration: floa
         ax_b.axvline(0.05, color="C3", ls=":", lw=1.0)
     ax_b.set_xlabel("rho_hat (our normalization, docs/linear_analysis.md section 10)")
     ax_b.set_ylabel("mean load speed [rad/s]")
-    ax_b.set_title(f"(c) rho_hat = 0.05 ({p_eff / 1e5:.3f} bar), M_R = {light.load.resisting_torque.linear:g} N m s * w: "
+    ax_b.set_title(f"(a) rho_hat = 0.05 ({p_eff / 1e5:.3f} bar), M_R = {light.load.resisting_torque.linear:g} N m s * w: "
                    "branch (solid stable), o/x crossings", fontsize=8)
     for k, w0 in enumerate(starts, 1):
         head = simulate(model, duration - window, initial_speed=w0, dt=coarse_dt, progress=False)
@@ -604,10 +605,11 @@ def _fig5_rho005(axes, config_path: str | Path, fig4_config: str, duration: floa
         ax_s.plot(t_mean, mean - steady.mean_speed, color=color, lw=1.2,
                   label=f"from {w0:.1f} rad/s: periodic state {steady.mean_speed:.2f} rad/s")
         ax_t.plot(head.t[-1] + tail.t, tail.outputs["twist_1_load"], color=color, lw=0.9, label=f"{steady.mean_speed:.1f} rad/s")
+        twists["time_s"], twists[f"twist_{k}"] = head.t[-1] + tail.t, tail.outputs["twist_1_load"]
     ax_s.axhline(0.0, color="k", ls=":", lw=1.2, label="0: its periodic state")
-    ax_s.set_title(f"(d) nonlinear model at rho_hat = 0.05 from rigid rotation: mean over {FIG5_SPEED_WINDOW:g} s", fontsize=9)
+    ax_s.set_title(f"(b) nonlinear model at rho_hat = 0.05 from rigid rotation: mean over {FIG5_SPEED_WINDOW:g} s", fontsize=9)
     ax_s.set_ylabel("mean load speed minus periodic state [rad/s]", fontsize=8)
-    ax_t.set_title(f"(e) twist, last {1e3 * window:.0f} ms", fontsize=9)
+    ax_t.set_title(f"(c) twist, last {1e3 * window:.0f} ms", fontsize=9)
     ax_t.set_ylabel("twist theta - psi [rad]")
     for ax in axes:
         ax.grid(alpha=0.3)
@@ -615,17 +617,25 @@ def _fig5_rho005(axes, config_path: str | Path, fig4_config: str, duration: floa
             ax.legend(fontsize=7)
     for ax in (ax_s, ax_t):
         ax.set_xlabel("time [s]")
-    return numbers
+    fig.suptitle(f"Fig. 5 at the paper's rho_hat = 0.05: {light.name} (M_R = {light.load.resisting_torque.linear:g} N m s * w)",
+                 fontsize=10)
+    fig.tight_layout()
+    files = [_save(fig, out / "fig5_rho005.png"), write_csv(out / "fig5_rho005.csv", twists or {"time_s": np.zeros(0)})]
+    return FigureOutput(files, numbers)
 
 
 def fig5(out: Path, fast: bool = False) -> FigureOutput:
-    """Fig. 5a-b on the Fig. 4 config at 1.4 bar and, bottom row, at the paper's rho_hat = 0.05 on
-    the light-load config: 60 s runs (fast: 0.3 s, no branches)."""
+    """Fig. 5a-b on the Fig. 4 config at 1.4 bar: 60 s runs (fast: 0.3 s, no branch check)."""
     config = _config_path("fig4_two_dof_eps005")
-    light = _config_path(FIG5_RHO005_CONFIG)
     if fast:
-        return response_histories_figure(out, config, duration=0.3, coarse_dt=1e-3, branch_points=None, rho005_config=light)
-    return response_histories_figure(out, config, rho005_config=light)
+        return response_histories_figure(out, config, duration=0.3, coarse_dt=1e-3, branch_points=None)
+    return response_histories_figure(out, config)
+
+
+def fig5_rho005(out: Path, fast: bool = False) -> FigureOutput:
+    """Fig. 5 at the paper's rho_hat = 0.05 on the light-load config: 60 s runs (fast: no branch, so no runs)."""
+    light, fig4_config = _config_path(FIG5_RHO005_CONFIG), _config_path("fig4_two_dof_eps005")
+    return rho005_figure(out, light, fig4_config, branch_points=None if fast else 800)
 
 
 FIG5_JUMP_ZETA0 = 0.07  # zeta0 of the soft coupling in the jump figure: one S-curve, folds 0.3 bar apart
@@ -736,7 +746,8 @@ def sommerfeld_figure(out: Path, *, ramp_s: float = FIG5_JUMP_RAMP_S, hold_s: fl
         label = f"ramp {name}: jump at {numbers[f'{name}_jump_p_eff_bar']:.3f} bar"
         ax.plot(p_ramp / 1e5, speed, color=color, lw=1.0, label=label)
         k = _jump(speed)
-        ax.annotate("", xy=(p_ramp[k + 20] / 1e5, speed[k + 20]), xytext=(p_ramp[k] / 1e5, speed[k]),
+        j = min(k + 20, speed.size - 1)
+        ax.annotate("", xy=(p_ramp[j] / 1e5, speed[j]), xytext=(p_ramp[k] / 1e5, speed[k]),
                     arrowprops={"arrowstyle": "->", "color": color, "lw": 1.5})
         ax_t.plot(t, speed, color=color, lw=1.0, label=f"ramp {name}")
     ax.set_xlim(low / 1e5 - 0.05, high / 1e5 + 0.05)
@@ -1234,7 +1245,8 @@ def fig12(out: Path, fast: bool = False) -> FigureOutput:
 
 
 FIGURES: dict[str, Callable[[Path, bool], FigureOutput]] = {
-    "fig3": fig3, "fig4": fig4, "fig5": fig5, "fig5_soft_coupling": fig5_soft_coupling, "fig6": fig6,
+    "fig3": fig3, "fig4": fig4, "fig5": fig5, "fig5_rho005": fig5_rho005, "fig5_soft_coupling": fig5_soft_coupling,
+    "fig6": fig6,
     "fig6_fig4_shaft": fig6_fig4_shaft, "fig7": fig7,
     "fig8a": fig8a, "fig8b": fig8b, "fig8c": fig8c, "fig8d": fig8d, "fig8e": fig8e,
     "fig9": fig9, "fig10": fig10, "fig11": fig11, "fig12": fig12,

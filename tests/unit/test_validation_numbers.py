@@ -97,7 +97,8 @@ NL5 = [n("fig5", f"nonlinear_mean_speed_{k}") for k in (1, 2, 3)]
 LIN5 = [n("fig5", f"reduced_mean_speed_{k}") for k in (1, 2, 3)]
 EQ14_VS_NL5 = [pct("fig5", f"eq14_twist_order1_{k}", f"nonlinear_twist_order1_{k}") for k in (2, 3)]
 LIN_VS_NL5 = [pct("fig5", f"reduced_mean_speed_{k}", f"nonlinear_mean_speed_{k}") for k in (1, 2, 3)]
-RHO5 = [n("fig5", f"rho005_nonlinear_mean_speed_{k}") for k in (1, 2, 3)]
+RHO = "fig5_rho005"
+RHO5 = [n(RHO, f"rho005_nonlinear_mean_speed_{k}") for k in (1, 2, 3)]
 SOFT = "fig5_soft_coupling"
 
 
@@ -211,7 +212,7 @@ NUMBERS = [
     (V, "loaded at 2 bar ({160.82} rad/s) {0.620}, idle at 1 bar ({169.99} rad/s) {0.525}", *_fig8e_row(2)[:2], *_fig8e_row(1)[2:]),
     # Fig. 5
     (V, "that is {0.177} bar here", lambda s: 0.05 / rho_bar(s)),
-    (V, "**Top rows, p_eff = {1.4} bar, ρ̂ = {0.395}**", n("fig5", "p_eff_bar"), n("fig5", "rho_hat")),
+    (V, "**`fig5`, p_eff = {1.4} bar, ρ̂ = {0.395}**", n("fig5", "p_eff_bar"), n("fig5", "rho_hat")),
     (V, "({471.76} s, {554.56} u, {913.56} s, {1145.19} u, {1366.37} s rad/s)",
      *[n("fig5", f"branch_crossing_{i}_mean_speed") for i in range(1, 6)]),
     (V, "| 1, below ω ≈ 1/2 | (c) multiple scales, (26) | {458.70} | {−10.83} | {0.00577} | {0.0568} |", *_fig5_table_row("ms", 1)),
@@ -258,16 +259,16 @@ NUMBERS = [
      n("fig5", "ms_mean_speed_3"), n("fig5", "nonlinear_end_mean_speed_3"), n("fig5", "reduced_end_mean_speed_3"),
      NL5[2], LIN5[2]),
     (V, "(r) within {0.05} % and {0.18} % in speed for motions 1 and 2, {2.9} % for motion 3", *LIN_VS_NL5),
-    (V, "(26) needs ρ̂ ≥ {@TROUGH_RHO@} (at {@TROUGH_SPEED@} rad/s) to turn", n("fig5", "no_load_trough_rho_hat"),
-     n("fig5", "no_load_trough_mean_speed")),
-    (V, "has {@RHO_MS@} motion there, so the linearized models", n("fig5", "rho005_ms_motions")),
-    (V, "**Bottom row: the paper's ρ̂ = 0.05** ({@RHO_P@} bar, the light-load config)", n("fig5", "rho005_p_eff_bar")),
+    (V, "(26) needs ρ̂ ≥ {@TROUGH_RHO@} (at {@TROUGH_SPEED@} rad/s) to turn", n(RHO, "no_load_trough_rho_hat"),
+     n(RHO, "no_load_trough_mean_speed")),
+    (V, "has {@RHO_MS@} motion there, so the linearized models", n(RHO, "rho005_ms_motions")),
+    (V, "**`fig5_rho005`: the paper's ρ̂ = 0.05** ({@RHO_P@} bar, the light-load config)", n(RHO, "rho005_p_eff_bar")),
     (V, "crosses 0.05 five times, stable and unstable in turn: {@RHO_C1@} s, {@RHO_C2@} u, {@RHO_C3@} s, {@RHO_C4@} u, "
-        "{@RHO_C5@} s rad/s", *[n("fig5", f"rho005_crossing_{i}_mean_speed") for i in range(1, 6)]),
+        "{@RHO_C5@} s rad/s", *[n(RHO, f"rho005_crossing_{i}_mean_speed") for i in range(1, 6)]),
     (V, "the end states are **{@RHO_W1@}, {@RHO_W2@} and {@RHO_W3@} rad/s**", *RHO5),
-    (V, "with twists up to {@RHO_TW1@}, {@RHO_TW2@} and {@RHO_TW3@} rad (e)", *[n("fig5", f"rho005_twist_max_{k}") for k in (1, 2, 3)]),
+    (V, "with twists up to {@RHO_TW1@}, {@RHO_TW2@} and {@RHO_TW3@} rad (c)", *[n(RHO, f"rho005_twist_max_{k}") for k in (1, 2, 3)]),
     (V, "at {@RHO_E1@}, {@RHO_E2@} and {@RHO_E3@} rad/s. Multiple scales (first order) has {@RHO_MS@} motion",
-     *[n("fig5", f"rho005_end_mean_speed_{k}") for k in (1, 2, 3)], n("fig5", "rho005_ms_motions")),
+     *[n(RHO, f"rho005_end_mean_speed_{k}") for k in (1, 2, 3)], n(RHO, "rho005_ms_motions")),
     (V, "comes down to a fold at **{@FOLD_LO@} bar** ({@FOLD_LO_W@} rad/s), the unstable middle strand runs back up to a "
         "fold at **{@FOLD_HI@} bar** ({@FOLD_HI_W@} rad/s)", n(SOFT, "fold_lower_p_eff_bar"), n(SOFT, "fold_lower_mean_speed"),
      n(SOFT, "fold_upper_p_eff_bar"), n(SOFT, "fold_upper_mean_speed")),
@@ -396,7 +397,7 @@ NUMBERS = [
     # section 10 (Fig. 5)
     (L, "{0.2824} per bar in the Fig. 4 config. The paper's ρ̂ = 0.05 is then {0.177} bar", rho_bar,
      lambda s: 0.05 / rho_bar(s)),
-    (L, "(26) still needs ρ̂ = {0.063} to turn between", n("fig5", "no_load_trough_rho_hat")),
+    (L, "(26) still needs ρ̂ = {0.063} to turn between", n(RHO, "no_load_trough_rho_hat")),
     (L, "1.4 bar (ρ̂ = {0.395}) for the comparison", n("fig5", "rho_hat")),
     *[(L, f"| {label} | {{{ms}}}, {{{ms_sigma}}} | {{{lin}}}, {{{lin_sigma}}} | {amplitude} / {{{twist}}} |",
        n("fig5", f"ms_mean_speed_{k}"), n("fig5", f"ms_sigma_{k}"), n("fig5", f"reduced_mean_speed_{k}"),
