@@ -143,7 +143,7 @@ NUMBERS = [
     (V, "{1.4} bar (ρ̂ = {0.395}): {471.8}, {913.6}, {1366.5} rad/s (nonlinear), "
         "{472.0}, {915.2}, {1406.0} (reduced with (26)); Eq. (14) at the speeds of (26) twists within {5.3} % and {9.6} % "
         "of the nonlinear model at the upper two, unbounded at the lowest; at the paper's ρ̂ = 0.05, with a lighter load, "
-        "three stable motions at {@RHO_W1@}, {@RHO_W2@}, {@RHO_W3@} rad/s (nonlinear, superharmonics of orders 4 and 3.5); "
+        "three stable motions at {247.90}, {268.65}, {319.06} rad/s (nonlinear, superharmonics of orders 4 and 3.5); "
         "soft coupling: ramps of {0.0025} bar/s jump up at {@UP_JUMP@} and down at {@DOWN_JUMP@} bar, past the folds at "
         "{@FOLD_HI@} and {@FOLD_LO@} bar",
      n("fig5", "p_eff_bar"), n("fig5", "rho_hat"), *NL5, *LIN5, *EQ14_VS_NL5, *RHO5,
@@ -259,15 +259,15 @@ NUMBERS = [
      n("fig5", "ms_mean_speed_3"), n("fig5", "nonlinear_end_mean_speed_3"), n("fig5", "reduced_end_mean_speed_3"),
      NL5[2], LIN5[2]),
     (V, "(r) within {0.05} % and {0.18} % in speed for motions 1 and 2, {2.9} % for motion 3", *LIN_VS_NL5),
-    (V, "(26) needs ρ̂ ≥ {@TROUGH_RHO@} (at {@TROUGH_SPEED@} rad/s) to turn", n(RHO, "no_load_trough_rho_hat"),
+    (V, "(26) needs ρ̂ ≥ {0.063} (at {776.5} rad/s) to turn", n(RHO, "no_load_trough_rho_hat"),
      n(RHO, "no_load_trough_mean_speed")),
-    (V, "has {@RHO_MS@} motion there, so the linearized models", n(RHO, "rho005_ms_motions")),
-    (V, "**`fig5_rho005`: the paper's ρ̂ = 0.05** ({@RHO_P@} bar, the light-load config)", n(RHO, "rho005_p_eff_bar")),
-    (V, "crosses 0.05 five times, stable and unstable in turn: {@RHO_C1@} s, {@RHO_C2@} u, {@RHO_C3@} s, {@RHO_C4@} u, "
-        "{@RHO_C5@} s rad/s", *[n(RHO, f"rho005_crossing_{i}_mean_speed") for i in range(1, 6)]),
-    (V, "the end states are **{@RHO_W1@}, {@RHO_W2@} and {@RHO_W3@} rad/s**", *RHO5),
-    (V, "with twists up to {@RHO_TW1@}, {@RHO_TW2@} and {@RHO_TW3@} rad (c)", *[n(RHO, f"rho005_twist_max_{k}") for k in (1, 2, 3)]),
-    (V, "at {@RHO_E1@}, {@RHO_E2@} and {@RHO_E3@} rad/s. Multiple scales (first order) has {@RHO_MS@} motion",
+    (V, "has {1} motion there, so the linearized models", n(RHO, "rho005_ms_motions")),
+    (V, "**`fig5_rho005`: the paper's ρ̂ = 0.05** ({0.177} bar, the light-load config)", n(RHO, "rho005_p_eff_bar")),
+    (V, "crosses 0.05 five times, stable and unstable in turn: {247.91} s, {254.79} u, {268.63} s, {306.56} u, "
+        "{319.01} s rad/s", *[n(RHO, f"rho005_crossing_{i}_mean_speed") for i in range(1, 6)]),
+    (V, "the end states are **{247.90}, {268.65} and {319.06} rad/s**", *RHO5),
+    (V, "with twists up to {0.0263}, {0.0223} and {0.0191} rad (c)", *[n(RHO, f"rho005_twist_max_{k}") for k in (1, 2, 3)]),
+    (V, "at {248.07}, {268.69} and {319.25} rad/s. Multiple scales (first order) has {1} motion",
      *[n(RHO, f"rho005_end_mean_speed_{k}") for k in (1, 2, 3)], n(RHO, "rho005_ms_motions")),
     (V, "comes down to a fold at **{@FOLD_LO@} bar** ({@FOLD_LO_W@} rad/s), the unstable middle strand runs back up to a "
         "fold at **{@FOLD_HI@} bar** ({@FOLD_HI_W@} rad/s)", n(SOFT, "fold_lower_p_eff_bar"), n(SOFT, "fold_lower_mean_speed"),
