@@ -144,11 +144,12 @@ NUMBERS = [
         "{472.0}, {915.2}, {1406.0} (reduced with (26)); Eq. (14) at the speeds of (26) twists within {5.3} % and {9.6} % "
         "of the nonlinear model at the upper two, unbounded at the lowest; at the paper's ρ̂ = 0.05, with a lighter load, "
         "three stable motions at {247.90}, {268.65}, {319.06} rad/s (nonlinear, superharmonics of orders 4 and 3.5); "
-        "soft coupling: ramps of {0.0025} bar/s jump up at {@UP_JUMP@} and down at {@DOWN_JUMP@} bar, past the folds at "
-        "{@FOLD_HI@} and {@FOLD_LO@} bar",
+        "soft coupling: ramps of {0.0025} bar/s up and down draw a hysteresis loop around the folds at {5.551} and "
+        "{5.858} bar, but too fast to be quasi-steady there (the jumps come in the holds at {6.05} and "
+        "{5.35} bar)",
      n("fig5", "p_eff_bar"), n("fig5", "rho_hat"), *NL5, *LIN5, *EQ14_VS_NL5, *RHO5,
-     n(SOFT, "ramp_rate_bar_per_s"), n(SOFT, "up_jump_p_eff_bar"), n(SOFT, "down_jump_p_eff_bar"),
-     n(SOFT, "fold_upper_p_eff_bar"), n(SOFT, "fold_lower_p_eff_bar")),
+     n(SOFT, "ramp_rate_bar_per_s"), n(SOFT, "fold_lower_p_eff_bar"), n(SOFT, "fold_upper_p_eff_bar"),
+     n(SOFT, "up_jump_p_eff_bar"), n(SOFT, "down_jump_p_eff_bar")),
     (V, "agreement with the nonlinear model (reduced: {0.05} %, {0.18} %, {2.9} % in speed)", *LIN_VS_NL5),
     (V, "peak twist {0.3603} / {0.1248} / {0.0544} rad, but the unstable range hardly changes ({814} / {825} / {806} "
         "unstable points of 1601); δ0 = 0 → 5e-6 N m s²: peak {0.1248} → {0.1379} rad, but a narrower unstable "
@@ -269,21 +270,21 @@ NUMBERS = [
     (V, "with twists up to {0.0263}, {0.0223} and {0.0191} rad (c)", *[n(RHO, f"rho005_twist_max_{k}") for k in (1, 2, 3)]),
     (V, "at {248.07}, {268.69} and {319.25} rad/s. Multiple scales (first order) has {1} motion",
      *[n(RHO, f"rho005_end_mean_speed_{k}") for k in (1, 2, 3)], n(RHO, "rho005_ms_motions")),
-    (V, "comes down to a fold at **{@FOLD_LO@} bar** ({@FOLD_LO_W@} rad/s), the unstable middle strand runs back up to a "
-        "fold at **{@FOLD_HI@} bar** ({@FOLD_HI_W@} rad/s)", n(SOFT, "fold_lower_p_eff_bar"), n(SOFT, "fold_lower_mean_speed"),
+    (V, "comes down to a fold at **{5.551} bar** ({719.9} rad/s), the unstable middle strand runs back up to a "
+        "fold at **{5.858} bar** ({658.7} rad/s)", n(SOFT, "fold_lower_p_eff_bar"), n(SOFT, "fold_lower_mean_speed"),
      n(SOFT, "fold_upper_p_eff_bar"), n(SOFT, "fold_upper_mean_speed")),
-    (V, "periodic state at 5.35 bar ({@START_W@} rad/s, the cold start's)", n(SOFT, "start_mean_speed")),
+    (V, "periodic state at 5.35 bar ({610.06} rad/s, the cold start's)", n(SOFT, "start_mean_speed")),
     (V, "6.05 bar in 280 s (**{0.0025} bar/s**)", n(SOFT, "ramp_rate_bar_per_s")),
-    (V, "the ramp runs {@UP_DEV@} rad/s from the lower branch, at 5.95 bar on the way down {@DOWN_DEV@} rad/s",
+    (V, "the ramp runs {−0.86} rad/s from the lower branch, at 5.95 bar on the way down {+8.13} rad/s",
      n(SOFT, "up_minus_branch_at_5.45bar"), n(SOFT, "down_minus_branch_at_5.95bar")),
-    (V, "lies at **{@UP_JUMP@} bar** on the way up and **{@DOWN_JUMP@} bar** on the way down, {@UP_PAST@} bar past "
-        "{@FOLD_HI@} and {@DOWN_PAST@} bar past {@FOLD_LO@} bar", n(SOFT, "up_jump_p_eff_bar"), n(SOFT, "down_jump_p_eff_bar"),
-     lambda s: s[SOFT]["numbers"]["up_jump_p_eff_bar"] - s[SOFT]["numbers"]["fold_upper_p_eff_bar"],
-     n(SOFT, "fold_upper_p_eff_bar"),
-     lambda s: s[SOFT]["numbers"]["fold_lower_p_eff_bar"] - s[SOFT]["numbers"]["down_jump_p_eff_bar"],
-     n(SOFT, "fold_lower_p_eff_bar")),
-    (V, "the last cycles run at {@UP_END@} rad/s (6.05 bar, upper branch {@UP_END_BR@}) and {@DOWN_END@} rad/s "
-        "(5.35 bar, lower branch {@DOWN_END_BR@})", n(SOFT, "up_end_mean_speed"), n(SOFT, "up_end_branch_mean_speed"),
+    (V, "passes the upper fold ({5.858} bar) at 635.6 rad/s", n(SOFT, "fold_upper_p_eff_bar")),
+    (V, "comes at t = {293.5} s, during the hold at {6.05} bar", n(SOFT, "up_jump_time_s"),
+     n(SOFT, "up_jump_p_eff_bar")),
+    (V, "passes the lower fold ({5.551} bar) at 760.9 rad/s", n(SOFT, "fold_lower_p_eff_bar")),
+    (V, "steepest at t = {302.2} s, during the hold at {5.35} bar", n(SOFT, "down_jump_time_s"),
+     n(SOFT, "down_jump_p_eff_bar")),
+    (V, "the last cycles run at {835.19} rad/s (6.05 bar, upper branch {842.20}: still climbing) and "
+        "{610.07} rad/s (5.35 bar, lower branch {610.05}: converged)", n(SOFT, "up_end_mean_speed"), n(SOFT, "up_end_branch_mean_speed"),
      n(SOFT, "down_end_mean_speed"), n(SOFT, "down_end_branch_mean_speed")),
     # Fig. 8
     (V, "differ by at most **{2.5e-7}** relative", n("fig8a", "max_relative_difference_exact_constant")),
