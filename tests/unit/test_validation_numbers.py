@@ -131,9 +131,11 @@ def _fig8e_difference(bar):
 
 NUMBERS = [
     # docs/validation.md: introduction and summary
-    (V, "add up to {48} minutes on two shared cores, {24} of them for **Fig. 9** ({1414} s; its flexible branches have up to {1906} points)",
+    (V, "add up to {105} minutes on two shared cores, {24} of them for **Fig. 9** ({1414} s; its flexible branches have up to {1906} points)",
      lambda s: sum(e["wall_time_s"] for e in s.values()) / 60, lambda s: s["fig9"]["wall_time_s"] / 60,
      lambda s: s["fig9"]["wall_time_s"], fig9(max, "points")),
+    (V, "stretched their wall times, {1825}, {601} and {1904} s, several-fold", lambda s: s["fig5"]["wall_time_s"],
+     lambda s: s[RHO]["wall_time_s"], lambda s: s[SOFT]["wall_time_s"]),
     (V, "turn and {137} km/h at {669} rad/s, {6390} rpm)",  # gear ratio 1.29, final drive 4.1, wheel radius 0.30 m
      lambda s: s["fig8b"]["numbers"]["loaded_exact_mean_speed"] / (1.29 * 4.1) * 0.30 * 3.6,
      n("fig8b", "loaded_exact_mean_speed"), n("fig8b", "loaded_exact_mean_speed", 30 / math.pi)),
