@@ -457,6 +457,8 @@ def response_histories_figure(out: Path, config_path: str | Path, p_eff: float =
     ``dt``), ``fig5_speeds.csv`` (load speeds, ``coarse_dt``) and ``fig5_motions.csv`` (one row
     per motion: :func:`_fig5_row`).
     """
+    from matplotlib.lines import Line2D
+
     from .analysis.multiple_scales import constant_solutions_at
     from .models import build_model
     from .models.linearized import linearize
@@ -512,8 +514,6 @@ def response_histories_figure(out: Path, config_path: str | Path, p_eff: float =
         ax = axes[1, col]
         ax.axhline(0.0, color="k", ls=":", lw=1.2)
         handles = [*ax.get_legend_handles_labels()[0]]
-        from matplotlib.lines import Line2D
-
         handles += [Line2D([], [], color="k", ls=":", lw=1.2, label="0: periodic state of (a)"),
                     Line2D([], [], color="0.3", ls="--", lw=1.0, label="speed of (26), multiple scales")]
         if col == 2:
