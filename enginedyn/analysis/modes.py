@@ -9,6 +9,10 @@ generalized symmetric eigenproblem ``K v = w^2 M v`` with ``M = diag(J)`` and th
 For the engine (docs/model.md section 5, flexible model) the chain is throw 1 .. throw N, then the load: each
 throw carries the cycle mean of its ``I_E`` (``I0`` when ``inertia: constant``), throw 1 also
 the valve train ``I_V``; throws are joined by ``k1``, throw N to the load ``I_L`` by ``k0``.
+
+With viscous dampers (:func:`damped_chain_modes`, :func:`modal_damping`) the modes are the
+complex eigenvalue pairs ``lambda`` of ``M q'' + C q' + K q = 0``: natural frequency ``|lambda|``
+and damping ratio ``-Re(lambda)/|lambda|``, exact for any damping matrix (not only proportional).
 """
 
 from __future__ import annotations
@@ -56,9 +60,7 @@ def chain_modes(inertias: Sequence[float], stiffnesses: Sequence[float]) -> tupl
         raise ValueError(f"chain_modes: inertias must be finite and > 0, got {j.tolist()}")
     if not (np.all(np.isfinite(k)) and np.all(k > 0)):
         raise ValueError(f"chain_modes: stiffnesses must be finite and > 0, got {k.tolist()}")
-    stiffness = np.zeros((j.size, j.size))
-    for i, k_i in enumerate(k):
-        stiffness[i : i + 2, i : i + 2] += k_i * np.array([[1.0, -1.0], [-1.0, 1.0]])
+    stiffness = _chain_matrix(k)
     scale = 1.0 / np.sqrt(j)
     eigenvalues, y = np.linalg.eigh(scale[:, None] * stiffness * scale[None, :])
     shapes = scale[:, None] * y
@@ -69,6 +71,54 @@ def chain_modes(inertias: Sequence[float], stiffnesses: Sequence[float]) -> tupl
         if shapes[np.argmax(np.abs(shapes[:, m])), m] < 0:
             shapes[:, m] *= -1.0
     return np.sqrt(np.clip(eigenvalues, 0.0, None)), shapes
+
+
+def _chain_matrix(links: np.ndarray) -> np.ndarray:
+    """The tridiagonal matrix of elements ``links[i]`` joining coordinates i and i + 1 (K or C)."""
+    matrix = np.zeros((links.size + 1, links.size + 1))
+    for i, value in enumerate(links):
+        matrix[i : i + 2, i : i + 2] += value * np.array([[1.0, -1.0], [-1.0, 1.0]])
+    return matrix
+
+
+def damped_chain_modes(inertias: Sequence[float], stiffnesses: Sequence[float], dampers: Sequence[float],
+                       absolute: Sequence[float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Natural frequencies and damping ratios of the oscillating modes of a viscously damped free chain.
+
+    Parameters
+    ----------
+    inertias, stiffnesses
+        As for :func:`chain_modes`.
+    dampers
+        ``c_0 .. c_{n-1}`` [N m s/rad], each >= 0: ``c_i`` in parallel with ``k_i``.
+    absolute
+        Dampers from each inertia to ground [N m s/rad], each >= 0 (default none).
+
+    Returns
+    -------
+    omega : ndarray
+        ``|lambda|`` [rad/s] of the eigenvalues ``lambda`` with ``Im(lambda) > 0``, ascending (the
+        rigid-body mode and overdamped modes have none; with light damping there are n of them).
+    zeta : ndarray
+        Their damping ratios ``-Re(lambda)/|lambda|``.
+    """
+    chain_modes(inertias, stiffnesses)  # validates the chain
+    j = np.asarray(inertias, dtype=float)
+    c = np.asarray(dampers, dtype=float)
+    ground = np.zeros(j.size) if absolute is None else np.asarray(absolute, dtype=float)
+    for name, values, size in (("dampers", c, j.size - 1), ("absolute dampers", ground, j.size)):
+        if values.shape != (size,) or not (np.all(np.isfinite(values)) and np.all(values >= 0)):
+            raise ValueError(f"damped_chain_modes: need {size} finite {name} >= 0, got {values.tolist()}")
+    stiffness = _chain_matrix(np.asarray(stiffnesses, dtype=float))
+    damping = _chain_matrix(c) + np.diag(ground)
+    n = j.size
+    state = np.block([[np.zeros((n, n)), np.eye(n)], [-stiffness / j[:, None], -damping / j[:, None]]])
+    lam = np.linalg.eigvals(state)
+    scale = float(np.max(np.abs(lam)))
+    # the undamped rigid-body mode is a double zero, split by rounding into roots of |lambda| ~ 1e-8 scale
+    lam = lam[(lam.imag > 1e-9 * scale) & (np.abs(lam) > 1e-6 * scale)]
+    lam = lam[np.argsort(np.abs(lam))]
+    return np.abs(lam), -lam.real / np.abs(lam)
 
 
 def mean_throw_inertia(config: Config | EngineModel, parameters: Mapping[str, float] | None = None) -> float:
@@ -128,6 +178,30 @@ def _engine_chain(model: EngineModel, p: np.ndarray) -> tuple[np.ndarray, np.nda
     stiffnesses = np.array(([cs.throw_stiffness] * (n - 1) if n > 1 else []) + [cs.output_stiffness], dtype=float)
     names = tuple(f"theta_{j + 1}" for j in range(n)) + ("psi",)
     return inertias, stiffnesses, names
+
+
+def modal_damping(config: Config | EngineModel,
+                  parameters: Mapping[str, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Natural frequencies [Hz] and damping ratios of the elastic modes of a flexible engine's chain.
+
+    The chain of :func:`engine_chain` with the model's viscous dampers: ``c1`` between throws and
+    ``c0`` from throw N to the load (``crankshaft.*`` as values or ratios, docs/model.md
+    section 5), ``engine.cylinder_damping`` from every throw and ``load.damping`` plus the linear
+    load coefficient ``gamma0`` from the load to ground (the quadratic drag is left out).
+
+    Parameters
+    ----------
+    config, parameters
+        As for :func:`mean_throw_inertia`.
+    """
+    model, p = model_and_parameters(config, parameters)
+    inertias, stiffnesses, _ = _engine_chain(model, p)
+    derived = model.derived(p)
+    n = model.cylinders
+    dampers = [derived["throw_damping"]] * (n - 1) + [derived["output_damping"]]
+    absolute = [model.value("engine.cylinder_damping", p)] * n + [model.value("load.damping", p) + derived["load_linear"]]
+    omega, zeta = damped_chain_modes(inertias, stiffnesses, dampers, absolute)
+    return omega / (2.0 * math.pi), zeta
 
 
 def campbell_crossings(frequencies_hz: Sequence[float], orders: Sequence[float] = CAMPBELL_ORDERS) -> list[dict]:

@@ -8,7 +8,8 @@ import scipy.integrate
 import scipy.linalg
 
 import enginedyn
-from enginedyn.analysis.modes import campbell_crossings, chain_modes, engine_chain, mean_throw_inertia
+from enginedyn.analysis.modes import (campbell_crossings, chain_modes, damped_chain_modes, engine_chain,
+                                      mean_throw_inertia, modal_damping)
 from enginedyn.physics import kinematics
 from tests.configs import raw_config
 
@@ -124,3 +125,45 @@ def test_two_dof_chain_from_a_model():
     inertias, stiffnesses, names = engine_chain(enginedyn.build_model(_two_dof()))
     assert inertias.shape == (2,) and stiffnesses.tolist() == [_two_dof().crankshaft.output_stiffness]
     assert names == ("theta_1", "psi")
+
+
+def test_damped_two_masses_closed_form():
+    # one damper in parallel with the spring: the elastic mode solves mu s^2 + c s + k = 0 exactly
+    j, k, c = [0.02, 3.0], 5e4, 4.0
+    mu = j[0] * j[1] / (j[0] + j[1])
+    omega, zeta = damped_chain_modes(j, [k], [c])
+    assert omega == pytest.approx([math.sqrt(k / mu)], rel=1e-12)
+    assert zeta == pytest.approx([c / (2 * math.sqrt(k * mu))], rel=1e-12)
+
+
+def test_stiffness_proportional_damping_gives_zeta_alpha_omega_over_two():
+    # C = alpha K (Rayleigh): undamped frequencies of chain_modes, zeta_m = alpha omega_m / 2
+    rng = np.random.default_rng(3)
+    j, k = rng.uniform(1e-3, 1.0, 6), rng.uniform(1e4, 1e6, 5)
+    alpha = 2e-6
+    undamped, _ = chain_modes(j, k)
+    omega, zeta = damped_chain_modes(j, k, alpha * k)
+    np.testing.assert_allclose(omega, undamped[1:], rtol=1e-9)
+    np.testing.assert_allclose(zeta, alpha * undamped[1:] / 2, rtol=1e-9)
+
+
+def test_engine_modal_damping_of_the_two_dof_model():
+    # only c0 = 2 zeta0 sqrt(k0 I0) left: the closed form of the two masses on the engine's chain
+    config = _two_dof()
+    quiet = {"engine.cylinder_damping": 0.0, "load.damping": 0.0, "load.resisting_torque.linear": 0.0}
+    model = enginedyn.build_model(config)
+    (j, k, _), i0 = engine_chain(model, quiet), model.derived()["mean_inertia"]
+    mu = j[0] * j[1] / (j[0] + j[1])
+    c0 = 2 * config.crankshaft.output_damping_ratio * math.sqrt(k[0] * i0)
+    hz, zeta = modal_damping(model, quiet)
+    assert hz == pytest.approx([math.sqrt(k[0] / mu) / (2 * math.pi)], rel=1e-12)
+    assert zeta == pytest.approx([c0 / (2 * math.sqrt(k[0] * mu))], rel=1e-12)
+    # the absolute dampers add damping
+    assert modal_damping(model)[1][0] > zeta[0]
+
+
+def test_damped_chain_rejects_bad_dampers():
+    with pytest.raises(ValueError, match="dampers"):
+        damped_chain_modes([1.0, 2.0], [1.0], [-1.0])
+    with pytest.raises(ValueError, match="absolute"):
+        damped_chain_modes([1.0, 2.0], [1.0], [0.0], [0.0])
