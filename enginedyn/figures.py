@@ -725,6 +725,9 @@ FIG9_PANELS = {  # panel: (config, keys set to each value, values, (quantity, sy
     "c": ("four_cylinder_rigid", ("load.vehicle.drag_coefficient",), [0.25, 0.32, 0.45], ("drag coefficient", "c_D", "", 1.0)),
     "d": ("four_cylinder_flexible", ("crankshaft.output_stiffness",), [0.1e6, 0.3e6, 0.6e6],
           ("output stiffness", "k_0", "MN m/rad", 1e-6)),
+    # ours: panel d with the shaft damped as a real crankshaft's
+    "e": ("four_cylinder_flexible_damped", ("crankshaft.output_stiffness",), [0.1e6, 0.3e6, 0.6e6],
+          ("output stiffness", "k_0", "MN m/rad", 1e-6)),
 }
 FIG9_INSET = ((5.3, 5.85), (470.0, 490.0))  # p_eff [bar] x mean speed [rad/s]: the k0 = 0.3 MN m/rad fold pair of panel d
 FIG9_FOLD_GAP = 0.05  # bar: the elasticity is not drawn this close to a fold, where it is unbounded
@@ -741,7 +744,7 @@ def _fig9_panels(panels: Sequence[str]) -> list[str]:
     return list(panels)
 
 
-def parameter_study_figure(out: Path, panels: Sequence[str] = ("a", "b", "c", "d"), fast: bool = False,
+def parameter_study_figure(out: Path, panels: Sequence[str] = tuple(FIG9_PANELS), fast: bool = False,
                            max_points: int = FIG9_MAX_POINTS, p_range: tuple[float, float] = (1.5e5, 10e5)) -> FigureOutput:
     """Fig. 9 counterpart: mean speed vs p_eff (continuation) for three values of each panel's
     parameter (top), and the elasticity of the mean speed w.r.t. it along the branch (AD, bottom).
@@ -764,7 +767,7 @@ def parameter_study_figure(out: Path, panels: Sequence[str] = ("a", "b", "c", "d
     return _parameter_study_plot(out, branches)
 
 
-def replot_parameter_study(out: Path, panels: Sequence[str] = ("a", "b", "c", "d")) -> FigureOutput:
+def replot_parameter_study(out: Path, panels: Sequence[str] = tuple(FIG9_PANELS)) -> FigureOutput:
     """Redraw ``fig9_parameter_study.png`` from the branches stored in ``out`` (``fig9<panel>_<i>.json``
     of :func:`parameter_study_figure`), without solving anything; the numbers are recomputed from them."""
     from .results import Branch
@@ -786,11 +789,13 @@ def _fold_values(branch) -> np.ndarray:
 
 def _parameter_study_plot(out: Path, branches: dict) -> FigureOutput:
     """Fig. 9 from its branches ``{panel: [Branch per value]}``: the PNG and the numbers."""
+    from .analysis.modes import modal_damping
+
     panels = list(branches)
     fig, axes = _subplots(2, len(panels), figsize=(4.4 * len(panels), 7.0), squeeze=False, sharex=True)
     numbers = {}
     for col, panel in enumerate(panels):
-        _, keys, values, (quantity, symbol, unit, scale) = FIG9_PANELS[panel]
+        config_name, keys, values, (quantity, symbol, unit, scale) = FIG9_PANELS[panel]
         top, bottom = axes[0, col], axes[1, col]
         inset, drawn = None, []
         if panel == "d":
@@ -817,8 +822,15 @@ def _parameter_study_plot(out: Path, branches: dict) -> FigureOutput:
             numbers.update({f"{n}_last_p_eff_bar": float(p_bar[-1]), f"{n}_last_mean_speed": float(speed[-1]),
                             f"{n}_last_elasticity": float(elasticity[-1]), f"{n}_points": float(len(p_bar)),
                             f"{n}_folds": float(len(folds)), f"{n}_unstable_points": float(np.sum(cols["stable"] == 0))})
+            config = _config(config_name, {key: value for key in keys})
+            if config.model == "flexible":  # its largest twist and the damping ratio of its first mode
+                numbers.update({f"{n}_max_twist": float(np.max(cols["twist_max"])),
+                                f"{n}_mode1_damping_ratio": float(modal_damping(config)[1][0])})
         unit_text = f" [{unit}]" if unit else ""
-        top.set_title(f"({panel}) {quantity} ${symbol}${unit_text}", fontsize=9)
+        shaft = config.crankshaft if config.model == "flexible" else None
+        damping = "" if shaft is None else \
+            rf", $\zeta_0$ = {shaft.output_damping_ratio:g}, $\zeta_1$ = {shaft.throw_damping_ratio:g}"
+        top.set_title(f"({panel}) {quantity} ${symbol}${unit_text}{damping}", fontsize=9)
         top.set_ylabel(r"mean speed $\bar\omega$ [rad/s]")
         top.legend(fontsize=7, loc="upper left")
         top.grid(alpha=0.3)
@@ -866,44 +878,58 @@ def fig9(out: Path, fast: bool = False) -> FigureOutput:
 # Fig. 10: twist vs p_eff, k0 = 0.6 MN m/rad, two damping ratios
 
 
-FIG10_CONFIGS = {"a": "four_cylinder_flexible_k06_light_damping", "b": "four_cylinder_flexible_k06_very_light_damping"}  # zeta0 0.01, 0.001 (the paper's)
+FIG10_CASES = {  # panel: (config, config whose throw damping ratio zeta1 replaces its own): a, b the paper's
+    # zeta0 = 0.01, 0.001 with zeta1 = 0.005; c, d the same with the throw sections damped as a real crankshaft's
+    "a": ("four_cylinder_flexible_k06_light_damping", None),
+    "b": ("four_cylinder_flexible_k06_very_light_damping", None),
+    "c": ("four_cylinder_flexible_k06_light_damping", "four_cylinder_flexible_damped"),
+    "d": ("four_cylinder_flexible_k06_very_light_damping", "four_cylinder_flexible_damped"),
+}
 FIG10_RANGE = (5e5, 7.5e5)  # p_eff [Pa]: mean speeds 446-635 rad/s, through the order-6 resonance (533 rad/s)
 FIG10_FAST_RANGE = (6.0e5, 6.4e5)
 
 
 def fig10(out: Path, fast: bool = False) -> FigureOutput:
     """Fig. 10a-b: max |theta_N - psi| vs p_eff for k0 = 0.6 MN m/rad and two values of zeta0,
-    by continuation (stable solid, unstable dashed)."""
+    by continuation (stable solid, unstable dashed); (c, d) the same with the throw sections damped
+    as a real crankshaft's (zeta1 of ``four_cylinder_flexible_damped.yaml``). Each title gives the
+    damping ratio of the first torsional mode (:func:`enginedyn.analysis.modes.modal_damping`)."""
+    from .analysis.modes import modal_damping
     from .solvers.continuation import continuation
 
-    fig, axes = _subplots(1, 2, figsize=(11, 4.2), squeeze=False)
+    fig, axes = _subplots(2, 2, figsize=(11, 8.0), squeeze=False)
     files, numbers = [], {}
     p_range = FIG10_FAST_RANGE if fast else FIG10_RANGE
-    for col, (panel, name) in enumerate(FIG10_CONFIGS.items()):
-        config = _config(name, fast=fast)
-        zeta0 = config.crankshaft.output_damping_ratio
+    for ax, (panel, (name, damped)) in zip(axes.flat, FIG10_CASES.items()):
+        overrides = {} if damped is None else {
+            "crankshaft.throw_damping_ratio": _config(damped).crankshaft.throw_damping_ratio}
+        config = _config(name, overrides, fast)
+        zeta0, zeta1 = config.crankshaft.output_damping_ratio, config.crankshaft.throw_damping_ratio
+        mode1 = float(modal_damping(config)[1][0])
         branch = continuation(config, P_EFF, *p_range, max_points=8 if fast else 250, progress=False)
         cols = branch.columns()
         files.append(write_csv(out / f"fig10{panel}.csv", cols))
-        ax = axes[0, col]
         _styled(ax, cols["value"] / 1e5, 1e3 * cols["twist_max"], cols["stable"], "k")
         for sp in branch.special_points:
             k = int(np.argmin(np.abs(cols["value"] - sp.value)))
             ax.plot(sp.value / 1e5, 1e3 * cols["twist_max"][k], "o", color="C3", ms=4, mfc="none")
-        ax.set_title(f"({panel}) zeta0 = {zeta0:g}: {int(np.sum(cols['stable'] == 0))} unstable of {len(cols['value'])} "
-                     f"points, {len(branch.special_points)} special points", fontsize=9)
-        ax.set_xlabel("p_eff [bar]")
-        ax.set_ylabel("max |theta_4 - psi| [mrad]")
+        ax.set_title(rf"({panel}) $\zeta_0$ = {zeta0:g}, $\zeta_1$ = {zeta1:g} (mode 1: {100 * mode1:.2f} %): "
+                     f"{int(np.sum(cols['stable'] == 0))} unstable of {len(cols['value'])} points, "
+                     f"{len(branch.special_points)} special points", fontsize=8)
+        ax.set_xlabel(r"$p_{eff}$ [bar]")
+        ax.set_ylabel(r"max $|\theta_4 - \psi|$ [mrad]")
         ax.grid(alpha=0.3)
         k = int(np.argmax(cols["twist_max"]))
-        numbers.update({f"{panel}_zeta0": zeta0, f"{panel}_max_twist": float(cols["twist_max"][k]),
+        numbers.update({f"{panel}_zeta0": zeta0, f"{panel}_zeta1": zeta1, f"{panel}_mode1_damping_ratio": mode1,
+                        f"{panel}_max_twist": float(cols["twist_max"][k]),
                         f"{panel}_p_eff_at_max_twist_bar": float(cols["value"][k] / 1e5),
                         f"{panel}_mean_speed_at_max_twist": float(cols["mean_speed"][k]),
                         f"{panel}_unstable_points": float(np.sum(cols["stable"] == 0)),
                         f"{panel}_points": float(len(cols["value"])),
                         f"{panel}_special_points": float(len(branch.special_points))})
-    fig.suptitle("Fig. 10: flexible engine, k0 = 0.6 MN m/rad (solid stable, dashed unstable, o special points)",
-                 fontsize=10)
+    fig.suptitle("Fig. 10: flexible engine, $k_0$ = 0.6 MN m/rad; (a, b) the paper's $\\zeta_0$, (c, d) with a real "
+                 "crankshaft's damping (solid stable, dashed unstable, o special points)", fontsize=9)
+    fig.tight_layout()
     files.insert(0, _save(fig, out / "fig10.png"))
     return FigureOutput(files, numbers)
 
@@ -923,14 +949,15 @@ MISFIRE_CASES = {  # name: misfire levels of cylinders 1-4
 }
 
 
-def _misfire_orbits(config_name: str, cases: Sequence[str], fast: bool) -> dict:
-    """Steady states of the bundled engine at 8 bar for the misfire ``cases`` (one model, no rebuild;
-    each from the cold start, so that none depends on another's solution)."""
+def _misfire_orbits(config_name: str, cases: Sequence[str], fast: bool, p_eff: float | None = None) -> dict:
+    """Steady states of the bundled engine (at its 8 bar, or ``p_eff`` [Pa]) for the misfire ``cases``
+    (one model, no rebuild; each from the cold start, so that none depends on another's solution)."""
     from .models import build_model
     from .solvers.periodic import steady_state
 
     model = build_model(_config(config_name, fast=fast))
-    return {name: steady_state(model, parameters=_misfire(MISFIRE_CASES[name])) for name in cases}
+    at = {} if p_eff is None else {P_EFF: p_eff}
+    return {name: steady_state(model, parameters={**_misfire(MISFIRE_CASES[name]), **at}) for name in cases}
 
 
 def _misfire_numbers(orbits: dict, firing_angles_deg: np.ndarray) -> dict[str, float]:
@@ -980,34 +1007,65 @@ def fig11(out: Path, fast: bool = False) -> FigureOutput:
     return FigureOutput(files, _misfire_numbers(orbits, np.degrees(config.firing_angles)))
 
 
+FIG12_AWAY_P_EFF = 10e5  # Pa: one cylinder's worth of misfire then runs at ~634 rad/s, between the
+# first mode's crossings with orders 3.5 (598 rad/s) and 3 (698 rad/s); at 8 bar it runs at order 4's (523 rad/s)
+FIG12_SAME_TOTAL = ("cylinder1", "half_13", "quarter_all", "cylinder2", "cylinder3", "cylinder4")  # one cylinder's worth
+
+
+def _nearest_crossing(crossings: Sequence[dict], speed: float) -> dict:
+    """The Campbell crossing of the first mode nearest to ``speed`` [rad/s]."""
+    return min((c for c in crossings if c["mode"] == 1), key=lambda c: abs(c["speed_rad_s"] - speed))
+
+
 def fig12(out: Path, fast: bool = False) -> FigureOutput:
     """Fig. 12a-b: flexible engine (k0 = 0.1 MN m/rad, zeta0 = 0.005) at 8 bar, speeds of every
     throw and the flywheel: (a) healthy, (b) 50 % misfire of cylinders 1 and 3; (c, ours) the
-    flywheel speed for one cylinder's worth of misfire distributed three ways."""
+    flywheel speed for one cylinder's worth of misfire distributed three ways, at 8 bar (where the
+    misfiring engine runs at the order-4 resonance of the first mode) and (d) at 10 bar, away
+    from every resonance of the first mode."""
+    from .analysis.modes import modes
+
     cases = ("healthy", "half_13", "cylinder1", "quarter_all", "cylinder2", "cylinder3", "cylinder4", "half_all")
     orbits = _misfire_orbits("four_cylinder_flexible", cases, fast)
+    away = _misfire_orbits("four_cylinder_flexible", FIG12_SAME_TOTAL, fast, FIG12_AWAY_P_EFF)
     config = _config("four_cylinder_flexible")
+    crossings = modes(config).campbell
     outputs = ["speed_1", "speed_2", "speed_3", "speed_4", "speed"]
     cols = _waveform_columns(orbits, outputs)
-    fig, axes = _subplots(1, 3, figsize=(16, 5.2))
+    cols.update({f"{key}_10bar": value for key, value in _waveform_columns(away, outputs).items()
+                 if key != "crank_angle_deg"})
+    fig, axes = _subplots(1, 4, figsize=(20, 5.4))
     for ax, name, title in ((axes[0], "healthy", "(a) healthy"), (axes[1], "half_13", "(b) 50 % misfire of 1 and 3")):
         for j in range(4):
             ax.plot(cols["crank_angle_deg"], cols[f"speed_{j + 1}_{name}"], color=f"C{j}", lw=0.9, label=f"throw {j + 1}")
         ax.plot(cols["crank_angle_deg"], cols[f"speed_{name}"], "k", lw=1.8, label="flywheel")
         ax.set_title(f"{title}: flywheel mean {orbits[name].mean_speed:.4f} rad/s", fontsize=9)
-    for name, style, label in (("cylinder1", "C0-", "cylinder 1 misfires"), ("half_13", "C3-", "50 % of 1 and 3"),
-                               ("quarter_all", "C2--", "25 % of all four")):
-        axes[2].plot(cols["crank_angle_deg"], cols[f"speed_{name}"], style, lw=1.2,
-                     label=f"{label}: mean {orbits[name].mean_speed:.4f}")
-    axes[2].set_title("(c, ours) flywheel, the same total misfire", fontsize=9)
+    numbers = _misfire_numbers(orbits, np.degrees(config.firing_angles))
+    for ax, runs, suffix, bar in ((axes[2], orbits, "", 8), (axes[3], away, "_10bar", 10)):
+        for name, style, label in (("cylinder1", "C0-", "cylinder 1 misfires"), ("half_13", "C3-", "50 % of 1 and 3"),
+                                   ("quarter_all", "C2--", "25 % of all four")):
+            ax.plot(cols["crank_angle_deg"], cols[f"speed_{name}{suffix}"], style, lw=1.2,
+                    label=f"{label}: mean {runs[name].mean_speed:.4f}")
+        crossing = _nearest_crossing(crossings, runs["half_13"].mean_speed)
+        offset = runs["half_13"].mean_speed / crossing["speed_rad_s"] - 1
+        where = "at" if abs(offset) < 0.01 else f"{100 * abs(offset):.0f} % {'above' if offset > 0 else 'below'}"
+        ax.set_title(f"({'c' if bar == 8 else 'd'}, ours) flywheel at {bar} bar, the same total misfire:\n"
+                     f"{where} the order-{crossing['order']:g} resonance ({crossing['speed_rad_s']:.0f} rad/s)", fontsize=9)
+        tag = f"{bar}bar"
+        numbers.update({f"nearest_order_{tag}": crossing["order"], f"nearest_resonance_speed_{tag}": crossing["speed_rad_s"],
+                        f"half_13_throw1_range_{tag}": float(np.ptp(runs["half_13"].waveforms["speed_1"]))})
+    ref = away["cylinder1"].mean_speed
+    for name, orbit in away.items():
+        numbers[f"{name}_mean_speed_10bar"] = orbit.mean_speed
+        numbers[f"{name}_relative_to_cylinder1_10bar"] = orbit.mean_speed / ref - 1
     for ax in axes:
         ax.set_ylabel(r"speed $\omega$ [rad/s]")
         _angle_axis(ax, "flywheel angle [deg]")
-        _legend_below(ax, ncol=3 if ax is not axes[2] else 1)
-    fig.suptitle(r"Fig. 12: flexible engine, $k_0$ = 0.1 MN m/rad, $\zeta_0$ = 0.005, $p_{eff}$ = 8 bar", fontsize=10)
+        _legend_below(ax, ncol=3 if ax in axes[:2] else 1)
+    fig.suptitle(r"Fig. 12: flexible engine, $k_0$ = 0.1 MN m/rad, $\zeta_0$ = 0.005, $p_{eff}$ = 8 bar (a-c) "
+                 r"and 10 bar (d)", fontsize=10)
     fig.tight_layout()
     files = [_save(fig, out / "fig12.png"), write_csv(out / "fig12.csv", cols)]
-    numbers = _misfire_numbers(orbits, np.degrees(config.firing_angles))
     numbers["healthy_rigid_minus_flexible_mean_speed"] = (
         _misfire_orbits("four_cylinder_rigid", ("healthy",), fast)["healthy"].mean_speed - orbits["healthy"].mean_speed)
     return FigureOutput(files, numbers)

@@ -155,12 +155,24 @@ def test_fig12_flexible_mean_speed_depends_on_the_distribution(made):
     assert abs(n["quarter_all_relative_to_cylinder1"]) > 2e-5
     assert abs(n["cylinder4_relative_to_cylinder1"]) > 2e-5
     assert n["healthy_rigid_minus_flexible_mean_speed"] > 0  # the rigid engine runs slightly faster
+    # at 8 bar the misfiring engine runs at the order-4 resonance of the first mode; at 10 bar away from
+    # every first-mode resonance, where the distribution still moves the mean speed, ten times less
+    assert n["nearest_order_8bar"] == 4 and abs(n["half_13_mean_speed"] / n["nearest_resonance_speed_8bar"] - 1) < 0.01
+    assert abs(n["half_13_mean_speed_10bar"] / n["nearest_resonance_speed_10bar"] - 1) > 0.03
+    spread = max(abs(n[f"cylinder{j}_relative_to_cylinder1_10bar"]) for j in (2, 3, 4))
+    assert 1e-5 < spread < 0.2 * abs(n["cylinder4_relative_to_cylinder1"])
 
 
 def test_fig10_lower_damping_larger_twist(made):
     n = made[1]["fig10"]["numbers"]
     assert n["b_zeta0"] < n["a_zeta0"]
     assert n["b_max_twist"] > n["a_max_twist"]
+    # (c, d): the throw sections damped as a real crankshaft's damp the first mode 5 times as much
+    # as in (a, b) and lower the twist
+    for damped, paper in (("c", "a"), ("d", "b")):
+        assert n[f"{damped}_zeta0"] == n[f"{paper}_zeta0"] and n[f"{damped}_zeta1"] > n[f"{paper}_zeta1"]
+        assert n[f"{damped}_mode1_damping_ratio"] > 5 * n[f"{paper}_mode1_damping_ratio"]
+        assert n[f"{damped}_max_twist"] < n[f"{paper}_max_twist"]
 
 
 def test_bad_figure_name_is_one_line_exit_2(tmp_path, capsys):
@@ -175,5 +187,5 @@ def test_fig9_replot_from_stored_branches_gives_the_same_numbers(made, tmp_path)
     assert figures.replot_parameter_study(out).numbers == pytest.approx(summary["fig9"]["numbers"], rel=1e-12)
     with pytest.raises(figures.InputError, match="fig9a_1.json"):
         figures.replot_parameter_study(tmp_path)
-    with pytest.raises(figures.InputError, match="valid: a, b, c, d"):
-        figures.replot_parameter_study(out, ["e"])
+    with pytest.raises(figures.InputError, match="valid: a, b, c, d, e"):
+        figures.replot_parameter_study(out, ["f"])
