@@ -63,10 +63,11 @@ def rho_bar(s):
     return s["fig5"]["numbers"]["rho_hat"] / s["fig5"]["numbers"]["p_eff_bar"]
 
 
-def cases12(reduce):
-    """``reduce`` of |relative mean speed| over the one-cylinder's-worth misfires of Fig. 12."""
+def cases12(reduce, suffix=""):
+    """``reduce`` of |relative mean speed| over the one-cylinder's-worth misfires of Fig. 12 (at 8
+    bar, or at 10 bar with ``suffix="_10bar"``)."""
     names = ("cylinder2", "cylinder3", "cylinder4", "half_13", "quarter_all")
-    return lambda s: reduce(abs(s["fig12"]["numbers"][f"{c}_relative_to_cylinder1"]) for c in names)
+    return lambda s: reduce(abs(s["fig12"]["numbers"][f"{c}_relative_to_cylinder1{suffix}"]) for c in names)
 
 
 def fig9(reduce, key):
@@ -128,7 +129,7 @@ def _fig8e_difference(bar):
 
 NUMBERS = [
     # docs/validation.md: introduction and summary
-    (V, "add up to {48} minutes on two shared cores, {24} of them for **Fig. 9** ({1414} s; its flexible branches have up to {1906} points)",
+    (V, "add up to {78} minutes on two shared cores, {24} of them for **Fig. 9** ({1414} s; its flexible branches have up to {1906} points)",
      lambda s: sum(e["wall_time_s"] for e in s.values()) / 60, lambda s: s["fig9"]["wall_time_s"] / 60,
      lambda s: s["fig9"]["wall_time_s"], fig9(max, "points")),
     (V, "turn and {137} km/h at {669} rad/s, {6390} rpm)",  # gear ratio 1.29, final drive 4.1, wheel radius 0.30 m
@@ -160,13 +161,17 @@ NUMBERS = [
     (V, "but at 10 bar k0 = 0.3 runs at {716.9} rad/s against {797.4} and {794.8} | partly: the captures move the mean "
         "speed by {10} % |", n("fig9", "d2_last_mean_speed"), n("fig9", "d1_last_mean_speed"), n("fig9", "d3_last_mean_speed"),
      lambda s: 100 * (1 - s["fig9"]["numbers"]["d2_last_mean_speed"] / s["fig9"]["numbers"]["d1_last_mean_speed"])),
-    (V, "max twist {9.76} / {12.82} mrad, {15} / {25} unstable points of {172} / {205}, {4} / {6} folds",
+    (V, "max twist {9.76} / {12.81} mrad, {19} / {31} unstable points of {183} / {228}, {4} / {6} folds; with a real "
+        "crankshaft's ζ1 = 0.05 (10c–d): {1.99} / {2.04} mrad, no unstable point",
      n("fig10", "a_max_twist", 1e3), n("fig10", "b_max_twist", 1e3), n("fig10", "a_unstable_points"),
      n("fig10", "b_unstable_points"), n("fig10", "a_points"), n("fig10", "b_points"), n("fig10", "a_special_points"),
-     n("fig10", "b_special_points")),
+     n("fig10", "b_special_points"), n("fig10", "c_max_twist", 1e3), n("fig10", "d_max_twist", 1e3)),
+    (V, "the first mode's damping ({0.22} / {0.16} %)", n("fig10", "a_mode1_damping_ratio", 100),
+     n("fig10", "b_mode1_damping_ratio", 100)),
     (V, "| {3e-9} relative; {6e-13} rad/s |", n("fig11", "half_13_relative_to_cylinder1"), deviation("fig11")),
-    (V, "| {1.1e-4} … {5.3e-4} relative; +{0.24} rad/s |", cases12(min), cases12(max),
-     n("fig12", "healthy_rigid_minus_flexible_mean_speed")),
+    (V, "| {1.1e-4} … {5.3e-4} relative at 8 bar (at the order-4 resonance), {4.3e-6} … {4.5e-5} at 10 bar "
+        "(away from resonances); +{0.24} rad/s |", cases12(min), cases12(max), cases12(min, "_10bar"),
+     cases12(max, "_10bar"), n("fig12", "healthy_rigid_minus_flexible_mean_speed")),
     # Fig. 3
     (V, "**{74.081} bar at p_eff = 10 bar and {47.017} bar at 5 bar**", n("fig3", "peak_pressure_bar_peff_10"),
      n("fig3", "peak_pressure_bar_peff_5")),
@@ -300,16 +305,33 @@ NUMBERS = [
      n("fig9", "d3_last_mean_speed"),
      lambda s: 100 * (1 - s["fig9"]["numbers"]["d2_last_mean_speed"] / s["fig9"]["numbers"]["d1_last_mean_speed"])),
     # Fig. 10
-    (V, "--only fig10`, {155} s)", lambda s: s["fig10"]["wall_time_s"]),
-    (V, "| max twist [mrad] | {9.76} at {6.332} bar ({534.3} rad/s) | {12.82} at {6.404} bar ({534.3} rad/s) |",
+    (V, "--only fig10`, {1808} s for the four branches", lambda s: s["fig10"]["wall_time_s"]),
+    (V, "| first mode damped [%] | {0.22} | {0.16} | {1.49} | {1.43} |",
+     *[n("fig10", f"{p}_mode1_damping_ratio", 100) for p in "abcd"]),
+    (V, "| max twist [mrad] | {9.76} at {6.334} bar ({534.4} rad/s) | {12.81} at {6.403} bar ({534.3} rad/s) | "
+        "{1.99} at {6.150} bar | {2.04} at {6.157} bar |",
      *[f(s) for s in "ab" for f in (lambda p: n("fig10", f"{p}_max_twist", 1e3),
                                     lambda p: n("fig10", f"{p}_p_eff_at_max_twist_bar"),
-                                    lambda p: n("fig10", f"{p}_mean_speed_at_max_twist"))]),
-    (V, "| points, of them unstable | {172}, {15} | {205}, {25} |", n("fig10", "a_points"), n("fig10", "a_unstable_points"),
-     n("fig10", "b_points"), n("fig10", "b_unstable_points")),
-    (V, "| special points | {4} folds:", n("fig10", "a_special_points")),
+                                    lambda p: n("fig10", f"{p}_mean_speed_at_max_twist"))],
+     *[f(s) for s in "cd" for f in (lambda p: n("fig10", f"{p}_max_twist", 1e3),
+                                    lambda p: n("fig10", f"{p}_p_eff_at_max_twist_bar"))]),
+    (V, "| points, of them unstable | {183}, {19} | {228}, {31} | {90}, {0} | {93}, {0} |",
+     *[n("fig10", f"{p}_{q}") for p in "abcd" for q in ("points", "unstable_points")]),
+    (V, "| special points | {4} folds: {6.334} / 6.187 bar", n("fig10", "a_special_points"),
+     n("fig10", "a_p_eff_at_max_twist_bar")),  # the upper fold of order 6 is the point of largest twist
     (V, "| {6} folds: the same two pairs", n("fig10", "b_special_points")),
-    (V, "the unstable parts lengthen ({15} → {25} points)", n("fig10", "a_unstable_points"), n("fig10", "b_unstable_points")),
+    (V, "the unstable parts lengthen ({19} → {31} points)", n("fig10", "a_unstable_points"), n("fig10", "b_unstable_points")),
+    (V, "with ζ0 = 0.01 the first mode is damped {0.22} %", n("fig10", "a_mode1_damping_ratio", 100)),
+    (V, "ζ0 = 0.001 lowers it only to {0.16} %", n("fig10", "b_mode1_damping_ratio", 100)),
+    (V, "9.76 → 12.81 mrad, ×{1.31}, for a damping ratio ×{0.75}", ratio("fig10", "b_max_twist", "a_max_twist"),
+     ratio("fig10", "b_mode1_damping_ratio", "a_mode1_damping_ratio")),
+    (V, "whose first mode is damped {1.49} and {1.43} %, do not", n("fig10", "c_mode1_damping_ratio", 100),
+     n("fig10", "d_mode1_damping_ratio", 100)),
+    (V, "between 0.47 and {1.43} % of first-mode damping", n("fig10", "d_mode1_damping_ratio", 100)),
+    (V, "the twist at the order-6 resonance is {2.0} mrad (a shaft torque k0 × 2.0 mrad = 1.2 kN m), a fifth of (a)'s.",
+     n("fig10", "c_max_twist", 1e3)),
+    (V, "{1.99} → {2.04} mrad from 0.01 to 0.001, but by {2} %", n("fig10", "c_max_twist", 1e3),
+     n("fig10", "d_max_twist", 1e3), pct("fig10", "d_max_twist", "c_max_twist")),
     # Fig. 11
     (V, "(healthy: {669.1868} rad/s)", n("fig11", "healthy_mean_speed")),
     (V, "| cylinder 1, 2, 3 or 4 complete | {525.277231} | {0}, {4e-16}, {−4e-16}, {−9e-16} |", n("fig11", "cylinder1_mean_speed"),
@@ -338,6 +360,26 @@ NUMBERS = [
     (V, "by up to {5e-4} relative ({0.28} rad/s)", cases12(max), speed12("cylinder1", "cylinder4")),
     (V, "({0.07}–{0.30} rad/s apart)", deviation("fig12", min), deviation("fig12", max)),
     (V, "flywheel runs **{0.24} rad/s faster**", n("fig12", "healthy_rigid_minus_flexible_mean_speed")),
+    (V, "(panel c, {523.3} rad/s, where the throws of the half-misfiring engine swing over {201} rad/s)",
+     n("fig12", "nearest_resonance_speed_8bar"), n("fig12", "half_13_throw1_range_8bar")),
+    (V, "misfire runs at {634.6} rad/s, {6} % above the first mode's crossing with order {3.5} ({598.0} rad/s)",
+     n("fig12", "half_13_mean_speed_10bar"), pct("fig12", "half_13_mean_speed_10bar", "nearest_resonance_speed_10bar"),
+     n("fig12", "nearest_order_10bar"), n("fig12", "nearest_resonance_speed_10bar")),
+    (V, "throw 1 of the half-misfiring engine swings over {44} rad/s", n("fig12", "half_13_throw1_range_10bar")),
+    *[(V, f"| {label} | {{{speed}}} | {relative} |", n("fig12", f"{case}_mean_speed_10bar"),
+       *([] if case == "cylinder1" else [n("fig12", f"{case}_relative_to_cylinder1_10bar")]))
+      for label, case, speed, relative in (
+          ("cylinder 1 complete", "cylinder1", "634.589329", "0"),
+          ("cylinder 2 complete", "cylinder2", "634.561037", "{−4.46e-5}"),
+          ("cylinder 3 complete", "cylinder3", "634.562018", "{−4.30e-5}"),
+          ("cylinder 4 complete", "cylinder4", "634.564485", "{−3.92e-5}"),
+          ("50 % of 1 and 3", "half_13", "634.592089", "{4.3e-6}"),
+          ("25 % of all four", "quarter_all", "634.592215", "{4.5e-6}"))],
+    (V, "by up to {4.5e-5} relative ({0.028} rad/s), {12} times less than at the resonance",
+     cases12(max, "_10bar"),
+     lambda s: s["fig12"]["numbers"]["cylinder1_mean_speed_10bar"] - s["fig12"]["numbers"]["cylinder2_mean_speed_10bar"],
+     lambda s: cases12(max)(s) / cases12(max, "_10bar")(s)),
+    (V, "than in the rigid engine (Fig. 11: {5e-9})", n("fig11", "quarter_all_relative_to_cylinder1")),
     # docs/linear_analysis.md, section 7 (Fig. 4)
     (L, "| 1: multiple scales, (19) | {0.1104} | {−0.130} | {0.933} |", n("fig4", "curve1_peak_twist"),
      n("fig4", "curve1_sigma_at_peak"), n("fig4", "curve1_p_eff_at_peak_bar")),
