@@ -865,7 +865,7 @@ def _parameter_study_plot(out: Path, branches: dict) -> FigureOutput:
 
 
 def fig9(out: Path, fast: bool = False) -> FigureOutput:
-    """Fig. 9a-d on 64 mesh intervals, whole branches from 1.5 to 10 bar (the flexible ones take
+    """Fig. 9a-e on 64 mesh intervals, whole branches from 1.5 to 10 bar (the flexible ones take
     ten minutes each: 32 intervals cannot resolve the order-30 vibration of the k0 = 0.6 MN m/rad
     shaft near 1.5 bar, where they give a spurious instability); fast: 3 points from 8 to 10 bar
     on 32 intervals."""

@@ -2,16 +2,17 @@
 
 Panels (the paper's Fig. 9 gives no values; these are chosen around the bundled configs):
 (a) external damping c (rigid), (b) rolling resistance (rigid), (c) aerodynamic drag
-coefficient (rigid), (d) crankshaft output stiffness k0 (flexible). Every branch comes from
+coefficient (rigid), (d) crankshaft output stiffness k0 (flexible), (e, ours) the same with the
+shaft damped as a real crankshaft's (configs/four_cylinder_flexible_damped.yaml). Every branch comes from
 `enginedyn.continuation` in p_eff from 1.5 to 10 bar (the stiffest load needs 1.11 bar to turn at all); at every point the derivative of the mean
 speed with respect to the panel's parameter comes from `enginedyn.sensitivity` (AD through the
 collocation solution), drawn as an elasticity in the lower row. The work is
 `enginedyn.figures.parameter_study_figure` (also run by `enginedyn figures`).
 
-    python scripts/fig9_parameter_study.py [--out DIR] [--fast] [--coarse] [--only a,b,c,d] [--replot]
+    python scripts/fig9_parameter_study.py [--out DIR] [--fast] [--coarse] [--only a,b,c,d,e] [--replot]
 
-Default: 64 mesh intervals and whole branches (as `enginedyn figures`; panel d takes half an
-hour); --fast: at most 60 points per branch; --coarse: 32 intervals (three times faster, but
+Default: 64 mesh intervals and whole branches (as `enginedyn figures`; panels d and e take half an
+hour or more each); --fast: at most 60 points per branch; --coarse: 32 intervals (three times faster, but
 under-resolved for the stiff shaft at low p_eff); --replot: redraw the PNG from the branches stored
 in DIR (fig9<panel>_<i>.json), solving nothing (seconds):
 
@@ -27,7 +28,7 @@ from pathlib import Path
 
 from enginedyn.errors import InputError
 
-from enginedyn.figures import FIG9_MAX_POINTS, parameter_study_figure, replot_parameter_study
+from enginedyn.figures import FIG9_MAX_POINTS, FIG9_PANELS, parameter_study_figure, replot_parameter_study
 
 
 def main() -> None:
@@ -35,7 +36,7 @@ def main() -> None:
     parser.add_argument("--out", default="results/fig9", help="output directory")
     parser.add_argument("--fast", action="store_true", help="at most 60 points per branch")
     parser.add_argument("--coarse", action="store_true", help="32 mesh intervals instead of 64")
-    parser.add_argument("--only", default="a,b,c,d", help="comma-separated panels")
+    parser.add_argument("--only", default=",".join(FIG9_PANELS), help="comma-separated panels")
     parser.add_argument("--replot", action="store_true", help="redraw from the branches stored in --out")
     args = parser.parse_args()
     panels = [p.strip() for p in args.only.split(",") if p.strip()]

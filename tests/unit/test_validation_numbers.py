@@ -70,9 +70,15 @@ def cases12(reduce, suffix=""):
     return lambda s: reduce(abs(s["fig12"]["numbers"][f"{c}_relative_to_cylinder1{suffix}"]) for c in names)
 
 
-def fig9(reduce, key):
-    """``reduce`` of ``key`` over the three k0 of Fig. 9d."""
-    return lambda s: reduce(s["fig9"]["numbers"][f"d{i}_{key}"] for i in (1, 2, 3))
+def fig9(reduce, key, panel="d"):
+    """``reduce`` of ``key`` over the three k0 of Fig. 9d (or of ``panel``)."""
+    return lambda s: reduce(s["fig9"]["numbers"][f"{panel}{i}_{key}"] for i in (1, 2, 3))
+
+
+def spread9e(s):
+    """The spread of Fig. 9e's mean speeds at 10 bar, (max − min)/min in percent."""
+    speeds = [s["fig9"]["numbers"][f"e{i}_last_mean_speed"] for i in (1, 2, 3)]
+    return 100 * (max(speeds) / min(speeds) - 1)
 
 
 def deviation(figure, reduce=max):
@@ -129,9 +135,10 @@ def _fig8e_difference(bar):
 
 NUMBERS = [
     # docs/validation.md: introduction and summary
-    (V, "add up to {78} minutes on two shared cores, {24} of them for **Fig. 9** ({1414} s; its flexible branches have up to {1906} points)",
+    (V, "add up to {147} minutes on two shared cores, {93} of them for **Fig. 9** ({5570} s, panel e alone",
      lambda s: sum(e["wall_time_s"] for e in s.values()) / 60, lambda s: s["fig9"]["wall_time_s"] / 60,
-     lambda s: s["fig9"]["wall_time_s"], fig9(max, "points")),
+     lambda s: s["fig9"]["wall_time_s"]),
+    (V, "its flexible branches have up to {1906} points)", fig9(max, "points")),
     (V, "turn and {137} km/h at {669} rad/s, {6390} rpm)",  # gear ratio 1.29, final drive 4.1, wheel radius 0.30 m
      lambda s: s["fig8b"]["numbers"]["loaded_exact_mean_speed"] / (1.29 * 4.1) * 0.30 * 3.6,
      n("fig8b", "loaded_exact_mean_speed"), n("fig8b", "loaded_exact_mean_speed", 30 / math.pi)),
@@ -158,8 +165,9 @@ NUMBERS = [
      *[n("fig9", f"{p}{i}_last_mean_speed") for p in "abc" for i in (1, 3)]),
     (V, "whole branches with {8}–{10} folds each", fig9(min, "folds"), fig9(max, "folds")),
     (V, "and {717} rad/s (k0 = 0.3, to beyond 10 bar)", n("fig9", "d2_last_mean_speed")),
-    (V, "but at 10 bar k0 = 0.3 runs at {716.9} rad/s against {797.4} and {794.8} | partly: the captures move the mean "
-        "speed by {10} % |", n("fig9", "d2_last_mean_speed"), n("fig9", "d1_last_mean_speed"), n("fig9", "d3_last_mean_speed"),
+    (V, "but at 10 bar k0 = 0.3 runs at {716.9} rad/s against {797.4} and {794.8}; with a real crankshaft's damping",
+     n("fig9", "d2_last_mean_speed"), n("fig9", "d1_last_mean_speed"), n("fig9", "d3_last_mean_speed")),
+    (V, "| partly with the paper's damping: the captures move the mean speed by {10} %;",
      lambda s: 100 * (1 - s["fig9"]["numbers"]["d2_last_mean_speed"] / s["fig9"]["numbers"]["d1_last_mean_speed"])),
     (V, "max twist {9.76} / {12.81} mrad, {19} / {31} unstable points of {183} / {228}, {4} / {6} folds; with a real "
         "crankshaft's ζ1 = 0.05 (10c–d): {1.99} / {2.04} mrad, no unstable point",
@@ -291,11 +299,29 @@ NUMBERS = [
      n("fig9", "a2_last_elasticity")),
     (V, "| 0.008 / 0.013 / 0.02 | {815.5} / {798.5} / {774.3} | {−0.033} / {−0.056} / {−0.090} |", *_fig9_row("b")),
     (V, "| 0.25 / 0.32 / 0.45 | {854.0} / {798.5} / {721.4} | {−0.261} / {−0.283} / {−0.312} |", *_fig9_row("c")),
-    (V, "--only fig9`: {1414} s for the whole figure", lambda s: s["fig9"]["wall_time_s"]),
-    *[(V, f"| {k0} | {{{pts}}} | {{{folds}}} | {{{unstable}}} | {twist} | {{{speed}}}", n("fig9", f"d{i}_points"),
-       n("fig9", f"d{i}_folds"), n("fig9", f"d{i}_unstable_points"), n("fig9", f"d{i}_last_mean_speed"))
-      for i, (k0, pts, folds, unstable, twist, speed) in enumerate(
-          [("0.1", 1271, 10, 51, 186, "797.4"), ("0.3", 1734, 10, 39, 59, "716.9"), ("0.6", 1906, 8, 34, 11, "794.8")], 1)],
+    *[(V, f"| {k0} | {{{zeta}}} | {{{pts}}} | {{{folds}}} | {{{unstable}}} | {{{twist}}} | {{{speed}}}",
+       n("fig9", f"{p}{i}_mode1_damping_ratio", 100), n("fig9", f"{p}{i}_points"), n("fig9", f"{p}{i}_folds"),
+       n("fig9", f"{p}{i}_unstable_points"), n("fig9", f"{p}{i}_max_twist", 1e3), n("fig9", f"{p}{i}_last_mean_speed"))
+      for p, rows in (("d", [("0.1", "0.21", 1271, 10, 51, "186", "797.4"), ("0.3", "0.18", 1734, 10, 39, "59", "716.9"),
+                             ("0.6", "0.19", 1906, 8, 34, "11", "794.8")]),
+                      ("e", [("0.1", "1.87", "464", "2", "8", "24.1", "790.2"), ("0.3", "1.67", "593", "0", "0", "11.0", "796.7"),
+                             ("0.6", "1.73", "620", "0", "0", "5.1", "791.8")]))
+      for i, (k0, zeta, pts, folds, unstable, twist, speed) in enumerate(rows, 1)],
+    (V, "a dynamic magnifier 1/(2ζ) of {236}", lambda s: 0.5 / s["fig9"]["numbers"]["d1_mode1_damping_ratio"]),
+    (V, "which damps the first mode {1.87} / {1.67} / {1.73} % for k0 = 0.1 / 0.3 / 0.6 MN m/rad (a magnifier of {27}–{30})",
+     *[n("fig9", f"e{i}_mode1_damping_ratio", 100) for i in (1, 2, 3)],
+     lambda s: 0.5 / max(s["fig9"]["numbers"][f"e{i}_mode1_damping_ratio"] for i in (1, 2, 3)),
+     lambda s: 0.5 / min(s["fig9"]["numbers"][f"e{i}_mode1_damping_ratio"] for i in (1, 2, 3))),
+    (V, "order 4 at 528–534 rad/s, {8} unstable points", n("fig9", "e1_unstable_points")),
+    (V, "The largest twist, {24.1} mrad at 10 bar for k0 = 0.1 MN m/rad", n("fig9", "e1_max_twist", 1e3)),
+    (V, "at 10 bar the three shafts run at {790.2} / {796.7} / {791.8} rad/s, within {0.8} %",
+     *[n("fig9", f"e{i}_last_mean_speed") for i in (1, 2, 3)], spread9e),
+    (V, "damping leaves {2} of its {28} folds", fig9(sum, "folds", "e"), fig9(sum, "folds")),
+    (V, "first mode damped {1.67}–{1.87} %): {2} folds in all, twist at most {24.1} mrad, {790.2} / {796.7} / {791.8} "
+        "rad/s at 10 bar", lambda s: 100 * min(s["fig9"]["numbers"][f"e{i}_mode1_damping_ratio"] for i in (1, 2, 3)),
+     n("fig9", "e1_mode1_damping_ratio", 100), fig9(sum, "folds", "e"), n("fig9", "e1_max_twist", 1e3),
+     *[n("fig9", f"e{i}_last_mean_speed") for i in (1, 2, 3)]),
+    (V, "yes with a real crankshaft's: within {0.8} % |", spread9e),
     (V, "its mean speed is {717} rad/s, against {797} and {795} for the other two.",
      n("fig9", "d2_last_mean_speed"), n("fig9", "d1_last_mean_speed"), n("fig9", "d3_last_mean_speed")),
     (V, "upper branches are {668.9456} / 669.0423 / 669.1419 rad/s", n("fig12", "healthy_mean_speed")),
