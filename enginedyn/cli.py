@@ -153,6 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-fallback", action="store_true",
                    help="when the cold start fails, report it (exit 3) without trying the continuation routes "
                    "and the march of docs/reliability.md")
+    p.add_argument("--fallback-time-limit", type=_quantity_arg("s"), default=None, metavar="S",
+                   help="seconds the fallback may take (the config's solver.fallback_time_limit, default 60 s); "
+                   "when reached: exit 3 with the best iterate")
 
     p = sub.add_parser("sweep", help="branch of steady states by pseudo-arclength continuation")
     _add_common(p)
@@ -387,6 +390,11 @@ def _cmd_steady(args) -> int:
     from .solvers.periodic import NoSteadyState, steady_state
 
     config = _load(args)
+    if args.fallback_time_limit is not None:
+        try:
+            config = config.with_overrides({"solver.fallback_time_limit": args.fallback_time_limit})
+        except ConfigError as exc:
+            raise InputError(f"--fallback-time-limit: {exc}") from None
     guess = None
     if args.from_result:
         try:

@@ -320,6 +320,9 @@ class Solver(_Section):
     degree: int | None = Field(None, ge=1, le=9, description="collocation degree d; unset: 4")
     tolerance: float | None = Field(None, gt=0, description="IPOPT tolerance of the collocation system; unset: 1e-13")
     max_iterations: int | None = Field(None, ge=1, le=100_000, description="IPOPT iteration limit; unset: 200")
+    fallback_time_limit: float | None = Field(
+        None, gt=0, le=86_400, description="seconds the fallback of a failed cold start (routes, then a march; "
+        "docs/reliability.md) may take, checked between its solves; unset: 60")
 
 
 class Sensor(_Section):

@@ -292,9 +292,11 @@ def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
     """The steady state at ``point`` from the polynomials of ``guess`` as
     :func:`enginedyn.steady_state` solves it from a warm start (same collocation system, mesh
     passes and convergence test; Newton's method first, IPOPT if that fails), without its
-    waveforms: the scalars of a map only. None if not converged."""
+    waveforms: the scalars of a map only. None if not converged or it fails its self-check
+    (:mod:`enginedyn.solvers.selfcheck`)."""
     from ..solvers import periodic
     from ..solvers.orbit import Profile
+    from ..solvers.selfcheck import check_nodes
 
     solver = periodic.steady_solver(model)
     colloc = solver.colloc
@@ -317,6 +319,8 @@ def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
             break
         mesh = new_mesh
     values = colloc.node_values(sol.y_nodes)
+    if not check_nodes(model, solver, mesh, values, colloc.degree, p).passed:
+        return None  # steady_state solves it again and reports the check's reason
     speed_min, speed_max, twist = periodic.speed_and_twist_extremes(model, colloc.scheme, values)
     try:
         multipliers = periodic.floquet_multipliers(solver, sol.w, sol.p_nlp)
@@ -330,7 +334,7 @@ def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
 
 def _solve(model, point: dict[str, float], guess, outputs: Sequence[str] = ()):
     """The steady state at ``point`` from ``guess`` (then cold if that fails): (state or None, message)."""
-    from ..solvers.periodic import steady_state
+    from ..solvers.periodic import failure_message, steady_state
 
     if guess is not None and not any(derivative(name) for name in outputs):  # the adjoint needs a full solve
         state = _warm_solve(model, point, guess)
@@ -346,8 +350,7 @@ def _solve(model, point: dict[str, float], guess, outputs: Sequence[str] = ()):
             continue
         if orbit.converged:
             return orbit, ""
-        message = (f"steady state not found: IPOPT {orbit.status} after {orbit.iterations} iterations "
-                   f"(max residual {orbit.max_residual:.3g})")
+        message = failure_message(orbit)
     return None, message
 
 
@@ -497,7 +500,8 @@ def _row_states(model, payload: dict) -> tuple[list[list[dict]], list[dict]]:
         branch = continuation(model, key, float(values[0]), float(values[-1]), parameters=fixed, guess=first,
                               max_points=payload.get("max_points", 200), locate=False, progress=False,
                               on_failure="ignore")
-        crossings, end = _crossings(branch.points, values), branch.end
+        checked = [p for p in branch.points if p["converged"]]  # the last point may fail its self-check
+        crossings, end = _crossings(checked, values), branch.end
         special = [{"row": payload["row"], "type": sp.type, "key": key, "value": sp.value,
                     "mean_speed": sp.mean_speed, "note": sp.note} for sp in branch.special_points]
     except Exception as exc:  # noqa: BLE001 - no branch: every value is solved from its neighbour

@@ -7,7 +7,9 @@ continued without rebuilding anything. Predictor: secant of the last two points,
 one mesh (the flexible mesh moves with the kinks); a corrector that moves more than half a step,
 or a step that bends away from the branch's tangent at its end, is rejected and the step retried
 shorter along the exact tangent; a fold ahead is crossed in a short step; the step size follows
-the corrector's iterations and move (:mod:`.branch_tracer`). Special points are located by
+the corrector's iterations and move (:mod:`.branch_tracer`). Every point is self-checked as a
+steady state is (:mod:`.selfcheck`): the branch ends at one that fails, recorded as not
+converged with the reason and a warning, and is not continued from it. Special points are located by
 :mod:`.special_points`; checkpoints are written by :mod:`.branch_checkpoint`.
 """
 
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
@@ -23,12 +26,13 @@ import numpy as np
 
 from ..blas import single_threaded
 from ..config import Config
-from ..errors import InputError, apply_failure_policy, check_failure_policy
+from ..errors import ConvergenceWarning, InputError, apply_failure_policy, check_failure_policy
 from ..models import EngineModel, build_model
 from ..results import Branch, PeriodicOrbit, SimulationResult, SpecialPoint
 from . import periodic
 from .branch_checkpoint import load_checkpoint, save_checkpoint
 from .branch_tracer import Point, StepControl, Tracer, fold_ahead, secant
+from .selfcheck import check_orbit
 from .sensitivity import OUTPUTS, select, sensitivity
 from .special_points import closed_loop, locate_crossing, locate_fold, stall_value, unstable
 
@@ -99,8 +103,10 @@ def continuation(
     Returns
     -------
     Branch
-        Points (value, mean_speed, stable, speed_min, speed_max, twist_max, multipliers) in
-        branch order and special points (fold, period_doubling, neimark_sacker, stall).
+        Points (value, mean_speed, stable, speed_min, speed_max, twist_max, multipliers,
+        ``converged`` and ``self_check`` as a steady result's) in branch order and special points
+        (fold, period_doubling, neimark_sacker, stall). A point that fails its self-check ends the
+        branch (``end`` says why; a :class:`~enginedyn.errors.ConvergenceWarning`).
     """
     from tqdm import tqdm
 
@@ -120,13 +126,20 @@ def continuation(
         sensitivity_outputs = select(sensitivity_outputs, OUTPUTS, "outputs")
         sensitivity_keys = select(sensitivity_keys, model.parameter_names, "sensitivity_keys")
 
-    def record(orbit: PeriodicOrbit, value: float) -> None:
-        extra = {}
-        if sensitivity_outputs:
+    def record(orbit: PeriodicOrbit, value: float, check: dict | None = None) -> bool:
+        """Append the point with its self-check (``check``: the summary of one done already);
+        False, with a warning and the branch's end, when it fails the check."""
+        check = check or check_orbit(model, tracer.steady, orbit).summary()
+        extra = {"converged": check["passed"], "self_check": check}
+        if sensitivity_outputs and check["passed"]:
             sens = sensitivity(model, orbit=orbit, outputs=sensitivity_outputs, keys=sensitivity_keys,
                                parameters=orbit.parameters)
             extra["sensitivity"] = sens.derivatives
         branch.add_point(orbit, value, extra)
+        if not check["passed"]:
+            branch.end = f"self-check failed at {param} = {value:.6g} (point {len(branch.points)}): {check['reason']}"
+            warnings.warn(f"branch not continued: {branch.end}", ConvergenceWarning, stacklevel=3)
+        return check["passed"]
 
     branch = Branch(parameter=param, start=float(start), stop=float(stop), config_name=model.config.name, model=model.kind)
     t0 = time.perf_counter()
@@ -165,10 +178,11 @@ def continuation(
                 end = periodic.steady_state(model, parameters={param: stop}, guess=b.orbit, on_failure="ignore")
                 if end.converged:
                     c = tracer.point_from_orbit(end, 1.0)
+            bar.update(1)
+            if not record(c.orbit, tracer.value(c.u)):
+                break
             special.check(a, b, c, tangent, len(points))
             points.append(c)
-            record(c.orbit, tracer.value(c.u))
-            bar.update(1)
             control.adapt(iterations, move)
             control.approach(fold_ahead(b, c))
             save_checkpoint(checkpoint, branch, points[-2:], tracer, control.step)
@@ -190,13 +204,12 @@ def continuation(
 def _first_points(tracer: Tracer, first: PeriodicOrbit, ds: float, record) -> list[Point]:
     """The steady state at the start and the next point along the branch's own tangent there (a
     steady solve at the next parameter value may land on a neighbouring branch where branches
-    lie close)."""
+    lie close); the start only when the next point fails its self-check."""
     points = [tracer.point_from_orbit(first, 0.0)]
-    record(first, tracer.start)
+    record(first, tracer.start, first.self_check)
     result = tracer.step(points[0], tracer.tangent(points[0]), ds / 2)
-    if result is not None:
+    if result is not None and record(result[0].orbit, tracer.value(result[0].u)):
         points.append(result[0])
-        record(result[0].orbit, tracer.value(result[0].u))
     return points
 
 

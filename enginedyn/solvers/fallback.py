@@ -17,10 +17,15 @@ engine does: it ``settles`` on a periodic motion (which is then solved for), ``d
 ``stalls`` (the speed reaches 0; the energy balance gives the minimum p_eff) or stays
 ``aperiodic`` (no settling within the march; the Floquet multipliers of the nearest orbit found
 are reported).
+
+The whole fallback is held to ``solver.fallback_time_limit`` seconds (default
+:data:`TIME_LIMIT`), checked before every solve and after every part of the march: when it is
+reached the routes left are not tried and the march ends where it is.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -36,6 +41,8 @@ MAX_SOLVES = 12  # warm-started solves per route
 STEP_ITERATIONS = 25  # IPOPT iterations of a warm-started step
 MIN_STEP = 1.0 / 16  # of the homotopy parameter: a route that needs smaller steps meets a fold
 MARCH_CYCLES = 150  # the bounded march from the best iterate
+MARCH_PART = 25  # cycles marched between two looks at the clock (and at whether the march has settled)
+TIME_LIMIT = 60.0  # [s] of the whole fallback, unless solver.fallback_time_limit says otherwise
 SETTLED = 1e-5  # relative change of the cycle duration over the last cycles of a settled march
 
 
@@ -100,20 +107,23 @@ def _rigid_guess(model, p: np.ndarray, stiff: dict[str, float]) -> WarmStart | N
     return WarmStart(mesh=np.asarray(orbit.mesh), node_values=values, degree=int(orbit.degree))
 
 
-def follow(route: Route, base: dict[str, float], solve):
+def follow(route: Route, base: dict[str, float], solve, deadline: float = float("inf")):
     """The target's orbit reached along ``route`` (None if the route fails within
-    :data:`MAX_SOLVES` solves).
+    :data:`MAX_SOLVES` solves, or the clock (:func:`time.perf_counter`) reaches ``deadline``
+    before it does).
 
     ``solve(parameters, guess)`` is a steady solve without fallback at the parameters ``base``
     updated with ``parameters``.
     """
+    if time.perf_counter() >= deadline:
+        return None
     guess = route.guess() if callable(route.guess) else route.guess
     orbit = solve({**base, **route.start}, guess)
     solves = 1
     if not orbit.converged:
         return None
     lam, step = 0.0, 0.25
-    while lam < 1.0 and solves < MAX_SOLVES:
+    while lam < 1.0 and solves < MAX_SOLVES and time.perf_counter() < deadline:
         trial = min(1.0, lam + step)
         new = solve({**base, **route.parameters(trial)}, orbit)
         solves += 1
@@ -126,9 +136,12 @@ def follow(route: Route, base: dict[str, float], solve):
     return orbit if lam >= 1.0 else None
 
 
-def march(model, p: np.ndarray, best) -> tuple[str, str, object | None]:
+def march(model, p: np.ndarray, best, deadline: float = float("inf")) -> tuple[str, str, object | None]:
     """``(outcome, sentence, history)`` of a bounded march from the best iterate ``best`` (an
-    unconverged PeriodicOrbit): ``settles``, ``diverges``, ``stalls`` or ``aperiodic``."""
+    unconverged PeriodicOrbit): ``settles``, ``diverges``, ``stalls``, ``aperiodic`` or, when the
+    clock reaches ``deadline`` first, ``unfinished``. The march goes in parts of
+    :data:`MARCH_PART` cycles, each from the end of the last (``history``: the last part), and
+    ends early once it has settled."""
     from .periodic import NoSteadyState, balance_speed
     from .simulate import simulate
 
@@ -146,18 +159,27 @@ def march(model, p: np.ndarray, best) -> tuple[str, str, object | None]:
         start = y0 if y0 is not None else np.concatenate([np.zeros(n), np.full(n + 1, omega)])
         x0 = np.concatenate([start[:n], [0.0], start[n:]])
     period = CYCLE / x0[-1]
-    history = simulate(replace(model, p0=p), MARCH_CYCLES * period, x0=x0, dt=period / 200, progress=False,
-                       on_failure="ignore")
+    engine = replace(model, p0=p)
     minimum = model.energy_balance(p).minimum_p_eff
-    if history.info.get("stalled"):
-        return "stalls", (f"a march from the best iterate stalls (the engine stops at t = {history.t[-1]:.3g} s; "
-                          f"a rotating steady state needs p_eff > {minimum:.6g} Pa)"), history
-    speed = np.asarray(history.states[model.state_names[-1]])
-    if history.info.get("status") == "failed" or not np.all(np.isfinite(speed)) or speed.max() > 10 * max(omega, x0[-1]):
-        return "diverges", f"a march from the best iterate diverges ({history.info.get('message') or 'speed unbounded'})", history
-    periods = np.diff(_cycle_times(model, history))
-    if periods.size >= 4 and np.max(np.abs(np.diff(periods[-4:]))) < SETTLED * periods[-1]:
-        return "settles", f"a march of {periods.size} cycles from the best iterate settles on a periodic motion", history
+    marched, history = 0, None
+    while marched < MARCH_CYCLES:
+        if time.perf_counter() >= deadline:
+            return "unfinished", (f"the march from the best iterate was stopped by the time limit after {marched} "
+                                  f"cycles"), history
+        history = simulate(engine, MARCH_PART * period, x0=x0, dt=period / 200, progress=False, on_failure="ignore")
+        marched += MARCH_PART
+        if history.info.get("stalled"):
+            return "stalls", (f"a march from the best iterate stalls (the engine stops within {marched} cycles; "
+                              f"a rotating steady state needs p_eff > {minimum:.6g} Pa)"), history
+        speed = np.asarray(history.states[model.state_names[-1]])
+        if history.info.get("status") == "failed" or not np.all(np.isfinite(speed)) or \
+                speed.max() > 10 * max(omega, x0[-1]):
+            return "diverges", f"a march from the best iterate diverges ({history.info.get('message') or 'speed unbounded'})", history
+        periods = np.diff(_cycle_times(model, history))
+        if periods.size >= 4 and np.max(np.abs(np.diff(periods[-4:]))) < SETTLED * periods[-1]:
+            return "settles", f"a march of {marched} cycles from the best iterate settles on a periodic motion", history
+        x0 = np.array([history.states[name][-1] for name in model.state_names])
+        period = periods[-1] if periods.size else period
     mult = np.asarray(best.floquet_multipliers, dtype=complex)
     shown = ", ".join(f"{abs(m):.4g}" for m in mult[:4]) if mult.size and np.all(np.isfinite(mult)) else "unknown"
     return "aperiodic", (f"a march of {MARCH_CYCLES} cycles from the best iterate stays aperiodic (quasi-periodic or "

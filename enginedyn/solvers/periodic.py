@@ -433,8 +433,9 @@ def steady_state(
     fallback
         When the cold start fails: reach the steady state by continuation from a nearby problem
         (lower p_eff, more damping, the rigid model; :mod:`.fallback`), the route taken in
-        ``route``; when none does, a bounded march from the best iterate says why (in ``status``).
-        No effect with a ``guess``.
+        ``route``; when none does, a bounded march from the best iterate says why (in ``status``);
+        all within the config's ``solver.fallback_time_limit`` [s] (default 60; when it is
+        reached, ``route`` is ``none: time limit``). No effect with a ``guess``.
     on_failure
         When IPOPT does not converge: ``"raise"`` :class:`ConvergenceError` (with ``.result``),
         ``"warn"`` (a :class:`ConvergenceWarning`) or ``"ignore"``, then return the orbit marked
@@ -519,9 +520,12 @@ def failure_message(orbit: PeriodicOrbit) -> str:
 
 def _fall_back(model: EngineModel, p: np.ndarray, best: PeriodicOrbit, settings: dict, t0: float) -> PeriodicOrbit:
     """The routes of :mod:`.fallback` after a failed cold start: the first orbit one reaches, with
-    the route in ``route``; else ``best`` with what a march from it does in ``status``."""
+    the route in ``route``; else ``best`` with what a march from it does in ``status``; all
+    within ``solver.fallback_time_limit`` seconds (else ``best``, the route ``none: time limit``)."""
     from . import fallback
 
+    limit = model.config.solver.fallback_time_limit or fallback.TIME_LIMIT
+    deadline = time.perf_counter() + limit
     base = dict(zip(model.parameter_names, p.tolist()))
     # the steps are warm starts: a few iterations each, or a smaller step
     stepping = replace(model, config=model.config.with_overrides({"solver.max_iterations": fallback.STEP_ITERATIONS}))
@@ -530,18 +534,28 @@ def _fall_back(model: EngineModel, p: np.ndarray, best: PeriodicOrbit, settings:
         return steady_state(model if guess is None else stepping, guess=guess, parameters=parameters, fallback=False,
                             on_failure="ignore", **settings)
 
+    tried = []
     for route in fallback.routes(model, p):
-        orbit = fallback.follow(route, base, solve)
+        if time.perf_counter() >= deadline:
+            break
+        tried.append(route.name)
+        orbit = fallback.follow(route, base, solve, deadline)
         if orbit is not None:
             return replace(orbit, route=route.name, solve_time=time.perf_counter() - t0)
-    outcome, sentence, history = fallback.march(model, p, best)
-    if outcome == "settles":
-        orbit = solve(base, history)
-        if orbit.converged:
-            return replace(orbit, route="march (CVODES) from the best iterate, then collocation",
-                           solve_time=time.perf_counter() - t0)
-    return replace(best, route=f"none: the march {outcome}",
-                   status=f"{best.status}; no fallback route converged; {sentence}", solve_time=time.perf_counter() - t0)
+    if time.perf_counter() < deadline:
+        outcome, sentence, history = fallback.march(model, p, best, deadline)
+        if outcome == "settles":
+            orbit = solve(base, history)
+            if orbit.converged:
+                return replace(orbit, route="march (CVODES) from the best iterate, then collocation",
+                               solve_time=time.perf_counter() - t0)
+        if outcome != "unfinished":
+            return replace(best, route=f"none: the march {outcome}", solve_time=time.perf_counter() - t0,
+                           status=f"{best.status}; no fallback route converged; {sentence}")
+    routes = f"{len(tried)} route{'s' * (len(tried) != 1)} tried without success" + (f" ({'; '.join(tried)})" if tried else "")
+    return replace(best, route="none: time limit", solve_time=time.perf_counter() - t0,
+                   status=f"{best.status}; the fallback stopped at its time limit of {limit:g} s "
+                          f"(solver.fallback_time_limit): {routes}, no march finished")
 
 
 def solve_on_mesh(solver: SteadySolver, p: np.ndarray, profile: Profile, mesh: np.ndarray,

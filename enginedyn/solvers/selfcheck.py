@@ -11,11 +11,16 @@ From the orbit as reported (mesh and node values) alone:
   integral by Gauss quadrature on the collocation polynomials.
 
 Its tolerance follows from the collocation accuracy. Between the collocation points the
-polynomials do not satisfy the equations of motion ``M(q) v' = f(q, v)`` exactly; the power of
-that defect, ``sum_i v_i (M_i v_i' - f_i)``, is what an orbit of the discretized equations may
-miss the balance by, so the balance is held to the integral of its magnitude over the cycle
-(relative to the indicated work), plus the rounding of the integrals over the kinks of the gas
-torque.
+polynomials do not satisfy the equations of motion ``M(q) v' = f(q, v)`` exactly; the work of
+the magnitude of that defect's power, ``D = int |sum_i v_i (M_i v_i' - f_i)| dt`` relative to the
+indicated work, is of the order ``h^d`` of the interval width ``h`` (the pointwise accuracy of
+degree-``d`` polynomials), while the error of the cycle integrals of a Gauss collocation orbit
+is of order ``h^2d`` (the order at the mesh points, :mod:`.collocation`), that is of the order
+of ``D^2``. The balance is held to ``ENERGY_FACTOR D^2`` plus what the re-evaluated residual
+``r`` may leave (at most its limit): ``r`` is relative to the speed, so each speed's slope may
+be off by ``r v``, and the energy over the cycle ``4 pi`` by ``int M v (r v) ds <= 8 pi r``
+times the largest kinetic energy. On the bundled configs at 16-128 intervals the closure is 0.003-1.7 times
+``D^2`` (docs/reliability.md).
 """
 
 from __future__ import annotations
@@ -31,9 +36,8 @@ from ..physics.energy import CycleWork
 from .collocation import GaussLegendre
 
 RESIDUAL_FACTOR = 1e3  # the re-evaluated residual may exceed the solver's floor by this (rounding)
-ENERGY_FACTOR = 1.0  # the balance may miss by this multiple of the work of the defect (relative)
-ENERGY_FLOOR = 1e-8  # quadrature over the kinks of the gas torque, relative to the indicated work
-QUADRATURE_POINTS = 12  # Gauss points per interval of the work integrals
+ENERGY_FACTOR = 10.0  # the balance may miss by this multiple of the squared work of the defect (relative)
+QUADRATURE_POINTS = 6  # Gauss points per interval of the work integrals (the closure to 2e-13 of 20 points)
 
 
 @dataclass(frozen=True)
@@ -42,7 +46,8 @@ class OrbitCheck:
 
     residual: float  # max |collocation or continuity residual|, re-evaluated (scaled as the solver's)
     residual_limit: float
-    defect: float  # work of the defect of the equations of motion over the cycle, relative to the indicated work
+    defect: float  # work of |defect power| of the equations of motion over the cycle, relative to the indicated work
+    kinetic: float  # largest kinetic energy over the cycle, relative to the indicated work
     work: CycleWork
     energy_limit: float  # allowed |work.closure|
 
@@ -65,7 +70,7 @@ class OrbitCheck:
     def summary(self) -> dict:
         """The JSON entry ``self_check`` of a steady result."""
         return {"passed": self.passed, "residual": self.residual, "residual_limit": self.residual_limit,
-                "defect": self.defect, "energy_closure": self.work.closure, "energy_limit": self.energy_limit,
+                "defect": self.defect, "kinetic_energy": self.kinetic, "energy_closure": self.work.closure, "energy_limit": self.energy_limit,
                 "indicated_work_j": self.work.indicated, "load_work_j": self.work.load,
                 "dissipated_j": self.work.dissipated, "reason": self.reason}
 
@@ -74,6 +79,28 @@ class OrbitCheck:
 def _mapped(function: ca.Function, n: int) -> ca.Function:
     """``function`` mapped over ``n`` columns, built once per function and size."""
     return function.map(n)
+
+
+@lru_cache(maxsize=32)
+def _balance_terms(functions) -> ca.Function:
+    """(x, p) -> (driving torques, resisting torque, diagonal of M, f) of one model structure:
+    the model's outputs, mass and force as one graph, its common subexpressions shared."""
+    x, p = functions.x, functions.p
+    out = functions.outputs(x=x, p=p)
+    n = functions.structure.cylinders
+    drive = [out["driving_torque"]] if functions.structure.model == "rigid" else \
+        [out[f"driving_torque_{j + 1}"] for j in range(n)]
+    terms = ca.cse(ca.vertcat(*drive, out["resisting_torque"], functions.mass(x, p), functions.force(x, p)))
+    return ca.Function("balance_terms", [x, p], [terms], ["x", "p"], ["terms"])
+
+
+@lru_cache(maxsize=16)
+def _quadrature(scheme: GaussLegendre) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(tau, weights, L, dL/dtau)`` of the :data:`QUADRATURE_POINTS`-point Gauss rule on [0, 1]
+    and the collocation basis of ``scheme`` at its points."""
+    x, w = np.polynomial.legendre.leggauss(QUADRATURE_POINTS)
+    tau = (x + 1) / 2
+    return tau, w / 2, scheme.interpolation(tau), scheme.interpolation(tau, derivative=1)
 
 
 def _evaluate_ode(ode: ca.Function, s: np.ndarray, ref: np.ndarray, y: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -87,13 +114,19 @@ def _evaluate_ode(ode: ca.Function, s: np.ndarray, ref: np.ndarray, y: np.ndarra
 def check_orbit(model, solver, orbit) -> OrbitCheck:
     """The self-check of ``orbit`` (a :class:`~enginedyn.results.PeriodicOrbit` of ``model``,
     solved with ``solver``, a :class:`~.periodic.SteadySolver`)."""
+    p = np.array([orbit.parameters[name] for name in model.parameter_names])
+    return check_nodes(model, solver, np.asarray(orbit.mesh, dtype=float), np.asarray(orbit.node_values, dtype=float),
+                       int(orbit.degree), p)
+
+
+def check_nodes(model, solver, mesh: np.ndarray, values: np.ndarray, degree: int, p: np.ndarray) -> OrbitCheck:
+    """The self-check of the orbit of ``model`` with node values ``values`` (K, d + 1, ny) of
+    degree ``degree`` on ``mesh`` (K + 1,) [rad] at the parameters ``p``, solved with ``solver``
+    (a :class:`~.periodic.SteadySolver`)."""
     from .periodic import compiled_orbit_ode
 
     ode = compiled_orbit_ode(model.functions).ode
-    scheme = GaussLegendre(int(orbit.degree))
-    values = np.asarray(orbit.node_values, dtype=float)  # (K, d + 1, ny)
-    mesh = np.asarray(orbit.mesh, dtype=float)
-    p = np.array([orbit.parameters[name] for name in model.parameter_names])
+    scheme = solver.colloc.scheme if solver.colloc.degree == degree else GaussLegendre(degree)
     k_n, width, ny = values.shape
     h = np.diff(mesh)
     h_nom = CYCLE / k_n
@@ -107,49 +140,52 @@ def check_orbit(model, solver, orbit) -> OrbitCheck:
     ends = np.einsum("kjn,j->kn", values, scheme.end)
     continuity = (np.roll(values[:, 0, :], -1, axis=0) - ends) / scale
     residual = float(max(np.max(np.abs(colloc)), np.max(np.abs(continuity))))
-    work, defect = cycle_work(model, scheme, values, mesh, p)
-    return OrbitCheck(residual=residual, residual_limit=RESIDUAL_FACTOR * solver.residual_floor, defect=defect,
-                      work=work, energy_limit=ENERGY_FACTOR * defect + ENERGY_FLOOR)
+    residual_limit = RESIDUAL_FACTOR * solver.residual_floor
+    work, defect, kinetic = cycle_work(model, scheme, values, mesh, p)
+    return OrbitCheck(residual=residual, residual_limit=residual_limit, defect=defect, kinetic=kinetic, work=work,
+                      energy_limit=ENERGY_FACTOR * defect**2 + 2 * CYCLE * min(residual, residual_limit) * kinetic)
 
 
 def cycle_work(model, scheme: GaussLegendre, values: np.ndarray, mesh: np.ndarray, p: np.ndarray
-               ) -> tuple[CycleWork, float]:
+               ) -> tuple[CycleWork, float, float]:
     """Indicated work, load work and dissipation [J] over one cycle of the orbit with node values
     ``values`` (K, d + 1, ny) on ``mesh``, by Gauss quadrature on its polynomials (angle ``s`` of
-    the load; ``dt = ds / omega_L``); and the work of the magnitude of the defect power
-    ``|sum_i v_i (M_i dv_i/dt - f_i)|``, relative to the indicated work."""
+    the load; ``dt = ds / omega_L``); the work of the magnitude of the defect power
+    ``|sum_i v_i (M_i dv_i/dt - f_i)|`` and the largest kinetic energy ``sum_i M_i v_i^2 / 2``,
+    both relative to the indicated work."""
     from .periodic import full_states
 
-    x, wq = np.polynomial.legendre.leggauss(QUADRATURE_POINTS)
-    tau, wq = (x + 1) / 2, wq / 2
+    tau, wq, basis, d_basis = _quadrature(scheme)
     h = np.diff(mesh)
     s = (mesh[:-1, None] + h[:, None] * tau[None, :]).ravel()
     weights = (h[:, None] * wq[None, :]).ravel()
     ny = values.shape[-1]
-    y = np.einsum("kjn,jm->kmn", values, scheme.interpolation(tau)).reshape(-1, ny)
-    dy = (np.einsum("kjn,jm->kmn", values, scheme.interpolation(tau, derivative=1)) / h[:, None, None]).reshape(-1, ny)
+    y = np.einsum("kjn,jm->kmn", values, basis).reshape(-1, ny)
+    dy = (np.einsum("kjn,jm->kmn", values, d_basis) / h[:, None, None]).reshape(-1, ny)
     states = full_states(model, s, y)
-    out = model.evaluate_outputs(states, p)
+    terms = np.asarray(_mapped(_balance_terms(model.functions), s.size)(states, np.repeat(p[:, None], s.size, axis=1))).T
     n = model.cylinders
+    n_drive = 1 if model.kind == "rigid" else n
+    torques, resisting = terms[:, :n_drive], terms[:, n_drive]
+    mass, force = np.split(terms[:, n_drive + 1:], 2, axis=1)
     omega_l = y[:, -1]
     c_d, c_l = model.value("engine.cylinder_damping", p), model.value("load.damping", p)
     if model.kind == "rigid":
-        drive = out["driving_torque"]
+        drive = torques[:, 0]
         loss = (c_l + n * c_d) * omega_l
         speeds, d_speeds = y, dy
     else:
         omega = y[:, n:2 * n]
         derived = model.derived(p)
         c0, c1 = derived["output_damping"], derived["throw_damping"]
-        drive = np.sum(np.column_stack([out[f"driving_torque_{j + 1}"] for j in range(n)]) * omega, axis=1) / omega_l
+        drive = np.sum(torques * omega, axis=1) / omega_l
         power = c_d * np.sum(omega**2, axis=1) + c_l * omega_l**2 + c0 * (omega[:, -1] - omega_l) ** 2
         if n > 1:
             power = power + c1 * np.sum(np.diff(omega, axis=1) ** 2, axis=1)
         loss = power / omega_l
         speeds, d_speeds = y[:, n:], dy[:, n:]
-    mass, force = (np.asarray(_mapped(f, s.size)(states, np.repeat(p[:, None], s.size, axis=1))).T
-                   for f in (model.functions.mass, model.functions.force))
     defect_power = np.sum(speeds * (mass * d_speeds * omega_l[:, None] - force), axis=1)  # [W]
-    work = CycleWork(indicated=float(weights @ drive), load=float(weights @ out["resisting_torque"]),
+    work = CycleWork(indicated=float(weights @ drive), load=float(weights @ resisting),
                      dissipated=float(weights @ loss))
-    return work, float(weights @ (np.abs(defect_power) / omega_l)) / abs(work.indicated)
+    kinetic = 0.5 * float(np.max(np.sum(mass * speeds**2, axis=1)))
+    return work, float(weights @ (np.abs(defect_power) / omega_l)) / abs(work.indicated), kinetic / abs(work.indicated)

@@ -13,6 +13,7 @@ one (~668 rad/s at 6 bar) coexist above the fold.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import re
@@ -22,8 +23,11 @@ import numpy as np
 import pytest
 
 from enginedyn import InputError, build_model, continuation, load_config, simulate, steady_state
+from enginedyn.errors import ConvergenceWarning
+from enginedyn.physics.cycle import CYCLE
 from enginedyn.results import Branch
-from enginedyn.solvers import branch_tracer, periodic
+from enginedyn.solvers import branch_tracer, periodic, selfcheck
+from enginedyn.solvers import continuation as continuation_module
 from tests.cli_helpers import one_line, run_cli
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -118,7 +122,31 @@ def test_rigid_branch_points_match_cold_steady_solves(rigid_model, rigid_branch)
         orbit = steady_state(rigid_model, parameters={P_EFF: point["value"]})  # cold start
         assert orbit.mean_speed == pytest.approx(point["mean_speed"], rel=1e-7), (i, point["value"])
         assert orbit.stable == point["stable"]
+        # the self-check of the corrector's point is that of the steady solve's: their balances
+        # agree to what their residuals leave (8 pi r times the kinetic energy, selfcheck.py)
+        check, cold = point["self_check"], orbit.self_check
+        assert check["defect"] == pytest.approx(cold["defect"], rel=1e-5)
+        bound = 2 * CYCLE * (check["residual"] + cold["residual"]) * cold["kinetic_energy"]
+        assert abs(check["energy_closure"] - cold["energy_closure"]) <= bound, (i, bound)
+    assert all(p["converged"] and p["self_check"]["passed"] for p in points)
     assert points[-1]["value"] == 4 * BAR
+
+
+def test_branch_ends_at_a_point_that_fails_its_self_check(rigid_model, rigid_branch, monkeypatch):
+    """With the energy balance held to zero above 3 bar, the branch ends at its first point there:
+    recorded as not converged with the check's reason, a warning, and not continued from."""
+    def strict_above_3_bar(model, solver, orbit):
+        check = selfcheck.check_orbit(model, solver, orbit)
+        return dataclasses.replace(check, energy_limit=0.0) if orbit.parameters[P_EFF] > 3 * BAR else check
+
+    monkeypatch.setattr(continuation_module, "check_orbit", strict_above_3_bar)
+    with pytest.warns(ConvergenceWarning, match="branch not continued: self-check failed at"):
+        branch = continuation(rigid_model, P_EFF, 2 * BAR, 4 * BAR, max_points=25, progress=False)
+    *good, last = branch.points
+    assert [p["value"] for p in good] == [p["value"] for p in rigid_branch.points[:len(good)]]
+    assert all(p["converged"] for p in good) and good[-1]["value"] <= 3 * BAR < last["value"]
+    assert not last["converged"] and "cycle energy balance misses" in last["self_check"]["reason"]
+    assert branch.end.startswith(f"self-check failed at {P_EFF} = {last['value']:.6g} (point {len(branch.points)})")
 
 
 def test_soft_branch_points_match_independent_steady_solves(soft_model, soft_branch):
