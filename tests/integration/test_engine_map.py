@@ -4,6 +4,7 @@ recorded with their message, coexisting states at a fold get one row each."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -19,6 +20,7 @@ from enginedyn import load_config, steady_state
 from enginedyn.cli import main
 from enginedyn.scale import engine_map as engine_map_module
 from enginedyn.scale.engine_map import EngineMap, engine_map, parts_directory
+from enginedyn.solvers import selfcheck
 from tests.cli_helpers import one_line
 
 P_EFF = "operating_point.mean_effective_pressure"
@@ -250,3 +252,20 @@ def test_derivative_columns_are_the_slopes_of_the_map(tmp_path, capsys):
                      "--out", str(out), "--no-progress"])
         assert code == 2
         one_line(capsys.readouterr().err, "--outputs", expect)
+
+
+def test_a_point_that_fails_its_self_check_is_a_failed_row(rigid, monkeypatch):
+    """Every orbit above 5 bar with its energy balance held to zero (and no time for the fallback):
+    the point at 6 bar is a failed row with the check's reason, the two below are solved."""
+    real = selfcheck.check_nodes
+
+    def strict_above_5_bar(model, solver, mesh, values, degree, p):
+        check = real(model, solver, mesh, values, degree, p)
+        return dataclasses.replace(check, energy_limit=0.0) if p[model.parameter_index(P_EFF)] > 5e5 else check
+
+    monkeypatch.setattr(selfcheck, "check_nodes", strict_above_5_bar)
+    config = rigid.with_overrides({"solver.fallback_time_limit": 1e-6})
+    table = engine_map(config, {P_EFF: [2e5, 4e5, 6e5]}, follow="never", scheduler="none", progress=False).table
+    assert list(table["status"]) == ["ok", "ok", "failed"]
+    assert table["message"][2].startswith("steady state not confirmed: self-check failed: cycle energy balance misses")
+    assert table["mean_speed"][1] > table["mean_speed"][0] > 0 and math.isnan(table["mean_speed"][2])
