@@ -19,7 +19,7 @@ is of order ``h^2d`` (the order at the mesh points, :mod:`.collocation`), that i
 of ``D^2``. The balance is held to ``ENERGY_FACTOR D^2`` plus what the re-evaluated residual
 ``r`` may leave (at most its limit): ``r`` is relative to the speed, so each speed's slope may
 be off by ``r v``, and the energy over the cycle ``4 pi`` by ``int M v (r v) ds <= 8 pi r``
-times the largest kinetic energy. On the bundled configs at 16-128 intervals the closure is 0.003-1.7 times
+times the largest kinetic energy. On three bundled configs at 16-128 intervals the closure is 0.002-1.3 times
 ``D^2`` (docs/reliability.md).
 """
 
