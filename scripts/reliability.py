@@ -1,6 +1,6 @@
 """Steady states of random physical engines through the command line (docs/reliability.md).
 
-    PYTHONPATH=. python scripts/reliability.py [--engines 48] [--seed 0] [--json F]
+    PYTHONPATH=. python scripts/reliability.py [--engines 48] [--seed 0] [--only 2,7] [--json F]
     PYTHONPATH=. python scripts/reliability.py --configs
     PYTHONPATH=. python scripts/reliability.py --branch [--max-points 1000]
     PYTHONPATH=. python scripts/reliability.py --check-cost
@@ -218,6 +218,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--engines", type=int, default=48)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--only", metavar="I,J,...", default=None,
+                        help="run only these of the engines drawn (numbered from 1 as printed)")
     parser.add_argument("--json", metavar="F", help="also write every run's summary here")
     parser.add_argument("--configs", action="store_true", help="self-check the bundled configs instead")
     parser.add_argument("--branch", action="store_true",
@@ -233,8 +235,11 @@ def main(argv=None) -> int:
         return branch_comparison(args.max_points)
     rng = np.random.default_rng(args.seed)
     runs, t0 = [], time.perf_counter()
+    only = {int(i) for i in args.only.split(",")} if args.only else None
     for i in range(args.engines):
         config = random_engine(rng)
+        if only is not None and i + 1 not in only:
+            continue
         run = run_steady(config)
         run["engine"] = config["name"]
         run["p_eff_bar"] = config["operating_point"]["mean_effective_pressure"] / 1e5

@@ -94,7 +94,9 @@ def test_knee_branch_is_the_same_with_one_and_two_blas_threads(tmp_path):
     6.0931 bar, back up the unstable strand past 6.25 bar), run with one and with two BLAS threads:
     the same points. (Over this short range the parameter weighs 58 times more in the arclength
     metric than over 5.5-20 bar, and the capture's start is far from the fold: this checks that the
-    run does not depend on the thread count, the branch from 5.5 bar above checks the knee.)"""
+    run does not depend on the thread count, the branch from 5.5 bar above checks the knee. The whole
+    5.5-20 bar branch, some 500 points, takes minutes per run: ``scripts/reliability.py --branch``
+    compares it.) Every point passes its self-check."""
     runs = {n: _sweep_process(n, tmp_path / f"threads_{n}.json") for n in (1, 2)}
     for n, proc in runs.items():
         _, err = proc.communicate(timeout=600)
@@ -108,4 +110,5 @@ def test_knee_branch_is_the_same_with_one_and_two_blas_threads(tmp_path):
         assert q["value"] == pytest.approx(p["value"], rel=1e-8), i
         assert q["mean_speed"] == pytest.approx(p["mean_speed"], rel=1e-8), i
         assert q["stable"] == p["stable"], i
+        assert p["converged"] and q["converged"], (i, p["self_check"]["reason"], q["self_check"]["reason"])
     assert one["special_points"][0]["value"] == pytest.approx(two["special_points"][0]["value"], rel=1e-8)
