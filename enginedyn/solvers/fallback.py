@@ -158,7 +158,7 @@ def march(model, p: np.ndarray, best, deadline: float = float("inf")) -> tuple[s
     else:
         start = y0 if y0 is not None else np.concatenate([np.zeros(n), np.full(n + 1, omega)])
         x0 = np.concatenate([start[:n], [0.0], start[n:]])
-    period = CYCLE / x0[-1]
+    period, bound = CYCLE / x0[-1], 10 * max(omega, x0[-1])  # a speed above the bound diverges
     engine = replace(model, p0=p)
     minimum = model.energy_balance(p).minimum_p_eff
     marched, history = 0, None
@@ -172,8 +172,7 @@ def march(model, p: np.ndarray, best, deadline: float = float("inf")) -> tuple[s
             return "stalls", (f"a march from the best iterate stalls (the engine stops within {marched} cycles; "
                               f"a rotating steady state needs p_eff > {minimum:.6g} Pa)"), history
         speed = np.asarray(history.states[model.state_names[-1]])
-        if history.info.get("status") == "failed" or not np.all(np.isfinite(speed)) or \
-                speed.max() > 10 * max(omega, x0[-1]):
+        if history.info.get("status") == "failed" or not np.all(np.isfinite(speed)) or speed.max() > bound:
             return "diverges", f"a march from the best iterate diverges ({history.info.get('message') or 'speed unbounded'})", history
         periods = np.diff(_cycle_times(model, history))
         if periods.size >= 4 and np.max(np.abs(np.diff(periods[-4:]))) < SETTLED * periods[-1]:

@@ -542,6 +542,7 @@ def _fall_back(model: EngineModel, p: np.ndarray, best: PeriodicOrbit, settings:
         orbit = fallback.follow(route, base, solve, deadline)
         if orbit is not None:
             return replace(orbit, route=route.name, solve_time=time.perf_counter() - t0)
+    sentence = "no march"
     if time.perf_counter() < deadline:
         outcome, sentence, history = fallback.march(model, p, best, deadline)
         if outcome == "settles":
@@ -555,7 +556,7 @@ def _fall_back(model: EngineModel, p: np.ndarray, best: PeriodicOrbit, settings:
     routes = f"{len(tried)} route{'s' * (len(tried) != 1)} tried without success" + (f" ({'; '.join(tried)})" if tried else "")
     return replace(best, route="none: time limit", solve_time=time.perf_counter() - t0,
                    status=f"{best.status}; the fallback stopped at its time limit of {limit:g} s "
-                          f"(solver.fallback_time_limit): {routes}, no march finished")
+                          f"(solver.fallback_time_limit): {routes}; {sentence}")
 
 
 def solve_on_mesh(solver: SteadySolver, p: np.ndarray, profile: Profile, mesh: np.ndarray,
