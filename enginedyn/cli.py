@@ -457,7 +457,8 @@ def _cmd_sweep(args) -> int:
                           resume=args.resume, progress=False if args.no_progress else None,
                           sensitivity_outputs=args.sensitivity, sensitivity_keys=args.sensitivity_params,
                           on_failure="ignore")
-    code = EXIT_OK if branch.points else EXIT_SOLVER
+    # exit 3 without a branch, or when its last point failed its self-check (the warning says why)
+    code = EXIT_OK if branch.points and branch.points[-1].get("converged", True) else EXIT_SOLVER
     if not branch.points:
         print(f"enginedyn sweep: {branch.end}", file=sys.stderr)
     if args.json_out or args.csv:

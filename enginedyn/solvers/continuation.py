@@ -138,7 +138,7 @@ def continuation(
         branch.add_point(orbit, value, extra)
         if not check["passed"]:
             branch.end = f"self-check failed at {param} = {value:.6g} (point {len(branch.points)}): {check['reason']}"
-            warnings.warn(f"branch not continued: {branch.end}", ConvergenceWarning, stacklevel=3)
+            warnings.warn(f"the branch ends, not continued: {branch.end}", ConvergenceWarning, stacklevel=3)
         return check["passed"]
 
     branch = Branch(parameter=param, start=float(start), stop=float(stop), config_name=model.config.name, model=model.kind)

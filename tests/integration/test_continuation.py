@@ -28,7 +28,7 @@ from enginedyn.physics.cycle import CYCLE
 from enginedyn.results import Branch
 from enginedyn.solvers import branch_tracer, periodic, selfcheck
 from enginedyn.solvers import continuation as continuation_module
-from tests.cli_helpers import one_line, run_cli
+from tests.cli_helpers import one_line, run_cli, run_main
 
 ROOT = Path(__file__).resolve().parents[2]
 RIGID = ROOT / "configs" / "four_cylinder_rigid.yaml"
@@ -140,13 +140,18 @@ def test_branch_ends_at_a_point_that_fails_its_self_check(rigid_model, rigid_bra
         return dataclasses.replace(check, energy_limit=0.0) if orbit.parameters[P_EFF] > 3 * BAR else check
 
     monkeypatch.setattr(continuation_module, "check_orbit", strict_above_3_bar)
-    with pytest.warns(ConvergenceWarning, match="branch not continued: self-check failed at"):
+    with pytest.warns(ConvergenceWarning, match="the branch ends, not continued: self-check failed at"):
         branch = continuation(rigid_model, P_EFF, 2 * BAR, 4 * BAR, max_points=25, progress=False)
     *good, last = branch.points
     assert [p["value"] for p in good] == [p["value"] for p in rigid_branch.points[:len(good)]]
     assert all(p["converged"] for p in good) and good[-1]["value"] <= 3 * BAR < last["value"]
     assert not last["converged"] and "cycle energy balance misses" in last["self_check"]["reason"]
     assert branch.end.startswith(f"self-check failed at {P_EFF} = {last['value']:.6g} (point {len(branch.points)})")
+    code, out, err = run_main(["sweep", str(RIGID), "--param", P_EFF, "--start", "2 bar", "--stop", "4 bar",
+                               "--max-points", "25", "--no-progress"])
+    line = one_line(err, "enginedyn: warning: the branch ends, not continued: self-check failed at", "cycle energy balance")
+    assert code == 3, line
+    assert json.loads(out)["n_points"] == len(branch.points)
 
 
 def test_soft_branch_points_match_independent_steady_solves(soft_model, soft_branch):
