@@ -86,10 +86,10 @@ def random_engine(rng: np.random.Generator, model: str | None = None, cylinders:
 NON_FINITE = re.compile(r"\b(NaN|-?Infinity)\b")
 
 
-def run_steady(config: dict, fallback: bool = True) -> dict:
+def run_steady(config: dict, fallback: bool = True, time_limit: float | None = None) -> dict:
     """``enginedyn steady`` on one raw config, in this process (``--no-fallback`` unless
-    ``fallback``): exit status, the JSON printed, the stderr line, the time, and whether the
-    output holds a non-finite number."""
+    ``fallback``; ``--fallback-time-limit`` ``time_limit`` [s] if given): exit status, the JSON
+    printed, the stderr line, the time, and whether the output holds a non-finite number."""
     from enginedyn.cli import main
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -98,7 +98,8 @@ def run_steady(config: dict, fallback: bool = True) -> dict:
         out, err = io.StringIO(), io.StringIO()
         t0 = time.perf_counter()
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            code = main(["steady", str(path), *([] if fallback else ["--no-fallback"])])
+            code = main(["steady", str(path), *([] if fallback else ["--no-fallback"]),
+                         *([] if time_limit is None else ["--fallback-time-limit", str(time_limit)])])
         wall = time.perf_counter() - t0
     text = out.getvalue()
     return {"code": code, "result": json.loads(text) if text.strip() else {}, "stderr": err.getvalue().strip(),
@@ -115,6 +116,8 @@ def cause(run: dict) -> str:
         return f"no route converged; the march {match.group(1)}"
     if "self-check failed" in line:
         return "self-check failed"
+    if "the fallback stopped at its time limit" in line:
+        return "the fallback reached its time limit"
     return "other: " + line[:120]
 
 
@@ -220,6 +223,8 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--only", metavar="I,J,...", default=None,
                         help="run only these of the engines drawn (numbered from 1 as printed)")
+    parser.add_argument("--fallback-time-limit", type=float, default=None, metavar="S",
+                        help="of every steady run (default: the config's, 60 s)")
     parser.add_argument("--json", metavar="F", help="also write every run's summary here")
     parser.add_argument("--configs", action="store_true", help="self-check the bundled configs instead")
     parser.add_argument("--branch", action="store_true",
@@ -240,7 +245,7 @@ def main(argv=None) -> int:
         config = random_engine(rng)
         if only is not None and i + 1 not in only:
             continue
-        run = run_steady(config)
+        run = run_steady(config, time_limit=args.fallback_time_limit)
         run["engine"] = config["name"]
         run["p_eff_bar"] = config["operating_point"]["mean_effective_pressure"] / 1e5
         runs.append(run)
