@@ -1,4 +1,5 @@
-"""Checks of a converged steady state that do not trust the solver's report (docs/reliability.md).
+"""Checks of a converged steady state (a steady result, a branch point, a map point) that do not
+trust the solver's report (docs/reliability.md).
 
 From the orbit as reported (mesh and node values) alone:
 
@@ -19,8 +20,8 @@ is of order ``h^2d`` (the order at the mesh points, :mod:`.collocation`), that i
 of ``D^2``. The balance is held to ``ENERGY_FACTOR D^2`` plus what the re-evaluated residual
 ``r`` may leave (at most its limit): ``r`` is relative to the speed, so each speed's slope may
 be off by ``r v``, and the energy over the cycle ``4 pi`` by ``int M v (r v) ds <= 8 pi r``
-times the largest kinetic energy. On three bundled configs at 16-128 intervals the closure is 0.002-1.3 times
-``D^2`` (docs/reliability.md).
+times the largest kinetic energy. On three bundled configs at 16-128 intervals the closure is
+0.002-1.3 times ``D^2`` (docs/reliability.md).
 """
 
 from __future__ import annotations
