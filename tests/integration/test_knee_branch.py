@@ -95,7 +95,7 @@ def test_knee_branch_is_the_same_with_one_and_two_blas_threads(tmp_path):
     the same points. (Over this short range the parameter weighs 58 times more in the arclength
     metric than over 5.5-20 bar, and the capture's start is far from the fold: this checks that the
     run does not depend on the thread count, the branch from 5.5 bar above checks the knee. The whole
-    5.5-20 bar branch, some 500 points, takes minutes per run: ``scripts/reliability.py --branch``
+    5.5-20 bar branch, 591 points, takes some 380 s of CPU per run: ``scripts/reliability.py --branch``
     compares it.) Every point passes its self-check."""
     runs = {n: _sweep_process(n, tmp_path / f"threads_{n}.json") for n in (1, 2)}
     for n, proc in runs.items():
