@@ -167,6 +167,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--error-estimate", action="store_true",
                    help="report the discretization error of the orbit on the configured mesh (one re-solve on "
                    "twice the intervals)")
+    p.add_argument("--fallback-time-limit", type=_quantity_arg("s"), default=None, metavar="S",
+                   help="seconds the fallback may take (the config's solver.fallback_time_limit, default 60 s); "
+                   "when reached: exit 3 with the best iterate")
 
     p = sub.add_parser("sweep", help="branch of steady states by pseudo-arclength continuation")
     _add_common(p)
@@ -406,6 +409,11 @@ def _cmd_steady(args) -> int:
     from .solvers.periodic import NoSteadyState, steady_state
 
     config = _load(args)
+    if args.fallback_time_limit is not None:
+        try:
+            config = config.with_overrides({"solver.fallback_time_limit": args.fallback_time_limit})
+        except ConfigError as exc:
+            raise InputError(f"--fallback-time-limit: {exc}") from None
     guess = None
     if args.from_result:
         try:
@@ -476,7 +484,8 @@ def _cmd_sweep(args) -> int:
                               resume=args.resume, progress=False if args.no_progress else None,
                               sensitivity_outputs=args.sensitivity, sensitivity_keys=args.sensitivity_params,
                               on_failure="ignore")
-    code = EXIT_OK if branch.points else EXIT_SOLVER
+    # exit 3 without a branch, or when its last point failed its self-check (the warning says why)
+    code = EXIT_OK if branch.points and branch.points[-1].get("converged", True) else EXIT_SOLVER
     if not branch.points:
         print(f"enginedyn sweep: {branch.end}", file=sys.stderr)
     if args.json_out or args.csv:

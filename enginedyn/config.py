@@ -323,6 +323,9 @@ class Solver(_Section):
     error_tolerance: float | None = Field(
         None, gt=0, lt=1, description="largest relative discretization error of a steady state (its difference to the "
         "orbit on twice the intervals): the interval count is halved or doubled until the estimate holds; unset: no control")
+    fallback_time_limit: float | None = Field(
+        None, gt=0, le=86_400, description="seconds the fallback of a failed cold start (routes, then a march; "
+        "docs/reliability.md) may take, checked between its solves; unset: 60")
 
 
 class Sensor(_Section):
