@@ -10,14 +10,14 @@ predictor ``(w_pred, u_pred)`` with the direction ``(t_w, t_u)`` of the arclengt
 
 from __future__ import annotations
 
-import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 
 import casadi as ca
 import numpy as np
 
-from .collocation import BufferedCall, PeriodicCollocation, SystemEvaluation
+from .collocation import PeriodicCollocation, SystemEvaluation
+from .condensation import Condensation
 from .layout import VectorLayout
 from .periodic import SteadySolver
 
@@ -38,25 +38,21 @@ def tracked(colloc: PeriodicCollocation) -> np.ndarray:
 class BranchSolver:
     """The branch system of one steady solver.
 
-    ``evaluate`` (z, q) -> (residual, the collocation system at z), ``jacobian_nonzeros`` and
-    ``solve`` serve the Newton corrector (as AUTO's: the predictor is close, the Jacobian exact),
-    in NumPy from one mapped interval call per iterate, which also gives the Floquet blocks and
-    the period of the converged point. ``jacobian`` (z, q) -> (residual, Jacobian) is the same as
-    a CasADi function (for IPOPT and the tangent, with ``linsol``); ``solver`` is the same system
-    as an IPOPT NLP, the fallback when Newton does not converge.
+    ``evaluate`` (z, q) -> (residual, the collocation system at z), ``condensed`` and
+    ``arclength_row`` serve the Newton corrector (as AUTO's: the predictor is close, the Jacobian
+    exact), in NumPy from one mapped interval call per iterate and the condensed Jacobian
+    (:mod:`.condensation`), which also give the Floquet multipliers, the tangent and the period
+    of the converged point. ``jacobian`` (z, q) -> (residual, Jacobian) is the same as a CasADi
+    function (for IPOPT); ``solver`` is the same system as an IPOPT NLP, the fallback when
+    Newton does not converge.
     """
 
     steady: SteadySolver
     layout: VectorLayout  # of q
     solver: ca.Function
     jacobian: ca.Function
-    linsol: ca.Linsol  # on the sparsity of ``jacobian``'s matrix
     n_p: int
     track: np.ndarray  # indices of w in the arclength condition
-    pattern: ca.Sparsity  # of the bordered Jacobian [[G_w, G_u], [arc_w, arc_u]]
-    perm: np.ndarray  # its nonzeros from [collocation entries; G_u; arclength row]
-    lu_solve: ca.Function  # (nonzeros on pattern, rhs) -> Jacobian^-1 rhs (CSparse LU)
-    _local: threading.local = field(default_factory=threading.local)  # per thread: its buffers
 
     def evaluate(self, z: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, SystemEvaluation]:
         """The branch residual [G; arclength] at z and the collocation system there, with the
@@ -65,24 +61,34 @@ class BranchSolver:
         w, u = z[:-1], float(z[-1])
         system = self.steady.colloc.evaluate_system(w, part.p_base + part.e * u, part.scale, part.offset, part.mesh,
                                                     tuple(np.flatnonzero(part.e)))
-        track = self.track
-        arc = float(part.t_w[track] @ (w[track] - part.w_pred[track])) / track.size \
-            + float(part.t_u[0]) * (u - float(part.u_pred[0]))
-        return np.append(system.g, arc), system
+        return np.append(system.g, self._arclength(part, w, u)), system
 
-    def jacobian_nonzeros(self, system: SystemEvaluation, q: np.ndarray) -> np.ndarray:
-        """The nonzeros (on ``pattern``) of the branch Jacobian at the evaluation ``system``."""
+    def residual(self, z: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """The branch residual [G; arclength] at z alone (a chord step's evaluation)."""
         part = self.layout.unpack(q)
-        g_u = system.parameter_derivative(part.e[np.flatnonzero(part.e)])
-        arc_row = np.append(part.t_w[self.track] / self.track.size, part.t_u)
-        return np.concatenate([system.jacobian_entries(), g_u, arc_row])[self.perm]
+        w, u = z[:-1], float(z[-1])
+        g = self.steady.colloc.evaluate_residual(w, part.p_base + part.e * u, part.scale, part.offset, part.mesh)
+        return np.append(g, self._arclength(part, w, u))
 
-    def solve(self, nonzeros: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-        """Jacobian^-1 rhs for the Jacobian with these nonzeros (a fresh LU: for this size it
-        costs less than passing a kept factorization in and out of CasADi)."""
-        if not hasattr(self._local, "solve"):
-            self._local.solve = BufferedCall(self.lu_solve)
-        return self._local.solve(nonzeros, rhs)[0]
+    def _arclength(self, part, w: np.ndarray, u: float) -> float:
+        track = self.track
+        return float(part.t_w[track] @ (w[track] - part.w_pred[track])) / track.size \
+            + float(part.t_u[0]) * (u - float(part.u_pred[0]))
+
+    def condensed(self, system: SystemEvaluation, q: np.ndarray) -> Condensation:
+        """The collocation Jacobian at the evaluation ``system`` bordered by dG/du, condensed."""
+        part = self.layout.unpack(q)
+        column = np.zeros((system.g.size, 1))
+        g_u = system.parameter_derivative(part.e[np.flatnonzero(part.e)])
+        column[:g_u.size, 0] = g_u
+        return Condensation(system.j_res, system.j_end, self.steady.colloc.ny, column)
+
+    def arclength_row(self, t_w: np.ndarray, t_u: float) -> np.ndarray:
+        """The arclength row (1, n_w + 1) of the direction (t_w, t_u): the tracked states and u."""
+        row = np.zeros((1, t_w.size + 1))
+        row[0, self.track] = t_w[self.track] / self.track.size
+        row[0, -1] = t_u
+        return row
 
 
 def branch_solver(steady: SteadySolver, n_p: int) -> BranchSolver:
@@ -123,9 +129,4 @@ def _build(steady: SteadySolver, n_p: int) -> BranchSolver:
         "ipopt.mumps_pivot_order": 0, "ipopt.mumps_scaling": 0,
     }
     solver = ca.nlpsol("branch", "ipopt", {"x": z, "p": q, "f": 0, "g": g_ext}, opts)
-    linsol = ca.Linsol("branch_newton", "csparse", jac_fn.sparsity_out(1))
-    pattern, perm = colloc.bordered_pattern(np.array(track))
-    nonzeros, rhs = ca.MX.sym("nonzeros", pattern.nnz()), ca.MX.sym("rhs", n_w + 1)
-    lu_solve = ca.Function("branch_newton_lu", [nonzeros, rhs], [ca.solve(ca.MX(pattern, nonzeros), rhs, "csparse")])
-    return BranchSolver(steady=steady, layout=layout, solver=solver, jacobian=jac_fn, linsol=linsol, n_p=n_p,
-                        track=np.array(track), pattern=pattern, perm=perm, lu_solve=lu_solve)
+    return BranchSolver(steady=steady, layout=layout, solver=solver, jacobian=jac_fn, n_p=n_p, track=np.array(track))

@@ -16,7 +16,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
 from ..models import EngineModel
@@ -24,6 +23,7 @@ from ..results import PeriodicOrbit
 from . import periodic
 from .branch_system import branch_solver, tracked
 from .collocation import PeriodicCollocation
+from .condensation import Condensation
 from .orbit import resampled
 from .periodic import MeshSolution
 
@@ -36,13 +36,15 @@ FOLD_APPROACH = 1.5  # a fold ahead is crossed by a step of at most this times t
 
 @dataclass
 class Point:
-    """A converged point in scaled unknowns on its mesh, with its orbit."""
+    """A converged point in scaled unknowns on its mesh, with its orbit and (from its corrector)
+    the condensed branch Jacobian there."""
 
     w: np.ndarray
     u: float
     mesh: np.ndarray
     orbit: PeriodicOrbit
     colloc: PeriodicCollocation
+    condensed: Condensation | None = None
 
     def w_on(self, mesh: np.ndarray) -> np.ndarray:
         """The unknowns of this point's collocation polynomials sampled at the nodes of ``mesh``."""
@@ -182,8 +184,9 @@ class Tracer:
         y_nodes = self.steady.node_values(w, p_nlp)
         if not (residual <= floor and np.all(np.isfinite(z)) and bool(np.all(y_nodes[:, -1] > 0))):
             return None
-        # with Newton's last evaluation: the Floquet blocks and the period at z
-        extra = {} if system is None else {"blocks": (system.j_res, system.j_end), "period": system.period}
+        # with Newton's last evaluation: the condensed Jacobian (Floquet multipliers, tangent) and
+        # the period at z
+        extra = {} if system is None else {"condensed": self.branch.condensed(system, q), "period": system.period}
         return MeshSolution(w=w, p_nlp=p_nlp, y_nodes=y_nodes.ravel(), residual=residual, converged=True, status=status,
                             iterations=iterations, **extra), u
 
@@ -191,42 +194,53 @@ class Tracer:
         """Newton's method on the branch system from ``z``: (z, max |residual|, iterations, status,
         the collocation system at z).
 
-        The Jacobian of the predictor is kept while the residual falls at least tenfold per
-        iteration (chord steps); every iterate's evaluation has the entries of a fresh one.
+        The condensed Jacobian of the predictor is kept while the residual
+        falls at least tenfold per iteration (chord steps, which evaluate the residual alone);
+        the converged point's evaluation has the Jacobian's entries too.
         """
         branch = self.branch
-        g, system = branch.evaluate(z, q)
-        jac = branch.jacobian_nonzeros(system, q)
-        residual = float(np.max(np.abs(g)))
-        for iteration in range(NEWTON_MAX_ITER):
-            if not np.isfinite(residual):
-                return z, math.inf, iteration, "Newton diverged", None
-            if residual <= floor:
-                return z, residual, iteration, "Newton converged", system
-            z = z - branch.solve(jac, g)
-            previous = residual
+        part = branch.layout.unpack(q)
+        row = branch.arclength_row(part.t_w, float(part.t_u[0]))
+        try:
             g, system = branch.evaluate(z, q)
+            jac = branch.condensed(system, q).border(row)
             residual = float(np.max(np.abs(g)))
-            if residual > 10 * previous:
-                return z, math.inf, iteration + 1, "Newton diverged", None
-            if residual > 0.1 * previous and residual > floor:  # slow: refresh the Jacobian
-                jac = branch.jacobian_nonzeros(system, q)
-        if residual <= floor:
-            return z, residual, NEWTON_MAX_ITER, "Newton converged", system
-        return z, residual, NEWTON_MAX_ITER, "Newton: too many iterations", None
+            for iteration in range(NEWTON_MAX_ITER + 1):
+                if not np.isfinite(residual):
+                    return z, math.inf, iteration, "Newton diverged", None
+                if residual <= floor:
+                    break
+                if iteration == NEWTON_MAX_ITER:
+                    return z, residual, iteration, "Newton: too many iterations", None
+                z = z - jac.solve(g)
+                previous = residual
+                g, system = branch.residual(z, q), None
+                residual = float(np.max(np.abs(g)))
+                if residual > 10 * previous:
+                    return z, math.inf, iteration + 1, "Newton diverged", None
+                if residual > 0.1 * previous and residual > floor:  # slow: refresh the Jacobian
+                    g, system = branch.evaluate(z, q)
+                    jac = branch.condensed(system, q).border(row)
+            if system is None:
+                system = branch.evaluate(z, q)[1]
+        except np.linalg.LinAlgError:
+            return z, math.inf, NEWTON_MAX_ITER, "Newton: singular Jacobian", None
+        return z, residual, iteration, "Newton converged", system
 
-    def tangent(self, point: Point, along: tuple[np.ndarray, float] | None = None) -> tuple[np.ndarray, float]:
+    def tangent(self, point: Point, along: tuple[np.ndarray, float] | None = None,
+                condensed: Condensation | None = None) -> tuple[np.ndarray, float]:
         """Unit tangent of the branch at ``point`` (AUTO's): the null direction of [G_w, G_u],
         from the bordered system [G_w, G_u; a^T] t = [0; 1] with ``along`` = a (on point's mesh;
         default: the parameter, i.e. dw/du = -G_w^-1 G_u), which orients it along a and stays
-        regular at a fold; normalized in the arclength metric."""
+        regular at a fold; normalized in the arclength metric. ``condensed``: the condensed
+        Jacobian at the point when the caller has it (the corrector's last evaluation)."""
         t_w, t_u = (np.zeros_like(point.w), 1.0) if along is None else along
-        q = self._q(point.mesh, point.w, point.u, t_w, t_u)
-        _, jac = self.branch.jacobian(np.append(point.w, point.u), q)
+        if condensed is None:
+            q = self._q(point.mesh, point.w, point.u, t_w, t_u)
+            condensed = self.branch.condensed(self.branch.evaluate(np.append(point.w, point.u), q)[1], q)
         rhs = np.zeros(point.w.size + 1)
         rhs[-1] = 1.0
-        self.branch.linsol.nfact(jac)
-        t = np.asarray(self.branch.linsol.solve(jac, ca.DM(rhs))).ravel()
+        t = condensed.border(self.branch.arclength_row(t_w, t_u)).solve(rhs)
         track = tracked(point.colloc)
         norm = math.sqrt(float(t[:-1][track] @ t[:-1][track]) / track.size + t[-1] ** 2)
         return t[:-1] / norm, float(t[-1]) / norm
@@ -254,7 +268,7 @@ class Tracer:
         bent = None
         if with_bend:
             first = Point(w=sol.w, u=u, mesh=mesh, orbit=prev.orbit, colloc=colloc)  # (orbit unused)
-            bent = bend(prev, first, self.tangent(first, along=secant(prev, first)))
+            bent = bend(prev, first, self.tangent(first, along=secant(prev, first), condensed=sol.condensed))
         scheme = colloc.scheme
         for _ in range(periodic.MESH_PASSES - 1 if self.model.kind == "flexible" else 0):
             new_mesh = self.steady.moved_mesh(sol.y_nodes, mesh)
@@ -270,6 +284,6 @@ class Tracer:
             (sol, u), mesh = result, new_mesh
         orbit = periodic.periodic_orbit(self.model, self.steady, self.parameters(u), mesh, sol, sol.iterations, 0.0,
                                         outputs=False)
-        point = Point(w=sol.w, u=u, mesh=mesh, orbit=orbit, colloc=colloc)
+        point = Point(w=sol.w, u=u, mesh=mesh, orbit=orbit, colloc=colloc, condensed=sol.condensed)
         move = distance(Point(w=pred_w, u=pred_u, mesh=mesh, orbit=orbit, colloc=colloc), point) / ds
         return point, sol.iterations, move, bent

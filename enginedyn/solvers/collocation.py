@@ -16,6 +16,7 @@ import casadi as ca
 import numpy as np
 
 from ..physics.cycle import CYCLE
+from .condensation import Condensation, multipliers
 from .layout import VectorLayout
 
 INTERVAL_INPUTS = ("yb", "s0", "h", "p", "scale", "offset")  # of every view of one interval
@@ -122,7 +123,7 @@ class SystemEvaluation:
 
     def jacobian_entries(self) -> np.ndarray:
         """``[vec(J_res); -vec(J_end); shift ones]``: the entries of the residual's Jacobian in ``w``
-        in the order of :meth:`PeriodicCollocation.bordered_pattern`."""
+        in the order of :meth:`PeriodicCollocation.extended_pattern`."""
         n_shift = self.j_end.shape[0] * self.quad.shape[1]  # ny K continuity rows
         return np.concatenate([self.j_res.ravel(order="F"), -self.j_end.ravel(order="F"), np.ones(n_shift)])
 
@@ -302,18 +303,6 @@ class PeriodicCollocation:
         pattern, perm = self._pattern(self.n_unknowns, rows, cols)
         return pattern, perm.tolist(), n_shift
 
-    def bordered_pattern(self, border: np.ndarray) -> tuple[ca.Sparsity, np.ndarray]:
-        """Sparsity of the residual's Jacobian in ``w`` bordered by a column (dense on the
-        collocation rows: the derivative along a parameter direction) and a row with entries at
-        the columns ``border`` of ``w`` and in the corner; and the permutation that takes
-        ``[SystemEvaluation.jacobian_entries(); column; row]`` to its nonzeros."""
-        n, n_col = self.n_unknowns, self.intervals * self.degree * self.ny
-        rows, cols, _ = self._jacobian_entries()
-        border = np.asarray(border, dtype=int)
-        rows = np.concatenate([rows, np.arange(n_col), np.full(border.size + 1, n)])
-        cols = np.concatenate([cols, np.full(n_col, n), border, [n]])
-        return self._pattern(n + 1, rows, cols)
-
     def assemble_jacobian(self, j_res, j_end):
         """The residual's Jacobian in ``w`` from the mapped blocks (MX, ``n_unknowns`` square)."""
         pattern, perm, n_shift = self._jacobian_pattern
@@ -369,25 +358,47 @@ class PeriodicCollocation:
         return self._pattern(n, np.concatenate([j_rows, np.asarray(rows, dtype=int)]),
                              np.concatenate([j_cols, np.asarray(cols, dtype=int)]))
 
+    def _buffered(self, key, build) -> BufferedCall:
+        """This thread's buffered call of the mapped function ``build()`` (made once per ``key``)."""
+        if not hasattr(self._buffers, "calls"):
+            self._buffers.calls = {}
+        calls = self._buffers.calls
+        if key not in calls:
+            calls[key] = BufferedCall(build())
+        return calls[key]
+
+    def _continuity(self, w: np.ndarray, end: np.ndarray) -> np.ndarray:
+        """The continuity residuals ``Y_{k+1,0} - Y_k(1)`` (periodic wrap) from the end values."""
+        starts = np.roll(np.asarray(w, dtype=float).reshape(self.intervals, -1)[:, :self.ny], -1, axis=0).ravel()
+        return starts - end
+
     def evaluate_system(self, w: np.ndarray, p: np.ndarray, scale: np.ndarray, offset: np.ndarray,
                         mesh: np.ndarray, columns: tuple[int, ...] = ()) -> "SystemEvaluation":
         """The residual, the per-interval Jacobians, the quadrature and the residual's derivatives
         in ``p[columns]`` at ``w`` (NumPy), from one call of the mapped interval function."""
         columns = tuple(int(c) for c in columns)
-        if not hasattr(self._buffers, "calls"):
-            self._buffers.calls = {}
-        calls = self._buffers.calls
-        if columns not in calls:
-            calls[columns] = BufferedCall(self.mapped_evaluation(columns))
+        call = self._buffered(columns, lambda: self.mapped_evaluation(columns))
         mesh = np.asarray(mesh, dtype=float)
         # the blocks input (ny (d + 1), K) has the nonzeros of w, in order
-        res, end, quad, j_res, j_end, j_p = calls[columns](w, mesh[:-1], np.diff(mesh), p, scale, offset)
+        res, end, quad, j_res, j_end, j_p = call(w, mesh[:-1], np.diff(mesh), p, scale, offset)
         ny, n_res, k_n = self.ny, self.ny * self.degree, self.intervals
-        starts = np.roll(np.asarray(w, dtype=float).reshape(k_n, -1)[:, :ny], -1, axis=0).ravel()
         # outputs come as column-major nonzeros: the transposes below are views of (K .., n_res) arrays
-        return SystemEvaluation(g=np.concatenate([res, starts - end]), j_res=j_res.reshape(-1, n_res).T,
+        return SystemEvaluation(g=np.concatenate([res, self._continuity(w, end)]), j_res=j_res.reshape(-1, n_res).T,
                                 j_end=j_end.reshape(-1, ny).T, quad=quad.reshape(1, k_n),
                                 j_p=j_p.reshape(-1, n_res).T)
+
+    def evaluate_residual(self, w: np.ndarray, p: np.ndarray, scale: np.ndarray, offset: np.ndarray,
+                          mesh: np.ndarray) -> np.ndarray:
+        """The residual alone at ``w`` (NumPy; the chord steps of Newton's method): the mapped
+        interval function without its derivatives, a third of the instructions (flexible)."""
+        def build():
+            _, res, end, _ = self._interval
+            fn = self._interval_view("interval_residual", {"res": res, "end": end})
+            return fn.map("interval_residuals", "serial", self.intervals, [3, 4, 5], [])
+
+        mesh = np.asarray(mesh, dtype=float)
+        res, end = self._buffered("residual", build)(w, mesh[:-1], np.diff(mesh), p, scale, offset)
+        return np.concatenate([res, self._continuity(w, end)])
 
     def nlp_functions(self, n_p: int) -> dict[str, ca.Function]:
         """Residual, its Jacobian and the period quadrature in the scaled unknowns ``w``.
@@ -412,21 +423,9 @@ class PeriodicCollocation:
         }
 
     def monodromy_multipliers(self, j_res: np.ndarray, j_end: np.ndarray) -> np.ndarray:
-        """Multipliers of the cycle map, largest modulus first, by condensation.
-
-        Per interval the collocation values are eliminated from the linearized equations,
-        ``dY_end = (E_0 - E_c G_c^-1 G_0) dY_0``, and the transition matrices multiplied.
-        """
-        ny, d, k_n = self.ny, self.degree, self.intervals
-        width = ny * (d + 1)
-        g = np.asarray(j_res).reshape(ny * d, k_n, width).transpose(1, 0, 2)  # (K, ny d, width)
-        e = np.asarray(j_end).reshape(ny, k_n, width).transpose(1, 0, 2)  # (K, ny, width)
-        phis = e[:, :, :ny] - e[:, :, ny:] @ np.linalg.solve(g[:, :, ny:], g[:, :, :ny])  # all intervals at once
-        while phis.shape[0] > 1:  # phi_{K-1} ... phi_1 phi_0, by pairs of neighbours (log2 K batched products)
-            n = phis.shape[0] // 2 * 2
-            phis = np.concatenate([phis[1:n:2] @ phis[0:n:2], phis[n:]])
-        mult = np.linalg.eigvals(phis[0])
-        return mult[np.argsort(-np.abs(mult))]
+        """Multipliers of the cycle map, largest modulus first: the eigenvalues of the product of
+        the intervals' transfer matrices of the condensed Jacobian (:mod:`.condensation`)."""
+        return multipliers(Condensation(j_res, j_end, self.ny).transfer)
 
     def node_values(self, w: np.ndarray) -> np.ndarray:
         """Unpack ``w`` into node values of shape (K, d + 1, ny)."""

@@ -150,7 +150,7 @@ def continuation(
             a, b = _rescaled(tracer, points)
             if b.u >= 1.0 or b.u < -1e-9 and len(points) > 2:
                 break
-            tangent = secant(a, b) if not exact else tracer.tangent(b, along=secant(a, b))
+            tangent = secant(a, b) if not exact else tracer.tangent(b, along=secant(a, b), condensed=b.condensed)
             result = tracer.step(b, tangent, control.step, with_bend=True)
             if result is None:
                 if not control.halve():

@@ -170,12 +170,14 @@ def load_angles(orbit, angles: np.ndarray, location: str = "flywheel") -> np.nda
 
 def cumulative_time(scheme: GaussLegendre, speed: np.ndarray, mesh: np.ndarray, per_interval: int) -> np.ndarray:
     """t(s) [s] at ``per_interval`` uniform points per interval and the end (the samples of
-    :func:`~.collocation.sample_nodes`), for the speed's node values ``speed`` (K, d + 1)."""
+    :func:`~.collocation.sample_nodes`), for the speed's node values ``speed`` (K, d + 1): the
+    Gauss rule of :func:`time_matrices` on every piece, whose points sit at the same local
+    coordinates in every interval (one basis for all)."""
     mesh = np.asarray(mesh, dtype=float)
-    tau = np.arange(per_interval + 1) / per_interval
-    points = mesh[:-1, None] + np.diff(mesh)[:, None] * tau[None, :]  # (K, m + 1): both ends of each piece
-    q, w = time_matrices(scheme, mesh, points[:, :-1].ravel(), points[:, 1:].ravel())
-    pieces = w @ (1.0 / (q @ np.asarray(speed, dtype=float).ravel()))
+    gx, gw = np.polynomial.legendre.leggauss(TIME_GAUSS_POINTS)
+    local = ((np.arange(per_interval)[:, None] + (gx[None, :] + 1) / 2) / per_interval).ravel()  # (m g,)
+    inverse = 1.0 / (np.asarray(speed, dtype=float) @ scheme.interpolation(local))  # (K, m g)
+    pieces = inverse.reshape(-1, per_interval, TIME_GAUSS_POINTS) @ gw * (np.diff(mesh) / (2 * per_interval))[:, None]
     return np.concatenate([[0.0], np.cumsum(pieces)])
 
 

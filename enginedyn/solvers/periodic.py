@@ -28,6 +28,7 @@ from ..errors import ConfigError, ConvergenceError, InputError, apply_failure_po
 from ..models import EngineModel, build_model
 from ..physics.cycle import CYCLE
 from ..results import PeriodicOrbit, SimulationResult
+from . import condensation
 from . import orbit as orbits
 from .collocation import PeriodicCollocation
 from .layout import VectorLayout
@@ -156,8 +157,9 @@ class SteadySolver:
 class MeshSolution:
     """One solve of the steady (or branch) system on a fixed mesh, in scaled unknowns.
 
-    ``period`` [s] and ``blocks`` (the per-interval Jacobians for the Floquet multipliers) are
-    given when the solver has them at ``w`` already (the branch corrector's last evaluation).
+    ``period`` [s] and ``blocks`` (the per-interval Jacobians for the Floquet multipliers) or
+    ``condensed`` (the condensed Jacobian, whose transfer matrices give them) are given when the
+    solver has them at ``w`` already (the branch corrector's last evaluation).
     """
 
     w: np.ndarray
@@ -169,6 +171,7 @@ class MeshSolution:
     iterations: int
     period: float | None = None
     blocks: tuple[np.ndarray, np.ndarray] | None = None
+    condensed: condensation.Condensation | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -597,7 +600,8 @@ def periodic_orbit(model: EngineModel, solver: SteadySolver, p: np.ndarray, mesh
     speed_min, speed_max, twist_max = speed_and_twist_extremes(model, colloc.scheme, values)
     mean_speed = CYCLE / period
     try:
-        multipliers = floquet_multipliers(solver, w, p_nlp, sol.blocks)
+        multipliers = condensation.multipliers(sol.condensed.transfer) if sol.condensed is not None else \
+            floquet_multipliers(solver, w, p_nlp, sol.blocks)
     except np.linalg.LinAlgError:
         multipliers = np.array([np.nan])
     stable = bool(np.all(np.abs(multipliers) < 1.0)) if np.all(np.isfinite(multipliers)) else False

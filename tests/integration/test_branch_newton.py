@@ -1,10 +1,10 @@
 """The branch corrector's NumPy evaluation against the CasADi functions it replaces.
 
 The Newton corrector of the continuation evaluates the collocation system with one buffered
-call of the mapped interval function and assembles the bordered Jacobian in NumPy; the
+call of the mapped interval function and solves with its condensed bordered Jacobian; the
 Floquet multipliers and the period of a branch point come from that same evaluation. Here
-both are checked against the CasADi ``jacobian`` function of the branch NLP (which IPOPT and
-the tangent use) and against the steady solver's own ``blocks`` and ``period``.
+both are checked against the CasADi ``jacobian`` function of the branch NLP (which IPOPT
+uses) and against the steady solver's own ``blocks`` and ``period``.
 """
 
 from __future__ import annotations
@@ -42,18 +42,16 @@ def _perturbed(tracer, point, seed=0):
     return z, q
 
 
-def test_numpy_residual_and_jacobian_equal_the_casadi_ones(tracer_and_point):
+def test_numpy_residual_and_condensed_step_equal_the_casadi_ones(tracer_and_point):
     _, tracer, point = tracer_and_point
     branch = tracer.branch
     z, q = _perturbed(tracer, point)
     g_ref, jac_ref = branch.jacobian(z, q)
     g, system = branch.evaluate(z, q)
-    jac = ca.DM(branch.pattern, branch.jacobian_nonzeros(system, q))
-    scale = float(np.max(np.abs(np.asarray(jac_ref.nonzeros()))))
     assert np.max(np.abs(g - np.asarray(g_ref).ravel())) <= 1e-14 * max(1.0, float(np.max(np.abs(g))))
-    assert float(np.max(np.abs(np.asarray(ca.densify(jac - jac_ref))))) <= 1e-13 * scale
-    # the Newton step solves that system
-    step = branch.solve(branch.jacobian_nonzeros(system, q), g)
+    # the condensed Newton step solves the CasADi Jacobian's system
+    part = branch.layout.unpack(q)
+    step = branch.condensed(system, q).border(branch.arclength_row(part.t_w, float(part.t_u[0]))).solve(g)
     residual = np.asarray(ca.mtimes(jac_ref, ca.DM(step))).ravel() - g
     assert np.max(np.abs(residual)) <= 1e-9 * max(1.0, float(np.max(np.abs(g))))
 
@@ -65,10 +63,10 @@ def test_branch_point_multipliers_and_period_from_the_corrector(tracer_and_point
     result = tracer.correct(point.w, point.u, np.zeros(n_w), 1.0, point.mesh)  # the point itself
     assert result is not None
     sol, u = result
-    assert sol.blocks is not None and sol.period is not None
+    assert sol.condensed is not None and sol.period is not None
     p = tracer.parameters(u)
     ours = periodic.periodic_orbit(model, tracer.steady, p, point.mesh, sol, 0, 0.0, outputs=False)
-    plain = dataclasses.replace(sol, blocks=None, period=None)
+    plain = dataclasses.replace(sol, condensed=None, period=None)
     ref = periodic.periodic_orbit(model, tracer.steady, p, point.mesh, plain, 0, 0.0, outputs=False)
     assert ours.period == pytest.approx(ref.period, rel=1e-14)
     np.testing.assert_allclose(ours.floquet_multipliers, ref.floquet_multipliers, rtol=0, atol=1e-12)

@@ -445,10 +445,10 @@ def test_branch_ends_where_the_engine_stalls(rigid_model):
 SOFT_PD = ROOT / "configs" / "single_cylinder_soft_coupling_low_damping.yaml"
 
 
-def _nearest(branch: Branch, value: float, mean_speed: float | None = None) -> int:
-    """Index of the branch point nearest ``value`` (among those within 2 rad/s of ``mean_speed``,
-    where several steady states share the parameter value)."""
-    return int(np.argmin([abs(p["value"] - value) + (0.0 if mean_speed is None or abs(p["mean_speed"] - mean_speed) <= 2
+def _nearest(branch: Branch, value: float, mean_speed: float | None = None, window: float = 2.0) -> int:
+    """Index of the branch point nearest ``value`` (among those within ``window`` [rad/s] of
+    ``mean_speed``, where several steady states share the parameter value)."""
+    return int(np.argmin([abs(p["value"] - value) + (0.0 if mean_speed is None or abs(p["mean_speed"] - mean_speed) <= window
                                                       else math.inf) for p in branch.points]))
 
 

@@ -67,7 +67,8 @@ def test_neimark_sacker_located_on_the_flexible_engine(low_damping_branch):
     value = ns[0].value
     assert value == pytest.approx(NS_P_EFF, rel=3e-5)
     assert ns[0].mean_speed == pytest.approx(NS_SPEED, rel=1e-5)
-    k = _nearest(branch, value, ns[0].mean_speed)
+    # the seed on the located point's strand: the branch comes back past 8.55 bar 1.3 rad/s faster
+    k = _nearest(branch, value, ns[0].mean_speed, window=0.5)
     moduli = []
     for rel in (-5e-5, 5e-5):
         orbit = steady_state(model, parameters={P_EFF: value * (1 + rel)}, guess=orbits[k])

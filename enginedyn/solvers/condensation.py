@@ -1,0 +1,174 @@
+"""Condensation of the periodic collocation Jacobian: the Newton systems of the corrector and
+the Floquet multipliers from the same per-interval blocks.
+
+The Jacobian of the collocation residual (:mod:`.collocation`) couples the unknowns of interval
+``k``, its start ``x_k`` (ny) and its collocation values ``c_k`` (ny d), only through
+
+    collocation rows   G0_k x_k + Gc_k c_k          (ny d rows)
+    continuity rows    x_{k+1} - E0_k x_k - Ec_k c_k (ny rows, x_K = x_0)
+
+with ``[G0_k, Gc_k]`` and ``[E0_k, Ec_k]`` the interval's ``J_res`` and ``J_end``. As AUTO-07p
+does, the collocation values are eliminated per interval (``Gc_k`` is regular for intervals
+shorter than the fastest time scale), which leaves the cyclic block system of the boundary
+states ``x_{k+1} - Phi_k x_k = ...`` with the transfer matrices ``Phi_k = E0_k - Ec_k Gc_k^-1 G0_k``
+(their product is the monodromy matrix). That system, with ``m`` bordering columns (the
+derivatives along continuation parameters) and rows (arclength conditions), is solved by cyclic
+reduction: at each of ``ceil(log2 K)`` levels every other boundary state is eliminated from the
+pair of equations that share it by an orthogonal (QR) transformation of its two blocks (stable
+whatever the growth of ``Phi_k``, on unstable orbits too), all pairs at once; the border rows are
+reduced alongside. The last system, of ``ny + m`` unknowns, is dense. Back-substitution recovers
+the eliminated boundary states level by level and then the collocation values.
+
+Everything is batched over the intervals in NumPy (stacked small blocks, no loop per interval);
+the factorization is split from the right-hand side, so chord steps and several borders reuse it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+
+def interval_blocks(j_res: np.ndarray, j_end: np.ndarray, ny: int) -> tuple[np.ndarray, np.ndarray]:
+    """The per-interval Jacobians side by side (``J_res`` (ny d, K w), ``J_end`` (ny, K w), with
+    ``w = ny (d + 1)``) as stacks: ``(G (K, ny d, w), E (K, ny, w))``."""
+    j_res, j_end = np.asarray(j_res, dtype=float), np.asarray(j_end, dtype=float)
+    n_res, width = j_res.shape[0], ny + j_res.shape[0]
+    k_n = j_res.shape[1] // width
+    return (j_res.reshape(n_res, k_n, width).transpose(1, 0, 2),
+            j_end.reshape(ny, k_n, width).transpose(1, 0, 2))
+
+
+def monodromy(transfer: np.ndarray) -> np.ndarray:
+    """``Phi_{K-1} ... Phi_1 Phi_0`` of the transfer matrices (K, ny, ny), by products of
+    neighbouring pairs (ceil(log2 K) batched products)."""
+    phis = transfer
+    while phis.shape[0] > 1:
+        n = phis.shape[0] // 2 * 2
+        phis = np.concatenate([phis[1:n:2] @ phis[0:n:2], phis[n:]])
+    return phis[0]
+
+
+def multipliers(transfer: np.ndarray) -> np.ndarray:
+    """Floquet multipliers (eigenvalues of the monodromy matrix), largest modulus first."""
+    mult = np.linalg.eigvals(monodromy(transfer))
+    return mult[np.argsort(-np.abs(mult))]
+
+
+@dataclass(frozen=True, eq=False)
+class Level:
+    """One level of the reduction of ``n`` boundary equations ``x_{i+1} = T_i [x_i; u] + f_i``
+    (i cyclic, ``T_i = [Phi_i, beta_i]``): the pair (2j, 2j + 1), j < n // 2, gives up
+    ``x_{2j+1} = T_2j [x_2j; u] + f_2j`` and leaves ``x_{2j+2} = Phi_2j+1 (T_2j [x_2j; u] + f_2j)
+    + beta_2j+1 u + f_2j+1``; with ``n`` odd the last equation is kept."""
+
+    n: int
+    given_up: np.ndarray  # (P, ny, ny + m): T_2j of the pairs
+    carry: np.ndarray  # (P, ny, ny): Phi_2j+1, which takes f_2j into the new equation
+
+
+class Condensation:
+    """The collocation Jacobian in ``w`` of one evaluation, bordered by ``m`` columns, condensed.
+
+    ``j_res``, ``j_end`` as in :class:`~.collocation.SystemEvaluation`; ``column`` (n_w, m) the
+    bordering columns (e.g. dG/du along the continuation direction), none by default.
+    ``transfer`` (K, ny, ny) holds the transfer matrices, ``reduction`` the levels of the cyclic
+    reduction and the monodromy matrix (with the border columns' share), made on first use.
+    """
+
+    def __init__(self, j_res: np.ndarray, j_end: np.ndarray, ny: int, column: np.ndarray | None = None):
+        g, e = interval_blocks(j_res, j_end, ny)
+        self.ny, self.intervals, self.n_res = ny, g.shape[0], g.shape[1]
+        self.width = ny + self.n_res
+        column = np.zeros((self.intervals * self.width, 0)) if column is None else np.asarray(column, dtype=float)
+        self.m = column.shape[1]
+        col_res = column[:self.intervals * self.n_res].reshape(self.intervals, self.n_res, self.m)
+        col_cont = column[self.intervals * self.n_res:].reshape(self.intervals, ny, self.m)
+        self.gc_inv = np.linalg.inv(g[:, :, ny:])  # (K, ny d, ny d)
+        # c_k = Gc^-1 r_k - S_k [x_k; u] with S_k = Gc^-1 [G0_k, column_k]
+        self.s = self.gc_inv @ np.concatenate([g[:, :, :ny], col_res], axis=2)
+        self.ec_gc_inv = e[:, :, ny:] @ self.gc_inv  # (K, ny, ny d): the collocation rows' share of the continuity rows
+        # x_{k+1} = [Phi_k, beta_k] [x_k; u] + f_k, f_k = (continuity rhs) + Ec Gc^-1 (collocation rhs)
+        self.steps = np.concatenate([e[:, :, :ny], -col_cont], axis=2) - e[:, :, ny:] @ self.s
+        self.transfer = self.steps[:, :, :ny]
+
+    @cached_property
+    def reduction(self) -> tuple[list[Level], np.ndarray]:
+        """The levels of the cyclic reduction and the last equation's ``[M, B]`` (ny, ny + m):
+        ``x_0 = M x_0 + B u + F`` with M the monodromy matrix."""
+        ny, steps, levels = self.ny, self.steps, []
+        while steps.shape[0] > 1:
+            n, p = steps.shape[0], steps.shape[0] // 2
+            given_up, carry = steps[0:2 * p:2], steps[1:2 * p:2, :, :ny]
+            pair = carry @ given_up
+            pair[:, :, ny:] += steps[1:2 * p:2, :, ny:]
+            levels.append(Level(n=n, given_up=given_up, carry=carry))
+            steps = np.concatenate([pair, steps[2 * p:]])
+        return levels, steps[0]
+
+    def border(self, row: np.ndarray | None = None) -> "BorderedSolve":
+        """The factorization of the Jacobian bordered by the columns and by the rows ``row``
+        (m, n_w + m): the last m entries multiply the bordering unknowns ``u``."""
+        k_n, ny, m = self.intervals, self.ny, self.m
+        row = np.zeros((0, k_n * self.width)) if row is None else np.asarray(row, dtype=float).reshape(m, -1)
+        blocks = row[:, :k_n * self.width].reshape(m, k_n, self.width)
+        a_c = blocks[:, :, ny:]  # (m, K, ny d): on the collocation values, eliminated through c_k
+        h = np.einsum("rkn,kno->rko", a_c, self.gc_inv)  # the rows' share of Gc^-1 r_k
+        # a x + corner u, with x (m, n, ny) the boundary states left at a level
+        reduced = blocks[:, :, :ny] - np.einsum("rkn,kno->rko", a_c, self.s[:, :, :ny])
+        corner = row[:, k_n * self.width:] - np.einsum("rkn,kno->ro", a_c, self.s[:, :, ny:])
+        shares = []  # per level: the rows' coefficients (m, P, ny) of the given-up states, which take f_2j
+        levels, last = self.reduction
+        for level in levels:
+            p = level.given_up.shape[0]
+            odd = reduced[:, 1:2 * p:2]
+            shares.append(odd)
+            through = np.einsum("rpn,pno->rpo", odd, level.given_up)  # (m, P, ny + m)
+            reduced = reduced[:, 0::2].copy()
+            reduced[:, :p] += through[:, :, :ny]
+            corner = corner + through[:, :, ny:].sum(axis=1)
+        matrix = np.eye(ny + m)
+        matrix[:ny] -= last  # [I - M, -B]
+        matrix[ny:] = np.concatenate([reduced[:, 0], corner], axis=1)
+        return BorderedSolve(self, h, shares, matrix)
+
+
+@dataclass(frozen=True, eq=False)
+class BorderedSolve:
+    """``[[J, column], [row]]^-1 rhs`` from a :class:`Condensation` and its bordering rows."""
+
+    condensation: Condensation
+    h: np.ndarray  # (m, K, ny d): the rows' share of Gc^-1 r_k
+    shares: list[np.ndarray]  # per level: the rows' coefficients of the given-up states
+    matrix: np.ndarray  # (ny + m, ny + m): the last system, in x_0 and u
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """The solution (n_w + m,) for the right-hand side ``rhs`` = [collocation rows;
+        continuity rows; border rows] (n_w + m,)."""
+        cond = self.condensation
+        k_n, ny, n_res, m = cond.intervals, cond.ny, cond.n_res, cond.m
+        rhs = np.asarray(rhs, dtype=float)
+        r_res = rhs[:k_n * n_res].reshape(k_n, n_res)
+        f = rhs[k_n * n_res:k_n * (n_res + ny)].reshape(k_n, ny) + np.einsum("kon,kn->ko", cond.ec_gc_inv, r_res)
+        r_row = rhs[k_n * (n_res + ny):] - np.einsum("rkn,kn->r", self.h, r_res)
+        levels, _ = cond.reduction
+        given = []  # per level: f_2j of the given-up states
+        for level, share in zip(levels, self.shares):
+            p = level.given_up.shape[0]
+            given.append(f[0:2 * p:2])
+            r_row = r_row - np.einsum("rpn,pn->r", share, given[-1])
+            f = np.concatenate([np.einsum("pno,po->pn", level.carry, given[-1]) + f[1:2 * p:2], f[2 * p:]])
+        last = np.linalg.solve(self.matrix, np.concatenate([f[0], r_row]))
+        x, u = last[None, :ny], last[ny:]
+        for level, f_given in zip(reversed(levels), reversed(given)):
+            p = level.given_up.shape[0]
+            full = np.empty((level.n, ny))
+            full[0::2] = x
+            full[1::2] = np.einsum("pno,po->pn", level.given_up,
+                                   np.concatenate([x[:p], np.broadcast_to(u, (p, m))], axis=1)) + f_given
+            x = full
+        c = np.einsum("kno,ko->kn", cond.gc_inv, r_res) - np.einsum("kno,ko->kn", cond.s, np.concatenate(
+            [x, np.broadcast_to(u, (k_n, m))], axis=1))
+        return np.concatenate([np.concatenate([x, c], axis=1).ravel(), u])

@@ -1,0 +1,81 @@
+"""The condensed collocation solve against the sparse LU of the whole system it replaces.
+
+The Newton step of the bordered branch system (collocation Jacobian, the derivative along the
+continuation parameter, the arclength row) and the plain collocation solve, by per-interval
+elimination and cyclic reduction (:mod:`enginedyn.solvers.condensation`), are compared with
+SuperLU on the assembled sparse Jacobian of CasADi's ``jacobian`` function; the monodromy matrix
+of the transfer matrices with the one the sparse LU gives for the collocation system opened at
+the end of the cycle. Rigid engine: 64 intervals (even at every level of the reduction);
+flexible: 76 (odd counts at three levels).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from enginedyn import build_model, load_config, steady_state
+from enginedyn.solvers import branch_tracer
+from enginedyn.solvers.condensation import Condensation, monodromy, multipliers
+
+ROOT = Path(__file__).resolve().parents[2]
+P_EFF = "operating_point.mean_effective_pressure"
+
+
+@pytest.fixture(scope="module", params=["four_cylinder_rigid", "four_cylinder_flexible"])
+def branch_system(request):
+    """(tracer, z, q, residual, system, sparse Jacobian) near the steady state at 6 bar, with a
+    random arclength direction."""
+    model = build_model(load_config(ROOT / "configs" / f"{request.param}.yaml"))
+    tracer = branch_tracer.Tracer(model, P_EFF, 5e5, 7e5)
+    point = tracer.point_from_orbit(steady_state(model, parameters={P_EFF: 6e5}), 0.5)
+    rng = np.random.default_rng(3)
+    q = tracer.branch.layout.pack(tracer.p_base, tracer.e, tracer.scale, tracer.offset, point.mesh, point.w, point.u,
+                                  rng.standard_normal(point.w.size), 0.6)
+    z = np.append(point.w + 1e-4 * rng.standard_normal(point.w.size), point.u + 1e-3)
+    g, system = tracer.branch.evaluate(z, q)
+    jac = tracer.branch.jacobian(z, q)[1].tocsc()
+    return tracer, q, g, system, sp.csc_matrix(jac)
+
+
+def test_bordered_newton_step_equals_the_sparse_lu(branch_system):
+    tracer, q, g, system, jac = branch_system
+    branch = tracer.branch
+    part = branch.layout.unpack(q)
+    step = branch.condensed(system, q).border(branch.arclength_row(part.t_w, float(part.t_u[0]))).solve(g)
+    ref = spla.spsolve(jac, g)
+    scale = float(np.max(np.abs(ref)))
+    assert np.max(np.abs(step - ref)) <= 1e-10 * scale
+    assert np.max(np.abs(jac @ step - g)) <= 1e-13 * float(np.max(np.abs(g)))  # backward error: rounding
+
+
+def test_plain_collocation_solve_equals_the_sparse_lu(branch_system):
+    """No border (m = 0): the collocation Jacobian in w alone."""
+    tracer, _, g, system, jac = branch_system
+    n = g.size - 1
+    x = Condensation(system.j_res, system.j_end, tracer.steady.colloc.ny).border().solve(g[:n])
+    ref = spla.spsolve(jac[:n, :n], g[:n])
+    assert np.max(np.abs(x - ref)) <= 1e-10 * float(np.max(np.abs(ref)))
+
+
+def test_monodromy_equals_the_open_system_solved_by_sparse_lu(branch_system):
+    """The last continuity condition Y_K0 = Y_00 cut open: with Y_00 = v given and Y_K0 a new
+    unknown, the sparse solve gives Y_K0 = M v."""
+    tracer, _, _, system, jac = branch_system
+    colloc = tracer.steady.colloc
+    ny, n = colloc.ny, colloc.n_unknowns
+    g_w = jac[:n, :n].tolil()
+    wrap_rows = n - ny + np.arange(ny)  # the last continuity rows hold +1 at the columns of Y_00
+    g_w[wrap_rows, np.arange(ny)] = 0.0
+    g_w = g_w.tocsc()
+    opened = sp.hstack([g_w[:, ny:], sp.csc_matrix((np.ones(ny), (wrap_rows, np.arange(ny))), shape=(n, ny))]).tocsc()
+    ref = spla.splu(opened).solve(-g_w[:, :ny].toarray())[-ny:]
+    transfer = Condensation(system.j_res, system.j_end, ny).transfer
+    m = monodromy(transfer)
+    assert np.max(np.abs(m - ref)) <= 1e-10 * max(1.0, float(np.max(np.abs(ref))))
+    np.testing.assert_allclose(np.sort_complex(multipliers(transfer)), np.sort_complex(np.linalg.eigvals(ref)),
+                               rtol=0, atol=1e-9)
