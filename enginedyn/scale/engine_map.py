@@ -267,7 +267,7 @@ def _newton(solver, p: np.ndarray, profile, mesh: np.ndarray):
     colloc = solver.colloc
     nodes = profile.at(colloc.nodes(mesh).ravel()).reshape(colloc.intervals, colloc.degree + 1, colloc.ny)
     w, p_nlp = solver.scaled(nodes, p, mesh)
-    residual = math.inf
+    residual = last = math.inf
     for iteration in range(NEWTON_MAX_ITER + 1):
         g, jacobian = jac(w, p_nlp)
         g = np.asarray(g).ravel()

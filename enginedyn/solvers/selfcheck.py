@@ -143,7 +143,7 @@ def check_nodes(model, solver, mesh: np.ndarray, values: np.ndarray, degree: int
     residual_limit = RESIDUAL_FACTOR * solver.residual_floor
     work, defect, kinetic = cycle_work(model, scheme, values, mesh, p)
     return OrbitCheck(residual=residual, residual_limit=residual_limit, defect=defect, kinetic=kinetic, work=work,
-                      energy_limit=ENERGY_FACTOR * defect**2 + 2 * CYCLE * min(residual, residual_limit) * kinetic)
+                      energy_limit=ENERGY_FACTOR * defect**2 + 2 * (mesh[-1] - mesh[0]) * min(residual, residual_limit) * kinetic)
 
 
 def cycle_work(model, scheme: GaussLegendre, values: np.ndarray, mesh: np.ndarray, p: np.ndarray

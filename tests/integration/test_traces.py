@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from enginedyn import InputError, build_model, load_config, steady_state
-from enginedyn.io.traces import read_trace, validate_trace, write_trace
+from enginedyn.io.traces import read_trace, write_trace
 from enginedyn.sensors import CrankWheel, synthetic_trace
 from enginedyn.solvers import periodic
 from tests.cli_helpers import one_line, run_cli
