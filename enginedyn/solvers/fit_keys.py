@@ -5,6 +5,12 @@ index, its start value and the admissible range that the config schema gives it 
 ``>= 0``, a stiffness ``> 0``, a misfire level in ``[0, 1]``), which the fit keeps as bounds.
 The fit works in the scaled unknown ``value / scale``. :func:`constant_load_entry` maps the
 constant load torque beta0 onto the entry that carries it.
+
+``sensor.tdc_offset_deg`` (:data:`TDC_OFFSET_KEY`) is no parameter of the dynamics but of the
+measurement: the trace numbers the wheel's edges with the config's offset ``T0`` (0 without a
+sensor section), and with cylinder 1's firing TDC really ``T`` deg after the wheel's reference
+edge the model's crank angle of a row at trace angle ``theta`` is ``theta + T0 - T``. Fitted, it
+is kept within :data:`TDC_WINDOW` of its start, the window of edge passages the fits cover.
 """
 
 from __future__ import annotations
@@ -24,11 +30,16 @@ from ..config import Config
 from ..errors import ConfigError, InputError
 from ..models import EngineModel
 from ..models.parameters import parameter_table
+from ..units import to_si
+
+TDC_OFFSET_KEY = "sensor.tdc_offset_deg"
+TDC_WINDOW = 0.2  # [rad] the largest change of the TDC offset from its start that a fit covers
 
 
 @dataclass(frozen=True)
 class FitKey:
-    """One fitted parameter: dotted ``key``, ``index`` in p, ``start`` value [SI] and bounds [SI]."""
+    """One fitted parameter: dotted ``key``, ``index`` in p (-1: none, the TDC offset), ``start``
+    value [SI, the offset in deg] and bounds [SI]."""
 
     key: str
     index: int
@@ -40,6 +51,14 @@ class FitKey:
     def scale(self) -> float:
         """The unit of the scaled unknown: the start's magnitude (1 for a start at 0)."""
         return abs(self.start) if self.start != 0 else 1.0
+
+    def undetermined_above(self, value: float) -> float:
+        """The 95 % half-width beyond which the data do not determine the key: the magnitude of
+        ``value`` (or of the start, if larger); for the TDC offset, an angle whose zero means
+        nothing, the window the fit covers [deg]."""
+        if self.key == TDC_OFFSET_KEY:
+            return math.degrees(TDC_WINDOW)
+        return max(abs(value), abs(self.start), 1e-300)
 
 
 def schema_bounds(key: str) -> tuple[float, float]:
@@ -117,12 +136,15 @@ def fit_keys(model: EngineModel, specs: Sequence[str], p: np.ndarray | None = No
     for spec in specs:
         key, sep, text = str(spec).partition("=")
         key = key.strip()
+        if any(f.key == key for f in out):
+            raise InputError(f"fit: {key}: given twice")
+        if key == TDC_OFFSET_KEY:
+            out.append(_tdc_offset_key(model, p, text.strip() if sep else None))
+            continue
         if key not in names:
             raise InputError(f"fit: {key}: not a numeric parameter of this config; one of: {', '.join(names)}")
         if key in reserved:
             raise InputError(f"fit: {key}: {reserved[key]}")
-        if any(f.key == key for f in out):
-            raise InputError(f"fit: {key}: given twice")
         lower, upper = schema_bounds(key)
         start = float(p[model.parameter_index(key)])
         if sep:
@@ -134,6 +156,31 @@ def fit_keys(model: EngineModel, specs: Sequence[str], p: np.ndarray | None = No
             raise InputError(f"fit: {key}: the start {start:g} lies outside the admissible range [{lower:g}, {upper:g}]")
         out.append(FitKey(key=key, index=model.parameter_index(key), start=start, lower=lower, upper=upper))
     return out
+
+
+def nominal_tdc_offset(model: EngineModel, p: np.ndarray) -> float:
+    """The TDC offset [deg] the trace's angles are numbered with: the config's (``p``), 0 without a sensor section."""
+    names = model.parameter_names
+    return float(p[names.index(TDC_OFFSET_KEY)]) if TDC_OFFSET_KEY in names else 0.0
+
+
+def tdc_start_shift(model: EngineModel, p: np.ndarray, keys: Sequence[FitKey]) -> float:
+    """``T0 - T_start`` [deg]: what to add to a trace's angles to make them the model's at the
+    start of a fitted TDC offset (0 when it is not fitted)."""
+    start = [f.start for f in keys if f.key == TDC_OFFSET_KEY]
+    return nominal_tdc_offset(model, p) - start[0] if start else 0.0
+
+
+def _tdc_offset_key(model: EngineModel, p: np.ndarray, text: str | None) -> FitKey:
+    """The TDC offset as a fitted key: start at ``text`` (deg or a quantity) or the nominal offset."""
+    start = nominal_tdc_offset(model, p)
+    if text is not None:
+        try:
+            start = to_si(text, "degree")
+        except ValueError as exc:
+            raise InputError(f"fit: {TDC_OFFSET_KEY}={text}: {exc}") from None
+    window = math.degrees(TDC_WINDOW)
+    return FitKey(key=TDC_OFFSET_KEY, index=-1, start=start, lower=start - window, upper=start + window)
 
 
 def constant_load_entry(model: EngineModel, p: np.ndarray) -> tuple[str, float, float]:

@@ -36,7 +36,7 @@ from ..physics.cycle import CYCLE, CYCLE_DEG
 from ..results import MisfireEstimate
 from ..sensors.trace import DEFAULT_TOOTH_ERROR_DEG
 from . import periodic
-from .fit_keys import FitKey, constant_load_entry, fit_keys
+from .fit_keys import TDC_OFFSET_KEY, FitKey, constant_load_entry, fit_keys, tdc_start_shift
 from .layout import VectorLayout
 from .orbit import TIME_GAUSS_POINTS, time_matrices
 
@@ -104,12 +104,14 @@ class TraceData:
 
 
 # ------------------------------------------------------------------------------------------
-# A wheel on throw 1: the NLP's orbit passes a measured angle where theta_1 = psi + z_1(psi) does
+# Passages of the edges off the mesh: a wheel on throw 1 (the NLP's orbit passes a measured
+# angle where theta_1 = psi + z_1(psi) does) or a fitted TDC offset (the edges shifted)
 
 
 @dataclass(frozen=True)
-class _CrankPassage:
-    """Where the flexible orbit's throw 1 passes the distinct edge angles ``angle`` [rad, in [0, 4 pi)].
+class EdgePassage:
+    """Where a collocated orbit passes angles near the edge angles ``angle`` [rad]: throw 1 of a
+    flexible orbit, or the load angle at edges shifted by a fitted TDC offset.
 
     Every edge is given the mesh pieces that meet ``[u - W, u + W]`` (W = TWIST_WINDOW) as terms
     (edge, piece, unwrapped bounds ``lo``, ``hi``); ``anchor`` [rad] is the lower bound of its
@@ -126,7 +128,7 @@ class _CrankPassage:
     first: np.ndarray  # (n_t,) bool: the edge's first term
 
     @classmethod
-    def build(cls, mesh: np.ndarray, angles: np.ndarray) -> "_CrankPassage":
+    def build(cls, mesh: np.ndarray, angles: np.ndarray) -> "EdgePassage":
         mesh = np.asarray(mesh, dtype=float)
         k_n, period = mesh.size - 1, mesh[-1] - mesh[0]
 
@@ -153,9 +155,9 @@ class _CrankPassage:
         values = ca.reshape(nodes, width, -1).T  # (K, d + 1)
         coefficients = ca.mtimes(values[self.piece.tolist(), :], ca.DM(scheme.monomial))
         start = values[self.piece.tolist(), 0]
-        rest = np.zeros((self.angle.size, self.edge.size))
-        rest[self.edge[~self.first], np.flatnonzero(~self.first)] = 1.0
-        return coefficients, ca.mtimes(ca.sparsify(ca.DM(rest)), start)
+        later = np.flatnonzero(~self.first)
+        rest = ca.DM.triplet(self.edge[later].tolist(), later.tolist(), ca.DM.ones(later.size), self.angle.size, self.edge.size)
+        return coefficients, ca.mtimes(rest, start)
 
     def _tau(self, psi: ca.MX) -> ca.MX:
         """Each term's local coordinate of its edge's ``psi``, clipped to the piece."""
@@ -164,9 +166,9 @@ class _CrankPassage:
 
     def _sum(self, terms: ca.MX) -> ca.MX:
         """(n_u,) the sum of ``terms`` (n_t) over each edge's."""
-        g = np.zeros((self.angle.size, self.edge.size))
-        g[self.edge, np.arange(self.edge.size)] = 1.0
-        return ca.mtimes(ca.sparsify(ca.DM(g)), terms)
+        g = ca.DM.triplet(self.edge.tolist(), list(range(self.edge.size)), ca.DM.ones(self.edge.size), self.angle.size,
+                          self.edge.size)
+        return ca.mtimes(g, terms)
 
     def value(self, polynomials: tuple[ca.MX, ca.MX], psi: ca.MX) -> ca.MX:
         """The state with ``polynomials`` at each edge's ``psi`` (n_u, in its window)."""
@@ -182,9 +184,9 @@ class _CrankPassage:
         inside = ca.logic_and(at >= self.lo, at < self.hi)
         return self._sum(inside * _horner(derivative, self._tau(psi)) / (self.hi - self.lo))
 
-    def newton(self, z1: tuple[ca.MX, ca.MX], psi: ca.MX) -> ca.MX:
-        """One Newton step from ``psi`` (n_u) towards theta_1 = psi + z_1(psi) = each edge angle."""
-        return psi - (psi + self.value(z1, psi) - self.angle) / (1 + self.slope(z1, psi))
+    def newton(self, z1: tuple[ca.MX, ca.MX], psi: ca.MX, target) -> ca.MX:
+        """One Newton step from ``psi`` (n_u) towards theta_1 = psi + z_1(psi) = ``target`` (each edge's, in its window)."""
+        return psi - (psi + self.value(z1, psi) - target) / (1 + self.slope(z1, psi))
 
     def times(self, omega_l: tuple[ca.MX, ca.MX], psi: ca.MX) -> ca.MX:
         """Time [s] from each edge's anchor to its ``psi``: Gauss quadrature of 1/omega_L on each piece."""
@@ -205,26 +207,33 @@ def _horner(coefficients: ca.MX, x: ca.MX) -> ca.MX:
     return y
 
 
-def _crank_intervals(scheme, mesh: np.ndarray, data: TraceData, y_nodes: ca.MX) -> tuple[ca.MX, ca.MX]:
-    """The time [s] of every interval of the trace between throw 1's passages of its edges (Eq. 4:
-    theta_1 = psi + z_1) and throw 1's speed at each interval's end passage, for the orbit's node
-    values ``y_nodes`` (K (d + 1), ny).
-
-    The passages by Newton's method: all steps but the last without derivatives, so that the
-    last gives the derivative of the root (implicit function theorem) at the cost of one step.
+def passage_intervals(scheme, mesh: np.ndarray, data: TraceData, y_nodes: ca.MX, *, crank: bool,
+                      shift=0.0) -> tuple[ca.MX, ca.MX]:
+    """The time [s] of every interval of the trace between the orbit's passages of its edges
+    moved by ``-shift`` [rad] (a TDC offset: the model's angle of an edge at ``theta`` is
+    ``theta - shift``), and the speed at each interval's end passage, for the orbit's node values
+    ``y_nodes`` (K (d + 1), ny). ``crank``: the passages of throw 1 (Eq. 4: theta_1 = psi + z_1),
+    by Newton's method, all steps but the last without derivatives, so that the last gives the
+    derivative of the root (implicit function theorem) at the cost of one step; else of the
+    flywheel (the load angle itself).
     """
     ny = y_nodes.size2()
     end = data.start + data.step
     keys = np.mod(np.round(np.degrees(np.mod(np.concatenate([data.start, end]), CYCLE)), 6), CYCLE_DEG)
     edges, inverse = np.unique(keys, return_inverse=True)
-    passage = _CrankPassage.build(mesh, np.radians(edges))
+    passage = EdgePassage.build(mesh, np.radians(edges))
     i_start, i_end = inverse[:data.start.size], inverse[data.start.size:]
     wrap = np.round((end - passage.angle[i_end]) / CYCLE)  # the end edge a cycle on
-    z1, omega_1, omega_l = (passage.polynomials(scheme, y_nodes[:, j]) for j in (0, ny // 2, ny - 1))
-    psi = ca.DM(passage.angle) - passage.value(z1, ca.DM(passage.angle))
-    for _ in range(CRANK_NLP_NEWTON - 1):
-        psi = passage.newton(z1, psi)
-    psi = passage.newton(z1, ca.stop_diff(psi, 1))
+    omega_l = passage.polynomials(scheme, y_nodes[:, ny - 1])
+    target = ca.DM(passage.angle) - shift
+    if crank:
+        z1, omega_1 = (passage.polynomials(scheme, y_nodes[:, j]) for j in (0, ny // 2))
+        psi = target - passage.value(z1, target)
+        for _ in range(CRANK_NLP_NEWTON - 1):
+            psi = passage.newton(z1, psi, target)
+        psi = passage.newton(z1, ca.stop_diff(psi, 1), target)
+    else:
+        omega_1, psi = omega_l, target
     to_psi = passage.times(omega_l, psi)
     qm, wm = time_matrices(scheme, mesh, passage.anchor[i_start], passage.anchor[i_end] + CYCLE * wrap)
     anchors = ca.mtimes(ca.sparsify(ca.DM(wm)), 1.0 / ca.mtimes(ca.sparsify(ca.DM(qm)), y_nodes[:, ny - 1]))
@@ -282,8 +291,8 @@ def reserved_keys(model: EngineModel, p: np.ndarray) -> dict[str, str]:
             bumped[i] += 1e-6 * max(abs(p[i]), 1.0)
             if key != carrier and model.derived(bumped)["load_constant"] != beta0:
                 reserved[key] = f"it changes the constant load torque, which {carrier} carries in the fit"
-    reserved |= {k: "the fits take the trace's angles as given" for k in model.parameter_names
-                 if k.startswith("sensor.")}
+    reserved |= {k: "a number of the sensor, not of the trace's model" for k in model.parameter_names
+                 if k.startswith("sensor.") and k != TDC_OFFSET_KEY}
     return reserved
 
 
@@ -303,7 +312,8 @@ def parameter_map(model: EngineModel, p: np.ndarray, fitted: Sequence[FitKey] = 
     i = model.parameter_index(key)
     embed[i, n], base[i] = per_beta0, offset
     for c, f in enumerate(fitted):
-        embed[f.index, n + 1 + c], base[f.index] = 1.0, 0.0
+        if f.index >= 0:  # (the TDC offset is no parameter of the dynamics)
+            embed[f.index, n + 1 + c], base[f.index] = 1.0, 0.0
     scale = np.concatenate([np.ones(n), [max(abs(beta0), 1.0)], [f.scale for f in fitted]])
     return _ParameterMap(base=base, embed=embed, scale=scale, beta0_config=beta0, fitted=tuple(fitted))
 
@@ -315,7 +325,7 @@ def parameter_map(model: EngineModel, p: np.ndarray, fitted: Sequence[FitKey] = 
 @dataclass(frozen=True, eq=False)
 class _IdentifyNlp:
     solver: ca.Function
-    jacobians: ca.Function  # (x, q) -> (G_w, G_theta, R_w, R_e) for the covariance
+    jacobians: ca.Function  # (x, q) -> (G_w, G_theta, R_w, R_e, R_theta) for the covariance
     residuals: ca.Function  # (x, q) -> (fitted speeds as measured, with the tooth errors; model speeds; whitened r)
     layout: VectorLayout  # of q
     n_w: int
@@ -343,17 +353,19 @@ class _FitStart:
 
 
 def _identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, data: TraceData, mesh: np.ndarray,
-                  teeth: bool, crank: bool) -> _IdentifyNlp:
+                  teeth: bool, crank: bool, tdc: tuple[int, float] | None = None) -> _IdentifyNlp:
     """The identification NLP for one steady solver, trace structure and mesh (built once, kept on
-    the solver); ``crank``: the trace's angles are throw 1's (a flexible orbit)."""
-    key = ("identify", n_p, n_theta, data.structure, mesh.tobytes(), teeth, crank)
+    the solver); ``crank``: the trace's angles are throw 1's (a flexible orbit); ``tdc``: the
+    entry of theta that is the fitted TDC offset and its start [deg], at which the data's angles
+    are the model's."""
+    key = ("identify", n_p, n_theta, data.structure, mesh.tobytes(), teeth, crank, tdc)
     if key not in solver.cache:
-        solver.cache[key] = _build_identify_nlp(solver, n_p, n_theta, data, mesh, teeth, crank)
+        solver.cache[key] = _build_identify_nlp(solver, n_p, n_theta, data, mesh, teeth, crank, tdc)
     return solver.cache[key]
 
 
 def _build_identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, data: TraceData, mesh: np.ndarray,
-                        teeth: bool, crank: bool) -> _IdentifyNlp:
+                        teeth: bool, crank: bool, tdc: tuple[int, float] | None) -> _IdentifyNlp:
     colloc = solver.colloc
     ny, n_w = colloc.ny, colloc.n_unknowns
     n_cls = data.start.size
@@ -375,16 +387,17 @@ def _build_identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, d
     speed_index = np.arange(colloc.intervals * (colloc.degree + 1)) * ny + (ny - 1)
     omega_nodes = offset[ny - 1] + scale[ny - 1] * w[speed_index.tolist()]
     # predicted mean speed of every interval: step / time, time by quadrature of 1/omega
-    if crank:  # the trace's angles are throw 1's
+    if crank or tdc is not None:  # the trace's angles are throw 1's, or shifted by the fitted TDC offset
         n_nodes = speed_index.size
         y_nodes = ca.repmat(offset.T, n_nodes, 1) + ca.reshape(w, ny, n_nodes).T * ca.repmat(scale.T, n_nodes, 1)
-        dt, crank_speed = _crank_intervals(colloc.scheme, mesh, data, y_nodes)
+        shift = 0.0 if tdc is None else np.radians(1.0) * (theta_scale[tdc[0]] * theta_s[tdc[0]] - tdc[1])
+        dt, passage_speed = passage_intervals(colloc.scheme, mesh, data, y_nodes, crank=crank, shift=shift)
     else:
         qm, wm = time_matrices(colloc.scheme, mesh, data.start, data.start + data.step)
         dt = ca.mtimes(ca.sparsify(ca.DM(wm)), 1.0 / ca.mtimes(ca.sparsify(ca.DM(qm)), omega_nodes))
     predicted = ca.DM(data.step) / dt
-    if data.instantaneous and crank:  # throw 1's speed at its passage of the row's angle
-        predicted = crank_speed
+    if data.instantaneous and (crank or tdc is not None):  # the speed at the passage of the row's angle
+        predicted = passage_speed
     elif data.instantaneous:  # the speed at the row's angle
         predicted = ca.mtimes(ca.sparsify(ca.DM(_evaluation_matrix(colloc.scheme, mesh, data.start + data.step))), omega_nodes)
     if teeth:
@@ -416,7 +429,7 @@ def _build_identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, d
                                 ["x", "p"], ["g", "jac_g_x"])
     solver_nlp = ca.nlpsol("identify", "ipopt", {"x": x, "p": q, "f": objective, "g": g}, opts)
     jac = ca.Function("jacobians", [x, q], [g_w, g_theta, ca.jacobian(r, w),
-                                            ca.jacobian(r, e_s) if teeth else ca.MX(r.size1(), 0)])
+                                            ca.jacobian(r, e_s) if teeth else ca.MX(r.size1(), 0), ca.jacobian(r, theta_s)])
     res = ca.Function("residuals", [x, q], [fitted, predicted, r])
     return _IdentifyNlp(solver=solver_nlp, jacobians=jac, residuals=res, layout=layout, n_w=n_w, n_theta=n_theta, n_e=n_e)
 
@@ -460,9 +473,9 @@ def _balancing_load(model: EngineModel, pmap: _ParameterMap, data: TraceData, mi
 def _reduced_jacobian(nlp: _IdentifyNlp, x: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Jacobian of the whitened residuals in (scaled theta, tooth errors) with the collocation
     unknowns eliminated (dw/dtheta on the constraint manifold, one sparse LU), and dw/dtheta."""
-    g_w, g_t, r_w, r_e = nlp.jacobians(x, q)
+    g_w, g_t, r_w, r_e, r_t = nlp.jacobians(x, q)
     dw = -ca.solve(g_w, ca.densify(g_t), "csparse")
-    j_theta = np.asarray(ca.mtimes(r_w, dw))
+    j_theta = np.asarray(ca.mtimes(r_w, dw) + r_t)  # r_t: the TDC offset's direct effect
     j = np.hstack([j_theta, np.asarray(ca.DM(r_e).full())]) if nlp.n_e else j_theta
     return j, np.asarray(dw)
 
@@ -644,10 +657,11 @@ def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: fl
     t0 = time.perf_counter()
     if tooth_error_deg < 0:
         raise InputError(f"tooth_error_deg: must not be negative, got {tooth_error_deg}")
-    data = TraceData.from_trace(trace)
     n = model.cylinders
     p = model.parameters()
     pmap = parameter_map(model, p, free)  # the further parameters fitted
+    data = TraceData.from_trace(_model_angles(trace, model, p, free))
+    tdc = tdc_entry(n, free)
     solver = periodic.steady_solver(model)
     teeth = tooth_error_deg > 0 and not data.instantaneous  # instantaneous samples: an encoder, no tooth steps
     crank = location == "crank" and model.kind == "flexible"  # a rigid crankshaft has one angle
@@ -660,7 +674,7 @@ def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: fl
 
     def fit(start: _FitStart):
         x0, mesh, scale, offset = start.x, start.mesh, start.scale, start.offset
-        nlp = _identify_nlp(solver, p.size, n_theta, data, mesh, teeth, crank)
+        nlp = _identify_nlp(solver, p.size, n_theta, data, mesh, teeth, crank, tdc)
         lbx = np.concatenate([np.full(nlp.n_w, -np.inf), theta_lower, np.full(nlp.n_e, -np.inf)])
         ubx = np.concatenate([np.full(nlp.n_w, np.inf), theta_upper, np.full(nlp.n_e, np.inf)])
 
@@ -723,9 +737,10 @@ def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: fl
     if converged and crank:
         z1 = start.offset[0] + start.scale[0] * x[:nlp.n_w].reshape(-1, solver.colloc.ny)[:, 0]
         twist = float(np.max(np.abs(z1)))
-        if twist >= TWIST_WINDOW:
-            converged, status = False, (f"the fitted twist of throw 1 reaches {twist:.3g} rad, beyond the "
-                                        f"{TWIST_WINDOW} rad a crank-location fit covers")
+        moved = 0.0 if tdc is None else abs(math.radians(theta[tdc[0]] - tdc[1]))
+        if twist + moved >= TWIST_WINDOW:
+            converged, status = False, (f"the fitted twist of throw 1 reaches {twist:.3g} rad (and the TDC offset moved "
+                                        f"{moved:.3g} rad), beyond the {TWIST_WINDOW} rad a crank-location fit covers")
     result = MisfireEstimate(
         misfire=[float(v) for v in theta[:n]],
         misfire_ci95=misfire_ci,
@@ -756,6 +771,20 @@ def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: fl
     return result
 
 
+def tdc_entry(cylinders: int, fitted: Sequence[FitKey]) -> tuple[int, float] | None:
+    """The entry of theta (levels, beta0, fitted keys) of a fitted TDC offset and its start [deg], or None."""
+    for c, f in enumerate(fitted):
+        if f.key == TDC_OFFSET_KEY:
+            return cylinders + 1 + c, f.start
+    return None
+
+
+def _model_angles(trace: Trace, model: EngineModel, p: np.ndarray, fitted: Sequence[FitKey]) -> Trace:
+    """The trace with its angles the model's at the start of a fitted TDC offset (as given without one)."""
+    shift = tdc_start_shift(model, p, fitted)
+    return replace(trace, crank_angle_deg=trace.crank_angle_deg + shift) if shift else trace
+
+
 def _fitted_entries(model: EngineModel, pmap: _ParameterMap, theta: np.ndarray, low: np.ndarray, high: np.ndarray,
                     undetermined: np.ndarray, warnings: list[str]) -> dict[str, dict]:
     """``{key: {"value", "ci95"}}`` of the fitted keys (``None`` where undetermined); warns of an
@@ -771,7 +800,7 @@ def _fitted_entries(model: EngineModel, pmap: _ParameterMap, theta: np.ndarray, 
         value = float(theta[i])
         out[f.key] = {"value": value, "ci95": [float(max(low[i], f.lower)), float(min(high[i], f.upper))]}
         valid[f.key] = value
-        if high[i] - low[i] > abs(value):
+        if high[i] - low[i] > (2 * f.undetermined_above(value) if f.key == TDC_OFFSET_KEY else abs(value)):
             warnings.append(f"{f.key}: the trace hardly determines it: its 95 % interval is wider than its value")
         if any(math.isfinite(b) and abs(value - b) <= 1e-6 * f.scale for b in (f.lower, f.upper)):
             warnings.append(f"{f.key}: the estimate {value:.6g} lies on its bound; its interval is not reliable")
@@ -794,16 +823,20 @@ def cramer_rao_bound(config: Config | EngineModel, trace: Trace, misfire, load_t
     are ``inf`` on the diagonal (``nan`` off it)."""
     model = config if isinstance(config, EngineModel) else build_model(config)
     crank = sensor_location(model, location) == "crank" and model.kind == "flexible"
-    data = TraceData.from_trace(trace)
+    fit = dict(fit or {})
+    tdc_true = fit.pop(TDC_OFFSET_KEY, None)  # a measurement parameter: its truth is the fit's start
     p = model.parameters(fit)
-    pmap = parameter_map(model, p, fit_keys(model, list(fit), p, reserved=reserved_keys(model, p)) if fit else ())
+    specs = list(fit) + ([f"{TDC_OFFSET_KEY}={tdc_true}"] if tdc_true is not None else [])
+    keys = fit_keys(model, specs, p, reserved=reserved_keys(model, p))
+    pmap = parameter_map(model, p, keys)
+    data = TraceData.from_trace(_model_angles(trace, model, p, keys))
     solver = periodic.steady_solver(model)
     theta = pmap.theta(misfire, load_torque)
     truth = periodic.steady_state(model, parameters=dict(zip(model.parameter_names, pmap.parameters(theta))))
     mesh = np.asarray(truth.mesh)
     scale, offset = solver.scaling(truth.node_values)
     w, _ = solver.scaled(truth.node_values, pmap.parameters(theta), mesh, scale, offset)
-    nlp = _identify_nlp(solver, p.size, theta.size, data, mesh, tooth_error_deg > 0, crank)
+    nlp = _identify_nlp(solver, p.size, theta.size, data, mesh, tooth_error_deg > 0, crank, tdc_entry(model.cylinders, keys))
     q = nlp.parameters(data, noise_std, math.radians(tooth_error_deg), pmap, scale, offset, mesh)
     x = np.concatenate([w, theta / pmap.scale, np.zeros(nlp.n_e)])
     return _covariance(nlp, x, q)[0] * np.outer(pmap.scale, pmap.scale)

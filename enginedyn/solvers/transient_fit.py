@@ -47,8 +47,8 @@ from ..results import CycleEstimate
 from ..sensors.trace import DEFAULT_TOOTH_ERROR_DEG
 from . import periodic
 from .collocation import GaussLegendre, PeriodicCollocation, node_angles
-from .fit_keys import fit_keys
-from .identify import WIDE_INTERVAL, Z95, parameter_map, reserved_keys
+from .fit_keys import TDC_OFFSET_KEY, TDC_WINDOW, fit_keys, tdc_start_shift
+from .identify import WIDE_INTERVAL, Z95, EdgePassage, parameter_map, reserved_keys
 from .layout import VectorLayout
 
 DEFAULT_DEGREE = 3  # collocation degree: order 6 at the edges, on intervals of one tooth
@@ -80,22 +80,25 @@ class _Grid:
     cycles: np.ndarray  # the complete cycles
 
 
-def _grid(firing_angles: np.ndarray, angle: np.ndarray) -> _Grid:
-    """The mesh through the edges ``angle`` [rad], the dead centres and the cycle starts, and the firings."""
+def _grid(firing_angles: np.ndarray, angle: np.ndarray, margin: float = 0.0) -> _Grid:
+    """The mesh through the edges ``angle`` [rad], the dead centres and the cycle starts, and the
+    firings; the mesh reaches ``margin`` [rad] beyond the first and the last edge (where a fitted
+    TDC offset may move them)."""
     a0, a1 = float(angle[0]), float(angle[-1])
+    m0, m1 = a0 - margin, a1 + margin
     phi = np.mod(np.asarray(firing_angles, dtype=float), CYCLE)
-    turns = np.arange(math.floor(a0 / math.pi) - 1, math.ceil(a1 / math.pi) + 2) * math.pi
+    turns = np.arange(math.floor(m0 / math.pi) - 1, math.ceil(m1 / math.pi) + 2) * math.pi
     kinks = np.concatenate([(np.mod(phi, math.pi)[:, None] + turns[None, :]).ravel(),
-                            CYCLE * np.arange(math.ceil(a0 / CYCLE), math.floor(a1 / CYCLE) + 1)])
-    kinks = kinks[(kinks > a0 + SAME_ANGLE) & (kinks < a1 - SAME_ANGLE)]
-    points = np.sort(np.concatenate([angle, kinks]))
+                            CYCLE * np.arange(math.ceil(m0 / CYCLE), math.floor(m1 / CYCLE) + 1)])
+    kinks = kinks[(kinks > m0 + SAME_ANGLE) & (kinks < m1 - SAME_ANGLE)]
+    points = np.sort(np.concatenate([angle, kinks, [m0, m1] if margin > 0 else []]))
     keep = np.concatenate([[True], np.diff(points) > SAME_ANGLE])
     points = points[keep]
     parts = np.ceil(np.diff(points) / MAX_WIDTH - 1e-9).astype(int)
     start = np.repeat(points[:-1], parts)
     step = np.repeat(np.diff(points) / parts, parts)
     offset = np.arange(parts.sum()) - np.repeat(np.cumsum(parts) - parts, parts)
-    mesh = np.append(start + offset * step, a1)
+    mesh = np.append(start + offset * step, m1)
     mid = 0.5 * (mesh[:-1] + mesh[1:])
     row_of = np.searchsorted(angle, mid) - 1
     firings = []
@@ -162,11 +165,13 @@ def _sparse(n_rows: int, n_cols: int, rows, cols, entries: ca.MX) -> ca.MX:
 
 def _build_nlp(model: EngineModel, grid: _Grid, angle: np.ndarray, edge_index: np.ndarray, n_e: int,
                base: np.ndarray, columns: np.ndarray, scale: np.ndarray, offset: np.ndarray,
-               level_prior: np.ndarray, degree: int, max_iterations: int) -> _CycleNlp:
+               level_prior: np.ndarray, degree: int, max_iterations: int,
+               tdc: tuple[int, float, float] | None = None) -> _CycleNlp:
     """The NLP of one trace: ``x = [w; levels; scaled keys (load torque first); tooth errors]``.
 
     ``base`` (n_p, K): the parameters of every interval without the fitted ones; ``columns``
-    (n_p, n_g): the parameter vector's change per unit of each scaled key.
+    (n_p, n_g): the parameter vector's change per unit of each scaled key; ``tdc``: the key that
+    is the TDC offset, its deg per unit and its start [deg], at which ``angle`` are the model's.
     """
     n = model.cylinders
     mesh = grid.mesh
@@ -248,12 +253,14 @@ def _build_nlp(model: EngineModel, grid: _Grid, angle: np.ndarray, edge_index: n
 
     # the residuals: measured minus predicted mean speed of every trace interval, whitened
     step = np.diff(angle)
-    sum_rows = _dm(n_d, k_n, grid.row_of, np.arange(k_n), np.ones(k_n))
+    seen = np.flatnonzero((grid.row_of >= 0) & (grid.row_of < n_d))  # the mesh intervals between the edges
+    sum_rows = _dm(n_d, k_n, grid.row_of[seen], seen, np.ones(seen.size))
+    shift_times, edge_shift = _tdc_shift(colloc, mesh, angle, w, ca.DM(scale), ca.DM(offset), keys, tdc)
     edges = _dm(n_d, n_e, np.concatenate([np.arange(n_d)] * 2), np.concatenate([edge_index[1:], edge_index[:-1]]),
                 np.concatenate([np.ones(n_d), -np.ones(n_d)])) if n_e else None
 
     def residual(quad_m):
-        times = ca.mtimes(sum_rows, quad_m.T)
+        times = ca.mtimes(sum_rows, quad_m.T) + shift_times
         predicted = ca.DM(step) / times
         distortion = part.tooth_error * ca.mtimes(edges, e) / ca.DM(step) if n_e else 0
         fitted = predicted * (1 - distortion)
@@ -262,11 +269,11 @@ def _build_nlp(model: EngineModel, grid: _Grid, angle: np.ndarray, edge_index: n
 
     r_f, fitted, predicted, times, distortion = residual(quad_f)
     coeff = part.weights * predicted * (1 - distortion) / times  # d r_i / d T_i
-    coeff_k = ca.vec(ca.repmat(ca.reshape(coeff[grid.row_of.tolist()], 1, k_n), width, 1))
-    k, jj = np.meshgrid(np.arange(k_n), np.arange(width), indexing="ij")
+    coeff_k = ca.vec(ca.repmat(ca.reshape(coeff[grid.row_of[seen].tolist()], 1, seen.size), width, 1))
+    k, jj = np.meshgrid(seen, np.arange(width), indexing="ij")
     jr_rows = [grid.row_of[k].ravel()]
     jr_cols = [(k * width + jj).ravel()]
-    jr_entries = [ca.vec(j_quad) * coeff_k]
+    jr_entries = [ca.vec(j_quad)[(k * width + jj).ravel().tolist()] * coeff_k]
     if n_e:
         tooth = part.weights * predicted * part.tooth_error / ca.DM(step)
         jr_rows.append(np.concatenate([np.arange(n_d)] * 2))
@@ -278,6 +285,8 @@ def _build_nlp(model: EngineModel, grid: _Grid, angle: np.ndarray, edge_index: n
     jr_entries.append(ca.DM(np.concatenate([np.ones(n_e), np.full(n_f, 1 / LEVEL_PRIOR)])))
     # duplicate places (an edge that starts and ends a trace interval of 360 deg) add up
     jr = _sparse(n_d + n_prior, n_x, np.concatenate(jr_rows), np.concatenate(jr_cols), ca.vertcat(*jr_entries))
+    if tdc is not None:  # the times between the shifted edges: their derivatives in w and the offset
+        jr += ca.vertcat(ca.mtimes(ca.diag(coeff), ca.jacobian(shift_times, x)), ca.MX(n_prior, n_x))
 
     # IPOPT sees the objective times c^2 (c = noise level / its nominal value): the same
     # tolerances whatever the weights
@@ -303,9 +312,27 @@ def _build_nlp(model: EngineModel, grid: _Grid, angle: np.ndarray, edge_index: n
                                                      "g": constraints(res_p, end_p)}, opts)
     return _CycleNlp(
         solver=solver, own=np.asarray(own), jac_g=ca.Function("jac_g", [x, q], [constraints(res_f, end_f), g_jac]),
-        residuals=ca.Function("residuals", [x, q], [r_f, jr, fitted, predicted, quad_f.T],
-                              ["x", "p"], ["r", "J_r", "fitted", "predicted", "quad"]),
+        residuals=ca.Function("residuals", [x, q], [r_f, jr, fitted, predicted, quad_f.T, edge_shift],
+                              ["x", "p"], ["r", "J_r", "fitted", "predicted", "quad", "edge_shift"]),
         layout=layout, n_w=n_w, n_f=n_f, n_g=n_g, n_e=n_e)
+
+
+def _tdc_shift(colloc: PeriodicCollocation, mesh: np.ndarray, angle: np.ndarray, w: ca.MX, scale: ca.DM,
+               offset: ca.DM, keys: ca.MX, tdc: tuple[int, float, float] | None) -> tuple[ca.MX, ca.MX]:
+    """The change of every trace interval's time (n_d) when the edges move from ``angle`` [rad]
+    to ``angle - delta`` (delta: the fitted TDC offset less its start), and the time by which each
+    edge's passage comes earlier (n_d + 1): the quadrature of ``1/omega`` of the collocation
+    polynomials between the two (:class:`.identify.EdgePassage`, within TDC_WINDOW of the edge)."""
+    if tdc is None:
+        return ca.MX.zeros(angle.size - 1), ca.MX.zeros(angle.size)
+    g, per_unit, start = tdc
+    delta = math.radians(1.0) * (per_unit * keys[g] - start)
+    ny, width = colloc.ny, colloc.degree + 1
+    speed = offset[ny - 1] + scale[ny - 1] * w[(np.arange((mesh.size - 1) * width) * ny + ny - 1).tolist()]
+    passage = EdgePassage.build(mesh, angle)
+    omega = passage.polynomials(colloc.scheme, speed)
+    earlier = passage.times(omega, ca.DM(angle)) - passage.times(omega, ca.DM(angle) - delta)
+    return earlier[:-1] - earlier[1:], earlier
 
 
 def _scipy(m: ca.DM) -> sp.csc_matrix:
@@ -463,9 +490,10 @@ def identify_cycles(
     keys = fit_keys(model, list(fit), p, reserved=reserved_keys(model, p))
 
     angle_deg = trace.crank_angle_deg
-    angle = np.radians(angle_deg)
+    angle = np.radians(angle_deg + tdc_start_shift(model, p, keys))  # the model's crank angles (at a fitted offset's start)
     speed = trace.speed_rad_s
-    grid = _grid(model.config.firing_angles, angle)
+    tdc_at = [g for g, k in enumerate(keys, start=1) if k.key == TDC_OFFSET_KEY]
+    grid = _grid(model.config.firing_angles, angle, TDC_WINDOW if tdc_at else 0.0)
     if grid.cycles.size == 0:
         raise InputError(f"{trace.source or 'trace'}: covers {angle_deg[0]:.1f} to {angle_deg[-1]:.1f} deg, no complete "
                          "cycle (720 deg from cylinder 1's firing TDC, a multiple of 720 deg); the per-cycle fit needs one")
@@ -483,8 +511,9 @@ def identify_cycles(
     base = p.copy()
     base[np.flatnonzero(pmap.embed[:, n])] = pmap.base[np.flatnonzero(pmap.embed[:, n])]
     for g, k in enumerate(keys, start=1):
-        columns[k.index, g] = key_scale[g]
-        base[k.index] = 0.0
+        if k.index >= 0:  # (the TDC offset is no parameter of the dynamics)
+            columns[k.index, g] = key_scale[g]
+            base[k.index] = 0.0
     misfire_index = [model.parameter_index(f"operating_point.misfire.{j + 1}") for j in range(n)]
     config_levels = p[misfire_index]
     base_k = np.repeat(base[:, None], grid.mesh.size - 1, axis=1)
@@ -501,8 +530,9 @@ def identify_cycles(
     scale, offset = _scaling(model, nodes)
     ny = nodes.shape[1]
     cfg_iter = model.config.solver.max_iterations
+    tdc = (tdc_at[0], float(key_scale[tdc_at[0]]), keys[tdc_at[0] - 1].start) if tdc_at else None
     nlp = _build_nlp(model, grid, angle, edge_index, n_e, base_k, columns, scale, offset, level_start, degree,
-                     cfg_iter or DEFAULT_MAX_ITERATIONS)
+                     cfg_iter or DEFAULT_MAX_ITERATIONS, tdc)
     w0 = ((nodes - offset) / scale).ravel()
     start_keys = key_start.copy()
     start_keys[0] = beta0 / key_scale[0]
@@ -577,7 +607,7 @@ def identify_cycles(
     status = str(stats["return_status"]) if settled or not stats["success"] else \
         f"keys and tooth errors not settled after {OUTER_STEPS} Gauss-Newton steps"
     out = nlp.residuals(x, q)
-    fitted, predicted, quad = (np.asarray(out[i]).ravel() for i in (2, 3, 4))
+    fitted, predicted, quad, earlier = (np.asarray(out[i]).ravel() for i in (2, 3, 4, 5))
 
     levels = x[nlp.n_w:nlp.n_w + nlp.n_f]
     key_values = x[nlp.n_w + nlp.n_f:nlp.n_w + nlp.n_f + n_g] * key_scale
@@ -594,11 +624,15 @@ def identify_cycles(
     except (RuntimeError, np.linalg.LinAlgError) as exc:  # too long a trace, or singular far from a solution
         warnings.append(f"no intervals: {exc}")
     level_std, key_std = std[:nlp.n_f], std[nlp.n_f:] * key_scale
+    if tdc is not None and converged and abs(math.radians(key_values[tdc[0]] - tdc[2])) >= TDC_WINDOW:
+        converged, status = False, (f"the fitted TDC offset {key_values[tdc[0]]:.4g} deg lies beyond the "
+                                    f"{math.degrees(TDC_WINDOW):.4g} deg from its start {tdc[2]:g} deg that the fit covers: "
+                                    f"start it nearer ({TDC_OFFSET_KEY}=START)")
 
     fitted_keys, undetermined = {}, []
     for g, k in enumerate(keys, start=1):
         half = Z95 * key_std[g]
-        if confounded[g - 1] or not half <= UNDETERMINED * max(abs(key_values[g]), abs(k.start), 1e-300):
+        if confounded[g - 1] or not half <= UNDETERMINED * k.undetermined_above(key_values[g]):
             undetermined.append(k.key)
             fitted_keys[k.key] = {"value": None, "ci95": None}
         else:
@@ -630,7 +664,7 @@ def identify_cycles(
         wide += int(np.sum(hi - lo > WIDE_INTERVAL))
         cycles.append({
             "index": int(c),
-            "start_time_s": float(clock[i] + mesh_time[k] - mesh_time[row_start[i]]),
+            "start_time_s": float(clock[i] + mesh_time[k] - mesh_time[row_start[i]] + earlier[i]),
             "imep_pa": (p_eff * (1 - m)).tolist(),
             "imep_ci95": [[float(p_eff * (1 - b)), float(p_eff * (1 - a))] for a, b in zip(lo, hi)],
             "misfire": m.tolist(),
