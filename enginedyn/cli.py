@@ -239,8 +239,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fit the transient motion over the whole trace: the indicated work of every cylinder in every "
                    "cycle and the load torque (docs/identification.md)")
     p.add_argument("--fit", action="append", default=[], metavar="KEY[=START]",
-                   help="also estimate this numeric config key (dotted, e.g. load.flywheel_inertia), starting at the "
-                   "config's value or START; repeatable; the result's fitted holds value and 95 %% interval")
+                   help="also estimate this numeric config key (dotted, e.g. load.flywheel_inertia, or the wheel's "
+                   "sensor.tdc_offset_deg), starting at the config's value or START; repeatable; the result's fitted "
+                   "holds value and 95 %% interval")
     p.add_argument("--jobs", type=int, default=1, metavar="N", help="batch: worker processes (default 1)")
     p.add_argument("--scheduler", default=None, metavar="none|local|ADDRESS",
                    help="batch: where the fits run: none (this process), local (a Dask LocalCluster of --jobs "

@@ -583,7 +583,8 @@ def identify_misfire(
         engine. Default: the config's ``sensor.location``, else flywheel.
     fit
         Further parameters estimated jointly, by dotted key (``model.parameter_names``, e.g.
-        ``load.flywheel_inertia``), each ``KEY`` (start at the config's value) or ``KEY=VALUE``
+        ``load.flywheel_inertia``, or the wheel's ``sensor.tdc_offset_deg`` [deg], which moves the
+        trace's angles against the model's), each ``KEY`` (start at the config's value) or ``KEY=VALUE``
         (start there), kept inside the config schema's bounds; in the result's ``fitted`` with
         their 95 % intervals, or value ``None`` and a warning when the trace does not determine them.
     on_failure

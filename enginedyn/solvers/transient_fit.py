@@ -14,9 +14,10 @@ intervals), ``e`` the tooth errors (as in :mod:`.identify`), and the parameters 
 carry the misfire level of the firing that each cylinder's expansion stroke there belongs to.
 A firing is cylinder ``j`` in cycle ``c``: its expansion stroke starts at the throw angle
 ``4 pi c + phi_j`` (cycle ``c`` starts at cylinder 1's firing TDC, ``4 pi c``). Every firing
-whose expansion stroke the trace covers for at least 45 deg is an unknown, not bounded to [0, 1],
-with a weak prior (standard deviation 1000) for those the trace covers little; the others keep
-the config's level; the complete cycles' are reported.
+whose expansion stroke the trace covers is an unknown, not bounded to [0, 1], with a prior about
+the config's level: weak (standard deviation 1000) where the trace covers 45 deg of the stroke or
+more, of standard deviation 10 where it covers less (a level fixed at the config's would be
+wrong for a cylinder cut at the trace's end); the complete cycles' are reported.
 The load torque is a constant of the whole trace; the ``fit`` keys too, moved by Gauss–Newton
 steps of the reduced problem between IPOPT solves (they are IPOPT's parameters). A key whose
 column of the reduced Jacobian lies in the span of the others is reported as undetermined.
@@ -54,8 +55,9 @@ from .layout import VectorLayout
 DEFAULT_DEGREE = 3  # collocation degree: order 6 at the edges, on intervals of one tooth
 MAX_WIDTH = CYCLE / 64  # [rad] wider intervals (a wheel's gap, a coarse wheel) are split
 SAME_ANGLE = 1e-9  # [rad] boundaries closer than this are one
-MIN_OVERLAP = math.pi / 4  # [rad] a firing whose expansion stroke overlaps the trace by less keeps the config's level
+MIN_OVERLAP = math.pi / 4  # [rad] a firing whose expansion stroke overlaps the trace by less has the short prior
 LEVEL_PRIOR = 1e3  # prior standard deviation of a level around the config's [-]
+SHORT_PRIOR = 10.0  # that of a level whose firing the trace covers by less than MIN_OVERLAP [-]
 UNDETERMINED = 1.0  # a 95 % half-width above this times the value: the data do not determine the key
 MISFIRED = 0.5  # a level whose 95 % interval lies above this is a misfire
 DEFAULT_MAX_ITERATIONS = 100
@@ -76,6 +78,7 @@ class _Grid:
     mesh: np.ndarray  # (K + 1,) flywheel angle [rad]
     row_of: np.ndarray  # (K,) the trace interval (row i to row i + 1) each mesh interval lies in
     firings: np.ndarray  # (n_f, 2) (cycle, cylinder from 0) of every fitted level
+    prior_std: np.ndarray  # (n_f,) the standard deviation of its prior about the config's level
     level_of: np.ndarray  # (K, N) the firing whose level cylinder j has on interval k; -1: the config's
     cycles: np.ndarray  # the complete cycles
 
@@ -101,12 +104,14 @@ def _grid(firing_angles: np.ndarray, angle: np.ndarray, margin: float = 0.0) -> 
     mesh = np.append(start + offset * step, m1)
     mid = 0.5 * (mesh[:-1] + mesh[1:])
     row_of = np.searchsorted(angle, mid) - 1
-    firings = []
+    firings, prior = [], {}
     for j, p in enumerate(phi):
         for c in range(math.floor((a0 - p - math.pi) / CYCLE) - 1, math.ceil((a1 - p) / CYCLE) + 2):
             begin = CYCLE * c + p  # the expansion stroke [begin, begin + pi]
-            if min(begin + math.pi, a1) - max(begin, a0) >= MIN_OVERLAP:  # the trace sees enough of its stroke
+            overlap = min(begin + math.pi, a1) - max(begin, a0)
+            if overlap > 0:  # the trace sees its stroke: a little of it, and the level is hardly known
                 firings.append((c, j))
+                prior[(c, j)] = LEVEL_PRIOR if overlap >= MIN_OVERLAP else SHORT_PRIOR
     firings = np.array(sorted(firings), dtype=int).reshape(-1, 2)
     index = {(int(c), int(j)): f for f, (c, j) in enumerate(firings)}
     # cylinder j's cycle c owns its throw angles from pi before its firing TDC to 3 pi after it,
@@ -114,7 +119,8 @@ def _grid(firing_angles: np.ndarray, angle: np.ndarray, margin: float = 0.0) -> 
     owner = np.floor((mid[:, None] - phi[None, :] + math.pi) / CYCLE).astype(int)
     level_of = np.array([[index.get((int(c), j), -1) for j, c in enumerate(row)] for row in owner], dtype=int)
     cycles = np.arange(math.ceil(a0 / CYCLE - 1e-9), math.floor(a1 / CYCLE + 1e-9))
-    return _Grid(mesh=mesh, row_of=row_of, firings=firings, level_of=level_of, cycles=cycles)
+    return _Grid(mesh=mesh, row_of=row_of, firings=firings, prior_std=np.array([prior[(int(c), int(j))] for c, j in firings]),
+                 level_of=level_of, cycles=cycles)
 
 
 def _tooth_edges(angle_deg: np.ndarray) -> tuple[np.ndarray, int]:
@@ -264,7 +270,7 @@ def _build_nlp(model: EngineModel, grid: _Grid, angle: np.ndarray, edge_index: n
         predicted = ca.DM(step) / times
         distortion = part.tooth_error * ca.mtimes(edges, e) / ca.DM(step) if n_e else 0
         fitted = predicted * (1 - distortion)
-        r = ca.vertcat(part.weights * (part.mean - fitted), e, (levels - ca.DM(level_prior)) / LEVEL_PRIOR)
+        r = ca.vertcat(part.weights * (part.mean - fitted), e, (levels - ca.DM(level_prior)) / ca.DM(grid.prior_std))
         return r, fitted, predicted, times, distortion
 
     r_f, fitted, predicted, times, distortion = residual(quad_f)
@@ -282,7 +288,7 @@ def _build_nlp(model: EngineModel, grid: _Grid, angle: np.ndarray, edge_index: n
     n_prior = n_e + n_f
     jr_rows.append(n_d + np.arange(n_prior))
     jr_cols.append(np.concatenate([n_w + n_f + n_g + np.arange(n_e), n_w + np.arange(n_f)]))
-    jr_entries.append(ca.DM(np.concatenate([np.ones(n_e), np.full(n_f, 1 / LEVEL_PRIOR)])))
+    jr_entries.append(ca.DM(np.concatenate([np.ones(n_e), 1 / grid.prior_std])))
     # duplicate places (an edge that starts and ends a trace interval of 360 deg) add up
     jr = _sparse(n_d + n_prior, n_x, np.concatenate(jr_rows), np.concatenate(jr_cols), ca.vertcat(*jr_entries))
     if tdc is not None:  # the times between the shifted edges: their derivatives in w and the offset
@@ -445,7 +451,8 @@ def identify_cycles(
         mean speed since the previous row, of known phase.
     fit
         Dotted config keys of further numbers to estimate jointly (e.g. ``load.flywheel_inertia``,
-        ``load.damping``); one the data cannot determine is reported with value None and a warning.
+        ``load.damping``, the wheel's ``sensor.tdc_offset_deg`` [deg]), each ``KEY`` or ``KEY=START``;
+        one the data cannot determine is reported with value None and a warning.
     parameters
         ``{dotted key: value}`` replacing entries of the parameter vector (no rebuild).
     tooth_error_deg
@@ -592,6 +599,9 @@ def identify_cycles(
             break
         step = (d * cho_solve(factor, -d * (j[:, keep].T @ r)))[at]
         std_outer = d[at] * np.sqrt(cho_solve(factor, np.eye(keep.size)[:, at])[at, np.arange(at.size)])
+        if n_e:  # the residuals' degrees of freedom: the tooth errors take what their prior does not (its share
+            # of the hat matrix's trace is their posterior variance in prior units)
+            dof = max(n_d - (keep.size - float(np.sum(std_outer[-n_e:] ** 2))), 1.0)
         if np.all(np.abs(step) < OUTER_TOLERANCE * std_outer):
             settled = True
             break
