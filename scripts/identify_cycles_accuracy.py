@@ -1,7 +1,7 @@
 """Accuracy of the per-cycle misfire fit (``identify --per-cycle``) on synthetic transient traces.
 
     python scripts/identify_cycles_accuracy.py [--repeats 4] [--cycles 6] [--engine idle bench]
-        [--scenario cut runup step] [--noise-rel 1e-3] [--tooth-error-deg 0.05]
+        [--scenario cut runup step] [--noise-rel 1e-3] [--tooth-error-deg 0.05] [--free inertia offset]
 
 Per engine (the 4-cylinder rigid idle engine, the single-cylinder bench engine) and scenario
 (``cut``: an ignition cut of every cylinder from cycle 2, the engine coasting down; ``runup``: a
@@ -14,11 +14,12 @@ as decoding with the config's 0 deg gives them). Two fits of every trace:
 
 - ``known``: the true inertia, the true angles; the levels and the load torque fitted;
 - ``fitted``: the config's inertia, the shifted angles, ``--fit load.flywheel_inertia --fit
-  sensor.tdc_offset_deg`` (both from the config's values).
+  sensor.tdc_offset_deg`` (both from the config's values; ``--free offset`` frees the offset only,
+  with the true inertia).
 
 The Cramér–Rao bound of each is the fit's own covariance on the noise-free trace of the same
 history (no tooth errors, the noise level given, the fitted keys started at their truth).
-Printed per scenario and fit: misfires found / missed / false over all repeats; the RMS of
+Printed per scenario and fit, over the converged fits: misfires found / missed / false; the RMS of
 (estimate - truth) / bound over every level (1 for an efficient estimator, target <= 1.25); the
 coverage of the 95 % intervals (target >= 0.9); per fitted parameter its truth, the mean
 estimate, the spread of the estimates, the mean 95 % half-width and the coverage.
@@ -55,8 +56,8 @@ def scenario(name: str, cylinders: int, cycles: int, steady_speed: float, load: 
         levels[2:] = 1.0
         return {"initial_speed": steady_speed, "misfire_schedule": {"2:": [1.0] * cylinders}, "levels": levels}
     if name == "runup":
-        count = max(1, round(MISFIRE_RATE * cycles * cylinders))
-        picks = rng.choice(cycles * cylinders, size=count, replace=False)
+        count = max(1, round(MISFIRE_RATE * (cycles - 1) * cylinders))  # among the complete cycles 1..cycles - 1
+        picks = rng.choice((cycles - 1) * cylinders, size=count, replace=False)
         levels[1 + picks // cylinders, picks % cylinders] = 1.0
         schedule = {int(c): [float(v) for v in levels[c]] for c in np.flatnonzero(levels.any(axis=1))}
         return {"initial_speed": 0.75 * steady_speed, "misfire_schedule": schedule, "levels": levels}
@@ -93,7 +94,10 @@ def half_widths(result) -> np.ndarray:
 
 
 def summary(name: str, fits: list, bound, truth: np.ndarray, params: dict) -> list[str]:
-    """Table rows of one fit variant over the repeats."""
+    """Table rows of one fit variant over the repeats (the converged fits)."""
+    fits = [r for r in fits if r.converged]
+    if not fits:
+        return [f"| {name} | no fit converged | | | | | |"]
     rows = [c["index"] for c in fits[0].cycles]
     sigma = half_widths(bound) / Z95
     true_set = {(int(c), j + 1) for c in rows for j in np.flatnonzero(truth[c] == 1.0)}
@@ -135,17 +139,20 @@ def run(engine: str, name: str, args) -> list[str]:
     nominal, model, inertia, history, truth, load = history_and_truth(config, name, args.cycles, np.random.default_rng(7))
     sigma = args.noise_rel * float(np.mean(trace_of(history, args.cycles, 0.0, 0.0, 0).speed_rad_s))
     options = {"tooth_error_deg": args.tooth_error_deg, "on_failure": "ignore"}
-    keys = [INERTIA, OFFSET]
+    free = {"inertia": INERTIA, "offset": OFFSET}
+    keys = [free[k] for k in args.free]
+    truths = {INERTIA: inertia, OFFSET: TRUE_OFFSET}
+    engine_of_fit = nominal if INERTIA in keys else model
     clean = trace_of(history, args.cycles, 0.0, 0.0, 0)
     bounds = {"known": identify_cycles(model, clean, noise_std=sigma, **options),
-              "fitted": identify_cycles(nominal, dataclasses.replace(clean, crank_angle_deg=clean.crank_angle_deg + TRUE_OFFSET),
-                                        fit=[f"{INERTIA}={inertia}", f"{OFFSET}={TRUE_OFFSET}"], noise_std=sigma, **options)}
+              "fitted": identify_cycles(engine_of_fit, dataclasses.replace(clean, crank_angle_deg=clean.crank_angle_deg + TRUE_OFFSET),
+                                        fit=[f"{k}={truths[k]}" for k in keys], noise_std=sigma, **options)}
     fits = {"known": [], "fitted": []}
     for seed in range(1, args.repeats + 1):
         noisy = trace_of(history, args.cycles, args.noise_rel, args.tooth_error_deg, seed)
         fits["known"].append(identify_cycles(model, noisy, **options))
         shifted = dataclasses.replace(noisy, crank_angle_deg=noisy.crank_angle_deg + TRUE_OFFSET)
-        fits["fitted"].append(identify_cycles(nominal, shifted, fit=keys, **options))
+        fits["fitted"].append(identify_cycles(engine_of_fit, shifted, fit=keys, **options))
         for kind in fits:
             r = fits[kind][-1]
             print(f"  {engine}/{name} seed {seed} {kind}: {r.status}, {r.iterations} iterations, {r.solve_time:.1f} s",
@@ -158,7 +165,7 @@ def run(engine: str, name: str, args) -> list[str]:
              "|---|---|---:|---:|---:|---|---:|"]
     converged = {k: sum(r.converged for r in v) for k, v in fits.items()}
     lines += summary("known", fits["known"], bounds["known"], truth, {LOAD: load})
-    lines += summary("fitted", fits["fitted"], bounds["fitted"], truth, {LOAD: load, INERTIA: inertia, OFFSET: TRUE_OFFSET})
+    lines += summary("fitted", fits["fitted"], bounds["fitted"], truth, {LOAD: load, **{k: truths[k] for k in keys}})
     lines.append(f"\nconverged: known {converged['known']}/{args.repeats}, fitted {converged['fitted']}/{args.repeats}; "
                  f"bound fits converged: {bounds['known'].converged}, {bounds['fitted'].converged}")
     return lines
@@ -172,6 +179,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--scenario", nargs="+", choices=["cut", "runup", "step"], default=["cut", "runup", "step"])
     parser.add_argument("--noise-rel", type=float, default=1e-3, help="relative speed noise (default 1e-3)")
     parser.add_argument("--tooth-error-deg", type=float, default=0.05, help="tooth errors [deg] (default 0.05)")
+    parser.add_argument("--free", nargs="+", choices=["inertia", "offset"], default=["inertia", "offset"],
+                        help="what the fitted variant fits besides the levels and the load torque (default both)")
     args = parser.parse_args(argv)
     for engine in args.engine:
         for name in args.scenario:
