@@ -20,7 +20,9 @@ more, of standard deviation 10 where it covers less (a level fixed at the config
 wrong for a cylinder cut at the trace's end); the complete cycles' are reported.
 The load torque is a constant of the whole trace; the ``fit`` keys too, moved by Gauss–Newton
 steps of the reduced problem between IPOPT solves (they are IPOPT's parameters). A key whose
-column of the reduced Jacobian lies in the span of the others is reported as undetermined.
+column of the reduced Jacobian lies in the span of the others is reported as undetermined. A
+fitted TDC offset (``sensor.tdc_offset_deg``) moves the edges against the mesh: the interval
+times then run between the orbit's passages of the moved edges (:func:`_tdc_shift`).
 
 The 95 % intervals come from the Gauss–Newton covariance: the inverse of ``J^T J`` for the
 residuals' Jacobian in (initial state, levels, keys, tooth errors), the other node values
@@ -55,7 +57,7 @@ from .layout import VectorLayout
 DEFAULT_DEGREE = 3  # collocation degree: order 6 at the edges, on intervals of one tooth
 MAX_WIDTH = CYCLE / 64  # [rad] wider intervals (a wheel's gap, a coarse wheel) are split
 SAME_ANGLE = 1e-9  # [rad] boundaries closer than this are one
-MIN_OVERLAP = math.pi / 4  # [rad] a firing whose expansion stroke overlaps the trace by less has the short prior
+MIN_OVERLAP = math.pi / 4  # [rad] a firing whose expansion stroke overlaps the trace by less has SHORT_PRIOR
 LEVEL_PRIOR = 1e3  # prior standard deviation of a level around the config's [-]
 SHORT_PRIOR = 10.0  # that of a level whose firing the trace covers by less than MIN_OVERLAP [-]
 UNDETERMINED = 1.0  # a 95 % half-width above this times the value: the data do not determine the key
@@ -76,7 +78,7 @@ class _Grid:
     """Mesh over a trace's angle span and which level each cylinder uses on each interval."""
 
     mesh: np.ndarray  # (K + 1,) flywheel angle [rad]
-    row_of: np.ndarray  # (K,) the trace interval (row i to row i + 1) each mesh interval lies in
+    row_of: np.ndarray  # (K,) the trace interval (row i to row i + 1) each mesh interval lies in (-1, n_d: the margins)
     firings: np.ndarray  # (n_f, 2) (cycle, cylinder from 0) of every fitted level
     prior_std: np.ndarray  # (n_f,) the standard deviation of its prior about the config's level
     level_of: np.ndarray  # (K, N) the firing whose level cylinder j has on interval k; -1: the config's
