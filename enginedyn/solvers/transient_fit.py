@@ -35,7 +35,6 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 import scipy.sparse as sp
-from scipy.linalg import cho_factor, cho_solve
 from scipy.sparse.linalg import splu
 
 from ..config import Config
@@ -62,7 +61,6 @@ DEFAULT_MAX_ITERATIONS = 100
 OUTER_STEPS = 20  # Gauss–Newton steps of the fit keys and tooth errors at most
 OUTER_TOLERANCE = 1e-3  # the steps end when each moves less than this times its standard deviation
 COVARIANCE_BLOCK = 256  # right-hand sides per solve with the LU factors
-MAX_DENSE_BYTES = 1.5e9  # the dense reduced Jacobian at most (its size grows with the square of the cycles)
 
 
 # ------------------------------------------------------------------------------------------
@@ -315,40 +313,119 @@ def _scipy(m: ca.DM) -> sp.csc_matrix:
     return sp.csc_matrix((np.asarray(m.nonzeros()), row, colind), shape=m.shape)
 
 
-def _reduced_jacobian(nlp: _CycleNlp, x: np.ndarray, q: np.ndarray, ny: int) -> np.ndarray:
-    """The residuals' Jacobian in (initial state, levels, scaled keys, tooth errors), dense: the other
-    node values eliminated along the equations (one sparse LU of their Jacobian, an initial-value problem)."""
+@dataclass(frozen=True)
+class _Condensed:
+    """The linearised fit with the node values eliminated window by window (a window: the mesh
+    intervals from one cycle start to the next): the unknowns ``v = [s; levels; scaled keys;
+    tooth errors]``, ``s`` the state at every window's first node."""
+
+    jr: sp.csc_matrix  # the residuals' Jacobian in v
+    bc: sp.csc_matrix  # the Jacobian in v of the continuity at every window's start but the first
+    n_s: int  # the shooting states' number (ny per window)
+
+
+def _condense(nlp: _CycleNlp, window_of: np.ndarray, x: np.ndarray, q: np.ndarray, ny: int) -> _Condensed:
+    """The residuals and the windows' continuity as functions of the shooting states, levels and
+    keys, the node values inside the windows eliminated along the collocation equations (an
+    initial-value problem on each window: one sparse LU, one solve per set of columns that act on
+    disjoint windows); linear in the number of cycles."""
     g_jac = _scipy(nlp.jac_g(x, q)[1])
     jr = _scipy(nlp.residuals(x, q)[1])
-    n_w, n_theta = nlp.n_w, nlp.n_f + nlp.n_g
-    theta = np.concatenate([np.arange(ny), n_w + np.arange(n_theta)])
-    lu = splu(g_jac[:, ny:n_w].tocsc())
-    g_theta = g_jac[:, theta].tocsc()
-    jr_rest = jr[:, ny:n_w].tocsr()
-    j = np.asarray(jr[:, theta].todense())
-    for lo in range(0, theta.size, COVARIANCE_BLOCK):
-        cols = slice(lo, lo + COVARIANCE_BLOCK)
-        j[:, cols] -= jr_rest @ lu.solve(np.asarray(g_theta[:, cols].todense()))
-    return np.hstack([j, np.asarray(jr[:, n_w + n_theta:].todense())])
+    n_w, k_n = nlp.n_w, window_of.size
+    width = n_w // k_n
+    n_res = width - ny
+    first = np.flatnonzero(np.diff(np.concatenate([[-1], window_of])))  # every window's first interval
+    shoot = (first[:, None] * width + np.arange(ny)[None, :]).ravel()
+    rest = np.setdiff1d(np.arange(n_w), shoot)
+    r0 = k_n * n_res
+    boundary = (r0 + (first[1:, None] - 1) * ny + np.arange(ny)[None, :]).ravel()
+    inner = np.setdiff1d(np.arange(g_jac.shape[0]), boundary)
+    row_window = np.concatenate([np.repeat(window_of, n_res), np.repeat(window_of[:-1], ny)])[inner]
+    rest_window = window_of[rest // width]
+    rest_start = np.searchsorted(rest_window, np.arange(window_of[-1] + 2))
+    theta = np.concatenate([shoot, n_w + np.arange(nlp.n_f + nlp.n_g)])
+    g_in = g_jac[inner].tocsc()
+    lu = splu(g_in[:, rest].tocsc())
+    rhs = -g_in[:, theta].tocsc()
+    # the windows each column acts on (a range), and colours of columns acting on disjoint windows
+    acts = [row_window[rhs.indices[rhs.indptr[c]:rhs.indptr[c + 1]]] for c in range(theta.size)]
+    lo = np.array([a.min() if a.size else 0 for a in acts])
+    hi = np.array([a.max() if a.size else -1 for a in acts])
+    colour, last = np.empty(theta.size, dtype=int), []
+    for c in np.lexsort((np.arange(theta.size), lo)):
+        free = next((k for k, end in enumerate(last) if end < lo[c]), len(last))
+        if free == len(last):
+            last.append(0)
+        last[free], colour[c] = hi[c], free
+    packed = sp.csc_matrix((np.ones(theta.size), (np.arange(theta.size), colour)), shape=(theta.size, len(last)))
+    solved = lu.solve(np.asarray((rhs @ packed).todense()))
+    starts, ends = rest_start[lo], rest_start[hi + 1]
+    d_rows = np.concatenate([np.arange(a, b) for a, b in zip(starts, ends)])
+    d_vals = np.concatenate([solved[a:b, k] for a, b, k in zip(starts, ends, colour)])
+    d = sp.csc_matrix((d_vals, d_rows, np.concatenate([[0], np.cumsum(ends - starts)])), shape=(rest.size, theta.size))
+    jr = jr.tocsc()
+    reduced = jr[:, theta] + jr[:, rest] @ d
+    g_b = g_jac[boundary].tocsc()
+    return _Condensed(jr=sp.hstack([reduced, jr[:, n_w + nlp.n_f + nlp.n_g:]]).tocsc(),
+                      bc=sp.hstack([g_b[:, theta] + g_b[:, rest] @ d,
+                                    sp.csc_matrix((boundary.size, nlp.n_e))]).tocsc(), n_s=shoot.size)
 
 
-def _covariance(j: np.ndarray, keep: np.ndarray) -> np.ndarray:
-    """The inverse of the Fisher information ``J^T J`` of the columns ``keep`` (Jacobi-scaled:
-    the levels of firings the trace barely covers carry little information)."""
-    f = j[:, keep].T @ j[:, keep]
-    d = 1.0 / np.sqrt(np.diag(f))
-    return d[:, None] * np.linalg.inv(d[:, None] * f * d[None, :]) * d[None, :]
+class _Kkt:
+    """The Gauss–Newton system of the condensed fit in the unknowns ``keep`` (the others held):
+    ``[[J^T J, C^T], [C, 0]]``, ``C`` the windows' continuity, Jacobi-scaled (the levels of
+    firings the trace barely covers carry little information), one sparse LU. Raises
+    RuntimeError when the matrix is singular."""
+
+    def __init__(self, red: _Condensed, keep: np.ndarray):
+        j, c = red.jr[:, keep], red.bc[:, keep]
+        self.j = j
+        info = (j.T @ j).tocsc()
+        diag = info.diagonal()
+        self.d = 1.0 / np.sqrt(np.where(diag > 0, diag, 1.0))
+        scale = sp.diags(self.d)
+        c = (c @ scale).tocsr()
+        row = np.sqrt(np.asarray(c.multiply(c).sum(axis=1)).ravel())
+        c = sp.diags(1.0 / np.where(row > 0, row, 1.0)) @ c
+        kkt = sp.bmat([[scale @ info @ scale, c.T], [c, None]], format="csc")
+        self.size = kkt.shape[0]
+        self.lu = splu(kkt)
+
+    def step(self, r: np.ndarray) -> np.ndarray:
+        """The Gauss–Newton step of the unknowns from residuals ``r`` (the continuity met)."""
+        rhs = np.zeros(self.size)
+        rhs[:self.d.size] = -self.d * (self.j.T @ r)
+        return self.d * self.lu.solve(rhs)[:self.d.size]
+
+    def variances(self, wanted: np.ndarray) -> np.ndarray:
+        """The diagonal entries ``wanted`` (indices into ``keep``) of the covariance, the inverse's block."""
+        out = np.empty(wanted.size)
+        for lo in range(0, wanted.size, COVARIANCE_BLOCK):
+            cols = wanted[lo:lo + COVARIANCE_BLOCK]
+            unit = np.zeros((self.size, cols.size))
+            unit[cols, np.arange(cols.size)] = 1.0
+            out[lo:lo + cols.size] = self.lu.solve(unit)[cols, np.arange(cols.size)]
+        return self.d[wanted] ** 2 * out
 
 
-def _confounded(j: np.ndarray, columns: np.ndarray, tol: float = 1e-6) -> np.ndarray:
-    """Which of ``columns`` of ``J`` lie in the span of the others (to ``tol``, relative): the data
-    cannot tell such a parameter from a combination of the others, whatever the noise."""
+def _confounded(red: _Condensed, columns: np.ndarray, tol: float = 1e-6) -> np.ndarray:
+    """Which of ``columns`` (keys, in ``v``) lie in the span of the others (the keys before it
+    included, those after it not; to ``tol``, relative) as columns of the residuals' Jacobian in
+    (initial state, levels, keys, tooth errors): the data cannot tell such a parameter from a
+    combination of the others, whatever the noise."""
+    n_v, n_s = red.jr.shape[1], red.n_s
+    ny = n_s - red.bc.shape[0]
+    later_states = np.arange(ny, n_s)
+    lu = splu(red.bc[:, later_states].tocsc())  # the windows' states from the first one's and the keys
     out = np.zeros(columns.size, dtype=bool)
-    for n_c, c in enumerate(columns):
-        others = np.delete(j, columns[n_c:], axis=1)  # the other columns, with the keys before it
-        col = j[:, c]
-        rest = col - others @ np.linalg.lstsq(others, col, rcond=None)[0]
-        out[n_c] = np.linalg.norm(rest) <= tol * np.linalg.norm(col)
+    for n_c, col in enumerate(columns):
+        keep = np.setdiff1d(np.arange(n_v), columns[n_c + 1:])
+        alone = red.jr[:, [col]].toarray().ravel() - red.jr[:, later_states] @ lu.solve(red.bc[:, [col]].toarray()).ravel()
+        try:
+            rest2 = 1.0 / _Kkt(red, keep).variances(np.searchsorted(keep, [col]))[0]
+        except RuntimeError:  # exactly singular
+            rest2 = 0.0
+        out[n_c] = math.sqrt(max(rest2, 0.0)) <= tol * float(np.linalg.norm(alone))
     return out
 
 
@@ -515,31 +592,37 @@ def identify_cycles(
         return nlp.layout.pack(mean=speed[1:], weights=np.full(n_d, 1.0 / sigma), tooth_error=tooth,
                                objective_scale=sigma / nominal_sigma)
 
+    sigma = noise_std if noise_std is not None else nominal_sigma
+    starts = CYCLE * np.arange(math.ceil(grid.mesh[0] / CYCLE), math.floor(grid.mesh[-1] / CYCLE) + 1)
+    starts = starts[(starts > grid.mesh[0] + SAME_ANGLE) & (starts < grid.mesh[-1] - SAME_ANGLE)]
+    window_of = np.searchsorted(starts, 0.5 * (grid.mesh[:-1] + grid.mesh[1:]))  # the cycle starts part the windows
+    n_s = ny * (int(window_of[-1]) + 1)
+    key_v = n_s + nlp.n_f + np.arange(n_g)  # the scaled keys in the condensed unknowns, the load torque first
+    confounded = np.zeros(len(keys), dtype=bool)
+    if keys:  # a key the data cannot tell from the levels and the load torque stays at the config's value
+        confounded = _confounded(_condense(nlp, window_of, x0, parameters(sigma), ny), key_v[1:])
+
     def solve(sigma: float, x_start: np.ndarray):
         """IPOPT from ``x_start`` with the fit keys and tooth errors at their values there; the full unknowns."""
         q = parameters(sigma)
-        keys_at = np.delete(x_start, nlp.own)
-        sol = nlp.solver(x0=x_start[nlp.own], p=np.concatenate([q, keys_at]), lbg=0, ubg=0)
+        sol = nlp.solver(x0=x_start[nlp.own], p=np.concatenate([q, np.delete(x_start, nlp.own)]), lbg=0, ubg=0)
         x = x_start.copy()
         x[nlp.own] = np.asarray(sol["x"]).ravel()
         return q, x, dict(nlp.solver.stats())
 
-    sigma = noise_std if noise_std is not None else nominal_sigma
-    key_columns = ny + nlp.n_f + 1 + np.arange(len(keys))
-    confounded = np.zeros(len(keys), dtype=bool)
-    dense_bytes = 8.0 * (n_d + n_e + nlp.n_f) * (ny + nlp.n_f + n_g + n_e)
-    if (keys or n_e) and dense_bytes > MAX_DENSE_BYTES:
-        raise InputError(f"{trace.source or 'trace'}: {grid.cycles.size} cycles are too many to fit keys or tooth errors "
-                         f"({dense_bytes / 1e9:.1f} GB of reduced Jacobian); fit a shorter part, or give tooth_error_deg 0")
-    if keys:  # a key the data cannot tell from the levels and the load torque stays at the config's value
-        confounded = _confounded(_reduced_jacobian(nlp, x0, parameters(sigma), ny), key_columns)
-    # the fit keys and the tooth errors by Gauss–Newton steps of the reduced problem, between IPOPT
-    # solves of the rest (they are IPOPT's parameters): IPOPT's own steps in them, with a Hessian
-    # that lacks the constraints' curvature, crawl or run away
-    n_theta = ny + nlp.n_f + n_g
-    outer_columns = np.concatenate([key_columns[~confounded], n_theta + np.arange(n_e)])
-    outer = np.concatenate([nlp.n_w + nlp.n_f + 1 + np.flatnonzero(~confounded), nlp.n_w + nlp.n_f + n_g + np.arange(n_e)])
-    dof = max(n_d - n_theta, 1)
+    dof = max(n_d - (ny + nlp.n_f + n_g), 1)
+
+    def residual_sigma(x: np.ndarray, q: np.ndarray) -> float:
+        fitted = np.asarray(nlp.residuals(x, q)[2]).ravel()
+        return max(float(np.sqrt(np.sum((speed[1:] - fitted) ** 2) / dof)), 1e-12 * float(np.mean(speed)))
+
+    # the fit keys and the tooth errors by Gauss–Newton steps between IPOPT solves of the rest, which
+    # holds them: IPOPT's own steps in them, with a Hessian that lacks the constraints' curvature,
+    # crawl or run away
+    outer = np.concatenate([key_v[1:][~confounded], key_v[-1] + 1 + np.arange(n_e)])  # in v
+    outer_x = outer - n_s + nlp.n_w
+    keep = np.setdiff1d(np.arange(n_s + nlp.n_f + n_g + n_e), key_v[1:][confounded])
+    at = np.searchsorted(keep, outer)
     q, x, stats = solve(sigma, x0)
     iterations = int(stats["iter_count"])
     settled = outer.size == 0
@@ -547,31 +630,22 @@ def identify_cycles(
         if not stats["success"]:
             break
         if noise_std is None and n_e:  # the noise from the residuals: it weighs the data against the tooth errors' prior
-            fitted = np.asarray(nlp.residuals(x, q)[2]).ravel()
-            sigma = max(float(np.sqrt(np.sum((speed[1:] - fitted) ** 2) / dof)), 1e-12 * float(np.mean(speed)))
+            sigma = residual_sigma(x, q)
             q = parameters(sigma)
-        j = _reduced_jacobian(nlp, x, q, ny)
-        keep = np.setdiff1d(np.arange(j.shape[1]), key_columns[confounded])
-        r = np.asarray(nlp.residuals(x, q)[0]).ravel()
-        at = np.searchsorted(keep, outer_columns)
-        info = j[:, keep].T @ j[:, keep]  # the Fisher information, positive definite with the priors; Jacobi-scaled
-        d = 1.0 / np.sqrt(np.diag(info))
         try:
-            factor = cho_factor(d[:, None] * info * d[None, :])
-        except np.linalg.LinAlgError:  # not positive definite: far from a solution; marked not converged
+            kkt = _Kkt(_condense(nlp, window_of, x, q, ny), keep)
+        except RuntimeError:  # singular: far from a solution; marked not converged
             break
-        step = (d * cho_solve(factor, -d * (j[:, keep].T @ r)))[at]
-        std_outer = d[at] * np.sqrt(cho_solve(factor, np.eye(keep.size)[:, at])[at, np.arange(at.size)])
-        if np.all(np.abs(step) < OUTER_TOLERANCE * std_outer):
+        step = kkt.step(np.asarray(nlp.residuals(x, q)[0]).ravel())[at]
+        if np.all(np.abs(step) < OUTER_TOLERANCE * np.sqrt(kkt.variances(at))):
             settled = True
             break
         x = x.copy()
-        x[outer] += step
+        x[outer_x] += step
         q, x, stats = solve(sigma, x)
         iterations += int(stats["iter_count"])
     if noise_std is None and not n_e:  # the estimate does not depend on it
-        fitted = np.asarray(nlp.residuals(x, q)[2]).ravel()
-        sigma = float(np.sqrt(np.sum((speed[1:] - fitted) ** 2) / dof))
+        sigma = residual_sigma(x, q)
         q = parameters(sigma)
     converged = bool(stats["success"]) and settled
     status = str(stats["return_status"]) if settled or not stats["success"] else \
@@ -584,14 +658,10 @@ def identify_cycles(
     warnings = []
     std = np.full(nlp.n_f + n_g, np.nan)
     try:
-        if dense_bytes > MAX_DENSE_BYTES:
-            raise RuntimeError(f"the reduced Jacobian would take {dense_bytes / 1e9:.1f} GB; split the trace")
-        j = _reduced_jacobian(nlp, x, q, ny)
-        keep = np.setdiff1d(np.arange(j.shape[1]), key_columns[confounded])
-        cov = _covariance(j, keep)
-        fitted_at = np.flatnonzero((keep >= ny) & (keep < ny + nlp.n_f + n_g))
-        std[keep[fitted_at] - ny] = np.sqrt(np.maximum(np.diag(cov)[fitted_at], 0.0))
-    except (RuntimeError, np.linalg.LinAlgError) as exc:  # too long a trace, or singular far from a solution
+        wanted = np.setdiff1d(np.arange(n_s, n_s + nlp.n_f + n_g), key_v[1:][confounded])
+        variances = _Kkt(_condense(nlp, window_of, x, q, ny), keep).variances(np.searchsorted(keep, wanted))
+        std[wanted - n_s] = np.sqrt(np.maximum(variances, 0.0))
+    except RuntimeError as exc:  # singular far from a solution
         warnings.append(f"no intervals: {exc}")
     level_std, key_std = std[:nlp.n_f], std[nlp.n_f:] * key_scale
 
