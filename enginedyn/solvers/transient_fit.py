@@ -322,6 +322,18 @@ class _Condensed:
     jr: sp.csc_matrix  # the residuals' Jacobian in v
     bc: sp.csc_matrix  # the Jacobian in v of the continuity at every window's start but the first
     n_s: int  # the shooting states' number (ny per window)
+    shoot: np.ndarray  # their places in x
+    rest: np.ndarray  # the places in x of the other node values
+    d: sp.csc_matrix  # those node values' derivative in [s; levels; keys]
+
+    def to_x(self, dv: np.ndarray, n_x: int) -> np.ndarray:
+        """A change of ``v`` as the change of x it makes, the node values along the equations (to first order)."""
+        n_w, n_theta = self.shoot.size + self.rest.size, self.d.shape[1]
+        dx = np.zeros(n_x)
+        dx[self.shoot] = dv[:self.n_s]
+        dx[self.rest] = self.d @ dv[:n_theta]
+        dx[n_w:n_w + dv.size - self.n_s] = dv[self.n_s:]
+        return dx
 
 
 def _condense(nlp: _CycleNlp, window_of: np.ndarray, x: np.ndarray, q: np.ndarray, ny: int) -> _Condensed:
@@ -368,7 +380,8 @@ def _condense(nlp: _CycleNlp, window_of: np.ndarray, x: np.ndarray, q: np.ndarra
     g_b = g_jac[boundary].tocsc()
     return _Condensed(jr=sp.hstack([reduced, jr[:, n_w + nlp.n_f + nlp.n_g:]]).tocsc(),
                       bc=sp.hstack([g_b[:, theta] + g_b[:, rest] @ d,
-                                    sp.csc_matrix((boundary.size, nlp.n_e))]).tocsc(), n_s=shoot.size)
+                                    sp.csc_matrix((boundary.size, nlp.n_e))]).tocsc(), n_s=shoot.size,
+                      shoot=shoot, rest=rest, d=d)
 
 
 class _Kkt:
@@ -620,33 +633,33 @@ def identify_cycles(
     # holds them: IPOPT's own steps in them, with a Hessian that lacks the constraints' curvature,
     # crawl or run away
     outer = np.concatenate([key_v[1:][~confounded], key_v[-1] + 1 + np.arange(n_e)])  # in v
-    outer_x = outer - n_s + nlp.n_w
     keep = np.setdiff1d(np.arange(n_s + nlp.n_f + n_g + n_e), key_v[1:][confounded])
     at = np.searchsorted(keep, outer)
     q, x, stats = solve(sigma, x0)
     iterations = int(stats["iter_count"])
-    settled = outer.size == 0
-    for _ in range(OUTER_STEPS if outer.size else 0):
+    settled, kkt = False, None
+    for _ in range(OUTER_STEPS):
         if not stats["success"]:
             break
-        if noise_std is None and n_e:  # the noise from the residuals: it weighs the data against the tooth errors' prior
+        if noise_std is None:  # from the residuals; with tooth errors it weighs the data against their prior
             sigma = residual_sigma(x, q)
             q = parameters(sigma)
         try:
-            kkt = _Kkt(_condense(nlp, window_of, x, q, ny), keep)
+            red = _condense(nlp, window_of, x, q, ny)
+            kkt = _Kkt(red, keep)
         except RuntimeError:  # singular: far from a solution; marked not converged
+            kkt = None
             break
-        step = kkt.step(np.asarray(nlp.residuals(x, q)[0]).ravel())[at]
-        if np.all(np.abs(step) < OUTER_TOLERANCE * np.sqrt(kkt.variances(at))):
+        step = np.zeros(red.jr.shape[1])
+        step[keep] = kkt.step(np.asarray(nlp.residuals(x, q)[0]).ravel())
+        # the step of every unknown: near the solution it takes IPOPT's, wherever IPOPT stopped within its
+        # tolerance, to the same point (to rounding, whatever the path)
+        x = x + red.to_x(step, x.size)
+        if np.all(np.abs(step[outer]) < OUTER_TOLERANCE * np.sqrt(kkt.variances(at))):
             settled = True
             break
-        x = x.copy()
-        x[outer_x] += step
-        q, x, stats = solve(sigma, x)
+        q, x, stats = solve(sigma, x)  # IPOPT on the rest, from near its solution
         iterations += int(stats["iter_count"])
-    if noise_std is None and not n_e:  # the estimate does not depend on it
-        sigma = residual_sigma(x, q)
-        q = parameters(sigma)
     converged = bool(stats["success"]) and settled
     status = str(stats["return_status"]) if settled or not stats["success"] else \
         f"keys and tooth errors not settled after {OUTER_STEPS} Gauss-Newton steps"
@@ -659,7 +672,8 @@ def identify_cycles(
     std = np.full(nlp.n_f + n_g, np.nan)
     try:
         wanted = np.setdiff1d(np.arange(n_s, n_s + nlp.n_f + n_g), key_v[1:][confounded])
-        variances = _Kkt(_condense(nlp, window_of, x, q, ny), keep).variances(np.searchsorted(keep, wanted))
+        kkt = kkt or _Kkt(_condense(nlp, window_of, x, q, ny), keep)  # the last step's, or where IPOPT stopped
+        variances = kkt.variances(np.searchsorted(keep, wanted))
         std[wanted - n_s] = np.sqrt(np.maximum(variances, 0.0))
     except RuntimeError as exc:  # singular far from a solution
         warnings.append(f"no intervals: {exc}")

@@ -1,6 +1,9 @@
 """identify --per-cycle: the transient fit against simulated transients (CVODES, segments chained cycle by cycle)."""
 
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -196,3 +199,25 @@ def test_cli_directory_takes_per_cycle_and_checks_fit_keys_first(idle, tmp_path)
     assert proc.returncode == 2
     one_line(proc.stderr, "--fit: load.nope: not a numeric parameter")
     assert not (tmp_path / "traces" / "identified" / "a.json").exists()
+
+
+def test_same_fit_in_processes_of_other_hash_seeds(idle, tmp_path):
+    """One trace with tooth errors fitted in two processes of different PYTHONHASHSEED (and so
+    memory layouts, which move the rounding in IPOPT's linear algebra and its path): the same
+    levels and load torque to 1e-9."""
+    _, _, _, noisy = idle
+    keep = noisy.crank_angle_deg <= 3 * 720.0 + 400.0  # cycles 1 and 2 complete, the end 400 deg into cycle 3
+    trace = tmp_path / "trace.csv"
+    enginedyn.io.traces.write_trace(trace, {k: v[keep] for k, v in noisy.columns().items()})
+    fits = []
+    for seed in ("0", "1"):
+        out = tmp_path / f"fit{seed}.json"
+        proc = subprocess.run([sys.executable, "-m", "enginedyn", "identify", str(IDLE), str(trace), "--per-cycle",
+                               "--tooth-error-deg", "0.05", "--json", str(out)], capture_output=True, text=True,
+                              timeout=300, env={**os.environ, "PYTHONHASHSEED": seed})
+        assert proc.returncode == 0, proc.stderr
+        fits.append(json.loads(out.read_text()))
+    levels = [np.array([c["misfire"] for c in fit["cycles"]]) for fit in fits]
+    assert levels[0].shape == (2, 4)
+    assert np.max(np.abs(levels[0] - levels[1])) < 1e-9
+    assert fits[0]["load_torque"] == pytest.approx(fits[1]["load_torque"], abs=1e-9)
