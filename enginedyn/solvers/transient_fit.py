@@ -18,12 +18,17 @@ whose expansion stroke the trace covers for at least 45 deg is an unknown, not b
 with a weak prior (standard deviation 1000) for those the trace covers little; the others keep
 the config's level; the complete cycles' are reported.
 The load torque is a constant of the whole trace; the ``fit`` keys too, moved by Gauss–Newton
-steps of the reduced problem between IPOPT solves (they are IPOPT's parameters). A key whose
-column of the reduced Jacobian lies in the span of the others is reported as undetermined.
+steps between IPOPT solves (they are IPOPT's parameters). A key whose column of the reduced
+Jacobian (the residuals' in initial state, levels, keys and tooth errors) lies in the span of the
+others is reported as undetermined.
 
-The 95 % intervals come from the Gauss–Newton covariance: the inverse of ``J^T J`` for the
-residuals' Jacobian in (initial state, levels, keys, tooth errors), the other node values
-eliminated along the equations (an initial-value problem, one sparse LU).
+The Gauss–Newton steps and the 95 % intervals come from the fit condensed window by window (a
+window: from one cycle start to the next): the node values inside each window eliminated along
+its equations (an initial-value problem from the window's first state), the windows' first
+states kept as unknowns with the continuity between windows as constraints. Its Gauss–Newton
+system ``[[J^T J, C^T], [C, 0]]`` is sparse, its size linear in the cycles; the covariance is
+the inverse's block of the levels and keys (one sparse LU). The last step moves every unknown
+from where IPOPT stopped, so that the fit ends at the same point whatever IPOPT's path.
 """
 
 from __future__ import annotations
@@ -61,6 +66,7 @@ DEFAULT_MAX_ITERATIONS = 100
 OUTER_STEPS = 20  # Gauss–Newton steps of the fit keys and tooth errors at most
 OUTER_TOLERANCE = 1e-3  # the steps end when each moves less than this times its standard deviation
 COVARIANCE_BLOCK = 256  # right-hand sides per solve with the LU factors
+MAX_INTERVALS = 500_000  # mesh intervals at most (memory: about 22 kB each, 2.9 GB at 1000 cycles of 116 edges)
 
 
 # ------------------------------------------------------------------------------------------
@@ -293,7 +299,7 @@ def _build_nlp(model: EngineModel, grid: _Grid, angle: np.ndarray, edge_index: n
         "jac_g": ca.Function("jac_g", [xs, qs], [constraints(res_f, end_f), g_jac[:, own]], ["x", "p"], ["g", "jac_g_x"]),
         "hess_lag": ca.Function("hess_lag", [xs, qs, lam_f, lam_g], [ca.triu(lam_f * c2 * ca.mtimes(jr_s.T, jr_s))],
                                 ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
-        "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-9, "ipopt.constr_viol_tol": 1e-10,
+        "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-6, "ipopt.constr_viol_tol": 1e-10,
         "ipopt.max_iter": max_iterations, "ipopt.nlp_scaling_method": "none",
         "ipopt.mumps_pivot_order": 5,  # METIS: the dense load-torque column
     }
@@ -559,6 +565,9 @@ def identify_cycles(
     if grid.cycles.size == 0:
         raise InputError(f"{trace.source or 'trace'}: covers {angle_deg[0]:.1f} to {angle_deg[-1]:.1f} deg, no complete "
                          "cycle (720 deg from cylinder 1's firing TDC, a multiple of 720 deg); the per-cycle fit needs one")
+    if grid.mesh.size - 1 > MAX_INTERVALS:
+        raise InputError(f"{trace.source or 'trace'}: {grid.cycles.size} cycles make {grid.mesh.size - 1} mesh intervals, "
+                         f"more than the {MAX_INTERVALS} the per-cycle fit takes (memory); fit a shorter part")
     n = model.cylinders
     n_d = speed.size - 1
     measured_time = np.concatenate([[0.0], np.cumsum(np.diff(angle) / speed[1:])])

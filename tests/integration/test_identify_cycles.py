@@ -221,3 +221,12 @@ def test_same_fit_in_processes_of_other_hash_seeds(idle, tmp_path):
     assert levels[0].shape == (2, 4)
     assert np.max(np.abs(levels[0] - levels[1])) < 1e-9
     assert fits[0]["load_torque"] == pytest.approx(fits[1]["load_torque"], abs=1e-9)
+
+
+def test_too_long_a_trace_is_refused_in_one_line(idle, monkeypatch):
+    from enginedyn.solvers import transient_fit
+
+    model, _, _, noisy = idle
+    monkeypatch.setattr(transient_fit, "MAX_INTERVALS", 500)
+    with pytest.raises(InputError, match=r"6 cycles make \d+ mesh intervals, more than the 500"):
+        identify_cycles(model, noisy)
