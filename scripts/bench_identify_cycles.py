@@ -53,7 +53,7 @@ def main() -> None:
         first = first or per_cycle
         error = float(np.max(np.abs(result.levels() - np.array(TRUTH))))
         print(f"{cycles:>7} {trace.speed_rad_s.size:>7} {wall:>9.2f} {cpu:>8.2f} {result.iterations:>10} {per_cycle:>9.4f} "
-              f"{per_cycle / first:>6.2f} {peak:>13.2f} {error:>16.3f}", flush=True)
+              f"{per_cycle / first:>6.2f} {peak:>13.2f} {error:>16.6f}", flush=True)
     if len(cpus) > 1:
         slope = np.polyfit(np.log(args.cycles), np.log(cpus), 1)[0]
         print(f"cpu ~ cycles^{slope:.2f} (least squares over {len(cpus)} lengths)")

@@ -65,6 +65,8 @@ MISFIRED = 0.5  # a level whose 95 % interval lies above this is a misfire
 DEFAULT_MAX_ITERATIONS = 100
 OUTER_STEPS = 20  # Gauss–Newton steps of the fit keys and tooth errors at most
 OUTER_TOLERANCE = 1e-3  # the steps end when each moves less than this times its standard deviation
+NEWTON_STEPS = 3  # onto the equations after a Gauss–Newton step, at most; else IPOPT
+CONSTRAINT_TOLERANCE = 1e-10  # IPOPT's and Newton's on the equations (scaled node values)
 COVARIANCE_BLOCK = 256  # right-hand sides per solve with the LU factors
 MAX_INTERVALS = 500_000  # mesh intervals at most (memory: about 22 kB each, 2.9 GB at 1000 cycles of 116 edges)
 
@@ -299,7 +301,7 @@ def _build_nlp(model: EngineModel, grid: _Grid, angle: np.ndarray, edge_index: n
         "jac_g": ca.Function("jac_g", [xs, qs], [constraints(res_f, end_f), g_jac[:, own]], ["x", "p"], ["g", "jac_g_x"]),
         "hess_lag": ca.Function("hess_lag", [xs, qs, lam_f, lam_g], [ca.triu(lam_f * c2 * ca.mtimes(jr_s.T, jr_s))],
                                 ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
-        "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-6, "ipopt.constr_viol_tol": 1e-10,
+        "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-6, "ipopt.constr_viol_tol": CONSTRAINT_TOLERANCE,
         "ipopt.max_iter": max_iterations, "ipopt.nlp_scaling_method": "none",
         "ipopt.mumps_pivot_order": 5,  # METIS: the dense load-torque column
     }
@@ -388,6 +390,22 @@ def _condense(nlp: _CycleNlp, window_of: np.ndarray, x: np.ndarray, q: np.ndarra
                       bc=sp.hstack([g_b[:, theta] + g_b[:, rest] @ d,
                                     sp.csc_matrix((boundary.size, nlp.n_e))]).tocsc(), n_s=shoot.size,
                       shoot=shoot, rest=rest, d=d)
+
+
+def _on_equations(nlp: _CycleNlp, x: np.ndarray, q: np.ndarray, ny: int) -> np.ndarray | None:
+    """``x`` with its node values after the first state moved onto the equations by Newton steps
+    (the initial-value problem, one sparse LU), the rest held; None unless a few steps meet them
+    to IPOPT's tolerance."""
+    for _ in range(NEWTON_STEPS + 1):
+        g, jac = nlp.jac_g(x, q)
+        g = np.asarray(g).ravel()
+        if not np.all(np.isfinite(g)):
+            return None
+        if np.max(np.abs(g)) <= CONSTRAINT_TOLERANCE:
+            return x
+        x = x.copy()
+        x[ny:nlp.n_w] -= splu(_scipy(jac)[:, ny:nlp.n_w].tocsc()).solve(g)
+    return None
 
 
 class _Kkt:
@@ -667,8 +685,12 @@ def identify_cycles(
         if np.all(np.abs(step[outer]) < OUTER_TOLERANCE * np.sqrt(kkt.variances(at))):
             settled = True
             break
-        q, x, stats = solve(sigma, x)  # IPOPT on the rest, from near its solution
-        iterations += int(stats["iter_count"])
+        on = _on_equations(nlp, x, q, ny)  # a short step leaves the equations met to first order: Newton on them
+        if on is not None:
+            x = on
+        else:  # IPOPT on the rest, from near its solution
+            q, x, stats = solve(sigma, x)
+            iterations += int(stats["iter_count"])
     converged = bool(stats["success"]) and settled
     status = str(stats["return_status"]) if settled or not stats["success"] else \
         f"keys and tooth errors not settled after {OUTER_STEPS} Gauss-Newton steps"
