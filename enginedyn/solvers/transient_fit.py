@@ -27,8 +27,10 @@ window: from one cycle start to the next): the node values inside each window el
 its equations (an initial-value problem from the window's first state), the windows' first
 states kept as unknowns with the continuity between windows as constraints. Its Gauss–Newton
 system ``[[J^T J, C^T], [C, 0]]`` is sparse, its size linear in the cycles; the covariance is
-the inverse's block of the levels and keys (one sparse LU). The last step moves every unknown
-from where IPOPT stopped, so that the fit ends at the same point whatever IPOPT's path.
+the inverse's block of the levels and keys (one sparse LU). Every step moves every unknown,
+Newton steps on the equations then bring the node values back onto them (IPOPT again only when
+they fail); the last one moves from where IPOPT stopped, so that the fit ends at the same point
+whatever IPOPT's path.
 """
 
 from __future__ import annotations
@@ -404,7 +406,10 @@ def _on_equations(nlp: _CycleNlp, x: np.ndarray, q: np.ndarray, ny: int) -> np.n
         if np.max(np.abs(g)) <= CONSTRAINT_TOLERANCE:
             return x
         x = x.copy()
-        x[ny:nlp.n_w] -= splu(_scipy(jac)[:, ny:nlp.n_w].tocsc()).solve(g)
+        try:
+            x[ny:nlp.n_w] -= splu(_scipy(jac)[:, ny:nlp.n_w].tocsc()).solve(g)
+        except RuntimeError:  # singular
+            return None
     return None
 
 
