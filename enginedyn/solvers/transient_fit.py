@@ -70,7 +70,7 @@ OUTER_TOLERANCE = 1e-3  # the steps end when each moves less than this times its
 NEWTON_STEPS = 3  # onto the equations after a Gauss–Newton step, at most; else IPOPT
 CONSTRAINT_TOLERANCE = 1e-10  # IPOPT's and Newton's on the equations (scaled node values)
 COVARIANCE_BLOCK = 256  # right-hand sides per solve with the LU factors
-MAX_INTERVALS = 500_000  # mesh intervals at most (memory: about 22 kB each, 2.9 GB at 1000 cycles of 116 edges)
+MAX_INTERVALS = 500_000  # mesh intervals at most (memory: about 16 kB each, 1.9 GB peak at 1000 cycles of 116 edges)
 
 
 # ------------------------------------------------------------------------------------------
