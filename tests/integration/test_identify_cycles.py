@@ -173,7 +173,7 @@ def test_a_directory_of_traces_is_fitted_cycle_by_cycle(idle, noisy_fit, tmp_pat
     traces = tmp_path / "traces"
     traces.mkdir()
     noisy.save(traces / "a.csv")
-    noisy.save(traces / "b.csv")  # (a trace that ends within a cycle's first strokes can stall IPOPT: docs/identification.md)
+    noisy.save(traces / "b.csv")
     config = enginedyn.load_config(IDLE)
     report = batch.identify_batch(config, traces, per_cycle=True, tooth_error_deg=0.0, progress=False)
     table = report.to_pandas().set_index("trace")
