@@ -640,8 +640,8 @@ def fig5_rho005(out: Path, fast: bool = False) -> FigureOutput:
 
 FIG5_JUMP_ZETA0 = 0.07  # zeta0 of the soft coupling in the jump figure: one S-curve, folds 0.3 bar apart
 FIG5_JUMP_RANGE = (5.35e5, 6.05e5)  # Pa: the ramps run between these p_eff, across both folds (5.55, 5.86 bar)
-FIG5_JUMP_RAMP_S = 280.0  # s per ramp: 0.0025 bar/s, the lag tau dp/dt ~ 0.06 bar with tau = I_L/gamma0 ~ 25 s
-FIG5_JUMP_HOLD_S = 100.0  # s at the end value after each ramp (four time constants)
+FIG5_JUMP_RAMP_S = 1400.0  # s per ramp: 0.0005 bar/s, the lag tau dp/dt ~ 0.0125 bar with tau = I_L/gamma0 ~ 25 s
+FIG5_JUMP_HOLD_S = 300.0  # s at the end value after each ramp (twelve time constants)
 
 
 def _cycle_means(history) -> tuple[np.ndarray, np.ndarray]:

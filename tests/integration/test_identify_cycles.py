@@ -1,6 +1,9 @@
 """identify --per-cycle: the transient fit against simulated transients (CVODES, segments chained cycle by cycle)."""
 
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -170,7 +173,7 @@ def test_a_directory_of_traces_is_fitted_cycle_by_cycle(idle, noisy_fit, tmp_pat
     traces = tmp_path / "traces"
     traces.mkdir()
     noisy.save(traces / "a.csv")
-    noisy.save(traces / "b.csv")  # (a trace that ends within a cycle's first strokes can stall IPOPT: docs/identification.md)
+    noisy.save(traces / "b.csv")
     config = enginedyn.load_config(IDLE)
     report = batch.identify_batch(config, traces, per_cycle=True, tooth_error_deg=0.0, progress=False)
     table = report.to_pandas().set_index("trace")
@@ -208,3 +211,34 @@ def test_a_cut_to_the_end_of_the_trace(idle):
     assert [c["index"] for c in result.cycles] == [1, 2]
     assert np.max(np.abs(result.levels() - truth[1:3])) < 2e-4
     assert result.misfires() == [(2, j) for j in range(1, 5)]
+
+
+def test_same_fit_in_processes_of_other_hash_seeds(idle, tmp_path):
+    """One trace with tooth errors fitted in two processes of different PYTHONHASHSEED (and so
+    memory layouts, which move the rounding in IPOPT's linear algebra and its path): the same
+    levels and load torque to 1e-9."""
+    _, _, _, noisy = idle
+    keep = noisy.crank_angle_deg <= 3 * 720.0 + 400.0  # cycles 1 and 2 complete, the end 400 deg into cycle 3
+    trace = tmp_path / "trace.csv"
+    enginedyn.io.traces.write_trace(trace, {k: v[keep] for k, v in noisy.columns().items()})
+    fits = []
+    for seed in ("0", "1"):
+        out = tmp_path / f"fit{seed}.json"
+        proc = subprocess.run([sys.executable, "-m", "enginedyn", "identify", str(IDLE), str(trace), "--per-cycle",
+                               "--tooth-error-deg", "0.05", "--json", str(out)], capture_output=True, text=True,
+                              timeout=300, env={**os.environ, "PYTHONHASHSEED": seed})
+        assert proc.returncode == 0, proc.stderr
+        fits.append(json.loads(out.read_text()))
+    levels = [np.array([c["misfire"] for c in fit["cycles"]]) for fit in fits]
+    assert levels[0].shape == (2, 4)
+    assert np.max(np.abs(levels[0] - levels[1])) < 1e-9
+    assert fits[0]["load_torque"] == pytest.approx(fits[1]["load_torque"], abs=1e-9)
+
+
+def test_too_long_a_trace_is_refused_in_one_line(idle, monkeypatch):
+    from enginedyn.solvers import transient_fit
+
+    model, _, _, noisy = idle
+    monkeypatch.setattr(transient_fit, "MAX_INTERVALS", 500)
+    with pytest.raises(InputError, match=r"6 cycles make \d+ mesh intervals, more than the 500"):
+        identify_cycles(model, noisy)
