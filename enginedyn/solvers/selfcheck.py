@@ -26,6 +26,7 @@ times the largest kinetic energy. On three bundled configs at 16-128 intervals t
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -33,7 +34,7 @@ import casadi as ca
 import numpy as np
 
 from ..physics.energy import CycleWork
-from .collocation import GaussLegendre
+from .collocation import BufferedCall, GaussLegendre
 
 RESIDUAL_FACTOR = 1e3  # the re-evaluated residual may exceed the solver's floor by this (rounding)
 ENERGY_FACTOR = 10.0  # the balance may miss by this multiple of the squared work of the defect (relative)
@@ -75,10 +76,24 @@ class OrbitCheck:
                 "dissipated_j": self.work.dissipated, "reason": self.reason}
 
 
-@lru_cache(maxsize=64)
-def _mapped(function: ca.Function, n: int) -> ca.Function:
-    """``function`` mapped over ``n`` columns, built once per function and size."""
-    return function.map(n)
+_CALLS = threading.local()  # per thread: the buffers of the mapped functions
+
+
+def _mapped(function: ca.Function, n: int, *columns: np.ndarray) -> np.ndarray:
+    """``function`` of one column evaluated on ``n`` columns at once: every argument (rows, n),
+    the first output returned as (n, rows); the mapped function and its buffers built once per
+    function, size and thread."""
+    calls = getattr(_CALLS, "cache", None)
+    if calls is None:
+        calls = _CALLS.cache = {}
+    key = (function.__hash__(), function.name(), n)
+    call = calls.get(key)
+    if call is None:
+        if len(calls) >= 64:
+            calls.pop(next(iter(calls)))
+        call = calls[key] = (function, BufferedCall(function.map(n)))
+    out = call[1](*(np.asarray(c, dtype=float).ravel(order="F") for c in columns))[0]
+    return out.reshape(n, -1)
 
 
 @lru_cache(maxsize=32)
@@ -106,9 +121,8 @@ def _quadrature(scheme: GaussLegendre) -> tuple[np.ndarray, np.ndarray, np.ndarr
 def _evaluate_ode(ode: ca.Function, s: np.ndarray, ref: np.ndarray, y: np.ndarray, p: np.ndarray) -> np.ndarray:
     """dy/ds of the orbit ODE at the angles ``s`` (m,) and states ``y`` (m, ny): (m, ny)."""
     m = s.size
-    dy, _ = _mapped(ode, m)(s[None, :], np.repeat(ref[:, None], m, axis=1), (y - ref).T,
-                                np.repeat(np.asarray(p, float)[:, None], m, axis=1))
-    return np.asarray(dy).T
+    return _mapped(ode, m, s[None, :], np.repeat(ref[:, None], m, axis=1), (y - ref).T,
+                   np.repeat(np.asarray(p, float)[:, None], m, axis=1))
 
 
 def check_orbit(model, solver, orbit) -> OrbitCheck:
@@ -163,7 +177,7 @@ def cycle_work(model, scheme: GaussLegendre, values: np.ndarray, mesh: np.ndarra
     y = np.einsum("kjn,jm->kmn", values, basis).reshape(-1, ny)
     dy = (np.einsum("kjn,jm->kmn", values, d_basis) / h[:, None, None]).reshape(-1, ny)
     states = full_states(model, s, y)
-    terms = np.asarray(_mapped(_balance_terms(model.functions), s.size)(states, np.repeat(p[:, None], s.size, axis=1))).T
+    terms = _mapped(_balance_terms(model.functions), s.size, states, np.repeat(p[:, None], s.size, axis=1))
     n = model.cylinders
     n_drive = 1 if model.kind == "rigid" else n
     torques, resisting = terms[:, :n_drive], terms[:, n_drive]

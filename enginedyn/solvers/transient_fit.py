@@ -16,7 +16,7 @@ A firing is cylinder ``j`` in cycle ``c``: its expansion stroke starts at the th
 ``4 pi c + phi_j`` (cycle ``c`` starts at cylinder 1's firing TDC, ``4 pi c``). Every firing
 whose expansion stroke the trace covers is an unknown, not bounded to [0, 1], with a prior about
 the config's level: weak (standard deviation 1000) where the trace covers 45 deg of the stroke or
-more, of standard deviation 10 where it covers less (a level fixed at the config's would be
+more, of standard deviation 1 where it covers less (a level fixed at the config's would be
 wrong for a cylinder cut at the trace's end); the complete cycles' are reported.
 The load torque is a constant of the whole trace; the ``fit`` keys too, moved by Gauss–Newton
 steps between IPOPT solves (they are IPOPT's parameters). A key whose column of the reduced
@@ -65,12 +65,14 @@ MAX_WIDTH = CYCLE / 64  # [rad] wider intervals (a wheel's gap, a coarse wheel) 
 SAME_ANGLE = 1e-9  # [rad] boundaries closer than this are one
 MIN_OVERLAP = math.pi / 4  # [rad] a firing whose expansion stroke overlaps the trace by less has SHORT_PRIOR
 LEVEL_PRIOR = 1e3  # prior standard deviation of a level around the config's [-]
-SHORT_PRIOR = 10.0  # that of a level whose firing the trace covers by less than MIN_OVERLAP [-]
+SHORT_PRIOR = 1.0  # that of a level whose firing the trace covers by less than MIN_OVERLAP [-]
 UNDETERMINED = 1.0  # a 95 % half-width above this times the value: the data do not determine the key
 MISFIRED = 0.5  # a level whose 95 % interval lies above this is a misfire
 DEFAULT_MAX_ITERATIONS = 100
 OUTER_STEPS = 20  # Gauss–Newton steps of the fit keys and tooth errors at most
 OUTER_TOLERANCE = 1e-3  # the steps end when each moves less than this times its standard deviation
+SIGMA_TOLERANCE = 1e-10  # relative change of the noise level from the residuals that ends the steps too (it
+# weighs the data against the tooth errors' prior: settled, the fit ends at one point whatever the path)
 NEWTON_STEPS = 3  # onto the equations after a Gauss–Newton step, at most; else IPOPT
 CONSTRAINT_TOLERANCE = 1e-10  # IPOPT's and Newton's on the equations (scaled node values)
 COVARIANCE_BLOCK = 256  # right-hand sides per solve with the LU factors
@@ -712,8 +714,11 @@ def identify_cycles(
     for _ in range(OUTER_STEPS):
         if not stats["success"]:
             break
+        sigma_moved = False
         if noise_std is None:  # from the residuals; with tooth errors it weighs the data against their prior
-            sigma = residual_sigma(x, q)
+            new_sigma = residual_sigma(x, q)
+            sigma_moved = abs(new_sigma - sigma) > SIGMA_TOLERANCE * sigma
+            sigma = new_sigma
             q = parameters(sigma)
         try:
             red = _condense(nlp, window_of, x, q, ny)
@@ -731,7 +736,7 @@ def identify_cycles(
             # of the hat matrix's trace is their posterior variance in prior units); the windows' states
             # beyond the first are tied by the continuity constraints
             dof = max(n_d - (keep.size - (n_s - ny) - float(np.sum(var_outer[-n_e:]))), 1.0)
-        if np.all(np.abs(step[outer]) < OUTER_TOLERANCE * np.sqrt(var_outer)):
+        if not sigma_moved and np.all(np.abs(step[outer]) < OUTER_TOLERANCE * np.sqrt(var_outer)):
             settled = True
             break
         on = _on_equations(nlp, x, q, ny)  # a short step leaves the equations met to first order: Newton on them
