@@ -780,8 +780,8 @@ def sommerfeld_figure(out: Path, *, ramp_s: float = FIG5_JUMP_RAMP_S, hold_s: fl
 
 
 def fig5_soft_coupling(out: Path, fast: bool = False) -> FigureOutput:
-    """The Sommerfeld jump on the soft coupling: 280 s ramps of p_eff up and down (0.0025 bar/s),
-    each held 100 s at its end value (fast: 2 s ramps on a 32-interval branch of 6 points, so
+    """The Sommerfeld jump on the soft coupling: 1400 s ramps of p_eff up and down (0.0005 bar/s),
+    each held 300 s at its end value (fast: 2 s ramps on a 32-interval branch of 6 points, so
     there is no jump)."""
     if fast:
         return sommerfeld_figure(out, ramp_s=2.0, hold_s=0.5, intervals=32, max_points=6, rtol=1e-6)

@@ -138,11 +138,11 @@ def _fig8e_difference(bar):
 
 NUMBERS = [
     # docs/validation.md: introduction and summary
-    (V, "add up to {204} minutes on two shared cores, {93} of them for **Fig. 9** ({5570} s, panel e alone",
+    (V, "add up to {194} minutes on two shared cores, {93} of them for **Fig. 9** ({5570} s, panel e alone",
      lambda s: sum(e["wall_time_s"] for e in s.values()) / 60, lambda s: s["fig9"]["wall_time_s"] / 60,
      lambda s: s["fig9"]["wall_time_s"]),
     (V, "its flexible branches have up to {1906} points)", fig9(max, "points")),
-    (V, "stretched their wall times, {1825}, {601} and {1904} s, several-fold", lambda s: s["fig5"]["wall_time_s"],
+    (V, "stretched their wall times, {1825}, {601} and {1282} s, several-fold", lambda s: s["fig5"]["wall_time_s"],
      lambda s: s[RHO]["wall_time_s"], lambda s: s[SOFT]["wall_time_s"]),
     (V, "turn and {137} km/h at {669} rad/s, {6390} rpm)",  # gear ratio 1.29, final drive 4.1, wheel radius 0.30 m
      lambda s: s["fig8b"]["numbers"]["loaded_exact_mean_speed"] / (1.29 * 4.1) * 0.30 * 3.6,
@@ -154,9 +154,8 @@ NUMBERS = [
         "{472.0}, {915.2}, {1406.0} (reduced with (26)); Eq. (14) at the speeds of (26) twists within {5.3} % and {9.6} % "
         "of the nonlinear model at the upper two, unbounded at the lowest; at the paper's ρ̂ = 0.05, with a lighter load, "
         "three stable motions at {247.90}, {268.65}, {319.06} rad/s (nonlinear, superharmonics of orders 4 and 3.5); "
-        "soft coupling: ramps of {0.0025} bar/s up and down draw a hysteresis loop around the folds at {5.551} and "
-        "{5.858} bar, but too fast to be quasi-steady there (the jumps come in the holds at {6.05} and "
-        "{5.35} bar)",
+        "soft coupling: ramps of {0.0005} bar/s up and down draw the hysteresis loop of the folds at {5.551} and "
+        "{5.858} bar, jumping at {5.934} and {5.459} bar and settling on the steady states",
      n("fig5", "p_eff_bar"), n("fig5", "rho_hat"), *NL5, *LIN5, *EQ14_VS_NL5, *RHO5,
      n(SOFT, "ramp_rate_bar_per_s"), n(SOFT, "fold_lower_p_eff_bar"), n(SOFT, "fold_upper_p_eff_bar"),
      n(SOFT, "up_jump_p_eff_bar"), n(SOFT, "down_jump_p_eff_bar")),
@@ -289,17 +288,17 @@ NUMBERS = [
         "fold at **{5.858} bar** ({658.7} rad/s)", n(SOFT, "fold_lower_p_eff_bar"), n(SOFT, "fold_lower_mean_speed"),
      n(SOFT, "fold_upper_p_eff_bar"), n(SOFT, "fold_upper_mean_speed")),
     (V, "periodic state at 5.35 bar ({610.06} rad/s, the cold start's)", n(SOFT, "start_mean_speed")),
-    (V, "6.05 bar in 280 s (**{0.0025} bar/s**)", n(SOFT, "ramp_rate_bar_per_s")),
-    (V, "the ramp runs {−0.86} rad/s from the lower branch, at 5.95 bar on the way down {+8.13} rad/s",
+    (V, "6.05 bar in 1400 s (**{0.0005} bar/s**)", n(SOFT, "ramp_rate_bar_per_s")),
+    (V, "the ramp runs {−0.18} rad/s from the lower branch, at 5.95 bar on the way down {+2.79} rad/s",
      n(SOFT, "up_minus_branch_at_5.45bar"), n(SOFT, "down_minus_branch_at_5.95bar")),
-    (V, "passes the upper fold ({5.858} bar) at 635.6 rad/s", n(SOFT, "fold_upper_p_eff_bar")),
-    (V, "comes at t = {293.5} s, during the hold at {6.05} bar", n(SOFT, "up_jump_time_s"),
-     n(SOFT, "up_jump_p_eff_bar")),
-    (V, "passes the lower fold ({5.551} bar) at 760.9 rad/s", n(SOFT, "fold_lower_p_eff_bar")),
-    (V, "steepest at t = {302.2} s, during the hold at {5.35} bar", n(SOFT, "down_jump_time_s"),
-     n(SOFT, "down_jump_p_eff_bar")),
-    (V, "the last cycles run at {835.19} rad/s (6.05 bar, upper branch {842.20}: still climbing) and "
-        "{610.07} rad/s (5.35 bar, lower branch {610.05}: converged)", n(SOFT, "up_end_mean_speed"), n(SOFT, "up_end_branch_mean_speed"),
+    (V, "passes the upper fold ({5.858} bar) at 648.3 rad/s", n(SOFT, "fold_upper_p_eff_bar")),
+    (V, "at t = {1167.3} s, at {5.934} bar, {0.076} bar past the fold", n(SOFT, "up_jump_time_s"),
+     n(SOFT, "up_jump_p_eff_bar"), lambda s: s[SOFT]["numbers"]["up_jump_p_eff_bar"] - s[SOFT]["numbers"]["fold_upper_p_eff_bar"]),
+    (V, "passes the lower fold (5.551 bar) at 740.6 rad/s", ),
+    (V, "falls at t = {1182.4} s, at {5.459} bar, {0.092} bar below it", n(SOFT, "down_jump_time_s"),
+     n(SOFT, "down_jump_p_eff_bar"), lambda s: s[SOFT]["numbers"]["fold_lower_p_eff_bar"] - s[SOFT]["numbers"]["down_jump_p_eff_bar"]),
+    (V, "the last cycles run at {842.41} rad/s (6.05 bar, upper branch {842.20}) and "
+        "{610.06} rad/s (5.35 bar, lower branch {610.05})", n(SOFT, "up_end_mean_speed"), n(SOFT, "up_end_branch_mean_speed"),
      n(SOFT, "down_end_mean_speed"), n(SOFT, "down_end_branch_mean_speed")),
     # Fig. 8
     (V, "differ by at most **{2.5e-7}** relative", n("fig8a", "max_relative_difference_exact_constant")),
