@@ -145,7 +145,8 @@ def bundled_checks() -> int:
 def _sweep(threads: int, out: Path, max_points: int) -> subprocess.Popen:
     """``enginedyn sweep`` of the low-damping engine from 5.5 to 20 bar in a fresh process whose
     BLAS uses ``threads`` threads."""
-    env = dict(os.environ, OMP_NUM_THREADS=str(threads), OPENBLAS_NUM_THREADS=str(threads), MKL_NUM_THREADS=str(threads))
+    env = dict(os.environ, OMP_NUM_THREADS=str(threads), OPENBLAS_NUM_THREADS=str(threads), MKL_NUM_THREADS=str(threads),
+               ENGINEDYN_BLAS_THREADS=str(threads))  # the library's own limit of its calls too
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))
     argv = [sys.executable, "-m", "enginedyn", "sweep", str(LOW_DAMPING), "--param",
             "operating_point.mean_effective_pressure", "--start", "5.5 bar", "--stop", "20 bar",

@@ -83,7 +83,7 @@ def _sweep_process(threads: int, out: Path) -> subprocess.Popen:
     """``enginedyn sweep`` of the low-damping engine from 6.25 to 6 bar in a fresh process whose BLAS
     uses ``threads`` threads (the variables only act when the process starts)."""
     env = dict(os.environ, OMP_NUM_THREADS=str(threads), OPENBLAS_NUM_THREADS=str(threads),
-               MKL_NUM_THREADS=str(threads))
+               MKL_NUM_THREADS=str(threads), ENGINEDYN_BLAS_THREADS=str(threads))  # the library's own limit too
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))
     argv = [sys.executable, "-m", "enginedyn", "sweep", str(LOW_DAMPING), "--param", P_EFF, "--start", "6.25 bar",
             "--stop", "6 bar", "--json", str(out), "--no-progress"]
