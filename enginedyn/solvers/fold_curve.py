@@ -1,5 +1,5 @@
-"""Fold and period-doubling curves: a fold or a period doubling of a one-parameter branch
-continued in a second parameter.
+"""Fold, period-doubling and Neimark–Sacker curves: a fold, a period doubling or a
+Neimark–Sacker point of a one-parameter branch continued in a second parameter.
 
 Pseudo-arclength continuation of the minimally augmented fold system (:mod:`.fold_system`) in
 (w, u1, u2), each parameter scaled by its range (the branch's, and start2..stop2). The start
@@ -9,7 +9,10 @@ secant of the last two points (one mesh, as for branches), the step control the 
 (:class:`.branch_tracer.StepControl`), the flexible mesh follows the kinks at every point. A
 cusp is where the second parameter turns along the curve (two folds of the one-parameter
 branches meet and vanish; the quadratic coefficient of the fold's normal form changes sign). A
-period doubling is continued the same way on the anti-periodic bordered system (``flip``).
+period doubling is continued the same way on the anti-periodic bordered system (``flip``), a
+Neimark–Sacker point on the complex bordered system of :mod:`.ns_system`, with the pair's angle
+theta as a third scaled unknown; its curve ends where theta reaches 0 or pi (a 1:1 or 1:2
+resonance).
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ from .branch_system import tracked
 from .branch_tracer import StepControl, Tracer
 from .collocation import PeriodicCollocation
 from .fold_system import Frame, fold_system
+from .ns_system import neimark_sacker_system
 from .orbit import WarmStart, resampled
 from .periodic import MeshSolution
 from .special_points import codimension_two_tests, locate_turn
@@ -43,11 +47,13 @@ START_SPEED_MATCH = 0.02  # relative: the re-solved start must have the branch p
 # each pass only halves the kinks' move, and a point on an unsettled mesh is off the curve of the
 # settled ones by 4e-4 in scaled u2 (soft coupling, damping ratio 0.115)
 MESH_PASSES = 12
+RESONANCES = ("resonance_1_1", "resonance_1_2")  # where a Neimark–Sacker curve ends
 
 
 @dataclass
 class FoldPoint:
-    """A converged point of a fold curve in scaled unknowns on its mesh: ``u`` = (u1, u2), the
+    """A converged point of a fold curve in scaled unknowns on its mesh: ``u`` = (u1, u2) (and
+    theta [rad] on a Neimark–Sacker curve), the
     borders ``b``, ``c`` (the left and right null vectors of G_w there on the borders' entries,
     normalized), its orbit (None for a
     point restored from a checkpoint) and the normal form's quadratic coefficient."""
@@ -80,26 +86,38 @@ def _unit(x: np.ndarray) -> np.ndarray:
     return x / np.linalg.norm(x)
 
 
-def fold_stable(orbit: PeriodicOrbit, critical: float = 1.0) -> bool:
-    """Stability of a fold (``critical`` +1) or period-doubling (-1) orbit: every multiplier but
-    the one nearest ``critical`` inside the unit circle."""
+def fold_stable(orbit: PeriodicOrbit, critical: complex = 1.0) -> bool:
+    """Stability of a fold (``critical`` +1), period-doubling (-1) or Neimark–Sacker
+    (``exp(i theta)``) orbit: every multiplier but the one nearest ``critical`` (and, for a
+    complex one, the one nearest its conjugate) inside the unit circle."""
     m = np.asarray(orbit.floquet_multipliers)
-    return bool(np.all(np.abs(np.delete(m, np.argmin(np.abs(m - critical)))) < 1.0))
+    for mu in (critical, np.conj(critical)) if np.imag(critical) != 0 else (critical,):
+        m = np.delete(m, np.argmin(np.abs(m - mu)))
+    return bool(np.all(np.abs(m) < 1.0))
+
+
+def critical_multiplier(kind: str, u: np.ndarray) -> complex:
+    """The critical multiplier of a curve point of ``kind`` at ``u``: +1, -1 or ``exp(i theta)``."""
+    if kind == "neimark_sacker":
+        return complex(math.cos(u[2]), math.sin(u[2]))
+    return 1.0 if kind == "fold" else -1.0
 
 
 class FoldTracer:
-    """One fold-curve run (``flip``: a period-doubling curve): the two parameters' directions, the
-    scaling, the corrector."""
+    """One fold-curve run (``kind`` period_doubling or neimark_sacker: such a curve): the two
+    parameters' directions, the scaling, the corrector."""
 
     def __init__(self, model: EngineModel, key: str, start: float, stop: float, key2: str, start2: float, stop2: float,
-                 flip: bool = False):
+                 kind: str = "fold"):
         self.tracer = Tracer(model, key, start, stop)  # the scaling and the branch's parameter scale
         self.model, self.steady = model, self.tracer.steady
         self.key, self.key2 = key, key2
         self.i1, self.i2 = model.parameter_index(key), model.parameter_index(key2)
         self.start2, self.stop2 = float(start2), float(stop2)
-        self.flip = flip
-        self.system = fold_system(self.steady, (self.i1, self.i2), flip)
+        self.kind, self.flip = kind, kind == "period_doubling"
+        columns = (self.i1, self.i2)
+        self.system = neimark_sacker_system(self.steady, columns) if kind == "neimark_sacker" else \
+            fold_system(self.steady, columns, self.flip)
         self.p_base = self.tracer.p_base.copy()
         self.p_base[self.i2] = self.start2
         self.e1 = self.tracer.e
@@ -122,7 +140,7 @@ class FoldTracer:
                        passes: int = 3) -> tuple[np.ndarray, np.ndarray]:
         """Borders closer to the null vectors of G_w at (w, u): inverse iteration by the bordered
         system (its solutions v, psi are G_w^-1 b and G_w^-T c up to a factor)."""
-        zero = np.zeros(2)
+        zero = np.zeros(u.size)
         for _ in range(passes):
             ev = self.system.evaluate(np.concatenate([w, u]), self.frame(mesh, b, c, w, u, w * 0, zero))
             b, c = self.borders(ev)
@@ -190,8 +208,10 @@ class FoldTracer:
 
     def at_value2(self, point: FoldPoint, u2: float) -> FoldPoint | None:
         """The fold at the second parameter's scaled value ``u2``, from ``point`` (hyperplane u2 = const)."""
-        u = np.array([point.u[0], u2])
-        result = self.correct(point.w, u, point.w, u, np.zeros_like(point.w), [0.0, 1.0], point.mesh, point.b, point.c)
+        u = point.u.copy()
+        u[1] = u2
+        result = self.correct(point.w, u, point.w, u, np.zeros_like(point.w), np.eye(u.size)[1], point.mesh, point.b,
+                              point.c)
         return None if result is None else result[0]
 
 
@@ -214,8 +234,8 @@ def continue_special_point(
     progress: bool | None = None,
     on_failure: str = "raise",
 ) -> FoldCurve:
-    """Continue a fold or a period doubling of a one-parameter branch in a second parameter (the
-    fold or period-doubling curve).
+    """Continue a fold, a period doubling or a Neimark–Sacker point of a one-parameter branch in a
+    second parameter (the fold, period-doubling or Neimark–Sacker curve).
 
     Parameters
     ----------
@@ -225,7 +245,8 @@ def continue_special_point(
         A :class:`~enginedyn.results.Branch` (from :func:`~enginedyn.continuation`) or the path
         of its JSON (``enginedyn sweep --json``).
     point
-        The fold or period doubling to continue: its 1-based index in ``branch.special_points``.
+        The fold, period doubling or Neimark–Sacker point to continue: its 1-based index in
+        ``branch.special_points``.
     param2
         Dotted config key of the second parameter (a model parameter other than the branch's).
     start2, stop2
@@ -244,20 +265,22 @@ def continue_special_point(
     progress
         Show a progress bar (default: when the output is a terminal).
     on_failure
-        When the fold cannot be re-solved at the start: ``"raise"`` :class:`ConvergenceError`,
+        When the special point cannot be re-solved at the start: ``"raise"`` :class:`ConvergenceError`,
         ``"warn"`` or ``"ignore"``, then return the empty curve (its ``end`` says why).
 
     Returns
     -------
     FoldCurve
-        Points (value, value2, mean_speed, stable, quadratic_coefficient (folds), multipliers) in
-        curve order, special points (cusp) and ``kind`` (fold or period_doubling).
+        Points (value, value2, mean_speed, stable, quadratic_coefficient (folds), angle
+        (Neimark–Sacker: the pair's argument [rad]), multipliers) in curve order, special points
+        (cusp, fold_flip, resonance_1_2, resonance_1_1, fold_neimark_sacker) and ``kind`` (fold,
+        period_doubling or neimark_sacker). A Neimark–Sacker curve ends at a 1:1 or 1:2 resonance.
     """
     from tqdm import tqdm
 
     check_failure_policy(on_failure)
     branch = load_branch(branch)
-    fold = special_point(branch, point, ("fold", "period_doubling"))
+    fold = special_point(branch, point, ("fold", "period_doubling", "neimark_sacker"))
     model = config if isinstance(config, EngineModel) else build_model(config)
     if parameters:
         model = replace(model, p0=model.parameters(parameters))
@@ -274,8 +297,7 @@ def continue_special_point(
     ds_max = 0.1 if ds_max is None else ds_max
     control = StepControl(step=min(0.02 if ds is None else ds, ds_max), ds_min=1e-5 if ds_min is None else ds_min,
                           ds_max=ds_max)
-    ft = FoldTracer(model, branch.parameter, branch.start, branch.stop, param2, start2, stop2,
-                    flip=fold.type == "period_doubling")
+    ft = FoldTracer(model, branch.parameter, branch.start, branch.stop, param2, start2, stop2, kind=fold.type)
     curve = FoldCurve(parameter=branch.parameter, start=branch.start, stop=branch.stop, config_name=model.config.name,
                       kind=fold.type,
                       model=model.kind, parameter2=param2, start2=float(start2), stop2=float(stop2))
@@ -289,7 +311,7 @@ def continue_special_point(
             curve.end = first
             return apply_failure_policy(curve, on_failure, first)
         _record(curve, ft, first)
-        tangent = ft.tangent(first, (np.zeros_like(first.w), np.array([0.0, 1.0])))  # towards stop2
+        tangent = ft.tangent(first, (np.zeros_like(first.w), np.eye(first.u.size)[1]))  # towards stop2
         result = ft.step(first, tangent, control.step / 2)
         points = [first] + ([result[0]] if result is not None else [])
         if result is not None:
@@ -315,9 +337,14 @@ def continue_special_point(
             if c.u[1] > 1.0 or c.u[1] < 0.0:  # passed an end of the range: land exactly on it
                 end = ft.at_value2(c, 1.0 if c.u[1] > 1.0 else 0.0)
                 c = end if end is not None else c
-            if not ft.flip and (c.u[1] - b.u[1]) * (b.u[1] - a.u[1]) < 0:
+            if ft.kind == "fold" and (c.u[1] - b.u[1]) * (b.u[1] - a.u[1]) < 0:
                 curve.special_points.append(_cusp(ft, a, b, c))
-            curve.special_points.extend(codimension_two(ft, b, c))
+            found = codimension_two(ft, b, c)
+            curve.special_points.extend(found)
+            resonance = [s for s in found if s.type in RESONANCES]
+            if resonance:  # the curve comes back with the conjugate pair: it ends here
+                curve.end = f"{resonance[0].type} at {ft.key2} = {resonance[0].value2:.6g}"
+                break
             points.append(c)
             _record(curve, ft, c)
             bar.update(1)
@@ -382,7 +409,15 @@ def _start(ft: FoldTracer, branch: Branch, fold: SpecialPoint, value2: float) ->
     pt = tracer.point_from_orbit(orbit, u1)
     u = np.array([u1, ft.u2(value2)])
     ny = colloc.ny
-    b, c = ft.refine_borders(pt.w, u, pt.mesh, np.full(ny, ny ** -0.5), np.full(ny, ny ** -0.5))
+    uniform = np.full(ny, ny ** -0.5)
+    if ft.kind == "neimark_sacker":  # theta: the argument of the pair nearest the unit circle
+        m = np.array([complex(*z) for z in near["floquet_multipliers"]])
+        pairs = m[m.imag > 1e-9 * np.abs(m)]
+        if pairs.size == 0:
+            return f"the branch point nearest the Neimark–Sacker point ({where}) has no complex multipliers"
+        u = np.append(u, np.angle(pairs[np.argmin(np.abs(np.abs(pairs) - 1.0))]))
+        uniform = uniform.astype(complex)
+    b, c = ft.refine_borders(pt.w, u, pt.mesh, uniform, uniform, passes=3 if ft.kind != "neimark_sacker" else 6)
     first = ft.at_value2(FoldPoint(w=pt.w, u=u, mesh=pt.mesh, b=b, c=c, colloc=colloc), u[1])
     if first is None:
         return f"the fold system did not converge from the branch point nearest the fold ({where})"
@@ -424,8 +459,12 @@ def _retraced(ft: FoldTracer, branch: Branch, index: int) -> WarmStart | None:
 
 def _record(curve: FoldCurve, ft: FoldTracer, point: FoldPoint) -> None:
     value, value2 = ft.values(point.u)
-    curve.add_point(point.orbit, value, {"value2": value2, "stable": fold_stable(point.orbit, -1.0 if ft.flip else 1.0),
-                                         "quadratic_coefficient": math.nan if ft.flip else point.quadratic})
+    critical = critical_multiplier(ft.kind, point.u)
+    extra = {"value2": value2, "stable": fold_stable(point.orbit, critical),
+             "quadratic_coefficient": point.quadratic if ft.kind == "fold" else math.nan}
+    if ft.kind == "neimark_sacker":
+        extra["angle"] = abs(float(np.angle(critical)))
+    curve.add_point(point.orbit, value, extra)
 
 
 def _cusp(ft: FoldTracer, a: FoldPoint, b: FoldPoint, c: FoldPoint) -> SpecialPoint:
@@ -448,16 +487,27 @@ def _cusp(ft: FoldTracer, a: FoldPoint, b: FoldPoint, c: FoldPoint) -> SpecialPo
 
 def codimension_two(ft: FoldTracer, b: FoldPoint, c: FoldPoint) -> list[SpecialPoint]:
     """The codimension-two points between the curve points b and c
-    (:func:`.special_points.codimension_two_tests`): where a test function changes sign, at the
+    (:func:`.special_points.codimension_two_tests`; on a Neimark–Sacker curve fold_neimark_sacker
+    where a real multiplier passes +1 (-det(I - M), to which the pair adds a positive factor),
+    and resonance_1_1 / resonance_1_2 where sin(theta) changes sign with cos(theta) positive /
+    negative): where a test function changes sign, at the
     root of its linear interpolation in (value, value2, mean_speed), i.e. to the step size."""
     if b.orbit is None or c.orbit is None:  # a point restored from a checkpoint
         return []
     found = []
-    for kind, test in codimension_two_tests(-1.0 if ft.flip else 1.0).items():
-        f_b, f_c = test(np.asarray(b.orbit.floquet_multipliers)), test(np.asarray(c.orbit.floquet_multipliers))
+    if ft.kind == "neimark_sacker":
+        tests = {"fold_neimark_sacker": lambda q: float(-np.real(np.prod(1.0 - np.asarray(q.orbit.floquet_multipliers)))),
+                 "resonance": lambda q: math.sin(q.u[2])}
+    else:
+        tests = {kind: lambda q, test=test: test(np.asarray(q.orbit.floquet_multipliers))
+                 for kind, test in codimension_two_tests(-1.0 if ft.flip else 1.0).items()}
+    for kind, test in tests.items():
+        f_b, f_c = test(b), test(c)
         if not f_b * f_c < 0:
             continue
         x = f_b / (f_b - f_c)
+        if kind == "resonance":  # the pair's angle through 0 or pi
+            kind = "resonance_1_1" if math.cos(b.u[2]) + x * (math.cos(c.u[2]) - math.cos(b.u[2])) > 0 else "resonance_1_2"
         (v_b, v2_b), (v_c, v2_c) = ft.values(b.u), ft.values(c.u)
         speed = b.orbit.mean_speed + x * (c.orbit.mean_speed - b.orbit.mean_speed)
         found.append(SpecialPoint(kind, v_b + x * (v_c - v_b), speed,
