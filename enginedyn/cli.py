@@ -194,11 +194,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sensitivity-params", metavar="all|KEY,...", default="all", help="parameters of --sensitivity (default all)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    p = sub.add_parser("sweep2", help="a fold or period doubling of a sweep's branch continued in a second parameter")
+    p = sub.add_parser("sweep2", help="a fold, period doubling or Neimark-Sacker point of a sweep's branch continued in a second parameter")
     _add_common(p)
     p.add_argument("--from-branch", required=True, metavar="F", help="the branch JSON of enginedyn sweep (same config)")
     p.add_argument("--point", required=True, type=int, metavar="N",
-                   help="the fold or period doubling: the N-th of the branch's special_points, from 1")
+                   help="the fold, period doubling or Neimark-Sacker point: the N-th of the branch's special_points, from 1")
     p.add_argument("--param2", required=True, metavar="KEY", help="dotted config key of the second parameter")
     p.add_argument("--start2", required=True, metavar="A", help="one end of its range (SI, or with units), holding the config's value")
     p.add_argument("--stop2", required=True, metavar="B", help="the end the curve runs towards")

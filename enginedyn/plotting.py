@@ -130,8 +130,8 @@ def plot_branch(branch, *, ax: Axes | None = None, path: str | Path | None = Non
 
 
 def plot_fold_curve(curve, *, ax: Axes | None = None, path: str | Path | None = None) -> Figure:
-    """A fold curve in the (parameter, parameter2) plane: stable fold orbits solid, unstable
-    dashed, cusps marked.
+    """A fold, period-doubling or Neimark–Sacker curve in the (parameter, parameter2) plane: stable
+    orbits (apart from the critical multipliers) solid, unstable dashed, special points marked.
 
     Parameters
     ----------
@@ -156,7 +156,8 @@ def plot_fold_curve(curve, *, ax: Axes | None = None, path: str | Path | None = 
         ax.legend(unique.values(), unique.keys(), fontsize=8)
     ax.set_xlabel(curve.parameter)
     ax.set_ylabel(curve.parameter2)
-    ax.set_title(f"{curve.config_name}: fold curve, {len(value)} points (solid: the other multipliers stable)", fontsize=9)
+    kind = curve.kind.replace("_", " ").replace("neimark sacker", "Neimark–Sacker")
+    ax.set_title(f"{curve.config_name}: {kind} curve, {len(value)} points (solid: the other multipliers stable)", fontsize=9)
     ax.grid(alpha=0.3)
     return finish_figure(fig, path, created)
 

@@ -527,18 +527,20 @@ class Branch(Result):
 
 @dataclass
 class FoldCurve(Branch):
-    """A fold (or, ``kind`` period_doubling, a period doubling) of a one-parameter branch continued
-    in a second parameter (docs/continuation.md, "Fold curves", "Period-doubling curves"): every
-    point a fold (period-doubling) orbit, with ``value`` (``parameter``), ``value2``
-    (``parameter2``), ``stable`` (the multipliers other than the +1 of the fold, or the -1) and
+    """A fold (or, ``kind`` period_doubling / neimark_sacker, a period doubling / Neimark–Sacker
+    point) of a one-parameter branch continued in a second parameter (docs/continuation.md, "Fold
+    curves", "Period-doubling curves", "Neimark–Sacker curves"): every point such an orbit, with
+    ``value`` (``parameter``), ``value2`` (``parameter2``), ``stable`` (the multipliers other
+    than the +1 of the fold, the -1, or the pair on the unit circle),
     ``quadratic_coefficient`` (of the fold's normal form, scaled unknowns; it changes sign at a
-    cusp; NaN on a period-doubling curve); ``start``, ``stop`` are the branch's range, ``start2``,
+    cusp; NaN on the other curves) and, on a Neimark–Sacker curve, ``angle`` (the pair's
+    argument, [rad] in (0, pi)); ``start``, ``stop`` are the branch's range, ``start2``,
     ``stop2`` the second parameter's."""
 
     parameter2: str = ""
     start2: float = float("nan")
     stop2: float = float("nan")
-    kind: str = "fold"  # or period_doubling: every point a period-doubling orbit (stable: all but its -1)
+    kind: str = "fold"  # or period_doubling / neimark_sacker: every point such an orbit
 
     def summary(self) -> dict[str, Any]:
         """The JSON result: as :meth:`Branch.summary`, with the second parameter, its range and the kind."""
@@ -546,10 +548,11 @@ class FoldCurve(Branch):
                 "kind": self.kind}
 
     def columns(self) -> dict[str, np.ndarray]:
-        """The points' scalars as named columns, ``value2`` and ``quadratic_coefficient`` too."""
+        """The points' scalars as named columns, ``value2``, ``quadratic_coefficient`` and (Neimark–Sacker)
+        ``angle`` too."""
         cols = super().columns()
-        return {"value": cols.pop("value"), **{k: np.array([float(p[k]) for p in self.points])
-                                             for k in ("value2", "quadratic_coefficient")}, **cols}
+        names = ("value2", "quadratic_coefficient") + (("angle",) if self.kind == "neimark_sacker" else ())
+        return {"value": cols.pop("value"), **{k: np.array([float(p[k]) for p in self.points]) for k in names}, **cols}
 
     @classmethod
     def _from_json(cls, data: dict[str, Any], npz: Path) -> "FoldCurve":
