@@ -10,11 +10,13 @@ independent sweep at the other damping locates; its files.
 from __future__ import annotations
 
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from enginedyn import build_model, continuation, continue_special_point, load_config
+from enginedyn.solvers import fold_curve
 from .test_continuation import BAR, P_EFF, SOFT_PD
 
 OVERRIDES = {"solver.intervals": 32}
@@ -66,3 +68,52 @@ def test_neimark_sacker_curve_files(curve, tmp_path):
     assert json.loads((tmp_path / "ns.json").read_text())["kind"] == "neimark_sacker"
     header = (tmp_path / "ns.csv").read_text().splitlines()[0].split(",")
     assert {"angle", "value2"} <= set(header)
+
+
+def test_test_function_gradient_by_ad_matches_central_differences(model, branch):
+    """The AD gradient of g = Re g + i Im g (four real contractions, and theta through the closing
+    rows) against central differences of the bordered solve, off the curve."""
+    ft = fold_curve.FoldTracer(model, P_EFF, branch.start, branch.stop, ZETA, 0.005, ZETA_STOP, kind="neimark_sacker")
+    start = fold_curve._start(ft, branch, branch.special_points[0], 0.005)
+    n = start.w.size
+    rng = np.random.default_rng(2)
+    z = np.concatenate([start.w + 1e-3 * rng.standard_normal(n), start.u + [2e-3, 0.01, 0.003]])
+    frame = ft.frame(start.mesh, start.b, start.c, start.w, start.u, np.zeros(n), np.eye(3)[1])
+    ev = ft.system.evaluate(z, frame)
+    assert np.all(np.abs(ev.residual[n:n + 2]) > 1e-9)
+    for direction in (rng.standard_normal(n + 3), *np.eye(n + 3)[n:]):
+        h = 1e-4 / np.linalg.norm(direction)  # g bends fast in theta near the pair: truncation ~1e-6 relative
+        g = [ft.system.evaluate(z + s * h * direction, frame, False).residual[n:n + 2] for s in (1, -1)]
+        fd = (g[0] - g[1]) / (2 * h)
+        ad = ev.g_z @ direction
+        scale = 1e-10 * np.abs(ev.g_z) @ np.abs(direction)
+        assert ad.real == pytest.approx(fd[0], rel=1e-5, abs=scale)
+        assert ad.imag == pytest.approx(fd[1], rel=1e-5, abs=scale)
+
+
+@pytest.mark.parametrize("angles, multipliers, expect", [
+    ((0.02, -0.01), (0.95, 0.95), "resonance_1_1"),  # the pair's angle through 0
+    ((3.12, 3.16), (0.95, 0.95), "resonance_1_2"),  # through pi
+    ((0.5, 0.5), (0.98, 1.02), "fold_neimark_sacker"),  # a real multiplier through +1
+])
+def test_codimension_two_points_of_a_neimark_sacker_curve(angles, multipliers, expect):
+    """Located at the root of the linear interpolation of the test function between two points:
+    sin(theta) for the resonances, -det(I - M) for fold_neimark_sacker, whose factor from the pair
+    on the unit circle is positive."""
+    ft = SimpleNamespace(kind="neimark_sacker", flip=False, key2=ZETA, values=lambda u: (u[0], u[1]))
+
+    def point(k):
+        theta = angles[k]
+        pair = np.exp(1j * theta)
+        m = [pair, np.conj(pair), multipliers[k]]
+        return SimpleNamespace(u=np.array([10.0 + k, 20.0 + k, theta]), orbit=SimpleNamespace(
+            floquet_multipliers=m, mean_speed=600.0 + k))
+
+    (found,) = fold_curve.codimension_two(ft, point(0), point(1))
+    if expect == "fold_neimark_sacker":
+        x = 0.02 / 0.04  # 1 - mu goes 0.02 -> -0.02
+    else:
+        s = np.sin(angles)
+        x = s[0] / (s[0] - s[1])
+    assert found.type == expect
+    assert (found.value, found.value2, found.mean_speed) == pytest.approx((10.0 + x, 20.0 + x, 600.0 + x), rel=1e-12)
