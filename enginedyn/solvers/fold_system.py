@@ -207,13 +207,22 @@ def _build(steady: SteadySolver, columns: tuple[int, int], flip: bool) -> FoldSy
     j_pattern, j_perm = colloc.extended_pattern(
         n + 2, np.concatenate([border, border, np.full(n, n), np.full(track.size, n + 1)]),
         np.concatenate([np.full(border.size, n), np.full(border.size, n + 1), every, track]))
-    nz = ca.MX.sym("nonzeros", m_pattern.nnz())
-    matrix, unit = ca.MX(m_pattern, nz), ca.DM.zeros(n + 1)
-    unit[n] = 1.0
-    bordered = ca.Function("fold_bordered", [nz], [ca.solve(matrix, unit, "csparse")])
-    bordered_both = ca.Function("fold_bordered_both", [nz], [ca.solve(matrix, unit, "csparse"),
-                                                             ca.solve(matrix.T, unit, "csparse")])
-    nz, rhs = ca.MX.sym("nonzeros", j_pattern.nnz()), ca.MX.sym("rhs", n + 2)
-    newton = ca.Function("fold_newton", [nz, rhs], [ca.solve(ca.MX(j_pattern, nz), rhs, "csparse")])
+    bordered, bordered_both, newton = sparse_solves("fold", m_pattern, j_pattern, n)
     return FoldSystem(steady=steady, columns=columns, flip=flip, track=track, bordered=bordered, bordered_both=bordered_both,
                       newton=newton, m_perm=m_perm, j_perm=j_perm, b_rows=b_rows, c_cols=c_cols)
+
+
+def sparse_solves(name: str, m_pattern: ca.Sparsity, j_pattern: ca.Sparsity, row: int
+                  ) -> tuple[ca.Function, ca.Function, ca.Function]:
+    """The CSparse solves of an augmented system: the bordered matrix (nonzeros on ``m_pattern``)
+    against the unit vector ``e_row``, the same with its transpose too, and the Newton Jacobian
+    (nonzeros on ``j_pattern``) against a right-hand side."""
+    nz = ca.MX.sym("nonzeros", m_pattern.nnz())
+    matrix, unit = ca.MX(m_pattern, nz), ca.DM.zeros(m_pattern.size1())
+    unit[row] = 1.0
+    bordered = ca.Function(f"{name}_bordered", [nz], [ca.solve(matrix, unit, "csparse")])
+    bordered_both = ca.Function(f"{name}_bordered_both", [nz], [ca.solve(matrix, unit, "csparse"),
+                                                                ca.solve(matrix.T, unit, "csparse")])
+    nz, rhs = ca.MX.sym("nonzeros", j_pattern.nnz()), ca.MX.sym("rhs", j_pattern.size1())
+    newton = ca.Function(f"{name}_newton", [nz, rhs], [ca.solve(ca.MX(j_pattern, nz), rhs, "csparse")])
+    return bordered, bordered_both, newton

@@ -28,11 +28,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
 from .branch_system import tracked
-from .fold_system import FoldEvaluation, FoldSystem, Frame
+from .fold_system import FoldEvaluation, FoldSystem, Frame, sparse_solves
 from .periodic import SteadySolver
 
 
@@ -58,14 +57,13 @@ class NeimarkSackerSystem(FoldSystem):
         b, c = np.asarray(frame.b, dtype=complex), np.asarray(frame.c, dtype=complex)
         imag = np.concatenate([np.full(ny, rotation.imag), b.imag, -c.imag])  # N_i: closing rows, column b, row c^H
         m_nonzeros = np.concatenate([closing, b.real, c.real, [0.0], closing, b.real, c.real, [0.0], -imag, imag])[self.m_perm]
-        rhs_index = n
         if with_jacobian:
             x, y = self._call("bordered_both", self.bordered_both, m_nonzeros)
             psi = y[:n] + 1j * y[n + 1:2 * n + 1]
         else:
             x, psi = self._call("bordered", self.bordered, m_nonzeros)[0], None
         v = x[:n] + 1j * x[n + 1:2 * n + 1]
-        g = complex(x[rhs_index], x[2 * n + 1])
+        g = complex(x[n], x[2 * n + 1])
         track = self.track
         arc = float(frame.t_w[track] @ (w[track] - frame.w_pred[track])) / track.size + float(frame.t_u @ (u - frame.u_pred))
         evaluation = FoldEvaluation(np.concatenate([system.g, [g.real, g.imag, arc]]), system, v, psi)
@@ -132,14 +130,7 @@ def _build(steady: SteadySolver, columns: tuple[int, int]) -> NeimarkSackerSyste
     j_pattern, j_perm = colloc.extended_pattern(
         n + 3, np.concatenate([border, border, theta, np.full(n, n), np.full(n, n + 1), np.full(track.size, n + 2)]),
         np.concatenate([np.full(border.size, n), np.full(border.size, n + 1), np.full(3, n + 2), every, every, track]))
-    nz = ca.MX.sym("nonzeros", m_pattern.nnz())
-    matrix, unit = ca.MX(m_pattern, nz), ca.DM.zeros(2 * shift)
-    unit[n] = 1.0
-    bordered = ca.Function("ns_bordered", [nz], [ca.solve(matrix, unit, "csparse")])
-    bordered_both = ca.Function("ns_bordered_both", [nz], [ca.solve(matrix, unit, "csparse"),
-                                                           ca.solve(matrix.T, unit, "csparse")])
-    nz, rhs = ca.MX.sym("nonzeros", j_pattern.nnz()), ca.MX.sym("rhs", n + 3)
-    newton = ca.Function("ns_newton", [nz, rhs], [ca.solve(ca.MX(j_pattern, nz), rhs, "csparse")])
+    bordered, bordered_both, newton = sparse_solves("ns", m_pattern, j_pattern, n)
     return NeimarkSackerSystem(steady=steady, columns=columns, flip=False, track=track, bordered=bordered,
                                bordered_both=bordered_both, newton=newton, m_perm=m_perm, j_perm=j_perm, b_rows=b_rows,
                                c_cols=c_cols)

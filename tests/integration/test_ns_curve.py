@@ -17,6 +17,7 @@ import pytest
 
 from enginedyn import build_model, continuation, continue_special_point, load_config
 from enginedyn.solvers import fold_curve
+
 from .test_continuation import BAR, P_EFF, SOFT_PD
 
 OVERRIDES = {"solver.intervals": 32}
