@@ -47,6 +47,7 @@ START_SPEED_MATCH = 0.02  # relative: the re-solved start must have the branch p
 # each pass only halves the kinks' move, and a point on an unsettled mesh is off the curve of the
 # settled ones by 4e-4 in scaled u2 (soft coupling, damping ratio 0.115)
 MESH_PASSES = 12
+SETTLE_RATIO = 0.8  # the largest ratio of two successive mesh moves that is extrapolated
 RESONANCES = ("resonance_1_1", "resonance_1_2")  # where a Neimark–Sacker curve ends
 
 
@@ -94,6 +95,21 @@ def fold_stable(orbit: PeriodicOrbit, critical: complex = 1.0) -> bool:
     for mu in (critical, np.conj(critical)) if np.imag(critical) != 0 else (critical,):
         m = np.delete(m, np.argmin(np.abs(m - mu)))
     return bool(np.all(np.abs(m) < 1.0))
+
+
+def settled_mesh(mesh: np.ndarray, move: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
+    """The mesh the passes settle on, extrapolated from the last one ``mesh`` and its two last
+    moves (``move`` onto it, ``previous`` before; None: ``mesh`` itself): each pass moves the
+    kinks by a near-constant fraction r of the pass before (0.57 on the soft coupling's fold
+    curve), so the remaining moves add up to ``move`` r / (1 - r) (Aitken). Only for
+    0 < r <= ``SETTLE_RATIO`` and a mesh that stays increasing."""
+    if previous is None:
+        return mesh
+    r = float(move @ previous) / max(float(previous @ previous), 1e-300)
+    if not 0.0 < r <= SETTLE_RATIO:
+        return mesh
+    settled = mesh + move * (r / (1.0 - r))
+    return settled if bool(np.all(np.diff(settled) > 0)) else mesh
 
 
 def critical_multiplier(kind: str, u: np.ndarray) -> complex:
@@ -159,7 +175,7 @@ class FoldTracer:
         control follows them)."""
         steady, scheme = self.steady, self.steady.colloc.scheme
         floor = 100 * steady.residual_floor
-        iterations, n = 0, steady.colloc.n_unknowns
+        iterations, n, move = 0, steady.colloc.n_unknowns, None
         passes = MESH_PASSES if self.model.kind == "flexible" else 1
         for k in range(passes):
             frame = self.frame(mesh, b, c, pred_w, pred_u, t_w, t_u)
@@ -177,6 +193,7 @@ class FoldTracer:
             new_mesh = steady.moved_mesh(y_nodes.ravel(), mesh) if k < passes - 1 else None
             if new_mesh is None:
                 break
+            move, new_mesh = new_mesh - mesh, settled_mesh(new_mesh, new_mesh - mesh, move)
             start_w, start_u = resampled(scheme, w, mesh, new_mesh), u
             pred_w, t_w = (resampled(scheme, x, mesh, new_mesh) for x in (pred_w, t_w))
             mesh = new_mesh
@@ -194,16 +211,24 @@ class FoldTracer:
         frame = self.frame(point.mesh, point.b, point.c, point.w, point.u, *along)
         return self.system.tangent(np.concatenate([point.w, point.u]), frame)
 
-    def step(self, prev: FoldPoint, tangent, ds: float) -> tuple[FoldPoint, int, float] | None:
+    def step(self, prev: FoldPoint, tangent, ds: float, mesh_rate: np.ndarray | None = None
+             ) -> tuple[FoldPoint, int, float] | None:
         """Predict along ``tangent`` by ``ds`` and correct: the point, Newton's iterations and the
-        corrector's move from the predictor in units of ``ds``."""
+        corrector's move from the predictor in units of ``ds``. With ``mesh_rate`` (the mesh's
+        change per unit arclength, from the last two points) the corrector starts on the mesh
+        predicted with it, where that stays increasing: the passes then start near the kinks."""
         t_w, t_u = tangent
         pred_w, pred_u = prev.w + ds * t_w, prev.u + ds * t_u
-        result = self.correct(pred_w, pred_u, pred_w, pred_u, t_w, t_u, prev.mesh, prev.b, prev.c)
+        mesh = prev.mesh
+        if mesh_rate is not None and bool(np.all(np.diff(prev.mesh + ds * mesh_rate) > 0)):
+            mesh = prev.mesh + ds * mesh_rate
+            scheme = self.steady.colloc.scheme
+            pred_w, t_w = (resampled(scheme, x, prev.mesh, mesh) for x in (pred_w, t_w))
+        result = self.correct(pred_w, pred_u, pred_w, pred_u, t_w, t_u, mesh, prev.b, prev.c)
         if result is None:
             return None
         point, iterations = result
-        predictor = FoldPoint(w=pred_w, u=pred_u, mesh=prev.mesh, b=prev.b, c=prev.c, colloc=prev.colloc)
+        predictor = FoldPoint(w=pred_w, u=pred_u, mesh=mesh, b=prev.b, c=prev.c, colloc=prev.colloc)
         return point, iterations, distance(predictor, point) / ds
 
     def at_value2(self, point: FoldPoint, u2: float) -> FoldPoint | None:
@@ -324,7 +349,7 @@ def continue_special_point(
         while len(curve.points) < max_points and len(points) >= 2:
             a, b = points[-2], points[-1]
             tangent = secant(a, b) if not exact else ft.tangent(b, secant(a, b))
-            result = ft.step(b, tangent, control.step)
+            result = ft.step(b, tangent, control.step, mesh_rate=(b.mesh - a.mesh) / distance(a, b))
             if result is None:
                 if not control.halve():
                     curve.end = f"corrector failed at {ft.key2} = {ft.values(b.u)[1]:.6g} (step below ds_min)"
