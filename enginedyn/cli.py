@@ -188,6 +188,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--csv", metavar="F", help="write the branch points as CSV")
     p.add_argument("--plot", metavar="F", help="plot mean speed vs the parameter (stable solid, unstable dashed)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep from its --json checkpoint")
+    p.add_argument("--error-tolerance", type=float, metavar="TOL",
+                   help="largest relative discretization error of the branch points (solver.error_tolerance): the "
+                   "intervals are doubled or halved along the branch, checked at the first point, every 10th, the "
+                   "last and every special point")
     p.add_argument("--sensitivity", metavar="OUTPUTS", default=None,
                    help="also store at every point the derivatives of these outputs (comma-separated, e.g. mean_speed) "
                    "w.r.t. --sensitivity-params")
@@ -484,7 +488,7 @@ def _cmd_sweep(args) -> int:
                               checkpoint=args.json_out,
                               resume=args.resume, progress=False if args.no_progress else None,
                               sensitivity_outputs=args.sensitivity, sensitivity_keys=args.sensitivity_params,
-                              on_failure="ignore")
+                              error_tolerance=args.error_tolerance, on_failure="ignore")
     # exit 3 without a branch, or when its last point failed its self-check (the warning says why)
     code = EXIT_OK if branch.points and branch.points[-1].get("converged", True) else EXIT_SOLVER
     if not branch.points:
@@ -517,7 +521,7 @@ def _switched(config, args):
     try:
         return switch_branch(config, branch, args.switch, stop=stop, max_points=args.max_points, ds_max=args.ds_max,
                              checkpoint=args.json_out, resume=args.resume, progress=False if args.no_progress else None,
-                             on_failure="ignore")
+                             error_tolerance=args.error_tolerance, on_failure="ignore")
     except InputError as exc:  # the special point is --switch here, not --point
         raise InputError(re.sub(r"^point ", "--switch ", str(exc))) from None
 

@@ -412,13 +412,16 @@ def _output_twist(orbit: PeriodicOrbit) -> str:
 class SpecialPoint:
     """A special point of a branch: ``type`` is fold, branch_point, period_doubling, neimark_sacker or stall;
     of a fold or period-doubling curve (:class:`FoldCurve`) cusp, fold_flip or resonance_1_2, with
-    the second parameter's ``value2``."""
+    the second parameter's ``value2``. Located with error control (docs/continuation.md): its
+    ``discretization_error`` (relative) and the mesh's ``intervals``."""
 
     type: str
     value: float
     mean_speed: float
     note: str = ""
     value2: float | None = None
+    discretization_error: float | None = None
+    intervals: int | None = None
 
 
 @dataclass

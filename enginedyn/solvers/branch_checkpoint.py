@@ -1,7 +1,7 @@
 """Checkpoints of a continuation run: the branch so far and what the next step starts from.
 
 Beside the branch JSON, ``<name>.state.npz`` holds the last two points (scaled unknowns, mesh,
-node values and parameter), the run's scaling and the next step, so that a resumed run
+node values and parameter), the run's scaling, mesh size and next step, so that a resumed run
 continues exactly as the uninterrupted one would, and the engine's parameters, by which a
 checkpoint of another engine is recognized. Each stored point is re-solved from its
 :class:`~.orbit.WarmStart` (its orbit is not stored) and then restored exactly.
@@ -17,7 +17,6 @@ import numpy as np
 from ..errors import InputError
 from ..io.files import reading, write_npz
 from ..results import Branch
-from . import periodic
 from .branch_tracer import Point, Tracer
 from .orbit import WarmStart
 
@@ -35,7 +34,7 @@ def save_checkpoint(path: str | Path | None, branch: Branch, last: list[Point], 
     branch.save(path)
     if last:
         arrays = {"scale": tracer.scale, "offset": tracer.offset, "step": np.array(step), "p_base": tracer.p_base,
-                  "parameter_names": np.array(tracer.model.parameter_names)}
+                  "parameter_names": np.array(tracer.model.parameter_names), "intervals": np.array(tracer.intervals)}
         for i, pt in enumerate(last[-2:]):
             arrays[f"w{i}"], arrays[f"u{i}"], arrays[f"mesh{i}"] = pt.w, np.array(pt.u), pt.mesh
             arrays[f"nodes{i}"] = np.asarray(pt.orbit.node_values)
@@ -72,6 +71,8 @@ def load_checkpoint(path: str | Path, tracer: Tracer, ds: float) -> tuple[Branch
     scaled = "scale" in arrays  # the run's scaling and step (the stored w are in that scaling)
     if scaled:
         tracer.scale, tracer.offset, step = arrays["scale"], arrays["offset"], float(arrays["step"])
+    if "intervals" in arrays:  # the mesh size the run had reached (error control changes it)
+        tracer.set_intervals(int(arrays["intervals"]))
     for i in range(2):
         if f"w{i}" not in arrays:
             continue
@@ -79,8 +80,7 @@ def load_checkpoint(path: str | Path, tracer: Tracer, ds: float) -> tuple[Branch
         start = WarmStart(mesh=arrays[f"mesh{i}"], node_values=arrays[f"nodes{i}"], degree=tracer.steady.colloc.degree)
         if start.node_values.shape[-1] != tracer.steady.colloc.ny:
             raise InputError(f"resume: {path} is the checkpoint of another engine (other orbit states)")
-        orbit = periodic.steady_state(tracer.model, parameters={tracer.key: tracer.value(u)}, guess=start,
-                                      cycles=tracer.cycles, on_failure="ignore")
+        orbit = tracer.steady_at(tracer.value(u), start)
         if orbit.converged:
             point = tracer.point_from_orbit(orbit, u)
             if scaled:  # the point exactly as it was (its orbit re-solved)

@@ -52,6 +52,7 @@ def switch_branch(
     checkpoint: str | Path | None = None,
     resume: bool = False,
     progress: bool | None = None,
+    error_tolerance: float | None = None,
     on_failure: str = "raise",
 ) -> Branch:
     """The period-2 branch that bifurcates at a period doubling of a one-parameter branch.
@@ -80,6 +81,8 @@ def switch_branch(
         ``resume`` continue from it.
     progress
         Show a progress bar (default: when the output is a terminal).
+    error_tolerance
+        Error control of the period-2 branch's mesh, as for :func:`~enginedyn.continuation`.
     on_failure
         When the period doubling cannot be re-solved or no period-2 orbit is found next to it:
         ``"raise"`` :class:`ConvergenceError`, ``"warn"`` or ``"ignore"``, then return the empty
@@ -116,7 +119,7 @@ def switch_branch(
         saved = Branch.load(checkpoint)  # its range (the stop chosen on the first run) and the same run
         return continuation(model, key, saved.start, saved.stop, max_points=max_points, ds=ds, ds_min=ds_min,
                             ds_max=ds_max, checkpoint=checkpoint, resume=True, progress=progress, cycles=CYCLES,
-                            on_failure=on_failure)
+                            error_tolerance=error_tolerance, on_failure=on_failure)
     orbit = steady_near(model, key, flip.value, flip.mean_speed)
     if orbit is None:
         return failed(f"the period doubling at {key} = {flip.value:.9g} could not be re-solved")
@@ -139,7 +142,7 @@ def switch_branch(
 
     return continuation(model, key, flip.value, stop, max_points=max_points, ds=ds, ds_min=ds_min, ds_max=ds_max,
                         checkpoint=checkpoint, progress=progress, cycles=CYCLES, first_points=first_points,
-                        on_failure=on_failure)
+                        error_tolerance=error_tolerance, on_failure=on_failure)
 
 
 def doubled_point(tracer: Tracer, orbit: PeriodicOrbit) -> Point:

@@ -11,7 +11,7 @@ predictor ``(w_pred, u_pred)`` with the direction ``(t_w, t_u)`` of the arclengt
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import casadi as ca
 import numpy as np
@@ -44,15 +44,34 @@ class BranchSolver:
     (:mod:`.condensation`), which also give the Floquet multipliers, the tangent and the period
     of the converged point. ``jacobian`` (z, q) -> (residual, Jacobian) is the same as a CasADi
     function (for IPOPT); ``solver`` is the same system as an IPOPT NLP, the fallback when
-    Newton does not converge.
+    Newton does not converge (built on first use: a run that changes its mesh size builds branch
+    systems that Newton alone solves).
     """
 
     steady: SteadySolver
     layout: VectorLayout  # of q
-    solver: ca.Function
+    nlp: dict  # the IPOPT problem of ``solver``: {"x", "p", "f", "g"}
     jacobian: ca.Function
     n_p: int
     track: np.ndarray  # indices of w in the arclength condition
+
+    @cached_property
+    def solver(self) -> ca.Function:
+        """The branch system as an IPOPT NLP (square: zero objective and Hessian)."""
+        z, q = self.nlp["x"], self.nlp["p"]
+        n_z = z.size1()
+        zero_hessian = ca.Function(
+            "hess_lag", [z, q, ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_z)], [ca.MX(n_z, n_z)],
+            ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
+        floor = self.steady.residual_floor
+        opts = {
+            "print_time": False, "jac_g": self.jacobian, "hess_lag": zero_hessian,
+            "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": floor, "ipopt.constr_viol_tol": floor,
+            "ipopt.acceptable_tol": 10 * floor, "ipopt.acceptable_iter": 2, "ipopt.max_iter": BRANCH_IPOPT_MAX_ITERATIONS,
+            "ipopt.mu_init": 1e-8, "ipopt.nlp_scaling_method": "none",
+            "ipopt.mumps_pivot_order": 0, "ipopt.mumps_scaling": 0,
+        }
+        return ca.nlpsol("branch", "ipopt", self.nlp, opts)
 
     def evaluate(self, z: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, SystemEvaluation]:
         """The branch residual [G; arclength] at z and the collocation system there, with the
@@ -117,16 +136,5 @@ def _build(steady: SteadySolver, n_p: int) -> BranchSolver:
     g_ext = ca.vertcat(g, arc)
     jac = ca.vertcat(j_wu, ca.jacobian(arc, z))
     jac_fn = ca.Function("jac_g", [z, q], [g_ext, jac], ["x", "p"], ["g", "jac_g_x"])
-    zero_hessian = ca.Function(
-        "hess_lag", [z, q, ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_w + 1)], [ca.MX(n_w + 1, n_w + 1)],
-        ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
-    floor = steady.residual_floor
-    opts = {
-        "print_time": False, "jac_g": jac_fn, "hess_lag": zero_hessian,
-        "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": floor, "ipopt.constr_viol_tol": floor,
-        "ipopt.acceptable_tol": 10 * floor, "ipopt.acceptable_iter": 2, "ipopt.max_iter": BRANCH_IPOPT_MAX_ITERATIONS,
-        "ipopt.mu_init": 1e-8, "ipopt.nlp_scaling_method": "none",
-        "ipopt.mumps_pivot_order": 0, "ipopt.mumps_scaling": 0,
-    }
-    solver = ca.nlpsol("branch", "ipopt", {"x": z, "p": q, "f": 0, "g": g_ext}, opts)
-    return BranchSolver(steady=steady, layout=layout, solver=solver, jacobian=jac_fn, n_p=n_p, track=np.array(track))
+    return BranchSolver(steady=steady, layout=layout, nlp={"x": z, "p": q, "f": 0, "g": g_ext}, jacobian=jac_fn,
+                        n_p=n_p, track=np.array(track))

@@ -13,6 +13,7 @@ a step only a little longer than the arclength to it.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -24,7 +25,7 @@ from . import periodic
 from .branch_system import branch_solver, tracked
 from .collocation import PeriodicCollocation
 from .condensation import Condensation
-from .orbit import resampled
+from .orbit import Profile, resampled
 from .periodic import MeshSolution
 
 NEWTON_MAX_ITER = 8  # a corrector that needs more falls back to IPOPT
@@ -133,25 +134,47 @@ class StepControl:
 
 class Tracer:
     """State of one continuation run: scaling, parameter direction, corrector; the orbits'
-    period in engine cycles ``cycles`` (2: a period-2 branch)."""
+    period in engine cycles ``cycles`` (2: a period-2 branch); the mesh size ``intervals`` (the
+    ``solver.intervals`` setting, default the config's)."""
 
-    def __init__(self, model: EngineModel, key: str, start: float, stop: float, cycles: int = 1):
+    def __init__(self, model: EngineModel, key: str, start: float, stop: float, cycles: int = 1,
+                 intervals: int | None = None):
         self.model = model
         self.key = key
         self.index = model.parameter_index(key)
         self.start, self.stop = float(start), float(stop)
         self.lam_scale = self.stop - self.start  # signed: u runs from 0 (start) to 1 (stop)
         self.cycles = cycles
-        self.steady = periodic.steady_solver(model, cycles=cycles)
-        self.branch = branch_solver(self.steady, len(model.p0))
+        self.set_intervals(intervals if intervals is not None else
+                           (model.config.solver.intervals or periodic.DEFAULT_INTERVALS))
         self.p_base = model.p0.copy()
         self.p_base[self.index] = self.start
         self.e = np.zeros(len(model.p0))
         self.e[self.index] = self.lam_scale
         self.scale = self.offset = None
 
+    def set_intervals(self, intervals: int) -> None:
+        """Continue on ``intervals`` per cycle (the steady solver and branch system of that mesh
+        size; the scaling and the parameter direction stay)."""
+        self.intervals = int(intervals)
+        self.steady = periodic.steady_solver(self.model, self.intervals, cycles=self.cycles)
+        self.branch = branch_solver(self.steady, len(self.model.p0))
+
+    def on_intervals(self, intervals: int) -> "Tracer":
+        """A copy of this run on ``intervals`` per cycle (:meth:`set_intervals`); this one is unchanged."""
+        other = copy.copy(self)
+        other.set_intervals(intervals)
+        return other
+
     def value(self, u: float) -> float:
         return self.start + self.lam_scale * u
+
+    def steady_at(self, value: float, guess, fallback: bool = False) -> PeriodicOrbit:
+        """The steady state at ``key = value`` on the run's mesh size, from ``guess`` (as
+        :func:`~.periodic.steady_state`'s, without its error control and failure policy)."""
+        return periodic.steady_state_on_mesh(self.model, guess=guess, parameters={self.key: value},
+                                             intervals=self.intervals, degree=None, tolerance=None,
+                                             follow_kinks=True, fallback=fallback, cycles=self.cycles)
 
     def parameters(self, u: float) -> np.ndarray:
         return self.p_base + self.e * u
@@ -167,12 +190,14 @@ class Tracer:
     def _q(self, mesh, w_pred, u_pred, t_w, t_u) -> np.ndarray:
         return self.branch.layout.pack(self.p_base, self.e, self.scale, self.offset, mesh, w_pred, u_pred, t_w, t_u)
 
-    def correct(self, pred_w, pred_u, t_w, t_u, mesh, start=None) -> tuple[MeshSolution, float] | None:
-        """Solve the branch system on ``mesh`` from the predictor (or ``start`` = (w, u))."""
+    def correct(self, pred_w, pred_u, t_w, t_u, mesh, start=None, steps: int = 0) -> tuple[MeshSolution, float] | None:
+        """Solve the branch system on ``mesh`` from the predictor (or ``start`` = (w, u)), with at
+        least ``steps`` Newton steps (a start whose residual is below the floor already, such as
+        a solution sampled on a finer mesh, is still corrected to the new mesh's solution)."""
         q = self._q(mesh, pred_w, pred_u, t_w, t_u)
         x0 = np.append(pred_w, pred_u) if start is None else np.append(*start)
         floor = 100 * self.steady.residual_floor
-        z, residual, iterations, status, system = self._newton(x0, q, floor)
+        z, residual, iterations, status, system = self._newton(x0, q, floor, steps)
         if residual > floor:  # IPOPT's globalization as the fallback
             system = None
             sol = self.branch.solver(x0=x0, p=q, lbg=0, ubg=0)
@@ -192,9 +217,9 @@ class Tracer:
         return MeshSolution(w=w, p_nlp=p_nlp, y_nodes=y_nodes.ravel(), residual=residual, converged=True, status=status,
                             iterations=iterations, **extra), u
 
-    def _newton(self, z: np.ndarray, q: np.ndarray, floor: float):
-        """Newton's method on the branch system from ``z``: (z, max |residual|, iterations, status,
-        the collocation system at z).
+    def _newton(self, z: np.ndarray, q: np.ndarray, floor: float, steps: int = 0):
+        """Newton's method on the branch system from ``z``, at least ``steps`` steps: (z, max
+        |residual|, iterations, status, the collocation system at z).
 
         The condensed Jacobian of the predictor is kept while the residual
         falls at least tenfold per iteration (chord steps, which evaluate the residual alone);
@@ -210,7 +235,7 @@ class Tracer:
             for iteration in range(NEWTON_MAX_ITER + 1):
                 if not np.isfinite(residual):
                     return z, math.inf, iteration, "Newton diverged", None
-                if residual <= floor:
+                if residual <= floor and iteration >= steps:
                     break
                 if iteration == NEWTON_MAX_ITER:
                     return z, residual, iteration, "Newton: too many iterations", None
@@ -218,7 +243,7 @@ class Tracer:
                 previous = residual
                 g, system = branch.residual(z, q), None
                 residual = float(np.max(np.abs(g)))
-                if residual > 10 * previous:
+                if residual > 10 * previous and residual > floor:
                     return z, math.inf, iteration + 1, "Newton diverged", None
                 if residual > 0.1 * previous and residual > floor:  # slow: refresh the Jacobian
                     g, system = branch.evaluate(z, q)
@@ -271,7 +296,30 @@ class Tracer:
         if with_bend:
             first = Point(w=sol.w, u=u, mesh=mesh, orbit=prev.orbit, colloc=colloc)  # (orbit unused)
             bent = bend(prev, first, self.tangent(first, along=secant(prev, first), condensed=sol.condensed))
-        scheme = colloc.scheme
+        settled = self._settled(sol, u, mesh, pred_w, pred_u, t_w, t_u)
+        if settled is None:
+            return None
+        point, pred_w = settled
+        move = distance(Point(w=pred_w, u=pred_u, mesh=point.mesh, orbit=point.orbit, colloc=colloc), point) / ds
+        return point, point.orbit.iterations, move, bent
+
+    def remeshed(self, point: Point, tangent: tuple[np.ndarray, float]) -> Point | None:
+        """``point`` of this run (on any mesh size) on this tracer's mesh size: its polynomials
+        sampled at the nodes of the mesh through its kinks, corrected in the arclength hyperplane
+        through them normal to ``tangent`` (on ``point``'s mesh); None when the corrector fails."""
+        scheme = self.steady.colloc.scheme
+        profile = Profile.collocated(scheme, np.asarray(point.orbit.node_values), point.mesh)
+        mesh = self.steady.kink_mesh.mesh(profile.twists)
+        w, t_w = (resampled(scheme, v, point.mesh, mesh) for v in (point.w, tangent[0]))
+        result = self.correct(w, point.u, t_w, tangent[1], mesh, steps=3)
+        settled = None if result is None else self._settled(*result, mesh, w, point.u, t_w, tangent[1])
+        return None if settled is None else settled[0]
+
+    def _settled(self, sol: MeshSolution, u: float, mesh: np.ndarray, pred_w, pred_u, t_w, t_u
+                 ) -> tuple[Point, np.ndarray] | None:
+        """The point of a corrected solution, re-solved on the mesh through its kinks (flexible),
+        with the predictor moved onto that mesh; None when a re-solve fails."""
+        scheme = self.steady.colloc.scheme
         for _ in range(periodic.MESH_PASSES - 1 if self.model.kind == "flexible" else 0):
             new_mesh = self.steady.moved_mesh(sol.y_nodes, mesh)
             if new_mesh is None:
@@ -286,6 +334,4 @@ class Tracer:
             (sol, u), mesh = result, new_mesh
         orbit = periodic.periodic_orbit(self.model, self.steady, self.parameters(u), mesh, sol, sol.iterations, 0.0,
                                         outputs=False)
-        point = Point(w=sol.w, u=u, mesh=mesh, orbit=orbit, colloc=colloc, condensed=sol.condensed)
-        move = distance(Point(w=pred_w, u=pred_u, mesh=mesh, orbit=orbit, colloc=colloc), point) / ds
-        return point, sol.iterations, move, bent
+        return Point(w=sol.w, u=u, mesh=mesh, orbit=orbit, colloc=self.steady.colloc, condensed=sol.condensed), pred_w

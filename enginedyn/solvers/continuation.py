@@ -10,7 +10,10 @@ shorter along the exact tangent; a fold ahead is crossed in a short step; the st
 the corrector's iterations and move (:mod:`.branch_tracer`). Every point is self-checked as a
 steady state is (:mod:`.selfcheck`): the branch ends at one that fails, recorded as not
 converged with the reason and a warning, and is not continued from it. Special points are located by
-:mod:`.special_points`; checkpoints are written by :mod:`.branch_checkpoint`.
+:mod:`.special_points`; checkpoints are written by :mod:`.branch_checkpoint`. With an error
+tolerance the mesh size follows the discretization error (:mod:`.branch_mesh`): checked at the
+first point, every ``CHECK_EVERY`` points, at the last and at every special point, which is
+located on a mesh on which its own estimate holds.
 """
 
 from __future__ import annotations
@@ -29,9 +32,10 @@ from ..config import Config
 from ..errors import ConvergenceWarning, InputError, apply_failure_policy, check_failure_policy
 from ..models import EngineModel, build_model
 from ..results import Branch, PeriodicOrbit, SimulationResult, SpecialPoint
-from . import periodic
 from .branch_checkpoint import load_checkpoint, save_checkpoint
+from .branch_mesh import BranchMesh, tangent_on
 from .branch_tracer import Point, StepControl, Tracer, fold_ahead, secant
+from .mesh_error import resolved_tolerance
 from .orbit import cycle_difference
 from .selfcheck import check_orbit
 from .sensitivity import OUTPUTS, select, sensitivity
@@ -62,6 +66,7 @@ def continuation(
     sensitivity_keys: Sequence[str] | str = "all",
     cycles: int = 1,
     first_points: Callable[[Tracer], list[Point]] | None = None,
+    error_tolerance: float | None = None,
     on_failure: str = "raise",
 ) -> Branch:
     """Trace the branch of periodic steady states from ``param = start`` towards ``stop``.
@@ -104,6 +109,12 @@ def continuation(
     first_points
         ``tracer -> [a, b]``: the branch's first two points, instead of a steady solve at
         ``start`` and a step along the tangent (branch switching, :func:`~enginedyn.switch_branch`).
+    error_tolerance
+        Largest relative discretization error (as :func:`~enginedyn.steady_state`'s; default the
+        config's ``solver.error_tolerance``, else no control): the interval count is doubled
+        where the estimate fails and halved where it is far within, checked at the first point,
+        every 10th, the last and every special point; those points carry
+        ``discretization_error``, every point its mesh's ``intervals``.
     on_failure
         When there is no steady state at ``start`` to begin from: ``"raise"``
         :class:`ConvergenceError`, ``"warn"`` or ``"ignore"``, then return the empty branch
@@ -114,7 +125,8 @@ def continuation(
     Branch
         Points (value, mean_speed, stable, speed_min, speed_max, twist_max, multipliers,
         ``converged`` and ``self_check`` as a steady result's) in branch order and special points
-        (fold, period_doubling, neimark_sacker, stall). A point that fails its self-check ends the
+        (fold, period_doubling, neimark_sacker, stall; with an error tolerance each with its
+        ``discretization_error`` and ``intervals``). A point that fails its self-check ends the
         branch (``end`` says why; a :class:`~enginedyn.errors.ConvergenceWarning`).
     """
     from tqdm import tqdm
@@ -130,6 +142,8 @@ def continuation(
     ds_max = 0.1 if ds_max is None else ds_max
     control = StepControl(step=min(0.02 if ds is None else ds, ds_max), ds_min=1e-5 if ds_min is None else ds_min,
                           ds_max=ds_max)
+    error_tolerance = resolved_tolerance(error_tolerance, model.config.solver.error_tolerance)
+    mesh = BranchMesh(error_tolerance) if error_tolerance is not None else None
     tracer = Tracer(model, param, start, stop, cycles)
     if sensitivity_outputs:  # validate the selection before the first solve
         sensitivity_outputs = select(sensitivity_outputs, OUTPUTS, "outputs")
@@ -140,6 +154,10 @@ def continuation(
         False, with a warning and the branch's end, when it fails the check."""
         check = check or check_orbit(model, tracer.steady, orbit).summary()
         extra = {"converged": check["passed"], "self_check": check}
+        if mesh is not None:
+            extra["intervals"] = orbit.intervals
+            if orbit.discretization_error is not None:
+                extra["discretization_error"] = orbit.discretization_error
         if cycles > 1:
             extra["cycle_difference"] = cycle_difference(orbit)
         if sensitivity_outputs and check["passed"]:
@@ -165,15 +183,15 @@ def continuation(
             record(point.orbit, tracer.value(point.u))
         save_checkpoint(checkpoint, branch, points, tracer, control.step)
     if not points:
-        first = periodic.steady_state(model, parameters={param: start}, guess=guess, cycles=cycles, on_failure="ignore")
+        first = tracer.steady_at(start, guess, fallback=True)
         if not first.converged:
             branch.end = f"no steady state at {param} = {start:g} to start the branch from ({first.status})"
             return apply_failure_policy(branch, on_failure, branch.end)
-        points = _first_points(tracer, first, control.step, record)
+        points = _first_points(tracer, first, control.step, record, mesh)
         save_checkpoint(checkpoint, branch, points, tracer, control.step)
     bar = tqdm(total=max_points, initial=len(branch.points), desc="sweep", unit="pt",
                disable=(None if progress is None else not progress), leave=False)
-    special = _SpecialPointLog(branch, tracer, locate)
+    special = _SpecialPointLog(branch, tracer, locate, mesh)
     exact = False  # predict along the exact tangent at b (after a rejected step) instead of the secant
     try:
         while len(branch.points) < max_points and len(points) >= 2:
@@ -192,14 +210,17 @@ def continuation(
             if exact:
                 continue
             if c.u > 1.0:  # passed the end: land exactly on stop
-                end = periodic.steady_state(model, parameters={param: stop}, guess=b.orbit, cycles=cycles,
-                                            on_failure="ignore")
+                end = tracer.steady_at(stop, b.orbit)
                 if end.converged:
                     c = tracer.point_from_orbit(end, 1.0)
+            if mesh is not None and (len(branch.points) % mesh.every == 0 or c.u >= 1.0 or special.ahead(a, b, c)):
+                (a, b, c), tangent = _settled(mesh, tracer, a, b, c, tangent)
+                points[-2:] = [a, b]
             bar.update(1)
             if not record(c.orbit, tracer.value(c.u)):
                 break
-            special.check(a, b, c, tangent, len(points))
+            a, b, c, tangent = special.check(a, b, c, tangent, len(points))
+            points[-2:] = [a, b]
             points.append(c)
             control.adapt(iterations, move)
             control.approach(fold_ahead(b, c))
@@ -219,12 +240,24 @@ def continuation(
     return branch
 
 
-def _first_points(tracer: Tracer, first: PeriodicOrbit, ds: float, record) -> list[Point]:
+def _settled(mesh: BranchMesh, tracer: Tracer, a: Point, b: Point, c: Point, tangent
+             ) -> tuple[tuple[Point, Point, Point], tuple[np.ndarray, float]]:
+    """The step's points on the mesh size whose estimate at c holds (:meth:`.BranchMesh.settle`),
+    and the step's ``tangent`` (on b's mesh) moved onto b's new mesh."""
+    (a, new_b, c), _ = mesh.settle(tracer, [a, b, c])
+    return (a, new_b, c), tangent_on(tangent, b, new_b.mesh)
+
+
+def _first_points(tracer: Tracer, first: PeriodicOrbit, ds: float, record, mesh: BranchMesh | None) -> list[Point]:
     """The steady state at the start and the next point along the branch's own tangent there (a
     steady solve at the next parameter value may land on a neighbouring branch where branches
-    lie close); the start only when the next point fails its self-check."""
+    lie close); the start only when the next point fails its self-check. With error control the
+    start is first brought onto the mesh size whose estimate holds (at the fixed start value)."""
     points = [tracer.point_from_orbit(first, 0.0)]
-    record(first, tracer.start, first.self_check)
+    intervals = tracer.intervals
+    if mesh is not None:
+        points, _ = mesh.settle(tracer, points)
+    record(points[0].orbit, tracer.start, first.self_check if tracer.intervals == intervals else None)
     result = tracer.step(points[0], tracer.tangent(points[0]), ds / 2)
     if result is not None and record(result[0].orbit, tracer.value(result[0].u)):
         points.append(result[0])
@@ -263,30 +296,82 @@ class _SpecialPointLog:
 
     A fold shows both as the turn of u and as a real multiplier through +1, in the same step or
     in adjacent ones: it is recorded once (the turn of u locates it). A real multiplier through
-    +1 where u does not turn is a branch point (:func:`.special_points.is_branch_point`).
+    +1 where u does not turn is a branch point (:func:`.special_points.is_branch_point`). With
+    error control (``mesh``) each is located on a mesh on which its own estimate holds.
     """
 
-    def __init__(self, branch: Branch, tracer: Tracer, locate_points: bool):
-        self.branch, self.tracer, self.locate = branch, tracer, locate_points
+    def __init__(self, branch: Branch, tracer: Tracer, locate_points: bool, mesh: BranchMesh | None = None):
+        self.branch, self.tracer, self.locate, self.mesh = branch, tracer, locate_points, mesh
         self.turn_at = self.crossing_at = -10  # index of the point at which a fold was last recorded
 
-    def check(self, a: Point, b: Point, c: Point, tangent, n: int) -> None:
-        """Record the special points of the step from b to the new point c (index ``n``)."""
+    def ahead(self, a: Point, b: Point, c: Point) -> bool:
+        """Whether the step from b to c holds a special point to locate."""
+        return (c.u - b.u) * (b.u - a.u) < 0 or self.locate and unstable(c.orbit) != unstable(b.orbit)
+
+    def check(self, a: Point, b: Point, c: Point, tangent, n: int) -> tuple[Point, Point, Point, tuple]:
+        """Record the special points of the step from b to the new point c (index ``n``). With
+        error control, where the estimate at one fails, the step's points are refined and the
+        points located again; returns the step's points and ``tangent`` (on b's mesh) as they end."""
+        located = self._located(a, b, c, tangent, n)
+        if self.mesh is not None and located:
+            located = self._estimated(located, b, c)
+            while _worst(located) > self.mesh.tolerance:
+                intervals = self.tracer.intervals
+                refined = self.mesh.refine(self.tracer, [a, b, c])
+                if refined is None:
+                    break
+                moved = tangent_on(tangent, b, refined[1].mesh)
+                again = self._estimated(self._located(*refined, moved, n), *refined[1:])
+                # the same points, their estimates at least halved (else at the rounding floor)
+                if [k for k, _, _ in again] != [k for k, _, _ in located] or not _worst(again) <= _worst(located) / 2:
+                    self.tracer.set_intervals(intervals)
+                    break
+                (a, b, c), tangent, located = refined, moved, again
         found = self.branch.special_points
-        if (c.u - b.u) * (b.u - a.u) < 0:
-            fold = locate_fold(self.tracer, a, b, c) if self.locate else \
-                SpecialPoint("fold", self.tracer.value(b.u), b.orbit.mean_speed)
-            if self.crossing_at == n - 1 and found and found[-1].type == "fold":
-                found[-1] = fold
+        for kind, point, _ in located:
+            if kind == "turn":
+                if self.crossing_at == n - 1 and found and found[-1].type == "fold":
+                    found[-1] = point
+                else:
+                    found.append(point)
+                self.turn_at = n
             else:
-                found.append(fold)
-            self.turn_at = n
-        if self.locate and unstable(c.orbit) != unstable(b.orbit):
-            point = locate_crossing(self.tracer, b, c, tangent)
-            if point is not None and point.type == "fold" and self.turn_at < n - 1 \
-                    and is_branch_point(self.tracer, a, b, c):
-                point = replace(point, type="branch_point")
-            if point is not None and not (point.type == "fold" and self.turn_at >= n - 1):
                 found.append(point)
                 if point.type == "fold":
                     self.crossing_at = n
+        return a, b, c, tangent
+
+    def _located(self, a: Point, b: Point, c: Point, tangent, n: int) -> list[tuple[str, SpecialPoint, Point]]:
+        """The special points of the step, not yet recorded: ("turn" or "crossing", the point, the
+        branch point it was located at)."""
+        located = []
+        turn_at = self.turn_at
+        if (c.u - b.u) * (b.u - a.u) < 0:
+            located.append(("turn", *(locate_fold(self.tracer, a, b, c) if self.locate else
+                                      (SpecialPoint("fold", self.tracer.value(b.u), b.orbit.mean_speed), b))))
+            turn_at = n
+        if self.locate and unstable(c.orbit) != unstable(b.orbit):
+            point, at = locate_crossing(self.tracer, b, c, tangent)
+            if point.type == "fold" and turn_at < n - 1 and is_branch_point(self.tracer, a, b, c):
+                point = replace(point, type="branch_point")
+            if not (point.type == "fold" and turn_at >= n - 1):
+                located.append(("crossing", point, at))
+        return located
+
+    def _estimated(self, located: list, b: Point, c: Point) -> list[tuple[str, SpecialPoint, Point]]:
+        """``located`` with each special point's ``discretization_error`` (None when it could not
+        be formed) and ``intervals``: the estimate at the branch point it was located at, against
+        the point on twice the intervals in the hyperplane normal to the exact tangent there
+        (oriented along the secant b -> c)."""
+        estimated = []
+        for kind, point, at in located:
+            tangent = self.tracer.tangent(at, along=tangent_on(secant(b, c), c, at.mesh), condensed=at.condensed)
+            found = self.mesh.estimate(self.tracer, at, tangent)
+            point = replace(point, discretization_error=None if found is None else found[0], intervals=at.orbit.intervals)
+            estimated.append((kind, point, at))
+        return estimated
+
+
+def _worst(located: list[tuple[str, SpecialPoint, Point]]) -> float:
+    """The largest estimate of located special points (0 where none could be formed)."""
+    return max((point.discretization_error or 0.0 for _, point, _ in located), default=0.0)

@@ -19,7 +19,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, InputError
 from ..results import PeriodicOrbit
 from .collocation import GaussLegendre, interpolate_nodes, node_angles
 
@@ -28,6 +28,15 @@ MAX_INTERVALS = 4096
 #: Floor of a state's magnitude, relative to the largest of all states, that keeps a state that
 #: stays near zero (the twist of a stiff shaft) from dividing by rounding.
 SCALE_FLOOR = 1e-9
+
+
+def resolved_tolerance(given: float | None, configured: float | None) -> float | None:
+    """The error tolerance of a run: ``given``, else the config's ``solver.error_tolerance``
+    (``configured``), else None (no control); :class:`InputError` unless it is > 0."""
+    tolerance = configured if given is None else given
+    if tolerance is not None and not tolerance > 0:
+        raise InputError(f"error tolerance: must be > 0, got {tolerance}")
+    return tolerance
 
 
 def orbit_difference(coarse: PeriodicOrbit, fine: PeriodicOrbit) -> float:

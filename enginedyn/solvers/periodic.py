@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import casadi as ca
 import numpy as np
@@ -33,7 +33,7 @@ from . import orbit as orbits
 from .collocation import PeriodicCollocation
 from .layout import VectorLayout
 from .mesh import KinkMesh
-from .mesh_error import meeting_tolerance, with_estimate
+from .mesh_error import meeting_tolerance, resolved_tolerance, with_estimate
 from .orbit import Profile, WarmStart
 
 DEFAULT_DEGREE = 4
@@ -104,19 +104,32 @@ class SteadySolver:
     NLP parameters ``p_nlp`` as ``layout`` packs them: the model parameters, the scaling of
     the unknowns (``y = offset + scale * w``) and the mesh boundaries, which follow the kinks.
     ``cache`` holds what other solvers build on this one (branch systems, identification NLPs).
+    The IPOPT solvers are built on first use (a branch that changes its mesh size needs only
+    the collocation functions of most sizes).
     """
 
     colloc: PeriodicCollocation
     kink_mesh: KinkMesh
     layout: VectorLayout
-    solver: ca.Function
-    rough: ca.Function  # the same NLP with a 1000x looser tolerance: first pass from a cold start
+    nlp: dict  # the IPOPT problem {"x", "p", "f", "g"} of ``solver`` and ``rough``
+    options: dict  # IPOPT options of ``solver``; ``rough`` overrides ``rough_options``
+    rough_options: dict
     period: ca.Function  # (w, p_nlp) -> T
     blocks: ca.Function  # (w, p_nlp) -> per-interval Jacobians (J_res, J_end), for Floquet multipliers
     speed_mask: np.ndarray  # True for speed entries of y
     residual_floor: float  # converged means max |residual| <= 100 residual_floor
     build_time: float
     cache: dict = field(default_factory=dict, repr=False)
+
+    @cached_property
+    def solver(self) -> ca.Function:
+        """The steady NLP (square: zero objective and Hessian) for IPOPT."""
+        return ca.nlpsol("steady", "ipopt", self.nlp, self.options)
+
+    @cached_property
+    def rough(self) -> ca.Function:
+        """The same NLP with a 1000x looser tolerance: the first pass from a cold start."""
+        return ca.nlpsol("steady_rough", "ipopt", self.nlp, {**self.options, **self.rough_options})
 
     def scaling(self, nodes: np.ndarray, min_twist_scale: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
         """``(scale, offset)`` of the unknowns ``w = (y - offset) / scale`` for node values ``nodes``.
@@ -243,17 +256,16 @@ def _build_solver(model_functions, intervals: int, degree: int, tol: float, max_
         "ipopt.mumps_scaling": 0,
     }
     nlp = {"x": w, "p": p_nlp, "f": 0, "g": fns["g"](w, p_nlp)}
-    solver = ca.nlpsol("steady", "ipopt", nlp, opts)
     rough_tol = 1e3 * floor
-    rough = ca.nlpsol("steady_rough", "ipopt", nlp, {
-        **opts, "ipopt.tol": rough_tol, "ipopt.constr_viol_tol": rough_tol, "ipopt.acceptable_tol": 10 * rough_tol,
-        "ipopt.max_iter": min(max_iter, ROUGH_MAX_ITERATIONS)})
+    rough = {"ipopt.tol": rough_tol, "ipopt.constr_viol_tol": rough_tol, "ipopt.acceptable_tol": 10 * rough_tol,
+             "ipopt.max_iter": min(max_iter, ROUGH_MAX_ITERATIONS)}
     return SteadySolver(
         colloc=colloc,
         kink_mesh=kink_mesh,
         layout=layout,
-        solver=solver,
-        rough=rough,
+        nlp=nlp,
+        options=opts,
+        rough_options=rough,
         period=fns["period"],
         blocks=fns["blocks"],
         speed_mask=np.array([not name.startswith("theta") for name in orbit.state_names]),
@@ -467,10 +479,7 @@ def steady_state(
     """
     check_failure_policy(on_failure)
     model = config if isinstance(config, EngineModel) else build_model(config)
-    if error_tolerance is None:
-        error_tolerance = model.config.solver.error_tolerance
-    if error_tolerance is not None and not error_tolerance > 0:
-        raise InputError(f"error tolerance: must be > 0, got {error_tolerance}")
+    error_tolerance = resolved_tolerance(error_tolerance, model.config.solver.error_tolerance)
     settings = dict(parameters=parameters, degree=degree, tolerance=tolerance, follow_kinks=follow_kinks, cycles=cycles)
     orbit = steady_state_on_mesh(model, guess=guess, intervals=intervals, fallback=fallback, **settings)
     if orbit.converged and (error_tolerance is not None or estimate_error):

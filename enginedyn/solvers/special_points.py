@@ -141,10 +141,11 @@ def codimension_two_tests(critical: float) -> dict[str, Callable[[np.ndarray], f
     return tests
 
 
-def locate_crossing(tracer: Tracer, b: Point, c: Point, tangent) -> SpecialPoint | None:
+def locate_crossing(tracer: Tracer, b: Point, c: Point, tangent) -> tuple[SpecialPoint, Point]:
     """Root of the crossing's test function along the step from b to c: regula falsi with the
     Illinois modification in the offset s of the arclength hyperplane (b at 0, c at its step),
-    keeping the root bracketed (a test function can be far from linear across the step)."""
+    keeping the root bracketed (a test function can be far from linear across the step). Returns
+    the special point and the branch point it was located at."""
     kind, test = crossing(b.orbit, c.orbit)
     track = tracked(c.colloc)
     s_c = float((c.w - b.w_on(c.mesh))[track] @ resampled(c.colloc.scheme, tangent[0], b.mesh, c.mesh)[track]) / track.size \
@@ -174,7 +175,7 @@ def locate_crossing(tracer: Tracer, b: Point, c: Point, tangent) -> SpecialPoint
         if f == 0 or abs(tracer.value(point.u) - tracer.value(previous)) <= LOCATE_TOL * max(abs(tracer.value(point.u)), 1e-300):
             break
     return SpecialPoint(kind, tracer.value(best.u), best.orbit.mean_speed,
-                        f"multipliers {', '.join(f'{m:.6g}' for m in best.orbit.floquet_multipliers[:3])}")
+                        f"multipliers {', '.join(f'{m:.6g}' for m in best.orbit.floquet_multipliers[:3])}"), best
 
 
 def is_branch_point(tracer: Tracer, a: Point, b: Point, c: Point) -> bool:
@@ -187,9 +188,9 @@ def is_branch_point(tracer: Tracer, a: Point, b: Point, c: Point) -> bool:
     return t_b[1] * t_c[1] > 0
 
 
-def locate_fold(tracer: Tracer, a: Point, b: Point, c: Point) -> SpecialPoint:
+def locate_fold(tracer: Tracer, a: Point, b: Point, c: Point) -> tuple[SpecialPoint, Point]:
     """The extremum of the parameter along the branch near b (:func:`locate_turn`, new points by
-    arclength steps from b along the secant a -> b)."""
+    arclength steps from b along the secant a -> b): the fold and the branch point it was located at."""
     tangent = secant(a, b)
 
     def step(s: float) -> Point | None:
@@ -198,7 +199,7 @@ def locate_fold(tracer: Tracer, a: Point, b: Point, c: Point) -> SpecialPoint:
 
     best = locate_turn([(-distance(a, b), a), (0.0, b), (distance(b, c), c)], step, lambda q: q.u, tracer.value)
     return SpecialPoint("fold", tracer.value(best.u), best.orbit.mean_speed,
-                        f"largest multiplier {np.max(np.abs(best.orbit.floquet_multipliers)):.6g}")
+                        f"largest multiplier {np.max(np.abs(best.orbit.floquet_multipliers)):.6g}"), best
 
 
 def locate_turn(pts: list, step: Callable, coordinate: Callable, value: Callable):
