@@ -321,8 +321,9 @@ class Solver(_Section):
     tolerance: float | None = Field(None, gt=0, description="IPOPT tolerance of the collocation system; unset: 1e-13")
     max_iterations: int | None = Field(None, ge=1, le=100_000, description="IPOPT iteration limit; unset: 200")
     error_tolerance: float | None = Field(
-        None, gt=0, lt=1, description="largest relative discretization error of a steady state (its difference to the "
-        "orbit on twice the intervals): the interval count is halved or doubled until the estimate holds; unset: no control")
+        None, gt=0, lt=1, description="largest relative discretization error of a steady state or branch point (its "
+        "difference to the orbit on twice the intervals): the interval count is halved or doubled until the estimate "
+        "holds (along a branch: at its first, every 10th, last and special points); unset: no control")
     fallback_time_limit: float | None = Field(
         None, gt=0, le=86_400, description="seconds the fallback of a failed cold start (routes, then a march; "
         "docs/reliability.md) may take, checked between its solves; unset: 60")
