@@ -8,10 +8,12 @@ corrected in the arclength hyperplane through them, normal to the branch, which 
 a fold, where the point may not exist at a fixed parameter on the other mesh.
 
 :class:`BranchMesh` checks the estimate at a point and changes the run's interval count: doubled
-until it holds, or halved once when the estimate predicted on half the intervals (2^(d+1) times
-larger) is below half the tolerance and the estimate found there holds. The run's last points
-are remeshed onto the new count with the run's scaling kept, so secants, distances and the
-arclength metric (a mean over the tracked states, not a sum) compare them as before.
+until it holds (while a doubling at least halves it: not below the rounding floor), or halved
+once when the estimate predicted on half the intervals (2^(d+1) times larger) is below half the
+tolerance and the estimate found there holds. The run's last points are remeshed onto the new
+count, each in the hyperplane normal to its own tangent, with the run's scaling kept, so
+secants, distances and the arclength metric (a mean over the tracked states, not a sum) compare
+them as before.
 """
 
 from __future__ import annotations
