@@ -160,7 +160,7 @@ class Tracer:
         self.steady = periodic.steady_solver(self.model, self.intervals, cycles=self.cycles)
         self.branch = branch_solver(self.steady, len(self.model.p0))
 
-    def on_intervals(self, intervals: int) -> "Tracer":
+    def on_intervals(self, intervals: int) -> Tracer:
         """A copy of this run on ``intervals`` per cycle (:meth:`set_intervals`); this one is unchanged."""
         other = copy.copy(self)
         other.set_intervals(intervals)
