@@ -34,7 +34,7 @@ FLAGS |= {"wheel": "--wheel", "tdc_offset_deg": "--tdc-offset-deg", "cam_deg": "
           "raw": "--raw", "history": "--duration", "misfire_schedule": "--misfire-schedule",
           "load_step": "--load-step", "ramp": "--ramp"}  # decode, trace --raw, transients
 FLAGS |= {"branch": "--from-branch", "point": "--point", "param2": "--param2", "start2/stop2": "--start2/--stop2"}  # sweep2
-FLAGS |= {"fit": "--fit"}  # identify
+FLAGS |= {"fit": "--fit", "load_model": "--load-model"}  # identify
 
 
 def as_flags(message: str) -> str:
@@ -264,6 +264,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also estimate this numeric config key (dotted, e.g. load.flywheel_inertia, or the wheel's "
                    "sensor.tdc_offset_deg), starting at the config's value or START; repeatable; the result's fitted "
                    "holds value and 95 %% interval")
+    p.add_argument("--load-model", choices=("constant", "step"), default="constant",
+                   help="--per-cycle: one load torque over the trace, or one that steps once at a fitted time by a "
+                   "fitted amount (the result's load_step; default constant)")
     p.add_argument("--jobs", type=int, default=1, metavar="N", help="batch: worker processes (default 1)")
     p.add_argument("--scheduler", default=None, metavar="none|local|ADDRESS",
                    help="batch: where the fits run: none (this process), local (a Dask LocalCluster of --jobs "
@@ -760,7 +763,11 @@ def _cmd_identify(args) -> int:
     from .io.files import to_jsonable
 
     config = _load(args)
+    if args.load_model != "constant" and not args.per_cycle:
+        raise InputError("--load-model: the steady fit has one load torque; a load step needs --per-cycle")
     if Path(args.trace).is_dir():
+        if args.load_model != "constant":
+            raise InputError("--load-model step is for one trace; a batch fits a constant load torque")
         return _identify_batch(config, args)
     if args.jobs != 1 or args.out or args.resume or args.scheduler:
         raise InputError("--jobs, --scheduler, --out and --resume are for a directory of traces")
@@ -777,7 +784,7 @@ def _cmd_identify(args) -> int:
         from .solvers.transient_fit import identify_cycles
 
         def fit():
-            return identify_cycles(model, trace, fit=args.fit, tooth_error_deg=tooth_error_deg)
+            return identify_cycles(model, trace, fit=args.fit, tooth_error_deg=tooth_error_deg, load_model=args.load_model)
     else:
         from .plotting import plot_identification as plot
 

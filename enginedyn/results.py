@@ -761,9 +761,12 @@ class CycleEstimate(Result):
     ``misfire_ci95`` (not clipped to [0, 1]: the levels are fitted without bounds) and
     ``misfired`` (the level's interval lies above 0.5).
     ``fitted``: ``{key: {"value", "ci95"}}`` (None where the data do not determine the key);
-    ``load_torque`` beta0 [N m]; ``p_eff`` [Pa] the reference of the levels; ``fit_*`` per trace
-    row after the first: its time [s], the measured speed, the fit as the sensor shows it and
-    the model's mean speed over the row's interval [rad/s].
+    ``load_torque`` beta0 [N m] (with ``load_model="step"`` the one before the step);
+    ``load_step``: None, or ``{"time_s", "torque", "change"}``, each ``{"value", "ci95"}``: from
+    ``time_s`` [s, the trace's clock] on the load torque is ``torque`` [N m], ``change`` above
+    ``load_torque``; ``p_eff`` [Pa] the reference of the levels; ``fit_*`` per trace row after
+    the first: its time [s], the measured speed, the fit as the sensor shows it and the model's
+    mean speed over the row's interval [rad/s].
     """
 
     cycles: list[dict]
@@ -784,6 +787,8 @@ class CycleEstimate(Result):
     fit_predicted: np.ndarray
     fit_model: np.ndarray
     solve_time: float = float("nan")
+    load_model: str = "constant"
+    load_step: dict | None = None
 
     def levels(self) -> np.ndarray:
         """The misfire levels, one row per cycle, one column per cylinder."""
@@ -796,8 +801,8 @@ class CycleEstimate(Result):
     def summary(self) -> dict[str, Any]:
         """The JSON result: ``cycles``, ``fitted``, ``load_torque``, ``residual_rms``, ``noise_std``,
         ``converged``, ``warnings`` and the fit's status."""
-        names = ("converged", "cycles", "fitted", "load_torque", "load_torque_ci95", "p_eff", "residual_rms", "noise_std",
-                 "warnings", "status", "iterations")
+        names = ("converged", "cycles", "fitted", "load_torque", "load_torque_ci95", "load_model", "load_step", "p_eff",
+                 "residual_rms", "noise_std", "warnings", "status", "iterations")
         return {**{name: getattr(self, name) for name in names}, "config": self.config_name, "trace": self.source,
                 "solve_time_s": self.solve_time}
 
@@ -831,6 +836,7 @@ class CycleEstimate(Result):
             iterations=data["iterations"], warnings=data["warnings"], config_name=data["config"], source=data["trace"],
             p_eff=_float(data["p_eff"]), fit_time_s=fit["time_s"], fit_measured=fit["measured"],
             fit_predicted=fit["predicted"], fit_model=fit["model"], solve_time=_float(data["solve_time_s"]),
+            load_model=data.get("load_model", "constant"), load_step=data.get("load_step"),
         )
 
 

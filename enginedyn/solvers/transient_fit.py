@@ -46,6 +46,8 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
+from scipy.optimize import minimize_scalar
+from scipy.stats import chi2
 
 from ..config import Config
 from ..errors import InputError, apply_failure_policy, check_failure_policy
@@ -68,12 +70,19 @@ LEVEL_PRIOR = 1e3  # prior standard deviation of a level around the config's [-]
 SHORT_PRIOR = 1.0  # that of a level whose firing the trace covers by less than MIN_OVERLAP [-]
 UNDETERMINED = 1.0  # a 95 % half-width above this times the value: the data do not determine the key
 MISFIRED = 0.5  # a level whose 95 % interval lies above this is a misfire
+LOAD_MODELS = ("constant", "step")
+STEP_RAMP = MAX_WIDTH  # [rad] a fitted load step ramps linearly over this flywheel angle
+STEP_ANGLE_TOLERANCE = 1e-2  # [cycles] of Brent's search for a load step's angle (its 95 % interval: tenths of a cycle)
+STEP_LEVEL = 0.05  # a load step is fitted when its score exceeds the chi^2(1) quantile of 1 - this / candidates
 DEFAULT_MAX_ITERATIONS = 100
-OUTER_STEPS = 20  # Gauss–Newton steps of the fit keys and tooth errors at most
 OUTER_TOLERANCE = 1e-3  # the steps end when each moves less than this times its standard deviation
 SIGMA_TOLERANCE = 1e-10  # relative change of the noise level from the residuals that ends the steps too (it
 # weighs the data against the tooth errors' prior: settled, the fit ends at one point whatever the path)
-NEWTON_STEPS = 3  # onto the equations after a Gauss–Newton step, at most; else IPOPT
+NEWTON_STEPS = 6  # onto the windows' equations after a Gauss–Newton step, at most
+DAMPING_TRIALS = 8  # Marquardt dampings of a step tried until one lowers the merit function; then IPOPT
+MIN_DAMPING, DAMPING_FACTOR = 1e-4, 10.0  # the first damping tried, its factor per failure (and per success down)
+ARMIJO = 1e-4  # the share of the predicted decrease of the merit function a step must achieve
+MERIT_ROUNDING = 1e-10  # a predicted decrease below this times the merit function is taken untested
 CONSTRAINT_TOLERANCE = 1e-10  # IPOPT's and Newton's on the equations (scaled node values)
 COVARIANCE_BLOCK = 256  # right-hand sides per solve with the LU factors
 MAX_INTERVALS = 500_000  # mesh intervals at most (memory: about 16 kB each, 1.9 GB peak at 1000 cycles of 116 edges)
@@ -181,15 +190,29 @@ def _sparse(n_rows: int, n_cols: int, rows, cols, entries: ca.MX) -> ca.MX:
     return ca.MX(pattern, entries[perm])
 
 
+def _step_share(mesh: np.ndarray, angle: ca.MX) -> tuple[ca.MX, ca.MX]:
+    """A load step at ``angle`` [rad] as every mesh interval's mean load: the share (1 x K) of the
+    step in each interval's mean (``mesh`` [rad]) and its derivative in the angle [1/rad]. The
+    step ramps linearly over STEP_RAMP about its angle, so that the shares are smooth in it."""
+    width = ca.DM(np.diff(mesh)).T
+    u1, u0 = (ca.DM(mesh[1:]).T - angle) / STEP_RAMP, (ca.DM(mesh[:-1]).T - angle) / STEP_RAMP
+    ramp = lambda u: ca.fmin(ca.fmax(u + 0.5, 0), 1)  # noqa: E731 - the ramp and its integral
+    integral = lambda u: 0.5 * ramp(u) ** 2 + ca.fmax(u - 0.5, 0)  # noqa: E731
+    return STEP_RAMP / width * (integral(u1) - integral(u0)), -(ramp(u1) - ramp(u0)) / width
+
+
 def _build_nlp(model: EngineModel, grid: _Grid, angle: np.ndarray, edge_index: np.ndarray, n_e: int,
                base: np.ndarray, columns: np.ndarray, scale: np.ndarray, offset: np.ndarray,
                level_prior: np.ndarray, degree: int, max_iterations: int,
-               tdc: tuple[int, float, float] | None = None) -> _CycleNlp:
+               tdc: tuple[int, float, float] | None = None, step: bool = False) -> _CycleNlp:
     """The NLP of one trace: ``x = [w; levels; scaled keys (load torque first); tooth errors]``.
 
     ``base`` (n_p, K): the parameters of every interval without the fitted ones; ``columns``
     (n_p, n_g): the parameter vector's change per unit of each scaled key; ``tdc``: the key that
-    is the TDC offset, its deg per unit and its start [deg], at which ``angle`` are the model's.
+    is the TDC offset, its deg per unit and its start [deg], at which ``angle`` are the model's;
+    ``step``: keys 1 and 2 are a load step's change (in units of the load torque's) and flywheel
+    angle [CYCLE] (their columns zero): on every mesh interval the load torque changes by the
+    change times the share of the interval past that angle (:func:`_step_share`).
     """
     n = model.cylinders
     mesh = grid.mesh
@@ -234,6 +257,9 @@ def _build_nlp(model: EngineModel, grid: _Grid, angle: np.ndarray, edge_index: n
         embed[model.parameter_index(f"operating_point.misfire.{j + 1}"), j] = 1.0
     params = (ca.DM(base) + ca.repmat(ca.mtimes(ca.DM(columns), keys), 1, k_n)
               + ca.mtimes(ca.DM(embed), ca.reshape(ca.mtimes(select, levels), n, k_n)))
+    if step:
+        share, d_share = _step_share(mesh, CYCLE * keys[2])
+        params += ca.mtimes(ca.DM(columns[:, 0]), keys[1] * share)
     blocks = ca.reshape(w, width, k_n)
     s0, h = ca.DM(mesh[:-1]).T, ca.DM(np.diff(mesh)).T
     sc, off = ca.DM(scale), ca.DM(offset)
@@ -260,12 +286,19 @@ def _build_nlp(model: EngineModel, grid: _Grid, angle: np.ndarray, edge_index: n
     rows_m = (kf[:, None] * n_res + i[None, :]).ravel()
     cols_m = np.repeat(n_w + grid.level_of[kf, jf], n_res)
     order_m = ((kf[:, None] * n + jf[:, None]) * n_res + i[None, :]).ravel()
-    k, gi, i = np.meshgrid(np.arange(k_n), np.arange(n_g), np.arange(n_res), indexing="ij")
+    column_keys = np.setdiff1d(np.arange(n_g), [1, 2] if step else [])  # the keys acting through their columns
+    k, gi, i = np.meshgrid(np.arange(k_n), column_keys, np.arange(n_res), indexing="ij")
     rows_g, cols_g, order_g = (k * n_res + i).ravel(), (n_w + n_f + gi).ravel(), ((k * n_g + gi) * n_res + i).ravel()
     rows = np.concatenate([rows[0], rows_end, rows_one, rows_m, rows_g])
     cols = np.concatenate([cols[0], cols_end, cols_one, cols_m, cols_g])
     entries = ca.vertcat(ca.vec(j_res)[order[0].tolist()], -ca.vec(j_end)[order_end.tolist()], ca.DM.ones(rows_one.size),
                          ca.vec(j_m)[order_m.tolist()], ca.vec(j_g)[order_g.tolist()])
+    if step:  # the step's change and angle act through the load torque's column, interval by interval
+        j_load = j_g[:, list(range(0, k_n * n_g, n_g))]
+        rows = np.concatenate([rows, np.arange(k_n * n_res), np.arange(k_n * n_res)])
+        cols = np.concatenate([cols, np.full(k_n * n_res, n_w + n_f + 1), np.full(k_n * n_res, n_w + n_f + 2)])
+        entries = ca.vertcat(entries, ca.vec(j_load * ca.repmat(share, n_res, 1)),
+                             ca.vec(j_load * ca.repmat(keys[1] * CYCLE * d_share, n_res, 1)))
     n_c = r0 + (k_n - 1) * ny
     g_jac = _sparse(n_c, n_x, rows, cols, entries)
 
@@ -361,10 +394,41 @@ def _scipy(m: ca.DM) -> sp.csc_matrix:
 
 
 @dataclass(frozen=True)
+class _Windows:
+    """The mesh intervals parted into windows, from one cycle start to the next: where every
+    window's first state and the other node values lie in x, and which equations lie inside the
+    windows (each an initial-value problem from its first state) and which tie a window to the
+    one before."""
+
+    shoot: np.ndarray  # the places in x of every window's first state (ny each)
+    rest: np.ndarray  # the places in x of the other node values, window by window
+    inner: np.ndarray  # the rows of g inside the windows
+    boundary: np.ndarray  # the rows of g of the continuity at every window's start but the first
+    row_window: np.ndarray  # the window of every inner row
+    rest_start: np.ndarray  # (windows + 1,) where each window's node values start in ``rest``
+
+
+def _windows(nlp: _CycleNlp, window_of: np.ndarray, ny: int) -> _Windows:
+    """The windows of the mesh intervals ``window_of`` (non-decreasing from 0)."""
+    n_w, k_n = nlp.n_w, window_of.size
+    width = n_w // k_n
+    n_res = width - ny
+    first = np.flatnonzero(np.diff(np.concatenate([[-1], window_of])))  # every window's first interval
+    shoot = (first[:, None] * width + np.arange(ny)[None, :]).ravel()
+    rest = np.setdiff1d(np.arange(n_w), shoot)
+    r0 = k_n * n_res
+    boundary = (r0 + (first[1:, None] - 1) * ny + np.arange(ny)[None, :]).ravel()
+    inner = np.setdiff1d(np.arange(r0 + (k_n - 1) * ny), boundary)
+    row_window = np.concatenate([np.repeat(window_of, n_res), np.repeat(window_of[:-1], ny)])[inner]
+    rest_start = np.searchsorted(window_of[rest // width], np.arange(window_of[-1] + 2))
+    return _Windows(shoot=shoot, rest=rest, inner=inner, boundary=boundary,
+                    row_window=row_window, rest_start=rest_start)
+
+
+@dataclass(frozen=True)
 class _Condensed:
-    """The linearised fit with the node values eliminated window by window (a window: the mesh
-    intervals from one cycle start to the next): the unknowns ``v = [s; levels; scaled keys;
-    tooth errors]``, ``s`` the state at every window's first node."""
+    """The linearised fit with the node values eliminated window by window: the unknowns
+    ``v = [s; levels; scaled keys; tooth errors]``, ``s`` the state at every window's first node."""
 
     jr: sp.csc_matrix  # the residuals' Jacobian in v
     bc: sp.csc_matrix  # the Jacobian in v of the continuity at every window's start but the first
@@ -372,6 +436,8 @@ class _Condensed:
     shoot: np.ndarray  # their places in x
     rest: np.ndarray  # the places in x of the other node values
     d: sp.csc_matrix  # those node values' derivative in [s; levels; keys]
+    jr_rest: sp.csc_matrix  # the residuals' Jacobian in those node values
+    bc_rest: sp.csc_matrix  # the continuity's
 
     def to_x(self, dv: np.ndarray, n_x: int) -> np.ndarray:
         """A change of ``v`` as the change of x it makes, the node values along the equations (to first order)."""
@@ -383,31 +449,22 @@ class _Condensed:
         return dx
 
 
-def _condense(nlp: _CycleNlp, window_of: np.ndarray, x: np.ndarray, q: np.ndarray, ny: int) -> _Condensed:
+def _condense(nlp: _CycleNlp, win: _Windows, x: np.ndarray, q: np.ndarray,
+              g_jac: sp.csc_matrix | None = None) -> _Condensed:
     """The residuals and the windows' continuity as functions of the shooting states, levels and
     keys, the node values inside the windows eliminated along the collocation equations (an
     initial-value problem on each window: one sparse LU, one solve per set of columns that act on
-    disjoint windows); linear in the number of cycles."""
-    g_jac = _scipy(nlp.jac_g(x, q)[1])
+    disjoint windows); linear in the number of cycles. ``g_jac``: the equations' Jacobian at x,
+    if known."""
+    g_jac = _scipy(nlp.jac_g(x, q)[1]) if g_jac is None else g_jac
     jr = _scipy(nlp.residuals(x, q)[1])
-    n_w, k_n = nlp.n_w, window_of.size
-    width = n_w // k_n
-    n_res = width - ny
-    first = np.flatnonzero(np.diff(np.concatenate([[-1], window_of])))  # every window's first interval
-    shoot = (first[:, None] * width + np.arange(ny)[None, :]).ravel()
-    rest = np.setdiff1d(np.arange(n_w), shoot)
-    r0 = k_n * n_res
-    boundary = (r0 + (first[1:, None] - 1) * ny + np.arange(ny)[None, :]).ravel()
-    inner = np.setdiff1d(np.arange(g_jac.shape[0]), boundary)
-    row_window = np.concatenate([np.repeat(window_of, n_res), np.repeat(window_of[:-1], ny)])[inner]
-    rest_window = window_of[rest // width]
-    rest_start = np.searchsorted(rest_window, np.arange(window_of[-1] + 2))
+    n_w, shoot, rest = nlp.n_w, win.shoot, win.rest
     theta = np.concatenate([shoot, n_w + np.arange(nlp.n_f + nlp.n_g)])
-    g_in = g_jac[inner].tocsc()
+    g_in = g_jac[win.inner].tocsc()
     lu = splu(g_in[:, rest].tocsc())
     rhs = -g_in[:, theta].tocsc()
     # the windows each column acts on (a range), and colours of columns acting on disjoint windows
-    acts = [row_window[rhs.indices[rhs.indptr[c]:rhs.indptr[c + 1]]] for c in range(theta.size)]
+    acts = [win.row_window[rhs.indices[rhs.indptr[c]:rhs.indptr[c + 1]]] for c in range(theta.size)]
     lo = np.array([a.min() if a.size else 0 for a in acts])
     hi = np.array([a.max() if a.size else -1 for a in acts])
     colour, last = np.empty(theta.size, dtype=int), []
@@ -418,33 +475,37 @@ def _condense(nlp: _CycleNlp, window_of: np.ndarray, x: np.ndarray, q: np.ndarra
         last[free], colour[c] = hi[c], free
     packed = sp.csc_matrix((np.ones(theta.size), (np.arange(theta.size), colour)), shape=(theta.size, len(last)))
     solved = lu.solve(np.asarray((rhs @ packed).todense()))
-    starts, ends = rest_start[lo], rest_start[hi + 1]
+    starts, ends = win.rest_start[lo], win.rest_start[hi + 1]
     d_rows = np.concatenate([np.arange(a, b) for a, b in zip(starts, ends)])
     d_vals = np.concatenate([solved[a:b, k] for a, b, k in zip(starts, ends, colour)])
     d = sp.csc_matrix((d_vals, d_rows, np.concatenate([[0], np.cumsum(ends - starts)])), shape=(rest.size, theta.size))
     jr = jr.tocsc()
     reduced = jr[:, theta] + jr[:, rest] @ d
-    g_b = g_jac[boundary].tocsc()
+    g_b = g_jac[win.boundary].tocsc()
     return _Condensed(jr=sp.hstack([reduced, jr[:, n_w + nlp.n_f + nlp.n_g:]]).tocsc(),
                       bc=sp.hstack([g_b[:, theta] + g_b[:, rest] @ d,
-                                    sp.csc_matrix((boundary.size, nlp.n_e))]).tocsc(), n_s=shoot.size,
-                      shoot=shoot, rest=rest, d=d)
+                                    sp.csc_matrix((win.boundary.size, nlp.n_e))]).tocsc(), n_s=shoot.size,
+                      shoot=shoot, rest=rest, d=d, jr_rest=jr[:, rest], bc_rest=g_b[:, rest])
 
 
-def _on_equations(nlp: _CycleNlp, x: np.ndarray, q: np.ndarray, ny: int) -> np.ndarray | None:
-    """``x`` with its node values after the first state moved onto the equations by Newton steps
-    (the initial-value problem, one sparse LU), the rest held; None unless a few steps meet them
-    to IPOPT's tolerance."""
+def _onto_windows(nlp: _CycleNlp, win: _Windows, x: np.ndarray,
+                  q: np.ndarray) -> tuple[np.ndarray, np.ndarray, sp.csc_matrix] | None:
+    """``x`` with the node values inside every window moved onto its equations by Newton steps
+    (the initial-value problem from the window's first state, levels and keys held; one sparse
+    LU a step), with the equations' values and Jacobian there; None unless NEWTON_STEPS meet
+    them to CONSTRAINT_TOLERANCE."""
     for _ in range(NEWTON_STEPS + 1):
         g, jac = nlp.jac_g(x, q)
         g = np.asarray(g).ravel()
         if not np.all(np.isfinite(g)):
             return None
-        if np.max(np.abs(g)) <= CONSTRAINT_TOLERANCE:
-            return x
+        jac = _scipy(jac)
+        inner = g[win.inner]
+        if np.max(np.abs(inner)) <= CONSTRAINT_TOLERANCE:
+            return x, g, jac
         x = x.copy()
         try:
-            x[ny:nlp.n_w] -= splu(_scipy(jac)[:, ny:nlp.n_w].tocsc()).solve(g)
+            x[win.rest] -= splu(jac[win.inner][:, win.rest].tocsc()).solve(inner)
         except RuntimeError:  # singular
             return None
     return None
@@ -454,9 +515,10 @@ class _Kkt:
     """The Gauss–Newton system of the condensed fit in the unknowns ``keep`` (the others held):
     ``[[J^T J, C^T], [C, 0]]``, ``C`` the windows' continuity, Jacobi-scaled (the levels of
     firings the trace barely covers carry little information), one sparse LU. Raises
-    RuntimeError when the matrix is singular."""
+    RuntimeError when the matrix is singular. ``damping``: Marquardt's, times the diagonal of
+    ``J^T J`` added to it (0: Gauss–Newton)."""
 
-    def __init__(self, red: _Condensed, keep: np.ndarray):
+    def __init__(self, red: _Condensed, keep: np.ndarray, damping: float = 0.0):
         j, c = red.jr[:, keep], red.bc[:, keep]
         self.j = j
         info = (j.T @ j).tocsc()
@@ -465,16 +527,26 @@ class _Kkt:
         scale = sp.diags(self.d)
         c = (c @ scale).tocsr()
         row = np.sqrt(np.asarray(c.multiply(c).sum(axis=1)).ravel())
-        c = sp.diags(1.0 / np.where(row > 0, row, 1.0)) @ c
-        kkt = sp.bmat([[scale @ info @ scale, c.T], [c, None]], format="csc")
+        self.row = 1.0 / np.where(row > 0, row, 1.0)
+        c = sp.diags(self.row) @ c
+        kkt = sp.bmat([[scale @ info @ scale + damping * sp.identity(info.shape[0]), c.T], [c, None]], format="csc")
         self.size = kkt.shape[0]
         self.lu = splu(kkt)
 
-    def step(self, r: np.ndarray) -> np.ndarray:
-        """The Gauss–Newton step of the unknowns from residuals ``r`` (the continuity met)."""
+    def step(self, r: np.ndarray, defect: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The Gauss–Newton step of the unknowns from residuals ``r`` that meets the linearised
+        continuity ``C step = -defect``, and the continuity's multipliers."""
         rhs = np.zeros(self.size)
         rhs[:self.d.size] = -self.d * (self.j.T @ r)
-        return self.d * self.lu.solve(rhs)[:self.d.size]
+        rhs[self.d.size:] = -self.row * defect
+        solution = self.lu.solve(rhs)
+        return self.d * solution[:self.d.size], self.row * solution[self.d.size:]
+
+    def covariance(self, wanted: np.ndarray) -> np.ndarray:
+        """The covariance block of the few unknowns ``wanted`` (indices into ``keep``)."""
+        unit = np.zeros((self.size, wanted.size))
+        unit[wanted, np.arange(wanted.size)] = 1.0
+        return np.outer(self.d[wanted], self.d[wanted]) * self.lu.solve(unit)[wanted]
 
     def variances(self, wanted: np.ndarray) -> np.ndarray:
         """The diagonal entries ``wanted`` (indices into ``keep``) of the covariance, the inverse's block."""
@@ -487,18 +559,18 @@ class _Kkt:
         return self.d[wanted] ** 2 * out
 
 
-def _confounded(red: _Condensed, columns: np.ndarray, tol: float = 1e-6) -> np.ndarray:
+def _confounded(red: _Condensed, columns: np.ndarray, held: np.ndarray, tol: float = 1e-6) -> np.ndarray:
     """Which of ``columns`` (keys, in ``v``) lie in the span of the others (the keys before it
-    included, those after it not; to ``tol``, relative) as columns of the residuals' Jacobian in
-    (initial state, levels, keys, tooth errors): the data cannot tell such a parameter from a
-    combination of the others, whatever the noise."""
+    included, those after it not, nor the ``held`` ones; to ``tol``, relative) as columns of the
+    residuals' Jacobian in (initial state, levels, keys, tooth errors): the data cannot tell such
+    a parameter from a combination of the others, whatever the noise."""
     n_v, n_s = red.jr.shape[1], red.n_s
     ny = n_s - red.bc.shape[0]
     later_states = np.arange(ny, n_s)
     lu = splu(red.bc[:, later_states].tocsc())  # the windows' states from the first one's and the keys
     out = np.zeros(columns.size, dtype=bool)
     for n_c, col in enumerate(columns):
-        keep = np.setdiff1d(np.arange(n_v), columns[n_c + 1:])
+        keep = np.setdiff1d(np.arange(n_v), np.concatenate([columns[n_c + 1:], held]))
         alone = red.jr[:, [col]].toarray().ravel() - red.jr[:, later_states] @ lu.solve(red.bc[:, [col]].toarray()).ravel()
         try:
             rest2 = 1.0 / _Kkt(red, keep).variances(np.searchsorted(keep, [col]))[0]
@@ -506,6 +578,46 @@ def _confounded(red: _Condensed, columns: np.ndarray, tol: float = 1e-6) -> np.n
             rest2 = 0.0
         out[n_c] = math.sqrt(max(rest2, 0.0)) <= tol * float(np.linalg.norm(alone))
     return out
+
+
+def _reverse_cumsum(a: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Sums from every index to the end along ``axis``."""
+    return np.flip(np.cumsum(np.flip(a, axis), axis=axis), axis)
+
+
+def _step_start(nlp: _CycleNlp, win: _Windows, x: np.ndarray, q: np.ndarray, keep: np.ndarray,
+                multipliers: np.ndarray, starts: np.ndarray, mesh: np.ndarray) -> np.ndarray | None:
+    """The start of a load step's change (scaled as the load torque) and angle [CYCLE] at the
+    constant-load solution ``x`` (its continuity multipliers ``multipliers``): of the steps at
+    every window's start (``starts`` [rad]; the first window's is the load torque itself), the
+    one of the largest score ``g^2 / S`` (``g`` the Lagrangian's derivative in the step's change,
+    ``S`` the Schur complement of its column in the Gauss–Newton system: the chi^2 by which it
+    lowers the fit, linearised), its change ``-g / S``; None when no score exceeds the chi^2(1)
+    quantile of ``1 - STEP_LEVEL / candidates``."""
+    n_win = win.rest_start.size - 1
+    if n_win < 2:
+        return None
+    red = _condense(nlp, win, x, q)
+    kkt = _Kkt(red, keep)
+    r = np.asarray(nlp.residuals(x, q)[0]).ravel()
+    # the load torque's condensed column window by window: a step at window w's start is the sum from w on
+    d_load = red.d[:, red.n_s + nlp.n_f].toarray().ravel()
+    window = np.repeat(np.arange(n_win), np.diff(win.rest_start))
+    split = sp.csc_matrix((d_load, (np.arange(d_load.size), window)), shape=(d_load.size, n_win))
+    a_win, b_win = (red.jr_rest @ split).tocsc(), (red.bc_rest @ split).tocsc()
+    g = _reverse_cumsum(a_win.T @ r + b_win.T @ multipliers)[1:]
+    u = np.vstack([kkt.d[:, None] * _reverse_cumsum((kkt.j.T @ a_win).toarray(), axis=1)[:, 1:],
+                   kkt.row[:, None] * _reverse_cumsum(b_win.toarray(), axis=1)[:, 1:]])
+    schur = np.diagonal(_reverse_cumsum(_reverse_cumsum((a_win.T @ a_win).toarray(), 0), 1))[1:].copy()
+    for lo in range(0, u.shape[1], COVARIANCE_BLOCK):
+        part = u[:, lo:lo + COVARIANCE_BLOCK]
+        schur[lo:lo + part.shape[1]] -= np.sum(part * kkt.lu.solve(part), axis=0)
+    score = g ** 2 / np.maximum(schur, 1e-300)
+    best = int(np.argmax(score))
+    if score[best] < chi2.isf(STEP_LEVEL / score.size, 1):
+        return None
+    k = int(np.searchsorted(mesh, starts[best] + SAME_ANGLE)) - 1  # the first mesh interval of window best + 1
+    return np.array([-g[best] / schur[best], 0.5 * (mesh[k] + mesh[k + 1]) / CYCLE])
 
 
 # ------------------------------------------------------------------------------------------
@@ -556,6 +668,7 @@ def identify_cycles(
     tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG,
     noise_std: float | None = None,
     degree: int = DEFAULT_DEGREE,
+    load_model: str = "constant",
     on_failure: str = "raise",
 ) -> CycleEstimate:
     """Fit the indicated work of every cylinder in every cycle, the load torque and ``fit`` keys to a trace.
@@ -584,6 +697,10 @@ def identify_cycles(
         Speed noise standard deviation [rad/s]; default: from the residuals of the fit.
     degree
         Collocation degree on the intervals between edges (default 3).
+    load_model
+        ``"constant"``: one load torque over the trace; ``"step"``: the load torque changes once,
+        at a fitted time by a fitted amount (``load_step`` of the result; none found: a warning and
+        the constant fit).
     on_failure
         When IPOPT does not converge: ``"raise"`` :class:`ConvergenceError` (with ``.result``),
         ``"warn"`` or ``"ignore"``, then return the estimate marked ``converged=False``.
@@ -622,7 +739,9 @@ def identify_cycles(
     angle_deg = trace.crank_angle_deg
     angle = np.radians(angle_deg + tdc_start_shift(model, p, keys))  # the model's crank angles (at a fitted offset's start)
     speed = trace.speed_rad_s
-    tdc_at = [g for g, k in enumerate(keys, start=1) if k.key == TDC_OFFSET_KEY]
+    if load_model not in LOAD_MODELS:
+        raise InputError(f"load_model: expected one of {', '.join(LOAD_MODELS)}, got {load_model!r}")
+    tdc_at = [g for g, k in enumerate(keys, start=3 if load_model == "step" else 1) if k.key == TDC_OFFSET_KEY]
     grid = _grid(model.config.firing_angles, angle, TDC_WINDOW if tdc_at else 0.0)
     if grid.cycles.size == 0:
         raise InputError(f"{trace.source or 'trace'}: covers {angle_deg[0]:.1f} to {angle_deg[-1]:.1f} deg, no complete "
@@ -637,13 +756,16 @@ def identify_cycles(
     # the parameters: the config's, the load torque and the keys as scaled columns
     pmap = parameter_map(model, p)
     beta0 = _balancing_load(model, p, angle, speed, measured_time)
-    key_scale = np.array([pmap.scale[n]] + [max(abs(k.start), 1e-12) if k.start else 1.0 for k in keys])
-    n_g = 1 + len(keys)
+    step = load_model == "step"
+    n_load = 3 if step else 1  # the load torque, then a step's change (its units) and angle [CYCLE]
+    key_scale = np.array([pmap.scale[n]] + [pmap.scale[n], CYCLE][:n_load - 1]
+                         + [max(abs(k.start), 1e-12) if k.start else 1.0 for k in keys])
+    n_g = n_load + len(keys)
     columns = np.zeros((p.size, n_g))
     columns[:, 0] = pmap.embed[:, n] * key_scale[0]
     base = p.copy()
     base[np.flatnonzero(pmap.embed[:, n])] = pmap.base[np.flatnonzero(pmap.embed[:, n])]
-    for g, k in enumerate(keys, start=1):
+    for g, k in enumerate(keys, start=n_load):
         if k.index >= 0:  # (the TDC offset is no parameter of the dynamics)
             columns[k.index, g] = key_scale[g]
             base[k.index] = 0.0
@@ -652,7 +774,7 @@ def identify_cycles(
     base_k = np.repeat(base[:, None], grid.mesh.size - 1, axis=1)
     for j, i in enumerate(misfire_index):
         base_k[i, grid.level_of[:, j] >= 0] = 0.0
-    key_start = np.array([pmap.beta0_config] + [k.start for k in keys]) / key_scale
+    key_start = np.array([pmap.beta0_config] + [0.0] * (n_load - 1) + [k.start for k in keys]) / key_scale
     level_start = config_levels[grid.firings[:, 1]]
 
     teeth = tooth_error_deg > 0
@@ -663,9 +785,9 @@ def identify_cycles(
     scale, offset = _scaling(model, nodes)
     ny = nodes.shape[1]
     cfg_iter = model.config.solver.max_iterations
-    tdc = (tdc_at[0], float(key_scale[tdc_at[0]]), keys[tdc_at[0] - 1].start) if tdc_at else None
+    tdc = (tdc_at[0], float(key_scale[tdc_at[0]]), keys[tdc_at[0] - n_load].start) if tdc_at else None
     nlp = _build_nlp(model, grid, angle, edge_index, n_e, base_k, columns, scale, offset, level_start, degree,
-                     cfg_iter or DEFAULT_MAX_ITERATIONS, tdc)
+                     cfg_iter or DEFAULT_MAX_ITERATIONS, tdc, step)
     w0 = ((nodes - offset) / scale).ravel()
     start_keys = key_start.copy()
     start_keys[0] = beta0 / key_scale[0]
@@ -682,11 +804,13 @@ def identify_cycles(
     starts = CYCLE * np.arange(math.ceil(grid.mesh[0] / CYCLE), math.floor(grid.mesh[-1] / CYCLE) + 1)
     starts = starts[(starts > grid.mesh[0] + SAME_ANGLE) & (starts < grid.mesh[-1] - SAME_ANGLE)]
     window_of = np.searchsorted(starts, 0.5 * (grid.mesh[:-1] + grid.mesh[1:]))  # the cycle starts part the windows
-    n_s = ny * (int(window_of[-1]) + 1)
+    win = _windows(nlp, window_of, ny)
+    n_s = win.shoot.size
     key_v = n_s + nlp.n_f + np.arange(n_g)  # the scaled keys in the condensed unknowns, the load torque first
+    step_v = key_v[1:n_load]  # the step's change and angle: held (at no step) until the constant load fits
     confounded = np.zeros(len(keys), dtype=bool)
     if keys:  # a key the data cannot tell from the levels and the load torque stays at the config's value
-        confounded = _confounded(_condense(nlp, window_of, x0, parameters(sigma), ny), key_v[1:])
+        confounded = _confounded(_condense(nlp, win, x0, parameters(sigma)), key_v[n_load:], step_v)
 
     def solve(sigma: float, x_start: np.ndarray):
         """IPOPT from ``x_start`` with the fit keys and tooth errors at their values there; the full unknowns."""
@@ -702,52 +826,118 @@ def identify_cycles(
         fitted = np.asarray(nlp.residuals(x, q)[2]).ravel()
         return max(float(np.sqrt(np.sum((speed[1:] - fitted) ** 2) / dof)), 1e-12 * float(np.mean(speed)))
 
-    # the fit keys and the tooth errors by Gauss–Newton steps between IPOPT solves of the rest, which
-    # holds them: IPOPT's own steps in them, with a Hessian that lacks the constraints' curvature,
-    # crawl or run away
-    outer = np.concatenate([key_v[1:][~confounded], key_v[-1] + 1 + np.arange(n_e)])  # in v
-    keep = np.setdiff1d(np.arange(n_s + nlp.n_f + n_g + n_e), key_v[1:][confounded])
-    at = np.searchsorted(keep, outer)
-    q, x, stats = solve(sigma, x0)
-    iterations = int(stats["iter_count"])
-    settled, kkt = False, None
-    for _ in range(OUTER_STEPS):
-        if not stats["success"]:
-            break
-        sigma_moved = False
-        if noise_std is None:  # from the residuals; with tooth errors it weighs the data against their prior
-            new_sigma = residual_sigma(x, q)
-            sigma_moved = abs(new_sigma - sigma) > SIGMA_TOLERANCE * sigma
-            sigma = new_sigma
-            q = parameters(sigma)
-        try:
-            red = _condense(nlp, window_of, x, q, ny)
-            kkt = _Kkt(red, keep)
-        except RuntimeError:  # singular: far from a solution; marked not converged
-            kkt = None
-            break
-        step = np.zeros(red.jr.shape[1])
-        step[keep] = kkt.step(np.asarray(nlp.residuals(x, q)[0]).ravel())
-        # the step of every unknown: near the solution it takes IPOPT's, wherever IPOPT stopped within its
-        # tolerance, to the same point (to rounding, whatever the path)
-        x = x + red.to_x(step, x.size)
-        var_outer = kkt.variances(at)
-        if n_e:  # the residuals' degrees of freedom: the tooth errors take what their prior does not (its share
-            # of the hat matrix's trace is their posterior variance in prior units); the windows' states
-            # beyond the first are tied by the continuity constraints
-            dof = max(n_d - (keep.size - (n_s - ny) - float(np.sum(var_outer[-n_e:]))), 1.0)
-        if not sigma_moved and np.all(np.abs(step[outer]) < OUTER_TOLERANCE * np.sqrt(var_outer)):
-            settled = True
-            break
-        on = _on_equations(nlp, x, q, ny)  # a short step leaves the equations met to first order: Newton on them
-        if on is not None:
-            x = on
-        else:  # IPOPT on the rest, from near its solution
-            q, x, stats = solve(sigma, x)
-            iterations += int(stats["iter_count"])
-    converged = bool(stats["success"]) and settled
-    status = str(stats["return_status"]) if settled or not stats["success"] else \
-        f"keys and tooth errors not settled after {OUTER_STEPS} Gauss-Newton steps"
+    # Gauss–Newton steps of every unknown on the condensed fit, from the start moved onto every
+    # window's equations, each tested on 1/2 |r|^2 + penalty |continuity|_1 and damped
+    # (Levenberg–Marquardt) until it lowers that; IPOPT (on all but the keys and tooth errors)
+    # only from where no damping does
+    limit = cfg_iter or DEFAULT_MAX_ITERATIONS
+    q = parameters(sigma)
+    steps, ipopt_iterations = 0, None
+    span = (float(angle[0]), float(angle[-1]))
+
+    def admissible(x: np.ndarray, keep: np.ndarray) -> bool:
+        """A fitted load step's angle within the trace (elsewhere the data say nothing of it)."""
+        return not np.isin(step_v, keep).any() or span[0] < CYCLE * x[nlp.n_w + nlp.n_f + 2] < span[1]
+
+    def gauss_newton(x: np.ndarray, keep: np.ndarray):
+        """The fit from ``x`` in the unknowns ``keep`` (of v): x, settled, status, the last Gauss–Newton
+        system and the continuity's multipliers."""
+        nonlocal sigma, q, dof, steps, ipopt_iterations
+        budget = steps + (ipopt_iterations or 0) + limit
+        teeth_at = np.searchsorted(keep, key_v[-1] + 1 + np.arange(n_e))
+        at, kkt, multipliers, penalty, damping = _onto_windows(nlp, win, x, q), None, None, 0.0, 0.0
+        while True:
+            if at is None:
+                q, x, stats = solve(sigma, x)
+                ipopt_iterations = (ipopt_iterations or 0) + int(stats["iter_count"])
+                at = _onto_windows(nlp, win, x, q) if stats["success"] else None
+                if at is None:
+                    return x, False, f"IPOPT {stats['return_status']}", kkt, multipliers
+            x, g, jac = at
+            if steps + (ipopt_iterations or 0) >= budget:
+                return x, False, "not settled", kkt, multipliers
+            sigma_moved = False
+            if noise_std is None:  # from the residuals; with tooth errors it weighs the data against their prior
+                new_sigma = residual_sigma(x, q)
+                sigma_moved = abs(new_sigma - sigma) > SIGMA_TOLERANCE * sigma
+                sigma = new_sigma
+                q = parameters(sigma)
+            r = np.asarray(nlp.residuals(x, q)[0]).ravel()
+            defect = g[win.boundary]
+            try:
+                red = _condense(nlp, win, x, q, jac)
+                kkt = _Kkt(red, keep)
+            except RuntimeError:  # singular: far from a solution; marked not converged
+                return x, False, "singular Gauss-Newton system", None, None
+            dv = np.zeros(red.jr.shape[1])
+            dv[keep], multipliers = kkt.step(r, defect)
+            steps += 1
+            if n_e:  # the residuals' degrees of freedom: the tooth errors take what their prior does not (its share
+                # of the hat matrix's trace is their posterior variance in prior units); the windows' states
+                # beyond the first are tied by the continuity constraints
+                dof = max(n_d - (keep.size - (n_s - ny) - float(np.sum(kkt.variances(teeth_at)))), 1.0)
+            j_step = red.jr @ dv
+            dx = red.to_x(dv, x.size)
+            # settled: the step below OUTER_TOLERANCE in the metric of the covariance (so every unknown's
+            # below that of its standard deviation) and the windows continuous; that last step is taken
+            # too, so that the fit ends at one point (to rounding) whatever the path
+            if (not sigma_moved and j_step @ j_step < OUTER_TOLERANCE ** 2
+                    and np.max(np.abs(defect), initial=0.0) <= CONSTRAINT_TOLERANCE):
+                at = _onto_windows(nlp, win, x + dx, q)
+                if at is None:
+                    return x, False, "the last step leaves the equations", kkt, multipliers
+                return at[0], True, "settled", kkt, multipliers
+            penalty = max(penalty, 2.0 * float(np.max(np.abs(multipliers), initial=0.0)))
+            merit = 0.5 * r @ r + penalty * np.sum(np.abs(defect))
+            at = None
+            for _ in range(DAMPING_TRIALS):
+                if damping > 0:
+                    dv[keep] = _Kkt(red, keep, damping).step(r, defect)[0]
+                    j_step, dx = red.jr @ dv, red.to_x(dv, x.size)
+                slope = r @ j_step - penalty * np.sum(np.abs(defect))
+                trial = _onto_windows(nlp, win, x + dx, q) if admissible(x + dx, keep) else None
+                if trial is not None:
+                    r_t = np.asarray(nlp.residuals(trial[0], q)[0]).ravel()
+                    if (-slope <= MERIT_ROUNDING * merit  # a gain below the merit's rounding: nothing to test
+                            or 0.5 * r_t @ r_t + penalty * np.sum(np.abs(trial[1][win.boundary])) <= merit + ARMIJO * slope):
+                        at = trial
+                        damping = damping / DAMPING_FACTOR if damping > MIN_DAMPING else 0.0
+                        break
+                damping = max(damping * DAMPING_FACTOR, MIN_DAMPING)
+
+    keep = np.setdiff1d(np.arange(n_s + nlp.n_f + n_g + n_e), np.concatenate([key_v[n_load:][confounded], step_v]))
+    x, converged, status, kkt, multipliers = gauss_newton(x0, keep)
+    step_found = None
+    if step and converged:  # the load step: started where its score is largest, then fitted with the rest
+        step_found = _step_start(nlp, win, x, q, keep, multipliers, starts, grid.mesh)
+        if step_found is not None:
+            # the step's angle by Brent's search on the fit's merit with it held (the Gauss–Newton
+            # steps in it crawl: the residuals' curvature in it rivals its information), about the
+            # start by a cycle either way; the change fitted with the rest
+            x = x.copy()
+            x[nlp.n_w + nlp.n_f + 1:nlp.n_w + nlp.n_f + 3] = step_found
+            keep = np.union1d(keep, step_v[:1])
+            at_s = nlp.n_w + nlp.n_f + 2
+            q_ref, fits = q, {}
+
+            def profile(angle_cycles: float) -> float:
+                start = min(fits.values(), key=lambda f: f[0])[1] if fits else x
+                trial = start.copy()
+                trial[at_s] = angle_cycles
+                fit = gauss_newton(trial, keep)
+                r = np.asarray(nlp.residuals(fit[0], q_ref)[0]).ravel()
+                fits[angle_cycles] = (0.5 * r @ r if fit[1] else math.inf, fit[0], fit)
+                return fits[angle_cycles][0]
+
+            lo, hi = max(step_found[1] - 1.0, span[0] / CYCLE), min(step_found[1] + 1.0, span[1] / CYCLE)
+            minimize_scalar(profile, bounds=(lo, hi), method="bounded", options={"xatol": STEP_ANGLE_TOLERANCE})
+            x, converged, status, kkt, multipliers = min(fits.values(), key=lambda f: f[0])[2]
+            keep = np.union1d(keep, step_v)
+            if converged:  # the intervals with the angle as an unknown
+                kkt = _Kkt(_condense(nlp, win, x, q), keep)
+    iterations = steps + (ipopt_iterations or 0)
+    status = f"{status} after {steps} Gauss-Newton steps" + (
+        f" and {ipopt_iterations} IPOPT iterations" if ipopt_iterations is not None else "")
     out = nlp.residuals(x, q)
     fitted, predicted, quad, earlier = (np.asarray(out[i]).ravel() for i in (2, 3, 4, 5))
 
@@ -755,11 +945,14 @@ def identify_cycles(
     key_values = x[nlp.n_w + nlp.n_f:nlp.n_w + nlp.n_f + n_g] * key_scale
     warnings = []
     std = np.full(nlp.n_f + n_g, np.nan)
+    load_covariance = np.full((2, 2), np.nan)  # of the load torque and the step's change (scaled)
     try:
-        wanted = np.setdiff1d(np.arange(n_s, n_s + nlp.n_f + n_g), key_v[1:][confounded])
-        kkt = kkt or _Kkt(_condense(nlp, window_of, x, q, ny), keep)  # the last step's, or where IPOPT stopped
+        wanted = np.intersect1d(np.arange(n_s, n_s + nlp.n_f + n_g), keep)
+        kkt = kkt or _Kkt(_condense(nlp, win, x, q), keep)  # the last step's, or where the fit stopped
         variances = kkt.variances(np.searchsorted(keep, wanted))
         std[wanted - n_s] = np.sqrt(np.maximum(variances, 0.0))
+        if step_found is not None:
+            load_covariance = kkt.covariance(np.searchsorted(keep, key_v[:2]))
     except RuntimeError as exc:  # singular far from a solution
         warnings.append(f"no intervals: {exc}")
     level_std, key_std = std[:nlp.n_f], std[nlp.n_f:] * key_scale
@@ -769,9 +962,9 @@ def identify_cycles(
                                     f"start it nearer ({TDC_OFFSET_KEY}=START)")
 
     fitted_keys, undetermined = {}, []
-    for g, k in enumerate(keys, start=1):
+    for g, k in enumerate(keys, start=n_load):
         half = Z95 * key_std[g]
-        if confounded[g - 1] or not half <= UNDETERMINED * k.undetermined_above(key_values[g]):
+        if confounded[g - n_load] or not half <= UNDETERMINED * k.undetermined_above(key_values[g]):
             undetermined.append(k.key)
             fitted_keys[k.key] = {"value": None, "ci95": None}
         else:
@@ -787,23 +980,28 @@ def identify_cycles(
     p_eff_key = "operating_point.mean_effective_pressure"
     p_eff = fitted_keys.get(p_eff_key, {}).get("value") or model.value(p_eff_key, p)
 
-    # the time of every cycle start on the trace's clock: the row before it and the fitted time since
+    # times on the trace's clock: the row before the angle and the fitted time since
     mesh_time = np.concatenate([[0.0], np.cumsum(quad)])
     clock = trace.time_s if trace.time_s is not None else measured_time
     row_start = np.searchsorted(grid.mesh, angle[:-1] - SAME_ANGLE)
+
+    def time_at(s: float) -> float:
+        """The trace's time [s] at the flywheel angle ``s`` [rad] inside it (linear within a mesh interval)."""
+        k = min(int(np.searchsorted(grid.mesh, s + SAME_ANGLE)) - 1, quad.size - 1)
+        i = min(int(np.searchsorted(angle, s + SAME_ANGLE)) - 1, n_d - 1)
+        inside = (s - grid.mesh[k]) / (grid.mesh[k + 1] - grid.mesh[k]) * quad[k]
+        return float(clock[i] + mesh_time[k] + inside - mesh_time[row_start[i]] + earlier[i])
+
     cycles, wide = [], 0
     index = {(int(c), int(j)): f for f, (c, j) in enumerate(grid.firings)}
     for c in grid.cycles:
-        s = CYCLE * c
-        k = int(np.argmin(np.abs(grid.mesh - s)))
-        i = int(np.searchsorted(angle, s + SAME_ANGLE) - 1)
         f = [index[(int(c), j)] for j in range(n)]
         m, half = levels[f], Z95 * level_std[f]
         lo, hi = m - half, m + half
         wide += int(np.sum(hi - lo > WIDE_INTERVAL))
         cycles.append({
             "index": int(c),
-            "start_time_s": float(clock[i] + mesh_time[k] - mesh_time[row_start[i]] + earlier[i]),
+            "start_time_s": time_at(CYCLE * c),
             "imep_pa": (p_eff * (1 - m)).tolist(),
             "imep_ci95": [[float(p_eff * (1 - b)), float(p_eff * (1 - a))] for a, b in zip(lo, hi)],
             "misfire": m.tolist(),
@@ -816,6 +1014,21 @@ def identify_cycles(
     beta_half = Z95 * key_std[0]
     if not beta_half <= UNDETERMINED * max(abs(key_values[0]), 1e-300):
         warnings.append(f"the data hardly determine the load torque ({key_values[0]:.4g} +- {beta_half:.3g} N m)")
+    load_step = None
+    if step_found is None and step:
+        warnings.append("no load step: the score of a step at every cycle start stays below its 95 % level; "
+                        "the load torque is constant")
+    elif step:
+        at_s = CYCLE * x[nlp.n_w + nlp.n_f + 2]
+        k = min(int(np.searchsorted(grid.mesh, at_s)) - 1, quad.size - 1)
+        half_t = Z95 * key_std[2] * quad[k] / (grid.mesh[k + 1] - grid.mesh[k])  # the angle's interval at the speed there
+        after = key_values[0] + key_values[1]
+        half_after = Z95 * key_scale[0] * math.sqrt(max(float(np.sum(load_covariance)), 0.0))
+        t_step = time_at(at_s)
+        load_step = {"time_s": {"value": t_step, "ci95": [t_step - half_t, t_step + half_t]},
+                     "torque": {"value": float(after), "ci95": [float(after - half_after), float(after + half_after)]},
+                     "change": {"value": float(key_values[1]),
+                                "ci95": [float(key_values[1] - Z95 * key_std[1]), float(key_values[1] + Z95 * key_std[1])]}}
     if noise_std is not None:
         chi = float(np.sqrt(np.sum((speed[1:] - fitted) ** 2) / dof)) / noise_std
         if chi > 2.0:
@@ -828,9 +1041,8 @@ def identify_cycles(
         converged=converged, status=status, iterations=iterations, warnings=warnings,
         config_name=model.config.name, source=trace.source, p_eff=float(p_eff),
         fit_time_s=clock[1:], fit_measured=speed[1:].copy(), fit_predicted=fitted, fit_model=predicted,
-        solve_time=time.perf_counter() - t0,
+        solve_time=time.perf_counter() - t0, load_model=load_model, load_step=load_step,
     )
     if not converged:
-        return apply_failure_policy(result, on_failure, f"identify --per-cycle: IPOPT {result.status} after "
-                                    f"{iterations} iterations")
+        return apply_failure_policy(result, on_failure, f"identify --per-cycle: {result.status}")
     return result

@@ -216,9 +216,6 @@ def test_a_cut_to_the_end_of_the_trace(idle):
     assert result.misfires() == [(2, j) for j in range(1, 5)]
 
 
-@pytest.mark.xfail(raises=AssertionError, strict=False,
-                   reason="IPOPT stops with Error_In_Step_Computation in some process layouts of this fit "
-                   "(3 of 10 hash seeds): docs/identification.md, Reproducibility")
 def test_same_fit_in_processes_of_other_hash_seeds(idle, tmp_path):
     """One trace with tooth errors fitted in two processes of different PYTHONHASHSEED (and so
     memory layouts, which move the rounding in IPOPT's linear algebra and its path): the same

@@ -1,0 +1,83 @@
+"""identify --per-cycle --load-model step: a load step fitted next to the per-cycle levels, on a
+trace of ``simulate --load-step`` (CVODES) of the single-cylinder bench engine."""
+
+import numpy as np
+import pytest
+
+import enginedyn
+from enginedyn.io.traces import validate_trace
+from enginedyn.physics.cycle import CYCLE
+from enginedyn.sensors import transient_trace
+from enginedyn.solvers.transient_fit import identify_cycles
+from tests.configs import CONFIGS
+
+BENCH = CONFIGS / "single_cylinder_bench_generator.yaml"
+CYCLES = 4  # the trace to 200 deg past the start of cycle 4: cycles 1..3 complete
+NOISE = 1e-3
+
+
+@pytest.fixture(scope="module")
+def stepped():
+    """The bench engine from its steady speed, the load torque 4.2 -> 5.04 N m after 1.5 cycles; a noisy trace."""
+    model = enginedyn.build_model(enginedyn.load_config(BENCH))
+    speed = enginedyn.steady_state(model).mean_speed
+    load = model.derived(model.p0)["load_constant"]
+    step = (1.5 * CYCLE / speed, 1.2 * load)
+    history = enginedyn.simulate(model, (CYCLES + 1) * CYCLE / speed * 1.2, dt=1e-4, progress=False,
+                                 initial_speed=speed, load_step=step)
+    columns = transient_trace(history, noise_rel=NOISE, tooth_error_deg=0.0, seed=3)
+    keep = columns["crank_angle_deg"] <= 720.0 * CYCLES + 200.0
+    trace = validate_trace({k: columns[k][keep] for k in ("crank_angle_deg", "speed_rad_s", "time_s")}, "load step")
+    return model, load, step, trace
+
+
+def test_step_and_levels_within_their_intervals(stepped):
+    model, load, (t_step, after), trace = stepped
+    result = identify_cycles(model, trace, tooth_error_deg=0.0, load_model="step")
+    assert result.converged and result.load_model == "step"
+    step = result.load_step
+    lo, hi = step["time_s"]["ci95"]
+    assert lo < t_step < hi and hi - lo < CYCLE / np.mean(trace.speed_rad_s)  # narrower than a cycle
+    lo, hi = step["torque"]["ci95"]
+    assert lo < after < hi
+    lo, hi = result.load_torque_ci95
+    assert lo < load < hi
+    lo, hi = step["change"]["ci95"]
+    assert lo < after - load < hi and lo > 0  # the step is found, not only bounded
+    # every cylinder fired at the config's level: each level within 3 of its standard deviations
+    # (the 95 % intervals of all three hold the truth in 86 % of traces only)
+    ci = np.array([c["misfire_ci95"] for c in result.cycles])
+    std = (ci[..., 1] - ci[..., 0]) / (2 * 1.959964)
+    assert np.all(np.abs(result.levels()) < 3 * std)
+    assert result.misfires() == []
+
+
+def test_constant_load_misses_the_step(stepped):
+    """The same trace fitted with one load torque: it lies between the two, outside its own
+    interval of either (the step is what the model lacks)."""
+    model, load, (_, after), trace = stepped
+    result = identify_cycles(model, trace, tooth_error_deg=0.0)
+    lo, hi = result.load_torque_ci95
+    assert result.load_step is None and load < result.load_torque < after
+    assert not lo < load < hi and not lo < after < hi
+
+
+def test_no_step_in_a_steady_trace_is_reported_as_none(stepped):
+    """A trace without a step: the score stays below its level, the constant fit is returned with a warning."""
+    model, load, _, _ = stepped
+    speed = enginedyn.steady_state(model).mean_speed
+    history = enginedyn.simulate(model, (CYCLES + 1) * CYCLE / speed * 1.2, dt=1e-4, progress=False, initial_speed=speed)
+    columns = transient_trace(history, noise_rel=NOISE, tooth_error_deg=0.0, seed=4)
+    keep = columns["crank_angle_deg"] <= 720.0 * CYCLES + 200.0
+    trace = validate_trace({k: columns[k][keep] for k in ("crank_angle_deg", "speed_rad_s", "time_s")}, "steady")
+    result = identify_cycles(model, trace, tooth_error_deg=0.0, load_model="step")
+    assert result.converged and result.load_step is None
+    assert any("no load step" in w for w in result.warnings)
+    lo, hi = result.load_torque_ci95
+    assert lo < load < hi
+
+
+def test_bad_load_model(stepped):
+    model, _, _, trace = stepped
+    with pytest.raises(enginedyn.InputError, match="load_model: expected one of constant, step, got 'ramp'"):
+        identify_cycles(model, trace, load_model="ramp")
