@@ -2,6 +2,7 @@
 
     python scripts/identify_cycles_accuracy.py [--repeats 4] [--cycles 6] [--engine idle bench]
         [--scenario cut runup step] [--noise-rel 1e-3] [--tooth-error-deg 0.05] [--free inertia offset]
+        [--step-load-model step|constant]
 
 Per engine (the 4-cylinder rigid idle engine, the single-cylinder bench engine) and scenario
 (``cut``: an ignition cut of every cylinder from cycle 2, the engine coasting down; ``runup``: a
@@ -17,7 +18,9 @@ as decoding with the config's 0 deg gives them). Two fits of every trace:
   sensor.tdc_offset_deg`` (both from the config's values; ``--free offset`` frees the offset only,
   with the true inertia).
 
-The Cramér–Rao bound of each is the fit's own covariance on the noise-free trace of the same
+The ``step`` scenario is fitted with ``--step-load-model`` (default ``step``: the load step's
+time and torque fitted, printed with their truth). The Cramér–Rao bound of each is the fit's own
+covariance on the noise-free trace of the same
 history (no tooth errors, the noise level given, the fitted keys started at their truth).
 Printed per scenario and fit, over the converged fits: misfires found / missed / false; the RMS of
 (estimate - truth) / bound over every level (1 for an efficient estimator, target <= 1.25); the
@@ -44,6 +47,7 @@ from enginedyn.solvers.transient_fit import identify_cycles
 
 ENGINES = {"idle": "configs/four_cylinder_rigid_idle.yaml", "bench": "configs/single_cylinder_bench_generator.yaml"}
 INERTIA, OFFSET, LOAD = "load.flywheel_inertia", "sensor.tdc_offset_deg", "load_torque"
+STEP_TIME, STEP_TORQUE = "step time_s", "step torque"  # a fitted load step's (load_step)
 INERTIA_FACTOR = 1.1  # the true flywheel against the config's
 TRUE_OFFSET = 3.0  # [deg]
 MISFIRE_RATE = 0.02  # of the firings in the run-up
@@ -121,6 +125,12 @@ def _parameter(key: str, truth: float, fits: list) -> str:
     if key == LOAD:
         values = np.array([r.load_torque for r in fits])
         ci = np.array([r.load_torque_ci95 for r in fits])
+    elif key in (STEP_TIME, STEP_TORQUE):
+        if any(r.load_step is None for r in fits):
+            return f"{key}: no step found in {sum(r.load_step is None for r in fits)} fit(s)"
+        entries = [r.load_step[key.split()[1]] for r in fits]
+        values = np.array([e["value"] for e in entries])
+        ci = np.array([e["ci95"] for e in entries])
     else:
         entries = [r.fitted[key] for r in fits]
         if any(e["value"] is None for e in entries):
@@ -138,7 +148,12 @@ def run(engine: str, name: str, args) -> list[str]:
     t0 = time.perf_counter()
     nominal, model, inertia, history, truth, load = history_and_truth(config, name, args.cycles, np.random.default_rng(7))
     sigma = args.noise_rel * float(np.mean(trace_of(history, args.cycles, 0.0, 0.0, 0).speed_rad_s))
-    options = {"tooth_error_deg": args.tooth_error_deg, "on_failure": "ignore"}
+    load_model = args.step_load_model if name == "step" else "constant"
+    options = {"tooth_error_deg": args.tooth_error_deg, "on_failure": "ignore", "load_model": load_model}
+    loads = {LOAD: load}
+    if load_model == "step":
+        step = scenario(name, model.cylinders, args.cycles, enginedyn.steady_state(model).mean_speed, load, None)["load_step"]
+        loads.update({STEP_TIME: step[0], STEP_TORQUE: step[1]})
     free = {"inertia": INERTIA, "offset": OFFSET}
     keys = [free[k] for k in args.free]
     truths = {INERTIA: inertia, OFFSET: TRUE_OFFSET}
@@ -164,8 +179,8 @@ def run(engine: str, name: str, args) -> list[str]:
              "", "| fit | found / missed / false | RMS error / bound | bound (mean) | coverage | parameters | iterations |",
              "|---|---|---:|---:|---:|---|---:|"]
     converged = {k: sum(r.converged for r in v) for k, v in fits.items()}
-    lines += summary("known", fits["known"], bounds["known"], truth, {LOAD: load})
-    lines += summary("fitted", fits["fitted"], bounds["fitted"], truth, {LOAD: load, **{k: truths[k] for k in keys}})
+    lines += summary("known", fits["known"], bounds["known"], truth, loads)
+    lines += summary("fitted", fits["fitted"], bounds["fitted"], truth, {**loads, **{k: truths[k] for k in keys}})
     lines.append(f"\nconverged: known {converged['known']}/{args.repeats}, fitted {converged['fitted']}/{args.repeats}; "
                  f"bound fits converged: {bounds['known'].converged}, {bounds['fitted'].converged}")
     return lines
@@ -181,6 +196,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--tooth-error-deg", type=float, default=0.05, help="tooth errors [deg] (default 0.05)")
     parser.add_argument("--free", nargs="+", choices=["inertia", "offset"], default=["inertia", "offset"],
                         help="what the fitted variant fits besides the levels and the load torque (default both)")
+    parser.add_argument("--step-load-model", choices=["step", "constant"], default="step",
+                        help="the load model of the step scenario's fits (default step)")
     args = parser.parse_args(argv)
     for engine in args.engine:
         for name in args.scenario:

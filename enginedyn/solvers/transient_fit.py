@@ -3,8 +3,8 @@
 The model's ODE in the flywheel angle (the orbit ODE of :mod:`.periodic`: ``dy/ds`` and
 ``dt/ds = 1/omega``) is collocated at Gauss–Legendre points on a mesh over the trace's angle
 span, with a boundary on every edge of the trace, every dead centre of every throw and every
-cycle start; the state at the first edge is free (no periodicity). One NLP, solved by IPOPT with
-the Gauss–Newton Hessian ``J_r^T J_r`` of the whitened residuals:
+cycle start; the state at the first edge is free (no periodicity). One NLP, the least squares of
+the whitened residuals under the equations:
 
     min 1/2 sum_i w_i^2 (v_i - (dphi_i / T_i) (1 - (e_end - e_start) / dphi_i))^2 + 1/2 |e|^2 + priors
     s.t. collocation and continuity equations G(w, p_k(m, beta0, keys)) = 0 on every interval k,
@@ -16,24 +16,30 @@ A firing is cylinder ``j`` in cycle ``c``: its expansion stroke starts at the th
 ``4 pi c + phi_j`` (cycle ``c`` starts at cylinder 1's firing TDC, ``4 pi c``). Every firing
 whose expansion stroke the trace covers is an unknown, not bounded to [0, 1], with a prior about
 the config's level: weak (standard deviation 1000) where the trace covers 45 deg of the stroke or
-more, of standard deviation 1 where it covers less (a level fixed at the config's would be
+more, of standard deviation 10 where it covers less (a level fixed at the config's would be
 wrong for a cylinder cut at the trace's end); the complete cycles' are reported.
-The load torque is a constant of the whole trace; the ``fit`` keys too, moved by Gauss–Newton
-steps between IPOPT solves (they are IPOPT's parameters). A key whose column of the reduced
+The load torque is a constant of the whole trace (``load_model="step"``: it steps once, its change
+and angle two more unknowns, the step ramped over STEP_RAMP so that the fit is smooth in the
+angle); the ``fit`` keys are constants too. A key whose column of the reduced
 Jacobian (the residuals' in initial state, levels, keys and tooth errors) lies in the span of the
 others is reported as undetermined. A fitted TDC offset (``sensor.tdc_offset_deg``) moves the
 edges against the mesh: the interval times then run between the orbit's passages of the moved
 edges (:func:`_tdc_shift`).
 
-The Gauss–Newton steps and the 95 % intervals come from the fit condensed window by window (a
-window: from one cycle start to the next): the node values inside each window eliminated along
+The fit is solved by Gauss–Newton steps of the fit condensed window by window (a window: from one
+cycle start to the next; multiple shooting): the node values inside each window eliminated along
 its equations (an initial-value problem from the window's first state), the windows' first
 states kept as unknowns with the continuity between windows as constraints. Its Gauss–Newton
 system ``[[J^T J, C^T], [C, 0]]`` is sparse, its size linear in the cycles; the covariance is
-the inverse's block of the levels and keys (one sparse LU). Every step moves every unknown,
-Newton steps on the equations then bring the node values back onto them (IPOPT again only when
-they fail); the last one moves from where IPOPT stopped, so that the fit ends at the same point
-whatever IPOPT's path.
+the inverse's block of the levels and keys (one sparse LU). From the start (the measured speeds)
+every window is first moved onto its equations by Newton steps; every step moves every unknown
+and meets the linearised continuity, Newton steps then bring each window's node values back onto
+its equations, and the step is taken when it lowers ``1/2 |r|^2 + penalty |continuity|_1``
+(Armijo), else damped (Levenberg–Marquardt) until it does. IPOPT (Gauss–Newton Hessian, the keys
+and tooth errors as its parameters) is the fallback from where no damping helps. The last step,
+below the tolerance, is taken too, so that the fit ends at one point whatever the path. A load
+step is started at the cycle start of the largest score (:func:`_step_start`) and its angle found
+by Brent's search on the fit with it held.
 """
 
 from __future__ import annotations
@@ -67,7 +73,7 @@ MAX_WIDTH = CYCLE / 64  # [rad] wider intervals (a wheel's gap, a coarse wheel) 
 SAME_ANGLE = 1e-9  # [rad] boundaries closer than this are one
 MIN_OVERLAP = math.pi / 4  # [rad] a firing whose expansion stroke overlaps the trace by less has SHORT_PRIOR
 LEVEL_PRIOR = 1e3  # prior standard deviation of a level around the config's [-]
-SHORT_PRIOR = 1.0  # that of a level whose firing the trace covers by less than MIN_OVERLAP [-]
+SHORT_PRIOR = 10.0  # that of a level whose firing the trace covers by less than MIN_OVERLAP [-]
 UNDETERMINED = 1.0  # a 95 % half-width above this times the value: the data do not determine the key
 MISFIRED = 0.5  # a level whose 95 % interval lies above this is a misfire
 LOAD_MODELS = ("constant", "step")

@@ -204,15 +204,15 @@ def test_cli_directory_takes_per_cycle_and_checks_fit_keys_first(idle, tmp_path)
 def test_a_cut_to_the_end_of_the_trace(idle):
     """An ignition cut from cycle 2 that lasts to the trace's end 200 deg past a cycle start, where
     the trace covers the last firing's stroke for 20 deg only: noise free, the cut found and every
-    level within 5e-3 (the unit prior of that barely covered firing, about the config's healthy
-    level, pulls the levels of the complete cycles by 3.5e-3; held at the config's level it would
-    pull them by 1e-2)."""
+    level within 2e-4 (the prior of standard deviation 10 of that barely covered firing, about the
+    config's healthy level, pulls the levels of the complete cycles by 5e-5; one of 1 pulls them by
+    3.5e-3, the level held at the config's by 1e-2)."""
     model = idle[0]
     truth = _truth(4, 4, [(c, j) for c in (2, 3) for j in range(1, 5)])
     trace = edge_trace(transient_history(model, truth, start_deg=START_DEG, end_deg=3 * 720.0 + 200.0, speed=170.0))
     result = identify_cycles(model, trace, tooth_error_deg=0.0, noise_std=0.17)
     assert [c["index"] for c in result.cycles] == [1, 2]
-    assert np.max(np.abs(result.levels() - truth[1:3])) < 5e-3
+    assert np.max(np.abs(result.levels() - truth[1:3])) < 2e-4
     assert result.misfires() == [(2, j) for j in range(1, 5)]
 
 

@@ -16,6 +16,15 @@ CYCLES = 4  # the trace to 200 deg past the start of cycle 4: cycles 1..3 comple
 NOISE = 1e-3
 
 
+def _trace(model, speed: float, seed: int, **transient):
+    """A noisy trace of ``simulate`` from ``speed`` [rad/s] (``transient``: its load step) to 200 deg into cycle CYCLES."""
+    history = enginedyn.simulate(model, (CYCLES + 1) * CYCLE / speed * 1.2, dt=1e-4, progress=False,
+                                 initial_speed=speed, **transient)
+    columns = transient_trace(history, noise_rel=NOISE, tooth_error_deg=0.0, seed=seed)
+    keep = columns["crank_angle_deg"] <= 720.0 * CYCLES + 200.0
+    return validate_trace({k: columns[k][keep] for k in ("crank_angle_deg", "speed_rad_s", "time_s")}, "transient")
+
+
 @pytest.fixture(scope="module")
 def stepped():
     """The bench engine from its steady speed, the load torque 4.2 -> 5.04 N m after 1.5 cycles; a noisy trace."""
@@ -23,12 +32,7 @@ def stepped():
     speed = enginedyn.steady_state(model).mean_speed
     load = model.derived(model.p0)["load_constant"]
     step = (1.5 * CYCLE / speed, 1.2 * load)
-    history = enginedyn.simulate(model, (CYCLES + 1) * CYCLE / speed * 1.2, dt=1e-4, progress=False,
-                                 initial_speed=speed, load_step=step)
-    columns = transient_trace(history, noise_rel=NOISE, tooth_error_deg=0.0, seed=3)
-    keep = columns["crank_angle_deg"] <= 720.0 * CYCLES + 200.0
-    trace = validate_trace({k: columns[k][keep] for k in ("crank_angle_deg", "speed_rad_s", "time_s")}, "load step")
-    return model, load, step, trace
+    return model, load, step, _trace(model, speed, 3, load_step=step)
 
 
 def test_step_and_levels_within_their_intervals(stepped):
@@ -65,11 +69,7 @@ def test_constant_load_misses_the_step(stepped):
 def test_no_step_in_a_steady_trace_is_reported_as_none(stepped):
     """A trace without a step: the score stays below its level, the constant fit is returned with a warning."""
     model, load, _, _ = stepped
-    speed = enginedyn.steady_state(model).mean_speed
-    history = enginedyn.simulate(model, (CYCLES + 1) * CYCLE / speed * 1.2, dt=1e-4, progress=False, initial_speed=speed)
-    columns = transient_trace(history, noise_rel=NOISE, tooth_error_deg=0.0, seed=4)
-    keep = columns["crank_angle_deg"] <= 720.0 * CYCLES + 200.0
-    trace = validate_trace({k: columns[k][keep] for k in ("crank_angle_deg", "speed_rad_s", "time_s")}, "steady")
+    trace = _trace(model, enginedyn.steady_state(model).mean_speed, 4)
     result = identify_cycles(model, trace, tooth_error_deg=0.0, load_model="step")
     assert result.converged and result.load_step is None
     assert any("no load step" in w for w in result.warnings)
