@@ -3,8 +3,9 @@
 The 4-cylinder rigid idle engine, a trace of its steady state with the test levels
 0.3 / 0.1 / 0.5 / 0.2 (60-2 wheel, 116 edges per cycle, 0.05 deg tooth errors or as given, fitted
 with that level; 0.1 % noise).
-Prints per length the wall and CPU time of the whole fit (building the NLP, IPOPT, the noise
-level and the fit again, the intervals), the IPOPT iterations, the CPU time per cycle and its
+Prints per length the wall and CPU time of the whole fit (building the NLP, the Gauss–Newton
+steps with the noise level, the intervals), the iterations (the Gauss–Newton steps and IPOPT's,
+when it ran as their fallback), the CPU time per cycle and its
 ratio to the shortest trace's (1.0 for linear growth), the peak memory of the process, and the
 largest level error; then the exponent ``a`` of the least-squares fit ``cpu ~ cycles^a`` (1 for
 linear growth).

@@ -1031,7 +1031,7 @@ def identify_cycles(
         after = key_values[0] + key_values[1]
         half_after = Z95 * key_scale[0] * math.sqrt(max(float(np.sum(load_covariance)), 0.0))
         t_step = time_at(at_s)
-        load_step = {"time_s": {"value": t_step, "ci95": [t_step - half_t, t_step + half_t]},
+        load_step = {"time_s": {"value": t_step, "ci95": [float(t_step - half_t), float(t_step + half_t)]},
                      "torque": {"value": float(after), "ci95": [float(after - half_after), float(after + half_after)]},
                      "change": {"value": float(key_values[1]),
                                 "ci95": [float(key_values[1] - Z95 * key_std[1]), float(key_values[1] + Z95 * key_std[1])]}}

@@ -150,6 +150,9 @@ def test_cli_bad_input(idle, tmp_path):
         proc = run_cli(["identify", str(IDLE), str(trace), "--per-cycle", "--fit", fit])
         assert proc.returncode == 2
         one_line(proc.stderr, text)
+    proc = run_cli(["identify", str(IDLE), str(trace), "--load-model", "step"])
+    assert proc.returncode == 2
+    one_line(proc.stderr, "--load-model: the steady fit has one load torque; a load step needs --per-cycle")
     short = tmp_path / "short.csv"
     keep = noisy.crank_angle_deg <= 1400.0  # from 102 deg: no complete cycle
     enginedyn.io.traces.write_trace(short, {k: v[keep] for k, v in noisy.columns().items()})
