@@ -319,7 +319,8 @@ class Solver(_Section):
     intervals: int | None = Field(None, ge=1, le=4096, description="collocation intervals per 720 deg cycle; unset: 64")
     degree: int | None = Field(None, ge=1, le=9, description="collocation degree d; unset: 4")
     tolerance: float | None = Field(None, gt=0, description="IPOPT tolerance of the collocation system; unset: 1e-13")
-    max_iterations: int | None = Field(None, ge=1, le=100_000, description="IPOPT iteration limit; unset: 200")
+    max_iterations: int | None = Field(None, ge=1, le=100_000, description="IPOPT iteration limit, and of the condensed "
+                                          "Newton steps before IPOPT (at most 12 of them); unset: 200")
     error_tolerance: float | None = Field(
         None, gt=0, lt=1, description="largest relative discretization error of a steady state (its difference to the "
         "orbit on twice the intervals): the interval count is halved or doubled until the estimate holds; unset: no control")

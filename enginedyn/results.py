@@ -269,7 +269,7 @@ class PeriodicOrbit(Result):
     stable: bool
     floquet_multipliers: np.ndarray
     status: str = ""
-    iterations: int = 0
+    iterations: int = 0  # newton_steps + ipopt_iterations
     max_residual: float = float("nan")
     solve_time: float = float("nan")
     intervals: int = 0
@@ -277,6 +277,9 @@ class PeriodicOrbit(Result):
     model: str = ""
     config_name: str = ""
     parameters: dict[str, float] = field(default_factory=dict)
+    newton_steps: int = 0  # condensed Newton steps (docs/steady_state.md)
+    ipopt_iterations: int = 0
+    ipopt_time: float = 0.0  # [s] in IPOPT
     waveforms: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
     orbit_state_names: list[str] = field(default_factory=list, repr=False)
     orbit_s: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
@@ -308,6 +311,9 @@ class PeriodicOrbit(Result):
             "mean_speed_rpm": self.mean_speed_rpm,
             "status": self.status,
             "iterations": self.iterations,
+            "newton_steps": self.newton_steps,
+            "ipopt_iterations": self.ipopt_iterations,
+            "ipopt_time_s": self.ipopt_time,
             "max_residual": self.max_residual,
             "solve_time_s": self.solve_time,
             "intervals": self.intervals,
@@ -394,6 +400,8 @@ class PeriodicOrbit(Result):
             cyclic_irregularity=_float(data["cyclic_irregularity"]), twist_max=_float(data["twist_max"]),
             stable=bool(data["stable"]), floquet_multipliers=mult,
             status=data.get("status", ""), iterations=data.get("iterations", 0),
+            newton_steps=data.get("newton_steps", 0), ipopt_iterations=data.get("ipopt_iterations", 0),
+            ipopt_time=_float(data.get("ipopt_time_s", 0.0)),
             max_residual=_float(data.get("max_residual")), solve_time=_float(data.get("solve_time_s")),
             intervals=data.get("intervals", 0), degree=data.get("degree", 0), model=data.get("model", ""),
             config_name=data.get("config", ""), parameters=data.get("parameters", {}),

@@ -2,13 +2,14 @@
 
 For each config it measures, in one run:
   build   - building the transcription and the IPOPT solver (first call, cold cache)
-  solve   - one steady solve after the build (median of several)
+  solve   - one steady solve after the build (median of several; wall and CPU time, and how
+            the solve went: condensed Newton steps, IPOPT iterations and IPOPT's time)
   march   - CVODES from rest until the mean speed of a 720 deg cycle is within 1e-6
             (relative) of the steady value and stays there (checked every 10 s simulated)
 and prints the ratio march / solve; where the march never settled (or, for the stiff flexible
 engine, is extrapolated from a shorter run) the ratio is printed as a lower bound and says so.
 
-    python scripts/bench_steady.py [--quick]
+    python scripts/bench_steady.py [--quick] [--solve-only]
 """
 
 from __future__ import annotations
@@ -34,12 +35,13 @@ def time_steady(config, repeats: int):
     t0 = time.perf_counter()
     periodic.steady_solver(model)
     build = time.perf_counter() - t0
-    times, orbit = [], None
+    times, cpu, orbit = [], [], None
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         orbit = enginedyn.steady_state(model)
         times.append(time.perf_counter() - t0)
-    return model, orbit, build, statistics.median(times)
+        cpu.append(time.process_time() - c0)
+    return model, orbit, build, statistics.median(times), statistics.median(cpu)
 
 
 def time_march(model, target: float, accuracy: float, chunk: float, limit: float, rtol: float):
@@ -80,6 +82,8 @@ def march_lower_bound(model, seconds_needed: float, rtol: float, sample: float =
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats (the march is always run)")
+    parser.add_argument("--solve-only", action="store_true",
+                        help="the build and the solve only, no march (on a shared machine: CPU times)")
     parser.add_argument("--rtol", type=float, default=1e-12,
                         help="CVODES tolerance of the march (1e-9 drifts by 3e-5 in mean speed over 300 s)")
     args = parser.parse_args()
@@ -88,7 +92,11 @@ def main() -> None:
     needed = None
     for name in ("four_cylinder_rigid", "four_cylinder_flexible", "single_cylinder_2dof"):
         config = enginedyn.load_config(ROOT / "configs" / f"{name}.yaml")
-        model, orbit, build, solve = time_steady(config, repeats)
+        model, orbit, build, solve, cpu = time_steady(config, repeats)
+        print(f"{name:32s} solve CPU {cpu * 1e3:.1f} ms (wall {solve * 1e3:.1f} ms): {orbit.newton_steps} Newton steps, "
+              f"{orbit.ipopt_iterations} IPOPT iterations in {orbit.ipopt_time * 1e3:.1f} ms", flush=True)
+        if args.solve_only:
+            continue
         if name == "four_cylinder_flexible":
             # marching the stiff shaft at rtol 1e-12 for minutes of simulated time exceeds any
             # reasonable budget: report a lower bound at a looser tolerance (which drifts more)

@@ -247,51 +247,10 @@ class _State:
         return bool(np.all(np.isfinite(mult)) and np.all(mult < 1.0))
 
 
-NEWTON_MAX_ITER = 8  # a warm solve that needs more goes to IPOPT, as steady_state solves it
-
-
-def _newton(solver, p: np.ndarray, profile, mesh: np.ndarray):
-    """Newton's method on the steady collocation system from ``profile`` (sparse LU, CSparse): a
-    warm start close to the solution converges in a few steps, at a fraction of an IPOPT call.
-    Converged like :func:`enginedyn.solvers.periodic.solve_on_mesh`: max |residual| within 100
-    times the solver's rounding floor, finite, the load angle advancing. None otherwise."""
-    import casadi as ca
-
-    from ..solvers.periodic import MeshSolution
-
-    cached = solver.cache.get("map_newton")
-    if cached is None:
-        jac = solver.colloc.nlp_functions(solver.layout.fields[0][1])["jac_g"]
-        cached = solver.cache["map_newton"] = (jac, ca.Linsol("map_newton", "csparse", jac.sparsity_out(1)))
-    jac, linsol = cached
-    colloc = solver.colloc
-    nodes = profile.at(colloc.nodes(mesh).ravel()).reshape(colloc.intervals, colloc.degree + 1, colloc.ny)
-    w, p_nlp = solver.scaled(nodes, p, mesh)
-    residual = last = math.inf
-    for iteration in range(NEWTON_MAX_ITER + 1):
-        g, jacobian = jac(w, p_nlp)
-        g = np.asarray(g).ravel()
-        new = float(np.max(np.abs(g)))
-        if not math.isfinite(new) or (iteration > 1 and new > 0.5 * residual and new > 100 * solver.residual_floor):
-            return None  # diverging or stalled above the tolerance
-        residual = new
-        if residual <= solver.residual_floor or iteration == NEWTON_MAX_ITER or \
-                (iteration > 0 and residual <= 100 * solver.residual_floor and new > 0.1 * last):
-            break
-        last = residual
-        linsol.nfact(jacobian)
-        w = w - np.asarray(linsol.solve(jacobian, ca.DM(g))).ravel()
-    y_nodes = solver.node_values(w, p_nlp)
-    if residual > 100 * solver.residual_floor or not np.all(np.isfinite(w)) or not np.all(y_nodes[:, -1] > 0):
-        return None
-    return MeshSolution(w=w, p_nlp=p_nlp, y_nodes=y_nodes.ravel(), residual=residual, converged=True,
-                        status="Newton", iterations=iteration)
-
-
 def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
     """The steady state at ``point`` from the polynomials of ``guess`` as
     :func:`enginedyn.steady_state` solves it from a warm start (same collocation system, mesh
-    passes and convergence test; Newton's method first, IPOPT if that fails), without its
+    passes and convergence test: :func:`enginedyn.solvers.periodic.solve_on_mesh`), without its
     waveforms: the scalars of a map only. None if not converged or it fails its self-check
     (:mod:`enginedyn.solvers.selfcheck`)."""
     from ..solvers import periodic
@@ -307,9 +266,9 @@ def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
     profile = Profile.collocated(colloc.scheme, np.asarray(nodes), np.asarray(guess.mesh))
     mesh = solver.kink_mesh.mesh(profile.twists)
     passes = periodic.MESH_PASSES if model.kind == "flexible" else 1
-    iterations = 0
+    iterations, chord = 0, None
     for n_pass in range(1, passes + 1):
-        sol = _newton(solver, p, profile, mesh) or periodic.solve_on_mesh(solver, p, profile, mesh)
+        sol, chord = periodic.solve_on_mesh(solver, p, profile, mesh, chord=chord)
         iterations += sol.iterations
         if not sol.converged:
             return None
@@ -322,11 +281,12 @@ def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
     if not check_nodes(model, solver, mesh, values, colloc.degree, p).passed:
         return None  # steady_state solves it again and reports the check's reason
     speed_min, speed_max, twist = periodic.speed_and_twist_extremes(model, colloc.scheme, values)
+    system = periodic.evaluate_system(solver, sol.w, sol.p_nlp)
     try:
-        multipliers = periodic.floquet_multipliers(solver, sol.w, sol.p_nlp)
+        multipliers = periodic.floquet_multipliers(solver, sol.w, sol.p_nlp, (system.j_res, system.j_end))
     except np.linalg.LinAlgError:
         multipliers = np.array([np.nan])
-    period = float(solver.period(sol.w, sol.p_nlp))
+    period = system.period
     return _State(mean_speed=4 * math.pi / period, period=period, speed_min=speed_min, speed_max=speed_max,
                   twist_max=twist, floquet_multipliers=multipliers, mesh=mesh, node_values=values, degree=colloc.degree,
                   orbit_state_names=list(periodic.orbit_state_names(model)), iterations=iterations)

@@ -419,7 +419,6 @@ class PeriodicCollocation:
             "jac_g": ca.Function("jac_g", [w, p_nlp], [self._residual(w, res_j, end_j), self.assemble_jacobian(j_res, j_end)],
                                  ["x", "p"], ["g", "jac_g_x"]),
             "period": ca.Function("period", [w, p_nlp], [ca.sum2(quad)], names, ["period"]),
-            "blocks": ca.Function("blocks", [w, p_nlp], [j_res, j_end], names, ["J_res", "J_end"]),
         }
 
     def monodromy_multipliers(self, j_res: np.ndarray, j_end: np.ndarray) -> np.ndarray:

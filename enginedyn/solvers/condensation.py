@@ -69,6 +69,37 @@ class Level:
     carry: np.ndarray  # (P, ny, ny): Phi_2j+1, which takes f_2j into the new equation
 
 
+def reduce_cycle(steps: np.ndarray, ny: int) -> tuple[list[Level], np.ndarray]:
+    """The levels of the cyclic reduction of ``x_{i+1} = steps_i [x_i; u] + f_i`` (steps (n, ny,
+    ny + m)) and the last equation's ``[M, B]``: ``x_0 = M x_0 + B u + F``."""
+    levels = []
+    while steps.shape[0] > 1:
+        n, p = steps.shape[0], steps.shape[0] // 2
+        given_up, carry = steps[0:2 * p:2], steps[1:2 * p:2, :, :ny]
+        pair = carry @ given_up
+        pair[:, :, ny:] += steps[1:2 * p:2, :, ny:]
+        levels.append(Level(n=n, given_up=given_up, carry=carry))
+        steps = np.concatenate([pair, steps[2 * p:]])
+    return levels, steps[0]
+
+
+def cyclic_solve(levels: list[Level], last: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """x (n, ny, r) of ``x_{i+1} = Phi_i x_i + f_i`` (cyclic; no border) from its reduction
+    ``(levels, last)`` (:func:`reduce_cycle`), for r right-hand sides ``f`` (n, ny, r)."""
+    given = []
+    for level in levels:
+        p = level.given_up.shape[0]
+        given.append(f[0:2 * p:2])
+        f = np.concatenate([level.carry @ given[-1] + f[1:2 * p:2], f[2 * p:]])
+    x = np.linalg.solve(np.eye(last.shape[0]) - last, f[0])[None]
+    for level, f_given in zip(reversed(levels), reversed(given)):
+        full = np.empty((level.n, *x.shape[1:]))
+        full[0::2] = x
+        full[1::2] = level.given_up @ x[:level.given_up.shape[0]] + f_given
+        x = full
+    return x
+
+
 class Condensation:
     """The collocation Jacobian in ``w`` of one evaluation, bordered by ``m`` columns, condensed.
 
@@ -98,15 +129,34 @@ class Condensation:
     def reduction(self) -> tuple[list[Level], np.ndarray]:
         """The levels of the cyclic reduction and the last equation's ``[M, B]`` (ny, ny + m):
         ``x_0 = M x_0 + B u + F`` with M the monodromy matrix."""
-        ny, steps, levels = self.ny, self.steps, []
-        while steps.shape[0] > 1:
-            n, p = steps.shape[0], steps.shape[0] // 2
-            given_up, carry = steps[0:2 * p:2], steps[1:2 * p:2, :, :ny]
-            pair = carry @ given_up
-            pair[:, :, ny:] += steps[1:2 * p:2, :, ny:]
-            levels.append(Level(n=n, given_up=given_up, carry=carry))
-            steps = np.concatenate([pair, steps[2 * p:]])
-        return levels, steps[0]
+        return reduce_cycle(self.steps, self.ny)
+
+    @cached_property
+    def transposed_reduction(self) -> tuple[list[Level], np.ndarray]:
+        """The cyclic reduction of the transposed system (:meth:`solve_transposed`): transfer
+        matrices ``Phi_{K-1-i}^T``."""
+        return reduce_cycle(np.ascontiguousarray(self.transfer[::-1].transpose(0, 2, 1)), self.ny)
+
+    def solve_transposed(self, rhs: np.ndarray) -> np.ndarray:
+        """``J^T lam = rhs`` for the unbordered Jacobian (m = 0; an adjoint solve): ``rhs``
+        (n_w,) or (n_w, r) in the order of the unknowns, ``lam`` in the order of the rows.
+
+        With ``lam`` = (mu_k on the collocation rows, nu_k on the continuity rows), the columns
+        of c_k give ``mu_k = Gc_k^-T (b^c_k + Ec_k^T nu_k)`` and those of x_k then
+        ``nu_{k-1} = Phi_k^T nu_k + b^x_k - (Gc_k^-1 G0_k)^T b^c_k``: the cyclic system of the
+        boundary states run backwards, solved by the same reduction.
+        """
+        if self.m:
+            raise ValueError("solve_transposed: the bordered Jacobian has no transposed solve")
+        k_n, ny = self.intervals, self.ny
+        rhs = np.asarray(rhs, dtype=float)
+        b = rhs.reshape(k_n, self.width, -1)
+        b_x, b_c = b[:, :ny], b[:, ny:]
+        f = b_x - np.einsum("kcn,kcr->knr", self.s[:, :, :ny], b_c)
+        levels, last = self.transposed_reduction
+        nu = cyclic_solve(levels, last, f[::-1])[::-1]
+        mu = np.einsum("kji,kjr->kir", self.gc_inv, b_c) + np.einsum("kji,kjr->kir", self.ec_gc_inv, nu)
+        return np.concatenate([mu.reshape(k_n * self.n_res, -1), nu.reshape(k_n * ny, -1)]).reshape(rhs.shape)
 
     def border(self, row: np.ndarray | None = None) -> "BorderedSolve":
         """The factorization of the Jacobian bordered by the columns and by the rows ``row``

@@ -30,7 +30,7 @@ from ..physics.cycle import CYCLE
 from ..results import PeriodicOrbit, SimulationResult
 from . import condensation
 from . import orbit as orbits
-from .collocation import PeriodicCollocation
+from .collocation import PeriodicCollocation, SystemEvaluation
 from .layout import VectorLayout
 from .mesh import KinkMesh
 from .mesh_error import meeting_tolerance, with_estimate
@@ -44,6 +44,7 @@ ROUGH_MAX_ITERATIONS = 80  # a cold start that needs more tries the next start (
 MESH_PASSES = 4  # flexible: re-solves with the mesh moved onto the kinks of the new solution
 MESH_TOLERANCE = 1e-5  # [rad] kink-to-boundary distance that ends the passes (error ~ distance^2)
 SAMPLES_PER_INTERVAL = 8
+NEWTON_MAX_STEPS = 12  # condensed Newton steps on a mesh before IPOPT takes over (at most solver.max_iterations)
 
 
 class NoSteadyState(ConvergenceError):
@@ -112,9 +113,9 @@ class SteadySolver:
     solver: ca.Function
     rough: ca.Function  # the same NLP with a 1000x looser tolerance: first pass from a cold start
     period: ca.Function  # (w, p_nlp) -> T
-    blocks: ca.Function  # (w, p_nlp) -> per-interval Jacobians (J_res, J_end), for Floquet multipliers
     speed_mask: np.ndarray  # True for speed entries of y
     residual_floor: float  # converged means max |residual| <= 100 residual_floor
+    max_iterations: int  # of IPOPT, and at most as many Newton steps
     build_time: float
     cache: dict = field(default_factory=dict, repr=False)
 
@@ -160,7 +161,9 @@ class MeshSolution:
 
     ``period`` [s] and ``blocks`` (the per-interval Jacobians for the Floquet multipliers) or
     ``condensed`` (the condensed Jacobian, whose transfer matrices give them) are given when the
-    solver has them at ``w`` already (the branch corrector's last evaluation).
+    solver has them at ``w`` already (the branch corrector's last evaluation). ``iterations``
+    counts every step: ``newton_steps`` condensed Newton steps and IPOPT's iterations, which took
+    ``ipopt_time`` [s].
     """
 
     w: np.ndarray
@@ -173,6 +176,28 @@ class MeshSolution:
     period: float | None = None
     blocks: tuple[np.ndarray, np.ndarray] | None = None
     condensed: condensation.Condensation | None = None
+    newton_steps: int = 0
+    ipopt_time: float = 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class Chord:
+    """The condensed collocation Jacobian of one evaluation and the scaling ``scale`` (ny,) it
+    was made in: Newton steps with it in another scaling (the residual rows and the unknowns of
+    state i both scale as 1 / scale_i, so the step in the new scaling is the old one rescaled)
+    and on a slightly moved mesh (a chord step, converging linearly)."""
+
+    factors: condensation.BorderedSolve
+    scale: np.ndarray
+
+    @classmethod
+    def of(cls, system: SystemEvaluation, ny: int, scale: np.ndarray) -> "Chord":
+        return cls(condensation.Condensation(system.j_res, system.j_end, ny).border(), np.asarray(scale, dtype=float))
+
+    def step(self, g: np.ndarray, scale: np.ndarray) -> np.ndarray:
+        """The Newton step ``J^-1 g`` for the residual ``g`` in the scaling ``scale``."""
+        ratio = np.tile(np.asarray(scale, dtype=float) / self.scale, g.size // self.scale.size)
+        return self.factors.solve(g * ratio) / ratio
 
 
 @dataclass(frozen=True, eq=False)
@@ -255,9 +280,9 @@ def _build_solver(model_functions, intervals: int, degree: int, tol: float, max_
         solver=solver,
         rough=rough,
         period=fns["period"],
-        blocks=fns["blocks"],
         speed_mask=np.array([not name.startswith("theta") for name in orbit.state_names]),
         residual_floor=floor,
+        max_iterations=max_iter,
         build_time=time.perf_counter() - t0,
     )
 
@@ -512,16 +537,16 @@ def steady_state_on_mesh(model: EngineModel, *, guess, parameters, intervals, de
     passes = MESH_PASSES if model.kind == "flexible" and follow_kinks else 1
     rough = guess is None
     mesh = solver.kink_mesh.mesh(profile.twists if follow_kinks else None)
-    iterations = 0
+    solves, chord = [], None  # the solves on every mesh, and the condensed Jacobian the next one starts with
     n_pass = 0
     while True:
-        sol = solve_on_mesh(solver, p, profile, mesh, rough=rough, min_twist_scale=min_twist_scale)
-        iterations += sol.iterations
+        sol, chord = solve_on_mesh(solver, p, profile, mesh, rough=rough, min_twist_scale=min_twist_scale, chord=chord)
+        solves.append(sol)
         for start in starts[1:] if rough and not sol.converged else ():
             profile, min_twist_scale = start()
             mesh = solver.kink_mesh.mesh(profile.twists if follow_kinks else None)
-            sol = solve_on_mesh(solver, p, profile, mesh, rough=True, min_twist_scale=min_twist_scale)
-            iterations += sol.iterations
+            sol, chord = solve_on_mesh(solver, p, profile, mesh, rough=True, min_twist_scale=min_twist_scale)
+            solves.append(sol)
             if sol.converged:
                 break
         if not sol.converged:
@@ -533,8 +558,12 @@ def steady_state_on_mesh(model: EngineModel, *, guess, parameters, intervals, de
         settled = passes == 1 or new_mesh is None or n_pass >= passes
         if settled and not rough:
             break
+        # the next pass starts from this solution resampled on the moved mesh, in its own scaling
         mesh, rough, min_twist_scale = (mesh if new_mesh is None else new_mesh), False, 1e-4
-    orbit = periodic_orbit(model, solver, p, mesh, sol, iterations, time.perf_counter() - t0)
+    orbit = periodic_orbit(model, solver, p, mesh, sol, sum(s.iterations for s in solves), time.perf_counter() - t0)
+    newton_steps = sum(s.newton_steps for s in solves)
+    orbit = replace(orbit, newton_steps=newton_steps, ipopt_iterations=orbit.iterations - newton_steps,
+                    ipopt_time=sum(s.ipopt_time for s in solves))
     route = "cold start" if guess is None else "warm start"
     orbit = checked(model, solver, replace(orbit, route=route))
     if not orbit.converged and guess is None and fallback:
@@ -561,7 +590,8 @@ def failure_message(orbit: PeriodicOrbit) -> str:
     if orbit.status.startswith("self-check failed"):
         return f"steady state not confirmed: {orbit.status}"
     ipopt, _, diagnosis = orbit.status.partition("; ")  # the fallback's diagnosis follows IPOPT's status
-    return (f"steady state not found: IPOPT {ipopt} after {orbit.iterations} iterations "
+    return (f"steady state not found: IPOPT {ipopt} after {orbit.ipopt_iterations} iterations "
+            f"(from {orbit.newton_steps} condensed Newton steps) "
             f"(max residual {orbit.max_residual:.3g}){'; ' + diagnosis if diagnosis else ''}")
 
 
@@ -606,32 +636,125 @@ def _fall_back(model: EngineModel, p: np.ndarray, best: PeriodicOrbit, settings:
                           f"(solver.fallback_time_limit): {routes}; {sentence}")
 
 
-def solve_on_mesh(solver: SteadySolver, p: np.ndarray, profile: Profile, mesh: np.ndarray,
-                  rough: bool = False, min_twist_scale: float = 1e-4) -> MeshSolution:
-    """One IPOPT solve on a given mesh, from the profile as guess (``rough``: loose tolerance);
-    unknowns scaled by :meth:`SteadySolver.scaling`."""
+def start_on_mesh(solver: SteadySolver, p: np.ndarray, profile: Profile, mesh: np.ndarray,
+                  min_twist_scale: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
+    """``(w0, p_nlp)``: the profile at the nodes of ``mesh``, scaled by :meth:`SteadySolver.scaling`."""
     colloc = solver.colloc
     nodes = profile.at(colloc.nodes(mesh).ravel()).reshape(colloc.intervals, colloc.degree + 1, colloc.ny)
-    w0, p_nlp = solver.scaled(nodes, p, mesh, min_twist_scale=min_twist_scale)
-    nlpsol = solver.rough if rough else solver.solver
-    sol = nlpsol(x0=w0, p=p_nlp, lbg=0, ubg=0)
-    stats = nlpsol.stats()
-    w = np.asarray(sol["x"]).ravel()
-    residual = float(np.max(np.abs(np.asarray(sol["g"]))))
+    return solver.scaled(nodes, p, mesh, min_twist_scale=min_twist_scale)
+
+
+def _solution(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray, residual: float, converged: bool,
+              **fields) -> MeshSolution:
+    """A :class:`MeshSolution` at ``w``; converged only if also finite and rotating (the load
+    angle must advance: it is the independent variable)."""
     y_nodes = solver.node_values(w, p_nlp)
-    rotating = bool(np.all(y_nodes[:, -1] > 0))  # the load angle must advance (it is the variable)
-    return MeshSolution(
-        w=w, p_nlp=p_nlp, y_nodes=y_nodes.ravel(), residual=residual,
-        converged=bool(stats["success"]) and residual <= (1e5 if rough else 100) * solver.residual_floor
-        and bool(np.all(np.isfinite(w))) and rotating,
-        status=str(stats["return_status"]), iterations=int(stats["iter_count"]))
+    converged = converged and bool(np.all(np.isfinite(w))) and bool(np.all(y_nodes[:, -1] > 0))
+    return MeshSolution(w=w, p_nlp=p_nlp, y_nodes=y_nodes.ravel(), residual=residual, converged=converged, **fields)
+
+
+def newton_on_mesh(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray, chord: Chord | None = None
+                   ) -> tuple[MeshSolution, Chord | None, float]:
+    """Newton's method on the steady collocation system on one mesh, from ``w`` (scaled as
+    ``p_nlp`` packs it), with the condensed Jacobian (:mod:`.condensation`).
+
+    ``chord``: a condensed Jacobian from a nearby solve (the previous mesh, another scaling) to
+    start with. A Jacobian is kept while the residual falls at least tenfold per step (chord
+    steps evaluate the residual alone) and refreshed otherwise. The first step with a fresh
+    Jacobian may raise max |residual| up to tenfold, every later one must halve it, else the
+    steps end (no globalization: IPOPT has it, and the solve stays near its start).
+    Converged: max |residual| <= 100 times the solver's rounding floor, as IPOPT's solutions;
+    the steps go on below that while each gains tenfold, down to 1/100 of the floor (rounding
+    stops them earlier). Stops after :data:`NEWTON_MAX_STEPS` steps (at most the solver's ``max_iterations``). Returns the
+    solution (the last iterate; with the condensed Jacobian and the period when its last
+    evaluation was there), the last Jacobian made and max |residual| at the start.
+    """
+    colloc, floor = solver.colloc, solver.residual_floor
+    nlp = solver.layout.unpack(p_nlp)
+    args = (nlp.p, nlp.scale, nlp.offset, nlp.mesh)  # of the evaluations
+    max_steps = min(NEWTON_MAX_STEPS, solver.max_iterations)
+    system, steps, status, start, first = None, 0, "Newton: too many steps", math.inf, True
+
+    def refresh(w):
+        system = colloc.evaluate_system(w, *args)
+        return system, Chord.of(system, colloc.ny, nlp.scale), system.g
+
+    try:
+        if chord is None:
+            system, chord, g = refresh(w)
+        else:
+            g = colloc.evaluate_residual(w, *args)
+        residual = start = float(np.max(np.abs(g)))
+        while steps < max_steps and np.isfinite(residual) and residual > 1e-2 * floor:
+            trial = w - chord.step(g, nlp.scale)
+            g_trial = colloc.evaluate_residual(trial, *args)
+            new = float(np.max(np.abs(g_trial)))
+            steps += 1
+            if residual <= 100 * floor and not new < 0.1 * residual:
+                if new < residual:
+                    w, g, residual, system = trial, g_trial, new, None
+                break  # converged: at the rounding floor, or the chord steps slow down there
+            # the first full step may overshoot tenfold, later ones must halve the residual
+            if not new < (10 if system is not None and first else 0.5) * residual:
+                if system is not None:
+                    status = "Newton diverged" if new > residual else "Newton: stalled"
+                    break
+                system, chord, g = refresh(w)
+                continue
+            first = first and system is None
+            w, g, residual, system, slow = trial, g_trial, new, None, new > 0.1 * residual
+            if slow and residual > 100 * floor:
+                system, chord, g = refresh(w)
+    except np.linalg.LinAlgError:
+        residual, status = math.inf, "Newton: singular Jacobian"
+    converged = residual <= 100 * floor
+    extra = {} if system is None else {"condensed": chord.factors.condensation, "period": system.period}
+    return _solution(solver, w, p_nlp, residual, converged, status="Newton converged" if converged else status,
+                     iterations=steps, newton_steps=steps, **extra), chord, start
+
+
+def ipopt_on_mesh(solver: SteadySolver, w0: np.ndarray, p_nlp: np.ndarray, rough: bool = False) -> MeshSolution:
+    """One IPOPT solve of the steady NLP from ``w0`` (``rough``: the loose tolerance)."""
+    nlpsol = solver.rough if rough else solver.solver
+    t0 = time.perf_counter()
+    sol = nlpsol(x0=w0, p=p_nlp, lbg=0, ubg=0)
+    elapsed = time.perf_counter() - t0
+    stats = nlpsol.stats()
+    residual = float(np.max(np.abs(np.asarray(sol["g"]))))
+    converged = bool(stats["success"]) and residual <= (1e5 if rough else 100) * solver.residual_floor
+    return _solution(solver, np.asarray(sol["x"]).ravel(), p_nlp, residual, converged,
+                     status=str(stats["return_status"]), iterations=int(stats["iter_count"]), ipopt_time=elapsed)
+
+
+def solve_on_mesh(solver: SteadySolver, p: np.ndarray, profile: Profile, mesh: np.ndarray, rough: bool = False,
+                  min_twist_scale: float = 1e-4, chord: Chord | None = None) -> tuple[MeshSolution, Chord | None]:
+    """The steady state on a given mesh from the profile as guess (unknowns scaled by
+    :meth:`SteadySolver.scaling`): condensed Newton steps (:func:`newton_on_mesh`, from
+    ``chord`` if given), and IPOPT (``rough``: its loose tolerance) when they do not converge,
+    from Newton's last iterate if that is 100 times closer than the guess, else from the guess.
+    Returns the solution, its iterations both Newton's and IPOPT's, and Newton's last condensed
+    Jacobian for the next mesh (None after IPOPT)."""
+    w0, p_nlp = start_on_mesh(solver, p, profile, mesh, min_twist_scale)
+    newton, chord, start = newton_on_mesh(solver, w0, p_nlp, chord)
+    if newton.converged:
+        return newton, chord
+    sol = ipopt_on_mesh(solver, newton.w if newton.residual <= 1e-2 * start else w0, p_nlp, rough)
+    return replace(sol, iterations=sol.iterations + newton.newton_steps, newton_steps=newton.newton_steps), None
+
+
+def evaluate_system(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray) -> SystemEvaluation:
+    """The collocation system at ``w`` (residual, per-interval Jacobians, period quadrature)."""
+    nlp = solver.layout.unpack(p_nlp)
+    return solver.colloc.evaluate_system(w, nlp.p, nlp.scale, nlp.offset, nlp.mesh)
 
 
 def floquet_multipliers(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray, blocks=None) -> np.ndarray:
     """Multipliers of the cycle map, largest modulus first (condensed collocation Jacobian);
     ``blocks`` = (J_res, J_end) at ``w`` when the caller has them already."""
-    j_res, j_end = (np.asarray(m) for m in (solver.blocks(w, p_nlp) if blocks is None else blocks))
-    return solver.colloc.monodromy_multipliers(j_res, j_end)
+    if blocks is None:
+        system = evaluate_system(solver, w, p_nlp)
+        blocks = system.j_res, system.j_end
+    return solver.colloc.monodromy_multipliers(*(np.asarray(m) for m in blocks))
 
 
 def periodic_orbit(model: EngineModel, solver: SteadySolver, p: np.ndarray, mesh: np.ndarray, sol: MeshSolution,
@@ -644,6 +767,9 @@ def periodic_orbit(model: EngineModel, solver: SteadySolver, p: np.ndarray, mesh
     """
     colloc = solver.colloc
     w, p_nlp, y_nodes = sol.w, sol.p_nlp, sol.y_nodes
+    if sol.condensed is None and sol.blocks is None:  # one evaluation: the Floquet blocks and the period
+        system = evaluate_system(solver, w, p_nlp)
+        sol = replace(sol, blocks=(system.j_res, system.j_end), period=system.period if sol.period is None else sol.period)
     period = sol.period if sol.period is not None else float(solver.period(w, p_nlp))
     values = colloc.node_values(y_nodes)
     s, y = colloc.evaluate(y_nodes, mesh, SAMPLES_PER_INTERVAL)

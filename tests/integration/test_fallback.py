@@ -54,14 +54,17 @@ def test_march_past_its_deadline_is_unfinished(idle):
 
 
 def test_fallback_time_limit_is_exit_3_with_the_best_iterate(tmp_path):
-    """A cold start held to one IPOPT iteration fails; with a fallback time limit of a microsecond
-    no route is tried: exit 3, the route ``none: time limit`` and the limit in the message."""
-    argv = ["steady", "four_cylinder_rigid_idle.yaml", "--set", "solver.max_iterations=1", "--fallback-time-limit", "1e-6"]
+    """A cold start held to one Newton step and one IPOPT iteration, to a tolerance below rounding,
+    fails; with a fallback time limit of a microsecond no route is tried: exit 3, the route
+    ``none: time limit`` and the limit in the message."""
+    argv = ["steady", "four_cylinder_rigid_idle.yaml", "--set", "solver.max_iterations=1", "--set", "solver.tolerance=1e-20",
+            "--fallback-time-limit", "1e-6"]
     code, out, err = run_main(argv)
     result = json.loads(out)
     assert code == 3 and not result["converged"] and result["route"] == "none: time limit"
     line = one_line(err, "the fallback stopped at its time limit of 1e-06 s (solver.fallback_time_limit)")
-    assert "0 routes tried" in line and result["iterations"] == 1
+    assert "0 routes tried" in line and result["newton_steps"] == result["ipopt_iterations"] == 1
+    assert result["iterations"] == 2
     code, out, err = run_main(argv[:-2] + ["--set", "solver.fallback_time_limit=1e-6", "--no-fallback"])
     assert code == 3 and json.loads(out)["route"] == "cold start"
 

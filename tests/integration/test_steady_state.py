@@ -32,6 +32,7 @@ from enginedyn import (
     simulate,
     steady_state,
 )
+from enginedyn.solvers.periodic import steady_solver
 from tests.configs import raw_config
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -345,7 +346,7 @@ def test_fine_meshes_converge_at_the_default_tolerance(intervals):
     # up to f883244 the default tolerance (1e-13) lay below the rounding floor of fine meshes:
     # the 2-DOF failed at 128 intervals (Infeasible_Problem_Detected, mean speed 2.5e-6 off)
     orbit = steady_state(_model("2dof"), intervals=intervals)
-    assert orbit.status == "Solve_Succeeded"
+    assert orbit.converged and orbit.max_residual <= 100 * steady_solver(_model("2dof"), intervals).residual_floor
     assert orbit.mean_speed == pytest.approx(_shooting("2dof")["mean_speed"], rel=1e-10)  # measured 9e-13
 
 

@@ -79,3 +79,14 @@ def test_monodromy_equals_the_open_system_solved_by_sparse_lu(branch_system):
     assert np.max(np.abs(m - ref)) <= 1e-10 * max(1.0, float(np.max(np.abs(ref))))
     np.testing.assert_allclose(np.sort_complex(multipliers(transfer)), np.sort_complex(np.linalg.eigvals(ref)),
                                rtol=0, atol=1e-9)
+
+
+def test_transposed_solve_equals_the_sparse_lu(branch_system):
+    """The adjoint solve G_w^T lam = b (two right-hand sides at once) by the reduction of the
+    backward cyclic system, against SuperLU on the transposed sparse Jacobian."""
+    tracer, _, g, system, jac = branch_system
+    n = g.size - 1
+    rhs = np.column_stack([g[:n], np.random.default_rng(5).standard_normal(n)])
+    lam = Condensation(system.j_res, system.j_end, tracer.steady.colloc.ny).solve_transposed(rhs)
+    ref = spla.splu(sp.csc_matrix(jac[:n, :n].T)).solve(rhs)
+    assert np.max(np.abs(lam - ref)) <= 1e-10 * float(np.max(np.abs(ref)))
