@@ -653,8 +653,8 @@ def _solution(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray, residual: 
     return MeshSolution(w=w, p_nlp=p_nlp, y_nodes=y_nodes.ravel(), residual=residual, converged=converged, **fields)
 
 
-def newton_on_mesh(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray, chord: Chord | None = None
-                   ) -> tuple[MeshSolution, Chord | None, float]:
+def newton_on_mesh(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray, chord: Chord | None = None,
+                   rough: bool = False) -> tuple[MeshSolution, Chord | None, float]:
     """Newton's method on the steady collocation system on one mesh, from ``w`` (scaled as
     ``p_nlp`` packs it), with the condensed Jacobian (:mod:`.condensation`).
 
@@ -665,15 +665,18 @@ def newton_on_mesh(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray, chord
     steps end (no globalization: IPOPT has it, and the solve stays near its start).
     Converged: max |residual| <= 100 times the solver's rounding floor, as IPOPT's solutions;
     the steps go on below that while each gains tenfold, down to 1/100 of the floor (rounding
-    stops them earlier). Stops after :data:`NEWTON_MAX_STEPS` steps (at most the solver's ``max_iterations``). Returns the
-    solution (the last iterate; with the condensed Jacobian and the period when its last
-    evaluation was there), the last Jacobian made and max |residual| at the start.
+    stops them earlier). ``rough``: they stop at 1000 times the floor, the rough solve's
+    tolerance (a first pass, which the next refines). At most :data:`NEWTON_MAX_STEPS` steps
+    (and the solver's ``max_iterations``). Returns the solution (the last iterate; with the
+    condensed Jacobian and the period when its last evaluation was there), the last Jacobian
+    made and max |residual| at the start.
     """
     colloc, floor = solver.colloc, solver.residual_floor
     nlp = solver.layout.unpack(p_nlp)
     args = (nlp.p, nlp.scale, nlp.offset, nlp.mesh)  # of the evaluations
     max_steps = min(NEWTON_MAX_STEPS, solver.max_iterations)
     system, steps, status, start, first = None, 0, "Newton: too many steps", math.inf, True
+    target = 1e3 * floor if rough else 1e-2 * floor
 
     def refresh(w):
         system = colloc.evaluate_system(w, *args)
@@ -685,7 +688,7 @@ def newton_on_mesh(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray, chord
         else:
             g = colloc.evaluate_residual(w, *args)
         residual = start = float(np.max(np.abs(g)))
-        while steps < max_steps and np.isfinite(residual) and residual > 1e-2 * floor:
+        while steps < max_steps and np.isfinite(residual) and residual > target:
             trial = w - chord.step(g, nlp.scale)
             g_trial = colloc.evaluate_residual(trial, *args)
             new = float(np.max(np.abs(g_trial)))
@@ -707,7 +710,7 @@ def newton_on_mesh(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray, chord
                 system, chord, g = refresh(w)
     except np.linalg.LinAlgError:
         residual, status = math.inf, "Newton: singular Jacobian"
-    converged = residual <= 100 * floor
+    converged = residual <= max(100 * floor, target)
     extra = {} if system is None else {"condensed": chord.factors.condensation, "period": system.period}
     return _solution(solver, w, p_nlp, residual, converged, status="Newton converged" if converged else status,
                      iterations=steps, newton_steps=steps, **extra), chord, start
@@ -730,12 +733,13 @@ def solve_on_mesh(solver: SteadySolver, p: np.ndarray, profile: Profile, mesh: n
                   min_twist_scale: float = 1e-4, chord: Chord | None = None) -> tuple[MeshSolution, Chord | None]:
     """The steady state on a given mesh from the profile as guess (unknowns scaled by
     :meth:`SteadySolver.scaling`): condensed Newton steps (:func:`newton_on_mesh`, from
-    ``chord`` if given), and IPOPT (``rough``: its loose tolerance) when they do not converge,
-    from Newton's last iterate if that is 100 times closer than the guess, else from the guess.
+    ``chord`` if given), then IPOPT if they do not converge (``rough``: both to the loose
+    tolerance), from Newton's last iterate if that is 100 times closer than the guess, else
+    from the guess.
     Returns the solution, its iterations both Newton's and IPOPT's, and Newton's last condensed
     Jacobian for the next mesh (None after IPOPT)."""
     w0, p_nlp = start_on_mesh(solver, p, profile, mesh, min_twist_scale)
-    newton, chord, start = newton_on_mesh(solver, w0, p_nlp, chord)
+    newton, chord, start = newton_on_mesh(solver, w0, p_nlp, chord, rough)
     if newton.converged:
         return newton, chord
     sol = ipopt_on_mesh(solver, newton.w if newton.residual <= 1e-2 * start else w0, p_nlp, rough)

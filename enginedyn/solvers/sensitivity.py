@@ -5,8 +5,9 @@ The converged collocation solution ``w`` solves ``G(w, p) = 0`` on its mesh. For
 
     dy/dp = dy/dp|_w - lambda^T dG/dp,    (dG/dw)^T lambda = (dy/dw)^T,
 
-one sparse adjoint solve per output (the LU factors of the collocation Jacobian shared) and one
-reverse sweep through the residual for all outputs, whatever the number of parameters. The
+one adjoint solve per output (the condensed collocation Jacobian, :mod:`.condensation`, shared
+by all) and one reverse sweep through the residual for all outputs, whatever the number of
+parameters. The
 speed and twist extremes are differentiated at their location on the cycle (the envelope
 theorem: the location's own change does not count to first order). The mesh is held fixed:
 it only follows the kinks, which moves the solution by its discretization error.
@@ -28,8 +29,8 @@ from ..errors import InputError, apply_failure_policy, check_failure_policy
 from ..models import EngineModel, build_model
 from ..results import PeriodicOrbit, Sensitivities
 from ..physics.cycle import CYCLE
+from . import condensation, periodic
 from . import orbit as orbits
-from . import periodic
 
 OUTPUTS = ("mean_speed", "period", "speed_min", "speed_max", "cyclic_irregularity", "twist_max")
 DEFAULT_OUTPUTS = {"rigid": ("mean_speed", "cyclic_irregularity", "speed_min"),
@@ -40,9 +41,7 @@ DEFAULT_OUTPUTS = {"rigid": ("mean_speed", "cyclic_irregularity", "speed_min"),
 class _Adjoint:
     """Compiled pieces of the adjoint for one steady solver."""
 
-    jac_g: ca.Function  # (w, p_nlp) -> (g, dG/dw)
     period: ca.Function  # (w, p, rest) -> (T, dT/dw, dT/dp)
-    linsol: ca.Linsol
     symbols: tuple  # (w, p, rest, g) for the reverse sweeps
     reverse_sweeps: dict = field(default_factory=dict, repr=False)
 
@@ -72,9 +71,7 @@ def _build_adjoint(solver: periodic.SteadySolver, n_p: int) -> _Adjoint:
     p_nlp = ca.vertcat(p, rest)
     t = fns["period"](w, p_nlp)
     return _Adjoint(
-        jac_g=fns["jac_g"],
         period=ca.Function("period_gradient", [w, p, rest], [t, ca.gradient(t, w), ca.gradient(t, p)]),
-        linsol=ca.Linsol("adjoint", "csparse", fns["jac_g"].sparsity_out(1)),
         symbols=(w, p, rest, fns["g"](w, p_nlp)),
     )
 
@@ -225,13 +222,10 @@ def sensitivity(
         larger = high if abs(cand.values[high[0]]) >= abs(cand.values[low[0]]) else low
         columns["twist_max"] = [cand.add(abs(cand.values[c]), np.sign(cand.values[c]) * cand.grad_w[c],
                                          np.sign(cand.values[c]) * cand.grad_p[c]) for c in larger]
-    # adjoint: (dG/dw)^T lam = (dy/dw)^T for every candidate, one factorization
-    _, jac = adj.jac_g(w, p_nlp)
-    adj.linsol.nfact(jac)
+    # adjoint: (dG/dw)^T lam = (dy/dw)^T for every candidate, one condensation
+    system = periodic.evaluate_system(solver, w, p_nlp)
     rhs = np.column_stack(cand.grad_w)
-    lam = np.asarray(adj.linsol.solve(jac, ca.DM(rhs), True))
-    residual = rhs - np.asarray(ca.mtimes(jac.T, ca.DM(lam)))
-    lam += np.asarray(adj.linsol.solve(jac, ca.DM(residual), True))  # one step of refinement
+    lam = condensation.Condensation(system.j_res, system.j_end, colloc.ny).solve_transposed(rhs)
     total = np.column_stack(cand.grad_p) - np.asarray(adj.reverse(rhs.shape[1])(w, nlp.p, rest, lam))
     total, values = total.T, np.array(cand.values)  # rows: candidates
     parts = {"period": (float(period), total[columns["period"][0]])}

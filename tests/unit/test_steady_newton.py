@@ -10,8 +10,6 @@ flexible (76 intervals, ny = 9) engines.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -21,15 +19,14 @@ from enginedyn import build_model, load_config, steady_state
 from enginedyn.solvers import periodic
 from enginedyn.solvers.orbit import Profile
 
-ROOT = Path(__file__).resolve().parents[2]
 P_EFF = "operating_point.mean_effective_pressure"
 
 
-@pytest.fixture(scope="module", params=["four_cylinder_rigid", "four_cylinder_flexible"])
+@pytest.fixture(scope="module", params=["rigid", "flexible"])
 def start(request):
     """(model, solver, p at 6 bar, w0, p_nlp, the 5.9 bar orbit) from that orbit on the mesh
-    through its kinks."""
-    model = build_model(load_config(ROOT / "configs" / f"{request.param}.yaml"))
+    through its kinks (bundled config four_cylinder_<kind>)."""
+    model = build_model(load_config(f"four_cylinder_{request.param}.yaml"))
     orbit = steady_state(model, parameters={P_EFF: 5.9e5})
     solver = periodic.steady_solver(model)
     profile = Profile.collocated(solver.colloc.scheme, np.asarray(orbit.node_values), np.asarray(orbit.mesh))
