@@ -36,6 +36,8 @@ from ..physics.cycle import CYCLE, CYCLE_DEG
 from ..results import MisfireEstimate
 from ..sensors.trace import DEFAULT_TOOTH_ERROR_DEG
 from . import periodic
+from .collocation import PeriodicCollocation
+from .condensation import Condensation
 from .fit_keys import TDC_OFFSET_KEY, FitKey, constant_load_entry, fit_keys, tdc_start_shift
 from .layout import VectorLayout
 from .orbit import TIME_GAUSS_POINTS, time_matrices
@@ -325,9 +327,10 @@ def parameter_map(model: EngineModel, p: np.ndarray, fitted: Sequence[FitKey] = 
 @dataclass(frozen=True, eq=False)
 class _IdentifyNlp:
     solver: ca.Function
-    jacobians: ca.Function  # (x, q) -> (G_w, G_theta, R_w, R_e, R_theta) for the covariance
+    jacobians: ca.Function  # (x, q) -> (G_theta, R_w, R_e, R_theta) for the covariance (G_w: see condensed)
     residuals: ca.Function  # (x, q) -> (fitted speeds as measured, with the tooth errors; model speeds; whitened r)
     layout: VectorLayout  # of q
+    colloc: PeriodicCollocation
     n_w: int
     n_theta: int
     n_e: int
@@ -428,10 +431,11 @@ def _build_identify_nlp(solver: periodic.SteadySolver, n_p: int, n_theta: int, d
     opts["jac_g"] = ca.Function("jac_g", [x, q], [g, ca.horzcat(g_w, g_theta, ca.MX(n_w, n_e))],
                                 ["x", "p"], ["g", "jac_g_x"])
     solver_nlp = ca.nlpsol("identify", "ipopt", {"x": x, "p": q, "f": objective, "g": g}, opts)
-    jac = ca.Function("jacobians", [x, q], [g_w, g_theta, ca.jacobian(r, w),
+    jac = ca.Function("jacobians", [x, q], [g_theta, ca.jacobian(r, w),
                                             ca.jacobian(r, e_s) if teeth else ca.MX(r.size1(), 0), ca.jacobian(r, theta_s)])
     res = ca.Function("residuals", [x, q], [fitted, predicted, r])
-    return _IdentifyNlp(solver=solver_nlp, jacobians=jac, residuals=res, layout=layout, n_w=n_w, n_theta=n_theta, n_e=n_e)
+    return _IdentifyNlp(solver=solver_nlp, jacobians=jac, residuals=res, layout=layout, colloc=colloc, n_w=n_w,
+                        n_theta=n_theta, n_e=n_e)
 
 
 def _evaluation_matrix(scheme, mesh: np.ndarray, angles: np.ndarray) -> np.ndarray:
@@ -472,10 +476,16 @@ def _balancing_load(model: EngineModel, pmap: _ParameterMap, data: TraceData, mi
 
 def _reduced_jacobian(nlp: _IdentifyNlp, x: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Jacobian of the whitened residuals in (scaled theta, tooth errors) with the collocation
-    unknowns eliminated (dw/dtheta on the constraint manifold, one sparse LU), and dw/dtheta."""
-    g_w, g_t, r_w, r_e, r_t = nlp.jacobians(x, q)
-    dw = -ca.solve(g_w, ca.densify(g_t), "csparse")
-    j_theta = np.asarray(ca.mtimes(r_w, dw) + r_t)  # r_t: the TDC offset's direct effect
+    unknowns eliminated (dw/dtheta on the constraint manifold, solved with the condensed
+    collocation Jacobian, :mod:`.condensation`), and dw/dtheta."""
+    g_t, r_w, r_e, r_t = nlp.jacobians(x, q)
+    part = nlp.layout.unpack(q)
+    theta = part.theta_scale * x[nlp.n_w:nlp.n_w + nlp.n_theta]
+    p = part.base + part.embed.reshape(part.base.size, nlp.n_theta, order="F") @ theta
+    system = nlp.colloc.evaluate_system(x[:nlp.n_w], p, part.scale, part.offset, part.mesh)
+    factors = Condensation(system.j_res, system.j_end, nlp.colloc.ny).border()
+    dw = -np.column_stack([factors.solve(column) for column in np.asarray(ca.densify(g_t)).T])
+    j_theta = np.asarray(ca.mtimes(r_w, ca.DM(dw)) + r_t)  # r_t: the TDC offset's direct effect
     j = np.hstack([j_theta, np.asarray(ca.DM(r_e).full())]) if nlp.n_e else j_theta
     return j, np.asarray(dw)
 
