@@ -3,7 +3,7 @@
 For the rigid and the flexible idle engine (60-2 wheel, 0.05 deg tooth errors, 0.1 % noise,
 4 cycles, levels 0.3 / 0.1 / 0.5 / 0.2), in one run:
   build  - the first identification (compiles the NLP, cold steady start)
-  one    - one identification after that (median over 10 traces)
+  one    - one identification after that (median over 10 traces; wall and CPU time)
   batch  - `enginedyn identify CONFIG DIR` over N traces with --jobs 1 and --jobs 2
            (wall time, including the worker start-up and building in every worker)
 and prints the speed-up of --jobs 2.
@@ -44,11 +44,12 @@ def main() -> None:
         t0 = time.perf_counter()
         previous = identify_misfire(model, validate_trace(columns[0]), tooth_error_deg=0.05)
         build = time.perf_counter() - t0
-        times = []
+        times, cpu = [], []
         for c in columns[1:11]:  # each started from the fit before, as a batch worker does
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             previous = identify_misfire(model, validate_trace(c), tooth_error_deg=0.05, guess=previous)
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
         one = statistics.median(times)
         walls = {}
         with tempfile.TemporaryDirectory() as tmp:
@@ -64,7 +65,7 @@ def main() -> None:
                         if ",ok," not in line:
                             print("   ", line[:300])
         rows.append((name, build, one, walls[1], walls[2]))
-        print(f"{name}: first {build:.2f} s, one {1e3 * one:.0f} ms, batch of {args.traces}: "
+        print(f"{name}: first {build:.2f} s, one {1e3 * one:.0f} ms (CPU {1e3 * statistics.median(cpu):.0f} ms), batch of {args.traces}: "
               f"{walls[1]:.1f} s (--jobs 1), {walls[2]:.1f} s (--jobs 2)", flush=True)
     print()
     print(f"| config | first call [s] | one identification [ms] | batch of {args.traces}, --jobs 1 [s] | --jobs 2 [s] | speed-up |")

@@ -738,10 +738,11 @@ def _fit(model: EngineModel, trace: Trace, tooth_error_deg: float, noise_std: fl
     status = str(stats["return_status"])
     if not provisional:  # the fit against the noise: chi^2 per degree of freedom ~ 1 if the model fits
         chi = math.sqrt(misfit / sigma**2 / max(data.start.size - nlp.n_theta, 1))
-        if converged and chi > MAX_NOISE_RATIO:  # self-check: no fit of this model explains the trace
+        if chi > MAX_NOISE_RATIO:  # self-check: no fit of this model explains the trace (nor IPOPT's last iterate)
+            stopped = "" if converged else f" (IPOPT {status} after {stats['iter_count']} iterations)"
             converged = False
             status = (f"self-check failed: the cycle-mean residuals are {chi:.3g}x what the noise between cycles "
-                      f"explains (at most {MAX_NOISE_RATIO:g}x): the model does not fit the trace")
+                      f"explains (at most {MAX_NOISE_RATIO:g}x): the model does not fit the trace{stopped}")
         elif chi > 2.0:
             warnings.append(f"the cycle-mean residuals are {chi:.1f}x what the noise between cycles explains: "
                             "the model does not fit the trace (tooth errors larger than assumed, or the wrong config?)")

@@ -192,6 +192,7 @@ class Chord:
 
     @classmethod
     def of(cls, system: SystemEvaluation, ny: int, scale: np.ndarray) -> "Chord":
+        """The condensed Jacobian of the evaluation ``system``, made in the scaling ``scale``."""
         return cls(condensation.Condensation(system.j_res, system.j_end, ny).border(), np.asarray(scale, dtype=float))
 
     def step(self, g: np.ndarray, scale: np.ndarray) -> np.ndarray:

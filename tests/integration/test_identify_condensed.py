@@ -31,11 +31,11 @@ def test_reduced_jacobian_solve_equals_the_sparse_lu():
     estimate = identify.identify_misfire(model, trace, tooth_error_deg=0.05, fit=[INERTIA])
     start = estimate.fit_solution
     solver = periodic.steady_solver(model)
-    [nlp] = [v for k, v in solver.cache.items() if k[0] == "identify"]
     free = tuple(identify.fit_keys(model, [INERTIA], reserved=identify.reserved_keys(model, model.p0)))
     pmap = identify.parameter_map(model, model.p0, free)
-    q = nlp.parameters(identify.TraceData.from_trace(trace), estimate.noise_std, np.radians(0.05), pmap, start.scale,
-                       start.offset, start.mesh)
+    data = identify.TraceData.from_trace(trace)
+    nlp = identify._identify_nlp(solver, model.p0.size, pmap.scale.size, data, start.mesh, True, False)  # the fit's
+    q = nlp.parameters(data, estimate.noise_std, np.radians(0.05), pmap, start.scale, start.offset, start.mesh)
     _, dw = identify._reduced_jacobian(nlp, start.x, q)
     theta = start.x[nlp.n_w:nlp.n_w + nlp.n_theta] * pmap.scale
     p_nlp = np.concatenate([pmap.parameters(theta), start.scale, start.offset, start.mesh])
