@@ -66,7 +66,7 @@ def test_switch_starts_on_the_flip_eigenvector(model, base, period2):
     nearest = int(np.argmin([abs(p["value"] - flip.value) for p in base[0].points]))
     one = steady_state(model, parameters={P_EFF: flip.value}, guess=base[1][nearest])
     tracer = Tracer(model, P_EFF, flip.value, STOP, 2)
-    v, t_u = branch_switch.kernel_vector(tracer, branch_switch.doubled_point(tracer, one))
+    v, t_u = branch_switch.kernel_vector(tracer, branch_switch.repeated_point(tracer, one))
     half = v.size // 2
     assert t_u == 0.0
     assert np.max(np.abs(v[half:] + v[:half])) < 1e-6 * np.max(np.abs(v))
@@ -151,21 +151,41 @@ def test_cli_sweep_switch(base, tmp_path):
     one_line(err, "--from-branch and --switch: each needs the other")
 
 
-def test_branch_point_of_the_doubled_orbit_is_the_period_doubling(model, base):
+@pytest.fixture(scope="module")
+def doubled(model, base):
+    """The period-1 orbits from 8.44 to 8.54 bar continued as 1440 deg orbits (each twice)."""
+    one = steady_state(model, parameters={P_EFF: 8.44 * BAR}, guess=base[1][0])
+    mesh = np.asarray(one.mesh)
+    guess = WarmStart(mesh=np.concatenate([mesh[:-1], mesh + CYCLE]), degree=one.degree,
+                      node_values=np.concatenate([np.asarray(one.node_values)] * 2))
+    return continuation(model, P_EFF, 8.44 * BAR, 8.54 * BAR, cycles=2, guess=guess, progress=False)
+
+
+def test_branch_point_of_the_doubled_orbit_is_the_period_doubling(base, doubled):
     """The period-1 orbits continued as 1440 deg orbits (each twice): at the period doubling their
     multiplier -1 is +1 over two cycles, and the period-2 branch crosses there (a pitchfork)
     while p_eff does not turn. It is reported as a branch point, not a fold, at the period
     doubling's value located on the period-1 branch by -det(I + M) (to 1e-6)."""
     flip = base[0].special_points[0]
-    one = steady_state(model, parameters={P_EFF: 8.44 * BAR}, guess=base[1][0])
-    mesh = np.asarray(one.mesh)
-    doubled = WarmStart(mesh=np.concatenate([mesh[:-1], mesh + CYCLE]), degree=one.degree,
-                        node_values=np.concatenate([np.asarray(one.node_values)] * 2))
-    branch = continuation(model, P_EFF, 8.44 * BAR, 8.54 * BAR, cycles=2, guess=doubled, progress=False)
-    assert branch.end == "reached stop"
-    assert max(p["cycle_difference"] for p in branch.points) < 1e-6  # still the period-1 orbits
-    assert [s.type for s in branch.special_points] == ["branch_point"]
-    assert branch.special_points[0].value == pytest.approx(flip.value, rel=1e-6)
+    assert doubled.end == "reached stop"
+    assert max(p["cycle_difference"] for p in doubled.points) < 1e-6  # still the period-1 orbits
+    assert [s.type for s in doubled.special_points] == ["branch_point"]
+    assert doubled.special_points[0].value == pytest.approx(flip.value, rel=1e-6)
+
+
+def test_switch_at_the_branch_point_lands_on_the_period_two_branch(model, doubled, period2):
+    """Switched at the branch point of the doubled orbits (the direction in the null space of
+    [G_w G_u] orthogonal to the branch's secant), the new branch is the period-2 branch that the
+    switch at the period doubling of the period-1 branch found: its mean speed at the same p_eff
+    to 1e-6 (interpolated between that branch's points), consecutive cycles apart."""
+    other = switch_branch(model, doubled, 1, stop=8.56 * BAR, max_points=6, progress=False)
+    assert other.cycles == 2 and len(other.points) == 6
+    values = np.array([p["value"] for p in period2[0].points])
+    speeds = np.array([p["mean_speed"] for p in period2[0].points])
+    for p in other.points[1:]:
+        assert values[0] < p["value"] < values[-1]
+        assert p["mean_speed"] == pytest.approx(np.interp(p["value"], values, speeds), rel=1e-6)
+    assert other.points[-1]["cycle_difference"] > 0.1
 
 
 def test_period_doubling_curve_in_the_shaft_damping(model, base):
