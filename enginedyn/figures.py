@@ -7,7 +7,8 @@ the numbers a reader checks against the paper. ``enginedyn figures`` runs them
 ones (:func:`enginedyn.data.bundled_config`), so the figures run from an installed package too.
 
 Names: ``fig3``, ``fig4``, ``fig5``, ``fig5_rho005`` (Fig. 5 at the paper's rho_hat = 0.05, with a
-lighter load), ``fig5_soft_coupling`` (the Sommerfeld jump on another system), ``fig6``,
+lighter load), ``fig5_soft_coupling`` (the Sommerfeld jump on another system), ``sommerfeld_region`` (where
+several steady states coexist, in two parameters), ``fig6``,
 ``fig6_fig4_shaft`` (Fig. 6's eps on Fig. 4's shaft), ``fig7``, ``fig8a`` .. ``fig8e``, ``fig9``, ``fig10``, ``fig11``, ``fig12``
 (a figure with panels a, b, ... writes one PNG with all of them, except Fig. 8, whose panels
 come from different analyses).
@@ -15,6 +16,7 @@ come from different analyses).
 
 from __future__ import annotations
 
+import itertools
 import math
 import sys
 import time
@@ -789,6 +791,184 @@ def fig5_soft_coupling(out: Path, fast: bool = False) -> FigureOutput:
 
 
 # ------------------------------------------------------------------------------------------
+# The Sommerfeld region in two parameters (docs/continuation.md, "The Sommerfeld region")
+
+
+REGION_ZETA0 = 0.07  # zeta0 of the branch the fold curves start from: one S-curve, folds at 5.55 and 5.86 bar
+REGION_BRANCH = (6.2e5, 5.3e5)  # Pa: its p_eff range, across both folds
+REGION_PANELS = {  # panel: (second parameter, symbol, unit, range, range in the fast mode)
+    "a": ("crankshaft.output_stiffness", "k_0", "N m/rad", (350.0, 630.0), (490.0, 510.0)),
+    "b": ("crankshaft.output_damping_ratio", r"\zeta_0", "", (0.045, 0.13), (0.068, 0.072)),
+}
+REGION_SWEEPS = 20  # brute force: one-parameter sweeps in p_eff at this many values of the second parameter
+REGION_MARGIN = 0.1e5  # Pa: each sweep runs this far beyond the fold curves' p_eff at its value
+
+
+def _fold_runs(model, branch, key: str, lo: float, hi: float, fast: bool) -> list:
+    """The fold curves of both folds of ``branch`` in ``key`` over [lo, hi], up and down from the
+    branch's value (``fast``: only down to ``lo``, in steps of up to 0.5): a list of
+    :class:`FoldCurve`. A run that comes back to its start2 has passed a cusp and followed the
+    other fold over the whole range, so that fold is not run again."""
+    from .solvers.fold_curve import continue_special_point
+
+    folds = [k + 1 for k, sp in enumerate(branch.special_points) if sp.type == "fold"]
+    steps = {"ds": 0.25, "ds_max": 0.5, "max_points": 4} if fast else {"max_points": 400}
+    runs = []
+    for point in folds:
+        if any(run.end == "returned to start2" for run in runs):
+            break
+        for start2, stop2 in ((hi, lo),) if fast else ((lo, hi), (hi, lo)):
+            runs.append(continue_special_point(model, branch, point, key, start2, stop2, progress=False,
+                                               on_failure="warn", **steps))
+    return runs
+
+
+def _fold_sides(runs) -> tuple[list[tuple[np.ndarray, ...]], list]:
+    """The runs split at their cusps into pieces without a turn of the second parameter, each
+    (p_eff, value2, stable, quadratic coefficient) in curve order, and the cusps."""
+    pieces, cusps = [], []
+    for run in runs:
+        cols = run.columns()
+        value, value2, stable, quadratic = (cols[k] for k in ("value", "value2", "stable", "quadratic_coefficient"))
+        turns = [sp for sp in run.special_points if sp.type == "cusp"]
+        cusps += turns
+        span, span2 = max(np.ptp(value), 1e-300), max(np.ptp(value2), 1e-300)
+        cut = [0, *(int(np.argmin(np.hypot((value - sp.value) / span, (value2 - sp.value2) / span2))) for sp in turns),
+               value.size - 1]
+        for a, b in itertools.pairwise(cut):  # the pieces share the point nearest the cusp
+            if b > a:
+                pieces.append((value[a:b + 1], value2[a:b + 1], stable[a:b + 1].astype(bool), quadratic[a:b + 1]))
+    return pieces, cusps
+
+
+def _curve_p_eff(pieces, value2: float) -> np.ndarray:
+    """p_eff [Pa] of the fold curve pieces at ``value2``: a cubic through the four points of a
+    piece nearest it (exact at its points)."""
+    found = []
+    for value, v2, *_ in pieces:
+        k = np.flatnonzero((v2[:-1] - value2) * (v2[1:] - value2) <= 0.0)
+        for i in k:
+            near = slice(max(0, min(i - 1, v2.size - 4)), max(0, min(i - 1, v2.size - 4)) + 4)
+            x, y = v2[near], value[near]
+            scale = max(np.ptp(x), 1e-300)
+            found.append(np.polyval(np.polyfit((x - x[0]) / scale, y, min(3, x.size - 1)), (value2 - x[0]) / scale))
+    return np.unique(np.round(np.array(found, dtype=float), 6))
+
+
+def _stable_count(branch, p_eff: float) -> tuple[int, int]:
+    """Stable and unstable steady states of a branch in p_eff at ``p_eff``."""
+    _, stable = _branch_crossings(branch, p_eff)
+    return int(np.sum(stable)), int(np.sum(~stable))
+
+
+def _region_table(rows: list[tuple], names: Sequence[str]) -> dict[str, np.ndarray]:
+    """CSV columns of rows (panel letter, numbers...): the panel as 0, 1, ... (a, b, ...)."""
+    return {name: np.array([float(row[i]) if i else float(ord(row[0]) - ord("a")) for row in rows])
+            for i, name in enumerate(names)}
+
+
+def sommerfeld_region_figure(out: Path, fast: bool = False) -> FigureOutput:
+    """The Sommerfeld region of the soft coupling (``single_cylinder_soft_coupling``, zeta0 =
+    :data:`REGION_ZETA0`) in (p_eff, k0) and (p_eff, zeta0): the fold curves bounding it
+    (:func:`~enginedyn.continue_special_point` from the folds of one p_eff branch), cusps marked,
+    the region shaded, and the folds of one-parameter sweeps at :data:`REGION_SWEEPS` values of the
+    second parameter (brute force) over them.
+
+    Parameters
+    ----------
+    out
+        Output directory: ``sommerfeld_region.png``, ``sommerfeld_region_curves.csv`` (panel,
+        piece, p_eff [Pa], value2, stable) and ``sommerfeld_region_sweeps.csv`` (panel, value2,
+        fold p_eff [Pa], the fold curve's p_eff [Pa] there (NaN for a fold of another fold pair),
+        the stable and unstable states midway between the sweep's first two folds).
+    fast
+        The ranges of :data:`REGION_PANELS`'s fast column (no cusp), the curves only down to its
+        lower end in steps of up to 0.5, and one sweep per panel, at that end (where the curves
+        end exactly).
+    """
+    from .models import build_model
+    from .solvers.continuation import continuation
+
+    config = _config("single_cylinder_soft_coupling", {"crankshaft.output_damping_ratio": REGION_ZETA0}, fast=True)
+    model = build_model(config)
+    branch = continuation(model, P_EFF, *REGION_BRANCH, progress=False)
+    fig, axes = _subplots(1, len(REGION_PANELS), figsize=(6.0 * len(REGION_PANELS), 5.0))
+    numbers, curve_rows, sweep_rows = {}, [], []
+    for (panel, (key, symbol, unit, full, short)), ax in zip(REGION_PANELS.items(), np.atleast_1d(axes)):
+        lo, hi = short if fast else full
+        runs = _fold_runs(model, branch, key, lo, hi, fast)
+        pieces, cusps = _fold_sides(runs)
+        for n, (value, value2, stable, _) in enumerate(pieces):
+            curve_rows += [(panel, n, v, v2, float(s)) for v, v2, s in zip(value, value2, stable)]
+            _styled(ax, value / 1e5, value2, stable, "k", label="fold curves (dashed: fold orbit unstable)" if n == 0
+                    else None, lw=1.6)
+        # the region: the fold of the upper strand (quadratic coefficient > 0) up in value2, the other back
+        sides = [np.concatenate([np.column_stack(q[:2]) for q in pieces if (np.median(q[3]) > 0) == upper] or
+                                [np.empty((0, 2))]) for upper in (True, False)]
+        outline = np.concatenate([sides[0][np.argsort(sides[0][:, 1])], sides[1][np.argsort(-sides[1][:, 1])]])
+        values2 = np.array([lo]) if fast else np.linspace(lo, hi, REGION_SWEEPS)
+        distances, bistable, others, others_shown = [], 0, 0, False
+        for value2 in values2:
+            on_curve = _curve_p_eff(pieces, value2)
+            around = on_curve if on_curve.size else np.array([c.value for c in cusps] or [np.mean(REGION_BRANCH)])
+            margin = REGION_MARGIN / (3 if fast else 1)
+            sweep = continuation(model, P_EFF, float(around.max() + margin), float(around.min() - margin),
+                                 parameters={key: float(value2)}, progress=False, max_points=400, on_failure="warn")
+            folds = np.array(sorted(sp.value for sp in sweep.special_points if sp.type == "fold"))
+            stable_mid, unstable_mid = _stable_count(sweep, float(folds[:2].mean())) if folds.size >= 2 else (0, 0)
+            bistable += stable_mid >= 2
+            # each curve's p_eff against the sweep's nearest fold; the others belong to fold pairs not traced here
+            nearest = {int(np.argmin(np.abs(folds - c))): c for c in on_curve} if folds.size else {}
+            distances += [abs(folds[k] / c - 1.0) for k, c in nearest.items()]
+            others += folds.size - len(nearest)
+            for k, fold in enumerate(folds):
+                sweep_rows.append((panel, value2, fold, nearest.get(k, math.nan), float(stable_mid), float(unstable_mid)))
+            if folds.size >= 2:
+                ax.plot([folds.min() / 1e5, folds.max() / 1e5], [value2, value2], "-", lw=0.8, alpha=0.8,
+                        color="C2" if stable_mid >= 2 else "C3")
+            first = value2 == values2[0]
+            ax.plot(folds[list(nearest)] / 1e5, np.full(len(nearest), value2), "o", color="C0", ms=5, mfc="none",
+                    mew=1.0, label="folds of p_eff sweeps (brute force)" if first else None)
+            rest = np.delete(folds, list(nearest))
+            ax.plot(rest / 1e5, np.full(rest.size, value2), "x", color="0.4", ms=4, mew=0.8,
+                    label="their folds of a second fold pair (not traced)" if rest.size and not others_shown else None)
+            others_shown = others_shown or bool(rest.size)
+        ax.fill(outline[:, 0] / 1e5, outline[:, 1], color="C2", alpha=0.18, lw=0,
+                label="two stable steady states and an unstable one (sweeps: green lines)")
+        for sp in cusps:
+            ax.plot(sp.value / 1e5, sp.value2, "*", color="C3", ms=12, label=f"cusp {sp.value / 1e5:.4f} bar, "
+                    f"${symbol}$ = {sp.value2:.5g}")
+            numbers.update({f"{panel}_cusp_p_eff_bar": sp.value / 1e5, f"{panel}_cusp_value2": sp.value2,
+                            f"{panel}_cusp_mean_speed": sp.mean_speed})
+        numbers.update({f"{panel}_fold_curve_points": float(sum(len(r.points) for r in runs)),
+                        f"{panel}_fold_curve_min_p_eff_bar": float(outline[:, 0].min() / 1e5),
+                        f"{panel}_fold_curve_max_p_eff_bar": float(outline[:, 0].max() / 1e5),
+                        f"{panel}_sweeps": float(values2.size),
+                        f"{panel}_sweep_folds_on_the_curves": float(len(distances)),
+                        f"{panel}_sweep_folds_of_other_pairs": float(others),
+                        f"{panel}_sweeps_bistable": float(bistable),
+                        f"{panel}_max_relative_distance_sweep_fold_to_curve": float(max(distances, default=math.nan))})
+        unit_text = f" [{unit}]" if unit else ""
+        ax.set_xlabel(r"$p_{eff}$ [bar]")
+        ax.set_ylabel(f"${symbol}${unit_text}")
+        ax.set_ylim(lo - 0.03 * (hi - lo), hi + 0.03 * (hi - lo))  # the sweeps at the ends inside
+        ax.set_title(f"({panel}) in $p_{{eff}}$ and ${symbol}$: largest distance of a sweep's fold from the curves "
+                     f"{numbers[f'{panel}_max_relative_distance_sweep_fold_to_curve']:.1e} (relative)", fontsize=8)
+        ax.grid(alpha=0.3)
+        _legend_below(ax, ncol=1)
+    fig.suptitle(rf"Sommerfeld region: single cylinder, soft coupling ($k_0$ = 500 N m/rad, $\zeta_0$ = "
+                 rf"{REGION_ZETA0:g} where not varied), where several steady states coexist", fontsize=10)
+    fig.tight_layout()
+    files = [_save(fig, out / "sommerfeld_region.png"),
+             write_csv(out / "sommerfeld_region_curves.csv",
+                       _region_table(curve_rows, ("panel", "piece", "p_eff", "value2", "stable"))),
+             write_csv(out / "sommerfeld_region_sweeps.csv",
+                       _region_table(sweep_rows, ("panel", "value2", "fold_p_eff", "curve_p_eff", "stable_between",
+                                                  "unstable_between")))]
+    return FigureOutput(files, numbers)
+
+
+# ------------------------------------------------------------------------------------------
 # Fig. 8: rigid engine, exact vs constant inertia, loaded vs idle
 
 
@@ -1304,7 +1484,7 @@ def fig12(out: Path, fast: bool = False) -> FigureOutput:
 
 FIGURES: dict[str, Callable[[Path, bool], FigureOutput]] = {
     "fig3": fig3, "fig4": fig4, "fig5": fig5, "fig5_rho005": fig5_rho005, "fig5_soft_coupling": fig5_soft_coupling,
-    "fig6": fig6,
+    "sommerfeld_region": sommerfeld_region_figure, "fig6": fig6,
     "fig6_fig4_shaft": fig6_fig4_shaft, "fig7": fig7,
     "fig8a": fig8a, "fig8b": fig8b, "fig8c": fig8c, "fig8d": fig8d, "fig8e": fig8e,
     "fig9": fig9, "fig10": fig10, "fig11": fig11, "fig12": fig12,

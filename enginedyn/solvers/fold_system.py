@@ -113,6 +113,8 @@ class FoldSystem:
         p = frame.parameters(u)
         system = colloc.evaluate_system(w, p, frame.scale, frame.offset, frame.mesh, self.columns)
         entries = system.jacobian_entries()
+        if not np.all(np.isfinite(entries)):  # e.g. a predictor past zero speed: no LU of NaNs
+            return FoldEvaluation(np.full(n + 2, math.nan), system, np.full(n, math.nan), None)
         bordered = entries
         if self.flip:  # the closing rows' ones at Y_00 (the last ny entries): Y_K0 = -Y_00
             bordered = entries.copy()

@@ -121,6 +121,22 @@ def test_fig5_multiple_scales_predicts_both_models(made):
     assert n["reduced_twist_order1_2"] == pytest.approx(n["nonlinear_twist_order1_2"], rel=0.02)  # omega ~ 1
 
 
+def test_sommerfeld_region_fold_curves_meet_the_folds_of_a_sweep(made):
+    out, summary, _ = made
+    n = summary["sommerfeld_region"]["numbers"]
+    sweeps = {name: _column(out / "sommerfeld_region_sweeps.csv", name) for name in ("panel", "value2", "fold_p_eff")}
+    for panel, (key, _, _, _, (lo, _)) in figures.REGION_PANELS.items():
+        # the independent sweep in p_eff at the lower end of the range, where both fold curves end
+        # exactly: its two folds (located as the turns of p_eff) lie on them in p_eff to 1e-6
+        assert n[f"{panel}_sweep_folds_on_the_curves"] == 2 and n[f"{panel}_sweep_folds_of_other_pairs"] == 0, key
+        assert n[f"{panel}_max_relative_distance_sweep_fold_to_curve"] < 1e-6, key
+        assert np.all(sweeps["value2"][sweeps["panel"] == ord(panel) - ord("a")] == lo)
+        # between its folds two stable steady states and an unstable one
+        assert n[f"{panel}_sweeps_bistable"] == 1
+    # the fold of the upper strand moves down with a softer or less damped shaft
+    assert n["a_fold_curve_min_p_eff_bar"] < 5.55 and n["b_fold_curve_min_p_eff_bar"] < 5.55
+
+
 def test_fig8a_minimum_p_eff_and_energy_balance(made):
     numbers = made[1]["fig8a"]["numbers"]
     # beta0 = (r_w/n) m g mu_r and the energy balance p_min V_d N/(4 pi) = beta0

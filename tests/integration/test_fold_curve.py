@@ -118,6 +118,19 @@ def test_fold_gradient_by_ad_matches_central_differences(model, branch):
         assert ev.g_z @ direction == pytest.approx(fd, rel=1e-5, abs=1e-10 * np.abs(ev.g_z) @ np.abs(direction))
 
 
+def test_a_step_to_non_finite_values_fails_the_correction(model, branch):
+    # a predictor can leave the region where the model is defined (a speed through zero): the
+    # Jacobian's entries are then not finite, and the corrector reports a failure (the step is
+    # halved) instead of handing NaNs to the LU
+    ft = fold_curve.FoldTracer(model, P_EFF, branch.start, branch.stop, K0, 500.0, K0_STOP)
+    start = fold_curve._start(ft, branch, branch.special_points[0], 500.0)
+    frame = ft.frame(start.mesh, start.b, start.c, start.w, start.u, np.zeros(start.w.size), [0.0, 1.0])
+    z = np.concatenate([start.w, start.u])
+    assert ft.system.correct(z, frame, 1e-8) is not None  # the fold itself
+    z[:start.w.size] = np.nan
+    assert ft.system.correct(z, frame, 1e-8) is None
+
+
 def test_bad_arguments_are_input_errors(model, branch):
     with pytest.raises(InputError, match="point 2: the branch has 1 special point"):
         continue_special_point(model, branch, 2, K0, 500.0, 600.0)
