@@ -791,7 +791,7 @@ def fig5_soft_coupling(out: Path, fast: bool = False) -> FigureOutput:
 
 
 # ------------------------------------------------------------------------------------------
-# The Sommerfeld region in two parameters (docs/continuation.md, "The Sommerfeld region")
+# The Sommerfeld region in two parameters (docs/continuation.md, "The Sommerfeld region in two parameters")
 
 
 REGION_ZETA0 = 0.07  # zeta0 of the branch the fold curves start from: one S-curve, folds at 5.55 and 5.86 bar
