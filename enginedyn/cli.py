@@ -179,7 +179,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "default the end of the branch's range on the side the new branch goes")
     p.add_argument("--from-branch", metavar="F", help="with --switch: the branch JSON of enginedyn sweep (same config)")
     p.add_argument("--switch", type=int, metavar="N", help="switch onto the branch that bifurcates at the N-th of "
-                   "--from-branch's special_points, from 1 (a period_doubling: the period-2 branch)")
+                   "--from-branch's special_points, from 1 (a period_doubling: the period-2 branch; a "
+                   "branch_point: the other branch)")
     p.add_argument("--max-points", type=int, default=200, metavar="N", help="at most N branch points (default 200)")
     p.add_argument("--ds-max", type=float, default=None, metavar="S",
                    help="largest arclength step, in the scaled metric (parameter range = 1; default 0.1): "

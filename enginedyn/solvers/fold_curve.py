@@ -47,6 +47,7 @@ START_SPEED_MATCH = 0.02  # relative: the re-solved start must have the branch p
 # each pass only halves the kinks' move, and a point on an unsettled mesh is off the curve of the
 # settled ones by 4e-4 in scaled u2 (soft coupling, damping ratio 0.115)
 MESH_PASSES = 12
+MESH_HALVINGS = 4  # of a mesh move on which the corrector fails, before the point stays on the last mesh
 SETTLE_RATIO = 0.8  # the largest ratio of two successive mesh moves that is extrapolated
 RESONANCES = ("resonance_1_1", "resonance_1_2")  # where a Neimark–Sacker curve ends
 
@@ -170,19 +171,29 @@ class FoldTracer:
     def correct(self, start_w, start_u, pred_w, pred_u, t_w, t_u, mesh, b, c) -> tuple[FoldPoint, int] | None:
         """Solve the fold system from (start_w, start_u) on ``mesh``, then (flexible) on the mesh
         through the new kinks until they settle (at most ``MESH_PASSES`` solves), each time from
-        the last solution moved onto it; the point (its
-        borders updated) and the Newton iterations of the first solve (the correction; the step
-        control follows them)."""
+        the last solution moved onto it (a move on which Newton fails is halved, up to
+        ``MESH_HALVINGS`` times, then the point stays on the last mesh); the point (its borders
+        updated) and the Newton iterations of the first solve (the correction; the step control
+        follows them)."""
         steady, scheme = self.steady, self.steady.colloc.scheme
         floor = 100 * steady.residual_floor
         iterations, n, move = 0, steady.colloc.n_unknowns, None
         passes = MESH_PASSES if self.model.kind == "flexible" else 1
-        for k in range(passes):
-            frame = self.frame(mesh, b, c, pred_w, pred_u, t_w, t_u)
-            result = self.system.correct(np.concatenate([start_w, start_u]), frame, floor)
-            if result is None:
+        halvings, k, z, frame, last = 0, 0, None, None, (mesh, start_w, pred_w, t_w)
+        while k < passes:
+            frame_k = self.frame(mesh, b, c, pred_w, pred_u, t_w, t_u)
+            result = self.system.correct(np.concatenate([start_w, start_u]), frame_k, floor)
+            if result is None and k == 0:
                 return None
-            z, ev, its = result
+            if result is None:  # Newton fails on the moved mesh: move it half as far from the last one
+                if halvings == MESH_HALVINGS:
+                    mesh, ev = last[0], self.system.evaluate(z, frame)  # (the failed passes reused the buffers)
+                    break
+                halvings += 1
+                mesh = 0.5 * (last[0] + mesh)
+                start_w, pred_w, t_w = (resampled(scheme, x, last[0], mesh) for x in last[1:])
+                continue
+            frame, (z, ev, its) = frame_k, result
             iterations = its if k == 0 else iterations
             w, u = z[:n], z[n:]
             p = frame.parameters(u)
@@ -194,9 +205,10 @@ class FoldTracer:
             if new_mesh is None:
                 break
             move, new_mesh = new_mesh - mesh, settled_mesh(new_mesh, new_mesh - mesh, move)
+            last = (mesh, w, pred_w, t_w)
             start_w, start_u = resampled(scheme, w, mesh, new_mesh), u
             pred_w, t_w = (resampled(scheme, x, mesh, new_mesh) for x in (pred_w, t_w))
-            mesh = new_mesh
+            mesh, k = new_mesh, k + 1
         if ev.psi is None:  # psi (the new border b) and the quadratic coefficient at the point
             ev = self.system.evaluate(z, frame)
         b, c = self.borders(ev)
