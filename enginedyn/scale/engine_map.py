@@ -250,42 +250,51 @@ class _State:
 NEWTON_MAX_ITER = 8  # a warm solve that needs more goes to IPOPT, as steady_state solves it
 
 
-def _newton(solver, p: np.ndarray, profile, mesh: np.ndarray):
-    """Newton's method on the steady collocation system from ``profile`` (sparse LU, CSparse): a
-    warm start close to the solution converges in a few steps, at a fraction of an IPOPT call.
-    Converged like :func:`enginedyn.solvers.periodic.solve_on_mesh`: max |residual| within 100
-    times the solver's rounding floor, finite, the load angle advancing. None otherwise."""
-    import casadi as ca
+def _newton_step(colloc, system) -> np.ndarray:
+    """Newton's step ``J^-1 g`` at the evaluation ``system``: by sparse LU for one orbit state (the
+    rigid engine's 320 unknowns), by the condensation of :mod:`enginedyn.solvers.condensation`
+    for several (the flexible engine's 9 states: the LU's cyclic fill-in makes it 4x slower)."""
+    from ..solvers.condensation import Condensation
 
+    if colloc.ny == 1:
+        return colloc.solve_jacobian(system, system.g)
+    return Condensation(system.j_res, system.j_end, colloc.ny).border().solve(system.g)
+
+
+def _newton(solver, p: np.ndarray, profile, mesh: np.ndarray):
+    """Newton's method on the steady collocation system from ``profile``: a warm start close to the
+    solution converges in a few steps, at a fraction of an IPOPT call. Every iterate's residual and
+    interval Jacobians come from one mapped call (:meth:`~enginedyn.solvers.collocation.PeriodicCollocation.evaluate_system`),
+    the converged one's also give the period and the Floquet blocks. Converged like
+    :func:`enginedyn.solvers.periodic.solve_on_mesh`: max |residual| within 100 times the
+    solver's rounding floor, finite, the load angle advancing. None otherwise (also for a
+    singular Jacobian)."""
     from ..solvers.periodic import MeshSolution
 
-    cached = solver.cache.get("map_newton")
-    if cached is None:
-        jac = solver.colloc.nlp_functions(solver.layout.fields[0][1])["jac_g"]
-        cached = solver.cache["map_newton"] = (jac, ca.Linsol("map_newton", "csparse", jac.sparsity_out(1)))
-    jac, linsol = cached
     colloc = solver.colloc
     nodes = profile.at(colloc.nodes(mesh).ravel()).reshape(colloc.intervals, colloc.degree + 1, colloc.ny)
-    w, p_nlp = solver.scaled(nodes, p, mesh)
+    scale, offset = solver.scaling(nodes)
+    w, p_nlp = solver.scaled(nodes, p, mesh, scale, offset)
     residual = last = math.inf
-    for iteration in range(NEWTON_MAX_ITER + 1):
-        g, jacobian = jac(w, p_nlp)
-        g = np.asarray(g).ravel()
-        new = float(np.max(np.abs(g)))
-        if not math.isfinite(new) or (iteration > 1 and new > 0.5 * residual and new > 100 * solver.residual_floor):
-            return None  # diverging or stalled above the tolerance
-        residual = new
-        if residual <= solver.residual_floor or iteration == NEWTON_MAX_ITER or \
-                (iteration > 0 and residual <= 100 * solver.residual_floor and new > 0.1 * last):
-            break
-        last = residual
-        linsol.nfact(jacobian)
-        w = w - np.asarray(linsol.solve(jacobian, ca.DM(g))).ravel()
+    try:
+        for iteration in range(NEWTON_MAX_ITER + 1):
+            system = colloc.evaluate_system(w, p, scale, offset, mesh)
+            new = float(np.max(np.abs(system.g)))
+            if not math.isfinite(new) or (iteration > 1 and new > 0.5 * residual and new > 100 * solver.residual_floor):
+                return None  # diverging or stalled above the tolerance
+            residual = new
+            if residual <= solver.residual_floor or iteration == NEWTON_MAX_ITER or \
+                    (iteration > 0 and residual <= 100 * solver.residual_floor and new > 0.1 * last):
+                break
+            last = residual
+            w = w - _newton_step(colloc, system)
+    except (np.linalg.LinAlgError, RuntimeError):  # a singular Jacobian (CSparse fails its factorization)
+        return None
     y_nodes = solver.node_values(w, p_nlp)
     if residual > 100 * solver.residual_floor or not np.all(np.isfinite(w)) or not np.all(y_nodes[:, -1] > 0):
         return None
     return MeshSolution(w=w, p_nlp=p_nlp, y_nodes=y_nodes.ravel(), residual=residual, converged=True,
-                        status="Newton", iterations=iteration)
+                        status="Newton", iterations=iteration, period=system.period, blocks=(system.j_res, system.j_end))
 
 
 def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
@@ -323,10 +332,10 @@ def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
         return None  # steady_state solves it again and reports the check's reason
     speed_min, speed_max, twist = periodic.speed_and_twist_extremes(model, colloc.scheme, values)
     try:
-        multipliers = periodic.floquet_multipliers(solver, sol.w, sol.p_nlp)
+        multipliers = periodic.floquet_multipliers(solver, sol.w, sol.p_nlp, sol.blocks)
     except np.linalg.LinAlgError:
         multipliers = np.array([np.nan])
-    period = float(solver.period(sol.w, sol.p_nlp))
+    period = sol.period if sol.period is not None else float(solver.period(sol.w, sol.p_nlp))
     return _State(mean_speed=4 * math.pi / period, period=period, speed_min=speed_min, speed_max=speed_max,
                   twist_max=twist, floquet_multipliers=multipliers, mesh=mesh, node_values=values, degree=colloc.degree,
                   orbit_state_names=list(periodic.orbit_state_names(model)), iterations=iterations)

@@ -79,10 +79,12 @@ class OrbitCheck:
 _CALLS = threading.local()  # per thread: the buffers of the mapped functions
 
 
-def _mapped(function: ca.Function, n: int, *columns: np.ndarray) -> np.ndarray:
-    """``function`` of one column evaluated on ``n`` columns at once: every argument (rows, n),
-    the first output returned as (n, rows); the mapped function and its buffers built once per
-    function, size and thread."""
+def _mapped(function: ca.Function, n: int, shared: tuple[int, ...], *args: np.ndarray) -> np.ndarray:
+    """``function`` of one interval mapped over ``n`` intervals: the arguments whose indices are in
+    ``shared`` the same for all (given once), the others their ``n`` intervals' columns side by
+    side (as NumPy arrays in column-major order); the first output returned as (n m, rows) for its
+    (rows, m) of each interval. The mapped function and its buffers are built once per function,
+    size and thread."""
     calls = getattr(_CALLS, "cache", None)
     if calls is None:
         calls = _CALLS.cache = {}
@@ -91,22 +93,37 @@ def _mapped(function: ca.Function, n: int, *columns: np.ndarray) -> np.ndarray:
     if call is None:
         if len(calls) >= 64:
             calls.pop(next(iter(calls)))
-        call = calls[key] = (function, BufferedCall(function.map(n)))
-    out = call[1](*(np.asarray(c, dtype=float).ravel(order="F") for c in columns))[0]
-    return out.reshape(n, -1)
+        call = calls[key] = (function, BufferedCall(function.map(function.name() + "_map", "serial", n, list(shared), [])))
+    out = call[1](*(np.asarray(a, dtype=float).ravel(order="F") for a in args))[0]
+    return out.reshape(-1, function.size1_out(0))
 
 
 @lru_cache(maxsize=32)
-def _balance_terms(functions) -> ca.Function:
-    """(x, p) -> (driving torques, resisting torque, diagonal of M, f) of one model structure:
-    the model's outputs, mass and force as one graph, its common subexpressions shared."""
+def _interval_ode(ode: ca.Function, points: int) -> ca.Function:
+    """(s (m,), y_ref (ny,), y_dev (ny, m), p) -> dy/ds (ny, m) of the orbit ODE at the ``m =
+    points`` angles of one interval, their common subexpressions shared (all that depends on p
+    alone: half the instructions of the rigid ODE)."""
+    ny, n_p = ode.size1_in(1), ode.size1_in(3)
+    s, y_ref, y_dev, p = ca.SX.sym("s", points), ca.SX.sym("y_ref", ny), ca.SX.sym("y_dev", ny, points), ca.SX.sym("p", n_p)
+    f = ca.horzcat(*(ode(s[r], y_ref, y_dev[:, r], p)[0] for r in range(points)))
+    return ca.Function("interval_ode", [s, y_ref, y_dev, p], [f], ["s", "y_ref", "y_dev", "p"], ["dy"], {"cse": True})
+
+
+@lru_cache(maxsize=32)
+def _balance_terms(functions, points: int) -> ca.Function:
+    """(x (nx, m), p) -> (driving torques, resisting torque, diagonal of M, f) (rows, m) of one
+    model structure at the ``m = points`` states of one interval: the model's outputs, mass and
+    force as one graph, its common subexpressions shared."""
     x, p = functions.x, functions.p
     out = functions.outputs(x=x, p=p)
     n = functions.structure.cylinders
     drive = [out["driving_torque"]] if functions.structure.model == "rigid" else \
         [out[f"driving_torque_{j + 1}"] for j in range(n)]
-    terms = ca.cse(ca.vertcat(*drive, out["resisting_torque"], functions.mass(x, p), functions.force(x, p)))
-    return ca.Function("balance_terms", [x, p], [terms], ["x", "p"], ["terms"])
+    one = ca.Function("balance_terms", [x, p], [ca.vertcat(*drive, out["resisting_torque"], functions.mass(x, p),
+                                                           functions.force(x, p))])
+    xs = ca.SX.sym("x", x.size1(), points)
+    terms = ca.horzcat(*(one(xs[:, r], p) for r in range(points)))
+    return ca.Function("interval_balance_terms", [xs, p], [terms], ["x", "p"], ["terms"], {"cse": True})
 
 
 @lru_cache(maxsize=16)
@@ -116,13 +133,6 @@ def _quadrature(scheme: GaussLegendre) -> tuple[np.ndarray, np.ndarray, np.ndarr
     x, w = np.polynomial.legendre.leggauss(QUADRATURE_POINTS)
     tau = (x + 1) / 2
     return tau, w / 2, scheme.interpolation(tau), scheme.interpolation(tau, derivative=1)
-
-
-def _evaluate_ode(ode: ca.Function, s: np.ndarray, ref: np.ndarray, y: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """dy/ds of the orbit ODE at the angles ``s`` (m,) and states ``y`` (m, ny): (m, ny)."""
-    m = s.size
-    return _mapped(ode, m, s[None, :], np.repeat(ref[:, None], m, axis=1), (y - ref).T,
-                   np.repeat(np.asarray(p, float)[:, None], m, axis=1))
 
 
 def check_orbit(model, solver, orbit) -> OrbitCheck:
@@ -149,7 +159,7 @@ def check_nodes(model, solver, mesh: np.ndarray, values: np.ndarray, degree: int
     s_gauss = (mesh[:-1, None] + h[:, None] * scheme.points[None, :]).ravel()
     y_gauss = values[:, 1:, :].reshape(-1, ny)
     slope = np.einsum("kjn,jr->krn", values, scheme.derivative)  # dY/dtau at the Gauss points
-    f = _evaluate_ode(ode, s_gauss, ref, y_gauss, p).reshape(k_n, width - 1, ny)
+    f = _mapped(_interval_ode(ode, width - 1), k_n, (1, 3), s_gauss, ref, (y_gauss - ref).T, p).reshape(k_n, width - 1, ny)
     colloc = (slope - h[:, None, None] * f) / (scale * h_nom)
     ends = np.einsum("kjn,j->kn", values, scheme.end)
     continuity = (np.roll(values[:, 0, :], -1, axis=0) - ends) / scale
@@ -177,7 +187,7 @@ def cycle_work(model, scheme: GaussLegendre, values: np.ndarray, mesh: np.ndarra
     y = np.einsum("kjn,jm->kmn", values, basis).reshape(-1, ny)
     dy = (np.einsum("kjn,jm->kmn", values, d_basis) / h[:, None, None]).reshape(-1, ny)
     states = full_states(model, s, y)
-    terms = _mapped(_balance_terms(model.functions), s.size, states, np.repeat(p[:, None], s.size, axis=1))
+    terms = _mapped(_balance_terms(model.functions, tau.size), h.size, (1,), states, p)
     n = model.cylinders
     n_drive = 1 if model.kind == "rigid" else n
     torques, resisting = terms[:, :n_drive], terms[:, n_drive]
