@@ -261,8 +261,9 @@ def _newton_step(colloc, system) -> np.ndarray:
     return Condensation(system.j_res, system.j_end, colloc.ny).border().solve(system.g)
 
 
-def _newton(solver, p: np.ndarray, profile, mesh: np.ndarray):
-    """Newton's method on the steady collocation system from ``profile``: a warm start close to the
+def _newton(solver, p: np.ndarray, nodes: np.ndarray, mesh: np.ndarray):
+    """Newton's method on the steady collocation system from the node values ``nodes`` (K, d + 1,
+    ny) on ``mesh``: a warm start close to the
     solution converges in a few steps, at a fraction of an IPOPT call. Every iterate's residual and
     interval Jacobians come from one mapped call (:meth:`~enginedyn.solvers.collocation.PeriodicCollocation.evaluate_system`),
     the converged one's also give the period and the Floquet blocks. Converged like
@@ -272,7 +273,6 @@ def _newton(solver, p: np.ndarray, profile, mesh: np.ndarray):
     from ..solvers.periodic import MeshSolution
 
     colloc = solver.colloc
-    nodes = profile.at(colloc.nodes(mesh).ravel()).reshape(colloc.intervals, colloc.degree + 1, colloc.ny)
     scale, offset = solver.scaling(nodes)
     w, p_nlp = solver.scaled(nodes, p, mesh, scale, offset)
     residual = last = math.inf
@@ -304,7 +304,7 @@ def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
     waveforms: the scalars of a map only. None if not converged or it fails its self-check
     (:mod:`enginedyn.solvers.selfcheck`)."""
     from ..solvers import periodic
-    from ..solvers.orbit import Profile
+    from ..solvers.orbit import Profile, resampled
     from ..solvers.selfcheck import check_nodes
 
     solver = periodic.steady_solver(model)
@@ -313,15 +313,19 @@ def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
     if guess.mesh is None or nodes is None or guess.degree != colloc.degree or np.shape(nodes)[-1] != colloc.ny:
         return None
     p = model.parameters(point)
-    profile = Profile.collocated(colloc.scheme, np.asarray(nodes), np.asarray(guess.mesh))
+    nodes, on = np.asarray(nodes, dtype=float), np.asarray(guess.mesh, dtype=float)
+    profile = Profile.collocated(colloc.scheme, nodes, on)
     mesh = solver.kink_mesh.mesh(profile.twists)
     passes = periodic.MESH_PASSES if model.kind == "flexible" else 1
     iterations = 0
     for n_pass in range(1, passes + 1):
-        sol = _newton(solver, p, profile, mesh) or periodic.solve_on_mesh(solver, p, profile, mesh)
+        # the guess's node values as they are when its mesh is this one (the rigid engine's always is)
+        start = resampled(colloc.scheme, nodes, on, mesh).reshape(colloc.intervals, colloc.degree + 1, colloc.ny)
+        sol = _newton(solver, p, start, mesh) or periodic.solve_on_mesh(solver, p, profile, mesh)
         iterations += sol.iterations
         if not sol.converged:
             return None
+        nodes, on = sol.y_nodes, mesh
         profile = Profile.collocated(colloc.scheme, sol.y_nodes, mesh)
         new_mesh = solver.moved_mesh(sol.y_nodes, mesh) if passes > 1 else None
         if new_mesh is None or n_pass == passes:
@@ -427,21 +431,66 @@ def _extrapolated(a, b, ratio: float):
     return WarmStart(mesh=np.asarray(b.mesh), node_values=nodes, degree=b.degree)
 
 
+def _balance_speed(model, point: dict[str, float]) -> float | None:
+    """The energy-balance speed (Eq. 19) at ``point`` [rad/s] of the rigid engine (None for the
+    flexible one, or where there is no rotating state)."""
+    from ..solvers.periodic import NoSteadyState, balance_speed
+
+    if model.kind != "rigid":
+        return None
+    try:
+        return balance_speed(model, model.parameters(point))
+    except NoSteadyState:
+        return None
+
+
+def _guess(recent: list, ratio: float | None, target: float | None):
+    """The warm start at a point from ``recent``, the last converged states before it ``[(state,
+    energy-balance speed)]``, nearest last: with ``ratio`` the secant through the last two,
+    ``b + ratio (b - a)`` (:func:`_extrapolated`), else the last state; ``target`` is the point's
+    energy-balance speed (:func:`_balance_speed`).
+
+    The rigid engine's mean speed follows the energy-balance speed closely (Eq. 19; one steady
+    state per point), so its start's speeds are moved by what the predictor misses of the
+    balance speed at the point: the balance's curvature along a row, and from a single state
+    the whole step of the balance (Newton's method then needs one step at most points of a
+    row instead of two or three). The flexible engine's states can be held away from the
+    balance by a resonance (the Sommerfeld capture), and a start moved toward it would leave the
+    state the row follows: its node values are extrapolated as they are. (The rigid engine's one
+    orbit state is the speed.)
+    """
+    from ..solvers.orbit import WarmStart
+
+    if not recent:
+        return None
+    last, speed = recent[-1]
+    guess, expected = last, speed
+    if ratio is not None and len(recent) > 1:
+        guess = _extrapolated(recent[-2][0], last, ratio)
+        if guess is not last:
+            before = recent[-2][1]
+            expected = None if speed is None or before is None else speed + ratio * (speed - before)
+    if target is None or expected is None:
+        return guess
+    return WarmStart(mesh=np.asarray(guess.mesh), node_values=np.asarray(guess.node_values) + (target - expected),
+                     degree=guess.degree)
+
+
 def _march(model, fixed: dict, key: str, values: np.ndarray, outputs) -> list[tuple[Any, dict]]:
-    """Every value of a row solved in order, each warm-started from the last converged one."""
-    marched, previous, before = [], None, None
+    """Every value of a row solved in order, each warm-started from the last converged ones (:func:`_guess`)."""
+    marched, recent, converged = [], [], []  # the last two converged states, their value indices
     for j, x in enumerate(values):
         point = {**fixed, key: float(x)}
         t0 = time.perf_counter()
-        guess = previous
-        if before is not None and marched[j - 1][0] is previous and marched[j - 2][0] is before:
-            guess = _extrapolated(before, previous, (x - values[j - 1]) / (values[j - 1] - values[j - 2]))
+        secant = converged[-2:] == [j - 2, j - 1]
+        balance = _balance_speed(model, point)
+        guess = _guess(recent, (x - values[j - 1]) / (values[j - 1] - values[j - 2]) if secant else None, balance)
         orbit, message = _solve(model, point, guess, outputs)
         if orbit is None:
             entry = {**_failed(message), **{name: float("nan") for name in outputs}}
         else:
             entry = {"status": "ok", "message": "", **_outputs_of(model, orbit, outputs, point)}
-            previous, before = orbit, previous
+            recent, converged = [*recent[-1:], (orbit, balance)], [*converged[-1:], j]
         entry["solve_time_s"] = time.perf_counter() - t0
         marched.append((orbit, entry))
     return marched
@@ -566,18 +615,19 @@ def _row_states(model, payload: dict) -> tuple[list[list[dict]], list[dict]]:
 
 
 def _points_states(model, payload: dict) -> list[list[dict]]:
-    """A chunk of listed points, each warm-started from the previous converged one."""
+    """A chunk of listed points, each warm-started from the previous converged one (:func:`_guess`)."""
     keys, outputs, base = payload["keys"], payload["outputs"], dict(payload["fixed"])
-    states, previous = [], None
+    states, recent = [], []
     for values in payload["values"]:
         point = {**base, **dict(zip(keys, map(float, values)))}
         t0 = time.perf_counter()
-        orbit, message = _solve(model, point, previous, outputs)
+        balance = _balance_speed(model, point)
+        orbit, message = _solve(model, point, _guess(recent, None, balance), outputs)
         if orbit is None:
             entry = {**_failed(message), **{name: float("nan") for name in outputs}}
         else:
             entry = {"status": "ok", "message": "", **_outputs_of(model, orbit, outputs, point)}
-            previous = orbit
+            recent = [(orbit, balance)]
         entry["solve_time_s"] = time.perf_counter() - t0
         states.append([entry])
     return states

@@ -31,9 +31,14 @@ from ..errors import InputError
 
 #: Environment variables that set the thread counts of BLAS and OpenMP: one per worker.
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-#: Dask settings of the workers of a local cluster: no statistical profiler sampling every thread's
-#: stack every 10 ms (it competes with the solves for the GIL and the cores).
-LOCAL_WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+#: Dask settings of a local cluster (its scheduler and its workers): no statistical profiler
+#: sampling every thread's stack every 10 ms, and the event loops' tick, the system monitor and the
+#: memory monitor every second instead of every 20, 500 and 100 ms. Each competes with the solves
+#: for the GIL and the cores; with them, two idle workers and their scheduler take 14 % of a core,
+#: without them 3 % (docs/scale.md).
+LOCAL_WORKER_CONFIG = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
+                       "distributed.admin.system-monitor.interval": "1s",
+                       "distributed.worker.memory.monitor-interval": "1s"}
 #: How often a chunk is run again after its worker died (Dask ``retries``).
 DEFAULT_RETRIES = 3
 
@@ -159,7 +164,7 @@ class Executor:
             with dask.config.set(LOCAL_WORKER_CONFIG):  # the nannies hand this config to their workers
                 self.cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
                                             dashboard_address=":0", env=env)
-            self.client = Client(self.cluster)
+                self.client = Client(self.cluster)
             self.announce(f"enginedyn: Dask LocalCluster of {self.jobs} worker(s); dashboard {self.client.dashboard_link}")
         else:
             try:
