@@ -7,10 +7,15 @@ Three measurements on the rigid four-cylinder engine over p_eff x gear ratio:
    fastest of three runs), and the speed-up of 2 over 1.
 2. Overhead per task: the wall time of the 1-worker run less the time the worker spent in the
    chunks, per task, and per point as a fraction of a rigid steady solve.
-3. The warm-started map (rows marched, serial, in-process) against cold solves of the same points.
+3. The warm-started map (rows marched, serial, in-process) against cold solves of the same points:
+   each point solved alone by ``steady_state`` (the map's own cold start: same tolerance, the
+   self-check) and its outputs taken as the map takes them; wall and CPU time per point, and the
+   largest difference of every output between the two.
 4. The machine's own ceiling for this work: the same chunks run without Dask by one process, and
    by two processes at once (started together at a barrier); the throughput of two over one is the
    speed-up that any scheduler could reach on these two cores at this moment.
+5. What a LocalCluster of two idle workers and its scheduler take of a core (their CPU time over
+   5 s without work).
 
 Usage: ``python scripts/bench_map.py [--rows 8] [--points 12]``; prints one JSON document.
 """
@@ -22,6 +27,8 @@ import json
 import multiprocessing
 import os
 import time
+
+import psutil
 
 for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_name, "1")
@@ -40,9 +47,19 @@ def _grid(rows: int, points: int, shift: float = 0.0) -> list[str]:
     return [f"{GEAR}={1.0 + shift}:{2.0 + shift}:{rows}", f"{P_EFF}=2 bar:8 bar:{points}"]
 
 
+def _idle_share(seconds: float = 5.0) -> float:
+    """CPU time of this process (client and scheduler) and its children (the workers) over
+    ``seconds`` of waiting, per second: the share of a core they take without work."""
+    processes = [psutil.Process(), *psutil.Process().children(recursive=True)]
+    start = [sum(p.cpu_times()[:2]) for p in processes]
+    time.sleep(seconds)
+    return sum(sum(p.cpu_times()[:2]) - s for p, s in zip(processes, start)) / seconds
+
+
 def _distributed(config, rows: int, points: int, workers: int, repeats: int = 3) -> dict:
     """The map on a LocalCluster of ``workers``: once to warm up (every worker builds its model and
-    solvers), then ``repeats`` timed runs; the fastest is reported (the machine is shared)."""
+    solvers), then ``repeats`` timed runs; the fastest is reported (the machine is shared); then
+    the cluster's CPU share while idle."""
     text = em.config_text(config)
     axes = em.parse_grid(config, _grid(rows, points))
     chunks = em._chunks(text, list(axes), em.grid_points(axes), axes, list(em.DEFAULT_OUTPUTS), {}, "auto", 16)
@@ -60,12 +77,13 @@ def _distributed(config, rows: int, points: int, workers: int, repeats: int = 3)
             wall = time.perf_counter() - t0
             if best is None or wall < best[0]:
                 best = (wall, results)
+        idle = _idle_share()
     wall, results = best
     solve = [row["solve_time_s"] for r in results.values() for row in r["rows"]]
     busy = sum(r["wall_time_s"] for r in results.values())
     n = sum(len(r["rows"]) for r in results.values())
     return {"workers": workers, "points": n, "tasks": len(chunks), "wall_s": wall, "solves_per_s": n / wall,
-            "worker_busy_s": busy, "mean_solve_s": float(np.mean(solve))}
+            "worker_busy_s": busy, "mean_solve_s": float(np.mean(solve)), "idle_cpu_share_of_a_core": idle}
 
 
 def _plain_chunks(rows: int, points: int):
@@ -121,13 +139,26 @@ def main() -> None:
     axes = em.parse_grid(config, _grid(args.rows, args.points))
     points = em.grid_points(axes)
     em.engine_map(config, dict(axes), scheduler="none", progress=False)  # builds the Newton and branch solvers
-    t0 = time.perf_counter()
+    outputs = list(em.DEFAULT_OUTPUTS)
+    t0, c0 = time.perf_counter(), time.process_time()
     warm = em.engine_map(config, dict(axes), scheduler="none", progress=False)
-    t_warm = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    cold = [enginedyn.steady_state(model, parameters={GEAR: g, P_EFF: p}) for g, p in points]
-    t_cold = time.perf_counter() - t0
-    worst = max(abs(a - o.mean_speed) / o.mean_speed for a, o in zip(warm.table["mean_speed"], cold))
+    t_warm, c_warm = time.perf_counter() - t0, time.process_time() - c0
+    t0, c0 = time.perf_counter(), time.process_time()
+    cold = []
+    for g, p in points:
+        point = {GEAR: g, P_EFF: p}
+        orbit, message = em._solve(model, point, None, outputs)  # what the map does at a row's first point
+        cold.append(em._outputs_of(model, orbit, outputs, point) if orbit is not None else {})
+    t_cold, c_cold = time.perf_counter() - t0, time.process_time() - c0
+    differences = {}
+    for name in outputs:
+        map_values = warm.table[name].to_numpy()
+        cold_values = np.array([row.get(name, np.nan) for row in cold], dtype=float)
+        if name == "stable":
+            differences[name] = int(np.sum(map_values.astype(bool) != cold_values.astype(bool)))
+        else:
+            scale = 1.0 if name == "floquet_margin" else np.abs(cold_values)  # margins near 0: absolute
+            differences[name] = float(np.max(np.abs(map_values.astype(float) - cold_values) / scale))
     plain_one = _ceiling(args.rows, args.points, 1)
     plain_two = _ceiling(args.rows, args.points, 2)
     speedup = two["solves_per_s"] / one["solves_per_s"]
@@ -140,7 +171,9 @@ def main() -> None:
         "overhead_per_task_s": overhead_task, "overhead_per_point_s": per_point,
         "overhead_per_point_vs_rigid_solve": per_point / one["mean_solve_s"],
         "warm_map_s": t_warm, "cold_solves_s": t_cold, "warm_speedup": t_cold / t_warm,
-        "warm_vs_cold_max_relative_mean_speed_difference": worst,
+        "warm_map_cpu_ms_per_point": 1e3 * c_warm / len(points), "cold_cpu_ms_per_point": 1e3 * c_cold / len(points),
+        "warm_speedup_cpu": c_cold / c_warm,
+        "warm_vs_cold_max_difference": differences,
     }, indent=2))
 
 

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from enginedyn import load_config, steady_state
+from enginedyn import build_model, energy_balance_speed, load_config, steady_state
 from enginedyn.cli import main
 from enginedyn.scale import engine_map as engine_map_module
 from enginedyn.scale.engine_map import EngineMap, engine_map, parts_directory
@@ -65,6 +65,24 @@ def test_the_serial_map_is_a_tidy_table_of_independent_steady_states(rigid, seri
     loaded = EngineMap.load(out)
     pd.testing.assert_frame_equal(loaded.table, table)
     assert loaded.axes == result.axes and json.loads(out.with_suffix(".json").read_text())["ok"] == 20
+
+
+def test_rigid_warm_starts_follow_the_energy_balance(rigid):
+    """The rigid engine's mean speed is the energy-balance speed of Eq. 19 to 1e-6, so a warm start
+    from the state at 2 bar moved to the balance speed of the new point lies within 1e-3 of the
+    speed there (the state itself is 49-76 % off) and Newton's method needs fewer steps from it."""
+    model = build_model(rigid)
+    start = steady_state(model, parameters={P_EFF: 2e5})
+    balance = engine_map_module._balance_speed(model, {P_EFF: 2e5})
+    assert start.mean_speed == pytest.approx(energy_balance_speed(model, parameters={P_EFF: 2e5}), rel=1e-6)
+    for p_eff in (3.5e5, 8e5):
+        guess = engine_map_module._guess([(start, balance)], None, engine_map_module._balance_speed(model, {P_EFF: p_eff}))
+        moved = engine_map_module._warm_solve(model, {P_EFF: p_eff}, guess)
+        plain = engine_map_module._warm_solve(model, {P_EFF: p_eff}, start)
+        assert moved.mean_speed == pytest.approx(plain.mean_speed, rel=1e-9)
+        assert np.max(np.abs(guess.node_values - moved.node_values)) <= 1e-3 * moved.mean_speed
+        assert np.max(np.abs(start.node_values - moved.node_values)) >= 0.4 * moved.mean_speed
+        assert moved.iterations <= 2 < plain.iterations
 
 
 def test_a_local_cluster_of_two_workers_gives_the_serial_map(rigid, serial, tmp_path, capsys):

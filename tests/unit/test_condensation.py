@@ -79,3 +79,13 @@ def test_monodromy_equals_the_open_system_solved_by_sparse_lu(branch_system):
     assert np.max(np.abs(m - ref)) <= 1e-10 * max(1.0, float(np.max(np.abs(ref))))
     np.testing.assert_allclose(np.sort_complex(multipliers(transfer)), np.sort_complex(np.linalg.eigvals(ref)),
                                rtol=0, atol=1e-9)
+
+
+def test_buffered_sparse_lu_of_the_collocation_jacobian_equals_superlu(branch_system):
+    """The map's Newton step (CSparse on the Jacobian's entries, on NumPy buffers) against SuperLU
+    on CasADi's assembled Jacobian."""
+    tracer, _, g, system, jac = branch_system
+    n = g.size - 1
+    x = tracer.steady.colloc.solve_jacobian(system, g[:n])
+    ref = spla.spsolve(jac[:n, :n], g[:n])
+    assert np.max(np.abs(x - ref)) <= 1e-10 * float(np.max(np.abs(ref)))
