@@ -157,7 +157,8 @@ def main() -> None:
         if name == "stable":
             differences[name] = int(np.sum(map_values.astype(bool) != cold_values.astype(bool)))
         else:
-            scale = 1.0 if name == "floquet_margin" else np.abs(cold_values)  # margins near 0: absolute
+            # margins near 0 absolute, the rest relative (the rigid engine's twist is 0)
+            scale = 1.0 if name == "floquet_margin" else np.where(cold_values == 0, 1.0, np.abs(cold_values))
             differences[name] = float(np.max(np.abs(map_values.astype(float) - cold_values) / scale))
     plain_one = _ceiling(args.rows, args.points, 1)
     plain_two = _ceiling(args.rows, args.points, 2)
