@@ -34,8 +34,7 @@ THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"
 #: Dask settings of a local cluster (its scheduler and its workers): no statistical profiler
 #: sampling every thread's stack every 10 ms, and the event loops' tick, the system monitor and the
 #: memory monitor every second instead of every 20, 500 and 100 ms. Each competes with the solves
-#: for the GIL and the cores; with them, two idle workers and their scheduler take 14 % of a core,
-#: without them 3 % (docs/scale.md).
+#: for the GIL and the cores (an idle cluster's share of a core: scripts/bench_map.py, docs/scale.md).
 LOCAL_WORKER_CONFIG = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
                        "distributed.admin.system-monitor.interval": "1s",
                        "distributed.worker.memory.monitor-interval": "1s"}
