@@ -263,9 +263,9 @@ def _newton_step(colloc, system) -> np.ndarray:
 
 def _newton(solver, p: np.ndarray, nodes: np.ndarray, mesh: np.ndarray):
     """Newton's method on the steady collocation system from the node values ``nodes`` (K, d + 1,
-    ny) on ``mesh``: a warm start close to the
-    solution converges in a few steps, at a fraction of an IPOPT call. Every iterate's residual and
-    interval Jacobians come from one mapped call (:meth:`~enginedyn.solvers.collocation.PeriodicCollocation.evaluate_system`),
+    ny) on ``mesh`` [rad]: a warm start close to the solution converges in a few steps, at a
+    fraction of an IPOPT call. Every iterate's residual and interval Jacobians come from one
+    mapped call (:meth:`~enginedyn.solvers.collocation.PeriodicCollocation.evaluate_system`),
     the converged one's also give the period and the Floquet blocks. Converged like
     :func:`enginedyn.solvers.periodic.solve_on_mesh`: max |residual| within 100 times the
     solver's rounding floor, finite, the load angle advancing. None otherwise (also for a
