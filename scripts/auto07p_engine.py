@@ -1,6 +1,7 @@
-"""The four-cylinder engine written for AUTO-07p: a Fortran equation file, its build and its run.
+"""An engine written for AUTO-07p: a Fortran equation file, its build and its run.
 
-Used by ``scripts/bench_auto.py``. The equations are those of docs/model.md sections 1–5, written here a second time in
+Used by ``scripts/bench_auto.py`` (four cylinders) and ``scripts/bench_auto_fold.py`` (the
+single cylinder with a soft coupling). The equations are those of docs/model.md sections 1–5, written here a second time in
 Fortran (not generated from enginedyn's CasADi graph), as a boundary-value problem over one
 engine cycle in the angle that enginedyn's steady state uses as independent variable:
 
@@ -14,12 +15,15 @@ state with d(angle)/dt = 4π and angle(0) = 0. The period is a state too,
 Continuation parameter PAR(1) = p_eff [bar]. Units of the AUTO states:
 
 - rigid:    U = [ω/Ω, τ̂, θ]
-- flexible: U = [1000 z_1..1000 z_4 (twists θ_j − ψ in mrad), ω_1 − ω_L..ω_4 − ω_L [rad/s], ω_L/Ω, τ̂, ψ]
+- flexible: U = [1000 z_1..1000 z_N (twists θ_j − ψ in mrad), ω_1 − ω_L..ω_N − ω_L [rad/s], ω_L/Ω, τ̂, ψ]
+  for N cylinders
   (the speed differences as states, so that the large mean speed never cancels in a residual,
   as in enginedyn)
 
 Boundary conditions: the speeds and twists periodic, τ̂(0) = 0, angle(0) = 0, τ̂(1) = PAR(2), so
-NFPR = NBC − NDIM + 1 = 2 free parameters (p_eff, T). Problem type IPS = 7 (boundary-value problem
+NFPR = NBC − NDIM + 1 = 2 free parameters (p_eff, T). PAR(3) is the output stiffness k0
+[N m/rad] (flexible; with a damping ratio ζ0, c0 = 2 ζ0 sqrt(k0 I0) follows it, as in enginedyn),
+a third parameter for two-parameter runs. Problem type IPS = 7 (boundary-value problem
 with Floquet multipliers). The angle and τ̂ are neutral states: each adds a trivial multiplier 1
 to the engine's own ones.
 
@@ -87,9 +91,19 @@ class EngineData:
     def coupling(self, stiffness: str, damping: str) -> tuple[float, float]:
         """(k [N m/rad], c [N m s/rad]) of a shaft section; a ratio ζ gives c = 2 ζ sqrt(k I0)."""
         k = self.p[f"crankshaft.{stiffness}"]
+        c_a, c_b = self.damping_law(damping)
+        return k, c_a + c_b * math.sqrt(k)
+
+    def damping_law(self, damping: str) -> tuple[float, float]:
+        """(c_a [N m s/rad], c_b [N m s/rad / sqrt(N m/rad)]) with c = c_a + c_b sqrt(k): a ratio ζ
+        gives (0, 2 ζ sqrt(I0)), an absolute damping c gives (c, 0)."""
         if f"crankshaft.{damping}_ratio" in self.p:
-            return k, 2 * self.p[f"crankshaft.{damping}_ratio"] * math.sqrt(k * self.mean_inertia)
-        return k, self.p[f"crankshaft.{damping}"]
+            return 0.0, 2 * self.p[f"crankshaft.{damping}_ratio"] * math.sqrt(self.mean_inertia)
+        return self.p[f"crankshaft.{damping}"], 0.0
+
+    @property
+    def cylinders(self) -> int:
+        return len(self.firing)
 
 
 def _f(x: float) -> str:
@@ -118,8 +132,9 @@ MODULE ENGINE
   DOUBLE PRECISION, PARAMETER :: BETA0 = {beta0}, GAMMA0 = {gamma0}, DELTA0 = {delta0}
   DOUBLE PRECISION, PARAMETER :: IV = {I_V}, ILOAD = {I_L}, CD = {c_d}, CLOAD = {c_L}
   DOUBLE PRECISION, PARAMETER :: OMREF = {omega_ref}, ZSCALE = {twist_scale}
-  DOUBLE PRECISION, PARAMETER :: PHI(4) = (/ {phi} /)
-  DOUBLE PRECISION, PARAMETER :: MIS(4) = (/ {misfire} /)
+  INTEGER, PARAMETER :: NCYL = {ncyl}
+  DOUBLE PRECISION, PARAMETER :: PHI(NCYL) = (/ {phi} /)
+  DOUBLE PRECISION, PARAMETER :: MIS(NCYL) = (/ {misfire} /)
 CONTAINS
   SUBROUTINE THROW(ALPHA, IE, DIE)
     ! Equivalent inertia I_E(alpha) [kg m^2] of one throw and dI_E/dalpha (exact).
@@ -229,13 +244,13 @@ SUBROUTINE FUNC(NDIM, U, ICP, PAR, IJAC, F, DFDU, DFDP)
   INERT = IV + ILOAD
   DINERT = 0d0
   MD = 0d0
-  DO J = 1, 4
+  DO J = 1, NCYL
      CALL THROW(TH - MODULO(PHI(J), 2d0*PI), IE, DIE)
      INERT = INERT + IE
      DINERT = DINERT + DIE
      MD = MD + GAS(TH, J, 1d5*PAR(1))
   END DO
-  ACC = (MD - RESIST(OMEGA) - 0.5d0*DINERT*OMEGA**2 - (CLOAD + 4d0*CD)*OMEGA)/INERT
+  ACC = (MD - RESIST(OMEGA) - 0.5d0*DINERT*OMEGA**2 - (CLOAD + NCYL*CD)*OMEGA)/INERT
   F(1) = FOURPI/OMREF*ACC/OMEGA
   F(2) = 1d0/U(1)
   F(3) = FOURPI
@@ -245,7 +260,7 @@ SUBROUTINE FUNC(NDIM, U, ICP, PAR, IJAC, F, DFDU, DFDP)
   DDINERT = 0d0
   DMD = 0d0
   DMDP = 0d0
-  DO J = 1, 4
+  DO J = 1, NCYL
      CALL THROW2(TH - MODULO(PHI(J), 2d0*PI), DDI)
      DDINERT = DDINERT + DDI
      CALL GASD(TH, J, 1d5*PAR(1), GT, GP)
@@ -253,7 +268,7 @@ SUBROUTINE FUNC(NDIM, U, ICP, PAR, IJAC, F, DFDU, DFDP)
      DMDP = DMDP + GP
   END DO
   DFDU = 0d0
-  DFDU(1,1) = FOURPI*((-(GAMMA0 + 2d0*DELTA0*ABS(OMEGA)) - DINERT*OMEGA - (CLOAD + 4d0*CD))/(INERT*OMEGA) &
+  DFDU(1,1) = FOURPI*((-(GAMMA0 + 2d0*DELTA0*ABS(OMEGA)) - DINERT*OMEGA - (CLOAD + NCYL*CD))/(INERT*OMEGA) &
        - NET/(INERT*OMEGA**2))
   DFDU(1,3) = FOURPI/OMREF*((DMD - 0.5d0*DDINERT*OMEGA**2)/(INERT*OMEGA) - NET*DINERT/(INERT**2*OMEGA))
   DFDU(2,1) = -1d0/U(1)**2
@@ -266,19 +281,21 @@ END SUBROUTINE FUNC
 
 _FLEXIBLE_FUNC = """\
 SUBROUTINE FUNC(NDIM, U, ICP, PAR, IJAC, F, DFDU, DFDP)
-  ! Flexible engine in t = psi/(4 pi): U = [ZSCALE z_1..4, omega_1..4 - omega_L, omega_L/OMREF, tau, psi],
+  ! Flexible engine in t = psi/(4 pi): U = [ZSCALE z_1..N, omega_1..N - omega_L, omega_L/OMREF, tau, psi],
   ! z_j = theta_j - psi, speed differences in rad/s (no cancellation of the large mean speed),
-  ! PAR(1) = p_eff [bar].
+  ! PAR(1) = p_eff [bar], PAR(3) = k0 [N m/rad], c0 = C0A + C0B sqrt(k0).
 """ + _FUNC_ARGUMENTS + """\
-  DOUBLE PRECISION, PARAMETER :: K1 = {k1}, C1 = {c1}, K0 = {k0}, C0 = {c0}
-  DOUBLE PRECISION Z(4), D(4), W, WL, PSI, TH, IE, DIE, MJ, FJ, AL, ACC(4)
+  DOUBLE PRECISION, PARAMETER :: K1 = {k1}, C1 = {c1}, C0A = {c0a}, C0B = {c0b}
+  DOUBLE PRECISION Z(NCYL), D(NCYL), W, WL, PSI, TH, IE, DIE, MJ, FJ, AL, K0, C0
   INTEGER J, I
-  Z = U(1:4)/ZSCALE
-  D = U(5:8)
-  WL = OMREF*U(9)
-  PSI = U(11)
-  AL = (C0*D(4) - CLOAD*WL + K0*Z(4) - RESIST(WL))/ILOAD
-  DO J = 1, 4
+  K0 = PAR(3)
+  C0 = C0A + C0B*SQRT(K0)
+  Z = U(1:NCYL)/ZSCALE
+  D = U(NCYL+1:2*NCYL)
+  WL = OMREF*U(2*NCYL+1)
+  PSI = U(2*NCYL+3)
+  AL = (C0*D(NCYL) - CLOAD*WL + K0*Z(NCYL) - RESIST(WL))/ILOAD
+  DO J = 1, NCYL
      TH = PSI + Z(J)
      W = WL + D(J)
      CALL THROW(TH - MODULO(PHI(J), 2d0*PI), IE, DIE)
@@ -286,16 +303,15 @@ SUBROUTINE FUNC(NDIM, U, ICP, PAR, IJAC, F, DFDU, DFDP)
      IF (J == 1) MJ = MJ + IV
      FJ = GAS(TH, J, 1d5*PAR(1)) - 0.5d0*DIE*W**2 - CD*W
      DO I = J - 1, J + 1, 2
-        IF (I >= 1 .AND. I <= 4) FJ = FJ - C1*(D(J) - D(I)) - K1*(Z(J) - Z(I))
+        IF (I >= 1 .AND. I <= NCYL) FJ = FJ - C1*(D(J) - D(I)) - K1*(Z(J) - Z(I))
      END DO
-     IF (J == 4) FJ = FJ - C0*D(4) - K0*Z(4)
-     ACC(J) = FJ/MJ
+     IF (J == NCYL) FJ = FJ - C0*D(NCYL) - K0*Z(NCYL)
      F(J) = FOURPI*ZSCALE*D(J)/WL
-     F(4 + J) = FOURPI*(ACC(J) - AL)/WL
+     F(NCYL + J) = FOURPI*(FJ/MJ - AL)/WL
   END DO
-  F(9) = FOURPI/OMREF*AL/WL
-  F(10) = 1d0/U(9)
-  F(11) = FOURPI
+  F(2*NCYL+1) = FOURPI/OMREF*AL/WL
+  F(2*NCYL+2) = 1d0/U(2*NCYL+1)
+  F(2*NCYL+3) = FOURPI
 END SUBROUTINE FUNC
 """
 
@@ -330,6 +346,7 @@ SUBROUTINE STPNT(NDIM, U, PAR, T)
      END IF
   END IF
   PAR(1) = {p_start}
+  PAR(3) = {k0}
   IF (M > 1) THEN
      U = TABLE(:, 1 + NINT(T*(M - 1)))
      PAR(2) = TABLE(NDIM - 1, M)
@@ -393,17 +410,18 @@ def fortran_source(data: EngineData, p_start_bar: float, start_state: np.ndarray
         gamma0=_f(data.load["gamma0"]), delta0=_f(data.load["delta0"]), I_V=e("valvetrain_inertia"),
         I_L=_f(data.load["inertia"]), c_d=e("cylinder_damping"),
         c_L=_f(p["load.damping"]), omega_ref=_f(OMEGA_REF), twist_scale=_f(TWIST_SCALE),
-        phi=", ".join(_f(a) for a in data.firing),
-        misfire=", ".join(_f(p[f"operating_point.misfire.{j}"]) for j in range(1, 5)),
+        ncyl=data.cylinders, phi=", ".join(_f(a) for a in data.firing),
+        misfire=", ".join(_f(p[f"operating_point.misfire.{j}"]) for j in range(1, data.cylinders + 1)),
     )
+    k0 = p.get("crankshaft.output_stiffness", 0.0)
     if data.kind == "rigid":
         func = _RIGID_FUNC
     else:
-        k1, c1 = data.coupling("throw_stiffness", "throw_damping")
-        k0, c0 = data.coupling("output_stiffness", "output_damping")
-        func = _FLEXIBLE_FUNC.format(k1=_f(k1), c1=_f(c1), k0=_f(k0), c0=_f(c0))
+        k1, c1 = data.coupling("throw_stiffness", "throw_damping") if data.cylinders > 1 else (0.0, 0.0)
+        c0a, c0b = data.damping_law("output_damping")
+        func = _FLEXIBLE_FUNC.format(k1=_f(k1), c1=_f(c1), c0a=_f(c0a), c0b=_f(c0b))
     common = _COMMON.replace("NDIM_", str(len(start_state))).format(
-        start=", &\n       ".join(_f(v) for v in start_state), p_start=_f(p_start_bar))
+        start=", &\n       ".join(_f(v) for v in start_state), p_start=_f(p_start_bar), k0=_f(k0))
     return physics + "\n" + func + "\n" + common
 
 
@@ -412,17 +430,16 @@ def start_state(data: EngineData, omega0: float) -> np.ndarray:
     flexible engine, the twists that carry the mean torques through the shaft [mrad]."""
     if data.kind == "rigid":
         return np.array([omega0 / OMEGA_REF])
-    k1, _ = data.coupling("throw_stiffness", "throw_damping")
+    n = data.cylinders
     k0, _ = data.coupling("output_stiffness", "output_damping")
-    # section j -> j+1 carries j/4 of the output torque (equal cylinders, damping c_d per throw)
+    # section j -> j+1 carries j/N of the output torque (equal cylinders, damping c_d per throw)
     torque_out = data.load["beta0"] + (data.load["gamma0"] + data.p["load.damping"]) * omega0 \
         + data.load["delta0"] * omega0**2
-    z4 = torque_out / k0
-    z = [0.0] * 4
-    z[3] = z4
-    for j in (2, 1, 0):
-        z[j] = z[j + 1] + (j + 1) * torque_out / 4 / k1
-    return np.array([TWIST_SCALE * v for v in z] + [0.0] * 4 + [omega0 / OMEGA_REF])
+    z = [0.0] * n
+    z[-1] = torque_out / k0
+    for j in range(n - 2, -1, -1):
+        z[j] = z[j + 1] + (j + 1) * torque_out / n / data.coupling("throw_stiffness", "throw_damping")[0]
+    return np.array([TWIST_SCALE * v for v in z] + [0.0] * n + [omega0 / OMEGA_REF])
 
 
 # --------------------------------------------------------------------------------------------
@@ -444,30 +461,33 @@ def build(source: str, workdir: Path, optimize: str = "-O2") -> Path:
 
 
 def constants(ndim: int, ntst: int, p_range: tuple[float, float], uzr: list[float], *, ds: float, dsmax: float,
-              nmx: int = 2000, eps: float = 1e-10, epss: float = 1e-10, jac: int = 0, isp: int = 2) -> str:
+              nmx: int = 2000, eps: float = 1e-10, epss: float = 1e-10, jac: int = 0, isp: int = 2,
+              icp: tuple[int, ...] = (1, 2), isw: int = 1, irs: int = 0, npar: int = 3, uzr_par: int = 1) -> str:
     """AUTO-07p constants file (fort.2): IPS 7, fixed mesh (IAD 0), NCOL 4, ICP = [p_eff, T].
 
-    ``p_range`` [bar]: the run stops where p_eff leaves it; ``uzr``: p_eff [bar] at which AUTO
-    locates and labels a point (UZ), to ``epss`` relative; ``jac`` = 1 uses the analytic Jacobian
-    (written for the rigid engine only), 0 AUTO's own central differences."""
+    ``p_range`` [bar]: the run stops where p_eff leaves it; ``uzr``: values of PAR(``uzr_par``)
+    (default p_eff [bar]) at which AUTO locates and labels a point (UZ), to ``epss`` relative;
+    ``jac`` = 1 uses the analytic Jacobian (written for the rigid engine only), 0 AUTO's own
+    central differences. ``icp``, ``isw``, ``irs``, ``npar``: AUTO's ICP, ISW, IRS (restart
+    label in fort.3), NPAR (two-parameter runs: ``icp`` = (1, 3, 2), ``isw`` = 2)."""
     lo, hi = p_range
     entries = {
         "NDIM": ndim, "IPS": 7, "ILP": 1, "NTST": ntst, "NCOL": 4, "IAD": 0, "IADS": 1, "ISP": isp,
         "IPLT": 0, "NBC": ndim + 1, "NINT": 0, "NMX": nmx, "NPR": 100000, "MXBF": 0, "IID": 2,
-        "ITMX": 8, "ITNW": 7, "NWTN": 3, "JAC": jac, "NPAR": 2, "DS": ds, "DSMIN": 1e-6, "DSMAX": dsmax,
+        "ITMX": 8, "ITNW": 7, "NWTN": 3, "JAC": jac, "NPAR": npar, "DS": ds, "DSMIN": 1e-6, "DSMAX": dsmax,
         "RL0": lo, "RL1": hi, "A0": -1e300, "A1": 1e300, "EPSL": eps, "EPSU": eps, "EPSS": epss,
-        "ISW": 1, "IRS": 0,
+        "ISW": isw, "IRS": irs,
     }
     lines = [f"{k} = {v!r}" for k, v in entries.items()]
-    lines.append("ICP = [1, 2]")
+    lines.append(f"ICP = {list(icp)!r}")
     if uzr:
-        lines.append(f"UZR = {{1: {[float(v) for v in uzr]!r}}}")
+        lines.append(f"UZR = {{{uzr_par}: {[float(v) for v in uzr]!r}}}")
     return "\n".join(lines) + "\n"
 
 
 def start_table(kind: str, s: np.ndarray, y: np.ndarray, mean_speed: float) -> np.ndarray:
     """Rows [t, U] of a starting orbit sampled in the independent angle ``s`` ∈ [0, 4π] [rad]:
-    ``y`` = enginedyn's orbit states there (rigid [ω], flexible [z_1..z_4, ω_1..ω_4, ω_L], SI),
+    ``y`` = enginedyn's orbit states there (rigid [ω], flexible [z_1..z_N, ω_1..ω_N, ω_L], SI),
     ``mean_speed`` ω̄ [rad/s] fixes τ̂(1) = Ω/ω̄. Written without the t column to ``start.tab`` at
     the NTST·NCOL + 1 uniform points of AUTO's mesh, it is what STPNT returns. (A ``dat`` file
     would do too, but AUTO then adapts the mesh to the data, and IAD = 0 keeps that mesh.)"""
@@ -479,8 +499,9 @@ def start_table(kind: str, s: np.ndarray, y: np.ndarray, mean_speed: float) -> n
     if kind == "rigid":
         states = [y[:, 0] / OMEGA_REF]
     else:
-        states = ([TWIST_SCALE * y[:, j] for j in range(4)] + [y[:, j] - y[:, 8] for j in range(4, 8)]
-                  + [y[:, 8] / OMEGA_REF])
+        n = (y.shape[1] - 1) // 2
+        states = ([TWIST_SCALE * y[:, j] for j in range(n)] + [y[:, j] - y[:, 2 * n] for j in range(n, 2 * n)]
+                  + [y[:, 2 * n] / OMEGA_REF])
     return np.column_stack([s / FOUR_PI, *states, tau, s])
 
 
@@ -523,13 +544,43 @@ def run(exe: Path, constants_text: str, workdir: Path) -> AutoRun:
         tokens = line.split()
         if len(tokens) < 6 or tokens[0] == "0" or not tokens[1].lstrip("-").isdigit():
             continue
-        values = [float(re.sub(r"(\d)([-+]\d{3})$", r"\1E\2", t)) for t in tokens[4:]]
+        values = [_float(t) for t in tokens[4:]]
         p_eff.append(1e5 * values[0])
         speed.append(OMEGA_REF / values[-1])  # last column PAR(2) = Ω / ω̄
         stable.append(int(tokens[1]) < 0)
         types.append(int(tokens[2]))
     multipliers = _floquet(workdir / "fort.9")
     return AutoRun(wall, np.array(p_eff), np.array(speed), np.array(stable), types, multipliers, done.stdout)
+
+
+@dataclass(frozen=True)
+class Solution:
+    """One labelled solution of fort.8: label, AUTO type code (LP = 2, UZ = -4, EP = 9) and PAR(1..NPAR)."""
+
+    label: int
+    type: int
+    par: np.ndarray
+
+
+def _float(token: str) -> float:
+    """A Fortran real as AUTO writes it (``1.5-100`` for a three-digit exponent)."""
+    return float(re.sub(r"(\d)([-+]\d{3})$", r"\1E\2", token))
+
+
+def solutions(path: Path) -> list[Solution]:
+    """The labelled solutions of a fort.8 (solution file), in file order. Each block is a header
+    of 12 integers (…, ITP, LAB, …, NROWPR = its line count, …, NPAR) and NROWPR lines that end
+    with PAR(1..NPAR), 7 to a line."""
+    lines = path.read_text().splitlines()
+    found, i = [], 0
+    while i < len(lines):
+        head = [int(v) for v in lines[i].split()]
+        nrowpr, npar = head[8], head[11]
+        block = lines[i + 1:i + 1 + nrowpr]
+        par = [_float(t) for line in block[-math.ceil(npar / 7):] for t in line.split()]
+        found.append(Solution(head[3], head[2], np.array(par)))
+        i += 1 + nrowpr
+    return found
 
 
 def _floquet(path: Path) -> list:
@@ -561,5 +612,5 @@ def fresh_workdir(root: Path, name: str) -> Path:
     return path
 
 
-__all__ = ["AutoRun", "EngineData", "OMEGA_REF", "build", "constants", "engine_multipliers", "fortran_source",
-           "fresh_workdir", "run", "start_state", "bifpy_build_paths"]
+__all__ = ["AutoRun", "EngineData", "OMEGA_REF", "Solution", "build", "constants", "engine_multipliers",
+           "fortran_source", "fresh_workdir", "run", "solutions", "start_state", "bifpy_build_paths"]

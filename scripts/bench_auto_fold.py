@@ -1,0 +1,128 @@
+"""Benchmark: a fold curve of enginedyn against AUTO-07p's ISW = 2 fold continuation (docs/continuation.md).
+
+The soft-coupling config (one cylinder, the coupling k0/ζ0 to the load: 2 DOF): the branch in
+p_eff from 6 bar down, its fold (the first special point), continued in the output stiffness k0
+from 500 to 1500 N m/rad, by both codes in one run:
+
+- ours: ``enginedyn.continuation`` and ``enginedyn.continue_special_point`` on ``--intervals``;
+- AUTO-07p (``scripts/auto07p_engine.py``, the flexible FUNC with N = 1, k0 = PAR(3) and
+  c0 = 2 ζ0 sqrt(k0 I0)): IPS 7 from our orbit at 6 bar, NTST ``--ntst``, NCOL 4, uniform mesh,
+  ICP = [p_eff, T], ILP = 1 and STOP at the first LP; then ISW = 2 from the LP label. AUTO runs
+  that in two stages: the first (5 points, ICP = [p_eff, T, ‖v‖², v_T]) only generates the null
+  vector and ends at an EP label, the second restarts there with ICP = [1, 2, 3]: p_eff, T (whose
+  null-vector component AUTO adds as PAR(37)) and k0, ending at k0 = 1500 (UZSTOP). JAC = 0: AUTO
+  differences FUNC for f_u and f_p and differences that again for the extended system's
+  Jacobian, so its Newton stalls at EPSL = EPSU = 1e-10; the fold runs use 1e-7.
+
+Printed: points, CPU ms per point (AUTO: getrusage of the children) and ours/AUTO; the fold's
+p_eff at k0 = 500 and 1500 from both codes, each against our curve on ``--reference`` intervals.
+
+    python scripts/bench_auto_fold.py [--intervals 32] [--ntst 32] [--reference 128]
+
+Exits 2 with a one-line message when bifpy is not installed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_auto import ROOT, AutoCase, require_bifpy  # noqa: E402
+
+KEY, KEY2 = "operating_point.mean_effective_pressure", "crankshaft.output_stiffness"
+START, STOP = 6.0, 4.0  # branch [bar]
+START2, STOP2 = 500.0, 1500.0  # k0 [N m/rad]
+CHECK = 5.9  # p_eff [bar] of the model check on the upper strand
+LP, UZ = 5, -4  # AUTO's type codes of a fold of a BVP and of a user point
+CONFIG = ROOT / "configs" / "single_cylinder_soft_coupling.yaml"
+
+
+def ours(intervals: int) -> tuple[dict, int, float]:
+    """Our fold curve: ({k0: p_eff [bar]} at its ends, points, CPU seconds of the curve)."""
+    import enginedyn
+
+    model = enginedyn.build_model(enginedyn.load_config(CONFIG, {"solver.intervals": intervals}))
+    branch = enginedyn.continuation(model, KEY, START * 1e5, STOP * 1e5, progress=False)
+    c0 = time.process_time()
+    curve = enginedyn.continue_special_point(model, branch, 1, KEY2, START2, STOP2, progress=False)
+    cpu = time.process_time() - c0
+    ends = {round(p["value2"], 6): p["value"] / 1e5 for p in (curve.points[0], curve.points[-1])}
+    return ends, len(curve.points), cpu
+
+
+def auto(ae, ntst: int, dsmax: float, workdir: Path) -> dict:
+    """AUTO's branch and fold curve. Returns the LPs of the branch [bar], the mean speed at
+    ``CHECK`` [rad/s], {k0: p_eff [bar]} at the fold continued (the branch's lowest LP) and at the
+    curve's end, its points and the CPU seconds of the ISW = 2 runs."""
+    import enginedyn
+
+    model = enginedyn.build_model(enginedyn.load_config(CONFIG))
+    case = AutoCase(ae, model, workdir, p_start=START)
+    case.write_start(ntst)
+    branch = ae.run(case.exe, ae.constants(case.ndim, ntst, (STOP - 0.5, START + 0.5), [CHECK], ds=-0.1, dsmax=5.0, epss=1e-7,
+                                           nmx=1000), workdir)
+    lps = [s for s in ae.solutions(workdir / "fort.8") if s.type == LP]
+    lp = min(lps, key=lambda s: s.par[0])
+    found = {START2: lp.par[0]}
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    points, label = 0, lp.label
+    for _stage in range(2):  # the null vector (ends at an EP label), then the curve from there
+        shutil.copy(workdir / "fort.8", workdir / "fort.3")
+        text = ae.constants(case.ndim, ntst, (1.0, 15.0), [], ds=5.0, dsmax=dsmax, nmx=1000, eps=1e-7, epss=1e-7,
+                            icp=(1, 2, 3), isw=2, irs=label, npar=36)
+        points += ae.run(case.exe, text + f"UZSTOP = {{3: {STOP2!r}}}\n", workdir).points
+        last = ae.solutions(workdir / "fort.8")[-1]
+        label = last.label
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    found[STOP2] = last.par[0]
+    speed = next(w for p, w, t in zip(branch.p_eff, branch.mean_speed, branch.types) if t == UZ)  # the upper strand
+    return {"lps": sorted(s.par[0] for s in lps), "speed": speed, "folds": found, "end": float(last.par[2]),
+            "points": points, "cpu": (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)}
+
+
+def uniform_speed(intervals: int) -> float:
+    """Our mean speed at ``CHECK`` on a uniform mesh of ``intervals`` (AUTO's, kinks not followed) [rad/s]."""
+    import enginedyn
+
+    model = enginedyn.build_model(enginedyn.load_config(CONFIG, {"solver.intervals": intervals}))
+    return enginedyn.steady_state(model, parameters={KEY: CHECK * 1e5}, follow_kinks=False,
+                                  on_failure="ignore").mean_speed
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--intervals", type=int, default=32, help="our solver.intervals")
+    parser.add_argument("--ntst", type=int, default=32, help="AUTO's NTST")
+    parser.add_argument("--dsmax", type=float, default=40.0, help="AUTO's DSMAX of the fold runs")
+    parser.add_argument("--reference", type=int, default=128, help="intervals of the reference fold curve")
+    args = parser.parse_args()
+    ae = require_bifpy()
+    with tempfile.TemporaryDirectory(prefix="bench_auto_fold_") as tmp:
+        theirs = auto(ae, args.ntst, args.dsmax, Path(tmp))
+    mine, my_points, my_cpu = ours(args.intervals)
+    reference, _, _ = ours(args.reference)
+    uniform = uniform_speed(args.ntst)
+    mine_ms, auto_ms = 1e3 * my_cpu / my_points, 1e3 * theirs["cpu"] / theirs["points"]
+    print(f"model check at {CHECK:g} bar: AUTO's mean speed {theirs['speed']:.10f} rad/s, ours on the same uniform "
+          f"mesh {uniform:.10f} ({abs(theirs['speed'] / uniform - 1):.1e} apart)")
+    print(f"AUTO's LPs on the branch [bar]: {', '.join(f'{p:.7f}' for p in theirs['lps'])} (the lowest continued)")
+    print(f"{'code':24s} {'points':>6s} {'CPU [s]':>8s} {'CPU ms/pt':>10s}")
+    print(f"{'ours, ' + str(args.intervals) + ' intervals':24s} {my_points:6d} {my_cpu:8.2f} {mine_ms:10.1f}")
+    print(f"{'AUTO ISW=2, NTST ' + str(args.ntst):24s} {theirs['points']:6d} {theirs['cpu']:8.2f} {auto_ms:10.1f}")
+    print(f"ours/AUTO per point: {mine_ms / auto_ms:.2f} (CPU)")
+    print(f"fold p_eff [bar] and relative error vs ours on {args.reference} intervals:")
+    for k0 in (START2, STOP2):
+        ref, auto_p = reference[k0], theirs["folds"].get(k0, float("nan"))
+        print(f"  k0 = {k0:g}: reference {ref:.9f}, ours {mine[k0]:.9f} ({abs(mine[k0] / ref - 1):.1e}), "
+              f"AUTO {auto_p:.9f} ({abs(auto_p / ref - 1):.1e})")
+
+
+if __name__ == "__main__":
+    main()
