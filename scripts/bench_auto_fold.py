@@ -4,20 +4,28 @@ The soft-coupling config (one cylinder, the coupling k0/ζ0 to the load: 2 DOF):
 p_eff from 6 bar down, its fold (the first special point), continued in the output stiffness k0
 from 500 to 1500 N m/rad, by both codes in one run:
 
-- ours: ``enginedyn.continuation`` and ``enginedyn.continue_special_point`` on ``--intervals``;
+- ours: ``enginedyn.continuation`` and ``enginedyn.continue_special_point`` on ``--intervals``
+  (the mesh on the kinks);
 - AUTO-07p (``scripts/auto07p_engine.py``, the flexible FUNC with N = 1, k0 = PAR(3) and
-  c0 = 2 ζ0 sqrt(k0 I0)): IPS 7 from our orbit at 6 bar, NTST ``--ntst``, NCOL 4, uniform mesh,
-  ICP = [p_eff, T], ILP = 1 and STOP at the first LP; then ISW = 2 from the LP label. AUTO runs
-  that in two stages: the first (5 points, ICP = [p_eff, T, ‖v‖², v_T]) only generates the null
-  vector and ends at an EP label, the second restarts there with ICP = [1, 2, 3]: p_eff, T (whose
-  null-vector component AUTO adds as PAR(37)) and k0, ending at k0 = 1500 (UZSTOP). JAC = 0: AUTO
-  differences FUNC for f_u and f_p and differences that again for the extended system's
-  Jacobian, so its Newton stalls at EPSL = EPSU = 1e-10; the fold runs use 1e-7.
+  c0 = 2 ζ0 sqrt(k0 I0)) for each ``--ntst``: IPS 7 from our orbit at 6 bar, NCOL 4, uniform
+  mesh (IAD 0), ICP = [p_eff, T], ILP = 1, EPSS = 1e-7 (at 1e-10 it does not locate the LPs).
+  Its branch has spurious LP pairs where the kinks cross its mesh points; the lowest LP is the
+  fold. Then ISW = 2 from that LP, which AUTO runs in two stages: the first (5 points, free
+  p_eff, T, the null vector's norm and its T component PAR(37)) only builds the null vector and
+  ends at an EP label; the second restarts there with ICP = [1, 2, 3] (p_eff, T, whose null
+  component AUTO adds, and k0) and ends at k0 = 1500 (UZSTOP). ISW = 2 needs no derivatives
+  from FUNC: with JAC = 0 AUTO differences FUNC for f_u and f_p and differences that again for
+  the extended system's Jacobian, so its Newton stalls at EPSL = EPSU = 1e-10 and the fold runs
+  use 1e-7 (and EPSS 1e-7: at 1e-10 the UZSTOP point is not located and the run goes past it).
+  UZR points on the fold curve are left out: after one was located AUTO turned back along the
+  curve.
 
-Printed: points, CPU ms per point (AUTO: getrusage of the children) and ours/AUTO; the fold's
-p_eff at k0 = 500 and 1500 from both codes, each against our curve on ``--reference`` intervals.
+Printed: the model check (AUTO's mean speed at 5.9 bar against ours on its uniform mesh), the
+points, CPU ms per point (AUTO: getrusage of its children, both ISW = 2 stages) and ours/AUTO,
+and the fold's p_eff at k0 = 500 and 1500 from each code against our curve on ``--reference``
+intervals.
 
-    python scripts/bench_auto_fold.py [--intervals 32] [--ntst 32] [--reference 128]
+    python scripts/bench_auto_fold.py [--intervals 32] [--ntst 32,64,128] [--reference 128] [--ds-max 0.1]
 
 Exits 2 with a one-line message when bifpy is not installed.
 """
@@ -34,7 +42,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_auto import ROOT, AutoCase, require_bifpy  # noqa: E402
+from bench_auto import ROOT, AutoCase, require_bifpy
 
 KEY, KEY2 = "operating_point.mean_effective_pressure", "crankshaft.output_stiffness"
 START, STOP = 6.0, 4.0  # branch [bar]
@@ -44,14 +52,15 @@ LP, UZ = 5, -4  # AUTO's type codes of a fold of a BVP and of a user point
 CONFIG = ROOT / "configs" / "single_cylinder_soft_coupling.yaml"
 
 
-def ours(intervals: int) -> tuple[dict, int, float]:
-    """Our fold curve: ({k0: p_eff [bar]} at its ends, points, CPU seconds of the curve)."""
+def ours(intervals: int, ds_max: float | None = None) -> tuple[dict, int, float]:
+    """Our fold curve (``ds_max``: its largest step in scaled arclength, None the default):
+    ({k0: p_eff [bar]} at its ends, points, CPU seconds of the curve)."""
     import enginedyn
 
     model = enginedyn.build_model(enginedyn.load_config(CONFIG, {"solver.intervals": intervals}))
     branch = enginedyn.continuation(model, KEY, START * 1e5, STOP * 1e5, progress=False)
     c0 = time.process_time()
-    curve = enginedyn.continue_special_point(model, branch, 1, KEY2, START2, STOP2, progress=False)
+    curve = enginedyn.continue_special_point(model, branch, 1, KEY2, START2, STOP2, progress=False, ds_max=ds_max)
     cpu = time.process_time() - c0
     ends = {round(p["value2"], 6): p["value"] / 1e5 for p in (curve.points[0], curve.points[-1])}
     return ends, len(curve.points), cpu
@@ -66,8 +75,8 @@ def auto(ae, ntst: int, dsmax: float, workdir: Path) -> dict:
     model = enginedyn.build_model(enginedyn.load_config(CONFIG))
     case = AutoCase(ae, model, workdir, p_start=START)
     case.write_start(ntst)
-    branch = ae.run(case.exe, ae.constants(case.ndim, ntst, (STOP - 0.5, START + 0.5), [CHECK], ds=-0.1, dsmax=5.0, epss=1e-7,
-                                           nmx=1000), workdir)
+    text = ae.constants(case.ndim, ntst, (STOP - 0.5, START + 0.5), [CHECK], ds=-0.1, dsmax=5.0, epss=1e-7, nmx=1000)
+    branch = ae.run(case.exe, text, workdir)
     lps = [s for s in ae.solutions(workdir / "fort.8") if s.type == LP]
     lp = min(lps, key=lambda s: s.par[0])
     found = {START2: lp.par[0]}
@@ -87,6 +96,14 @@ def auto(ae, ntst: int, dsmax: float, workdir: Path) -> dict:
             "points": points, "cpu": (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)}
 
 
+def reference_speed(intervals: int) -> float:
+    """Our mean speed at ``CHECK`` on ``intervals`` on the kinks [rad/s]."""
+    import enginedyn
+
+    model = enginedyn.build_model(enginedyn.load_config(CONFIG, {"solver.intervals": intervals}))
+    return enginedyn.steady_state(model, parameters={KEY: CHECK * 1e5}).mean_speed
+
+
 def uniform_speed(intervals: int) -> float:
     """Our mean speed at ``CHECK`` on a uniform mesh of ``intervals`` (AUTO's, kinks not followed) [rad/s]."""
     import enginedyn
@@ -99,29 +116,40 @@ def uniform_speed(intervals: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--intervals", type=int, default=32, help="our solver.intervals")
-    parser.add_argument("--ntst", type=int, default=32, help="AUTO's NTST")
+    parser.add_argument("--ntst", default="32,64,128", help="AUTO's NTST, comma-separated")
     parser.add_argument("--dsmax", type=float, default=40.0, help="AUTO's DSMAX of the fold runs")
+    parser.add_argument("--ds-max", type=float, default=None, help="our curve's largest step (default 0.1)")
     parser.add_argument("--reference", type=int, default=128, help="intervals of the reference fold curve")
     args = parser.parse_args()
     ae = require_bifpy()
+    if not all(v.isdigit() and int(v) > 0 for v in args.ntst.split(",")):
+        parser.error(f"--ntst {args.ntst!r}: positive integers, comma-separated")
+    ntsts = [int(v) for v in args.ntst.split(",")]
     with tempfile.TemporaryDirectory(prefix="bench_auto_fold_") as tmp:
-        theirs = auto(ae, args.ntst, args.dsmax, Path(tmp))
-    mine, my_points, my_cpu = ours(args.intervals)
+        runs = {n: auto(ae, n, args.dsmax, ae.fresh_workdir(Path(tmp), str(n))) for n in ntsts}
+    mine, my_points, my_cpu = ours(args.intervals, args.ds_max)
     reference, _, _ = ours(args.reference)
-    uniform = uniform_speed(args.ntst)
-    mine_ms, auto_ms = 1e3 * my_cpu / my_points, 1e3 * theirs["cpu"] / theirs["points"]
-    print(f"model check at {CHECK:g} bar: AUTO's mean speed {theirs['speed']:.10f} rad/s, ours on the same uniform "
-          f"mesh {uniform:.10f} ({abs(theirs['speed'] / uniform - 1):.1e} apart)")
-    print(f"AUTO's LPs on the branch [bar]: {', '.join(f'{p:.7f}' for p in theirs['lps'])} (the lowest continued)")
-    print(f"{'code':24s} {'points':>6s} {'CPU [s]':>8s} {'CPU ms/pt':>10s}")
+    fine = reference_speed(args.reference)
+    mine_ms = 1e3 * my_cpu / my_points
+    for n, theirs in runs.items():
+        uniform = uniform_speed(n)
+        print(f"NTST {n}: model check at {CHECK:g} bar: AUTO's mean speed {theirs['speed']:.10f} rad/s, ours on the "
+              f"same uniform mesh {uniform:.10f} ({abs(theirs['speed'] / uniform - 1):.1e} apart; that mesh's error "
+              f"{abs(uniform / fine - 1):.1e}); LPs of AUTO's branch [bar]: "
+              f"{', '.join(f'{p:.7f}' for p in theirs['lps'])} (the lowest continued); curve ends at k0 = "
+              f"{theirs['end']:.6f}")
+    print(f"{'code':24s} {'points':>6s} {'CPU [s]':>8s} {'CPU ms/pt':>10s} {'ours/AUTO':>9s}")
     print(f"{'ours, ' + str(args.intervals) + ' intervals':24s} {my_points:6d} {my_cpu:8.2f} {mine_ms:10.1f}")
-    print(f"{'AUTO ISW=2, NTST ' + str(args.ntst):24s} {theirs['points']:6d} {theirs['cpu']:8.2f} {auto_ms:10.1f}")
-    print(f"ours/AUTO per point: {mine_ms / auto_ms:.2f} (CPU)")
-    print(f"fold p_eff [bar] and relative error vs ours on {args.reference} intervals:")
+    for n, theirs in runs.items():
+        auto_ms = 1e3 * theirs["cpu"] / theirs["points"]
+        print(f"{'AUTO ISW=2, NTST ' + str(n):24s} {theirs['points']:6d} {theirs['cpu']:8.2f} {auto_ms:10.1f} "
+              f"{mine_ms / auto_ms:9.2f}")
+    print(f"fold p_eff [bar] (relative error vs our curve on {args.reference} intervals):")
     for k0 in (START2, STOP2):
-        ref, auto_p = reference[k0], theirs["folds"].get(k0, float("nan"))
-        print(f"  k0 = {k0:g}: reference {ref:.9f}, ours {mine[k0]:.9f} ({abs(mine[k0] / ref - 1):.1e}), "
-              f"AUTO {auto_p:.9f} ({abs(auto_p / ref - 1):.1e})")
+        ref = reference[k0]
+        cells = [f"ours {mine[k0]:.7f} ({abs(mine[k0] / ref - 1):.1e})"]
+        cells += [f"AUTO {n} {t['folds'][k0]:.7f} ({abs(t['folds'][k0] / ref - 1):.1e})" for n, t in runs.items()]
+        print(f"  k0 = {k0:g}: reference {ref:.7f}; " + "; ".join(cells))
 
 
 if __name__ == "__main__":
