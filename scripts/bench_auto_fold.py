@@ -25,7 +25,8 @@ points, CPU ms per point (AUTO: getrusage of its children, both ISW = 2 stages) 
 and the fold's p_eff at k0 = 500 and 1500 from each code against our curve on ``--reference``
 intervals.
 
-    python scripts/bench_auto_fold.py [--intervals 32] [--ntst 32,64,128] [--reference 128] [--ds-max 0.1]
+    python scripts/bench_auto_fold.py [--intervals 32] [--ntst 32,64,128] [--checks 750,1000,1250]
+        [--reference 128] [--ds-max 0.1]
 
 Exits 2 with a one-line message when bifpy is not installed.
 """
@@ -52,24 +53,30 @@ LP, UZ = 5, -4  # AUTO's type codes of a fold of a BVP and of a user point
 CONFIG = ROOT / "configs" / "single_cylinder_soft_coupling.yaml"
 
 
-def ours(intervals: int, ds_max: float | None = None) -> tuple[dict, int, float]:
-    """Our fold curve (``ds_max``: its largest step in scaled arclength, None the default):
-    ({k0: p_eff [bar]} at its ends, points, CPU seconds of the curve)."""
+def ours(intervals: int, checks: list[float], ds_max: float | None = None) -> tuple[dict, int, float]:
+    """Our fold curves from k0 = 500 to each of ``checks`` [N m/rad] (``ds_max``: the largest step
+    in scaled arclength, None the default): ({k0: p_eff [bar]} at 500 and at each check, points
+    and CPU seconds of the curve to ``STOP2``)."""
     import enginedyn
 
     model = enginedyn.build_model(enginedyn.load_config(CONFIG, {"solver.intervals": intervals}))
     branch = enginedyn.continuation(model, KEY, START * 1e5, STOP * 1e5, progress=False)
-    c0 = time.process_time()
-    curve = enginedyn.continue_special_point(model, branch, 1, KEY2, START2, STOP2, progress=False, ds_max=ds_max)
-    cpu = time.process_time() - c0
-    ends = {round(p["value2"], 6): p["value"] / 1e5 for p in (curve.points[0], curve.points[-1])}
-    return ends, len(curve.points), cpu
+    found, points, cpu = {}, 0, 0.0
+    for stop2 in checks:
+        c0 = time.process_time()
+        curve = enginedyn.continue_special_point(model, branch, 1, KEY2, START2, stop2, progress=False, ds_max=ds_max)
+        if stop2 == STOP2:
+            points, cpu = len(curve.points), time.process_time() - c0
+        found[START2] = curve.points[0]["value"] / 1e5
+        found[stop2] = curve.points[-1]["value"] / 1e5
+    return found, points, cpu
 
 
-def auto(ae, ntst: int, dsmax: float, workdir: Path) -> dict:
-    """AUTO's branch and fold curve. Returns the LPs of the branch [bar], the mean speed at
-    ``CHECK`` [rad/s], {k0: p_eff [bar]} at the fold continued (the branch's lowest LP) and at the
-    curve's end, its points and the CPU seconds of the ISW = 2 runs."""
+def auto(ae, ntst: int, dsmax: float, checks: list[float], workdir: Path) -> dict:
+    """AUTO's branch and fold curves, from k0 = 500 to each of ``checks`` [N m/rad]. Returns the
+    LPs of the branch [bar], the mean speed at ``CHECK`` [rad/s], {k0: p_eff [bar]} at the fold
+    continued (the branch's lowest LP) and at each curve's end, the k0 each ends at, and the
+    points and CPU seconds of both ISW = 2 stages of the curve to ``STOP2``."""
     import enginedyn
 
     model = enginedyn.build_model(enginedyn.load_config(CONFIG))
@@ -80,20 +87,28 @@ def auto(ae, ntst: int, dsmax: float, workdir: Path) -> dict:
     lps = [s for s in ae.solutions(workdir / "fort.8") if s.type == LP]
     lp = min(lps, key=lambda s: s.par[0])
     found = {START2: lp.par[0]}
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    points, label = 0, lp.label
-    for _stage in range(2):  # the null vector (ends at an EP label), then the curve from there
-        shutil.copy(workdir / "fort.8", workdir / "fort.3")
+    shutil.copy(workdir / "fort.8", workdir / "fort.3")
+
+    def fold_run(label: int, stop2: float):
         text = ae.constants(case.ndim, ntst, (1.0, 15.0), [], ds=5.0, dsmax=dsmax, nmx=1000, eps=1e-7, epss=1e-7,
                             icp=(1, 2, 3), isw=2, irs=label, npar=36)
-        points += ae.run(case.exe, text + f"UZSTOP = {{3: {STOP2!r}}}\n", workdir).points
-        last = ae.solutions(workdir / "fort.8")[-1]
-        label = last.label
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    found[STOP2] = last.par[0]
-    speed = next(w for p, w, t in zip(branch.p_eff, branch.mean_speed, branch.types) if t == UZ)  # the upper strand
-    return {"lps": sorted(s.par[0] for s in lps), "speed": speed, "folds": found, "end": float(last.par[2]),
-            "points": points, "cpu": (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)}
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        done = ae.run(case.exe, text + f"UZSTOP = {{3: {stop2!r}}}\n", workdir)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        return done.points, cpu, ae.solutions(workdir / "fort.8")[-1]
+
+    points, cpu, null = fold_run(lp.label, STOP2)  # stage 1: the null vector, ends at an EP label
+    shutil.copy(workdir / "fort.8", workdir / "fort.3")
+    result = {"lps": sorted(s.par[0] for s in lps), "folds": found, "ends": {}}
+    for stop2 in checks:  # stage 2: the curve from there
+        n, c, last = fold_run(null.label, stop2)
+        found[stop2] = last.par[0]
+        result["ends"][stop2] = float(last.par[2])
+        if stop2 == STOP2:
+            result["points"], result["cpu"] = points + n, cpu + c
+    result["speed"] = next(w for p, w, t in zip(branch.p_eff, branch.mean_speed, branch.types) if t == UZ)  # upper
+    return result
 
 
 def reference_speed(intervals: int) -> float:
@@ -119,16 +134,24 @@ def main() -> None:
     parser.add_argument("--ntst", default="32,64,128", help="AUTO's NTST, comma-separated")
     parser.add_argument("--dsmax", type=float, default=40.0, help="AUTO's DSMAX of the fold runs")
     parser.add_argument("--ds-max", type=float, default=None, help="our curve's largest step (default 0.1)")
+    parser.add_argument("--checks", default="750,1000,1250", help="k0 [N m/rad] of the accuracy comparison "
+                        "(each a curve from 500 to it; 1500 always)")
     parser.add_argument("--reference", type=int, default=128, help="intervals of the reference fold curve")
     args = parser.parse_args()
     ae = require_bifpy()
     if not all(v.isdigit() and int(v) > 0 for v in args.ntst.split(",")):
         parser.error(f"--ntst {args.ntst!r}: positive integers, comma-separated")
     ntsts = [int(v) for v in args.ntst.split(",")]
+    try:
+        checks = sorted({float(v) for v in args.checks.split(",")} | {STOP2})
+    except ValueError:
+        parser.error(f"--checks {args.checks!r}: numbers, comma-separated")
+    if not all(START2 < v <= STOP2 for v in checks):
+        parser.error(f"--checks {args.checks!r}: values in ({START2:g}, {STOP2:g}]")
     with tempfile.TemporaryDirectory(prefix="bench_auto_fold_") as tmp:
-        runs = {n: auto(ae, n, args.dsmax, ae.fresh_workdir(Path(tmp), str(n))) for n in ntsts}
-    mine, my_points, my_cpu = ours(args.intervals, args.ds_max)
-    reference, _, _ = ours(args.reference)
+        runs = {n: auto(ae, n, args.dsmax, checks, ae.fresh_workdir(Path(tmp), str(n))) for n in ntsts}
+    mine, my_points, my_cpu = ours(args.intervals, checks, args.ds_max)
+    reference, _, _ = ours(args.reference, checks)
     fine = reference_speed(args.reference)
     mine_ms = 1e3 * my_cpu / my_points
     for n, theirs in runs.items():
@@ -136,8 +159,8 @@ def main() -> None:
         print(f"NTST {n}: model check at {CHECK:g} bar: AUTO's mean speed {theirs['speed']:.10f} rad/s, ours on the "
               f"same uniform mesh {uniform:.10f} ({abs(theirs['speed'] / uniform - 1):.1e} apart; that mesh's error "
               f"{abs(uniform / fine - 1):.1e}); LPs of AUTO's branch [bar]: "
-              f"{', '.join(f'{p:.7f}' for p in theirs['lps'])} (the lowest continued); curve ends at k0 = "
-              f"{theirs['end']:.6f}")
+              f"{', '.join(f'{p:.7f}' for p in theirs['lps'])} (the lowest continued); curves end at k0 = "
+              + ", ".join(f"{v:.6f}" for v in theirs["ends"].values()))
     print(f"{'code':24s} {'points':>6s} {'CPU [s]':>8s} {'CPU ms/pt':>10s} {'ours/AUTO':>9s}")
     print(f"{'ours, ' + str(args.intervals) + ' intervals':24s} {my_points:6d} {my_cpu:8.2f} {mine_ms:10.1f}")
     for n, theirs in runs.items():
@@ -145,7 +168,7 @@ def main() -> None:
         print(f"{'AUTO ISW=2, NTST ' + str(n):24s} {theirs['points']:6d} {theirs['cpu']:8.2f} {auto_ms:10.1f} "
               f"{mine_ms / auto_ms:9.2f}")
     print(f"fold p_eff [bar] (relative error vs our curve on {args.reference} intervals):")
-    for k0 in (START2, STOP2):
+    for k0 in [START2, *checks]:
         ref = reference[k0]
         cells = [f"ours {mine[k0]:.7f} ({abs(mine[k0] / ref - 1):.1e})"]
         cells += [f"AUTO {n} {t['folds'][k0]:.7f} ({abs(t['folds'][k0] / ref - 1):.1e})" for n, t in runs.items()]
