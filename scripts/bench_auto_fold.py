@@ -13,17 +13,18 @@ from 500 to 1500 N m/rad, by both codes in one run:
   fold. Then ISW = 2 from that LP, which AUTO runs in two stages: the first (5 points, free
   p_eff, T, the null vector's norm and its T component PAR(37)) only builds the null vector and
   ends at an EP label; the second restarts there with ICP = [1, 2, 3] (p_eff, T, whose null
-  component AUTO adds, and k0) and ends at k0 = 1500 (UZSTOP). ISW = 2 needs no derivatives
+  component AUTO adds, and k0), one run to each ``--checks`` k0 and to 1500, each ended there by
+  UZSTOP (the cost per point: the run to 1500 and the first stage). ISW = 2 needs no derivatives
   from FUNC: with JAC = 0 AUTO differences FUNC for f_u and f_p and differences that again for
   the extended system's Jacobian, so its Newton stalls at EPSL = EPSU = 1e-10 and the fold runs
   use 1e-7 (and EPSS 1e-7: at 1e-10 the UZSTOP point is not located and the run goes past it).
-  UZR points on the fold curve are left out: after one was located AUTO turned back along the
-  curve.
+  UZR points on the fold curve are not used: after one was located AUTO turned back along the
+  curve. Ours likewise: a curve from 500 to each check value (it ends exactly there).
 
 Printed: the model check (AUTO's mean speed at 5.9 bar against ours on its uniform mesh), the
 points, CPU ms per point (AUTO: getrusage of its children, both ISW = 2 stages) and ours/AUTO,
-and the fold's p_eff at k0 = 500 and 1500 from each code against our curve on ``--reference``
-intervals.
+and the fold's p_eff at k0 = 500 (each code's branch fold) and at each check value and 1500 from
+each code against our curves on ``--reference`` intervals.
 
     python scripts/bench_auto_fold.py [--intervals 32] [--ntst 32,64,128] [--checks 750,1000,1250]
         [--reference 128] [--ds-max 0.1]
