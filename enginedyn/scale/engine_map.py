@@ -247,6 +247,56 @@ class _State:
         return bool(np.all(np.isfinite(mult)) and np.all(mult < 1.0))
 
 
+NEWTON_MAX_ITER = 8  # a warm solve that needs more goes to IPOPT, as steady_state solves it
+
+
+def _newton_step(colloc, system) -> np.ndarray:
+    """Newton's step ``J^-1 g`` at the evaluation ``system``: by sparse LU for one orbit state (the
+    rigid engine's 320 unknowns), by the condensation of :mod:`enginedyn.solvers.condensation`
+    for several (the flexible engine's 9 states: the LU's cyclic fill-in makes it 4x slower)."""
+    from ..solvers.condensation import Condensation
+
+    if colloc.ny == 1:
+        return colloc.solve_jacobian(system, system.g)
+    return Condensation(system.j_res, system.j_end, colloc.ny).border().solve(system.g)
+
+
+def _newton(solver, p: np.ndarray, nodes: np.ndarray, mesh: np.ndarray):
+    """Newton's method on the steady collocation system from the node values ``nodes`` (K, d + 1,
+    ny) on ``mesh`` [rad]: a warm start close to the solution converges in a few steps, at a
+    fraction of an IPOPT call. Every iterate's residual and interval Jacobians come from one
+    mapped call (:meth:`~enginedyn.solvers.collocation.PeriodicCollocation.evaluate_system`),
+    the converged one's also give the period and the Floquet blocks. Converged like
+    :func:`enginedyn.solvers.periodic.solve_on_mesh`: max |residual| within 100 times the
+    solver's rounding floor, finite, the load angle advancing. None otherwise (also for a
+    singular Jacobian)."""
+    from ..solvers.periodic import MeshSolution
+
+    colloc = solver.colloc
+    scale, offset = solver.scaling(nodes)
+    w, p_nlp = solver.scaled(nodes, p, mesh, scale, offset)
+    residual = last = math.inf
+    try:
+        for iteration in range(NEWTON_MAX_ITER + 1):
+            system = colloc.evaluate_system(w, p, scale, offset, mesh)
+            new = float(np.max(np.abs(system.g)))
+            if not math.isfinite(new) or (iteration > 1 and new > 0.5 * residual and new > 100 * solver.residual_floor):
+                return None  # diverging or stalled above the tolerance
+            residual = new
+            if residual <= solver.residual_floor or iteration == NEWTON_MAX_ITER or \
+                    (iteration > 0 and residual <= 100 * solver.residual_floor and new > 0.1 * last):
+                break
+            last = residual
+            w = w - _newton_step(colloc, system)
+    except (np.linalg.LinAlgError, RuntimeError):  # a singular Jacobian (CSparse fails its factorization)
+        return None
+    y_nodes = solver.node_values(w, p_nlp)
+    if residual > 100 * solver.residual_floor or not np.all(np.isfinite(w)) or not np.all(y_nodes[:, -1] > 0):
+        return None
+    return MeshSolution(w=w, p_nlp=p_nlp, y_nodes=y_nodes.ravel(), residual=residual, converged=True,
+                        status="Newton", iterations=iteration, period=system.period, blocks=(system.j_res, system.j_end))
+
+
 def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
     """The steady state at ``point`` from the polynomials of ``guess`` as
     :func:`enginedyn.steady_state` solves it from a warm start (same collocation system, mesh
@@ -254,7 +304,7 @@ def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
     waveforms: the scalars of a map only. None if not converged or it fails its self-check
     (:mod:`enginedyn.solvers.selfcheck`)."""
     from ..solvers import condensation, periodic
-    from ..solvers.orbit import Profile
+    from ..solvers.orbit import Profile, resampled
     from ..solvers.selfcheck import check_nodes
 
     solver = periodic.steady_solver(model)
@@ -263,15 +313,19 @@ def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
     if guess.mesh is None or nodes is None or guess.degree != colloc.degree or np.shape(nodes)[-1] != colloc.ny:
         return None
     p = model.parameters(point)
-    profile = Profile.collocated(colloc.scheme, np.asarray(nodes), np.asarray(guess.mesh))
+    nodes, on = np.asarray(nodes, dtype=float), np.asarray(guess.mesh, dtype=float)
+    profile = Profile.collocated(colloc.scheme, nodes, on)
     mesh = solver.kink_mesh.mesh(profile.twists)
     passes = periodic.MESH_PASSES if model.kind == "flexible" else 1
-    iterations, chord = 0, None
+    iterations = 0
     for n_pass in range(1, passes + 1):
-        sol, chord = periodic.solve_on_mesh(solver, p, profile, mesh, chord=chord)
+        # the guess's node values as they are when its mesh is this one (the rigid engine's always is)
+        start = resampled(colloc.scheme, nodes, on, mesh).reshape(colloc.intervals, colloc.degree + 1, colloc.ny)
+        sol = _newton(solver, p, start, mesh) or periodic.solve_on_mesh(solver, p, profile, mesh)[0]
         iterations += sol.iterations
         if not sol.converged:
             return None
+        nodes, on = sol.y_nodes, mesh
         profile = Profile.collocated(colloc.scheme, sol.y_nodes, mesh)
         new_mesh = solver.moved_mesh(sol.y_nodes, mesh) if passes > 1 else None
         if new_mesh is None or n_pass == passes:

@@ -294,20 +294,20 @@ class PeriodicCollocation:
         return ca.Sparsity(n, n, colind.tolist(), rows[perm].tolist()), perm
 
     @cached_property
-    def _jacobian_pattern(self) -> tuple[ca.Sparsity, list[int], int]:
+    def _jacobian_pattern(self) -> tuple[ca.Sparsity, np.ndarray, int]:
         """Sparsity of the residual's Jacobian in ``w``, the permutation that takes the entries
         ``[vec(J_res); vec(J_end); shift ones]`` of the mapped blocks to its nonzeros, and the
         number of shift ones. One nonzero-gather instead of splitting and re-joining 2K blocks
         (which the MX virtual machine does slowly)."""
         rows, cols, n_shift = self._jacobian_entries()
         pattern, perm = self._pattern(self.n_unknowns, rows, cols)
-        return pattern, perm.tolist(), n_shift
+        return pattern, perm, n_shift
 
     def assemble_jacobian(self, j_res, j_end):
         """The residual's Jacobian in ``w`` from the mapped blocks (MX, ``n_unknowns`` square)."""
         pattern, perm, n_shift = self._jacobian_pattern
         entries = ca.vertcat(ca.vec(j_res), -ca.vec(j_end), ca.DM.ones(n_shift))
-        return ca.MX(pattern, entries[perm])
+        return ca.MX(pattern, entries[perm.tolist()])
 
     @cached_property
     def _buffers(self) -> threading.local:
@@ -399,6 +399,17 @@ class PeriodicCollocation:
         mesh = np.asarray(mesh, dtype=float)
         res, end = self._buffered("residual", build)(w, mesh[:-1], np.diff(mesh), p, scale, offset)
         return np.concatenate([res, self._continuity(w, end)])
+
+    def solve_jacobian(self, system: "SystemEvaluation", rhs: np.ndarray) -> np.ndarray:
+        """``J^-1 rhs`` for the residual's Jacobian ``J`` in ``w`` at the evaluation ``system``: a
+        sparse LU (CSparse) of its entries, on NumPy buffers (one factorization per call)."""
+        pattern, perm, _ = self._jacobian_pattern
+
+        def build():
+            nonzeros, b = ca.MX.sym("nonzeros", pattern.nnz()), ca.MX.sym("rhs", self.n_unknowns)
+            return ca.Function("jacobian_solve", [nonzeros, b], [ca.solve(ca.MX(pattern, nonzeros), b, "csparse")])
+
+        return self._buffered("jacobian_solve", build)(system.jacobian_entries()[perm], rhs)[0]
 
     def nlp_functions(self, n_p: int) -> dict[str, ca.Function]:
         """Residual, its Jacobian and the period quadrature in the scaled unknowns ``w``.

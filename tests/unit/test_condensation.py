@@ -90,3 +90,11 @@ def test_transposed_solve_equals_the_sparse_lu(branch_system):
     lam = Condensation(system.j_res, system.j_end, tracer.steady.colloc.ny).solve_transposed(rhs)
     ref = spla.splu(sp.csc_matrix(jac[:n, :n].T)).solve(rhs)
     assert np.max(np.abs(lam - ref)) <= 1e-10 * float(np.max(np.abs(ref)))
+def test_buffered_sparse_lu_of_the_collocation_jacobian_equals_superlu(branch_system):
+    """The map's Newton step (CSparse on the Jacobian's entries, on NumPy buffers) against SuperLU
+    on CasADi's assembled Jacobian."""
+    tracer, _, g, system, jac = branch_system
+    n = g.size - 1
+    x = tracer.steady.colloc.solve_jacobian(system, g[:n])
+    ref = spla.spsolve(jac[:n, :n], g[:n])
+    assert np.max(np.abs(x - ref)) <= 1e-10 * float(np.max(np.abs(ref)))
