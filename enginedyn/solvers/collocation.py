@@ -179,7 +179,7 @@ class PeriodicCollocation:
         return _nlp_layout(n_p, self.ny, self.intervals)
 
     @cached_property
-    def _interval(self) -> tuple[tuple, ca.SX, ca.SX, ca.SX]:
+    def interval_expressions(self) -> tuple[tuple, ca.SX, ca.SX, ca.SX]:
         """The symbols ``(yb, s0, h, p, scale, offset)`` of one interval and its ``res``, ``end``
         and ``quad`` (see :meth:`interval_function`): every view below derives from these."""
         ny, d = self.ny, self.degree
@@ -195,12 +195,12 @@ class PeriodicCollocation:
             quad += weights[r] * h * g
         return inputs, ca.vertcat(*residual), ca.mtimes(dev, ca.DM(dend)), quad
 
-    def _interval_view(self, name: str, outputs: dict[str, ca.SX], extra: dict[str, ca.SX] | None = None) -> ca.Function:
+    def interval_view(self, name: str, outputs: dict[str, ca.SX], extra: dict[str, ca.SX] | None = None) -> ca.Function:
         """A function of one interval's inputs (and ``extra`` symbols) with these outputs;
         common subexpressions merged (the d inlined ODE calls share everything that depends on
         p only: about half the instructions of the rigid interval, the same values bit for bit)."""
         extra = extra or {}
-        inputs = [*self._interval[0], *extra.values()]
+        inputs = [*self.interval_expressions[0], *extra.values()]
         return ca.Function(name, inputs, list(outputs.values()), [*INTERVAL_INPUTS, *extra], list(outputs), {"cse": True})
 
     @cached_property
@@ -219,15 +219,15 @@ class PeriodicCollocation:
         """
         key = ("interval", jacobians)
         if key not in self._views:
-            (yb, *_), res, end, quad = self._interval
+            (yb, *_), res, end, quad = self.interval_expressions
             outputs = {"res": res, "end": end, "quad": quad}
             if jacobians:
                 outputs.update(J_res=ca.jacobian(res, yb), J_end=ca.jacobian(end, yb))
-            self._views[key] = self._interval_view("interval_jacobian" if jacobians else "interval", outputs)
+            self._views[key] = self.interval_view("interval_jacobian" if jacobians else "interval", outputs)
         return self._views[key]
 
     def _mapped(self, fn: ca.Function, w: ca.MX, nlp: tuple, *extra) -> list:
-        """``fn`` (a view of :meth:`_interval_view`) mapped over the intervals of ``w``, with the
+        """``fn`` (a view of :meth:`interval_view`) mapped over the intervals of ``w``, with the
         unpacked NLP parameters ``nlp`` (see :meth:`layout`)."""
         blocks = ca.reshape(w, self.ny * (self.degree + 1), self.intervals)
         mesh = nlp.mesh
@@ -242,9 +242,9 @@ class PeriodicCollocation:
     def bordered_jacobian(self, n_p: int) -> ca.Function:
         """(w, p_nlp, e) -> (G, [dG/dw, (dG/dp) e]): the residual and its Jacobian bordered by
         the derivative along a parameter direction ``e`` (continuation), from one mapped call."""
-        (yb, _, _, p, *_), res, end, _ = self._interval
+        (yb, _, _, p, *_), res, end, _ = self.interval_expressions
         e = ca.SX.sym("e", n_p)
-        bordered = self._interval_view("interval_bordered", {
+        bordered = self.interval_view("interval_bordered", {
             "res": res, "end": end, "J_res": ca.jacobian(res, yb), "J_end": ca.jacobian(end, yb),
             "dres_e": ca.jtimes(res, p, e)}, {"e": e})
         w = ca.MX.sym("w", self.n_unknowns)
@@ -258,8 +258,8 @@ class PeriodicCollocation:
     def parameter_jacobian(self, n_p: int) -> ca.Function:
         """(w, p_nlp) -> dG/dp (``n_unknowns`` x ``n_p``): the residual's Jacobian in the model
         parameters, from the mapped interval function (the continuity rows are zero)."""
-        (_, _, _, p, *_), res, _, _ = self._interval
-        jp = self._interval_view("interval_parameter_jacobian", {"J_p": ca.jacobian(res, p)})
+        (_, _, _, p, *_), res, _, _ = self.interval_expressions
+        jp = self.interval_view("interval_parameter_jacobian", {"J_p": ca.jacobian(res, p)})
         w = ca.MX.sym("w", self.n_unknowns)
         p_nlp, nlp = self.layout(n_p).symbols()
         out = self._mapped(jp, w, nlp)
@@ -320,13 +320,13 @@ class PeriodicCollocation:
         columns = tuple(int(c) for c in columns)
         key = ("evaluation", columns)
         if key not in self._views:
-            (yb, _, _, p, *_), res, end, quad = self._interval
+            (yb, _, _, p, *_), res, end, quad = self.interval_expressions
             # the derivatives in the few parameters needed, not jtimes along a symbolic direction,
             # which carries every parameter through the whole ODE (2.4x the instructions)
             j_p = ca.jacobian(res, ca.vertcat(*(p[c] for c in columns))) if columns else ca.SX(res.size1(), 0)
             outputs = {"res": res, "end": end, "quad": quad, "J_res": ca.jacobian(res, yb), "J_end": ca.jacobian(end, yb),
                        "J_p": j_p}
-            fn = self._interval_view("interval_evaluation", {k: ca.densify(v) for k, v in outputs.items()})  # NumPy reads them as dense
+            fn = self.interval_view("interval_evaluation", {k: ca.densify(v) for k, v in outputs.items()})  # NumPy reads them as dense
             # p, scale and offset are the same for every interval (not repeated K times)
             self._views[key] = fn.map("interval_evaluations", "serial", self.intervals, [3, 4, 5], [])
         return self._views[key]
@@ -341,10 +341,10 @@ class PeriodicCollocation:
         columns = tuple(int(c) for c in columns)
         key = ("fold_gradient", columns)
         if key not in self._views:
-            (yb, _, _, p, *_), res, _, _ = self._interval
+            (yb, _, _, p, *_), res, _, _ = self.interval_expressions
             v, psi = ca.SX.sym("v", yb.size1()), ca.SX.sym("psi", res.size1())
             h = ca.dot(psi, ca.jtimes(res, yb, v))  # the end values are linear in yb: no second derivative
-            fn = self._interval_view("interval_fold_gradient", {
+            fn = self.interval_view("interval_fold_gradient", {
                 "H_yb": ca.densify(ca.gradient(h, yb)),
                 "H_p": ca.densify(ca.jacobian(h, ca.vertcat(*(p[c] for c in columns))).T)}, {"v": v, "psi": psi})
             self._views[key] = fn.map("interval_fold_gradients", "serial", self.intervals, [3, 4, 5], [1])
@@ -392,8 +392,8 @@ class PeriodicCollocation:
         """The residual alone at ``w`` (NumPy; the chord steps of Newton's method): the mapped
         interval function without its derivatives, a third of the instructions (flexible)."""
         def build():
-            _, res, end, _ = self._interval
-            fn = self._interval_view("interval_residual", {"res": res, "end": end})
+            _, res, end, _ = self.interval_expressions
+            fn = self.interval_view("interval_residual", {"res": res, "end": end})
             return fn.map("interval_residuals", "serial", self.intervals, [3, 4, 5], [])
 
         mesh = np.asarray(mesh, dtype=float)

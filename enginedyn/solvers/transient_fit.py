@@ -231,18 +231,18 @@ def _build_nlp(model: EngineModel, grid: _Grid, angle: np.ndarray, edge_index: n
     n_f = grid.firings.shape[0]
     n_d = angle.size - 1
     n_w = k_n * width
-    (yb, _, _, p, _, _), res, end, quad = colloc._interval
+    (yb, _, _, p, _, _), res, end, quad = colloc.interval_expressions
     a_sym = ca.SX.sym("A", n_p, n_g)
     misfire = ca.vertcat(*(p[model.parameter_index(f"operating_point.misfire.{j + 1}")] for j in range(n)))
     dense = lambda outputs: {k: ca.densify(v) for k, v in outputs.items()}  # noqa: E731 - NumPy-ordered nonzeros
     # three views of an interval: the equations (g), with their Jacobian blocks (jac_g), and the
     # time over it with its gradient (the objective, which needs only 1/omega at the nodes)
     views = {
-        "equations": colloc._interval_view("cycle_interval", dense({"res": res, "end": end})),
-        "jacobian": colloc._interval_view("cycle_interval_jacobian", dense({
+        "equations": colloc.interval_view("cycle_interval", dense({"res": res, "end": end})),
+        "jacobian": colloc.interval_view("cycle_interval_jacobian", dense({
             "res": res, "end": end, "J_res": ca.jacobian(res, yb), "J_end": ca.jacobian(end, yb),
             "J_m": ca.jacobian(res, misfire), "J_g": ca.jtimes(res, p, a_sym)}), {"A": a_sym}),
-        "time": colloc._interval_view("cycle_interval_time", dense({"quad": quad, "J_quad": ca.jacobian(quad, yb)})),
+        "time": colloc.interval_view("cycle_interval_time", dense({"quad": quad, "J_quad": ca.jacobian(quad, yb)})),
     }
     maps = {name: view.map(f"{name}_map", "serial", k_n, [4, 5, 6] if name == "jacobian" else [4, 5], [])
             for name, view in views.items()}
