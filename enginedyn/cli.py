@@ -208,6 +208,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--start2", required=True, metavar="A", help="one end of its range (SI, or with units), holding the config's value")
     p.add_argument("--stop2", required=True, metavar="B", help="the end the curve runs towards")
     p.add_argument("--max-points", type=int, default=200, metavar="N", help="at most N curve points (default 200)")
+    p.add_argument("--ds-max", type=float, default=None, metavar="S",
+                   help="largest arclength step, in the scaled metric (each parameter's range = 1; default 0.1): "
+                        "smaller near a narrow cusp")
     p.add_argument("--json", dest="json_out", metavar="F", help="write the fold curve JSON here (also the checkpoint)")
     p.add_argument("--csv", metavar="F", help="write the curve points as CSV")
     p.add_argument("--plot", metavar="F", help="plot the curve in the (param, param2) plane, cusps marked")
@@ -475,8 +478,7 @@ def _cmd_sweep(args) -> int:
     config = _load(args)
     if args.max_points < 2:
         raise InputError(f"--max-points: need at least 2, got {args.max_points}")
-    if args.ds_max is not None and not (0 < args.ds_max <= 1):
-        raise InputError(f"--ds-max: need a step in (0, 1], got {args.ds_max:g}")
+    _check_ds_max(args.ds_max)
     if args.resume and not args.json_out:
         raise InputError("--resume needs --json F, the checkpoint of the interrupted sweep")
     if args.switch is not None or args.from_branch is not None:
@@ -530,6 +532,12 @@ def _switched(config, args):
         raise InputError(re.sub(r"^point ", "--switch ", str(exc))) from None
 
 
+def _check_ds_max(ds_max: float | None) -> None:
+    """``--ds-max`` lies in (0, 1] (the scaled metric: a parameter's range is 1)."""
+    if ds_max is not None and not (0 < ds_max <= 1):
+        raise InputError(f"--ds-max: need a step in (0, 1], got {ds_max:g}")
+
+
 def _cmd_sweep2(args) -> int:
     from .io.files import to_jsonable
     from .solvers.fold_curve import continue_special_point
@@ -541,8 +549,10 @@ def _cmd_sweep2(args) -> int:
         raise InputError(f"--max-points: need at least 2, got {args.max_points}")
     if args.resume and not args.json_out:
         raise InputError("--resume needs --json F, the checkpoint of the interrupted sweep2")
+    _check_ds_max(args.ds_max)
     curve = continue_special_point(config, args.from_branch, args.point, args.param2, start2, stop2,
-                                   max_points=args.max_points, checkpoint=args.json_out, resume=args.resume,
+                                   max_points=args.max_points, ds_max=args.ds_max, checkpoint=args.json_out,
+                                   resume=args.resume,
                                    progress=False if args.no_progress else None, on_failure="ignore")
     code = EXIT_OK if curve.points else EXIT_SOLVER
     if not curve.points:

@@ -171,7 +171,8 @@ def test_cli_files_resume_and_exit_codes(branch, curve, tmp_path, capsys):
     for argv, text in (([*common[:7], "5", *common[8:]], "--point 5"),
                        ([*common[:9], "no.such.key", *common[10:]], "--param2 no.such.key"),
                        ([*common[:5], str(tmp_path / "missing.json"), *common[6:]], "--from-branch: no such file"),
-                       ([*common[:5], str(tmp_path / "stall.json"), *common[6:]], "not a fold")):
+                       ([*common[:5], str(tmp_path / "stall.json"), *common[6:]], "not a fold"),
+                       ([*common, "--ds-max", "0"], "--ds-max: need a step in (0, 1]")):
         assert main(argv) == 2
         one_line(capsys.readouterr().err, text)
     # a fold at the branch's first point, at a speed no steady state there has
