@@ -325,11 +325,11 @@ def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
         iterations += sol.iterations
         if not sol.converged:
             return None
-        nodes, on = sol.y_nodes, mesh
-        profile = Profile.collocated(colloc.scheme, sol.y_nodes, mesh)
         new_mesh = solver.moved_mesh(sol.y_nodes, mesh) if passes > 1 else None
         if new_mesh is None or n_pass == passes:
             break
+        nodes, on = sol.y_nodes, mesh  # the next pass starts from this solution (IPOPT's fallback from its profile)
+        profile = Profile.collocated(colloc.scheme, sol.y_nodes, mesh)
         mesh = new_mesh
     values = colloc.node_values(sol.y_nodes)
     if not check_nodes(model, solver, mesh, values, colloc.degree, p).passed:
