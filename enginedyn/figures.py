@@ -797,11 +797,12 @@ def fig5_soft_coupling(out: Path, fast: bool = False) -> FigureOutput:
 REGION_ZETA0 = 0.07  # zeta0 of the branch the fold curves start from: one S-curve, folds at 5.55 and 5.86 bar
 REGION_BRANCH = (6.2e5, 5.3e5)  # Pa: its p_eff range, across both folds
 REGION_PANELS = {  # panel: (second parameter, symbol, unit, range, range in the fast mode)
-    "a": ("crankshaft.output_stiffness", "k_0", "N m/rad", (350.0, 630.0), (490.0, 510.0)),
+    "a": ("crankshaft.output_stiffness", "k_0", "N m/rad", (350.0, 1650.0), (490.0, 510.0)),
     "b": ("crankshaft.output_damping_ratio", r"\zeta_0", "", (0.045, 0.13), (0.068, 0.072)),
 }
 REGION_SWEEPS = 20  # brute force: one-parameter sweeps in p_eff at this many values of the second parameter
 REGION_MARGIN = 0.1e5  # Pa: each sweep runs this far beyond the fold curves' p_eff at its value
+REGION_UNTRACED = 4.0  # times that above the one curve where the other fold was not traced
 
 
 def _fold_runs(model, branch, key: str, lo: float, hi: float, fast: bool) -> list:
@@ -912,7 +913,10 @@ def sommerfeld_region_figure(out: Path, fast: bool = False) -> FigureOutput:
             on_curve = _curve_p_eff(pieces, value2)
             around = on_curve if on_curve.size else np.array([c.value for c in cusps] or [np.mean(REGION_BRANCH)])
             margin = REGION_MARGIN / (3 if fast else 1)
-            sweep = continuation(model, P_EFF, float(around.max() + margin), float(around.min() - margin),
+            # one curve only: the fold of the lower strand, above it in p_eff, was not traced there
+            above = margin * (REGION_UNTRACED if on_curve.size == 1 and value2 < min([c.value2 for c in cusps] or [hi])
+                              else 1.0)
+            sweep = continuation(model, P_EFF, float(around.max() + above), float(around.min() - margin),
                                  parameters={key: float(value2)}, progress=False, max_points=400, on_failure="warn")
             folds = np.array(sorted(sp.value for sp in sweep.special_points if sp.type == "fold"))
             stable_mid, unstable_mid = _stable_count(sweep, float(folds[:2].mean())) if folds.size >= 2 else (0, 0)
@@ -931,7 +935,7 @@ def sommerfeld_region_figure(out: Path, fast: bool = False) -> FigureOutput:
                     mew=1.0, label="folds of p_eff sweeps (brute force)" if first else None)
             rest = np.delete(folds, list(nearest))
             ax.plot(rest / 1e5, np.full(rest.size, value2), "x", color="0.4", ms=4, mew=0.8,
-                    label="their folds of a second fold pair (not traced)" if rest.size and not others_shown else None)
+                    label="their folds off the traced curves" if rest.size and not others_shown else None)
             others_shown = others_shown or bool(rest.size)
         ax.fill(outline[:, 0] / 1e5, outline[:, 1], color="C2", alpha=0.18, lw=0,
                 label="two stable steady states and an unstable one (sweeps: green lines)")

@@ -34,7 +34,7 @@ from ..results import Branch, FoldCurve, PeriodicOrbit, SpecialPoint
 from . import periodic
 from .branch_checkpoint import state_path
 from .branch_system import tracked
-from .branch_tracer import StepControl, Tracer
+from .branch_tracer import MAX_MOVE, StepControl, Tracer
 from .collocation import PeriodicCollocation
 from .fold_system import Frame, fold_system
 from .ns_system import neimark_sacker_system
@@ -47,9 +47,20 @@ START_SPEED_MATCH = 0.02  # relative: the re-solved start must have the branch p
 # each pass only halves the kinks' move, and a point on an unsettled mesh is off the curve of the
 # settled ones by 4e-4 in scaled u2 (soft coupling, damping ratio 0.115)
 MESH_PASSES = 12
+# [rad] the last mesh move of settled passes: near a cusp the fold moves with the mesh far more
+# than a steady state does (with the steady solver's 1e-5 the soft coupling's cusp in zeta0 lies
+# 5.4e-7 from where 1e-8 and 1e-10 put it, which agree to 1.5e-9)
+MESH_SETTLED = 1e-8
 MESH_HALVINGS = 4  # of a mesh move on which the corrector fails, before the point stays on the last mesh
 SETTLE_RATIO = 0.8  # the largest ratio of two successive mesh moves that is extrapolated
+MAX_SWING = 4.0  # the largest factor of a move that reverses the one before and is extrapolated
 RESONANCES = ("resonance_1_1", "resonance_1_2")  # where a Neimark–Sacker curve ends
+# The arclength metric weighs the states as much as the parameters along the start's tangent:
+# with the parameters scaled by their ranges the states' part can be small (the soft coupling's
+# fold curve in k0 from 1580 N m/rad: 1/1143 of the parameters'), and near a cusp, where the
+# parameters stand still while the state runs from one fold to the other, a hyperplane normal to
+# a parameter-dominated tangent cuts both folds.
+MAX_STATE_WEIGHT = 1e4
 
 
 @dataclass
@@ -73,15 +84,25 @@ class FoldPoint:
         return resampled(self.colloc.scheme, self.w, self.mesh, mesh)
 
 
-def secant(a: FoldPoint, b: FoldPoint) -> tuple[np.ndarray, np.ndarray]:
-    """Unit secant from a to b on b's mesh (arclength metric: tracked states, u1, u2)."""
-    norm = distance(a, b)
+def secant(a: FoldPoint, b: FoldPoint, state_weight: float) -> tuple[np.ndarray, np.ndarray]:
+    """Unit secant from a to b on b's mesh (arclength metric: tracked states, their mean square
+    weighted by ``state_weight``, u1, u2)."""
+    norm = distance(a, b, state_weight)
     return (b.w - a.w_on(b.mesh)) / norm, (b.u - a.u) / norm
 
 
-def distance(a: FoldPoint, b: FoldPoint) -> float:
+def distance(a: FoldPoint, b: FoldPoint, state_weight: float) -> float:
     d_w = (b.w - a.w_on(b.mesh))[tracked(b.colloc)]
-    return math.sqrt(float(d_w @ d_w) / d_w.size + float((b.u - a.u) @ (b.u - a.u)))
+    return math.sqrt(state_weight * float(d_w @ d_w) / d_w.size + float((b.u - a.u) @ (b.u - a.u)))
+
+
+def balanced_weight(tangent: tuple[np.ndarray, np.ndarray], colloc: PeriodicCollocation) -> float:
+    """The weight of the states' mean square that gives the states and the parameters equal parts
+    of ``tangent`` (the u part: both parameters, and theta on a Neimark–Sacker curve), between 1
+    and ``MAX_STATE_WEIGHT``."""
+    t_w = tangent[0][tracked(colloc)]
+    states, parameters = float(t_w @ t_w) / t_w.size, float(tangent[1] @ tangent[1])
+    return float(np.clip(parameters / max(states, 1e-300), 1.0, MAX_STATE_WEIGHT))
 
 
 def _unit(x: np.ndarray) -> np.ndarray:
@@ -101,13 +122,15 @@ def fold_stable(orbit: PeriodicOrbit, critical: complex = 1.0) -> bool:
 def settled_mesh(mesh: np.ndarray, move: np.ndarray, previous: np.ndarray | None) -> np.ndarray:
     """The mesh the passes settle on, extrapolated from the last one ``mesh`` and its two last
     moves (``move`` onto it, ``previous`` before; None: ``mesh`` itself): each pass moves the
-    kinks by a near-constant fraction r of the pass before (0.57 on the soft coupling's fold
-    curve), so the remaining moves add up to ``move`` r / (1 - r) (Aitken). Only for
-    0 < r <= ``SETTLE_RATIO`` and a mesh that stays increasing."""
+    kinks by a near-constant factor r of the pass before (0.57 on the soft coupling's fold curve
+    in zeta0; -0.65 to -1.4, the kinks swinging back and forth, on its fold of the lower strand
+    in k0 at 1160-1250 N m/rad), so the remaining moves add up to ``move`` r / (1 - r) (Aitken;
+    for r <= -1, where the swings grow, the fixed point they swing about). Only for
+    ``-MAX_SWING`` <= r <= ``SETTLE_RATIO`` and a mesh that stays increasing."""
     if previous is None:
         return mesh
     r = float(move @ previous) / max(float(previous @ previous), 1e-300)
-    if not 0.0 < r <= SETTLE_RATIO:
+    if not -MAX_SWING <= r <= SETTLE_RATIO or r == 0.0:
         return mesh
     settled = mesh + move * (r / (1.0 - r))
     return settled if bool(np.all(np.diff(settled) > 0)) else mesh
@@ -140,6 +163,7 @@ class FoldTracer:
         self.e1 = self.tracer.e
         self.e2 = np.zeros(len(model.p0))
         self.e2[self.i2] = self.stop2 - self.start2
+        self.state_weight = 1.0  # set from the start's tangent (balanced_weight)
 
     def values(self, u: np.ndarray) -> tuple[float, float]:
         """(param, param2) at u."""
@@ -151,7 +175,7 @@ class FoldTracer:
     def frame(self, mesh, b, c, pred_w, pred_u, t_w, t_u) -> Frame:
         return Frame(p_base=self.p_base, e1=self.e1, e2=self.e2, scale=self.tracer.scale, offset=self.tracer.offset,
                      mesh=np.asarray(mesh), b=b, c=c, w_pred=pred_w, u_pred=np.asarray(pred_u, dtype=float),
-                     t_w=t_w, t_u=np.asarray(t_u, dtype=float))
+                     t_w=t_w, t_u=np.asarray(t_u, dtype=float), state_weight=self.state_weight)
 
     def refine_borders(self, w: np.ndarray, u: np.ndarray, mesh: np.ndarray, b: np.ndarray, c: np.ndarray,
                        passes: int = 3) -> tuple[np.ndarray, np.ndarray]:
@@ -201,7 +225,7 @@ class FoldTracer:
             y_nodes = steady.node_values(w, p_nlp)
             if not bool(np.all(y_nodes[:, -1] > 0)):
                 return None
-            new_mesh = steady.moved_mesh(y_nodes.ravel(), mesh) if k < passes - 1 else None
+            new_mesh = steady.moved_mesh(y_nodes.ravel(), mesh, MESH_SETTLED) if k < passes - 1 else None
             if new_mesh is None:
                 break
             move, new_mesh = new_mesh - mesh, settled_mesh(new_mesh, new_mesh - mesh, move)
@@ -241,7 +265,7 @@ class FoldTracer:
             return None
         point, iterations = result
         predictor = FoldPoint(w=pred_w, u=pred_u, mesh=mesh, b=prev.b, c=prev.c, colloc=prev.colloc)
-        return point, iterations, distance(predictor, point) / ds
+        return point, iterations, distance(predictor, point, self.state_weight) / ds
 
     def at_value2(self, point: FoldPoint, u2: float) -> FoldPoint | None:
         """The fold at the second parameter's scaled value ``u2``, from ``point`` (hyperplane u2 = const)."""
@@ -349,6 +373,8 @@ def continue_special_point(
             return apply_failure_policy(curve, on_failure, first)
         _record(curve, ft, first)
         tangent = ft.tangent(first, (np.zeros_like(first.w), np.eye(first.u.size)[1]))  # towards stop2
+        ft.state_weight = balanced_weight(tangent, ft.steady.colloc)
+        tangent = ft.tangent(first, tangent)
         result = ft.step(first, tangent, control.step / 2)
         points = [first] + ([result[0]] if result is not None else [])
         if result is not None:
@@ -360,14 +386,21 @@ def continue_special_point(
     try:
         while len(curve.points) < max_points and len(points) >= 2:
             a, b = points[-2], points[-1]
-            tangent = secant(a, b) if not exact else ft.tangent(b, secant(a, b))
-            result = ft.step(b, tangent, control.step, mesh_rate=(b.mesh - a.mesh) / distance(a, b))
+            weight = ft.state_weight
+            # (on a kink-following mesh the tangent of the system on one mesh is not the curve's:
+            # the mesh moves with the state; only the secant of two settled points follows it)
+            tangent = ft.tangent(b, secant(a, b, weight)) if exact and ft.model.kind != "flexible" else secant(a, b, weight)
+            result = ft.step(b, tangent, control.step, mesh_rate=(b.mesh - a.mesh) / distance(a, b, weight))
             if result is None:
                 if not control.halve():
                     curve.end = f"corrector failed at {ft.key2} = {ft.values(b.u)[1]:.6g} (step below ds_min)"
                     break
                 continue
             c, iterations, move = result
+            if move > MAX_MOVE and control.step <= control.ds_min:  # off the curve even at the shortest step
+                curve.end = (f"corrector failed at {ft.key2} = {ft.values(b.u)[1]:.6g} (the point at ds_min lies "
+                             f"{move:.3g} steps off its predictor)")
+                break
             exact = control.rejects(move, 0.0)
             if exact:
                 continue
@@ -507,13 +540,14 @@ def _record(curve: FoldCurve, ft: FoldTracer, point: FoldPoint) -> None:
 def _cusp(ft: FoldTracer, a: FoldPoint, b: FoldPoint, c: FoldPoint) -> SpecialPoint:
     """The turn of the second parameter near b (:func:`.special_points.locate_turn`, new points by
     arclength steps from b along the secant a -> b)."""
-    tangent = secant(a, b)
+    weight = ft.state_weight
+    tangent = secant(a, b, weight)
 
     def step(s: float) -> FoldPoint | None:
         result = ft.step(b, tangent, s) if s != 0.0 else (b,)
         return None if result is None else result[0]
 
-    best = locate_turn([(-distance(a, b), a), (0.0, b), (distance(b, c), c)], step, lambda q: float(q.u[1]),
+    best = locate_turn([(-distance(a, b, weight), a), (0.0, b), (distance(b, c, weight), c)], step, lambda q: float(q.u[1]),
                        lambda u2: ft.values(np.array([0.0, u2]))[1])
     value, value2 = ft.values(best.u)
     orbit = best.orbit if best.orbit is not None else c.orbit
@@ -558,7 +592,8 @@ def _save(path, curve: FoldCurve, last: list[FoldPoint], ft: FoldTracer, step: f
     if path is None:
         return
     curve.save(path)
-    arrays = {"scale": ft.tracer.scale, "offset": ft.tracer.offset, "step": np.array(step)}
+    arrays = {"scale": ft.tracer.scale, "offset": ft.tracer.offset, "step": np.array(step),
+              "state_weight": np.array(ft.state_weight)}
     for i, pt in enumerate(last[-2:]):
         arrays |= {f"w{i}": pt.w, f"u{i}": pt.u, f"mesh{i}": pt.mesh, f"b{i}": pt.b, f"c{i}": pt.c}
     write_npz(state_path(path), arrays)
@@ -577,6 +612,7 @@ def _load(path, ft: FoldTracer, curve: FoldCurve, step: float) -> tuple[FoldCurv
         return saved, [], step
     with np.load(state) as z:
         ft.tracer.scale, ft.tracer.offset = z["scale"], z["offset"]
+        ft.state_weight = float(z["state_weight"]) if "state_weight" in z.files else 1.0
         points = [FoldPoint(w=z[f"w{i}"], u=z[f"u{i}"], mesh=z[f"mesh{i}"], b=z[f"b{i}"], c=z[f"c{i}"],
                             colloc=ft.steady.colloc) for i in range(2) if f"w{i}" in z.files]
         return saved, points, float(z["step"])

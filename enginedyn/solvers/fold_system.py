@@ -11,7 +11,8 @@ Unknowns ``z = [w; u1; u2]`` with ``p = p_base + e1 u1 + e2 u2``. Equations:
   periodic solution of the variational equation is fixed by its initial value), ``b`` on the
   closing continuity rows ``Y_K0 = Y_00``; dense ones would fill the LU (its ordering sees a
   dense row as coupling every unknown);
-- the pseudo-arclength condition in (tracked states of w, u1, u2).
+- the pseudo-arclength condition in (tracked states of w, u1, u2), the states' mean square
+  weighted by ``Frame.state_weight``.
 
 The period-doubling (flip) system is the same with ``G_w`` in the bordered system replaced by
 the Jacobian of the variational equation's anti-periodic problem ``x(4 pi) = -x(0)``: the
@@ -59,6 +60,7 @@ class Frame:
     u_pred: np.ndarray
     t_w: np.ndarray
     t_u: np.ndarray
+    state_weight: float = 1.0  # of the tracked states' mean square in the arclength metric
 
     def parameters(self, u: np.ndarray) -> np.ndarray:
         return self.p_base + self.e1 * u[0] + self.e2 * u[1]
@@ -127,7 +129,8 @@ class FoldSystem:
             vg, psi = self._call("bordered", self.bordered, m_nonzeros)[0], None
         v, g = vg[:n], float(vg[n])
         track = self.track
-        arc = float(frame.t_w[track] @ (w[track] - frame.w_pred[track])) / track.size + float(frame.t_u @ (u - frame.u_pred))
+        weight = frame.state_weight / track.size
+        arc = weight * float(frame.t_w[track] @ (w[track] - frame.w_pred[track])) + float(frame.t_u @ (u - frame.u_pred))
         evaluation = FoldEvaluation(np.concatenate([system.g, [g, arc]]), system, v, psi)
         if with_jacobian:
             lam = np.array([frame.e1[self.columns[0]], frame.e2[self.columns[1]]])
@@ -140,7 +143,7 @@ class FoldSystem:
             big_g_u1, big_g_u2 = (system.parameter_derivative(d) for d in (np.array([lam[0], 0.0]), np.array([0.0, lam[1]])))
             evaluation.jacobian = np.concatenate([
                 entries, big_g_u1, [g_u[0], frame.t_u[0]], big_g_u2, [g_u[1], frame.t_u[1]], g_w,
-                frame.t_w[track] / track.size])[self.j_perm]
+                frame.t_w[track] * weight])[self.j_perm]
             evaluation.quadratic = float(h_yb @ v) / (float(np.linalg.norm(psi)) * float(v @ v))
         return evaluation
 
@@ -181,7 +184,7 @@ class FoldSystem:
         rhs[-1] = 1.0
         x = self.solve(ev.jacobian, rhs)
         n, track = self.steady.colloc.n_unknowns, self.track
-        norm = math.sqrt(float(x[:n][track] @ x[:n][track]) / track.size + float(x[n:] @ x[n:]))
+        norm = math.sqrt(frame.state_weight * float(x[:n][track] @ x[:n][track]) / track.size + float(x[n:] @ x[n:]))
         return x[:n] / norm, x[n:] / norm
 
 

@@ -65,7 +65,8 @@ class NeimarkSackerSystem(FoldSystem):
         v = x[:n] + 1j * x[n + 1:2 * n + 1]
         g = complex(x[n], x[2 * n + 1])
         track = self.track
-        arc = float(frame.t_w[track] @ (w[track] - frame.w_pred[track])) / track.size + float(frame.t_u @ (u - frame.u_pred))
+        weight = frame.state_weight / track.size
+        arc = weight * float(frame.t_w[track] @ (w[track] - frame.w_pred[track])) + float(frame.t_u @ (u - frame.u_pred))
         evaluation = FoldEvaluation(np.concatenate([system.g, [g.real, g.imag, arc]]), system, v, psi)
         if with_jacobian:
             ell = np.conj(psi)
@@ -89,7 +90,7 @@ class NeimarkSackerSystem(FoldSystem):
             evaluation.jacobian = np.concatenate([
                 entries, big_g_u1, [g_u[0].real, g_u[0].imag, frame.t_u[0]], big_g_u2,
                 [g_u[1].real, g_u[1].imag, frame.t_u[1]], [g_u[2].real, g_u[2].imag, frame.t_u[2]],
-                g_w.real, g_w.imag, frame.t_w[track] / track.size])[self.j_perm]
+                g_w.real, g_w.imag, frame.t_w[track] * weight])[self.j_perm]
         return evaluation
 
 

@@ -160,12 +160,12 @@ class SteadySolver:
         nlp = self.layout.unpack(p_nlp)
         return nlp.offset + np.asarray(w).reshape(-1, self.colloc.ny) * nlp.scale
 
-    def moved_mesh(self, y_nodes: np.ndarray, mesh: np.ndarray) -> np.ndarray | None:
+    def moved_mesh(self, y_nodes: np.ndarray, mesh: np.ndarray, tolerance: float = MESH_TOLERANCE) -> np.ndarray | None:
         """The mesh through the kinks of the solution ``y_nodes`` on ``mesh``; None when every kink
-        lies within ``MESH_TOLERANCE`` of its boundary already (the passes have settled)."""
+        lies within ``tolerance`` [rad] of its boundary already (the passes have settled)."""
         profile = Profile.collocated(self.colloc.scheme, y_nodes, mesh)
         new_mesh = self.kink_mesh.mesh(profile.twists)
-        return None if float(np.max(np.abs(new_mesh - mesh))) < MESH_TOLERANCE else new_mesh
+        return None if float(np.max(np.abs(new_mesh - mesh))) < tolerance else new_mesh
 
 
 @dataclass(frozen=True, eq=False)

@@ -101,6 +101,32 @@ def test_cusp_where_two_folds_meet_and_vanish(model, branch):
     assert above.special_points == [] and above.end == "reached stop"
 
 
+def test_the_narrow_cusp_in_shaft_stiffness_is_passed(model):
+    """At zeta0 = 0.07 the two folds close in a narrow cusp near k0 = 1610 N m/rad (0.12 mbar apart
+    at 1600, the state 7 rad/s apart): the curve of the upper strand's fold runs up to it, turns,
+    and comes back along the other fold; one-parameter sweeps have two folds just below the cusp's
+    k0, and none just above."""
+    damped = {ZETA: 0.07}
+    near = continuation(model, P_EFF, 8.95 * BAR, 8.92 * BAR, parameters={**damped, K0: 1600.0}, progress=False)
+    assert [s.type for s in near.special_points] == ["fold", "fold"]
+    first = min(range(2), key=lambda i: near.special_points[i].value)  # the upper strand's, at the lower p_eff
+    curve = continue_special_point(model, near, first + 1, K0, 1590.0, 1630.0, parameters={**damped, K0: 1600.0},
+                                   max_points=60, progress=False)
+    assert [s.type for s in curve.special_points] == ["cusp"] and curve.end == "returned to start2"
+    cusp = curve.special_points[0]
+    values2 = np.array([p["value2"] for p in curve.points])
+    assert 1605 < cusp.value2 < 1615 and cusp.value2 == pytest.approx(values2.max(), rel=1e-8)
+    quadratic = np.array([p["quadratic_coefficient"] for p in curve.points])
+    assert quadratic[0] > 0 > quadratic[-1]  # the other fold: the normal form's coefficient of the other sign
+    for offset, count in ((-4.0, 2), (4.0, 0)):
+        sweep = continuation(model, P_EFF, cusp.value + 0.01 * BAR, cusp.value - 0.01 * BAR,
+                             parameters={**damped, K0: cusp.value2 + offset}, progress=False)
+        folds = sorted(s.value for s in sweep.special_points if s.type == "fold")
+        assert len(folds) == count, (offset, folds)
+        if count:  # 0.03 mbar apart, 9.5 mbar below the cusp (the curve climbs 2.4 mbar per N m/rad)
+            assert folds[1] - folds[0] < 1e-4 * BAR and abs(np.mean(folds) - cusp.value) < 0.015 * BAR
+
+
 def test_fold_gradient_by_ad_matches_central_differences(model, branch):
     ft = fold_curve.FoldTracer(model, P_EFF, branch.start, branch.stop, K0, 500.0, K0_STOP)
     start = fold_curve._start(ft, branch, branch.special_points[0], 500.0)
