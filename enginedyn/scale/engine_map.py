@@ -445,6 +445,23 @@ def _balance_speed(model, point: dict[str, float]) -> float | None:
         return None
 
 
+def _uniform_start(model, speed: float | None):
+    """The rigid engine's cold start as a warm start: uniform rotation at the energy-balance speed
+    ``speed`` [rad/s] (Eq. 19) on the solver's mesh, which Newton's method of :func:`_warm_solve`
+    takes to the steady state in three or four steps (a ripple of 0.1 %: docs/scale.md). None for
+    the flexible engine (its cold starts, tried in turn by :func:`enginedyn.steady_state`, also
+    set the scaling of the twists) and where there is no rotating state (``speed`` None)."""
+    from ..solvers.orbit import WarmStart
+    from ..solvers.periodic import steady_solver
+
+    if speed is None or model.kind != "rigid":
+        return None
+    solver = steady_solver(model)
+    colloc = solver.colloc  # the rigid engine's one orbit state is the speed
+    return WarmStart(mesh=solver.kink_mesh.mesh(None), node_values=np.full((colloc.intervals, colloc.degree + 1, 1), speed),
+                     degree=colloc.degree)
+
+
 def _guess(recent: list, ratio: float | None, target: float | None):
     """The warm start at a point from ``recent``, the last converged states before it ``[(state,
     energy-balance speed)]``, nearest last: with ``ratio`` the secant through the last two,
@@ -485,7 +502,8 @@ def _march(model, fixed: dict, key: str, values: np.ndarray, outputs) -> list[tu
         t0 = time.perf_counter()
         secant = converged[-2:] == [j - 2, j - 1]
         balance = _balance_speed(model, point)
-        guess = _guess(recent, (x - values[j - 1]) / (values[j - 1] - values[j - 2]) if secant else None, balance)
+        guess = _guess(recent, (x - values[j - 1]) / (values[j - 1] - values[j - 2]) if secant else None, balance) \
+            if recent else _uniform_start(model, balance)
         orbit, message = _solve(model, point, guess, outputs)
         if orbit is None:
             entry = {**_failed(message), **{name: float("nan") for name in outputs}}
@@ -623,7 +641,8 @@ def _points_states(model, payload: dict) -> list[list[dict]]:
         point = {**base, **dict(zip(keys, map(float, values)))}
         t0 = time.perf_counter()
         balance = _balance_speed(model, point)
-        orbit, message = _solve(model, point, _guess(recent, None, balance), outputs)
+        guess = _guess(recent, None, balance) if recent else _uniform_start(model, balance)
+        orbit, message = _solve(model, point, guess, outputs)
         if orbit is None:
             entry = {**_failed(message), **{name: float("nan") for name in outputs}}
         else:

@@ -300,6 +300,12 @@ def _build_solver(model_functions, intervals: int, degree: int, tol: float, max_
     )
 
 
+@lru_cache(maxsize=32)
+def _segment_count(firing_angles: tuple[float, ...]) -> int:
+    """The nominal kink-to-kink segments of a cycle (computed once per engine: a map asks per point)."""
+    return KinkMesh(firing_angles, 1, False).nominal.size
+
+
 def steady_solver(model: EngineModel, intervals: int | None = None, degree: int | None = None,
                   tolerance: float | None = None, max_iterations: int | None = None, cycles: int = 1) -> SteadySolver:
     """The cached solver for this model's structure and mesh size (built on first use); each
@@ -311,7 +317,7 @@ def steady_solver(model: EngineModel, intervals: int | None = None, degree: int 
     degree = degree if degree is not None else (cfg.degree or DEFAULT_DEGREE)
     tol = tolerance if tolerance is not None else (cfg.tolerance or DEFAULT_TOLERANCE)
     max_iter = max_iterations if max_iterations is not None else (cfg.max_iterations or DEFAULT_MAX_ITERATIONS)
-    segments = KinkMesh(model.functions.structure.firing_angles, 1, False).nominal.size
+    segments = _segment_count(model.functions.structure.firing_angles)
     if intervals < segments:
         raise ConfigError(f"solver.intervals: {intervals} intervals cannot resolve the {segments} "
                           f"kink-to-kink segments of this engine; use at least {segments}")
