@@ -43,18 +43,19 @@ def interval_blocks(j_res: np.ndarray, j_end: np.ndarray, ny: int) -> tuple[np.n
 
 def monodromy(transfer: np.ndarray) -> np.ndarray:
     """``Phi_{K-1} ... Phi_1 Phi_0`` of the transfer matrices (K, ny, ny), by products of
-    neighbouring pairs (ceil(log2 K) batched products)."""
+    neighbouring pairs (ceil(log2 K) batched products); of each orbit of a stack (P, K, ny, ny)."""
     phis = transfer
-    while phis.shape[0] > 1:
-        n = phis.shape[0] // 2 * 2
-        phis = np.concatenate([phis[1:n:2] @ phis[0:n:2], phis[n:]])
-    return phis[0]
+    while phis.shape[-3] > 1:
+        n = phis.shape[-3] // 2 * 2
+        phis = np.concatenate([phis[..., 1:n:2, :, :] @ phis[..., 0:n:2, :, :], phis[..., n:, :, :]], axis=-3)
+    return phis[..., 0, :, :]
 
 
 def multipliers(transfer: np.ndarray) -> np.ndarray:
-    """Floquet multipliers (eigenvalues of the monodromy matrix), largest modulus first."""
+    """Floquet multipliers (eigenvalues of the monodromy matrix), largest modulus first; (P, ny)
+    of each orbit of a stack of transfer matrices (P, K, ny, ny)."""
     mult = np.linalg.eigvals(monodromy(transfer))
-    return mult[np.argsort(-np.abs(mult))]
+    return np.take_along_axis(mult, np.argsort(-np.abs(mult), axis=-1), axis=-1)
 
 
 @dataclass(frozen=True, eq=False)

@@ -199,29 +199,40 @@ def cumulative_time(scheme: GaussLegendre, speed: np.ndarray, mesh: np.ndarray, 
 def extremes(scheme: GaussLegendre, *states: np.ndarray) -> list[tuple[float, float]]:
     """(min, max) over the cycle of each orbit state (node values (K, d + 1)): the best peaks of
     :func:`extrema`, all refined at once."""
-    base = [nodes @ scheme.uniform_interpolation(EXTREMA_SAMPLES) for nodes in states]
-    cases = [(nodes, dense, sign) for nodes, dense in zip(states, base) for sign in (-1.0, 1.0)]
-    starts = [_peak_starts(sign * dense) for _, dense, sign in cases]
-    values, _ = _refine_peaks(scheme, np.concatenate([sign * nodes[k] for (nodes, _, sign), (k, _) in zip(cases, starts)]),
-                              np.concatenate([tau for _, tau in starts]))
-    ends = np.cumsum([k.size for k, _ in starts])
-    best = [sign * float(np.max(v)) for (_, _, sign), v in zip(cases, np.split(values, ends[:-1]))]
-    return [(best[2 * j], best[2 * j + 1]) for j in range(len(states))]
+    return [(float(low), float(high)) for low, high in stack_extremes(scheme, *(np.asarray(s)[None] for s in states))[0]]
 
 
-def _peak_starts(dense: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Starts (interval, tau) of the peak refinement for the samples ``dense`` (K, m) of one
-    state (signed: peaks are maxima): every local maximum within 1 % of the range of the best;
-    one on an interval start also from the end of the interval before (it may belong to that
-    peak), after the others."""
-    k_n, m = dense.shape
-    flat = dense.ravel()
-    spread = flat.max() - flat.min()
-    ring = np.concatenate([flat[-1:], flat, flat[:1]])  # periodic neighbours
-    peaks = (flat >= ring[:-2]) & (flat >= ring[2:]) & (flat >= flat.max() - 0.01 * spread)
-    k, i = np.divmod(np.flatnonzero(peaks), m)
+def stack_extremes(scheme: GaussLegendre, *states: np.ndarray) -> np.ndarray:
+    """:func:`extremes` of P orbits at once: each state's node values (P, K, d + 1); (P, states,
+    2) of (min, max), the peaks of all refined together."""
+    n_o = states[0].shape[0]
+    basis = scheme.uniform_interpolation(EXTREMA_SAMPLES)
+    cases = [(np.asarray(nodes, dtype=float), sign) for nodes in states for sign in (-1.0, 1.0)]
+    starts = [_peak_starts(sign * (nodes @ basis)) for nodes, sign in cases]
+    values, _ = _refine_peaks(scheme, np.concatenate([sign * nodes[o, k] for (nodes, sign), (o, k, _) in zip(cases, starts)]),
+                              np.concatenate([tau for _, _, tau in starts]))
+    owner = np.concatenate([c * n_o + o for c, (o, _, _) in enumerate(starts)])  # case-major
+    best = np.full(len(cases) * n_o, -np.inf)
+    np.maximum.at(best, owner, values)
+    signs = np.array([sign for _, sign in cases])[:, None]
+    return (signs * best.reshape(len(cases), n_o)).reshape(len(states), 2, n_o).transpose(2, 0, 1)
+
+
+def _peak_starts(dense: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Starts (orbit, interval, tau) of the peak refinement for the samples ``dense`` (P, K, m)
+    of one state of P orbits (signed: peaks are maxima): every local maximum within 1 % of the
+    range of its orbit's best; one on an interval start also from the end of the interval
+    before (it may belong to that peak), after all the others."""
+    n_o, k_n, m = dense.shape
+    flat = dense.reshape(n_o, -1)
+    top = flat.max(axis=1, keepdims=True)
+    spread = top - flat.min(axis=1, keepdims=True)
+    ring = np.concatenate([flat[:, -1:], flat, flat[:, :1]], axis=1)  # periodic neighbours
+    peaks = (flat >= ring[:, :-2]) & (flat >= ring[:, 2:]) & (flat >= top - 0.01 * spread)
+    o, index = np.nonzero(peaks)
+    k, i = np.divmod(index, m)
     wrap = i == 0
-    return (np.concatenate([k, (k[wrap] - 1) % k_n]),
+    return (np.concatenate([o, o[wrap]]), np.concatenate([k, (k[wrap] - 1) % k_n]),
             np.concatenate([i / m, np.ones(np.count_nonzero(wrap))]))
 
 
@@ -237,7 +248,7 @@ def extrema(scheme: GaussLegendre, nodes: np.ndarray, sign: float, tie: float = 
     k_n = nodes.shape[0]
     dense = sign * (nodes @ scheme.uniform_interpolation(EXTREMA_SAMPLES))  # (K, m): interval starts only
     spread = dense.max() - dense.min()
-    starts_k, starts_tau = _peak_starts(dense)
+    _, starts_k, starts_tau = _peak_starts(dense[None])
     values, taus = _refine_peaks(scheme, sign * nodes[starts_k], starts_tau)
     # a peak refined from an interval start and from the end of the interval before: the higher
     # (the first on a tie)

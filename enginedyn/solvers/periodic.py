@@ -843,13 +843,24 @@ def speed_and_twist_extremes(model: EngineModel, scheme, values: np.ndarray) -> 
     """``(speed_min, speed_max, twist_max)`` of an orbit with node values ``values`` (K, d + 1, ny):
     the load speed's extremes [rad/s] and ``max |theta_N - psi|`` [rad] (0 for the rigid model);
     NaN for node values that are not all finite (a diverged solve)."""
-    if not np.all(np.isfinite(values)):
-        return math.nan, math.nan, math.nan
+    speed_min, speed_max, twist_max = stack_speed_and_twist_extremes(model, scheme, np.asarray(values)[None])[0]
+    return float(speed_min), float(speed_max), float(twist_max)
+
+
+def stack_speed_and_twist_extremes(model: EngineModel, scheme, values: np.ndarray) -> np.ndarray:
+    """:func:`speed_and_twist_extremes` of P orbits at once (``values`` (P, K, d + 1, ny)): (P, 3)."""
+    values = np.asarray(values, dtype=float)
+    out = np.full((values.shape[0], 3), math.nan)
+    finite = np.all(np.isfinite(values), axis=(1, 2, 3))
+    if not finite.any():
+        return out
+    values = values[finite]
     if model.kind == "flexible":
-        (speed_min, speed_max), (low, high) = orbits.extremes(scheme, values[:, :, -1], values[:, :, model.cylinders - 1])
-        return speed_min, speed_max, max(abs(low), abs(high))
-    [(speed_min, speed_max)] = orbits.extremes(scheme, values[:, :, -1])
-    return speed_min, speed_max, 0.0
+        found = orbits.stack_extremes(scheme, values[..., -1], values[..., model.cylinders - 1])
+        out[finite] = np.column_stack([found[:, 0, 0], found[:, 0, 1], np.max(np.abs(found[:, 1]), axis=1)])
+    else:
+        out[finite] = np.column_stack([orbits.stack_extremes(scheme, values[..., -1])[:, 0], np.zeros(len(values))])
+    return out
 
 
 def _from_zero(colloc, y_nodes, mesh, s, y, times, period):

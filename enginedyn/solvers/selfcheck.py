@@ -79,12 +79,11 @@ class OrbitCheck:
 _CALLS = threading.local()  # per thread: the buffers of the mapped functions
 
 
-def _mapped(function: ca.Function, n: int, shared: tuple[int, ...], *args: np.ndarray) -> np.ndarray:
-    """``function`` of one interval mapped over ``n`` intervals: the arguments whose indices are in
-    ``shared`` the same for all (given once), the others their ``n`` intervals' columns side by
-    side (as NumPy arrays in column-major order); the first output returned as (n m, rows) for its
-    (rows, m) of each interval. The mapped function and its buffers are built once per function,
-    size and thread."""
+def _mapped(function: ca.Function, n: int, *args: np.ndarray) -> np.ndarray:
+    """``function`` of one interval mapped over ``n`` intervals, every argument its ``n``
+    intervals' columns side by side (as NumPy arrays in column-major order); the first output
+    returned as (n m, rows) for its (rows, m) of each interval. The mapped function and its
+    buffers are built once per function, size and thread."""
     calls = getattr(_CALLS, "cache", None)
     if calls is None:
         calls = _CALLS.cache = {}
@@ -93,7 +92,7 @@ def _mapped(function: ca.Function, n: int, shared: tuple[int, ...], *args: np.nd
     if call is None:
         if len(calls) >= 64:
             calls.pop(next(iter(calls)))
-        call = calls[key] = (function, BufferedCall(function.map(function.name() + "_map", "serial", n, list(shared), [])))
+        call = calls[key] = (function, BufferedCall(function.map(n, "serial")))
     out = call[1](*(np.asarray(a, dtype=float).ravel(order="F") for a in args))[0]
     return out.reshape(-1, function.size1_out(0))
 
@@ -147,27 +146,41 @@ def check_nodes(model, solver, mesh: np.ndarray, values: np.ndarray, degree: int
     """The self-check of the orbit of ``model`` with node values ``values`` (K, d + 1, ny) of
     degree ``degree`` on ``mesh`` (K + 1,) [rad] at the parameters ``p``, solved with ``solver``
     (a :class:`~.periodic.SteadySolver`)."""
+    return check_stack(model, solver, np.asarray(mesh, dtype=float)[None], np.asarray(values, dtype=float)[None],
+                       degree, np.asarray(p, dtype=float)[None])[0]
+
+
+def check_stack(model, solver, meshes: np.ndarray, values: np.ndarray, degree: int, ps: np.ndarray) -> list[OrbitCheck]:
+    """The self-checks of P orbits of ``model`` at once, each as :func:`check_nodes` checks one:
+    node values ``values`` (P, K, d + 1, ny) of degree ``degree`` on ``meshes`` (P, K + 1) [rad]
+    at the parameters ``ps`` (P, n_p) (the states of a map's row: one mapped evaluation each of
+    the orbit ODE and of the energy terms for all of them)."""
     from .periodic import compiled_orbit_ode
 
     ode = compiled_orbit_ode(model.functions).ode
     scheme = solver.colloc.scheme if solver.colloc.degree == degree else GaussLegendre(degree)
-    k_n, width, ny = values.shape
-    h = np.diff(mesh)
+    n_o, k_n, width, ny = values.shape
+    h = np.diff(meshes, axis=1)  # (P, K)
     h_nom = solver.colloc.nominal_width
-    scale, ref = solver.scaling(values.reshape(-1, ny))
+    scale, ref = map(np.array, zip(*(solver.scaling(v.reshape(-1, ny)) for v in values)))  # (P, ny) each
     # collocation: (sum_j C_jr Y_kj - h f(s_kr, Y_kr)) / (scale h_nom) at the Gauss points
-    s_gauss = (mesh[:-1, None] + h[:, None] * scheme.points[None, :]).ravel()
-    y_gauss = values[:, 1:, :].reshape(-1, ny)
-    slope = np.einsum("kjn,jr->krn", values, scheme.derivative)  # dY/dtau at the Gauss points
-    f = _mapped(_interval_ode(ode, width - 1), k_n, (1, 3), s_gauss, ref, (y_gauss - ref).T, p).reshape(k_n, width - 1, ny)
-    colloc = (slope - h[:, None, None] * f) / (scale * h_nom)
-    ends = np.einsum("kjn,j->kn", values, scheme.end)
-    continuity = (np.roll(values[:, 0, :], -1, axis=0) - ends) / scale
-    residual = float(max(np.max(np.abs(colloc)), np.max(np.abs(continuity))))
+    s_gauss = (meshes[:, :-1, None] + h[:, :, None] * scheme.points).ravel()
+    deviation = values[:, :, 1:, :] - ref[:, None, None, :]
+    slope = np.einsum("okjn,jr->okrn", values, scheme.derivative)  # dY/dtau at the Gauss points
+    f = _mapped(_interval_ode(ode, width - 1), n_o * k_n, s_gauss, np.repeat(ref, k_n, axis=0).T,
+                deviation.reshape(-1, ny).T, np.repeat(ps, k_n, axis=0).T).reshape(n_o, k_n, width - 1, ny)
+    colloc = (slope - h[:, :, None, None] * f) / (scale[:, None, None, :] * h_nom)
+    ends = np.einsum("okjn,j->okn", values, scheme.end)
+    continuity = (np.roll(values[:, :, 0, :], -1, axis=1) - ends) / scale[:, None, :]
+    residuals = np.maximum(np.abs(colloc).max(axis=(1, 2, 3)), np.abs(continuity).max(axis=(1, 2)))
     residual_limit = RESIDUAL_FACTOR * solver.residual_floor
-    work, defect, kinetic = cycle_work(model, scheme, values, mesh, p)
-    return OrbitCheck(residual=residual, residual_limit=residual_limit, defect=defect, kinetic=kinetic, work=work,
-                      energy_limit=ENERGY_FACTOR * defect**2 + 2 * (mesh[-1] - mesh[0]) * min(residual, residual_limit) * kinetic)
+    checks = []
+    for mesh, residual, (work, defect, kinetic) in zip(meshes, residuals, cycle_works(model, scheme, values, meshes, ps)):
+        residual = float(residual)
+        checks.append(OrbitCheck(residual=residual, residual_limit=residual_limit, defect=defect, kinetic=kinetic, work=work,
+                                 energy_limit=ENERGY_FACTOR * defect**2
+                                 + 2 * (mesh[-1] - mesh[0]) * min(residual, residual_limit) * kinetic))
+    return checks
 
 
 def cycle_work(model, scheme: GaussLegendre, values: np.ndarray, mesh: np.ndarray, p: np.ndarray
@@ -177,39 +190,52 @@ def cycle_work(model, scheme: GaussLegendre, values: np.ndarray, mesh: np.ndarra
     the load; ``dt = ds / omega_L``); the work of the magnitude of the defect power
     ``|sum_i v_i (M_i dv_i/dt - f_i)|`` and the largest kinetic energy ``sum_i M_i v_i^2 / 2``,
     both relative to the indicated work."""
+    return cycle_works(model, scheme, np.asarray(values, dtype=float)[None], np.asarray(mesh, dtype=float)[None],
+                       np.asarray(p, dtype=float)[None])[0]
+
+
+def cycle_works(model, scheme: GaussLegendre, values: np.ndarray, meshes: np.ndarray, ps: np.ndarray
+                ) -> list[tuple[CycleWork, float, float]]:
+    """:func:`cycle_work` of P orbits at once: ``values`` (P, K, d + 1, ny), ``meshes`` (P, K + 1),
+    ``ps`` (P, n_p); one mapped evaluation of the energy terms for all."""
     from .periodic import full_states
 
     tau, wq, basis, d_basis = _quadrature(scheme)
-    h = np.diff(mesh)
-    s = (mesh[:-1, None] + h[:, None] * tau[None, :]).ravel()
-    weights = (h[:, None] * wq[None, :]).ravel()
-    ny = values.shape[-1]
-    y = np.einsum("kjn,jm->kmn", values, basis).reshape(-1, ny)
-    dy = (np.einsum("kjn,jm->kmn", values, d_basis) / h[:, None, None]).reshape(-1, ny)
-    states = full_states(model, s, y)
-    terms = _mapped(_balance_terms(model.functions, tau.size), h.size, (1,), states, p)
+    n_o, k_n, _, ny = values.shape
+    h = np.diff(meshes, axis=1)  # (P, K)
+    s = (meshes[:, :-1, None] + h[:, :, None] * tau).reshape(n_o, -1)  # (P, K m)
+    weights = (h[:, :, None] * wq).reshape(n_o, -1)
+    y = np.einsum("okjn,jm->okmn", values, basis).reshape(n_o, -1, ny)
+    dy = (np.einsum("okjn,jm->okmn", values, d_basis) / h[:, :, None, None]).reshape(n_o, -1, ny)
+    states = full_states(model, s.ravel(), y.reshape(-1, ny))
+    terms = _mapped(_balance_terms(model.functions, tau.size), n_o * k_n, states, np.repeat(ps, k_n, axis=0).T)
+    terms = terms.reshape(n_o, s.shape[1], -1)
     n = model.cylinders
     n_drive = 1 if model.kind == "rigid" else n
-    torques, resisting = terms[:, :n_drive], terms[:, n_drive]
-    mass, force = np.split(terms[:, n_drive + 1:], 2, axis=1)
-    omega_l = y[:, -1]
-    c_d, c_l = model.value("engine.cylinder_damping", p), model.value("load.damping", p)
+    torques, resisting = terms[:, :, :n_drive], terms[:, :, n_drive]
+    mass, force = np.split(terms[:, :, n_drive + 1:], 2, axis=2)
+    omega_l = y[:, :, -1]
+    c_d = ps[:, model.parameter_index("engine.cylinder_damping"), None]
+    c_l = ps[:, model.parameter_index("load.damping"), None]
     if model.kind == "rigid":
-        drive = torques[:, 0]
+        drive = torques[:, :, 0]
         loss = (c_l + n * c_d) * omega_l
         speeds, d_speeds = y, dy
     else:
-        omega = y[:, n:2 * n]
-        derived = model.derived(p)
-        c0, c1 = derived["output_damping"], derived["throw_damping"]
-        drive = np.sum(torques * omega, axis=1) / omega_l
-        power = c_d * np.sum(omega**2, axis=1) + c_l * omega_l**2 + c0 * (omega[:, -1] - omega_l) ** 2
+        omega = y[:, :, n:2 * n]
+        derived = [model.derived(p) for p in ps]
+        c0 = np.array([d["output_damping"] for d in derived])[:, None]
+        c1 = np.array([d["throw_damping"] for d in derived])[:, None]
+        drive = np.sum(torques * omega, axis=2) / omega_l
+        power = c_d * np.sum(omega**2, axis=2) + c_l * omega_l**2 + c0 * (omega[:, :, -1] - omega_l) ** 2
         if n > 1:
-            power = power + c1 * np.sum(np.diff(omega, axis=1) ** 2, axis=1)
+            power = power + c1 * np.sum(np.diff(omega, axis=2) ** 2, axis=2)
         loss = power / omega_l
-        speeds, d_speeds = y[:, n:], dy[:, n:]
-    defect_power = np.sum(speeds * (mass * d_speeds * omega_l[:, None] - force), axis=1)  # [W]
-    work = CycleWork(indicated=float(weights @ drive), load=float(weights @ resisting),
-                     dissipated=float(weights @ loss))
-    kinetic = 0.5 * float(np.max(np.sum(mass * speeds**2, axis=1)))
-    return work, float(weights @ (np.abs(defect_power) / omega_l)) / abs(work.indicated), kinetic / abs(work.indicated)
+        speeds, d_speeds = y[:, :, n:], dy[:, :, n:]
+    defect_power = np.sum(speeds * (mass * d_speeds * omega_l[:, :, None] - force), axis=2)  # [W]
+    indicated, load = np.sum(weights * drive, axis=1), np.sum(weights * resisting, axis=1)
+    dissipated = np.sum(weights * loss, axis=1)
+    defects = np.sum(weights * np.abs(defect_power) / omega_l, axis=1) / np.abs(indicated)
+    kinetics = 0.5 * np.max(np.sum(mass * speeds**2, axis=2), axis=1) / np.abs(indicated)
+    return [(CycleWork(indicated=float(i), load=float(l), dissipated=float(d)), float(e), float(k))
+            for i, l, d, e, k in zip(indicated, load, dissipated, defects, kinetics)]
