@@ -297,15 +297,26 @@ def _newton(solver, p: np.ndarray, nodes: np.ndarray, mesh: np.ndarray):
                         status="Newton", iterations=iteration, period=system.period, blocks=(system.j_res, system.j_end))
 
 
-def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
+@dataclass(frozen=True, eq=False)
+class _Solved:
+    """A steady state as Newton's method (or IPOPT) left it on its mesh, not yet checked: the
+    warm start of the next point of a march, and what :func:`_checked` finishes."""
+
+    p: np.ndarray
+    mesh: np.ndarray
+    node_values: np.ndarray  # (K, d + 1, ny)
+    degree: int
+    solution: Any  # the MeshSolution of the last pass
+    iterations: int
+
+
+def _warm_newton(model, point: dict[str, float], guess) -> _Solved | None:
     """The steady state at ``point`` from the polynomials of ``guess`` as
     :func:`enginedyn.steady_state` solves it from a warm start (same collocation system, mesh
     passes and convergence test: :func:`enginedyn.solvers.periodic.solve_on_mesh`), without its
-    waveforms: the scalars of a map only. None if not converged or it fails its self-check
-    (:mod:`enginedyn.solvers.selfcheck`)."""
-    from ..solvers import condensation, periodic
+    waveforms and before its self-check (:func:`_checked`). None if not converged."""
+    from ..solvers import periodic
     from ..solvers.orbit import Profile, resampled
-    from ..solvers.selfcheck import check_nodes
 
     solver = periodic.steady_solver(model)
     colloc = solver.colloc
@@ -331,30 +342,77 @@ def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
         nodes, on = sol.y_nodes, mesh  # the next pass starts from this solution (IPOPT's fallback from its profile)
         profile = Profile.collocated(colloc.scheme, sol.y_nodes, mesh)
         mesh = new_mesh
-    values = colloc.node_values(sol.y_nodes)
-    if not check_nodes(model, solver, mesh, values, colloc.degree, p).passed:
-        return None  # steady_state solves it again and reports the check's reason
-    speed_min, speed_max, twist = periodic.speed_and_twist_extremes(model, colloc.scheme, values)
+    return _Solved(p=p, mesh=mesh, node_values=colloc.node_values(sol.y_nodes), degree=colloc.degree, solution=sol,
+                   iterations=iterations)
+
+
+def _multipliers(solver, solutions: list) -> list[np.ndarray]:
+    """The Floquet multipliers of each MeshSolution, largest modulus first: the transfer matrices of
+    its condensed Jacobian where the solve left one, else of its last evaluation's interval
+    Jacobians (evaluated here after IPOPT), those of all in one condensation; NaN for a point whose
+    blocks are singular or not finite."""
+    from ..solvers import condensation, periodic
+
+    ny = solver.colloc.ny
+    blocks = [None if sol.condensed is not None else sol.blocks if sol.blocks is not None else
+              (lambda system: (system.j_res, system.j_end))(periodic.evaluate_system(solver, sol.w, sol.p_nlp))
+              for sol in solutions]
     try:
-        multipliers = condensation.multipliers(sol.condensed.transfer) if sol.condensed is not None else \
-            periodic.floquet_multipliers(solver, sol.w, sol.p_nlp, sol.blocks)
-    except np.linalg.LinAlgError:
-        multipliers = np.array([np.nan])
-    period = sol.period if sol.period is not None else float(solver.period(sol.w, sol.p_nlp))
-    return _State(mean_speed=4 * math.pi / period, period=period, speed_min=speed_min, speed_max=speed_max,
-                  twist_max=twist, floquet_multipliers=multipliers, mesh=mesh, node_values=values, degree=colloc.degree,
-                  orbit_state_names=list(periodic.orbit_state_names(model)), iterations=iterations)
+        given = [b for b in blocks if b is not None]
+        transfers = iter(condensation.Condensation(np.hstack([b[0] for b in given]), np.hstack([b[1] for b in given]),
+                                                   ny).transfer.reshape(len(given), -1, ny, ny) if given else ())
+        return list(condensation.multipliers(np.array([sol.condensed.transfer if b is None else next(transfers)
+                                                       for sol, b in zip(solutions, blocks)])))
+    except np.linalg.LinAlgError:  # one point's blocks: each point alone
+        if len(solutions) == 1:
+            return [np.array([np.nan])]
+        return [m for sol in solutions for m in _multipliers(solver, [sol])]
 
 
-def _solve(model, point: dict[str, float], guess, outputs: Sequence[str] = ()):
-    """The steady state at ``point`` from ``guess`` (then cold if that fails): (state or None, message)."""
+def _checked(model, solved: list[_Solved]) -> list[_State | None]:
+    """The self-checks (:mod:`enginedyn.solvers.selfcheck`), speed extremes and Floquet
+    multipliers of the states ``solved`` (of one model and solver), all evaluated together
+    (:func:`~enginedyn.solvers.selfcheck.check_stack`): each state's scalars, or None where its
+    check fails."""
+    from ..solvers import periodic, selfcheck
+
+    if not solved:
+        return []
+    solver = periodic.steady_solver(model)
+    colloc = solver.colloc
+    values = np.array([s.node_values for s in solved])
+    checks = selfcheck.check_stack(model, solver, np.array([s.mesh for s in solved]), values, colloc.degree,
+                                   np.array([s.p for s in solved]))
+    extremes = periodic.stack_speed_and_twist_extremes(model, colloc.scheme, values)
+    multipliers = _multipliers(solver, [s.solution for s in solved])
+    names = list(periodic.orbit_state_names(model))
+    states = []
+    for s, check, (speed_min, speed_max, twist), mult in zip(solved, checks, extremes, multipliers):
+        if not check.passed:  # steady_state solves it again and reports the check's reason
+            states.append(None)
+            continue
+        sol = s.solution
+        period = sol.period if sol.period is not None else float(solver.period(sol.w, sol.p_nlp))
+        states.append(_State(mean_speed=colloc.period / period, period=period, speed_min=float(speed_min),
+                             speed_max=float(speed_max), twist_max=float(twist), floquet_multipliers=mult, mesh=s.mesh,
+                             node_values=s.node_values, degree=s.degree, orbit_state_names=names,
+                             iterations=s.iterations))
+    return states
+
+
+def _warm_solve(model, point: dict[str, float], guess) -> _State | None:
+    """The steady state at ``point`` from the polynomials of ``guess`` (:func:`_warm_newton`),
+    checked (:func:`_checked`): the scalars of a map only. None if not converged or it fails its
+    self-check."""
+    solved = _warm_newton(model, point, guess)
+    return _checked(model, [solved])[0] if solved is not None else None
+
+
+def _cold_solve(model, point: dict[str, float], guess=None):
+    """:func:`enginedyn.steady_state` at ``point`` from ``guess`` and then cold (from ``guess``
+    None: cold only): (orbit or None, message)."""
     from ..solvers.periodic import failure_message, steady_state
 
-    if guess is not None and not any(derivative(name) for name in outputs):  # the adjoint needs a full solve
-        state = _warm_solve(model, point, guess)
-        if state is not None:
-            return state, ""
-        guess = None
     message = ""
     for start in ([guess, None] if guess is not None else [None]):
         try:
@@ -366,6 +424,16 @@ def _solve(model, point: dict[str, float], guess, outputs: Sequence[str] = ()):
             return orbit, ""
         message = failure_message(orbit)
     return None, message
+
+
+def _solve(model, point: dict[str, float], guess, outputs: Sequence[str] = ()):
+    """The steady state at ``point`` from ``guess`` (then cold if that fails): (state or None, message)."""
+    if guess is not None and not any(derivative(name) for name in outputs):  # the adjoint needs a full solve
+        state = _warm_solve(model, point, guess)
+        if state is not None:
+            return state, ""
+        guess = None
+    return _cold_solve(model, point, guess)
 
 
 def _shifted(orbit, target: dict):
@@ -495,24 +563,67 @@ def _guess(recent: list, ratio: float | None, target: float | None):
 
 
 def _march(model, fixed: dict, key: str, values: np.ndarray, outputs) -> list[tuple[Any, dict]]:
-    """Every value of a row solved in order, each warm-started from the last converged ones (:func:`_guess`)."""
-    marched, recent, converged = [], [], []  # the last two converged states, their value indices
-    for j, x in enumerate(values):
-        point = {**fixed, key: float(x)}
+    """Every value of a row solved in order, each warm-started from the last solved ones (:func:`_marched`)."""
+    return _marched(model, [{**fixed, key: float(x)} for x in values], np.asarray(values, dtype=float), outputs)
+
+
+def _marched(model, points: list[dict], positions: np.ndarray | None, outputs) -> list[tuple[Any, dict]]:
+    """The ``points`` solved in order, each warm-started from the last solved ones (:func:`_guess`;
+    the secant through the last two where they are the two points before and ``positions``, the
+    points' values of the fast key, are given), by Newton's method (:func:`_warm_newton`). The
+    states Newton's method found are checked together at the end (:func:`_checked`); the first
+    that fails is solved again by :func:`enginedyn.steady_state`, and the march goes on from it.
+    A point Newton's method does not solve is solved by :func:`enginedyn.steady_state` at once.
+    Derivative outputs need full steady solves: each point by :func:`_solve`. Returns (state or
+    None, table entry) per point."""
+    full = any(derivative(name) for name in outputs)
+    marched: list = [None] * len(points)
+    history: list[tuple[int, Any, float | None]] = []  # (index, state, energy-balance speed) of the solved points
+    start = 0
+    while start < len(points):
+        pending = []  # (index, Newton's state, seconds) awaiting their checks
+        for j in range(start, len(points)):
+            t0 = time.perf_counter()
+            balance = _balance_speed(model, points[j])
+            recent = [(state, speed) for _, state, speed in history[-2:]]
+            secant = positions is not None and [i for i, _, _ in history[-2:]] == [j - 2, j - 1]
+            ratio = (positions[j] - positions[j - 1]) / (positions[j - 1] - positions[j - 2]) if secant else None
+            guess = _guess(recent, ratio, balance) if recent else _uniform_start(model, balance)
+            solved = _warm_newton(model, points[j], guess) if guess is not None and not full else None
+            if solved is not None:
+                pending.append((j, solved, time.perf_counter() - t0))
+                history.append((j, solved, balance))
+                continue
+            orbit, message = _solve(model, points[j], guess, outputs) if full else _cold_solve(model, points[j])
+            marched[j] = _entry(model, points[j], orbit, message, outputs, time.perf_counter() - t0)
+            if orbit is not None:
+                history.append((j, orbit, balance))
         t0 = time.perf_counter()
-        secant = converged[-2:] == [j - 2, j - 1]
-        balance = _balance_speed(model, point)
-        guess = _guess(recent, (x - values[j - 1]) / (values[j - 1] - values[j - 2]) if secant else None, balance) \
-            if recent else _uniform_start(model, balance)
-        orbit, message = _solve(model, point, guess, outputs)
-        if orbit is None:
-            entry = {**_failed(message), **{name: float("nan") for name in outputs}}
-        else:
-            entry = {"status": "ok", "message": "", **_outputs_of(model, orbit, outputs, point)}
-            recent, converged = [*recent[-1:], (orbit, balance)], [*converged[-1:], j]
-        entry["solve_time_s"] = time.perf_counter() - t0
-        marched.append((orbit, entry))
+        states = _checked(model, [solved for _, solved, _ in pending])
+        share = (time.perf_counter() - t0) / max(len(pending), 1)
+        start = len(points)
+        for (j, _, seconds), state in zip(pending, states):
+            if state is None:  # failed its check: solved again cold, and the march resumed after it
+                t0 = time.perf_counter()
+                history = [h for h in history if h[0] < j]
+                orbit, message = _cold_solve(model, points[j])
+                marched[j] = _entry(model, points[j], orbit, message, outputs, seconds + share + time.perf_counter() - t0)
+                if orbit is not None:
+                    history.append((j, orbit, _balance_speed(model, points[j])))
+                start = j + 1
+                break
+            marched[j] = _entry(model, points[j], state, "", outputs, seconds + share)
     return marched
+
+
+def _entry(model, point: dict, orbit, message: str, outputs, seconds: float) -> tuple[Any, dict]:
+    """(orbit, its table entry) of a point solved in ``seconds`` (a failed one's entry for orbit None)."""
+    if orbit is None:
+        entry = {**_failed(message), **{name: float("nan") for name in outputs}}
+    else:
+        entry = {"status": "ok", "message": "", **_outputs_of(model, orbit, outputs, point)}
+    entry["solve_time_s"] = seconds
+    return orbit, entry
 
 
 def _irregular(marched: list[tuple[Any, dict]], values: np.ndarray) -> bool:
@@ -634,23 +745,10 @@ def _row_states(model, payload: dict) -> tuple[list[list[dict]], list[dict]]:
 
 
 def _points_states(model, payload: dict) -> list[list[dict]]:
-    """A chunk of listed points, each warm-started from the previous converged one (:func:`_guess`)."""
-    keys, outputs, base = payload["keys"], payload["outputs"], dict(payload["fixed"])
-    states, recent = [], []
-    for values in payload["values"]:
-        point = {**base, **dict(zip(keys, map(float, values)))}
-        t0 = time.perf_counter()
-        balance = _balance_speed(model, point)
-        guess = _guess(recent, None, balance) if recent else _uniform_start(model, balance)
-        orbit, message = _solve(model, point, guess, outputs)
-        if orbit is None:
-            entry = {**_failed(message), **{name: float("nan") for name in outputs}}
-        else:
-            entry = {"status": "ok", "message": "", **_outputs_of(model, orbit, outputs, point)}
-            recent = [(orbit, balance)]
-        entry["solve_time_s"] = time.perf_counter() - t0
-        states.append([entry])
-    return states
+    """A chunk of listed points, each warm-started from the previous solved one (:func:`_marched`)."""
+    keys, base = payload["keys"], dict(payload["fixed"])
+    points = [{**base, **dict(zip(keys, map(float, values)))} for values in payload["values"]]
+    return [[entry] for _, entry in _marched(model, points, None, payload["outputs"])]
 
 
 def run_chunk(payload: dict) -> dict:

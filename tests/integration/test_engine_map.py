@@ -275,13 +275,14 @@ def test_derivative_columns_are_the_slopes_of_the_map(tmp_path, capsys):
 def test_a_point_that_fails_its_self_check_is_a_failed_row(rigid, monkeypatch):
     """Every orbit above 5 bar with its energy balance held to zero (and no time for the fallback):
     the point at 6 bar is a failed row with the check's reason, the two below are solved."""
-    real = selfcheck.check_nodes
+    real = selfcheck.check_stack
 
-    def strict_above_5_bar(model, solver, mesh, values, degree, p):
-        check = real(model, solver, mesh, values, degree, p)
-        return dataclasses.replace(check, energy_limit=0.0) if p[model.parameter_index(P_EFF)] > 5e5 else check
+    def strict_above_5_bar(model, solver, meshes, values, degree, ps):
+        checks = real(model, solver, meshes, values, degree, ps)
+        return [dataclasses.replace(check, energy_limit=0.0) if p[model.parameter_index(P_EFF)] > 5e5 else check
+                for check, p in zip(checks, ps)]
 
-    monkeypatch.setattr(selfcheck, "check_nodes", strict_above_5_bar)
+    monkeypatch.setattr(selfcheck, "check_stack", strict_above_5_bar)
     config = rigid.with_overrides({"solver.fallback_time_limit": 1e-6})
     table = engine_map(config, {P_EFF: [2e5, 4e5, 6e5]}, follow="never", scheduler="none", progress=False).table
     assert list(table["status"]) == ["ok", "ok", "failed"]
