@@ -273,18 +273,20 @@ def test_derivative_columns_are_the_slopes_of_the_map(tmp_path, capsys):
 
 
 def test_a_point_that_fails_its_self_check_is_a_failed_row(rigid, monkeypatch):
-    """Every orbit above 5 bar with its energy balance held to zero (and no time for the fallback):
-    the point at 6 bar is a failed row with the check's reason, the two below are solved."""
+    """The orbit at 6 bar with its energy balance held to zero (and no time for the fallback):
+    a failed row with the check's reason; the march, whose states are checked together at the end
+    of the row, goes on after it, and the point beyond is the cold solve's state."""
     real = selfcheck.check_stack
 
-    def strict_above_5_bar(model, solver, meshes, values, degree, ps):
+    def strict_at_6_bar(model, solver, meshes, values, degree, ps):
         checks = real(model, solver, meshes, values, degree, ps)
-        return [dataclasses.replace(check, energy_limit=0.0) if p[model.parameter_index(P_EFF)] > 5e5 else check
+        return [dataclasses.replace(check, energy_limit=0.0) if p[model.parameter_index(P_EFF)] == 6e5 else check
                 for check, p in zip(checks, ps)]
 
-    monkeypatch.setattr(selfcheck, "check_stack", strict_above_5_bar)
+    monkeypatch.setattr(selfcheck, "check_stack", strict_at_6_bar)
     config = rigid.with_overrides({"solver.fallback_time_limit": 1e-6})
-    table = engine_map(config, {P_EFF: [2e5, 4e5, 6e5]}, follow="never", scheduler="none", progress=False).table
-    assert list(table["status"]) == ["ok", "ok", "failed"]
+    table = engine_map(config, {P_EFF: [2e5, 4e5, 6e5, 7e5]}, follow="never", scheduler="none", progress=False).table
+    assert list(table["status"]) == ["ok", "ok", "failed", "ok"]
     assert table["message"][2].startswith("steady state not confirmed: self-check failed: cycle energy balance misses")
     assert table["mean_speed"][1] > table["mean_speed"][0] > 0 and math.isnan(table["mean_speed"][2])
+    assert table["mean_speed"][3] == pytest.approx(steady_state(rigid, parameters={P_EFF: 7e5}).mean_speed, rel=1e-9)

@@ -97,6 +97,44 @@ def test_scaled_speeds_fail_the_energy_balance(solved):
     assert check.energy_limit < abs(check.work.closure) < check.defect
 
 
+def test_a_stack_of_orbits_is_checked_as_each_alone(solved):
+    """An engine map checks the states of a row together (one mapped evaluation for all): the
+    stack of the orbit, the same with every damper claimed 1 % stronger and with one speed node
+    off by a millionth gives each orbit's own check, extremes and Floquet multipliers."""
+    from enginedyn.solvers import condensation
+
+    model, orbit = solved
+    solver = periodic.steady_solver(model)
+    nodes = np.array(orbit.node_values)
+    nodes[3, 2, -1] *= 1 + 1e-6
+    others = [dataclasses.replace(orbit, parameters=_claimed_damping(orbit, 0.01)),
+              dataclasses.replace(orbit, node_values=nodes)]
+    stack = [orbit, *others]
+    p = np.array([[o.parameters[name] for name in model.parameter_names] for o in stack])
+    checks = selfcheck.check_stack(model, solver, np.array([o.mesh for o in stack]),
+                                   np.array([o.node_values for o in stack]), orbit.degree, p)
+    assert [c.passed for c in checks] == [True, False, False]
+    for o, check in zip(stack, checks):
+        alone = selfcheck.check_orbit(model, solver, o)
+        assert check.residual == pytest.approx(alone.residual, rel=1e-12)
+        assert check.work.closure == pytest.approx(alone.work.closure, rel=1e-9, abs=1e-15)
+        assert check.energy_limit == pytest.approx(alone.energy_limit, rel=1e-12)
+    # extremes: the orbit and one whose speeds carry a bump of 1 % of the speed over an interval
+    bumped = np.array(orbit.node_values)
+    bumped[5, :, -1] *= 1.01
+    found = periodic.stack_speed_and_twist_extremes(model, solver.colloc.scheme, np.array([orbit.node_values, bumped]))
+    assert found[0] == pytest.approx([orbit.speed_min, orbit.speed_max, orbit.twist_max], rel=1e-14)
+    assert found[1] == pytest.approx(periodic.speed_and_twist_extremes(model, solver.colloc.scheme, bumped), rel=1e-14)
+    assert found[1, 1] > 1.005 * orbit.speed_max
+    transfers = []
+    for values in (orbit.node_values, bumped):
+        system = periodic.evaluate_system(solver, *solver.scaled(np.asarray(values), p[0], np.asarray(orbit.mesh)))
+        transfers.append(condensation.Condensation(system.j_res, system.j_end, solver.colloc.ny).transfer)
+    both = condensation.multipliers(np.array(transfers))
+    assert np.abs(both[0]) == pytest.approx(np.abs(orbit.floquet_multipliers), rel=1e-12)
+    assert both[1] == pytest.approx(condensation.multipliers(transfers[1]), rel=1e-12)
+
+
 #: Bundled configs whose cold starts fail (the shaft of Fig. 4 in resonance): their fallback takes
 #: seconds; ``scripts/reliability.py --configs`` checks them too.
 NEED_FALLBACK = ("fig4_two_dof_eps005.yaml", "fig6_two_dof_eps024_fig4_shaft.yaml")
