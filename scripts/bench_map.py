@@ -8,9 +8,10 @@ Three measurements on the rigid four-cylinder engine over p_eff x gear ratio:
 2. Overhead per task: the wall time of the 1-worker run less the time the worker spent in the
    chunks, per task, and per point as a fraction of a rigid steady solve.
 3. The warm-started map (rows marched, serial, in-process) against cold solves of the same points:
-   each point solved alone by ``steady_state`` (the map's own cold start: same tolerance, the
-   self-check) and its outputs taken as the map takes them; wall and CPU time per point, and the
-   largest difference of every output between the two.
+   each point solved alone by ``steady_state`` from its cold start (same tolerance, the
+   self-check) and its outputs taken as the map takes them; wall and CPU time per point, the
+   largest difference of every output between the two, and where the map's CPU time goes (the
+   process time of its parts per point, the fastest of three runs).
 4. The machine's own ceiling for this work: the same chunks run without Dask by one process, and
    by two processes at once (started together at a barrier); the throughput of two over one is the
    speed-up that any scheduler could reach on these two cores at this moment.
@@ -38,6 +39,7 @@ import numpy as np  # noqa: E402
 import enginedyn  # noqa: E402
 from enginedyn.scale import engine_map as em  # noqa: E402
 from enginedyn.scale.executor import Executor  # noqa: E402
+from enginedyn.solvers import periodic, selfcheck  # noqa: E402
 
 P_EFF = "operating_point.mean_effective_pressure"
 GEAR = "load.vehicle.gear_ratio"
@@ -84,6 +86,59 @@ def _distributed(config, rows: int, points: int, workers: int, repeats: int = 3)
     n = sum(len(r["rows"]) for r in results.values())
     return {"workers": workers, "points": n, "tasks": len(chunks), "wall_s": wall, "solves_per_s": n / wall,
             "worker_busy_s": busy, "mean_solve_s": float(np.mean(solve)), "idle_cpu_share_of_a_core": idle}
+
+
+#: The parts of a serial map whose CPU time is measured: (module, function) of each.
+PARTS = {
+    "newton": (em, "_warm_newton"),  # Newton's method from the warm start (IPOPT where it stops short)
+    "self_checks": (selfcheck, "check_stack"),  # the self-checks of a row's states, together
+    "extremes": (periodic, "stack_speed_and_twist_extremes"),
+    "multipliers": (em, "_multipliers"),
+    "balance_speeds": (em, "_balance_speed"),  # the energy-balance speed of every point (Eq. 19)
+    "warm_starts": (em, "_guess"),
+    "cold_solves": (em, "_cold_solve"),  # steady_state where Newton's method does not converge
+}
+
+
+def _breakdown(config, axes, repeats: int = 3) -> dict:
+    """CPU time [ms] per point of the serial warm map in each of :data:`PARTS` (their process time
+    summed over their calls; a part called within another counts in that one) and in all, the
+    run of least total of ``repeats``."""
+    spent: dict[str, float] = {}
+    real = {name: getattr(module, attribute) for name, (module, attribute) in PARTS.items()}
+    inside = []
+
+    def timed(name):
+        def part(*args, **kwargs):
+            if inside:
+                return real[name](*args, **kwargs)
+            inside.append(name)
+            c0 = time.process_time()
+            try:
+                return real[name](*args, **kwargs)
+            finally:
+                spent[name] = spent.get(name, 0.0) + time.process_time() - c0
+                inside.pop()
+        return part
+
+    n = len(em.grid_points(axes))
+    best = None
+    try:
+        for name, (module, attribute) in PARTS.items():
+            setattr(module, attribute, timed(name))
+        for _ in range(repeats):
+            spent.clear()
+            c0 = time.process_time()
+            em.engine_map(config, dict(axes), scheduler="none", progress=False)
+            total = time.process_time() - c0
+            if best is None or total < best[0]:
+                best = (total, dict(spent))
+    finally:
+        for name, (module, attribute) in PARTS.items():
+            setattr(module, attribute, real[name])
+    total, spent = best
+    parts = {name: 1e3 * spent.get(name, 0.0) / n for name in PARTS}
+    return {"total": 1e3 * total / n, **parts, "rest": 1e3 * total / n - sum(parts.values())}
 
 
 def _plain_chunks(rows: int, points: int):
@@ -147,7 +202,7 @@ def main() -> None:
     cold = []
     for g, p in points:
         point = {GEAR: g, P_EFF: p}
-        orbit, message = em._solve(model, point, None, outputs)  # what the map does at a row's first point
+        orbit, message = em._cold_solve(model, point)  # steady_state alone, from its cold start
         cold.append(em._outputs_of(model, orbit, outputs, point) if orbit is not None else {})
     t_cold, c_cold = time.perf_counter() - t0, time.process_time() - c0
     differences = {}
@@ -160,6 +215,7 @@ def main() -> None:
             # margins near 0 absolute, the rest relative (the rigid engine's twist is 0)
             scale = 1.0 if name == "floquet_margin" else np.where(cold_values == 0, 1.0, np.abs(cold_values))
             differences[name] = float(np.max(np.abs(map_values.astype(float) - cold_values) / scale))
+    breakdown = _breakdown(config, axes)
     plain_one = _ceiling(args.rows, args.points, 1)
     plain_two = _ceiling(args.rows, args.points, 2)
     speedup = two["solves_per_s"] / one["solves_per_s"]
@@ -173,7 +229,7 @@ def main() -> None:
         "overhead_per_point_vs_rigid_solve": per_point / one["mean_solve_s"],
         "warm_map_s": t_warm, "cold_solves_s": t_cold, "warm_speedup": t_cold / t_warm,
         "warm_map_cpu_ms_per_point": 1e3 * c_warm / len(points), "cold_cpu_ms_per_point": 1e3 * c_cold / len(points),
-        "warm_speedup_cpu": c_cold / c_warm,
+        "warm_speedup_cpu": c_cold / c_warm, "warm_map_cpu_breakdown_ms_per_point": breakdown,
         "warm_vs_cold_max_difference": differences,
     }, indent=2))
 
