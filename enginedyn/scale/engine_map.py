@@ -1,8 +1,10 @@
 """Engine maps: steady states over a grid of operating points and design parameters (docs/scale.md).
 
 The grid's last axis varies fastest. Every row along it (the other keys fixed) is one chunk of
-work. The row is marched: each value solved by :func:`enginedyn.steady_state` warm-started from
-its neighbour. Where the march may have jumped between coexisting states (a failed point, a
+work. The row is marched: each value solved as :func:`enginedyn.steady_state` solves it from a
+warm start, from its neighbour (the rigid engine's first value from uniform rotation at the
+energy-balance speed, the flexible engine's cold), the self-checks of the row's states made
+together at its end. Where the march may have jumped between coexisting states (a failed point, a
 change of stability, a jump in the speed's slope), or always with ``follow="always"``, the row is
 continued instead (:func:`enginedyn.continuation` with ``parameters=`` for the other keys): the
 branch is followed through its folds, and every crossing of a grid value by the branch is a
@@ -346,17 +348,24 @@ def _warm_newton(model, point: dict[str, float], guess) -> _Solved | None:
                    iterations=iterations)
 
 
+def _interval_jacobians(solver, sol) -> tuple[np.ndarray, np.ndarray]:
+    """(J_res, J_end) of the collocation system at the MeshSolution ``sol`` (one evaluation)."""
+    from ..solvers import periodic
+
+    system = periodic.evaluate_system(solver, sol.w, sol.p_nlp)
+    return system.j_res, system.j_end
+
+
 def _multipliers(solver, solutions: list) -> list[np.ndarray]:
     """The Floquet multipliers of each MeshSolution, largest modulus first: the transfer matrices of
     its condensed Jacobian where the solve left one, else of its last evaluation's interval
     Jacobians (evaluated here after IPOPT), those of all in one condensation; NaN for a point whose
     blocks are singular or not finite."""
-    from ..solvers import condensation, periodic
+    from ..solvers import condensation
 
     ny = solver.colloc.ny
     blocks = [None if sol.condensed is not None else sol.blocks if sol.blocks is not None else
-              (lambda system: (system.j_res, system.j_end))(periodic.evaluate_system(solver, sol.w, sol.p_nlp))
-              for sol in solutions]
+              _interval_jacobians(solver, sol) for sol in solutions]
     try:
         given = [b for b in blocks if b is not None]
         transfers = iter(condensation.Condensation(np.hstack([b[0] for b in given]), np.hstack([b[1] for b in given]),
@@ -515,10 +524,11 @@ def _balance_speed(model, point: dict[str, float]) -> float | None:
 
 def _uniform_start(model, speed: float | None):
     """The rigid engine's cold start as a warm start: uniform rotation at the energy-balance speed
-    ``speed`` [rad/s] (Eq. 19) on the solver's mesh, which Newton's method of :func:`_warm_solve`
-    takes to the steady state in three or four steps (a ripple of 0.1 %: docs/scale.md). None for
-    the flexible engine (its cold starts, tried in turn by :func:`enginedyn.steady_state`, also
-    set the scaling of the twists) and where there is no rotating state (``speed`` None)."""
+    ``speed`` [rad/s] (Eq. 19) on the solver's mesh, from which Newton's method of
+    :func:`_warm_newton` reaches the steady state in two steps where the speed ripple is a
+    fraction of a percent (docs/scale.md). None for the flexible engine (its cold starts, tried
+    in turn by :func:`enginedyn.steady_state`, also set the scaling of the twists) and where there
+    is no rotating state (``speed`` None)."""
     from ..solvers.orbit import WarmStart
     from ..solvers.periodic import steady_solver
 
@@ -588,7 +598,7 @@ def _marched(model, points: list[dict], positions: np.ndarray | None, outputs) -
             recent = [(state, speed) for _, state, speed in history[-2:]]
             secant = positions is not None and [i for i, _, _ in history[-2:]] == [j - 2, j - 1]
             ratio = (positions[j] - positions[j - 1]) / (positions[j - 1] - positions[j - 2]) if secant else None
-            guess = _guess(recent, ratio, balance) if recent else _uniform_start(model, balance)
+            guess = _guess(recent, ratio, balance) if recent else None if full else _uniform_start(model, balance)
             solved = _warm_newton(model, points[j], guess) if guess is not None and not full else None
             if solved is not None:
                 pending.append((j, solved, time.perf_counter() - t0))
