@@ -6,7 +6,8 @@ Three measurements on the rigid four-cylinder engine over p_eff x gear ratio:
    workers warmed up first by a run of the same map: each has built its model and solvers; the
    fastest of three runs), and the speed-up of 2 over 1.
 2. Overhead per task: the wall time of the 1-worker run less the time the worker spent in the
-   chunks, per task, and per point as a fraction of a rigid steady solve.
+   chunks, per task, and per point as a fraction of a point's time on the worker; and the CPU
+   time of this process (the client and the cluster's scheduler) per task.
 3. The warm-started map (rows marched, serial, in-process) against cold solves of the same points:
    each point solved alone by ``steady_state`` from its cold start (same tolerance, the
    self-check) and its outputs taken as the map takes them; wall and CPU time per point, the
@@ -60,7 +61,8 @@ def _idle_share(seconds: float = 5.0) -> float:
 
 def _distributed(config, rows: int, points: int, workers: int, repeats: int = 3) -> dict:
     """The map on a LocalCluster of ``workers``: once to warm up (every worker builds its model and
-    solvers), then ``repeats`` timed runs; the fastest is reported (the machine is shared); then
+    solvers), then ``repeats`` timed runs; the fastest is reported (the machine is shared), with
+    the CPU time of this process (the client and the cluster's scheduler) per task in it; then
     the cluster's CPU share while idle."""
     text = em.config_text(config)
     axes = em.parse_grid(config, _grid(rows, points))
@@ -74,18 +76,19 @@ def _distributed(config, rows: int, points: int, workers: int, repeats: int = 3)
         executor.run(em.run_chunk, chunks, lambda n, r: None, fail, progress=False)
         for _ in range(repeats):
             results = {}
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             executor.run(em.run_chunk, chunks, results.__setitem__, fail, progress=False)
-            wall = time.perf_counter() - t0
+            wall, client = time.perf_counter() - t0, time.process_time() - c0
             if best is None or wall < best[0]:
-                best = (wall, results)
+                best = (wall, results, client)
         idle = _idle_share()
-    wall, results = best
+    wall, results, client = best
     solve = [row["solve_time_s"] for r in results.values() for row in r["rows"]]
     busy = sum(r["wall_time_s"] for r in results.values())
     n = sum(len(r["rows"]) for r in results.values())
     return {"workers": workers, "points": n, "tasks": len(chunks), "wall_s": wall, "solves_per_s": n / wall,
-            "worker_busy_s": busy, "mean_solve_s": float(np.mean(solve)), "idle_cpu_share_of_a_core": idle}
+            "worker_busy_s": busy, "mean_solve_s": float(np.mean(solve)), "idle_cpu_share_of_a_core": idle,
+            "client_cpu_per_task_s": client / len(chunks)}
 
 
 #: The parts of a serial map whose CPU time is measured: (module, function) of each.
