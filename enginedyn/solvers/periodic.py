@@ -300,6 +300,12 @@ def _build_solver(model_functions, intervals: int, degree: int, tol: float, max_
     )
 
 
+@lru_cache(maxsize=32)
+def _segment_count(firing_angles: tuple[float, ...]) -> int:
+    """The nominal kink-to-kink segments of a cycle (computed once per engine: a map asks per point)."""
+    return KinkMesh(firing_angles, 1, False).nominal.size
+
+
 def steady_solver(model: EngineModel, intervals: int | None = None, degree: int | None = None,
                   tolerance: float | None = None, max_iterations: int | None = None, cycles: int = 1) -> SteadySolver:
     """The cached solver for this model's structure and mesh size (built on first use); each
@@ -311,7 +317,7 @@ def steady_solver(model: EngineModel, intervals: int | None = None, degree: int 
     degree = degree if degree is not None else (cfg.degree or DEFAULT_DEGREE)
     tol = tolerance if tolerance is not None else (cfg.tolerance or DEFAULT_TOLERANCE)
     max_iter = max_iterations if max_iterations is not None else (cfg.max_iterations or DEFAULT_MAX_ITERATIONS)
-    segments = KinkMesh(model.functions.structure.firing_angles, 1, False).nominal.size
+    segments = _segment_count(model.functions.structure.firing_angles)
     if intervals < segments:
         raise ConfigError(f"solver.intervals: {intervals} intervals cannot resolve the {segments} "
                           f"kink-to-kink segments of this engine; use at least {segments}")
@@ -837,13 +843,24 @@ def speed_and_twist_extremes(model: EngineModel, scheme, values: np.ndarray) -> 
     """``(speed_min, speed_max, twist_max)`` of an orbit with node values ``values`` (K, d + 1, ny):
     the load speed's extremes [rad/s] and ``max |theta_N - psi|`` [rad] (0 for the rigid model);
     NaN for node values that are not all finite (a diverged solve)."""
-    if not np.all(np.isfinite(values)):
-        return math.nan, math.nan, math.nan
+    speed_min, speed_max, twist_max = stack_speed_and_twist_extremes(model, scheme, np.asarray(values)[None])[0]
+    return float(speed_min), float(speed_max), float(twist_max)
+
+
+def stack_speed_and_twist_extremes(model: EngineModel, scheme, values: np.ndarray) -> np.ndarray:
+    """:func:`speed_and_twist_extremes` of P orbits at once (``values`` (P, K, d + 1, ny)): (P, 3)."""
+    values = np.asarray(values, dtype=float)
+    out = np.full((values.shape[0], 3), math.nan)
+    finite = np.all(np.isfinite(values), axis=(1, 2, 3))
+    if not finite.any():
+        return out
+    values = values[finite]
     if model.kind == "flexible":
-        (speed_min, speed_max), (low, high) = orbits.extremes(scheme, values[:, :, -1], values[:, :, model.cylinders - 1])
-        return speed_min, speed_max, max(abs(low), abs(high))
-    [(speed_min, speed_max)] = orbits.extremes(scheme, values[:, :, -1])
-    return speed_min, speed_max, 0.0
+        found = orbits.stack_extremes(scheme, values[..., -1], values[..., model.cylinders - 1])
+        out[finite] = np.column_stack([found[:, 0, 0], found[:, 0, 1], np.max(np.abs(found[:, 1]), axis=1)])
+    else:
+        out[finite] = np.column_stack([orbits.stack_extremes(scheme, values[..., -1])[:, 0], np.zeros(len(values))])
+    return out
 
 
 def _from_zero(colloc, y_nodes, mesh, s, y, times, period):
