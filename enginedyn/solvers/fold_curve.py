@@ -124,7 +124,7 @@ def settled_mesh(mesh: np.ndarray, move: np.ndarray, previous: np.ndarray | None
     moves (``move`` onto it, ``previous`` before; None: ``mesh`` itself): each pass moves the
     kinks by a near-constant factor r of the pass before (0.57 on the soft coupling's fold curve
     in zeta0; -0.65 to -1.4, the kinks swinging back and forth, on its fold of the lower strand
-    in k0 at 1160-1250 N m/rad), so the remaining moves add up to ``move`` r / (1 - r) (Aitken;
+    in k0 at 1235-1250 N m/rad), so the remaining moves add up to ``move`` r / (1 - r) (Aitken;
     for r <= -1, where the swings grow, the fixed point they swing about). Only for
     ``-MAX_SWING`` <= r <= ``SETTLE_RATIO`` and a mesh that stays increasing."""
     if previous is None:
