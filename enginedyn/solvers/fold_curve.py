@@ -48,8 +48,10 @@ START_SPEED_MATCH = 0.02  # relative: the re-solved start must have the branch p
 # settled ones by 4e-4 in scaled u2 (soft coupling, damping ratio 0.115)
 MESH_PASSES = 12
 # [rad] the last mesh move of settled passes: near a cusp the fold moves with the mesh far more
-# than a steady state does (with the steady solver's 1e-5 the soft coupling's cusp in zeta0 lies
-# 5.4e-7 from where 1e-8 and 1e-10 put it, which agree to 1.5e-9)
+# than a steady state does. The soft coupling's cusp in zeta0 lies 5.4e-7 (the steady solver's
+# 1e-5 rad), 1.8e-7 (1e-6) and 1e-10 (1e-7) from where 1e-8 and 1e-10 put it (which agree to
+# 1.5e-9); at its narrow cusp in k0, with 1e-5 rad, the curve's highest point lies 0.04 N m/rad
+# beyond the turn located with 1e-8
 MESH_SETTLED = 1e-8
 MESH_HALVINGS = 4  # of a mesh move on which the corrector fails, before the point stays on the last mesh
 SETTLE_RATIO = 0.8  # the largest ratio of two successive mesh moves that is extrapolated
