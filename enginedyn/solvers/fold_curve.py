@@ -47,12 +47,13 @@ START_SPEED_MATCH = 0.02  # relative: the re-solved start must have the branch p
 # each pass only halves the kinks' move, and a point on an unsettled mesh is off the curve of the
 # settled ones by 4e-4 in scaled u2 (soft coupling, damping ratio 0.115)
 MESH_PASSES = 12
-# [rad] the last mesh move of settled passes: near a cusp the fold moves with the mesh far more
-# than a steady state does. The soft coupling's cusp in zeta0 lies 5.4e-7 (the steady solver's
-# 1e-5 rad), 1.8e-7 (1e-6) and 1e-10 (1e-7) from where 1e-8 and 1e-10 put it (which agree to
-# 1.5e-9); at its narrow cusp in k0, with 1e-5 rad, the curve's highest point lies 0.04 N m/rad
-# beyond the turn located with 1e-8
+# [rad] the last mesh move of settled passes where the curve turns in u2 (and in the steps that
+# locate a cusp; elsewhere the steady solver's 1e-5): near a cusp the fold moves with the mesh far
+# more than a steady state does. The soft coupling's cusp in zeta0 lies 5.4e-7 (1e-5 rad),
+# 1.8e-7 (1e-6) and 1e-10 (1e-7) from where 1e-8 and 1e-10 put it (which agree to 1.5e-9); at
+# its narrow cusp in k0, with 1e-5 rad, the curve's highest point lies 0.04 N m/rad beyond the turn
 MESH_SETTLED = 1e-8
+TURNING = 0.5  # a step whose secant's u2 part is below this times the start's settles to MESH_SETTLED
 MESH_HALVINGS = 4  # of a mesh move on which the corrector fails, before the point stays on the last mesh
 SETTLE_RATIO = 0.8  # the largest ratio of two successive mesh moves that is extrapolated
 MAX_SWING = 4.0  # the largest factor of a move that reverses the one before and is extrapolated
@@ -194,7 +195,8 @@ class FoldTracer:
         borders' entries, normalized."""
         return _unit(ev.psi[self.system.b_rows]), _unit(ev.v[self.system.c_cols])
 
-    def correct(self, start_w, start_u, pred_w, pred_u, t_w, t_u, mesh, b, c) -> tuple[FoldPoint, int] | None:
+    def correct(self, start_w, start_u, pred_w, pred_u, t_w, t_u, mesh, b, c,
+                tolerance: float = MESH_SETTLED) -> tuple[FoldPoint, int] | None:
         """Solve the fold system from (start_w, start_u) on ``mesh``, then (flexible) on the mesh
         through the new kinks until they settle (at most ``MESH_PASSES`` solves), each time from
         the last solution moved onto it (a move on which Newton fails is halved, up to
@@ -227,7 +229,7 @@ class FoldTracer:
             y_nodes = steady.node_values(w, p_nlp)
             if not bool(np.all(y_nodes[:, -1] > 0)):
                 return None
-            new_mesh = steady.moved_mesh(y_nodes.ravel(), mesh, MESH_SETTLED) if k < passes - 1 else None
+            new_mesh = steady.moved_mesh(y_nodes.ravel(), mesh, tolerance) if k < passes - 1 else None
             if new_mesh is None:
                 break
             move, new_mesh = new_mesh - mesh, settled_mesh(new_mesh, new_mesh - mesh, move)
@@ -249,12 +251,13 @@ class FoldTracer:
         frame = self.frame(point.mesh, point.b, point.c, point.w, point.u, *along)
         return self.system.tangent(np.concatenate([point.w, point.u]), frame)
 
-    def step(self, prev: FoldPoint, tangent, ds: float, mesh_rate: np.ndarray | None = None
-             ) -> tuple[FoldPoint, int, float] | None:
+    def step(self, prev: FoldPoint, tangent, ds: float, mesh_rate: np.ndarray | None = None,
+             tolerance: float = MESH_SETTLED) -> tuple[FoldPoint, int, float] | None:
         """Predict along ``tangent`` by ``ds`` and correct: the point, Newton's iterations and the
         corrector's move from the predictor in units of ``ds``. With ``mesh_rate`` (the mesh's
         change per unit arclength, from the last two points) the corrector starts on the mesh
-        predicted with it, where that stays increasing: the passes then start near the kinks."""
+        predicted with it, where that stays increasing: the passes then start near the kinks.
+        ``tolerance`` [rad]: the last mesh move that ends the passes."""
         t_w, t_u = tangent
         pred_w, pred_u = prev.w + ds * t_w, prev.u + ds * t_u
         mesh = prev.mesh
@@ -262,7 +265,7 @@ class FoldTracer:
             mesh = prev.mesh + ds * mesh_rate
             scheme = self.steady.colloc.scheme
             pred_w, t_w = (resampled(scheme, x, prev.mesh, mesh) for x in (pred_w, t_w))
-        result = self.correct(pred_w, pred_u, pred_w, pred_u, t_w, t_u, mesh, prev.b, prev.c)
+        result = self.correct(pred_w, pred_u, pred_w, pred_u, t_w, t_u, mesh, prev.b, prev.c, tolerance)
         if result is None:
             return None
         point, iterations = result
@@ -385,6 +388,7 @@ def continue_special_point(
     bar = tqdm(total=max_points, initial=len(curve.points), desc="sweep2", unit="pt",
                disable=(None if progress is None else not progress), leave=False)
     exact = False
+    turn_scale = abs(float(secant(points[0], points[1], ft.state_weight)[1][1])) if len(points) >= 2 else 0.0
     try:
         while len(curve.points) < max_points and len(points) >= 2:
             a, b = points[-2], points[-1]
@@ -392,7 +396,9 @@ def continue_special_point(
             # (on a kink-following mesh the tangent of the system on one mesh is not the curve's:
             # the mesh moves with the state; only the secant of two settled points follows it)
             tangent = ft.tangent(b, secant(a, b, weight)) if exact and ft.model.kind != "flexible" else secant(a, b, weight)
-            result = ft.step(b, tangent, control.step, mesh_rate=(b.mesh - a.mesh) / distance(a, b, weight))
+            result = ft.step(b, tangent, control.step, mesh_rate=(b.mesh - a.mesh) / distance(a, b, weight),
+                             tolerance=MESH_SETTLED if abs(tangent[1][1]) < TURNING * turn_scale else
+                             periodic.MESH_TOLERANCE)
             if result is None:
                 if not control.halve():
                     curve.end = f"corrector failed at {ft.key2} = {ft.values(b.u)[1]:.6g} (step below ds_min)"
@@ -546,7 +552,7 @@ def _cusp(ft: FoldTracer, a: FoldPoint, b: FoldPoint, c: FoldPoint) -> SpecialPo
     tangent = secant(a, b, weight)
 
     def step(s: float) -> FoldPoint | None:
-        result = ft.step(b, tangent, s) if s != 0.0 else (b,)
+        result = ft.step(b, tangent, s) if s != 0.0 else (b,)  # (settled to MESH_SETTLED)
         return None if result is None else result[0]
 
     best = locate_turn([(-distance(a, b, weight), a), (0.0, b), (distance(b, c, weight), c)], step, lambda q: float(q.u[1]),
