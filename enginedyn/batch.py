@@ -93,7 +93,8 @@ def _fit_one(trace_path: str, json_path: str) -> dict:
     try:
         trace = read_trace(trace_path)
         if _WORKER["per_cycle"]:
-            result = identify_cycles(_WORKER["model"], trace, fit=_WORKER["fit"], tooth_error_deg=_WORKER["tooth_error_deg"])
+            result = identify_cycles(_WORKER["model"], trace, fit=_WORKER["fit"], tooth_error_deg=_WORKER["tooth_error_deg"],
+                                     load_model=_WORKER["load_model"])
         else:  # the worker's last fit starts the next (traces of one batch share their layout)
             result = identify_misfire(_WORKER["model"], trace, tooth_error_deg=_WORKER["tooth_error_deg"],
                                       guess=_WORKER.get("guess"), fit=_WORKER["fit"])
@@ -120,17 +121,21 @@ def _fit_chunk(payload: dict) -> list[tuple[str, dict]]:
     if _WORKER.get("config") != payload["config"]:
         _WORKER.clear()
         _WORKER.update(model=worker_model(payload["config"]), config=payload["config"])
-    _WORKER.update(tooth_error_deg=payload["tooth_error_deg"], per_cycle=payload["per_cycle"], fit=payload["fit"])
+    _WORKER.update({k: payload[k] for k in ("tooth_error_deg", "per_cycle", "fit", "load_model")})
     return [(Path(trace).name, _fit_one(trace, json_path)) for trace, json_path in payload["traces"]]
 
 
 def _row_of(summary: dict) -> dict:
     """The summary row of a result's JSON: the levels of a steady fit, or the cycles and the
-    misfires found (``cycle:cylinder``) of a per-cycle fit; fitted keys as ``fitted_KEY``."""
+    misfires found (``cycle:cylinder``) of a per-cycle fit, with a fitted load step's time [s] and
+    torque after it [N m]; fitted keys as ``fitted_KEY``."""
     row = {"converged": summary["converged"]}
     if _per_cycle(summary):
         found = [f"{c['index']}:{j + 1}" for c in summary["cycles"] for j, flag in enumerate(c["misfired"]) if flag]
         row.update(cycles=len(summary["cycles"]), misfires=" ".join(found))
+        if summary.get("load_model") == "step":
+            step = summary.get("load_step") or {}
+            row.update(load_step_time_s=step.get("time_s", {}).get("value"), load_step_torque=step.get("torque", {}).get("value"))
     else:
         for j, (m, (lo, hi)) in enumerate(zip(summary["misfire"], summary["misfire_ci95"]), start=1):
             row[f"misfire_{j}"], row[f"misfire_{j}_low"], row[f"misfire_{j}_high"] = m, lo, hi
@@ -148,10 +153,17 @@ def _per_cycle(summary: dict) -> bool:
     return isinstance(summary.get("cycles"), list)
 
 
+def _kind(summary: dict) -> tuple[bool, str | None]:
+    """The kind of fit a result's JSON comes from: per cycle or not, and the per-cycle fit's load model."""
+    per_cycle = _per_cycle(summary)
+    return per_cycle, summary.get("load_model", "constant") if per_cycle else None
+
+
 @single_threaded
 def identify_batch(config: Config, directory: str | Path, *, out: str | Path | None = None, jobs: int = 1,
                    resume: bool = False, tooth_error_deg: float = DEFAULT_TOOTH_ERROR_DEG, progress: bool | None = None,
-                   scheduler: str | None = None, per_cycle: bool = False, fit: Sequence[str] = ()) -> BatchReport:
+                   scheduler: str | None = None, per_cycle: bool = False, fit: Sequence[str] = (),
+                   load_model: str = "constant") -> BatchReport:
     """Identify the misfire levels of every trace in ``directory``, on any execution backend.
 
     Parameters
@@ -180,6 +192,9 @@ def identify_batch(config: Config, directory: str | Path, *, out: str | Path | N
     fit : sequence of str
         Config keys estimated with the levels in every trace (``KEY`` or ``KEY=START``, as the
         ``fit`` of either function).
+    load_model : str
+        With ``per_cycle``: ``"constant"`` or ``"step"``, the load model of every trace's fit (a
+        load step found, or not, per trace: :func:`enginedyn.identify_cycles`).
 
     Returns
     -------
@@ -189,6 +204,9 @@ def identify_batch(config: Config, directory: str | Path, *, out: str | Path | N
 
     scheduler = check_scheduler(scheduler or ("none" if jobs == 1 else "local"), jobs)
     fit = [fit] if isinstance(fit, str) else list(fit)
+    from .solvers.transient_fit import check_load_model
+
+    check_load_model(load_model, per_cycle)
     if fit:  # a bad key is one error before the batch, not one per trace
         from .models import build_model
         from .solvers.fit_keys import fit_keys
@@ -200,11 +218,12 @@ def identify_batch(config: Config, directory: str | Path, *, out: str | Path | N
     out = Path(out) if out is not None else directory / "identified"
     traces = find_traces(directory, out)
     with batch_lock(out):
-        return _identify_all(config, traces, out, jobs, resume, tooth_error_deg, progress, scheduler, per_cycle, fit)
+        return _identify_all(config, traces, out, jobs, resume, tooth_error_deg, progress, scheduler, per_cycle, fit,
+                             load_model)
 
 
 def _identify_all(config: Config, traces: list[Path], out: Path, jobs: int, resume: bool, tooth_error_deg: float,
-                  progress: bool | None, scheduler: str, per_cycle: bool, fit: list[str]) -> BatchReport:
+                  progress: bool | None, scheduler: str, per_cycle: bool, fit: list[str], load_model: str) -> BatchReport:
     """The fits of :func:`identify_batch`, with the lock of ``out`` held."""
     from .scale.executor import Executor, config_text
 
@@ -215,7 +234,7 @@ def _identify_all(config: Config, traces: list[Path], out: Path, jobs: int, resu
         if resume and json_path.exists():
             try:
                 earlier = json.loads(json_path.read_text())
-                if _per_cycle(earlier) == per_cycle:  # a result of the other kind: fit again
+                if _kind(earlier) == (per_cycle, load_model if per_cycle else None):  # a result of another kind: fit again
                     rows[path.name] = {"trace": path.name, "status": "ok (earlier run)", **_row_of(earlier)}
                     continue
             except (ValueError, KeyError, TypeError):
@@ -225,6 +244,7 @@ def _identify_all(config: Config, traces: list[Path], out: Path, jobs: int, resu
     size = max(1, min(16, -(-len(todo) // (4 * jobs))))  # about four groups per worker
     text = config_text(config)
     chunks = [(f"traces_{k:05d}", {"config": text, "tooth_error_deg": tooth_error_deg, "per_cycle": per_cycle, "fit": fit,
+                                   "load_model": load_model,
                                    "traces": [(str(p), str(j)) for p, j in todo[start:start + size]]})
               for k, start in enumerate(range(0, len(todo), size))]
     payloads = dict(chunks)

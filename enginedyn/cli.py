@@ -781,8 +781,6 @@ def _cmd_identify(args) -> int:
     if args.load_model != "constant" and not args.per_cycle:
         raise InputError("--load-model: the steady fit has one load torque; a load step needs --per-cycle")
     if Path(args.trace).is_dir():
-        if args.load_model != "constant":
-            raise InputError("--load-model step is for one trace; a batch fits a constant load torque")
         return _identify_batch(config, args)
     if args.jobs != 1 or args.out or args.resume or args.scheduler:
         raise InputError("--jobs, --scheduler, --out and --resume are for a directory of traces")
@@ -839,7 +837,8 @@ def _identify_batch(config, args) -> int:
     report = identify_batch(config, args.trace, out=args.out, jobs=args.jobs, resume=args.resume, scheduler=args.scheduler,
                             tooth_error_deg=_sensor_setting(config, args.tooth_error_deg, "tooth_error_deg",
                                                             DEFAULT_TOOTH_ERROR_DEG),
-                            progress=False if args.no_progress else None, per_cycle=args.per_cycle, fit=args.fit)
+                            progress=False if args.no_progress else None, per_cycle=args.per_cycle, fit=args.fit,
+                            load_model=args.load_model)
     sys.stdout.write(json.dumps(report.summary(), indent=2) + "\n")
     if report.failed:
         print(f"enginedyn identify: {report.failed} fit(s) failed; see {report.summary_csv}", file=sys.stderr)

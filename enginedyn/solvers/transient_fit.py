@@ -665,6 +665,14 @@ def _balancing_load(model: EngineModel, p: np.ndarray, angle: np.ndarray, speed:
 # API
 
 
+def check_load_model(load_model: str, per_cycle: bool = True) -> None:
+    """InputError unless ``load_model`` is one of LOAD_MODELS and, for a load step, the fit is per cycle."""
+    if load_model not in LOAD_MODELS:
+        raise InputError(f"load_model: expected one of {', '.join(LOAD_MODELS)}, got {load_model!r}")
+    if load_model != "constant" and not per_cycle:
+        raise InputError(f"load_model {load_model!r}: the steady fit has one load torque; a load step needs per_cycle")
+
+
 def identify_cycles(
     config: Config | EngineModel,
     trace: Trace,
@@ -745,8 +753,7 @@ def identify_cycles(
     angle_deg = trace.crank_angle_deg
     angle = np.radians(angle_deg + tdc_start_shift(model, p, keys))  # the model's crank angles (at a fitted offset's start)
     speed = trace.speed_rad_s
-    if load_model not in LOAD_MODELS:
-        raise InputError(f"load_model: expected one of {', '.join(LOAD_MODELS)}, got {load_model!r}")
+    check_load_model(load_model)
     tdc_at = [g for g, k in enumerate(keys, start=3 if load_model == "step" else 1) if k.key == TDC_OFFSET_KEY]
     grid = _grid(model.config.firing_angles, angle, TDC_WINDOW if tdc_at else 0.0)
     if grid.cycles.size == 0:

@@ -1,7 +1,10 @@
 """identify --per-cycle --load-model step: a load step fitted next to the per-cycle levels, on a
 trace of ``simulate --load-step`` (CVODES) of the single-cylinder bench engine."""
 
+import json
+
 import numpy as np
+import pandas as pd
 import pytest
 
 import enginedyn
@@ -9,6 +12,7 @@ from enginedyn.io.traces import validate_trace
 from enginedyn.physics.cycle import CYCLE
 from enginedyn.sensors import transient_trace
 from enginedyn.solvers.transient_fit import identify_cycles
+from tests.cli_helpers import run_main
 from tests.configs import CONFIGS
 
 BENCH = CONFIGS / "single_cylinder_bench_generator.yaml"
@@ -35,9 +39,15 @@ def stepped():
     return model, load, step, _trace(model, speed, 3, load_step=step)
 
 
-def test_step_and_levels_within_their_intervals(stepped):
+@pytest.fixture(scope="module")
+def step_fit(stepped):
+    model, _, _, trace = stepped
+    return identify_cycles(model, trace, tooth_error_deg=0.0, load_model="step")
+
+
+def test_step_and_levels_within_their_intervals(stepped, step_fit):
     model, load, (t_step, after), trace = stepped
-    result = identify_cycles(model, trace, tooth_error_deg=0.0, load_model="step")
+    result = step_fit
     assert result.converged and result.load_model == "step"
     step = result.load_step
     lo, hi = step["time_s"]["ci95"]
@@ -81,3 +91,34 @@ def test_bad_load_model(stepped):
     model, _, _, trace = stepped
     with pytest.raises(enginedyn.InputError, match="load_model: expected one of constant, step, got 'ramp'"):
         identify_cycles(model, trace, load_model="ramp")
+
+
+def test_a_directory_of_traces_is_fitted_with_a_load_step_each(stepped, step_fit, tmp_path, monkeypatch):
+    """``identify DIRECTORY --per-cycle --load-model step``: every trace's JSON is the step fit of that
+    trace alone, the summary has the step's time and torque; a resumed batch with the constant
+    load model fits the trace again (its result is of another kind)."""
+    from enginedyn import batch
+
+    _, _, _, trace = stepped
+    traces = tmp_path / "traces"
+    traces.mkdir()
+    trace.save(traces / "a.csv")
+    code, out, err = run_main(["identify", str(BENCH), str(traces), "--per-cycle", "--load-model", "step",
+                               "--tooth-error-deg", "0", "--no-progress"])
+    assert code == 0, err
+    alone = json.loads((traces / "identified" / "a.json").read_text())
+    assert alone["load_model"] == "step"
+    for key in ("time_s", "torque", "change"):  # the CSV rounds the trace
+        assert alone["load_step"][key]["value"] == pytest.approx(step_fit.load_step[key]["value"], rel=1e-5)
+        assert alone["load_step"][key]["ci95"] == pytest.approx(step_fit.load_step[key]["ci95"], rel=1e-4)
+    report = json.loads(out)
+    assert report["fitted"] == 1 and report["failed"] == 0
+    row = pd.read_csv(report["summary"]).iloc[0]
+    assert row["load_step_time_s"] == pytest.approx(step_fit.load_step["time_s"]["value"], rel=1e-5)
+    assert row["load_step_torque"] == pytest.approx(step_fit.load_step["torque"]["value"], rel=1e-5)
+    calls = []
+    monkeypatch.setattr(batch, "_fit_one", lambda *args: calls.append(args) or {"status": "ok"})
+    again = batch.identify_batch(stepped[0].config, traces, per_cycle=True, resume=True, progress=False)
+    assert again.fitted == 1 and len(calls) == 1
+    with pytest.raises(enginedyn.InputError, match="a load step needs per_cycle"):
+        batch.identify_batch(stepped[0].config, traces, load_model="step", progress=False)
