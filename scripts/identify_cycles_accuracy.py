@@ -131,12 +131,15 @@ def _parameter(key: str, truth: float, fits: list) -> str:
         entries = [r.load_step[key.split()[1]] for r in fits]
         values = np.array([e["value"] for e in entries])
         ci = np.array([e["ci95"] for e in entries])
-    else:
-        entries = [r.fitted[key] for r in fits]
-        if any(e["value"] is None for e in entries):
-            return f"{key} undetermined"
+    else:  # a key reported undetermined (null) claims no interval: counted apart
+        entries = [r.fitted[key] for r in fits if r.fitted[key]["value"] is not None]
+        null = len(fits) - len(entries)
+        if not entries:
+            return f"{key.split('.')[-1]} undetermined in all {null} fits"
         values = np.array([e["value"] for e in entries])
         ci = np.array([e["ci95"] for e in entries])
+        if null:
+            key = f"{key} ({null} of {len(fits)} undetermined)"
     cover = np.mean((ci[:, 0] <= truth) & (truth <= ci[:, 1]))
     spread = np.std(values, ddof=1) if values.size > 1 else math.nan
     return (f"{key.split('.')[-1]} {truth:.4g}: {np.mean(values):.4g} (spread {spread:.2g}, "

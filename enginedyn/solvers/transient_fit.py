@@ -81,6 +81,12 @@ STEP_RAMP = MAX_WIDTH  # [rad] a fitted load step ramps linearly over this flywh
 STEP_ANGLE_TOLERANCE = 1e-2  # [cycles] of Brent's search for a load step's angle (its 95 % interval: tenths of a cycle)
 STEP_LEVEL = 0.05  # a load step is fitted when its score exceeds the chi^2(1) quantile of 1 - this / candidates
 DEFAULT_MAX_ITERATIONS = 100
+PROFILE_EXPANSIONS = 3  # doublings of the distance to the linearised 95 % endpoint tried before a profile's side is open
+PROFILE_REFINEMENTS = 4  # secant steps on the signed root of the profile's chi^2 rise to its 95 % level, at most
+PROFILE_TOLERANCE = 0.02  # on that signed root: the endpoint's chi^2 rise within about 0.08 of the level
+PROFILE_BOUND = 0.99  # a profile's evaluations stop this share of the way to a finite bound (a singular model there)
+CURVE_POINTS = 81  # along the signed root from -Z95 to Z95, for the intervals that follow a profile
+BARELY = 0.2  # a profile interval's side this share longer or shorter than the linearised one: the key is barely determined
 OUTER_TOLERANCE = 1e-3  # the steps end when each moves less than this times its standard deviation
 SIGMA_TOLERANCE = 1e-10  # relative change of the noise level from the residuals that ends the steps too (it
 # weighs the data against the tooth errors' prior: settled, the fit ends at one point whatever the path)
@@ -627,6 +633,67 @@ def _step_start(nlp: _CycleNlp, win: _Windows, x: np.ndarray, q: np.ndarray, kee
 
 
 # ------------------------------------------------------------------------------------------
+# Profile-likelihood intervals
+
+
+def profile_side(rise, value: float, step: float, bound: float) -> float | None:
+    """One end of a 95 % profile-likelihood interval: where ``rise(v)``, the chi^2 by which the fit
+    with the unknown held at ``v`` lies above the best (at ``value``; inf: the fit failed), reaches
+    the chi^2(1) 95 % level going from ``value`` by ``step`` (the linearised half-width, signed)
+    towards ``bound``. The distance doubles until the level is passed (PROFILE_EXPANSIONS times),
+    then secant steps on the signed root ``sqrt(rise)``, linear in ``v`` where the fit is, find it.
+    Returns ``bound`` if the rise stays below the level up to PROFILE_BOUND of the way there; None
+    if it stays below after the doublings or a fit fails on the way (the side does not close)."""
+    def excess(v: float) -> float:
+        r = rise(v)
+        return math.sqrt(max(r, 0.0)) - Z95 if r == r else math.inf
+
+    inner, g_in = value, -Z95
+    near = value + PROFILE_BOUND * (bound - value) if math.isfinite(bound) else bound
+    for _ in range(PROFILE_EXPANSIONS + 1):
+        v = value + step
+        clamped = (v - near) * step >= 0
+        v = near if clamped else v
+        g = excess(v)
+        if not math.isfinite(g):
+            return None
+        if abs(g) <= PROFILE_TOLERANCE:
+            return v
+        if g > 0:
+            break
+        if clamped:
+            return bound
+        inner, g_in, step = v, g, 2 * step
+    else:
+        return None
+    outer, g_out = v, g
+    for _ in range(PROFILE_REFINEMENTS):
+        v = inner + (outer - inner) * g_in / (g_in - g_out)
+        g = excess(v)
+        if not math.isfinite(g):
+            return None
+        if abs(g) <= PROFILE_TOLERANCE:
+            break
+        inner, g_in, outer, g_out = (v, g, outer, g_out) if g < 0 else (inner, g_in, v, g)
+    return v
+
+
+def curve_interval(roots: np.ndarray, values: np.ndarray, stds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """95 % intervals of unknowns along the profile of another one: at points of that profile,
+    ``roots`` (P,) the signed roots of its chi^2 rise, ``values`` (P, n) the unknowns' fitted values
+    and ``stds`` (P, n) their standard deviations with it held (linearised); the hull over the curve
+    of ``value -+ std sqrt(Z95^2 - root^2)``, values and stds linear in the root between the points.
+    The profile likelihood of each unknown, taken as quadratic but along the curve: with values
+    linear in the root and stds constant, the linearised interval ``Z95 sqrt(b^2 + std^2)``."""
+    order = np.argsort(roots, kind="stable")
+    r = np.linspace(-Z95, Z95, CURVE_POINTS)
+    v = np.column_stack([np.interp(r, roots[order], values[order, i]) for i in range(values.shape[1])])
+    w = np.column_stack([np.interp(r, roots[order], stds[order, i]) for i in range(stds.shape[1])])
+    half = np.sqrt(np.maximum(Z95 ** 2 - r ** 2, 0.0))[:, None] * w
+    return np.min(v - half, axis=0), np.max(v + half, axis=0)
+
+
+# ------------------------------------------------------------------------------------------
 # Start
 
 
@@ -847,6 +914,7 @@ def identify_cycles(
     q = parameters(sigma)
     steps, ipopt_iterations = 0, None
     span = (float(angle[0]), float(angle[-1]))
+    sigma_free = noise_std is None  # held during the profiles: their chi^2 rises are at the fit's noise level
 
     def admissible(x: np.ndarray, keep: np.ndarray) -> bool:
         """A fitted load step's angle within the trace (elsewhere the data say nothing of it)."""
@@ -870,7 +938,7 @@ def identify_cycles(
             if steps + (ipopt_iterations or 0) >= budget:
                 return x, False, "not settled", kkt, multipliers
             sigma_moved = False
-            if noise_std is None:  # from the residuals; with tooth errors it weighs the data against their prior
+            if sigma_free:  # from the residuals; with tooth errors it weighs the data against their prior
                 new_sigma = residual_sigma(x, q)
                 sigma_moved = abs(new_sigma - sigma) > SIGMA_TOLERANCE * sigma
                 sigma = new_sigma
@@ -948,27 +1016,108 @@ def identify_cycles(
             keep = np.union1d(keep, step_v)
             if converged:  # the intervals with the angle as an unknown
                 kkt = _Kkt(_condense(nlp, win, x, q), keep)
-    iterations = steps + (ipopt_iterations or 0)
-    status = f"{status} after {steps} Gauss-Newton steps" + (
-        f" and {ipopt_iterations} IPOPT iterations" if ipopt_iterations is not None else "")
+    fit_steps = steps
     out = nlp.residuals(x, q)
     fitted, predicted, quad, earlier = (np.asarray(out[i]).ravel() for i in (2, 3, 4, 5))
-
     levels = x[nlp.n_w:nlp.n_w + nlp.n_f]
-    key_values = x[nlp.n_w + nlp.n_f:nlp.n_w + nlp.n_f + n_g] * key_scale
     warnings = []
+    # the 95 % intervals of the levels and the scaled keys (v from n_s on) and of the torque after a
+    # step: linearised (the Gauss–Newton covariance), then, for the fitted keys and a step's angle,
+    # from their profiles (below)
+    estimate = x[nlp.n_w:nlp.n_w + nlp.n_f + n_g].copy()
     std = np.full(nlp.n_f + n_g, np.nan)
-    load_covariance = np.full((2, 2), np.nan)  # of the load torque and the step's change (scaled)
+    after, after_std = estimate[nlp.n_f] + estimate[nlp.n_f + 1] if step else 0.0, math.nan
+    wanted = np.intersect1d(np.arange(n_s, n_s + nlp.n_f + n_g), keep)
     try:
-        wanted = np.intersect1d(np.arange(n_s, n_s + nlp.n_f + n_g), keep)
         kkt = kkt or _Kkt(_condense(nlp, win, x, q), keep)  # the last step's, or where the fit stopped
-        variances = kkt.variances(np.searchsorted(keep, wanted))
-        std[wanted - n_s] = np.sqrt(np.maximum(variances, 0.0))
+        std[wanted - n_s] = np.sqrt(np.maximum(kkt.variances(np.searchsorted(keep, wanted)), 0.0))
         if step_found is not None:
-            load_covariance = kkt.covariance(np.searchsorted(keep, key_v[:2]))
+            after_std = math.sqrt(max(float(np.sum(kkt.covariance(np.searchsorted(keep, key_v[:2])))), 0.0))
     except RuntimeError as exc:  # singular far from a solution
         warnings.append(f"no intervals: {exc}")
-    level_std, key_std = std[:nlp.n_f], std[nlp.n_f:] * key_scale
+    low, high = estimate - Z95 * std, estimate + Z95 * std
+    after_ci = np.array([after - Z95 * after_std, after + Z95 * after_std])
+    profiled, fits_of = [], 0
+    if converged and np.all(np.isfinite(std[wanted - n_s])):
+        sigma_free = False
+        r_best = np.asarray(nlp.residuals(x, q)[0]).ravel()
+        cost = 0.5 * float(r_best @ r_best)
+
+        def profile(index: int, held: np.ndarray, bounds: tuple[float, float]):
+            """The 95 % profile-likelihood interval of the unknown ``v[index]`` (the fit with it and ``held``
+            held, at the fit's noise level: its chi^2 rise at the chi^2(1) 95 % level) and the fits on
+            the way ``(value, rise, x, Gauss–Newton system, unknowns)``; None for a side that does not close."""
+            nonlocal fits_of
+            at, kept, points = nlp.n_w + index - n_s, np.setdiff1d(keep, np.append(held, index)), []
+
+            def rise(value: float) -> float:
+                nonlocal fits_of
+                trial = min(points, key=lambda f: abs(f[0] - value))[2].copy() if points else x.copy()
+                trial[at] = value
+                x_p, ok, _, kkt_p, _ = gauss_newton(trial, kept)
+                fits_of += 1
+                r_p = np.asarray(nlp.residuals(x_p, q)[0]).ravel()
+                points.append((value, float(r_p @ r_p) - 2 * cost if ok else math.inf, x_p, kkt_p, kept))
+                return points[-1][1]
+
+            value, step_0 = x[at], Z95 * std[index - n_s]
+            ends = [profile_side(rise, value, sign * step_0, bound) for sign, bound in zip((-1, 1), bounds)]
+            return ends, points, kept
+
+        def follow(index: int, points: list, kept: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            """The intervals of the other unknowns (and of the torque after a step) along the profile of
+            ``v[index]`` (:func:`curve_interval`)."""
+            others = np.setdiff1d(wanted, [index])
+            points = [(x[nlp.n_w + index - n_s], 0.0, x, _Kkt(_condense(nlp, win, x, q), kept), kept)] + [
+                f for f in points if math.isfinite(f[1]) and f[3] is not None]
+            roots, values, stds = [], [], []
+            for value, rise, x_p, kkt_p, kept_p in points:
+                var = np.full(others.size + 1, np.nan)
+                var[:-1] = kkt_p.variances(np.searchsorted(kept_p, others))
+                if step_found is not None:
+                    var[-1] = float(np.sum(kkt_p.covariance(np.searchsorted(kept_p, key_v[:2]))))
+                v_p = x_p[nlp.n_w + others - n_s]
+                roots.append(math.copysign(math.sqrt(max(rise, 0.0)), value - x[nlp.n_w + index - n_s]))
+                values.append(np.append(v_p, x_p[nlp.n_w + nlp.n_f] + x_p[nlp.n_w + nlp.n_f + 1] if step else 0.0))
+                stds.append(np.sqrt(np.maximum(var, 0.0)))
+            lo, hi = curve_interval(np.array(roots), np.array(values), np.array(stds))
+            return others, lo, hi
+
+        curves = []
+        for g, k in enumerate(keys, start=n_load):  # every fitted key, the step's angle held
+            if confounded[g - n_load]:
+                continue
+            ends, points, kept = profile(key_v[g], step_v[1:] if step_found is not None else step_v[:0],
+                                         (k.lower / key_scale[g], k.upper / key_scale[g]))
+            profiled.append(g)
+            linear = (low[nlp.n_f + g], high[nlp.n_f + g])
+            low[nlp.n_f + g], high[nlp.n_f + g] = (e if e is not None else math.nan for e in ends)
+            sides = np.array([estimate[nlp.n_f + g] - low[nlp.n_f + g], high[nlp.n_f + g] - estimate[nlp.n_f + g]])
+            if np.all(np.isfinite(sides)) and np.max(np.abs(sides / (Z95 * std[nlp.n_f + g]) - 1)) > BARELY:
+                warnings.append(f"the data barely determine {k.key}: its 95 % profile-likelihood interval "
+                                f"[{low[nlp.n_f + g] * key_scale[g]:.4g}, {high[nlp.n_f + g] * key_scale[g]:.4g}] is not "
+                                f"the linearised [{linear[0] * key_scale[g]:.4g}, {linear[1] * key_scale[g]:.4g}]; the "
+                                "other intervals follow its profile")
+            curves.append(follow(key_v[g], points, kept))
+        if curves:  # the other unknowns: the hull of their intervals along the profiles
+            own = key_v[profiled]
+            for i, (others, lo, hi) in enumerate(curves):
+                take = ~np.isin(others, own)
+                at, lo, hi = others[take] - n_s, lo[:-1][take], hi[:-1][take]
+                low[at], high[at] = (lo, hi) if i == 0 else (np.minimum(low[at], lo), np.maximum(high[at], hi))
+            if step_found is not None:
+                after_ci = np.array([min(c[1][-1] for c in curves), max(c[2][-1] for c in curves)])
+        if step_found is not None:  # the step's angle from its profile, the fitted keys free (Brent's best)
+            (lo_a, hi_a), _, _ = profile(key_v[2], step_v[:0], (span[0] / CYCLE, span[1] / CYCLE))
+            low[nlp.n_f + 2] = lo_a if lo_a is not None else span[0] / CYCLE
+            high[nlp.n_f + 2] = hi_a if hi_a is not None else span[1] / CYCLE
+    iterations = steps + (ipopt_iterations or 0)
+    status = f"{status} after {fit_steps} Gauss-Newton steps" + (
+        f" and {ipopt_iterations} IPOPT iterations" if ipopt_iterations is not None else "") + (
+        f" (and {steps - fit_steps} in {fits_of} fits of the profiles)" if fits_of else "")
+
+    key_values = estimate[nlp.n_f:] * key_scale
+    key_low, key_high = low[nlp.n_f:] * key_scale, high[nlp.n_f:] * key_scale
     if tdc is not None and converged and abs(math.radians(key_values[tdc[0]] - tdc[2])) >= TDC_WINDOW:
         converged, status = False, (f"the fitted TDC offset {key_values[tdc[0]]:.4g} deg lies beyond the "
                                     f"{math.degrees(TDC_WINDOW):.4g} deg from its start {tdc[2]:g} deg that the fit covers: "
@@ -976,12 +1125,12 @@ def identify_cycles(
 
     fitted_keys, undetermined = {}, []
     for g, k in enumerate(keys, start=n_load):
-        half = Z95 * key_std[g]
+        half = max(key_values[g] - key_low[g], key_high[g] - key_values[g])
         if confounded[g - n_load] or not half <= UNDETERMINED * k.undetermined_above(key_values[g]):
             undetermined.append(k.key)
             fitted_keys[k.key] = {"value": None, "ci95": None}
         else:
-            fitted_keys[k.key] = {"value": float(key_values[g]), "ci95": [float(key_values[g] - half), float(key_values[g] + half)]}
+            fitted_keys[k.key] = {"value": float(key_values[g]), "ci95": [float(key_low[g]), float(key_high[g])]}
     outside = [k.key for k in keys if fitted_keys[k.key]["value"] is not None
                and not k.lower <= fitted_keys[k.key]["value"] <= k.upper]
     if outside:
@@ -989,7 +1138,7 @@ def identify_cycles(
                         "trace with physical values (wrong config?)")
     if undetermined:
         warnings.append(f"the data do not determine {', '.join(undetermined)} (a combination of the other unknowns, or a 95 % "
-                        "interval wider than the value itself): reported as null")
+                        "interval wider than the value itself or open): reported as null")
     p_eff_key = "operating_point.mean_effective_pressure"
     p_eff = fitted_keys.get(p_eff_key, {}).get("value") or model.value(p_eff_key, p)
 
@@ -1009,8 +1158,7 @@ def identify_cycles(
     index = {(int(c), int(j)): f for f, (c, j) in enumerate(grid.firings)}
     for c in grid.cycles:
         f = [index[(int(c), j)] for j in range(n)]
-        m, half = levels[f], Z95 * level_std[f]
-        lo, hi = m - half, m + half
+        m, lo, hi = levels[f], low[f], high[f]
         wide += int(np.sum(hi - lo > WIDE_INTERVAL))
         cycles.append({
             "index": int(c),
@@ -1024,24 +1172,20 @@ def identify_cycles(
     if wide:
         warnings.append(f"{wide} level(s) have 95 % intervals wider than {WIDE_INTERVAL}: the data cannot tell whether "
                         "those cylinders fired")
-    beta_half = Z95 * key_std[0]
+    beta_half = max(key_values[0] - key_low[0], key_high[0] - key_values[0])
     if not beta_half <= UNDETERMINED * max(abs(key_values[0]), 1e-300):
-        warnings.append(f"the data hardly determine the load torque ({key_values[0]:.4g} +- {beta_half:.3g} N m)")
+        warnings.append(f"the data hardly determine the load torque ({key_values[0]:.4g}, 95 % interval "
+                        f"[{key_low[0]:.4g}, {key_high[0]:.4g}] N m)")
     load_step = None
     if step_found is None and step:
         warnings.append("no load step: the score of a step at every cycle start stays below its 95 % level; "
                         "the load torque is constant")
     elif step:
-        at_s = CYCLE * x[nlp.n_w + nlp.n_f + 2]
-        k = min(int(np.searchsorted(grid.mesh, at_s)) - 1, quad.size - 1)
-        half_t = Z95 * key_std[2] * quad[k] / (grid.mesh[k + 1] - grid.mesh[k])  # the angle's interval at the speed there
-        after = key_values[0] + key_values[1]
-        half_after = Z95 * key_scale[0] * math.sqrt(max(float(np.sum(load_covariance)), 0.0))
-        t_step = time_at(at_s)
-        load_step = {"time_s": {"value": t_step, "ci95": [float(t_step - half_t), float(t_step + half_t)]},
-                     "torque": {"value": float(after), "ci95": [float(after - half_after), float(after + half_after)]},
-                     "change": {"value": float(key_values[1]),
-                                "ci95": [float(key_values[1] - Z95 * key_std[1]), float(key_values[1] + Z95 * key_std[1])]}}
+        t_step = time_at(CYCLE * x[nlp.n_w + nlp.n_f + 2])
+        times = [time_at(CYCLE * float(np.clip(a, *(np.array(span) / CYCLE)))) for a in (low[nlp.n_f + 2], high[nlp.n_f + 2])]
+        load_step = {"time_s": {"value": t_step, "ci95": times},
+                     "torque": {"value": float(after * key_scale[0]), "ci95": (after_ci * key_scale[0]).tolist()},
+                     "change": {"value": float(key_values[1]), "ci95": [float(key_low[1]), float(key_high[1])]}}
     if noise_std is not None:
         chi = float(np.sqrt(np.sum((speed[1:] - fitted) ** 2) / dof)) / noise_std
         if chi > 2.0:
@@ -1049,7 +1193,7 @@ def identify_cycles(
                             "(wrong config, or tooth errors larger than assumed?)")
     result = CycleEstimate(
         cycles=cycles, fitted=fitted_keys, load_torque=float(key_values[0]),
-        load_torque_ci95=[float(key_values[0] - beta_half), float(key_values[0] + beta_half)],
+        load_torque_ci95=[float(key_low[0]), float(key_high[0])],
         residual_rms=float(np.sqrt(np.mean((speed[1:] - fitted) ** 2))), noise_std=float(sigma),
         converged=converged, status=status, iterations=iterations, warnings=warnings,
         config_name=model.config.name, source=trace.source, p_eff=float(p_eff),
