@@ -21,7 +21,8 @@ as decoding with the config's 0 deg gives them). Two fits of every trace:
 The ``step`` scenario is fitted with ``--step-load-model`` (default ``step``: the load step's
 time and torque fitted, printed with their truth). The Cramér–Rao bound of each is the fit's own
 covariance on the noise-free trace of the same
-history (no tooth errors, the noise level given, the fitted keys started at their truth).
+history (no tooth errors, the noise level given, the fitted keys started at their truth, the
+intervals linearised: ``profile=False``).
 Printed per scenario and fit, over the converged fits: misfires found / missed / false; the RMS of
 (estimate - truth) / bound over every level (1 for an efficient estimator, target <= 1.25); the
 coverage of the 95 % intervals (target >= 0.9); per fitted parameter its truth, the mean
@@ -162,9 +163,9 @@ def run(engine: str, name: str, args) -> list[str]:
     truths = {INERTIA: inertia, OFFSET: TRUE_OFFSET}
     engine_of_fit = nominal if INERTIA in keys else model
     clean = trace_of(history, args.cycles, 0.0, 0.0, 0)
-    bounds = {"known": identify_cycles(model, clean, noise_std=sigma, **options),
+    bounds = {"known": identify_cycles(model, clean, noise_std=sigma, profile=False, **options),
               "fitted": identify_cycles(engine_of_fit, dataclasses.replace(clean, crank_angle_deg=clean.crank_angle_deg + TRUE_OFFSET),
-                                        fit=[f"{k}={truths[k]}" for k in keys], noise_std=sigma, **options)}
+                                        fit=[f"{k}={truths[k]}" for k in keys], noise_std=sigma, profile=False, **options)}
     fits = {"known": [], "fitted": []}
     for seed in range(1, args.repeats + 1):
         noisy = trace_of(history, args.cycles, args.noise_rel, args.tooth_error_deg, seed)

@@ -750,6 +750,7 @@ def identify_cycles(
     noise_std: float | None = None,
     degree: int = DEFAULT_DEGREE,
     load_model: str = "constant",
+    profile: bool = True,
     on_failure: str = "raise",
 ) -> CycleEstimate:
     """Fit the indicated work of every cylinder in every cycle, the load torque and ``fit`` keys to a trace.
@@ -782,6 +783,10 @@ def identify_cycles(
         ``"constant"``: one load torque over the trace; ``"step"``: the load torque changes once,
         at a fitted time by a fitted amount (``load_step`` of the result; none found: a warning and
         the constant fit).
+    profile
+        Profile-likelihood intervals of the ``fit`` keys and a load step's time, the other
+        intervals along those profiles (default); False: all intervals linearised (the Gauss–Newton
+        covariance; at the truth of a noise-free trace, the Cramér–Rao bound).
     on_failure
         When IPOPT does not converge: ``"raise"`` :class:`ConvergenceError` (with ``.result``),
         ``"warn"`` or ``"ignore"``, then return the estimate marked ``converged=False``.
@@ -793,6 +798,8 @@ def identify_cycles(
         keys, load torque [N m], residual RMS [rad/s], noise level [rad/s], warnings.
     """
     check_failure_policy(on_failure)
+    if not isinstance(profile, bool):
+        raise InputError(f"profile: expected True or False, got {profile!r}")
     t0 = time.perf_counter()
     model = config if isinstance(config, EngineModel) else build_model(config)
     p = model.parameters(parameters)
@@ -1038,7 +1045,7 @@ def identify_cycles(
     low, high = estimate - Z95 * std, estimate + Z95 * std
     after_ci = np.array([after - Z95 * after_std, after + Z95 * after_std])
     profiled, fits_of = [], 0
-    if converged and np.all(np.isfinite(std[wanted - n_s])):
+    if profile and converged and np.all(np.isfinite(std[wanted - n_s])):
         sigma_free = False
         r_best = np.asarray(nlp.residuals(x, q)[0]).ravel()
         cost = 0.5 * float(r_best @ r_best)

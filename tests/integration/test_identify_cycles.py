@@ -76,14 +76,22 @@ def test_noise_free_levels_exact(idle):
 
 
 def test_fit_flywheel_inertia(idle):
-    """The config's flywheel 20 % light: --fit recovers the truth (0.10 kg m^2) within its interval."""
+    """The config's flywheel 20 % light: --fit recovers the truth (0.10 kg m^2) within its interval,
+    a profile-likelihood interval: the fits with the inertia set (``parameters=``) at either end
+    lie the chi^2(1) 95 % level (3.84) above the best fit (no tooth errors, the noise level given:
+    chi^2 = rows x RMS^2 / sigma^2, the levels' priors negligible)."""
     model, truth, _, noisy = idle
     light = enginedyn.build_model(enginedyn.load_config(IDLE, {"load.flywheel_inertia": 0.08}))
-    result = identify_cycles(light, noisy, tooth_error_deg=0.0, fit=["load.flywheel_inertia"])
+    sigma = NOISE * float(np.mean(noisy.speed_rad_s))
+    result = identify_cycles(light, noisy, tooth_error_deg=0.0, fit=["load.flywheel_inertia"], noise_std=sigma)
     fitted = result.fitted["load.flywheel_inertia"]
     lo, hi = fitted["ci95"]
     assert lo < 0.10 < hi and hi - lo < 0.02
     assert result.misfires() == [MISFIRE]
+    rows = noisy.speed_rad_s.size - 1
+    for end in (lo, hi):
+        held = identify_cycles(light, noisy, tooth_error_deg=0.0, parameters={"load.flywheel_inertia": end}, noise_std=sigma)
+        assert rows * (held.residual_rms ** 2 - result.residual_rms ** 2) / sigma ** 2 == pytest.approx(3.84, abs=0.15)
 
 
 def test_save_load_roundtrip(noisy_fit, tmp_path):

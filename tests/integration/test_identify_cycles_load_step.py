@@ -51,7 +51,9 @@ def test_step_and_levels_within_their_intervals(stepped, step_fit):
     assert result.converged and result.load_model == "step"
     step = result.load_step
     lo, hi = step["time_s"]["ci95"]
-    assert lo < t_step < hi and hi - lo < CYCLE / np.mean(trace.speed_rad_s)  # narrower than a cycle
+    # the angles whose fit lies within the chi^2(1) 95 % level of the best: here about two cycles
+    # (a step in a cycle and a shift of that cycle's level both change its work), inside the trace
+    assert trace.time_s[0] <= lo < t_step < hi <= trace.time_s[-1] and hi - lo < 3 * CYCLE / np.mean(trace.speed_rad_s)
     lo, hi = step["torque"]["ci95"]
     assert lo < after < hi
     lo, hi = result.load_torque_ci95
