@@ -175,7 +175,7 @@ def run(engine: str, name: str, args) -> list[str]:
         for kind in fits:
             r = fits[kind][-1]
             print(f"  {engine}/{name} seed {seed} {kind}: {r.status}, {r.iterations} iterations, {r.solve_time:.1f} s",
-                  file=sys.stderr, flush=True)
+                  *(f"\n    {w}" for w in r.warnings if "determine " in w), file=sys.stderr, flush=True)
     misfires = int(sum(truth[c["index"]].sum() for c in fits["known"][0].cycles))
     lines = [f"\n{engine} / {name}: {len(fits['known'][0].cycles)} complete cycles, {misfires} complete misfires, "
              f"speed {np.min(clean.speed_rad_s):.0f}-{np.max(clean.speed_rad_s):.0f} rad/s, {args.repeats} traces "

@@ -1008,7 +1008,7 @@ def identify_cycles(
             at_s = nlp.n_w + nlp.n_f + 2
             q_ref, fits = q, {}
 
-            def profile(angle_cycles: float) -> float:
+            def angle_merit(angle_cycles: float) -> float:
                 start = min(fits.values(), key=lambda f: f[0])[1] if fits else x
                 trial = start.copy()
                 trial[at_s] = angle_cycles
@@ -1018,7 +1018,7 @@ def identify_cycles(
                 return fits[angle_cycles][0]
 
             lo, hi = max(step_found[1] - 1.0, span[0] / CYCLE), min(step_found[1] + 1.0, span[1] / CYCLE)
-            minimize_scalar(profile, bounds=(lo, hi), method="bounded", options={"xatol": STEP_ANGLE_TOLERANCE})
+            minimize_scalar(angle_merit, bounds=(lo, hi), method="bounded", options={"xatol": STEP_ANGLE_TOLERANCE})
             x, converged, status, kkt, multipliers = min(fits.values(), key=lambda f: f[0])[2]
             keep = np.union1d(keep, step_v)
             if converged:  # the intervals with the angle as an unknown
@@ -1050,7 +1050,7 @@ def identify_cycles(
         r_best = np.asarray(nlp.residuals(x, q)[0]).ravel()
         cost = 0.5 * float(r_best @ r_best)
 
-        def profile(index: int, held: np.ndarray, bounds: tuple[float, float]):
+        def profile_of(index: int, held: np.ndarray, bounds: tuple[float, float]):
             """The 95 % profile-likelihood interval of the unknown ``v[index]`` (the fit with it and ``held``
             held, at the fit's noise level: its chi^2 rise at the chi^2(1) 95 % level) and the fits on
             the way ``(value, rise, x, Gauss–Newton system, unknowns)``; None for a side that does not close."""
@@ -1094,7 +1094,7 @@ def identify_cycles(
         for g, k in enumerate(keys, start=n_load):  # every fitted key, the step's angle held
             if confounded[g - n_load]:
                 continue
-            ends, points, kept = profile(key_v[g], step_v[1:] if step_found is not None else step_v[:0],
+            ends, points, kept = profile_of(key_v[g], step_v[1:] if step_found is not None else step_v[:0],
                                          (k.lower / key_scale[g], k.upper / key_scale[g]))
             profiled.append(g)
             linear = (low[nlp.n_f + g], high[nlp.n_f + g])
@@ -1115,7 +1115,7 @@ def identify_cycles(
             if step_found is not None:
                 after_ci = np.array([min(c[1][-1] for c in curves), max(c[2][-1] for c in curves)])
         if step_found is not None:  # the step's angle from its profile, the fitted keys free (Brent's best)
-            (lo_a, hi_a), _, _ = profile(key_v[2], step_v[:0], (span[0] / CYCLE, span[1] / CYCLE))
+            (lo_a, hi_a), _, _ = profile_of(key_v[2], step_v[:0], (span[0] / CYCLE, span[1] / CYCLE))
             low[nlp.n_f + 2] = lo_a if lo_a is not None else span[0] / CYCLE
             high[nlp.n_f + 2] = hi_a if hi_a is not None else span[1] / CYCLE
     iterations = steps + (ipopt_iterations or 0)
