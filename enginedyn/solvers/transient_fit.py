@@ -39,7 +39,10 @@ its equations, and the step is taken when it lowers ``1/2 |r|^2 + penalty |conti
 and tooth errors as its parameters) is the fallback from where no damping helps. The last step,
 below the tolerance, is taken too, so that the fit ends at one point whatever the path. A load
 step is started at the cycle start of the largest score (:func:`_step_start`) and its angle found
-by Brent's search on the fit with it held.
+by Brent's search on the fit with it held. The intervals are linearised (the Gauss–Newton
+covariance) but for the fitted keys and a load step's angle, whose intervals are their profile
+likelihood's (:func:`profile_side`: the fit repeated with the unknown held), and for the other
+unknowns' along those profiles (:func:`curve_interval`).
 """
 
 from __future__ import annotations
@@ -646,7 +649,7 @@ def profile_side(rise, value: float, step: float, bound: float) -> float | None:
     if it stays below after the doublings or a fit fails on the way (the side does not close)."""
     def excess(v: float) -> float:
         r = rise(v)
-        return math.sqrt(max(r, 0.0)) - Z95 if r == r else math.inf
+        return math.inf if math.isnan(r) else math.sqrt(max(r, 0.0)) - Z95
 
     inner, g_in = value, -Z95
     near = value + PROFILE_BOUND * (bound - value) if math.isfinite(bound) else bound

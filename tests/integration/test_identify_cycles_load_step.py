@@ -46,7 +46,7 @@ def step_fit(stepped):
 
 
 def test_step_and_levels_within_their_intervals(stepped, step_fit):
-    model, load, (t_step, after), trace = stepped
+    _, load, (t_step, after), trace = stepped
     result = step_fit
     assert result.converged and result.load_model == "step"
     step = result.load_step
