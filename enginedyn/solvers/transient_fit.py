@@ -97,6 +97,7 @@ NEWTON_STEPS = 6  # onto the windows' equations after a Gauss–Newton step, at 
 DAMPING_TRIALS = 8  # Marquardt dampings of a step tried until one lowers the merit function; then IPOPT
 MIN_DAMPING, DAMPING_FACTOR = 1e-4, 10.0  # the first damping tried, its factor per failure (and per success down)
 ARMIJO = 1e-4  # the share of the predicted decrease of the merit function a step must achieve
+BACKTRACK = (1.0, 0.5, 0.25)  # the shares of the Gauss–Newton step tried before Marquardt's damping
 MERIT_ROUNDING = 1e-10  # a predicted decrease below this times the merit function is taken untested
 CONSTRAINT_TOLERANCE = 1e-10  # IPOPT's and Newton's on the equations (scaled node values)
 COVARIANCE_BLOCK = 256  # right-hand sides per solve with the LU factors
@@ -980,21 +981,31 @@ def identify_cycles(
                 return at[0], True, "settled", kkt, multipliers
             penalty = max(penalty, 2.0 * float(np.max(np.abs(multipliers), initial=0.0)))
             merit = 0.5 * r @ r + penalty * np.sum(np.abs(defect))
-            at = None
-            for _ in range(DAMPING_TRIALS):
-                if damping > 0:
-                    dv[keep] = _Kkt(red, keep, damping).step(r, defect)[0]
-                    j_step, dx = red.jr @ dv, red.to_x(dv, x.size)
-                slope = r @ j_step - penalty * np.sum(np.abs(defect))
+
+            def lowers(dx: np.ndarray, slope: float):
+                """The point ``x + dx`` moved onto the windows' equations, if it lowers the merit function enough."""
                 trial = _onto_windows(nlp, win, x + dx, q) if admissible(x + dx, keep) else None
                 if trial is not None:
                     r_t = np.asarray(nlp.residuals(trial[0], q)[0]).ravel()
                     if (-slope <= MERIT_ROUNDING * merit  # a gain below the merit's rounding: nothing to test
                             or 0.5 * r_t @ r_t + penalty * np.sum(np.abs(trial[1][win.boundary])) <= merit + ARMIJO * slope):
-                        at = trial
-                        damping = damping / DAMPING_FACTOR if damping > MIN_DAMPING else 0.0
-                        break
-                damping = max(damping * DAMPING_FACTOR, MIN_DAMPING)
+                        return trial
+                return None
+
+            at, backtracked = None, damping == 0
+            if backtracked:  # the Gauss–Newton step, then shortened along it (a curved valley of a weakly determined
+                # combination, where a Marquardt damping would stop it moving along the valley at all)
+                slope = r @ j_step - penalty * np.sum(np.abs(defect))
+                at = next((t for t in (lowers(share * dx, share * slope) for share in BACKTRACK) if t is not None), None)
+                damping = MIN_DAMPING if at is None else 0.0
+            for _ in range(0 if at is not None else DAMPING_TRIALS - backtracked):
+                dv[keep] = _Kkt(red, keep, damping).step(r, defect)[0]
+                j_step, dx = red.jr @ dv, red.to_x(dv, x.size)
+                at = lowers(dx, r @ j_step - penalty * np.sum(np.abs(defect)))
+                if at is not None:
+                    damping = damping / DAMPING_FACTOR if damping > MIN_DAMPING else 0.0
+                    break
+                damping = damping * DAMPING_FACTOR
 
     keep = np.setdiff1d(np.arange(n_s + nlp.n_f + n_g + n_e), np.concatenate([key_v[n_load:][confounded], step_v]))
     x, converged, status, kkt, multipliers = gauss_newton(x0, keep)
