@@ -21,7 +21,8 @@ as decoding with the config's 0 deg gives them). Two fits of every trace:
 The ``step`` scenario is fitted with ``--step-load-model`` (default ``step``: the load step's
 time and torque fitted, printed with their truth). The Cramér–Rao bound of each is the fit's own
 covariance on the noise-free trace of the same
-history (no tooth errors, the noise level given, the fitted keys started at their truth).
+history (no tooth errors, the noise level given, the fitted keys started at their truth, the
+intervals linearised: ``profile=False``).
 Printed per scenario and fit, over the converged fits: misfires found / missed / false; the RMS of
 (estimate - truth) / bound over every level (1 for an efficient estimator, target <= 1.25); the
 coverage of the 95 % intervals (target >= 0.9); per fitted parameter its truth, the mean
@@ -131,12 +132,15 @@ def _parameter(key: str, truth: float, fits: list) -> str:
         entries = [r.load_step[key.split()[1]] for r in fits]
         values = np.array([e["value"] for e in entries])
         ci = np.array([e["ci95"] for e in entries])
-    else:
-        entries = [r.fitted[key] for r in fits]
-        if any(e["value"] is None for e in entries):
-            return f"{key} undetermined"
+    else:  # a key reported undetermined (null) claims no interval: counted apart
+        entries = [r.fitted[key] for r in fits if r.fitted[key]["value"] is not None]
+        null = len(fits) - len(entries)
+        if not entries:
+            return f"{key.split('.')[-1]} undetermined in all {null} fits"
         values = np.array([e["value"] for e in entries])
         ci = np.array([e["ci95"] for e in entries])
+        if null:
+            key = f"{key} ({null} of {len(fits)} undetermined)"
     cover = np.mean((ci[:, 0] <= truth) & (truth <= ci[:, 1]))
     spread = np.std(values, ddof=1) if values.size > 1 else math.nan
     return (f"{key.split('.')[-1]} {truth:.4g}: {np.mean(values):.4g} (spread {spread:.2g}, "
@@ -159,9 +163,9 @@ def run(engine: str, name: str, args) -> list[str]:
     truths = {INERTIA: inertia, OFFSET: TRUE_OFFSET}
     engine_of_fit = nominal if INERTIA in keys else model
     clean = trace_of(history, args.cycles, 0.0, 0.0, 0)
-    bounds = {"known": identify_cycles(model, clean, noise_std=sigma, **options),
+    bounds = {"known": identify_cycles(model, clean, noise_std=sigma, profile=False, **options),
               "fitted": identify_cycles(engine_of_fit, dataclasses.replace(clean, crank_angle_deg=clean.crank_angle_deg + TRUE_OFFSET),
-                                        fit=[f"{k}={truths[k]}" for k in keys], noise_std=sigma, **options)}
+                                        fit=[f"{k}={truths[k]}" for k in keys], noise_std=sigma, profile=False, **options)}
     fits = {"known": [], "fitted": []}
     for seed in range(1, args.repeats + 1):
         noisy = trace_of(history, args.cycles, args.noise_rel, args.tooth_error_deg, seed)
@@ -171,7 +175,7 @@ def run(engine: str, name: str, args) -> list[str]:
         for kind in fits:
             r = fits[kind][-1]
             print(f"  {engine}/{name} seed {seed} {kind}: {r.status}, {r.iterations} iterations, {r.solve_time:.1f} s",
-                  file=sys.stderr, flush=True)
+                  *(f"\n    {w}" for w in r.warnings if "determine " in w), file=sys.stderr, flush=True)
     misfires = int(sum(truth[c["index"]].sum() for c in fits["known"][0].cycles))
     lines = [f"\n{engine} / {name}: {len(fits['known'][0].cycles)} complete cycles, {misfires} complete misfires, "
              f"speed {np.min(clean.speed_rad_s):.0f}-{np.max(clean.speed_rad_s):.0f} rad/s, {args.repeats} traces "

@@ -39,7 +39,10 @@ its equations, and the step is taken when it lowers ``1/2 |r|^2 + penalty |conti
 and tooth errors as its parameters) is the fallback from where no damping helps. The last step,
 below the tolerance, is taken too, so that the fit ends at one point whatever the path. A load
 step is started at the cycle start of the largest score (:func:`_step_start`) and its angle found
-by Brent's search on the fit with it held.
+by Brent's search on the fit with it held. The intervals are linearised (the Gauss–Newton
+covariance) but for the fitted keys and a load step's angle, whose intervals are their profile
+likelihood's (:func:`profile_side`: the fit repeated with the unknown held), and for the other
+unknowns' along those profiles (:func:`curve_interval`).
 """
 
 from __future__ import annotations
@@ -81,6 +84,12 @@ STEP_RAMP = MAX_WIDTH  # [rad] a fitted load step ramps linearly over this flywh
 STEP_ANGLE_TOLERANCE = 1e-2  # [cycles] of Brent's search for a load step's angle (its 95 % interval: tenths of a cycle)
 STEP_LEVEL = 0.05  # a load step is fitted when its score exceeds the chi^2(1) quantile of 1 - this / candidates
 DEFAULT_MAX_ITERATIONS = 100
+PROFILE_EXPANSIONS = 3  # doublings of the distance to the linearised 95 % endpoint tried before a profile's side is open
+PROFILE_REFINEMENTS = 4  # secant steps on the signed root of the profile's chi^2 rise to its 95 % level, at most
+PROFILE_TOLERANCE = 0.02  # on that signed root: the endpoint's chi^2 rise within about 0.08 of the level
+PROFILE_BOUND = 0.99  # a profile's evaluations stop this share of the way to a finite bound (a singular model there)
+CURVE_POINTS = 81  # along the signed root from -Z95 to Z95, for the intervals that follow a profile
+BARELY = 0.2  # a profile interval's side this share longer or shorter than the linearised one: the key is barely determined
 OUTER_TOLERANCE = 1e-3  # the steps end when each moves less than this times its standard deviation
 SIGMA_TOLERANCE = 1e-10  # relative change of the noise level from the residuals that ends the steps too (it
 # weighs the data against the tooth errors' prior: settled, the fit ends at one point whatever the path)
@@ -88,6 +97,7 @@ NEWTON_STEPS = 6  # onto the windows' equations after a Gauss–Newton step, at 
 DAMPING_TRIALS = 8  # Marquardt dampings of a step tried until one lowers the merit function; then IPOPT
 MIN_DAMPING, DAMPING_FACTOR = 1e-4, 10.0  # the first damping tried, its factor per failure (and per success down)
 ARMIJO = 1e-4  # the share of the predicted decrease of the merit function a step must achieve
+BACKTRACK = (1.0, 0.5, 0.25)  # the shares of the Gauss–Newton step tried before Marquardt's damping
 MERIT_ROUNDING = 1e-10  # a predicted decrease below this times the merit function is taken untested
 CONSTRAINT_TOLERANCE = 1e-10  # IPOPT's and Newton's on the equations (scaled node values)
 COVARIANCE_BLOCK = 256  # right-hand sides per solve with the LU factors
@@ -627,6 +637,67 @@ def _step_start(nlp: _CycleNlp, win: _Windows, x: np.ndarray, q: np.ndarray, kee
 
 
 # ------------------------------------------------------------------------------------------
+# Profile-likelihood intervals
+
+
+def profile_side(rise, value: float, step: float, bound: float) -> float | None:
+    """One end of a 95 % profile-likelihood interval: where ``rise(v)``, the chi^2 by which the fit
+    with the unknown held at ``v`` lies above the best (at ``value``; inf: the fit failed), reaches
+    the chi^2(1) 95 % level going from ``value`` by ``step`` (the linearised half-width, signed)
+    towards ``bound``. The distance doubles until the level is passed (PROFILE_EXPANSIONS times),
+    then secant steps on the signed root ``sqrt(rise)``, linear in ``v`` where the fit is, find it.
+    Returns ``bound`` if the rise stays below the level up to PROFILE_BOUND of the way there; None
+    if it stays below after the doublings or a fit fails on the way (the side does not close)."""
+    def excess(v: float) -> float:
+        r = rise(v)
+        return math.inf if math.isnan(r) else math.sqrt(max(r, 0.0)) - Z95
+
+    inner, g_in = value, -Z95
+    near = value + PROFILE_BOUND * (bound - value) if math.isfinite(bound) else bound
+    for _ in range(PROFILE_EXPANSIONS + 1):
+        v = value + step
+        clamped = (v - near) * step >= 0
+        v = near if clamped else v
+        g = excess(v)
+        if not math.isfinite(g):
+            return None
+        if abs(g) <= PROFILE_TOLERANCE:
+            return v
+        if g > 0:
+            break
+        if clamped:
+            return bound
+        inner, g_in, step = v, g, 2 * step
+    else:
+        return None
+    outer, g_out = v, g
+    for _ in range(PROFILE_REFINEMENTS):
+        v = inner + (outer - inner) * g_in / (g_in - g_out)
+        g = excess(v)
+        if not math.isfinite(g):
+            return None
+        if abs(g) <= PROFILE_TOLERANCE:
+            break
+        inner, g_in, outer, g_out = (v, g, outer, g_out) if g < 0 else (inner, g_in, v, g)
+    return v
+
+
+def curve_interval(roots: np.ndarray, values: np.ndarray, stds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """95 % intervals of unknowns along the profile of another one: at points of that profile,
+    ``roots`` (P,) the signed roots of its chi^2 rise, ``values`` (P, n) the unknowns' fitted values
+    and ``stds`` (P, n) their standard deviations with it held (linearised); the hull over the curve
+    of ``value -+ std sqrt(Z95^2 - root^2)``, values and stds linear in the root between the points.
+    The profile likelihood of each unknown, taken as quadratic but along the curve: with values
+    linear in the root and stds constant, the linearised interval ``Z95 sqrt(b^2 + std^2)``."""
+    order = np.argsort(roots, kind="stable")
+    r = np.linspace(-Z95, Z95, CURVE_POINTS)
+    v = np.column_stack([np.interp(r, roots[order], values[order, i]) for i in range(values.shape[1])])
+    w = np.column_stack([np.interp(r, roots[order], stds[order, i]) for i in range(stds.shape[1])])
+    half = np.sqrt(np.maximum(Z95 ** 2 - r ** 2, 0.0))[:, None] * w
+    return np.min(v - half, axis=0), np.max(v + half, axis=0)
+
+
+# ------------------------------------------------------------------------------------------
 # Start
 
 
@@ -665,6 +736,14 @@ def _balancing_load(model: EngineModel, p: np.ndarray, angle: np.ndarray, speed:
 # API
 
 
+def check_load_model(load_model: str, per_cycle: bool = True) -> None:
+    """InputError unless ``load_model`` is one of LOAD_MODELS and, for a load step, the fit is per cycle."""
+    if load_model not in LOAD_MODELS:
+        raise InputError(f"load_model: expected one of {', '.join(LOAD_MODELS)}, got {load_model!r}")
+    if load_model != "constant" and not per_cycle:
+        raise InputError(f"load_model {load_model!r}: the steady fit has one load torque; a load step needs per_cycle")
+
+
 def identify_cycles(
     config: Config | EngineModel,
     trace: Trace,
@@ -675,6 +754,7 @@ def identify_cycles(
     noise_std: float | None = None,
     degree: int = DEFAULT_DEGREE,
     load_model: str = "constant",
+    profile: bool = True,
     on_failure: str = "raise",
 ) -> CycleEstimate:
     """Fit the indicated work of every cylinder in every cycle, the load torque and ``fit`` keys to a trace.
@@ -707,6 +787,10 @@ def identify_cycles(
         ``"constant"``: one load torque over the trace; ``"step"``: the load torque changes once,
         at a fitted time by a fitted amount (``load_step`` of the result; none found: a warning and
         the constant fit).
+    profile
+        Profile-likelihood intervals of the ``fit`` keys and a load step's time, the other
+        intervals along those profiles (default); False: all intervals linearised (the Gauss–Newton
+        covariance; at the truth of a noise-free trace, the Cramér–Rao bound).
     on_failure
         When IPOPT does not converge: ``"raise"`` :class:`ConvergenceError` (with ``.result``),
         ``"warn"`` or ``"ignore"``, then return the estimate marked ``converged=False``.
@@ -718,6 +802,8 @@ def identify_cycles(
         keys, load torque [N m], residual RMS [rad/s], noise level [rad/s], warnings.
     """
     check_failure_policy(on_failure)
+    if not isinstance(profile, bool):
+        raise InputError(f"profile: expected True or False, got {profile!r}")
     t0 = time.perf_counter()
     model = config if isinstance(config, EngineModel) else build_model(config)
     p = model.parameters(parameters)
@@ -745,8 +831,7 @@ def identify_cycles(
     angle_deg = trace.crank_angle_deg
     angle = np.radians(angle_deg + tdc_start_shift(model, p, keys))  # the model's crank angles (at a fitted offset's start)
     speed = trace.speed_rad_s
-    if load_model not in LOAD_MODELS:
-        raise InputError(f"load_model: expected one of {', '.join(LOAD_MODELS)}, got {load_model!r}")
+    check_load_model(load_model)
     tdc_at = [g for g, k in enumerate(keys, start=3 if load_model == "step" else 1) if k.key == TDC_OFFSET_KEY]
     grid = _grid(model.config.firing_angles, angle, TDC_WINDOW if tdc_at else 0.0)
     if grid.cycles.size == 0:
@@ -840,6 +925,7 @@ def identify_cycles(
     q = parameters(sigma)
     steps, ipopt_iterations = 0, None
     span = (float(angle[0]), float(angle[-1]))
+    sigma_free = noise_std is None  # held during the profiles: their chi^2 rises are at the fit's noise level
 
     def admissible(x: np.ndarray, keep: np.ndarray) -> bool:
         """A fitted load step's angle within the trace (elsewhere the data say nothing of it)."""
@@ -863,7 +949,7 @@ def identify_cycles(
             if steps + (ipopt_iterations or 0) >= budget:
                 return x, False, "not settled", kkt, multipliers
             sigma_moved = False
-            if noise_std is None:  # from the residuals; with tooth errors it weighs the data against their prior
+            if sigma_free:  # from the residuals; with tooth errors it weighs the data against their prior
                 new_sigma = residual_sigma(x, q)
                 sigma_moved = abs(new_sigma - sigma) > SIGMA_TOLERANCE * sigma
                 sigma = new_sigma
@@ -895,21 +981,31 @@ def identify_cycles(
                 return at[0], True, "settled", kkt, multipliers
             penalty = max(penalty, 2.0 * float(np.max(np.abs(multipliers), initial=0.0)))
             merit = 0.5 * r @ r + penalty * np.sum(np.abs(defect))
-            at = None
-            for _ in range(DAMPING_TRIALS):
-                if damping > 0:
-                    dv[keep] = _Kkt(red, keep, damping).step(r, defect)[0]
-                    j_step, dx = red.jr @ dv, red.to_x(dv, x.size)
-                slope = r @ j_step - penalty * np.sum(np.abs(defect))
+
+            def lowers(dx: np.ndarray, slope: float):
+                """The point ``x + dx`` moved onto the windows' equations, if it lowers the merit function enough."""
                 trial = _onto_windows(nlp, win, x + dx, q) if admissible(x + dx, keep) else None
                 if trial is not None:
                     r_t = np.asarray(nlp.residuals(trial[0], q)[0]).ravel()
                     if (-slope <= MERIT_ROUNDING * merit  # a gain below the merit's rounding: nothing to test
                             or 0.5 * r_t @ r_t + penalty * np.sum(np.abs(trial[1][win.boundary])) <= merit + ARMIJO * slope):
-                        at = trial
-                        damping = damping / DAMPING_FACTOR if damping > MIN_DAMPING else 0.0
-                        break
-                damping = max(damping * DAMPING_FACTOR, MIN_DAMPING)
+                        return trial
+                return None
+
+            at, backtracked = None, damping == 0
+            if backtracked:  # the Gauss–Newton step, then shortened along it (a curved valley of a weakly determined
+                # combination, where a Marquardt damping would stop it moving along the valley at all)
+                slope = r @ j_step - penalty * np.sum(np.abs(defect))
+                at = next((t for t in (lowers(share * dx, share * slope) for share in BACKTRACK) if t is not None), None)
+                damping = MIN_DAMPING if at is None else 0.0
+            for _ in range(0 if at is not None else DAMPING_TRIALS - backtracked):
+                dv[keep] = _Kkt(red, keep, damping).step(r, defect)[0]
+                j_step, dx = red.jr @ dv, red.to_x(dv, x.size)
+                at = lowers(dx, r @ j_step - penalty * np.sum(np.abs(defect)))
+                if at is not None:
+                    damping = damping / DAMPING_FACTOR if damping > MIN_DAMPING else 0.0
+                    break
+                damping = damping * DAMPING_FACTOR
 
     keep = np.setdiff1d(np.arange(n_s + nlp.n_f + n_g + n_e), np.concatenate([key_v[n_load:][confounded], step_v]))
     x, converged, status, kkt, multipliers = gauss_newton(x0, keep)
@@ -926,7 +1022,7 @@ def identify_cycles(
             at_s = nlp.n_w + nlp.n_f + 2
             q_ref, fits = q, {}
 
-            def profile(angle_cycles: float) -> float:
+            def angle_merit(angle_cycles: float) -> float:
                 start = min(fits.values(), key=lambda f: f[0])[1] if fits else x
                 trial = start.copy()
                 trial[at_s] = angle_cycles
@@ -936,32 +1032,113 @@ def identify_cycles(
                 return fits[angle_cycles][0]
 
             lo, hi = max(step_found[1] - 1.0, span[0] / CYCLE), min(step_found[1] + 1.0, span[1] / CYCLE)
-            minimize_scalar(profile, bounds=(lo, hi), method="bounded", options={"xatol": STEP_ANGLE_TOLERANCE})
+            minimize_scalar(angle_merit, bounds=(lo, hi), method="bounded", options={"xatol": STEP_ANGLE_TOLERANCE})
             x, converged, status, kkt, multipliers = min(fits.values(), key=lambda f: f[0])[2]
             keep = np.union1d(keep, step_v)
             if converged:  # the intervals with the angle as an unknown
                 kkt = _Kkt(_condense(nlp, win, x, q), keep)
-    iterations = steps + (ipopt_iterations or 0)
-    status = f"{status} after {steps} Gauss-Newton steps" + (
-        f" and {ipopt_iterations} IPOPT iterations" if ipopt_iterations is not None else "")
+    fit_steps = steps
     out = nlp.residuals(x, q)
     fitted, predicted, quad, earlier = (np.asarray(out[i]).ravel() for i in (2, 3, 4, 5))
-
     levels = x[nlp.n_w:nlp.n_w + nlp.n_f]
-    key_values = x[nlp.n_w + nlp.n_f:nlp.n_w + nlp.n_f + n_g] * key_scale
     warnings = []
+    # the 95 % intervals of the levels and the scaled keys (v from n_s on) and of the torque after a
+    # step: linearised (the Gauss–Newton covariance), then, for the fitted keys and a step's angle,
+    # from their profiles (below)
+    estimate = x[nlp.n_w:nlp.n_w + nlp.n_f + n_g].copy()
     std = np.full(nlp.n_f + n_g, np.nan)
-    load_covariance = np.full((2, 2), np.nan)  # of the load torque and the step's change (scaled)
+    after, after_std = estimate[nlp.n_f] + estimate[nlp.n_f + 1] if step else 0.0, math.nan
+    wanted = np.intersect1d(np.arange(n_s, n_s + nlp.n_f + n_g), keep)
     try:
-        wanted = np.intersect1d(np.arange(n_s, n_s + nlp.n_f + n_g), keep)
         kkt = kkt or _Kkt(_condense(nlp, win, x, q), keep)  # the last step's, or where the fit stopped
-        variances = kkt.variances(np.searchsorted(keep, wanted))
-        std[wanted - n_s] = np.sqrt(np.maximum(variances, 0.0))
+        std[wanted - n_s] = np.sqrt(np.maximum(kkt.variances(np.searchsorted(keep, wanted)), 0.0))
         if step_found is not None:
-            load_covariance = kkt.covariance(np.searchsorted(keep, key_v[:2]))
+            after_std = math.sqrt(max(float(np.sum(kkt.covariance(np.searchsorted(keep, key_v[:2])))), 0.0))
     except RuntimeError as exc:  # singular far from a solution
         warnings.append(f"no intervals: {exc}")
-    level_std, key_std = std[:nlp.n_f], std[nlp.n_f:] * key_scale
+    low, high = estimate - Z95 * std, estimate + Z95 * std
+    after_ci = np.array([after - Z95 * after_std, after + Z95 * after_std])
+    profiled, fits_of = [], 0
+    if profile and converged and np.all(np.isfinite(std[wanted - n_s])):
+        sigma_free = False
+        r_best = np.asarray(nlp.residuals(x, q)[0]).ravel()
+        cost = 0.5 * float(r_best @ r_best)
+
+        def profile_of(index: int, held: np.ndarray, bounds: tuple[float, float]):
+            """The 95 % profile-likelihood interval of the unknown ``v[index]`` (the fit with it and ``held``
+            held, at the fit's noise level: its chi^2 rise at the chi^2(1) 95 % level) and the fits on
+            the way ``(value, rise, x, Gauss–Newton system, unknowns)``; None for a side that does not close."""
+            nonlocal fits_of
+            at, kept, points = nlp.n_w + index - n_s, np.setdiff1d(keep, np.append(held, index)), []
+
+            def rise(value: float) -> float:
+                nonlocal fits_of
+                trial = min(points, key=lambda f: abs(f[0] - value))[2].copy() if points else x.copy()
+                trial[at] = value
+                x_p, ok, _, kkt_p, _ = gauss_newton(trial, kept)
+                fits_of += 1
+                r_p = np.asarray(nlp.residuals(x_p, q)[0]).ravel()
+                points.append((value, float(r_p @ r_p) - 2 * cost if ok else math.inf, x_p, kkt_p, kept))
+                return points[-1][1]
+
+            value, step_0 = x[at], Z95 * std[index - n_s]
+            ends = [profile_side(rise, value, sign * step_0, bound) for sign, bound in zip((-1, 1), bounds)]
+            return ends, points, kept
+
+        def follow(index: int, points: list, kept: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            """The intervals of the other unknowns (and of the torque after a step) along the profile of
+            ``v[index]`` (:func:`curve_interval`)."""
+            others = np.setdiff1d(wanted, [index])
+            points = [(x[nlp.n_w + index - n_s], 0.0, x, _Kkt(_condense(nlp, win, x, q), kept), kept)] + [
+                f for f in points if math.isfinite(f[1]) and f[3] is not None]
+            roots, values, stds = [], [], []
+            for value, rise, x_p, kkt_p, kept_p in points:
+                var = np.full(others.size + 1, np.nan)
+                var[:-1] = kkt_p.variances(np.searchsorted(kept_p, others))
+                if step_found is not None:
+                    var[-1] = float(np.sum(kkt_p.covariance(np.searchsorted(kept_p, key_v[:2]))))
+                v_p = x_p[nlp.n_w + others - n_s]
+                roots.append(math.copysign(math.sqrt(max(rise, 0.0)), value - x[nlp.n_w + index - n_s]))
+                values.append(np.append(v_p, x_p[nlp.n_w + nlp.n_f] + x_p[nlp.n_w + nlp.n_f + 1] if step else 0.0))
+                stds.append(np.sqrt(np.maximum(var, 0.0)))
+            lo, hi = curve_interval(np.array(roots), np.array(values), np.array(stds))
+            return others, lo, hi
+
+        curves = []
+        for g, k in enumerate(keys, start=n_load):  # every fitted key, the step's angle held
+            if confounded[g - n_load]:
+                continue
+            ends, points, kept = profile_of(key_v[g], step_v[1:] if step_found is not None else step_v[:0],
+                                         (k.lower / key_scale[g], k.upper / key_scale[g]))
+            profiled.append(g)
+            linear = (low[nlp.n_f + g], high[nlp.n_f + g])
+            low[nlp.n_f + g], high[nlp.n_f + g] = (e if e is not None else math.nan for e in ends)
+            sides = np.array([estimate[nlp.n_f + g] - low[nlp.n_f + g], high[nlp.n_f + g] - estimate[nlp.n_f + g]])
+            if np.all(np.isfinite(sides)) and np.max(np.abs(sides / (Z95 * std[nlp.n_f + g]) - 1)) > BARELY:
+                warnings.append(f"the data barely determine {k.key}: its 95 % profile-likelihood interval "
+                                f"[{low[nlp.n_f + g] * key_scale[g]:.4g}, {high[nlp.n_f + g] * key_scale[g]:.4g}] is not "
+                                f"the linearised [{linear[0] * key_scale[g]:.4g}, {linear[1] * key_scale[g]:.4g}]; the "
+                                "other intervals follow its profile")
+            curves.append(follow(key_v[g], points, kept))
+        if curves:  # the other unknowns: the hull of their intervals along the profiles
+            own = key_v[profiled]
+            for i, (others, lo, hi) in enumerate(curves):
+                take = ~np.isin(others, own)
+                at, lo, hi = others[take] - n_s, lo[:-1][take], hi[:-1][take]
+                low[at], high[at] = (lo, hi) if i == 0 else (np.minimum(low[at], lo), np.maximum(high[at], hi))
+            if step_found is not None:
+                after_ci = np.array([min(c[1][-1] for c in curves), max(c[2][-1] for c in curves)])
+        if step_found is not None:  # the step's angle from its profile, the fitted keys free (Brent's best)
+            (lo_a, hi_a), _, _ = profile_of(key_v[2], step_v[:0], (span[0] / CYCLE, span[1] / CYCLE))
+            low[nlp.n_f + 2] = lo_a if lo_a is not None else span[0] / CYCLE
+            high[nlp.n_f + 2] = hi_a if hi_a is not None else span[1] / CYCLE
+    iterations = steps + (ipopt_iterations or 0)
+    status = f"{status} after {fit_steps} Gauss-Newton steps" + (
+        f" and {ipopt_iterations} IPOPT iterations" if ipopt_iterations is not None else "") + (
+        f" (and {steps - fit_steps} in {fits_of} fits of the profiles)" if fits_of else "")
+
+    key_values = estimate[nlp.n_f:] * key_scale
+    key_low, key_high = low[nlp.n_f:] * key_scale, high[nlp.n_f:] * key_scale
     if tdc is not None and converged and abs(math.radians(key_values[tdc[0]] - tdc[2])) >= TDC_WINDOW:
         converged, status = False, (f"the fitted TDC offset {key_values[tdc[0]]:.4g} deg lies beyond the "
                                     f"{math.degrees(TDC_WINDOW):.4g} deg from its start {tdc[2]:g} deg that the fit covers: "
@@ -969,12 +1146,12 @@ def identify_cycles(
 
     fitted_keys, undetermined = {}, []
     for g, k in enumerate(keys, start=n_load):
-        half = Z95 * key_std[g]
+        half = max(key_values[g] - key_low[g], key_high[g] - key_values[g])
         if confounded[g - n_load] or not half <= UNDETERMINED * k.undetermined_above(key_values[g]):
             undetermined.append(k.key)
             fitted_keys[k.key] = {"value": None, "ci95": None}
         else:
-            fitted_keys[k.key] = {"value": float(key_values[g]), "ci95": [float(key_values[g] - half), float(key_values[g] + half)]}
+            fitted_keys[k.key] = {"value": float(key_values[g]), "ci95": [float(key_low[g]), float(key_high[g])]}
     outside = [k.key for k in keys if fitted_keys[k.key]["value"] is not None
                and not k.lower <= fitted_keys[k.key]["value"] <= k.upper]
     if outside:
@@ -982,7 +1159,7 @@ def identify_cycles(
                         "trace with physical values (wrong config?)")
     if undetermined:
         warnings.append(f"the data do not determine {', '.join(undetermined)} (a combination of the other unknowns, or a 95 % "
-                        "interval wider than the value itself): reported as null")
+                        "interval wider than the value itself or open): reported as null")
     p_eff_key = "operating_point.mean_effective_pressure"
     p_eff = fitted_keys.get(p_eff_key, {}).get("value") or model.value(p_eff_key, p)
 
@@ -1002,8 +1179,7 @@ def identify_cycles(
     index = {(int(c), int(j)): f for f, (c, j) in enumerate(grid.firings)}
     for c in grid.cycles:
         f = [index[(int(c), j)] for j in range(n)]
-        m, half = levels[f], Z95 * level_std[f]
-        lo, hi = m - half, m + half
+        m, lo, hi = levels[f], low[f], high[f]
         wide += int(np.sum(hi - lo > WIDE_INTERVAL))
         cycles.append({
             "index": int(c),
@@ -1017,24 +1193,20 @@ def identify_cycles(
     if wide:
         warnings.append(f"{wide} level(s) have 95 % intervals wider than {WIDE_INTERVAL}: the data cannot tell whether "
                         "those cylinders fired")
-    beta_half = Z95 * key_std[0]
+    beta_half = max(key_values[0] - key_low[0], key_high[0] - key_values[0])
     if not beta_half <= UNDETERMINED * max(abs(key_values[0]), 1e-300):
-        warnings.append(f"the data hardly determine the load torque ({key_values[0]:.4g} +- {beta_half:.3g} N m)")
+        warnings.append(f"the data hardly determine the load torque ({key_values[0]:.4g}, 95 % interval "
+                        f"[{key_low[0]:.4g}, {key_high[0]:.4g}] N m)")
     load_step = None
     if step_found is None and step:
         warnings.append("no load step: the score of a step at every cycle start stays below its 95 % level; "
                         "the load torque is constant")
     elif step:
-        at_s = CYCLE * x[nlp.n_w + nlp.n_f + 2]
-        k = min(int(np.searchsorted(grid.mesh, at_s)) - 1, quad.size - 1)
-        half_t = Z95 * key_std[2] * quad[k] / (grid.mesh[k + 1] - grid.mesh[k])  # the angle's interval at the speed there
-        after = key_values[0] + key_values[1]
-        half_after = Z95 * key_scale[0] * math.sqrt(max(float(np.sum(load_covariance)), 0.0))
-        t_step = time_at(at_s)
-        load_step = {"time_s": {"value": t_step, "ci95": [float(t_step - half_t), float(t_step + half_t)]},
-                     "torque": {"value": float(after), "ci95": [float(after - half_after), float(after + half_after)]},
-                     "change": {"value": float(key_values[1]),
-                                "ci95": [float(key_values[1] - Z95 * key_std[1]), float(key_values[1] + Z95 * key_std[1])]}}
+        t_step = time_at(CYCLE * x[nlp.n_w + nlp.n_f + 2])
+        times = [time_at(CYCLE * float(np.clip(a, *(np.array(span) / CYCLE)))) for a in (low[nlp.n_f + 2], high[nlp.n_f + 2])]
+        load_step = {"time_s": {"value": t_step, "ci95": times},
+                     "torque": {"value": float(after * key_scale[0]), "ci95": (after_ci * key_scale[0]).tolist()},
+                     "change": {"value": float(key_values[1]), "ci95": [float(key_low[1]), float(key_high[1])]}}
     if noise_std is not None:
         chi = float(np.sqrt(np.sum((speed[1:] - fitted) ** 2) / dof)) / noise_std
         if chi > 2.0:
@@ -1042,7 +1214,7 @@ def identify_cycles(
                             "(wrong config, or tooth errors larger than assumed?)")
     result = CycleEstimate(
         cycles=cycles, fitted=fitted_keys, load_torque=float(key_values[0]),
-        load_torque_ci95=[float(key_values[0] - beta_half), float(key_values[0] + beta_half)],
+        load_torque_ci95=[float(key_low[0]), float(key_high[0])],
         residual_rms=float(np.sqrt(np.mean((speed[1:] - fitted) ** 2))), noise_std=float(sigma),
         converged=converged, status=status, iterations=iterations, warnings=warnings,
         config_name=model.config.name, source=trace.source, p_eff=float(p_eff),
