@@ -495,9 +495,11 @@ def _cmd_sweep(args) -> int:
                               resume=args.resume, progress=False if args.no_progress else None,
                               sensitivity_outputs=args.sensitivity, sensitivity_keys=args.sensitivity_params,
                               error_tolerance=args.error_tolerance, on_failure="ignore")
-    # exit 3 without a branch, or when its last point failed its self-check (the warning says why)
+    # exit 3 without a branch, when its last point failed its self-check (the warning says why),
+    # or when its corrector failed before the stop
     code = EXIT_OK if branch.points and branch.points[-1].get("converged", True) else EXIT_SOLVER
-    if not branch.points:
+    if not branch.points or _corrector_failed(branch.end):
+        code = EXIT_SOLVER
         print(f"enginedyn sweep: {branch.end}", file=sys.stderr)
     if args.json_out or args.csv:
         branch.save(args.json_out or Path(args.csv).with_suffix(".json"), args.csv)
@@ -538,6 +540,11 @@ def _check_ds_max(ds_max: float | None) -> None:
         raise InputError(f"--ds-max: need a step in (0, 1], got {ds_max:g}")
 
 
+def _corrector_failed(end: str | None) -> bool:
+    """Whether a branch or curve ended because its corrector failed (exit status 3)."""
+    return bool(end) and end.startswith("corrector failed")
+
+
 def _cmd_sweep2(args) -> int:
     from .io.files import to_jsonable
     from .solvers.fold_curve import continue_special_point
@@ -554,8 +561,8 @@ def _cmd_sweep2(args) -> int:
                                    max_points=args.max_points, ds_max=args.ds_max, checkpoint=args.json_out,
                                    resume=args.resume,
                                    progress=False if args.no_progress else None, on_failure="ignore")
-    code = EXIT_OK if curve.points else EXIT_SOLVER
-    if not curve.points:
+    code = EXIT_OK if curve.points and not _corrector_failed(curve.end) else EXIT_SOLVER
+    if code == EXIT_SOLVER:
         print(f"enginedyn sweep2: {curve.end}", file=sys.stderr)
     if args.json_out or args.csv:
         curve.save(args.json_out or Path(args.csv).with_suffix(".json"), args.csv)

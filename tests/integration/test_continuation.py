@@ -548,3 +548,22 @@ def test_period_doubling_confirmed_by_time_integration(pd_branch):
         else:
             assert orbit.stable
             assert np.max(np.abs(part[-10:])) < 0.6 * np.max(np.abs(part[:10]))
+
+
+def test_cli_sweep_whose_corrector_fails_exits_3_and_writes_the_branch(tmp_path, monkeypatch):
+    """A branch whose corrector fails before the stop is a solver failure: exit 3, the reason on
+    stderr, the points found so far written."""
+    real, calls = branch_tracer.Tracer.step, []
+
+    def failing_after_two(self, *args, **kwargs):
+        calls.append(1)
+        return real(self, *args, **kwargs) if len(calls) <= 2 else None
+
+    monkeypatch.setattr(branch_tracer.Tracer, "step", failing_after_two)
+    out = tmp_path / "branch.json"
+    code, stdout, stderr = run_main([*SWEEP, "--json", str(out), "--no-progress"])
+    assert code == 3
+    one_line(stderr, "corrector failed at operating_point.mean_effective_pressure")
+    data = json.loads(out.read_text())
+    assert len(data["points"]) == 3 and data["end"].startswith("corrector failed")
+    assert json.loads(stdout)["n_points"] == 3

@@ -19,7 +19,7 @@ from enginedyn import InputError, build_model, continuation, continue_special_po
 from enginedyn.cli import main
 from enginedyn.results import FoldCurve
 from enginedyn.solvers import fold_curve
-from tests.cli_helpers import one_line, run_cli
+from tests.cli_helpers import one_line, run_cli, run_main
 
 from .test_continuation import BAR, P_EFF, SOFT
 
@@ -209,3 +209,24 @@ def test_cli_files_resume_and_exit_codes(branch, curve, tmp_path, capsys):
     assert main([*common[:5], str(tmp_path / "off.json"), *common[6:], "--json", str(tmp_path / "f.json")]) == 3
     one_line(capsys.readouterr().err, "could not be re-solved")
     assert json.loads((tmp_path / "f.json").read_text())["points"] == []
+
+
+def test_cli_curve_whose_corrector_fails_exits_3_and_writes_the_curve(branch, tmp_path, monkeypatch):
+    """A curve whose corrector fails before stop2 is a solver failure: exit 3, the reason on
+    stderr, the points found so far written."""
+    saved, out = tmp_path / "branch.json", tmp_path / "curve.json"
+    branch.save(saved)
+    real, calls = fold_curve.FoldTracer.step, []
+
+    def failing_after_two(self, *args, **kwargs):
+        calls.append(1)
+        return real(self, *args, **kwargs) if len(calls) <= 2 else None
+
+    monkeypatch.setattr(fold_curve.FoldTracer, "step", failing_after_two)
+    code, stdout, stderr = run_main(["sweep2", str(SOFT), "--set", "solver.intervals=32", "--from-branch", str(saved),
+                                     "--point", "1", "--param2", K0, "--start2", "500", "--stop2", "560",
+                                     "--json", str(out), "--no-progress"])
+    assert code == 3
+    one_line(stderr, f"corrector failed at {K0}")
+    data = json.loads(out.read_text())
+    assert len(data["points"]) == 3 and data["end"].startswith("corrector failed")
