@@ -53,7 +53,7 @@ MESH_PASSES = 12
 # 1.8e-7 (1e-6) and 1e-10 (1e-7) from where 1e-8 and 1e-10 put it (which agree to 1.5e-9); at
 # its narrow cusp in k0, with 1e-5 rad, the curve's highest point lies 0.04 N m/rad beyond the turn
 MESH_SETTLED = 1e-8
-TURNING = 0.5  # a step whose secant's u2 part is below this times the start's settles to MESH_SETTLED
+TURNING = 0.5  # a step whose tangent's u2 part is below this times the start's settles to MESH_SETTLED
 MESH_HALVINGS = 4  # of a mesh move on which the corrector fails, before the point stays on the last mesh
 SETTLE_RATIO = 0.8  # the largest ratio of two successive mesh moves that is extrapolated
 MAX_SWING = 4.0  # the largest factor of a move that reverses the one before and is extrapolated
@@ -167,6 +167,13 @@ class FoldTracer:
         self.e2 = np.zeros(len(model.p0))
         self.e2[self.i2] = self.stop2 - self.start2
         self.state_weight = 1.0  # set from the start's tangent (balanced_weight)
+        self.turn_scale = 0.0  # |u2 part| of the start's tangent (mesh_tolerance)
+
+    def mesh_tolerance(self, tangent: tuple[np.ndarray, np.ndarray]) -> float:
+        """[rad] The last mesh move that ends the passes of a step along ``tangent``:
+        ``MESH_SETTLED`` where the curve turns in u2 (its u2 part below ``TURNING`` times the
+        start's), else the steady solver's ``periodic.MESH_TOLERANCE``."""
+        return MESH_SETTLED if abs(float(tangent[1][1])) < TURNING * self.turn_scale else periodic.MESH_TOLERANCE
 
     def values(self, u: np.ndarray) -> tuple[float, float]:
         """(param, param2) at u."""
@@ -380,6 +387,7 @@ def continue_special_point(
         tangent = ft.tangent(first, (np.zeros_like(first.w), np.eye(first.u.size)[1]))  # towards stop2
         ft.state_weight = balanced_weight(tangent, ft.steady.colloc)
         tangent = ft.tangent(first, tangent)
+        ft.turn_scale = abs(float(tangent[1][1]))
         result = ft.step(first, tangent, control.step / 2)
         points = [first] + ([result[0]] if result is not None else [])
         if result is not None:
@@ -388,17 +396,17 @@ def continue_special_point(
     bar = tqdm(total=max_points, initial=len(curve.points), desc="sweep2", unit="pt",
                disable=(None if progress is None else not progress), leave=False)
     exact = False
-    turn_scale = abs(float(secant(points[0], points[1], ft.state_weight)[1][1])) if len(points) >= 2 else 0.0
     try:
         while len(curve.points) < max_points and len(points) >= 2:
             a, b = points[-2], points[-1]
             weight = ft.state_weight
             # (on a kink-following mesh the tangent of the system on one mesh is not the curve's:
             # the mesh moves with the state; only the secant of two settled points follows it)
-            tangent = ft.tangent(b, secant(a, b, weight)) if exact and ft.model.kind != "flexible" else secant(a, b, weight)
+            tangent = secant(a, b, weight)
+            if exact and ft.model.kind != "flexible":
+                tangent = ft.tangent(b, tangent)
             result = ft.step(b, tangent, control.step, mesh_rate=(b.mesh - a.mesh) / distance(a, b, weight),
-                             tolerance=MESH_SETTLED if abs(tangent[1][1]) < TURNING * turn_scale else
-                             periodic.MESH_TOLERANCE)
+                             tolerance=ft.mesh_tolerance(tangent))
             if result is None:
                 if not control.halve():
                     curve.end = f"corrector failed at {ft.key2} = {ft.values(b.u)[1]:.6g} (step below ds_min)"
@@ -601,7 +609,7 @@ def _save(path, curve: FoldCurve, last: list[FoldPoint], ft: FoldTracer, step: f
         return
     curve.save(path)
     arrays = {"scale": ft.tracer.scale, "offset": ft.tracer.offset, "step": np.array(step),
-              "state_weight": np.array(ft.state_weight)}
+              "state_weight": np.array(ft.state_weight), "turn_scale": np.array(ft.turn_scale)}
     for i, pt in enumerate(last[-2:]):
         arrays |= {f"w{i}": pt.w, f"u{i}": pt.u, f"mesh{i}": pt.mesh, f"b{i}": pt.b, f"c{i}": pt.c}
     write_npz(state_path(path), arrays)
@@ -621,6 +629,7 @@ def _load(path, ft: FoldTracer, curve: FoldCurve, step: float) -> tuple[FoldCurv
     with np.load(state) as z:
         ft.tracer.scale, ft.tracer.offset = z["scale"], z["offset"]
         ft.state_weight = float(z["state_weight"]) if "state_weight" in z.files else 1.0
+        ft.turn_scale = float(z["turn_scale"]) if "turn_scale" in z.files else 0.0
         points = [FoldPoint(w=z[f"w{i}"], u=z[f"u{i}"], mesh=z[f"mesh{i}"], b=z[f"b{i}"], c=z[f"c{i}"],
                             colloc=ft.steady.colloc) for i in range(2) if f"w{i}" in z.files]
         return saved, points, float(z["step"])
