@@ -802,7 +802,6 @@ REGION_PANELS = {  # panel: (second parameter, symbol, unit, range, range in the
 }
 REGION_SWEEPS = 20  # brute force: one-parameter sweeps in p_eff at this many values of the second parameter
 REGION_MARGIN = 0.1e5  # Pa: each sweep runs this far beyond the fold curves' p_eff at its value
-REGION_UNTRACED = 4.0  # times that above the one curve where the other fold was not traced
 
 
 def _fold_runs(model, branch, key: str, lo: float, hi: float, fast: bool) -> list:
@@ -913,10 +912,7 @@ def sommerfeld_region_figure(out: Path, fast: bool = False) -> FigureOutput:
             on_curve = _curve_p_eff(pieces, value2)
             around = on_curve if on_curve.size else np.array([c.value for c in cusps] or [np.mean(REGION_BRANCH)])
             margin = REGION_MARGIN / (3 if fast else 1)
-            # one curve only: the fold of the lower strand, above it in p_eff, was not traced there
-            above = margin * (REGION_UNTRACED if on_curve.size == 1 and value2 < min([c.value2 for c in cusps] or [hi])
-                              else 1.0)
-            sweep = continuation(model, P_EFF, float(around.max() + above), float(around.min() - margin),
+            sweep = continuation(model, P_EFF, float(around.max() + margin), float(around.min() - margin),
                                  parameters={key: float(value2)}, progress=False, max_points=400, on_failure="warn")
             folds = np.array(sorted(sp.value for sp in sweep.special_points if sp.type == "fold"))
             stable_mid, unstable_mid = _stable_count(sweep, float(folds[:2].mean())) if folds.size >= 2 else (0, 0)

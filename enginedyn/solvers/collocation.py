@@ -367,7 +367,7 @@ class PeriodicCollocation:
             calls[key] = BufferedCall(build())
         return calls[key]
 
-    def _continuity(self, w: np.ndarray, end: np.ndarray) -> np.ndarray:
+    def continuity(self, w: np.ndarray, end: np.ndarray) -> np.ndarray:
         """The continuity residuals ``Y_{k+1,0} - Y_k(1)`` (periodic wrap) from the end values."""
         starts = np.roll(np.asarray(w, dtype=float).reshape(self.intervals, -1)[:, :self.ny], -1, axis=0).ravel()
         return starts - end
@@ -383,7 +383,7 @@ class PeriodicCollocation:
         res, end, quad, j_res, j_end, j_p = call(w, mesh[:-1], np.diff(mesh), p, scale, offset)
         ny, n_res, k_n = self.ny, self.ny * self.degree, self.intervals
         # outputs come as column-major nonzeros: the transposes below are views of (K .., n_res) arrays
-        return SystemEvaluation(g=np.concatenate([res, self._continuity(w, end)]), j_res=j_res.reshape(-1, n_res).T,
+        return SystemEvaluation(g=np.concatenate([res, self.continuity(w, end)]), j_res=j_res.reshape(-1, n_res).T,
                                 j_end=j_end.reshape(-1, ny).T, quad=quad.reshape(1, k_n),
                                 j_p=j_p.reshape(-1, n_res).T)
 
@@ -398,7 +398,7 @@ class PeriodicCollocation:
 
         mesh = np.asarray(mesh, dtype=float)
         res, end = self._buffered("residual", build)(w, mesh[:-1], np.diff(mesh), p, scale, offset)
-        return np.concatenate([res, self._continuity(w, end)])
+        return np.concatenate([res, self.continuity(w, end)])
 
     def solve_jacobian(self, system: "SystemEvaluation", rhs: np.ndarray) -> np.ndarray:
         """``J^-1 rhs`` for the residual's Jacobian ``J`` in ``w`` at the evaluation ``system``: a

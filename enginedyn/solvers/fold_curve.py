@@ -37,8 +37,10 @@ from .branch_system import tracked
 from .branch_tracer import MAX_MOVE, StepControl, Tracer
 from .collocation import PeriodicCollocation
 from .fold_system import Frame, fold_system
+from .kink_fold_system import kink_fold_system
+from .mesh import PlacedKinks
 from .ns_system import neimark_sacker_system
-from .orbit import WarmStart, resampled
+from .orbit import Profile, WarmStart, resampled
 from .periodic import MeshSolution
 from .special_points import codimension_two_tests, locate_turn
 
@@ -161,6 +163,8 @@ class FoldTracer:
         columns = (self.i1, self.i2)
         self.system = neimark_sacker_system(self.steady, columns) if kind == "neimark_sacker" else \
             fold_system(self.steady, columns, self.flip)
+        # a flexible engine's folds: the kinks of the mesh are unknowns (see kink_fold_system)
+        self.kinks = kink_fold_system(self.steady, columns) if kind == "fold" and model.kind == "flexible" else None
         self.p_base = self.tracer.p_base.copy()
         self.p_base[self.i2] = self.start2
         self.e1 = self.tracer.e
@@ -192,10 +196,28 @@ class FoldTracer:
         """Borders closer to the null vectors of G_w at (w, u): inverse iteration by the bordered
         system (its solutions v, psi are G_w^-1 b and G_w^-T c up to a factor)."""
         zero = np.zeros(u.size)
+        placed = None
+        if self.kinks is not None:
+            placed, (w,) = self.placed(w, u, mesh, (w,))
+            mesh = placed.mesh
         for _ in range(passes):
-            ev = self.system.evaluate(np.concatenate([w, u]), self.frame(mesh, b, c, w, u, w * 0, zero))
+            frame = self.frame(mesh, b, c, w, u, w * 0, zero)
+            ev = self.system.evaluate(np.concatenate([w, u]), frame) if placed is None else \
+                self.kinks.evaluate(self.kinks.start(w, u, placed), frame, placed)
             b, c = self.borders(ev)
         return b, c
+
+    def placed(self, w: np.ndarray, u: np.ndarray, mesh: np.ndarray, carried: tuple[np.ndarray, ...]
+               ) -> tuple[PlacedKinks, list[np.ndarray]]:
+        """The mesh through the kinks of the solution (w, u) on ``mesh`` and the vectors
+        ``carried`` (on ``mesh``) resampled onto it."""
+        p_nlp = self.steady.layout.pack(self.p_base + self.e1 * u[0] + self.e2 * u[1], self.tracer.scale,
+                                        self.tracer.offset, mesh)
+        y_nodes = self.steady.node_values(w, p_nlp)
+        profile = Profile.collocated(self.steady.colloc.scheme, y_nodes.ravel(), mesh)
+        kink_mesh = self.steady.kink_mesh
+        placed = kink_mesh.placed(kink_mesh.kink_positions(profile.twists))
+        return placed, [resampled(self.steady.colloc.scheme, x, mesh, placed.mesh) for x in carried]
 
     def borders(self, ev) -> tuple[np.ndarray, np.ndarray]:
         """The borders (b, c) from the bordered solutions of an evaluation: psi and v on the
@@ -210,6 +232,8 @@ class FoldTracer:
         ``MESH_HALVINGS`` times, then the point stays on the last mesh); the point (its borders
         updated) and the Newton iterations of the first solve (the correction; the step control
         follows them)."""
+        if self.kinks is not None:
+            return self.correct_kinks(start_w, start_u, pred_w, pred_u, t_w, t_u, mesh, b, c)
         steady, scheme = self.steady, self.steady.colloc.scheme
         floor = 100 * steady.residual_floor
         iterations, n, move = 0, steady.colloc.n_unknowns, None
@@ -246,6 +270,45 @@ class FoldTracer:
             mesh, k = new_mesh, k + 1
         if ev.psi is None:  # psi (the new border b) and the quadratic coefficient at the point
             ev = self.system.evaluate(z, frame)
+        return self.fold_point(w, u, mesh, ev, frame, iterations)
+
+    def correct_kinks(self, start_w, start_u, pred_w, pred_u, t_w, t_u, mesh, b, c) -> tuple[FoldPoint, int] | None:
+        """:meth:`correct` on a flexible engine's fold: Newton's method on the system with the
+        kinks as unknowns, from the mesh through the kinks of (start_w, start_u)."""
+        steady = self.steady
+        n = steady.colloc.n_unknowns
+        p_nlp = steady.layout.pack(self.p_base + self.e1 * start_u[0] + self.e2 * start_u[1], self.tracer.scale,
+                                   self.tracer.offset, mesh)
+        if not bool(np.all(steady.node_values(start_w, p_nlp)[:, -1] > 0)):
+            return None
+        placed, (start_w, pred_w, t_w) = self.placed(start_w, start_u, mesh, (start_w, pred_w, t_w))
+        frame = self.frame(placed.mesh, b, c, pred_w, pred_u, t_w, t_u)
+        floor = 100 * steady.residual_floor
+        result = self.kinks.correct(self.kinks.start(start_w, start_u, placed), frame, placed, floor)
+        if result is None:  # (from a point off the fold) onto the fold on this mesh first, then free the kinks
+            fixed = self.system.correct(np.concatenate([start_w, start_u]), frame, floor)
+            if fixed is None:
+                return None
+            z = fixed[0]
+            placed, (w, pred_w, t_w) = self.placed(z[:n], z[n:], placed.mesh, (z[:n], pred_w, t_w))
+            frame = self.frame(placed.mesh, b, c, pred_w, pred_u, t_w, t_u)
+            result = self.kinks.correct(self.kinks.start(w, z[n:], placed), frame, placed, floor)
+            if result is None:
+                return None
+        z, ev, iterations = result
+        d = placed.index.size
+        mesh = self.kinks.mesh(z[n:n + d], placed)
+        if ev.psi is None:
+            ev = self.kinks.evaluate(z, frame, placed)
+        frame = replace(frame, mesh=mesh)
+        return self.fold_point(z[:n], z[n + d:], mesh, ev, frame, iterations)
+
+    def fold_point(self, w, u, mesh, ev, frame: Frame, iterations: int) -> tuple[FoldPoint, int]:
+        """The point (w, u) on ``mesh`` with its borders and orbit from the evaluation ``ev`` there."""
+        steady = self.steady
+        p = frame.parameters(u)
+        p_nlp = steady.layout.pack(p, frame.scale, frame.offset, mesh)
+        y_nodes = steady.node_values(w, p_nlp)
         b, c = self.borders(ev)
         sol = MeshSolution(w=w, p_nlp=p_nlp, y_nodes=y_nodes.ravel(), residual=float(np.max(np.abs(ev.residual))),
                            converged=True, status="Newton converged", iterations=iterations, period=ev.system.period,
@@ -255,6 +318,10 @@ class FoldTracer:
 
     def tangent(self, point: FoldPoint, along: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         """Unit tangent of the fold curve at ``point``, oriented along ``along`` = (t_w, t_u)."""
+        if self.kinks is not None:
+            placed, (w, t_w) = self.placed(point.w, point.u, point.mesh, (point.w, along[0]))
+            frame = self.frame(placed.mesh, point.b, point.c, w, point.u, t_w, along[1])
+            return self.kinks.tangent(self.kinks.start(w, point.u, placed), frame, placed)
         frame = self.frame(point.mesh, point.b, point.c, point.w, point.u, *along)
         return self.system.tangent(np.concatenate([point.w, point.u]), frame)
 

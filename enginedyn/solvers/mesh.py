@@ -131,22 +131,42 @@ class KinkMesh:
         """
         if not self.flexible:
             return np.append(self._base, self.length)
+        return self.placed(self.kink_positions(twists)).mesh
+
+    def kink_positions(self, twists: Callable[[np.ndarray, np.ndarray], np.ndarray] | None) -> np.ndarray:
+        """[rad] The load angle of every kink (order of :attr:`kink_owners`) where
+        ``psi + z_j(psi)`` equals its nominal angle; the nominal angles for ``twists`` None."""
         angles, owners = self._kinks
-        moved = angles.astype(float) if twists is None else _kink_positions(twists, angles, owners)
-        # each nominal kink is replaced by its moved copies; the regular points stay. The mesh
-        # starts at the first kink of the cluster at 0 (not at 0), so that no kink ever wraps
-        # around from one end of the mesh to the other when the twist changes sign.
+        return angles.astype(float) if twists is None else _kink_positions(twists, angles, owners)
+
+    @property
+    def kink_owners(self) -> np.ndarray:
+        """The cylinder (orbit state: its twist) of every kink, in the order of :meth:`placed`."""
+        return self._kinks[1]
+
+    def placed(self, moved: np.ndarray) -> "PlacedKinks":
+        """The flexible mesh through the kinks at the load angles ``moved`` [rad] (one per kink,
+        in the order of :attr:`kink_owners`): the regular points stay, and the mesh starts at the
+        first kink of the cluster at 0 (not at 0), so that no kink ever wraps around from one
+        end of the mesh to the other when the twist changes sign."""
+        angles, owners = self._kinks
+        moved = np.asarray(moved, dtype=float)
         regular = self._regular
+        n_reg = regular.size
         if self.nominal[0] == 0.0:
             first = int(np.argmin(np.where(angles == 0.0, moved, np.inf)))
             start = float(moved[first])
             others = np.concatenate([regular, np.delete(moved, first)])
-            others = start + np.mod(others - start, self.length)  # every point inside [start, start + length)
-            points = np.sort(np.concatenate([[start], others]))
+            shifted = start + np.mod(others - start, self.length)  # every point inside [start, start + length)
+            wrap = np.insert(shifted[n_reg:] - others[n_reg:], first, 0.0)
+            labels = np.concatenate([[n_reg + first], np.arange(n_reg), n_reg + np.delete(np.arange(moved.size), first)])
+            points = np.concatenate([[start], shifted])
         else:
-            start = 0.0
-            points = np.sort(np.concatenate([[0.0], regular, moved]))
-        mesh = np.append(points, start + self.length)
+            start, wrap = 0.0, np.zeros(moved.size)
+            labels = np.concatenate([[-1], np.arange(n_reg + moved.size)])
+            points = np.concatenate([[0.0], regular, moved])
+        order = np.argsort(points, kind="stable")
+        mesh = np.append(points[order], start + self.length)
         if not np.all(np.diff(mesh) > 2 * MIN_WIDTH):  # keep the intervals ordered and open
             for k in range(1, mesh.size):
                 mesh[k] = max(mesh[k], mesh[k - 1] + MIN_WIDTH)
@@ -154,4 +174,20 @@ class KinkMesh:
             mesh[-1] = start + self.length
             for k in range(mesh.size - 2, 0, -1):
                 mesh[k] = min(mesh[k], mesh[k + 1] - MIN_WIDTH)
-        return mesh
+        index = np.empty(moved.size, dtype=int)
+        sorted_labels = labels[order]
+        is_kink = sorted_labels >= n_reg
+        index[sorted_labels[is_kink] - n_reg] = np.nonzero(is_kink)[0]
+        return PlacedKinks(mesh=mesh, index=index, targets=angles + wrap)
+
+
+@dataclass(frozen=True)
+class PlacedKinks:
+    """A flexible mesh and where its kinks are: kink ``k`` (order of :attr:`KinkMesh.kink_owners`)
+    is the boundary ``mesh[index[k]]`` (the start kink also closes the mesh at ``mesh[-1]``), and
+    lies where ``psi + z_j(psi)`` equals ``targets[k]`` [rad] (its nominal angle, shifted by the
+    span where the mesh's start wraps it)."""
+
+    mesh: np.ndarray
+    index: np.ndarray
+    targets: np.ndarray

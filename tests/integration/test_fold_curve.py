@@ -105,7 +105,8 @@ def test_the_narrow_cusp_in_shaft_stiffness_is_passed(model):
     """At zeta0 = 0.07 the two folds close in a narrow cusp near k0 = 1610 N m/rad (0.12 mbar apart
     at 1600, the state 7 rad/s apart): the curve of the upper strand's fold runs up to it, turns,
     and comes back along the other fold; one-parameter sweeps have two folds just below the cusp's
-    k0, and none just above."""
+    k0, and none above. (Solving G_w's fold on a mesh and moving the mesh onto its kinks put
+    the cusp 0.16 N m/rad too low, where these sweeps still have two folds.)"""
     damped = {ZETA: 0.07}
     near = continuation(model, P_EFF, 8.95 * BAR, 8.92 * BAR, parameters={**damped, K0: 1600.0}, progress=False)
     assert [s.type for s in near.special_points] == ["fold", "fold"]
@@ -115,16 +116,18 @@ def test_the_narrow_cusp_in_shaft_stiffness_is_passed(model):
     assert [s.type for s in curve.special_points] == ["cusp"] and curve.end == "returned to start2"
     cusp = curve.special_points[0]
     values2 = np.array([p["value2"] for p in curve.points])
-    assert 1605 < cusp.value2 < 1615 and cusp.value2 == pytest.approx(values2.max(), rel=1e-8)
+    assert 1605 < cusp.value2 < 1615 and 0 <= cusp.value2 - values2.max() < 0.05  # the turn: beyond every point
     quadratic = np.array([p["quadratic_coefficient"] for p in curve.points])
     assert quadratic[0] > 0 > quadratic[-1]  # the other fold: the normal form's coefficient of the other sign
-    for offset, count in ((-4.0, 2), (4.0, 0)):
-        sweep = continuation(model, P_EFF, cusp.value + 0.01 * BAR, cusp.value - 0.01 * BAR,
+    # 0.1 N m/rad below the cusp the sweep still has its two folds (0.01 Pa apart, 24 Pa below the
+    # cusp: the curve climbs 2.4 mbar per N m/rad); 4 N m/rad above it none
+    for offset, count in ((-0.1, 2), (4.0, 0)):
+        sweep = continuation(model, P_EFF, cusp.value + 0.001 * BAR, cusp.value - 0.001 * BAR, ds_max=0.02,
                              parameters={**damped, K0: cusp.value2 + offset}, progress=False)
         folds = sorted(s.value for s in sweep.special_points if s.type == "fold")
         assert len(folds) == count, (offset, folds)
-        if count:  # 0.03 mbar apart, 9.5 mbar below the cusp (the curve climbs 2.4 mbar per N m/rad)
-            assert folds[1] - folds[0] < 1e-4 * BAR and abs(np.mean(folds) - cusp.value) < 0.015 * BAR
+        if count:
+            assert folds[1] - folds[0] < 1.0 and 10.0 < cusp.value - np.mean(folds) < 40.0
 
 
 def test_fold_gradient_by_ad_matches_central_differences(model, branch):
@@ -142,6 +145,52 @@ def test_fold_gradient_by_ad_matches_central_differences(model, branch):
         g = [ft.system.evaluate(z + s * h * direction, frame, False).residual[n] for s in (1, -1)]
         fd = (g[0] - g[1]) / (2 * h)
         assert ev.g_z @ direction == pytest.approx(fd, rel=1e-5, abs=1e-10 * np.abs(ev.g_z) @ np.abs(direction))
+
+
+def test_kink_fold_system_derivatives_match_central_differences(model, branch):
+    """With the kinks as unknowns (z = [w; kappa; u]): the AD gradient of the fold test function
+    and the whole Newton Jacobian (J^-1 applied to central differences of the residual gives the
+    direction back) at a point off the fold."""
+    ft = fold_curve.FoldTracer(model, P_EFF, branch.start, branch.stop, K0, 500.0, K0_STOP)
+    start = fold_curve._start(ft, branch, branch.special_points[0], 500.0)
+    placed, _ = ft.placed(start.w, start.u, start.mesh, ())
+    n, d = start.w.size, placed.index.size
+    rng = np.random.default_rng(2)
+    z = ft.kinks.start(start.w, start.u, placed) + np.concatenate([1e-3 * rng.standard_normal(n), 1e-3 * rng.standard_normal(d),
+                                                                   [2e-3, 0.01]])
+    frame = ft.frame(placed.mesh, start.b, start.c, start.w, start.u, np.zeros(n), [0.0, 1.0])
+    ev = ft.kinks.evaluate(z, frame, placed)
+    assert abs(ev.residual[n + d]) > 1e-9
+    layout = ft.kinks.layout(placed.index)
+    for part in (slice(0, n), slice(n, n + d), slice(n + d, None)):  # w, the kinks, the parameters
+        direction = np.zeros(z.size)
+        direction[part] = rng.standard_normal(direction[part].size)
+        h = 1e-4 / np.linalg.norm(direction)
+        r = [ft.kinks.evaluate(z + s * h * direction, frame, placed, False).residual for s in (1, -1)]
+        fd = (r[0] - r[1]) / (2 * h)
+        g = ev.g_z @ direction
+        assert g == pytest.approx(fd[n + d], rel=1e-5, abs=1e-10 * np.abs(ev.g_z) @ np.abs(direction))
+        back = layout.newton(ev.jacobian, fd).full().ravel()
+        assert np.max(np.abs(back - direction)) < 1e-5 * np.max(np.abs(direction))
+
+
+def test_a_fold_whose_mesh_follows_its_kinks_is_the_branch_fold(model):
+    """On the lower strand's fold at zeta0 = 0.07 and k0 = 900 N m/rad the fold of G_w solved on
+    one mesh runs away when its mesh is moved onto its kinks (each move up to 1.9 times the one
+    before): with the kinks as unknowns the curve starts on the branch's fold, which the branch
+    located as the turn of its kink-following points, and 60 N m/rad on meets a sweep's fold."""
+    damped = {ZETA: 0.07, K0: 900.0}
+    branch = continuation(model, P_EFF, 7.3 * BAR, 6.9 * BAR, parameters=damped, progress=False)
+    folds = [k for k, s in enumerate(branch.special_points) if s.type == "fold"]
+    lower = max(folds, key=lambda k: branch.special_points[k].value)  # the lower strand's: the higher p_eff
+    fold = branch.special_points[lower]
+    curve = continue_special_point(model, branch, lower + 1, K0, 900.0, 960.0, parameters=damped, progress=False)
+    assert curve.end == "reached stop2"
+    assert curve.points[0]["value"] == pytest.approx(fold.value, rel=1e-7)
+    assert curve.points[0]["mean_speed"] == pytest.approx(fold.mean_speed, rel=1e-5)
+    sweep = continuation(model, P_EFF, 7.35 * BAR, 7.15 * BAR, parameters={**damped, K0: 960.0}, progress=False)
+    there = max(s.value for s in sweep.special_points if s.type == "fold")
+    assert curve.points[-1]["value"] == pytest.approx(there, rel=1e-6)
 
 
 def test_a_step_to_non_finite_values_fails_the_correction(model, branch):

@@ -138,7 +138,7 @@ def _fig8e_difference(bar):
 
 NUMBERS = [
     # docs/validation.md: introduction and summary
-    (V, "add up to {197} minutes on two shared cores, {93} of them for **Fig. 9** ({5570} s, panel e alone",
+    (V, "add up to {203} minutes on two shared cores, {93} of them for **Fig. 9** ({5570} s, panel e alone",
      lambda s: sum(e["wall_time_s"] for e in s.values()) / 60, lambda s: s["fig9"]["wall_time_s"] / 60,
      lambda s: s["fig9"]["wall_time_s"]),
     (V, "its flexible branches have up to {1906} points)", fig9(max, "points")),
