@@ -122,7 +122,7 @@ def test_the_narrow_cusp_in_shaft_stiffness_is_passed(model):
     # 0.1 N m/rad below the cusp the sweep still has its two folds (0.01 Pa apart, 24 Pa below the
     # cusp: the curve climbs 2.4 mbar per N m/rad); 4 N m/rad above it none
     for offset, count in ((-0.1, 2), (4.0, 0)):
-        sweep = continuation(model, P_EFF, cusp.value + 0.001 * BAR, cusp.value - 0.001 * BAR, ds_max=0.02,
+        sweep = continuation(model, P_EFF, cusp.value + 10.0, cusp.value - 60.0, ds_max=0.05,
                              parameters={**damped, K0: cusp.value2 + offset}, progress=False)
         folds = sorted(s.value for s in sweep.special_points if s.type == "fold")
         assert len(folds) == count, (offset, folds)
