@@ -4,7 +4,9 @@ The fold of the soft-coupling branch in p_eff (5.136 bar on 32 intervals) contin
 shaft stiffness k0: points at fixed k0 against folds located by one-parameter sweeps at that
 k0; every point's Floquet multipliers against +1; the AD gradient of the fold test function
 against central differences; the cusp in the shaft damping against one-parameter sweeps either
-side of it; the command line's files, --resume and its exit codes.
+side of it; the fold system with the kinks as unknowns (one and four cylinders) against central
+differences and, where a fold solved on one mesh runs away with its mesh, against the branch's
+fold; the command line's files, --resume and its exit codes.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import json
 import numpy as np
 import pytest
 
-from enginedyn import InputError, build_model, continuation, continue_special_point, load_config
+from enginedyn import InputError, build_model, continuation, continue_special_point, load_config, steady_state
 from enginedyn.cli import main
 from enginedyn.results import FoldCurve
 from enginedyn.solvers import fold_curve
@@ -172,6 +174,40 @@ def test_kink_fold_system_derivatives_match_central_differences(model, branch):
         assert g == pytest.approx(fd[n + d], rel=1e-5, abs=1e-10 * np.abs(ev.g_z) @ np.abs(direction))
         back = layout.newton(ev.jacobian, fd).full().ravel()
         assert np.max(np.abs(back - direction)) < 1e-5 * np.max(np.abs(direction))
+
+
+def test_kink_fold_system_of_four_cylinders_matches_central_differences():
+    """Four cylinders, 16 kinks, cylinder pairs sharing their nominal dead centres (each moved
+    copy its own boundary) and the start kink closing the mesh: the kinks sit on their
+    boundaries at a steady state, and the Jacobian and g_z agree with central differences."""
+    model = build_model(load_config(SOFT.parent / "four_cylinder_flexible.yaml", OVERRIDES))
+    orbit = steady_state(model)
+    p0 = float(model.p0[model.parameter_index(P_EFF)])
+    key2 = "crankshaft.throw_stiffness"
+    k2 = float(model.p0[model.parameter_index(key2)])
+    ft = fold_curve.FoldTracer(model, P_EFF, p0, 0.9 * p0, key2, k2, 1.1 * k2)
+    point = ft.tracer.point_from_orbit(orbit, 0.0)
+    u = np.zeros(2)
+    placed, (w,) = ft.placed(point.w, u, point.mesh, (point.w,))
+    n, d = w.size, placed.index.size
+    assert d == 16 and np.unique(placed.index).size == 16
+    rng = np.random.default_rng(3)
+    b, c = (x / np.linalg.norm(x) for x in rng.standard_normal((2, ft.steady.colloc.ny)))
+    frame = ft.frame(placed.mesh, b, c, w, u, np.zeros(n), [0.0, 1.0])
+    on = ft.kinks.evaluate(ft.kinks.start(w, u, placed), frame, placed, False)
+    assert np.max(np.abs(on.residual[n:n + d])) < 1e-10  # every kink on its boundary
+    z = ft.kinks.start(w, u, placed) + np.concatenate([1e-4 * rng.standard_normal(n + d), [1e-3, 1e-3]])
+    ev = ft.kinks.evaluate(z, frame, placed)
+    layout = ft.kinks.layout(placed.index)
+    for part in (slice(0, n), slice(n, n + d), slice(n + d, None)):
+        direction = np.zeros(z.size)
+        direction[part] = rng.standard_normal(direction[part].size)
+        h = 1e-5 / np.linalg.norm(direction)
+        r = [ft.kinks.evaluate(z + s * h * direction, frame, placed, False).residual for s in (1, -1)]
+        fd = (r[0] - r[1]) / (2 * h)
+        assert ev.g_z @ direction == pytest.approx(fd[n + d], rel=1e-4)
+        back = layout.newton(ev.jacobian, fd).full().ravel()
+        assert np.max(np.abs(back - direction)) < 1e-4 * np.max(np.abs(direction))
 
 
 def test_a_fold_whose_mesh_follows_its_kinks_is_the_branch_fold(model):
