@@ -22,7 +22,8 @@ The ``step`` scenario is fitted with ``--step-load-model`` (default ``step``: th
 time and torque fitted, printed with their truth). The Cramér–Rao bound of each is the fit's own
 covariance on the noise-free trace of the same
 history (no tooth errors, the noise level given, the fitted keys started at their truth, the
-intervals linearised: ``profile=False``).
+intervals linearised: ``profile=False``); with the step model, that of the step started at its
+truth (``load_step_start``), its change and time unknowns too.
 Printed per scenario and fit, over the converged fits: misfires found / missed / false; the RMS of
 (estimate - truth) / bound over every level (1 for an efficient estimator, target <= 1.25); the
 coverage of the 95 % intervals (target >= 0.9); per fitted parameter its truth, the mean
@@ -154,18 +155,20 @@ def run(engine: str, name: str, args) -> list[str]:
     sigma = args.noise_rel * float(np.mean(trace_of(history, args.cycles, 0.0, 0.0, 0).speed_rad_s))
     load_model = args.step_load_model if name == "step" else "constant"
     options = {"tooth_error_deg": args.tooth_error_deg, "on_failure": "ignore", "load_model": load_model}
-    loads = {LOAD: load}
+    loads, bound_options = {LOAD: load}, dict(options)
     if load_model == "step":
         step = scenario(name, model.cylinders, args.cycles, enginedyn.steady_state(model).mean_speed, load, None)["load_step"]
         loads.update({STEP_TIME: step[0], STEP_TORQUE: step[1]})
+        bound_options["load_step_start"] = step  # the step model's bound: its change and time unknowns too
     free = {"inertia": INERTIA, "offset": OFFSET}
     keys = [free[k] for k in args.free]
     truths = {INERTIA: inertia, OFFSET: TRUE_OFFSET}
     engine_of_fit = nominal if INERTIA in keys else model
     clean = trace_of(history, args.cycles, 0.0, 0.0, 0)
-    bounds = {"known": identify_cycles(model, clean, noise_std=sigma, profile=False, **options),
+    bounds = {"known": identify_cycles(model, clean, noise_std=sigma, profile=False, **bound_options),
               "fitted": identify_cycles(engine_of_fit, dataclasses.replace(clean, crank_angle_deg=clean.crank_angle_deg + TRUE_OFFSET),
-                                        fit=[f"{k}={truths[k]}" for k in keys], noise_std=sigma, profile=False, **options)}
+                                        fit=[f"{k}={truths[k]}" for k in keys], noise_std=sigma, profile=False,
+                                        **bound_options)}
     fits = {"known": [], "fitted": []}
     for seed in range(1, args.repeats + 1):
         noisy = trace_of(history, args.cycles, args.noise_rel, args.tooth_error_deg, seed)

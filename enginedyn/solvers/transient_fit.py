@@ -744,6 +744,26 @@ def check_load_model(load_model: str, per_cycle: bool = True) -> None:
         raise InputError(f"load_model {load_model!r}: the steady fit has one load torque; a load step needs per_cycle")
 
 
+def check_load_step_start(start, load_model: str, clock: np.ndarray,
+                          angle: np.ndarray) -> tuple[float, float] | None:
+    """The flywheel angle [rad] and torque [N m] of a load step's given start ``(time_s, torque)``
+    (``clock`` [s] the trace's time and ``angle`` [rad] its angle at every row); InputError unless
+    the load model is ``step``, both are finite and the time lies inside the trace."""
+    if start is None:
+        return None
+    if load_model != "step":
+        raise InputError(f"load_step_start: needs load_model 'step', got {load_model!r}")
+    try:
+        time_s, torque = (float(v) for v in start)
+    except (TypeError, ValueError):
+        raise InputError(f"load_step_start: expected (time_s, torque), got {start!r}") from None
+    if not (math.isfinite(time_s) and math.isfinite(torque)):
+        raise InputError(f"load_step_start: expected finite (time_s, torque), got {start!r}")
+    if not clock[0] < time_s < clock[-1]:
+        raise InputError(f"load_step_start: time {time_s:g} s lies outside the trace ({clock[0]:g} to {clock[-1]:g} s)")
+    return float(np.interp(time_s, clock, angle)), torque
+
+
 def identify_cycles(
     config: Config | EngineModel,
     trace: Trace,
@@ -754,6 +774,7 @@ def identify_cycles(
     noise_std: float | None = None,
     degree: int = DEFAULT_DEGREE,
     load_model: str = "constant",
+    load_step_start: tuple[float, float] | None = None,
     profile: bool = True,
     on_failure: str = "raise",
 ) -> CycleEstimate:
@@ -787,6 +808,12 @@ def identify_cycles(
         ``"constant"``: one load torque over the trace; ``"step"``: the load torque changes once,
         at a fitted time by a fitted amount (``load_step`` of the result; none found: a warning and
         the constant fit).
+    load_step_start
+        ``(time_s, torque)``: with ``load_model="step"``, the step fitted from this time on the
+        trace's clock [s] and torque after it [N m] (Brent's search within a cycle of that time),
+        without the test of its score: e.g. a step known to be there, or a Cramér–Rao bound at
+        the truth of a noise-free trace. Default None: the step started where its score is
+        largest, fitted only when that passes its level.
     profile
         Profile-likelihood intervals of the ``fit`` keys and a load step's time, the other
         intervals along those profiles (default); False: all intervals linearised (the Gauss–Newton
@@ -832,6 +859,9 @@ def identify_cycles(
     angle = np.radians(angle_deg + tdc_start_shift(model, p, keys))  # the model's crank angles (at a fitted offset's start)
     speed = trace.speed_rad_s
     check_load_model(load_model)
+    measured_time = np.concatenate([[0.0], np.cumsum(np.diff(angle) / speed[1:])])
+    clock = trace.time_s if trace.time_s is not None else measured_time  # the trace's time at every row [s]
+    step_at = check_load_step_start(load_step_start, load_model, clock, angle)
     tdc_at = [g for g, k in enumerate(keys, start=3 if load_model == "step" else 1) if k.key == TDC_OFFSET_KEY]
     grid = _grid(model.config.firing_angles, angle, TDC_WINDOW if tdc_at else 0.0)
     if grid.cycles.size == 0:
@@ -842,7 +872,6 @@ def identify_cycles(
                          f"more than the {MAX_INTERVALS} the per-cycle fit takes (memory); fit a shorter part")
     n = model.cylinders
     n_d = speed.size - 1
-    measured_time = np.concatenate([[0.0], np.cumsum(np.diff(angle) / speed[1:])])
 
     # the parameters: the config's, the load torque and the keys as scaled columns
     pmap = parameter_map(model, p)
@@ -1010,8 +1039,9 @@ def identify_cycles(
     keep = np.setdiff1d(np.arange(n_s + nlp.n_f + n_g + n_e), np.concatenate([key_v[n_load:][confounded], step_v]))
     x, converged, status, kkt, multipliers = gauss_newton(x0, keep)
     step_found = None
-    if step and converged:  # the load step: started where its score is largest, then fitted with the rest
-        step_found = _step_start(nlp, win, x, q, keep, multipliers, starts, grid.mesh)
+    if step and converged:  # the load step: started where given or where its score is largest, fitted with the rest
+        step_found = (_step_start(nlp, win, x, q, keep, multipliers, starts, grid.mesh) if step_at is None else
+                      np.array([step_at[1] / key_scale[0] - x[nlp.n_w + nlp.n_f], step_at[0] / CYCLE]))
         if step_found is not None:
             # the step's angle by Brent's search on the fit's merit with it held (the Gauss–Newton
             # steps in it crawl: the residuals' curvature in it rivals its information), about the
@@ -1165,7 +1195,6 @@ def identify_cycles(
 
     # times on the trace's clock: the row before the angle and the fitted time since
     mesh_time = np.concatenate([[0.0], np.cumsum(quad)])
-    clock = trace.time_s if trace.time_s is not None else measured_time
     row_start = np.searchsorted(grid.mesh, angle[:-1] - SAME_ANGLE)
 
     def time_at(s: float) -> float:
