@@ -38,8 +38,9 @@ its equations, and the step is taken when it lowers ``1/2 |r|^2 + penalty |conti
 (Armijo), else damped (Levenberg–Marquardt) until it does. IPOPT (Gauss–Newton Hessian, the keys
 and tooth errors as its parameters) is the fallback from where no damping helps. The last step,
 below the tolerance, is taken too, so that the fit ends at one point whatever the path. A load
-step is started at the cycle start of the largest score (:func:`_step_start`) and its angle found
-by Brent's search on the fit with it held. The intervals are linearised (the Gauss–Newton
+step is started at the cycle start of the largest score (:func:`_step_start`), or where the caller
+puts it (``load_step_start``: no test of the score), and its angle found by Brent's search on the
+fit with it held. The intervals are linearised (the Gauss–Newton
 covariance) but for the fitted keys and a load step's angle, whose intervals are their profile
 likelihood's (:func:`profile_side`: the fit repeated with the unknown held), and for the other
 unknowns' along those profiles (:func:`curve_interval`).

@@ -78,15 +78,54 @@ def test_constant_load_misses_the_step(stepped):
     assert not lo < load < hi and not lo < after < hi
 
 
-def test_no_step_in_a_steady_trace_is_reported_as_none(stepped):
+@pytest.fixture(scope="module")
+def steady(stepped):
+    """A noisy trace of the bench engine from its steady speed, the load constant."""
+    model = stepped[0]
+    return _trace(model, enginedyn.steady_state(model).mean_speed, 4)
+
+
+def test_no_step_in_a_steady_trace_is_reported_as_none(stepped, steady):
     """A trace without a step: the score stays below its level, the constant fit is returned with a warning."""
     model, load, _, _ = stepped
-    trace = _trace(model, enginedyn.steady_state(model).mean_speed, 4)
-    result = identify_cycles(model, trace, tooth_error_deg=0.0, load_model="step")
+    result = identify_cycles(model, steady, tooth_error_deg=0.0, load_model="step")
     assert result.converged and result.load_step is None
     assert any("no load step" in w for w in result.warnings)
     lo, hi = result.load_torque_ci95
     assert lo < load < hi
+
+
+def test_a_given_step_start_is_fitted_without_its_test(stepped, step_fit, steady):
+    """``load_step_start``: from the true time and torque the fit ends at the step its score finds
+    (the same optimum, to Brent's 0.01 cycle); on the steady trace the step is fitted anyway, its
+    change's interval holding 0 and the load torque's the truth."""
+    model, load, (t_step, after), trace = stepped
+    given = identify_cycles(model, trace, tooth_error_deg=0.0, load_model="step", load_step_start=(t_step, after),
+                            profile=False)
+    cycle_s = CYCLE / np.mean(trace.speed_rad_s)
+    assert given.converged
+    assert given.load_step["time_s"]["value"] == pytest.approx(step_fit.load_step["time_s"]["value"], abs=0.02 * cycle_s)
+    found = step_fit.load_step["torque"]
+    assert abs(given.load_step["torque"]["value"] - found["value"]) < 0.05 * (found["ci95"][1] - found["ci95"][0])
+    forced = identify_cycles(model, steady, tooth_error_deg=0.0, load_model="step", profile=False,
+                             load_step_start=(steady.time_s[0] + 0.5 * (steady.time_s[-1] - steady.time_s[0]), 1.2 * load))
+    assert forced.converged and not any("no load step" in w for w in forced.warnings)
+    lo, hi = forced.load_step["change"]["ci95"]
+    assert lo < 0 < hi
+    lo, hi = forced.load_torque_ci95
+    assert lo < load < hi
+
+
+@pytest.mark.parametrize("start, load_model, message", [
+    ((0.05, 5.0), "constant", "load_step_start: needs load_model 'step', got 'constant'"),
+    ((9.0, 5.0), "step", r"load_step_start: time 9 s lies outside the trace"),
+    ((float("nan"), 5.0), "step", "load_step_start: expected finite"),
+    ((0.05,), "step", r"load_step_start: expected \(time_s, torque\)"),
+])
+def test_bad_load_step_start(stepped, start, load_model, message):
+    model, _, _, trace = stepped
+    with pytest.raises(enginedyn.InputError, match=message):
+        identify_cycles(model, trace, load_model=load_model, load_step_start=start)
 
 
 def test_bad_load_model(stepped):
