@@ -1,13 +1,14 @@
 """Accuracy of the per-cycle misfire fit (``identify --per-cycle``) on synthetic transient traces.
 
     python scripts/identify_cycles_accuracy.py [--repeats 4] [--cycles 6] [--engine idle bench]
-        [--scenario cut runup step] [--noise-rel 1e-3] [--tooth-error-deg 0.05] [--free inertia offset]
+        [--scenario cut runup step steady] [--noise-rel 1e-3] [--tooth-error-deg 0.05] [--free inertia offset]
         [--step-load-model step|constant]
 
 Per engine (the 4-cylinder rigid idle engine, the single-cylinder bench engine) and scenario
 (``cut``: an ignition cut of every cylinder from cycle 2, the engine coasting down; ``runup``: a
 slow run-up from 75 % of the steady speed with 2 % random complete misfires; ``step``: the load
-torque 20 % up after two cycles), one ``simulate`` history of ``--cycles`` cycles and
+torque 20 % up after two cycles; ``steady``, selected only, from the steady speed with neither: the
+false alarms of the step's test), one ``simulate`` history of ``--cycles`` cycles and
 ``--repeats`` traces of it as ``trace --duration`` makes them (``transient_trace``: tooth errors
 and relative speed noise, seeds 1..R). The true engine has a flywheel 10 % heavier than its
 config and a wheel whose TDC offset is 3 deg (its trace angles 3 deg more than the crank angle,
@@ -18,7 +19,7 @@ as decoding with the config's 0 deg gives them). Two fits of every trace:
   sensor.tdc_offset_deg`` (both from the config's values; ``--free offset`` frees the offset only,
   with the true inertia).
 
-The ``step`` scenario is fitted with ``--step-load-model`` (default ``step``: the load step's
+The ``step`` and ``steady`` scenarios are fitted with ``--step-load-model`` (default ``step``: the load step's
 time and torque fitted, printed with their truth). The Cramér–Rao bound of each is the fit's own
 covariance on the noise-free trace of the same
 history (no tooth errors, the noise level given, the fitted keys started at their truth, the
@@ -69,6 +70,8 @@ def scenario(name: str, cylinders: int, cycles: int, steady_speed: float, load: 
         return {"initial_speed": 0.75 * steady_speed, "misfire_schedule": schedule, "levels": levels}
     if name == "step":
         return {"initial_speed": steady_speed, "load_step": (2 * CYCLE / steady_speed, 1.2 * load), "levels": levels}
+    if name == "steady":
+        return {"initial_speed": steady_speed, "levels": levels}
     raise ValueError(name)
 
 
@@ -153,10 +156,10 @@ def run(engine: str, name: str, args) -> list[str]:
     t0 = time.perf_counter()
     nominal, model, inertia, history, truth, load = history_and_truth(config, name, args.cycles, np.random.default_rng(7))
     sigma = args.noise_rel * float(np.mean(trace_of(history, args.cycles, 0.0, 0.0, 0).speed_rad_s))
-    load_model = args.step_load_model if name == "step" else "constant"
+    load_model = args.step_load_model if name in ("step", "steady") else "constant"
     options = {"tooth_error_deg": args.tooth_error_deg, "on_failure": "ignore", "load_model": load_model}
     loads, bound_options = {LOAD: load}, dict(options)
-    if load_model == "step":
+    if load_model == "step" and name == "step":
         step = scenario(name, model.cylinders, args.cycles, enginedyn.steady_state(model).mean_speed, load, None)["load_step"]
         loads.update({STEP_TIME: step[0], STEP_TORQUE: step[1]})
         bound_options["load_step_start"] = step  # the step model's bound: its change and time unknowns too
@@ -177,7 +180,9 @@ def run(engine: str, name: str, args) -> list[str]:
         fits["fitted"].append(identify_cycles(engine_of_fit, shifted, fit=keys, **options))
         for kind in fits:
             r = fits[kind][-1]
-            print(f"  {engine}/{name} seed {seed} {kind}: {r.status}, {r.iterations} iterations, {r.solve_time:.1f} s",
+            stepped = r.load_step and f", a step at {r.load_step['time_s']['value']:.4g} s by {r.load_step['change']['value']:.4g} N m"
+            print(f"  {engine}/{name} seed {seed} {kind}: {r.status}, {r.iterations} iterations, {r.solve_time:.1f} s, "
+                  f"{len(r.misfires())} misfires called{stepped or ''}",
                   *(f"\n    {w}" for w in r.warnings if "determine " in w), file=sys.stderr, flush=True)
     misfires = int(sum(truth[c["index"]].sum() for c in fits["known"][0].cycles))
     lines = [f"\n{engine} / {name}: {len(fits['known'][0].cycles)} complete cycles, {misfires} complete misfires, "
@@ -190,6 +195,13 @@ def run(engine: str, name: str, args) -> list[str]:
     lines += summary("fitted", fits["fitted"], bounds["fitted"], truth, {**loads, **{k: truths[k] for k in keys}})
     lines.append(f"\nconverged: known {converged['known']}/{args.repeats}, fitted {converged['fitted']}/{args.repeats}; "
                  f"bound fits converged: {bounds['known'].converged}, {bounds['fitted'].converged}")
+    if load_model == "step":  # the steps found, and what the noise level resolves of the true one
+        lines.append("load steps found: " + ", ".join(
+            f"{kind} {sum(r.load_step is not None for r in v)}/{args.repeats}" for kind, v in fits.items()))
+    if "load_step_start" in bound_options:
+        lines.append("bound fits' step change [N m]: " + "; ".join(
+            f"{kind} {b.load_step['change']['value']:.4g} (95 % interval {b.load_step['change']['ci95'][0]:.4g} to "
+            f"{b.load_step['change']['ci95'][1]:.4g})" for kind, b in bounds.items() if b.load_step is not None))
     return lines
 
 
@@ -198,13 +210,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=4, help="noisy traces per scenario (default 4)")
     parser.add_argument("--cycles", type=int, default=6, help="cycles simulated per scenario (default 6)")
     parser.add_argument("--engine", nargs="+", choices=sorted(ENGINES), default=["idle", "bench"])
-    parser.add_argument("--scenario", nargs="+", choices=["cut", "runup", "step"], default=["cut", "runup", "step"])
+    parser.add_argument("--scenario", nargs="+", choices=["cut", "runup", "step", "steady"], default=["cut", "runup", "step"])
     parser.add_argument("--noise-rel", type=float, default=1e-3, help="relative speed noise (default 1e-3)")
     parser.add_argument("--tooth-error-deg", type=float, default=0.05, help="tooth errors [deg] (default 0.05)")
     parser.add_argument("--free", nargs="+", choices=["inertia", "offset"], default=["inertia", "offset"],
                         help="what the fitted variant fits besides the levels and the load torque (default both)")
     parser.add_argument("--step-load-model", choices=["step", "constant"], default="step",
-                        help="the load model of the step scenario's fits (default step)")
+                        help="the load model of the step and steady scenarios' fits (default step)")
     args = parser.parse_args(argv)
     for engine in args.engine:
         for name in args.scenario:
