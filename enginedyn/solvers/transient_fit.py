@@ -765,6 +765,18 @@ def check_load_step_start(start, load_model: str, clock: np.ndarray,
     return float(np.interp(time_s, clock, angle)), torque
 
 
+def negative_work_warning(levels, load_torque: float) -> str | None:
+    """A warning when the complete cycles' misfire levels ``levels`` (cycles x cylinders) average
+    above 1: the fitted cylinders then do negative indicated work on the whole, which no firing
+    engine does, so the fit (with its ``--fit`` keys) has found an optimum of the trace that is not
+    an engine's, and :func:`identify_cycles` reports it as not converged; None otherwise."""
+    levels = np.asarray(levels, dtype=float)
+    if levels.size == 0 or not float(np.mean(levels)) > 1.0:
+        return None
+    return (f"the mean misfire level is {float(np.mean(levels)):.3g} > 1: the fitted cylinders do negative indicated "
+            f"work (load torque {load_torque:.4g} N m), which no firing engine does; the fitted keys are probably wrong")
+
+
 def identify_cycles(
     config: Config | EngineModel,
     trace: Trace,
@@ -1223,6 +1235,10 @@ def identify_cycles(
     if wide:
         warnings.append(f"{wide} level(s) have 95 % intervals wider than {WIDE_INTERVAL}: the data cannot tell whether "
                         "those cylinders fired")
+    implausible = negative_work_warning([c["misfire"] for c in cycles], float(key_values[0]))
+    if implausible:  # no engine's optimum: a failed identification, not an answer
+        warnings.append(implausible)
+        converged, status = False, f"no firing engine's fit: {implausible}"
     beta_half = max(key_values[0] - key_low[0], key_high[0] - key_values[0])
     if not beta_half <= UNDETERMINED * max(abs(key_values[0]), 1e-300):
         warnings.append(f"the data hardly determine the load torque ({key_values[0]:.4g}, 95 % interval "
