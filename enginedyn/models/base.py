@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 from functools import lru_cache
 from types import SimpleNamespace
@@ -13,6 +14,7 @@ import numpy as np
 from ..config import Config
 from ..errors import ModelError
 from ..physics.energy import EnergyBalance
+from ..solvers.collocation import BufferedCall
 from . import flexible, rigid
 from .parameters import Structure, parameter_table, structure_of
 from .terms import build_terms
@@ -161,10 +163,10 @@ class EngineModel:
         if x.ndim == 1:
             res = self.outputs(x=x, p=p)
             return {k: float(v) for k, v in res.items()}
-        mapped = _mapped_outputs(self.functions, x.shape[1])
         p = np.asarray(p, dtype=float)
-        res = mapped(x=x, p=p if p.ndim == 2 else np.repeat(np.reshape(p, (-1, 1)), x.shape[1], axis=1))
-        return {k: np.asarray(v).ravel() for k, v in res.items()}
+        call = _outputs_call(self.functions, x.shape[1], p.ndim == 2)
+        values = call(x.ravel(order="F"), p.ravel(order="F"))
+        return dict(zip(self.output_names, values))
 
     def derived(self, p=None) -> dict[str, float]:
         """Derived quantities: mean_inertia I0, inertia_variation eps, swept_volume, peak_pressure,
@@ -173,10 +175,31 @@ class EngineModel:
         return {k: float(v) for k, v in res.items()}
 
 
-@lru_cache(maxsize=64)
-def _mapped_outputs(functions: ModelFunctions, n: int) -> ca.Function:
-    """The outputs function mapped over n states (built once per structure and size)."""
-    return functions.outputs.map(n)
+@lru_cache(maxsize=16)
+def _merged_outputs(functions: ModelFunctions) -> ca.Function:
+    """The outputs function with its common subexpressions merged (the outputs share most of
+    their terms: 0.6-0.7 of the instructions, the same values bit for bit)."""
+    x, p = functions.x, functions.p
+    fn = functions.outputs
+    return ca.Function("merged_outputs", [x, p], fn.call([x, p]), ["x", "p"], list(fn.name_out()), {"cse": True})
+
+
+_OUTPUT_CALLS = threading.local()  # per thread: the buffers of the mapped outputs
+
+
+def _outputs_call(functions: ModelFunctions, n: int, per_state: bool) -> BufferedCall:
+    """This thread's buffered call of the outputs mapped over n states, with one parameter
+    column per state (``per_state``) or one parameter vector for all (made once per size)."""
+    calls = getattr(_OUTPUT_CALLS, "cache", None)
+    if calls is None:
+        calls = _OUTPUT_CALLS.cache = {}
+    key = (functions, n, per_state)
+    if key not in calls:
+        if len(calls) >= 64:
+            calls.pop(next(iter(calls)))
+        fn = _merged_outputs(functions)
+        calls[key] = BufferedCall(fn.map("mapped_outputs", "serial", n, [] if per_state else [1], []))
+    return calls[key]
 
 
 @lru_cache(maxsize=64)

@@ -16,7 +16,7 @@ import casadi as ca
 import numpy as np
 
 from ..physics.cycle import CYCLE
-from .condensation import Condensation, multipliers
+from .condensation import Condensation, kinematic_states, multipliers
 from .layout import VectorLayout
 
 INTERVAL_INPUTS = ("yb", "s0", "h", "p", "scale", "offset")  # of every view of one interval
@@ -64,8 +64,14 @@ class GaussLegendre:
         return np.array([b(1.0) for b in self._basis])
 
     def interpolation(self, tau: np.ndarray, derivative: int = 0) -> np.ndarray:
-        """L[j, m] = L_j(tau_m) (or its ``derivative``-th tau-derivative) at the points ``tau``."""
-        return np.array([b(tau) for b in self._derivative_basis(derivative)])
+        """L[j, m] = L_j(tau_m) (or its ``derivative``-th tau-derivative) at the points ``tau``:
+        Horner's rule on all d + 1 polynomials at once (the values of ``np.polyval``, bit for bit)."""
+        tau = np.asarray(tau, dtype=float)
+        coefficients = self._coefficients(derivative)
+        values = np.zeros((coefficients.shape[0], *tau.shape))
+        for column in coefficients.T:
+            values = values * tau + column.reshape(-1, *(1,) * tau.ndim)
+        return values
 
     @lru_cache(maxsize=16)
     def uniform_interpolation(self, per_interval: int) -> np.ndarray:
@@ -75,8 +81,13 @@ class GaussLegendre:
         return basis
 
     @lru_cache(maxsize=4)
-    def _derivative_basis(self, derivative: int) -> tuple:
-        return tuple(b.deriv(derivative) if derivative else b for b in self._basis)
+    def _coefficients(self, derivative: int) -> np.ndarray:
+        """The coefficients of every ``d^n L_j / d tau^n`` (n = ``derivative``), highest power first,
+        padded to d + 1 columns (read-only)."""
+        polys = [b.deriv(derivative) if derivative else b for b in self._basis]
+        coefficients = np.array([np.pad(b.coeffs, (self.degree + 1 - b.coeffs.size, 0)) for b in polys])
+        coefficients.flags.writeable = False
+        return coefficients
 
     @cached_property
     def monomial(self) -> np.ndarray:
@@ -153,6 +164,12 @@ class PeriodicCollocation:
     @cached_property
     def ny(self) -> int:
         return self.ode.size1_in(1)
+
+    @cached_property
+    def kinematic_states(self) -> np.ndarray:
+        """The states whose rates depend on none of them (the twists of the flexible orbit), from
+        the structure of the ODE's Jacobian (:func:`~.condensation.kinematic_states`)."""
+        return kinematic_states(np.asarray(ca.DM(self.ode.sparsity_jac(2, 0), 1).full(), dtype=bool))
 
     @property
     def n_unknowns(self) -> int:
@@ -435,7 +452,7 @@ class PeriodicCollocation:
     def monodromy_multipliers(self, j_res: np.ndarray, j_end: np.ndarray) -> np.ndarray:
         """Multipliers of the cycle map, largest modulus first: the eigenvalues of the product of
         the intervals' transfer matrices of the condensed Jacobian (:mod:`.condensation`)."""
-        return multipliers(Condensation(j_res, j_end, self.ny).transfer)
+        return multipliers(Condensation(j_res, j_end, self.ny, kinematic=self.kinematic_states).transfer)
 
     def node_values(self, w: np.ndarray) -> np.ndarray:
         """Unpack ``w`` into node values of shape (K, d + 1, ny)."""
@@ -466,16 +483,19 @@ def node_angles(scheme: GaussLegendre, mesh: np.ndarray) -> np.ndarray:
 
 
 def interpolate_nodes(scheme: GaussLegendre, values: np.ndarray, mesh: np.ndarray, s: np.ndarray,
-                      derivative: int = 0) -> np.ndarray:
+                      derivative: int = 0, states: np.ndarray | None = None) -> np.ndarray:
     """Polynomials through node values ``values`` (K, d + 1, ny) on ``mesh`` at angles ``s``
     (taken modulo the period onto the mesh window), shape (m, ny); ``derivative``: their
-    derivative of that order in the angle."""
+    derivative of that order in the angle; ``states`` (m,): only state ``states[i]`` at ``s[i]``,
+    shape (m,)."""
     mesh = np.asarray(mesh, dtype=float)
     period = mesh[-1] - mesh[0]
     s = mesh[0] + np.mod(np.asarray(s, dtype=float) - mesh[0], period)
     k = np.clip(np.searchsorted(mesh, s, side="right") - 1, 0, mesh.size - 2)
     h = mesh[k + 1] - mesh[k]
     basis = scheme.interpolation((s - mesh[k]) / h, derivative) / h**derivative  # (d + 1, m)
+    if states is not None:
+        return np.einsum("mj,jm->m", values[k, :, np.asarray(states, dtype=int)], basis)
     return np.einsum("mjn,jm->mn", values[k], basis)
 
 

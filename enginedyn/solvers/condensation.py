@@ -58,6 +58,53 @@ def multipliers(transfer: np.ndarray) -> np.ndarray:
     return np.take_along_axis(mult, np.argsort(-np.abs(mult), axis=-1), axis=-1)
 
 
+def kinematic_states(pattern: np.ndarray) -> np.ndarray:
+    """The states whose rates depend on none of them (``pattern[i, j]`` false for i, j among
+    them, with ``pattern`` the structure (ny, ny) of the orbit ODE's Jacobian): the twists of
+    the flexible orbit, whose rates are speed differences. Chosen greedily, the state with the
+    most dependences among the candidates dropped first."""
+    pattern = np.asarray(pattern, dtype=bool)
+    chosen = np.flatnonzero(~np.diag(pattern))
+    while chosen.size:
+        links = pattern[np.ix_(chosen, chosen)].sum(axis=1) + pattern[np.ix_(chosen, chosen)].sum(axis=0)
+        if not links.any():
+            break
+        chosen = np.delete(chosen, np.argmax(links))
+    return chosen
+
+
+def stage_inverses(gc: np.ndarray, ny: int, kinematic: np.ndarray | None = None) -> np.ndarray:
+    """The inverses of the intervals' stage blocks ``G_c`` (K, ny d, ny d), stage by stage in the
+    order of the states.
+
+    ``kinematic``: states whose rates depend on none of them (:func:`kinematic_states`). Their
+    rows and columns of ``G_c`` hold only the collocation derivative matrix, the same block in
+    every interval (checked; else the plain batched inverse): the inverse is then formed from
+    that block's inverse (once) and the inverses of the Schur complements of the other states
+    (a smaller system per interval: 20 instead of 36 unknowns for the four-cylinder flexible
+    engine)."""
+    if kinematic is None or not len(kinematic):
+        return np.linalg.inv(gc)
+    n = gc.shape[1]
+    stages = np.arange(n // ny)[:, None] * ny
+    a = (stages + np.asarray(kinematic)[None, :]).ravel()
+    b = (stages + np.setdiff1d(np.arange(ny), kinematic)[None, :]).ravel()
+    g_aa = gc[:, a][:, :, a]
+    if not np.all(g_aa == g_aa[0]):
+        return np.linalg.inv(gc)
+    n_a, a_inv = a.size, np.linalg.inv(g_aa[0])
+    rows_b = gc[:, b]
+    left = a_inv @ gc[:, a][:, :, b]  # (K, n_a, n_b)
+    right = rows_b[:, :, a] @ a_inv  # (K, n_b, n_a)
+    blocks = np.empty_like(gc)  # the inverse with the kinematic states first
+    s_inv = blocks[:, n_a:, n_a:] = np.linalg.inv(rows_b[:, :, b] - rows_b[:, :, a] @ left)
+    upper = blocks[:, :n_a, n_a:] = -left @ s_inv
+    blocks[:, :n_a, :n_a] = a_inv - upper @ right
+    blocks[:, n_a:, :n_a] = -s_inv @ right
+    order = np.argsort(np.concatenate([a, b]))
+    return blocks.reshape(gc.shape[0], -1)[:, (order[:, None] * n + order[None, :]).ravel()].reshape(gc.shape)
+
+
 @dataclass(frozen=True, eq=False)
 class Level:
     """One level of the reduction of ``n`` boundary equations ``x_{i+1} = T_i [x_i; u] + f_i``
@@ -108,23 +155,56 @@ class Condensation:
     bordering columns (e.g. dG/du along the continuation direction), none by default.
     ``transfer`` (K, ny, ny) holds the transfer matrices, ``reduction`` the levels of the cyclic
     reduction and the monodromy matrix (with the border columns' share), made on first use.
+    ``kinematic``: states whose rates depend on none of them (:func:`stage_inverses`). The
+    inverses of the stage blocks are formed only for solves (:meth:`border`,
+    :meth:`solve_transposed`); the transfer matrices alone (the Floquet multipliers) take a
+    batched LU solve with ny right-hand sides per interval instead.
     """
 
-    def __init__(self, j_res: np.ndarray, j_end: np.ndarray, ny: int, column: np.ndarray | None = None):
+    def __init__(self, j_res: np.ndarray, j_end: np.ndarray, ny: int, column: np.ndarray | None = None,
+                 kinematic: np.ndarray | None = None):
         g, e = interval_blocks(j_res, j_end, ny)
         self.ny, self.intervals, self.n_res = ny, g.shape[0], g.shape[1]
         self.width = ny + self.n_res
         column = np.zeros((self.intervals * self.width, 0)) if column is None else np.asarray(column, dtype=float)
         self.m = column.shape[1]
         col_res = column[:self.intervals * self.n_res].reshape(self.intervals, self.n_res, self.m)
-        col_cont = column[self.intervals * self.n_res:].reshape(self.intervals, ny, self.m)
-        self.gc_inv = np.linalg.inv(g[:, :, ny:])  # (K, ny d, ny d)
-        # c_k = Gc^-1 r_k - S_k [x_k; u] with S_k = Gc^-1 [G0_k, column_k]
-        self.s = self.gc_inv @ np.concatenate([g[:, :, :ny], col_res], axis=2)
-        self.ec_gc_inv = e[:, :, ny:] @ self.gc_inv  # (K, ny, ny d): the collocation rows' share of the continuity rows
-        # x_{k+1} = [Phi_k, beta_k] [x_k; u] + f_k, f_k = (continuity rhs) + Ec Gc^-1 (collocation rhs)
-        self.steps = np.concatenate([e[:, :, :ny], -col_cont], axis=2) - e[:, :, ny:] @ self.s
-        self.transfer = self.steps[:, :, :ny]
+        self._g, self._e, self._kinematic = g, e, kinematic
+        self._columns = col_res, column[self.intervals * self.n_res:].reshape(self.intervals, ny, self.m)
+
+    @cached_property
+    def gc_inv(self) -> np.ndarray:
+        """The inverses of the stage blocks G_c (K, ny d, ny d)."""
+        return stage_inverses(self._g[:, :, self.ny:], self.ny, self._kinematic)
+
+    @cached_property
+    def s(self) -> np.ndarray:
+        """``S_k = Gc^-1 [G0_k, column_k]`` (K, ny d, ny + m): ``c_k = Gc^-1 r_k - S_k [x_k; u]``
+        (by the inverses once they are made, else by a batched LU solve)."""
+        if "gc_inv" in self.__dict__:
+            return self.gc_inv @ self._stage_rhs
+        return np.linalg.solve(self._g[:, :, self.ny:], self._stage_rhs)
+
+    @property
+    def _stage_rhs(self) -> np.ndarray:
+        """``[G0_k, column_k]`` (K, ny d, ny + m)."""
+        return np.concatenate([self._g[:, :, :self.ny], self._columns[0]], axis=2)
+
+    @cached_property
+    def ec_gc_inv(self) -> np.ndarray:
+        """``Ec_k Gc_k^-1`` (K, ny, ny d): the collocation rows' share of the continuity rows."""
+        return self._e[:, :, self.ny:] @ self.gc_inv
+
+    @cached_property
+    def steps(self) -> np.ndarray:
+        """``[Phi_k, beta_k]`` (K, ny, ny + m) of ``x_{k+1} = [Phi_k, beta_k] [x_k; u] + f_k``, with
+        ``f_k`` = (continuity rhs) + Ec Gc^-1 (collocation rhs)."""
+        return np.concatenate([self._e[:, :, :self.ny], -self._columns[1]], axis=2) - self._e[:, :, self.ny:] @ self.s
+
+    @property
+    def transfer(self) -> np.ndarray:
+        """The transfer matrices ``Phi_k`` (K, ny, ny)."""
+        return self.steps[:, :, :self.ny]
 
     @cached_property
     def reduction(self) -> tuple[list[Level], np.ndarray]:
@@ -163,7 +243,12 @@ class Condensation:
         """The factorization of the Jacobian bordered by the columns and by the rows ``row``
         (m, n_w + m): the last m entries multiply the bordering unknowns ``u``."""
         k_n, ny, m = self.intervals, self.ny, self.m
-        row = np.zeros((0, k_n * self.width)) if row is None else np.asarray(row, dtype=float).reshape(m, -1)
+        if "s" not in self.__dict__:  # the solves need the inverses: made first, S from them
+            self.s = self.gc_inv @ self._stage_rhs
+        levels, last = self.reduction
+        if m == 0:  # no border: the last system is I - M
+            return BorderedSolve(self, np.zeros((0, k_n, self.n_res)), [None] * len(levels), np.eye(ny) - last)
+        row = np.asarray(row, dtype=float).reshape(m, -1)
         blocks = row[:, :k_n * self.width].reshape(m, k_n, self.width)
         a_c = blocks[:, :, ny:]  # (m, K, ny d): on the collocation values, eliminated through c_k
         h = np.einsum("rkn,kno->rko", a_c, self.gc_inv)  # the rows' share of Gc^-1 r_k
@@ -171,7 +256,6 @@ class Condensation:
         reduced = blocks[:, :, :ny] - np.einsum("rkn,kno->rko", a_c, self.s[:, :, :ny])
         corner = row[:, k_n * self.width:] - np.einsum("rkn,kno->ro", a_c, self.s[:, :, ny:])
         shares = []  # per level: the rows' coefficients (m, P, ny) of the given-up states, which take f_2j
-        levels, last = self.reduction
         for level in levels:
             p = level.given_up.shape[0]
             odd = reduced[:, 1:2 * p:2]
@@ -192,7 +276,7 @@ class BorderedSolve:
 
     condensation: Condensation
     h: np.ndarray  # (m, K, ny d): the rows' share of Gc^-1 r_k
-    shares: list[np.ndarray]  # per level: the rows' coefficients of the given-up states
+    shares: list[np.ndarray | None]  # per level: the rows' coefficients of the given-up states (None: no border)
     matrix: np.ndarray  # (ny + m, ny + m): the last system, in x_0 and u
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
@@ -201,25 +285,28 @@ class BorderedSolve:
         cond = self.condensation
         k_n, ny, n_res, m = cond.intervals, cond.ny, cond.n_res, cond.m
         rhs = np.asarray(rhs, dtype=float)
-        r_res = rhs[:k_n * n_res].reshape(k_n, n_res)
-        f = rhs[k_n * n_res:k_n * (n_res + ny)].reshape(k_n, ny) + np.einsum("kon,kn->ko", cond.ec_gc_inv, r_res)
-        r_row = rhs[k_n * (n_res + ny):] - np.einsum("rkn,kn->r", self.h, r_res)
+        r_res = rhs[:k_n * n_res].reshape(k_n, n_res, 1)
+        f = rhs[k_n * n_res:k_n * (n_res + ny)].reshape(k_n, ny, 1) + cond.ec_gc_inv @ r_res
+        r_row = rhs[k_n * (n_res + ny):] - np.einsum("rkn,kn->r", self.h, r_res[:, :, 0]) if m else rhs[:0]
         levels, _ = cond.reduction
         given = []  # per level: f_2j of the given-up states
         for level, share in zip(levels, self.shares):
             p = level.given_up.shape[0]
             given.append(f[0:2 * p:2])
-            r_row = r_row - np.einsum("rpn,pn->r", share, given[-1])
-            f = np.concatenate([np.einsum("pno,po->pn", level.carry, given[-1]) + f[1:2 * p:2], f[2 * p:]])
-        last = np.linalg.solve(self.matrix, np.concatenate([f[0], r_row]))
-        x, u = last[None, :ny], last[ny:]
+            if m:
+                r_row = r_row - np.einsum("rpn,pn->r", share, given[-1][:, :, 0])
+            f = np.concatenate([level.carry @ given[-1] + f[1:2 * p:2], f[2 * p:]])
+        last = np.linalg.solve(self.matrix, np.concatenate([f[0, :, 0], r_row]))
+        x, u = last[None, :ny, None], last[ny:, None]
         for level, f_given in zip(reversed(levels), reversed(given)):
             p = level.given_up.shape[0]
-            full = np.empty((level.n, ny))
+            full = np.empty((level.n, ny, 1))
             full[0::2] = x
-            full[1::2] = np.einsum("pno,po->pn", level.given_up,
-                                   np.concatenate([x[:p], np.broadcast_to(u, (p, m))], axis=1)) + f_given
+            full[1::2] = level.given_up[:, :, :ny] @ x[:p] + f_given
+            if m:
+                full[1::2] += level.given_up[:, :, ny:] @ u
             x = full
-        c = np.einsum("kno,ko->kn", cond.gc_inv, r_res) - np.einsum("kno,ko->kn", cond.s, np.concatenate(
-            [x, np.broadcast_to(u, (k_n, m))], axis=1))
-        return np.concatenate([np.concatenate([x, c], axis=1).ravel(), u])
+        c = cond.gc_inv @ r_res - cond.s[:, :, :ny] @ x
+        if m:
+            c -= cond.s[:, :, ny:] @ u
+        return np.concatenate([np.concatenate([x[:, :, 0], c[:, :, 0]], axis=1).ravel(), u[:, 0]])

@@ -11,6 +11,7 @@ that advances the angle (load/flywheel, or the crank of the rigid model) [rad/s]
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Callable
 
 import numpy as np
@@ -42,8 +43,10 @@ class WarmStart:
 class Profile:
     """An orbit state as a function of the load angle: a guess, or a solution on a mesh."""
 
-    def __init__(self, at: Callable[[np.ndarray], np.ndarray]):
+    def __init__(self, at: Callable[[np.ndarray], np.ndarray],
+                 state_at: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None):
         self.at = at  # s (m,) [rad] -> y (m, ny)
+        self.state_at = state_at  # (j (m,), s (m,)) -> y[i, j[i]] (m,), when it has a cheaper way than ``at``
 
     @classmethod
     def constant(cls, y: np.ndarray) -> "Profile":
@@ -59,13 +62,16 @@ class Profile:
     def collocated(cls, scheme: GaussLegendre, y_nodes: np.ndarray, mesh: np.ndarray) -> "Profile":
         """The collocation polynomials through ``y_nodes`` (K (d + 1) ny, or (K, d + 1, ny)) on ``mesh``."""
         values = np.asarray(y_nodes, dtype=float).reshape(np.size(mesh) - 1, scheme.degree + 1, -1)
-        return cls(lambda s: interpolate_nodes(scheme, values, mesh, s))
+        return cls(lambda s: interpolate_nodes(scheme, values, mesh, s),
+                   lambda j, s: interpolate_nodes(scheme, values, mesh, s, states=j))
 
     def twists(self, j: np.ndarray, s: np.ndarray) -> np.ndarray:
         """Orbit state ``j[i]`` at the angle ``s[i]`` [rad], for arrays ``j`` and ``s`` of one
         length (the mesh placement reads the twists)."""
-        s = np.asarray(s, dtype=float)
-        return self.at(s)[np.arange(s.size), np.asarray(j, dtype=int)]
+        s, j = np.asarray(s, dtype=float), np.asarray(j, dtype=int)
+        if self.state_at is not None:
+            return self.state_at(j, s)
+        return self.at(s)[np.arange(s.size), j]
 
 
 def resampled(scheme: GaussLegendre, w: np.ndarray, mesh: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -179,15 +185,25 @@ def load_angles(orbit, angles: np.ndarray, location: str = "flywheel") -> np.nda
                            f"{CRANK_NEWTON_STEPS} steps (last step {np.max(np.abs(step)):.3g} rad)", None)
 
 
+@lru_cache(maxsize=16)
+def _time_basis(scheme: GaussLegendre, per_interval: int) -> tuple[np.ndarray, np.ndarray]:
+    """The collocation basis (d + 1, m g) at the Gauss points of :data:`TIME_GAUSS_POINTS` on each
+    of ``m = per_interval`` uniform pieces of an interval, and the rule's weights (g,) on [-1, 1]."""
+    gx, gw = np.polynomial.legendre.leggauss(TIME_GAUSS_POINTS)
+    local = ((np.arange(per_interval)[:, None] + (gx[None, :] + 1) / 2) / per_interval).ravel()  # (m g,)
+    basis = scheme.interpolation(local)
+    basis.flags.writeable = gw.flags.writeable = False
+    return basis, gw
+
+
 def cumulative_time(scheme: GaussLegendre, speed: np.ndarray, mesh: np.ndarray, per_interval: int) -> np.ndarray:
     """t(s) [s] at ``per_interval`` uniform points per interval and the end (the samples of
     :func:`~.collocation.sample_nodes`), for the speed's node values ``speed`` (K, d + 1): the
     Gauss rule of :func:`time_matrices` on every piece, whose points sit at the same local
     coordinates in every interval (one basis for all)."""
     mesh = np.asarray(mesh, dtype=float)
-    gx, gw = np.polynomial.legendre.leggauss(TIME_GAUSS_POINTS)
-    local = ((np.arange(per_interval)[:, None] + (gx[None, :] + 1) / 2) / per_interval).ravel()  # (m g,)
-    inverse = 1.0 / (np.asarray(speed, dtype=float) @ scheme.interpolation(local))  # (K, m g)
+    basis, gw = _time_basis(scheme, per_interval)
+    inverse = 1.0 / (np.asarray(speed, dtype=float) @ basis)  # (K, m g)
     pieces = inverse.reshape(-1, per_interval, TIME_GAUSS_POINTS) @ gw * (np.diff(mesh) / (2 * per_interval))[:, None]
     return np.concatenate([[0.0], np.cumsum(pieces)])
 

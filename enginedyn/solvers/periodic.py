@@ -198,15 +198,22 @@ class Chord:
     """The condensed collocation Jacobian of one evaluation and the scaling ``scale`` (ny,) it
     was made in: Newton steps with it in another scaling (the residual rows and the unknowns of
     state i both scale as 1 / scale_i, so the step in the new scaling is the old one rescaled)
-    and on a slightly moved mesh (a chord step, converging linearly)."""
+    and on a slightly moved mesh (a chord step, converging linearly). The factorization is made
+    on the first step (a solve that ends on this Jacobian needs only its transfer matrices)."""
 
-    factors: condensation.BorderedSolve
+    condensation: condensation.Condensation
     scale: np.ndarray
 
     @classmethod
-    def of(cls, system: SystemEvaluation, ny: int, scale: np.ndarray) -> "Chord":
-        """The condensed Jacobian of the evaluation ``system``, made in the scaling ``scale``."""
-        return cls(condensation.Condensation(system.j_res, system.j_end, ny).border(), np.asarray(scale, dtype=float))
+    def of(cls, system: SystemEvaluation, ny: int, scale: np.ndarray, kinematic: np.ndarray | None = None) -> "Chord":
+        """The condensed Jacobian of the evaluation ``system``, made in the scaling ``scale``
+        (``kinematic``: see :class:`~.condensation.Condensation`)."""
+        return cls(condensation.Condensation(system.j_res, system.j_end, ny, kinematic=kinematic),
+                   np.asarray(scale, dtype=float))
+
+    @cached_property
+    def factors(self) -> condensation.BorderedSolve:
+        return self.condensation.border()
 
     def step(self, g: np.ndarray, scale: np.ndarray) -> np.ndarray:
         """The Newton step ``J^-1 g`` for the residual ``g`` in the scaling ``scale``."""
@@ -555,24 +562,28 @@ def steady_state_on_mesh(model: EngineModel, *, guess, parameters, intervals, de
     mesh = solver.kink_mesh.mesh(profile.twists if follow_kinks else None)
     solves, chord = [], None  # the solves on every mesh, and the condensed Jacobian the next one starts with
     n_pass = 0
+    follow = follow_kinks and model.kind == "flexible"
     while True:
-        sol, chord = solve_on_mesh(solver, p, profile, mesh, rough=rough, min_twist_scale=min_twist_scale, chord=chord)
+        sol, chord = solve_on_mesh(solver, p, profile, mesh, rough=rough, min_twist_scale=min_twist_scale, chord=chord,
+                                   follow_kinks=follow)
         solves.append(sol)
         for start in starts[1:] if rough and not sol.converged else ():
             profile, min_twist_scale = start()
             mesh = solver.kink_mesh.mesh(profile.twists if follow_kinks else None)
-            sol, chord = solve_on_mesh(solver, p, profile, mesh, rough=True, min_twist_scale=min_twist_scale)
+            sol, chord = solve_on_mesh(solver, p, profile, mesh, rough=True, min_twist_scale=min_twist_scale,
+                                       follow_kinks=follow)
             solves.append(sol)
             if sol.converged:
                 break
         if not sol.converged:
             break
+        mesh = solver.layout.unpack(sol.p_nlp).mesh  # Newton moves it with the kinks
         profile = Profile.collocated(solver.colloc.scheme, sol.y_nodes, mesh)
         new_mesh = solver.moved_mesh(sol.y_nodes, mesh) if follow_kinks else None
         n_pass += 1
         # a kink a distance d off its boundary costs a relative error ~ 8 d^2 in the mean speed
         settled = passes == 1 or new_mesh is None or n_pass >= passes
-        if settled and not rough:
+        if settled and well_scaled(solver, sol):
             break
         # the next pass starts from this solution resampled on the moved mesh, in its own scaling
         mesh, rough, min_twist_scale = (mesh if new_mesh is None else new_mesh), False, 1e-4
@@ -669,65 +680,112 @@ def _solution(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray, residual: 
     return MeshSolution(w=w, p_nlp=p_nlp, y_nodes=y_nodes.ravel(), residual=residual, converged=converged, **fields)
 
 
+def near_scaling(solver: SteadySolver, y_nodes: np.ndarray, p_nlp: np.ndarray) -> bool:
+    """Whether the scaling ``p_nlp`` packs is near the one of the node values ``y_nodes``
+    (:meth:`SteadySolver.scaling`): every scale within a factor 2 (residuals measured in either
+    are within a factor 2), the offsets within 5 % of the scale (the deviations, from which the
+    twist rates are formed, stay small)."""
+    nlp = solver.layout.unpack(p_nlp)
+    scale, offset = solver.scaling(y_nodes)
+    return bool(np.all(np.abs(np.log(scale / nlp.scale)) <= math.log(2.0))
+                and np.all(np.abs(offset - nlp.offset) <= 5e-2 * nlp.scale))
+
+
+def refitted(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray, follow_kinks: bool) -> tuple[np.ndarray, np.ndarray]:
+    """``(w, p_nlp)`` of the iterate ``w`` on the mesh through its kinks (with ``follow_kinks``,
+    when a kink lies more than :data:`MESH_TOLERANCE` off its boundary: the polynomials
+    resampled there) and in the scaling of its own node values (:meth:`SteadySolver.scaling`),
+    unless the mesh stays and the scaling is near (:func:`near_scaling`)."""
+    nlp = solver.layout.unpack(p_nlp)
+    y = solver.node_values(w, p_nlp)
+    new_mesh = solver.moved_mesh(y.ravel(), nlp.mesh) if follow_kinks else None
+    if new_mesh is not None:
+        return start_on_mesh(solver, nlp.p, Profile.collocated(solver.colloc.scheme, y, nlp.mesh), new_mesh)
+    return (w, p_nlp) if near_scaling(solver, y, p_nlp) else solver.scaled(y, nlp.p, nlp.mesh)
+
+
 def newton_on_mesh(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray, chord: Chord | None = None,
-                   rough: bool = False) -> tuple[MeshSolution, Chord | None, float]:
-    """Newton's method on the steady collocation system on one mesh, from ``w`` (scaled as
+                   follow_kinks: bool = False) -> tuple[MeshSolution, Chord | None, float]:
+    """Newton's method on the steady collocation system from ``w`` (scaled, on the mesh, as
     ``p_nlp`` packs it), with the condensed Jacobian (:mod:`.condensation`).
 
     ``chord``: a condensed Jacobian from a nearby solve (the previous mesh, another scaling) to
     start with. A Jacobian is kept while the residual falls at least tenfold per step (chord
-    steps evaluate the residual alone) and refreshed otherwise. The first step with a fresh
-    Jacobian may raise max |residual| up to tenfold, every later one must halve it, else the
-    steps end (no globalization: IPOPT has it, and the solve stays near its start).
-    Converged: max |residual| <= 100 times the solver's rounding floor, as IPOPT's solutions;
-    the steps go on below that while each gains tenfold, down to 1/100 of the floor (rounding
-    stops them earlier). ``rough``: they stop at 1000 times the floor, the rough solve's
-    tolerance (a first pass, which the next refines). At most :data:`NEWTON_MAX_STEPS` steps
-    (and the solver's ``max_iterations``). Returns the solution (the last iterate; with the
-    condensed Jacobian and the period when its last evaluation was there), the last Jacobian
-    made and max |residual| at the start.
+    steps evaluate the residual alone) and refreshed otherwise; a refresh first rescales the
+    iterate from its own node values and, with ``follow_kinks``, moves it onto the mesh through
+    its kinks (:func:`refitted`: a cold start's scaling and mesh come from the guess). A chord
+    step that the rate of the one before puts at the target is evaluated with its Jacobian,
+    so that a solve ending there has the condensed Jacobian and the period of its solution.
+    The first step with a fresh Jacobian may raise max |residual| up to tenfold, every later one
+    must halve it, else the steps end (no globalization: IPOPT has it, and the solve stays near
+    its start). Converged: max |residual| <= 100 times the solver's rounding floor, as IPOPT's
+    solutions; the steps go on below that while each gains tenfold, down to 1/100 of the floor
+    (rounding stops them earlier). At most :data:`NEWTON_MAX_STEPS` steps (and the solver's
+    ``max_iterations``). Returns the solution (the last iterate, on the mesh and in the scaling
+    of its ``p_nlp``; with the condensed Jacobian and the period when its last evaluation was
+    there), the last Jacobian made and max |residual| at the start.
     """
     colloc, floor = solver.colloc, solver.residual_floor
-    nlp = solver.layout.unpack(p_nlp)
-    args = (nlp.p, nlp.scale, nlp.offset, nlp.mesh)  # of the evaluations
     max_steps = min(NEWTON_MAX_STEPS, solver.max_iterations)
-    system, steps, status, start, first = None, 0, "Newton: too many steps", math.inf, True
-    target = 1e3 * floor if rough else 1e-2 * floor
+    steps, status, start, first, rate = 0, "Newton: too many steps", math.inf, True, None
+    target = 1e-2 * floor
+    nlp = solver.layout.unpack(p_nlp)
 
-    def refresh(w):
-        system = colloc.evaluate_system(w, *args)
-        return system, Chord.of(system, colloc.ny, nlp.scale), system.g
+    def evaluate(w, fresh: bool):
+        """(residual, the collocation system when ``fresh``) at ``w``."""
+        args = (w, nlp.p, nlp.scale, nlp.offset, nlp.mesh)
+        if not fresh:
+            return colloc.evaluate_residual(*args), None
+        system = colloc.evaluate_system(*args)
+        return system.g, system
 
     try:
-        if chord is None:
-            system, chord, g = refresh(w)
-        else:
-            g = colloc.evaluate_residual(w, *args)
+        g, system = evaluate(w, chord is None)
+        made = system  # the evaluation the chord was made at
+        if system is not None:
+            chord = Chord.of(system, colloc.ny, nlp.scale, colloc.kinematic_states)
         residual = start = float(np.max(np.abs(g)))
         while steps < max_steps and np.isfinite(residual) and residual > target:
             trial = w - chord.step(g, nlp.scale)
-            g_trial = colloc.evaluate_residual(trial, *args)
+            g_trial, trial_system = evaluate(trial, system is None and rate is not None and rate * residual <= target)
             new = float(np.max(np.abs(g_trial)))
             steps += 1
+            if trial_system is not None and target < new <= floor:
+                w, g, residual, system = trial, g_trial, new, trial_system
+                break  # a step predicted to reach the target that ends within the floor: rounding
             if residual <= 100 * floor and not new < 0.1 * residual:
-                if new < residual:
-                    w, g, residual, system = trial, g_trial, new, None
-                break  # converged: at the rounding floor, or the chord steps slow down there
+                # converged: at the rounding floor, or the chord steps slow down there; an iterate
+                # with its Jacobian is kept unless the step halves its residual
+                if new < (0.5 if system is not None and trial_system is None else 1.0) * residual:
+                    w, g, residual, system = trial, g_trial, new, trial_system
+                break
             # the first full step may overshoot tenfold, later ones must halve the residual
             if not new < (10 if system is not None and first else 0.5) * residual:
                 if system is not None:
                     status = "Newton diverged" if new > residual else "Newton: stalled"
                     break
-                system, chord, g = refresh(w)
-                continue
-            first = first and system is None
-            w, g, residual, system, slow = trial, g_trial, new, None, new > 0.1 * residual
-            if slow and residual > 100 * floor:
-                system, chord, g = refresh(w)
+            else:
+                first, gain = first and system is None, new / residual
+                # the rate predicted for the next (chord) step: a chord step's own, a fresh
+                # Jacobian's (whose error follows the iterate's) 100 times its step's
+                rate = gain if system is None else 100 * gain
+                w, g, residual, system = trial, g_trial, new, trial_system
+                if system is not None:
+                    chord, made = Chord.of(system, colloc.ny, nlp.scale, colloc.kinematic_states), system
+                if system is not None or gain <= 0.1 or residual <= 100 * floor:
+                    continue
+            w, p_nlp = refitted(solver, w, p_nlp, follow_kinks)
+            nlp = solver.layout.unpack(p_nlp)
+            g, system = evaluate(w, True)
+            chord, made, residual, rate = Chord.of(system, colloc.ny, nlp.scale, colloc.kinematic_states), system, float(np.max(np.abs(g))), None
     except np.linalg.LinAlgError:
         residual, status = math.inf, "Newton: singular Jacobian"
-    converged = residual <= max(100 * floor, target)
-    extra = {} if system is None else {"condensed": chord.factors.condensation, "period": system.period}
+    converged = residual <= 100 * floor
+    extra = {}
+    if system is not None:
+        if made is not system:
+            chord = Chord.of(system, colloc.ny, nlp.scale, colloc.kinematic_states)
+        extra = {"condensed": chord.condensation, "period": system.period}
     return _solution(solver, w, p_nlp, residual, converged, status="Newton converged" if converged else status,
                      iterations=steps, newton_steps=steps, **extra), chord, start
 
@@ -746,20 +804,28 @@ def ipopt_on_mesh(solver: SteadySolver, w0: np.ndarray, p_nlp: np.ndarray, rough
 
 
 def solve_on_mesh(solver: SteadySolver, p: np.ndarray, profile: Profile, mesh: np.ndarray, rough: bool = False,
-                  min_twist_scale: float = 1e-4, chord: Chord | None = None) -> tuple[MeshSolution, Chord | None]:
-    """The steady state on a given mesh from the profile as guess (unknowns scaled by
+                  min_twist_scale: float = 1e-4, chord: Chord | None = None, follow_kinks: bool = False
+                  ) -> tuple[MeshSolution, Chord | None]:
+    """The steady state from the profile as guess on ``mesh`` (unknowns scaled by
     :meth:`SteadySolver.scaling`): condensed Newton steps (:func:`newton_on_mesh`, from
-    ``chord`` if given), then IPOPT if they do not converge (``rough``: both to the loose
-    tolerance), from Newton's last iterate if that is 100 times closer than the guess, else
-    from the guess.
-    Returns the solution, its iterations both Newton's and IPOPT's, and Newton's last condensed
-    Jacobian for the next mesh (None after IPOPT)."""
+    ``chord`` if given; with ``follow_kinks`` they move the mesh with the kinks), then IPOPT if
+    they do not converge (``rough``: to the loose tolerance), from Newton's last iterate if
+    that is 100 times closer than the guess, else from the guess.
+    Returns the solution (on the mesh its ``p_nlp`` packs), its iterations both Newton's and
+    IPOPT's, and Newton's last condensed Jacobian for the next mesh (None after IPOPT)."""
     w0, p_nlp = start_on_mesh(solver, p, profile, mesh, min_twist_scale)
-    newton, chord, start = newton_on_mesh(solver, w0, p_nlp, chord, rough)
+    newton, chord, start = newton_on_mesh(solver, w0, p_nlp, chord, follow_kinks)
     if newton.converged:
         return newton, chord
-    sol = ipopt_on_mesh(solver, newton.w if newton.residual <= 1e-2 * start else w0, p_nlp, rough)
+    w, p_start = (newton.w, newton.p_nlp) if newton.residual <= 1e-2 * start else (w0, p_nlp)
+    sol = ipopt_on_mesh(solver, w, p_start, rough)
     return replace(sol, iterations=sol.iterations + newton.newton_steps, newton_steps=newton.newton_steps), None
+
+
+def well_scaled(solver: SteadySolver, sol: MeshSolution) -> bool:
+    """Whether ``sol`` is converged to the tight tolerance in a scaling near the one of its own
+    node values (:func:`near_scaling`; the cold start's scaling comes from the guess)."""
+    return sol.residual <= 100 * solver.residual_floor and near_scaling(solver, sol.y_nodes, sol.p_nlp)
 
 
 def evaluate_system(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray) -> SystemEvaluation:
