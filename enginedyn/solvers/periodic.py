@@ -44,6 +44,7 @@ ROUGH_MAX_ITERATIONS = 80  # a cold start that needs more tries the next start (
 MESH_PASSES = 4  # flexible: re-solves with the mesh moved onto the kinks of the new solution
 MESH_TOLERANCE = 1e-5  # [rad] kink-to-boundary distance that ends the passes (error ~ distance^2)
 SAMPLES_PER_INTERVAL = 8
+CHORD_STEPS = 4  # a Jacobian is refreshed when its chord steps' rate needs more to reach the target
 NEWTON_MAX_STEPS = 12  # condensed Newton steps on a mesh before IPOPT takes over (at most solver.max_iterations)
 
 
@@ -564,8 +565,11 @@ def steady_state_on_mesh(model: EngineModel, *, guess, parameters, intervals, de
     n_pass = 0
     follow = follow_kinks and model.kind == "flexible"
     while True:
+        # a cold start's first pass moves the mesh from the guess's kinks within its Newton steps;
+        # later passes (and warm starts) move it between solves, from converged solutions, which
+        # leaves the kinks far closer to their boundaries than the tolerance
         sol, chord = solve_on_mesh(solver, p, profile, mesh, rough=rough, min_twist_scale=min_twist_scale, chord=chord,
-                                   follow_kinks=follow)
+                                   follow_kinks=follow and rough)
         solves.append(sol)
         for start in starts[1:] if rough and not sol.converged else ():
             profile, min_twist_scale = start()
@@ -765,14 +769,18 @@ def newton_on_mesh(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray, chord
                     status = "Newton diverged" if new > residual else "Newton: stalled"
                     break
             else:
-                first, gain = first and system is None, new / residual
+                chord_step, gain = system is None, new / residual
+                first = first and chord_step
                 # the rate predicted for the next (chord) step: a chord step's own, a fresh
                 # Jacobian's (whose error follows the iterate's) 100 times its step's
-                rate = gain if system is None else 100 * gain
+                rate = gain if chord_step else 100 * gain
                 w, g, residual, system = trial, g_trial, new, trial_system
                 if system is not None:
                     chord, made = Chord.of(system, colloc.ny, nlp.scale, colloc.kinematic_states), system
-                if system is not None or gain <= 0.1 or residual <= 100 * floor:
+                # a step gaining less than tenfold, or chord steps at a rate that needs more than
+                # CHORD_STEPS further ones to the target, end the Jacobian (before convergence)
+                slow = gain > 0.1 or (chord_step and 0 < gain and math.log(target / new) < CHORD_STEPS * math.log(gain))
+                if system is not None or not slow or residual <= 100 * floor:
                     continue
             w, p_nlp = refitted(solver, w, p_nlp, follow_kinks)
             nlp = solver.layout.unpack(p_nlp)

@@ -20,7 +20,8 @@ import scipy.sparse.linalg as spla
 
 from enginedyn import build_model, load_config, steady_state
 from enginedyn.solvers import branch_tracer
-from enginedyn.solvers.condensation import Condensation, monodromy, multipliers
+from enginedyn.solvers.condensation import (Condensation, interval_blocks, kinematic_states, monodromy, multipliers,
+                                           stage_inverses)
 
 ROOT = Path(__file__).resolve().parents[2]
 P_EFF = "operating_point.mean_effective_pressure"
@@ -98,3 +99,41 @@ def test_buffered_sparse_lu_of_the_collocation_jacobian_equals_superlu(branch_sy
     x = tracer.steady.colloc.solve_jacobian(system, g[:n])
     ref = spla.spsolve(jac[:n, :n], g[:n])
     assert np.max(np.abs(x - ref)) <= 1e-10 * float(np.max(np.abs(ref)))
+
+
+def test_stage_inverses_through_the_kinematic_states_equal_the_batched_inverse(branch_system):
+    """The inverses of the stage blocks G_c formed from the twists' block (the collocation
+    derivative matrix alone, inverted once) and the Schur complements of the speeds equal
+    LAPACK's inverses; a block that differs between intervals falls back to those; the transfer
+    matrices by the batched LU solve (no factorization for solves) equal those by the inverses."""
+    tracer, _, _, system, _ = branch_system
+    colloc = tracer.steady.colloc
+    ny = colloc.ny
+    kinematic = colloc.kinematic_states
+    assert kinematic.tolist() == ([] if ny == 1 else list(range(tracer.model.cylinders)))  # the twists
+    g, _ = interval_blocks(system.j_res, system.j_end, ny)
+    gc = g[:, :, ny:]
+    ref = np.linalg.inv(gc)
+    assert np.max(np.abs(stage_inverses(gc, ny, kinematic) - ref)) <= 1e-12 * float(np.max(np.abs(ref)))
+    if kinematic.size:
+        moved = gc.copy()
+        moved[3, kinematic[0], kinematic[0]] *= 1.5  # a twist rate depending on its twist in one interval
+        np.testing.assert_allclose(stage_inverses(moved, ny, kinematic), np.linalg.inv(moved), rtol=0, atol=0)
+    lazy = Condensation(system.j_res, system.j_end, ny, kinematic=kinematic)
+    solving = Condensation(system.j_res, system.j_end, ny, kinematic=kinematic)
+    solving.border()
+    assert "gc_inv" not in lazy.__dict__ and "gc_inv" in solving.__dict__
+    assert np.max(np.abs(lazy.transfer - solving.transfer)) <= 1e-11 * float(np.max(np.abs(solving.transfer)))
+    assert "gc_inv" not in lazy.__dict__
+
+
+def test_kinematic_states_of_a_structure():
+    """States whose rates depend on none of them: the twists of a chain (rates = speed
+    differences); a state that depends on itself never, and of two that depend on each other one."""
+    chain = np.zeros((5, 5), dtype=bool)
+    chain[:2, 2:] = True  # twist rates from the speeds
+    chain[2:, :] = True  # accelerations from everything
+    assert kinematic_states(chain).tolist() == [0, 1]
+    pair = np.array([[False, True, True], [True, False, True], [True, True, True]])
+    assert kinematic_states(pair).size == 1
+    assert kinematic_states(np.ones((1, 1), dtype=bool)).size == 0

@@ -84,3 +84,24 @@ def test_steady_state_reports_its_newton_steps_and_ipopt_share(start):
     assert orbit.mean_speed == pytest.approx(4 * np.pi / float(solver.period(ipopt.w, p_nlp)), rel=1e-10)
     np.testing.assert_allclose(orbit.floquet_multipliers, periodic.floquet_multipliers(solver, ipopt.w, p_nlp),
                                rtol=0, atol=1e-9)
+
+
+def test_cold_start_follows_the_kinks_within_its_newton_steps(start):
+    """From the energy-balance guess (mesh through the static twist's kinks), Newton alone moves
+    the mesh onto the kinks of its iterates at each fresh Jacobian: the orbit's kinks lie within
+    the mesh tolerance of its boundaries, and IPOPT from the orbit's polynomials on its mesh
+    reaches the same solution (mean speed, period and the Floquet multipliers, which come from
+    Newton's last Jacobian)."""
+    model, solver = start[0], start[1]
+    orbit = steady_state(model)  # the config's 8 bar (at 6 bar this cold start needs IPOPT)
+    assert orbit.ipopt_iterations == 0 and orbit.self_check["passed"]
+    mesh = np.asarray(orbit.mesh)
+    assert solver.moved_mesh(np.asarray(orbit.node_values).ravel(), mesh) is None
+    p = model.parameters()
+    w0, p_nlp = solver.scaled(np.asarray(orbit.node_values), p, mesh)
+    ipopt = periodic.ipopt_on_mesh(solver, w0, p_nlp)
+    assert ipopt.converged
+    period = float(solver.period(ipopt.w, p_nlp))
+    assert orbit.period == pytest.approx(period, rel=1e-10)
+    np.testing.assert_allclose(orbit.floquet_multipliers, periodic.floquet_multipliers(solver, ipopt.w, p_nlp),
+                               rtol=0, atol=1e-9)
