@@ -9,7 +9,10 @@ For each config it measures, in one run:
 and prints the ratio march / solve; where the march never settled (or, for the stiff flexible
 engine, is extrapolated from a shorter run) the ratio is printed as a lower bound and says so.
 
-    python scripts/bench_steady.py [--quick] [--solve-only]
+    python scripts/bench_steady.py [--quick] [--solve-only] [--profile CONFIG]
+
+``--profile CONFIG`` instead profiles ten solves of one bundled config after two warm-up solves
+(cProfile with CPU time) and prints the share of each part of the solve.
 """
 
 from __future__ import annotations
@@ -79,6 +82,42 @@ def march_lower_bound(model, seconds_needed: float, rtol: float, sample: float =
     return (time.perf_counter() - t0) / sample * seconds_needed
 
 
+#: The parts of a steady solve the profile reports: (label, the functions whose cumulative time it is).
+PARTS = (
+    ("interval evaluations with Jacobians (CasADi)", ("collocation.py", "evaluate_system")),
+    ("residual evaluations (CasADi)", ("collocation.py", "evaluate_residual")),
+    ("inverses of the stage blocks", ("condensation.py", "stage_inverses")),
+    ("transfer matrices by LU (the last Jacobian)", ("condensation.py", "steps")),
+    ("condensed solves of the steps", ("condensation.py", "solve")),
+    ("kink meshes", ("mesh.py", "mesh")),
+    ("post-processing (outputs, extrema, time, multipliers)", ("periodic.py", "periodic_orbit")),
+    ("self-check", ("periodic.py", "checked")),
+)
+
+
+def profile(name: str, solves: int = 10) -> None:
+    """The share of each of :data:`PARTS` in the CPU time of ``solves`` cold steady solves."""
+    import cProfile
+    import pstats
+
+    model = enginedyn.build_model(enginedyn.load_config(ROOT / "configs" / f"{name}.yaml"))
+    for _ in range(2):
+        enginedyn.steady_state(model)
+    profiler = cProfile.Profile(time.process_time)
+    profiler.enable()
+    for _ in range(solves):
+        enginedyn.steady_state(model)
+    profiler.disable()
+    stats = pstats.Stats(profiler).stats
+    total = max(cumulative for (_, _, function), (_, _, _, cumulative, _) in stats.items()
+                if function == "steady_state")
+    print(f"{name}: {total / solves * 1e3:.1f} ms CPU per solve under the profiler")
+    for label, (file, function) in PARTS:
+        spent = sum(cumulative for (path, _, fn), (_, _, _, cumulative, _) in stats.items()
+                    if fn == function and path.endswith(file))
+        print(f"  {label:56s} {spent / total:6.1%}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats (the march is always run)")
@@ -86,7 +125,11 @@ def main() -> None:
                         help="the build and the solve only, no march (on a shared machine: CPU times)")
     parser.add_argument("--rtol", type=float, default=1e-12,
                         help="CVODES tolerance of the march (1e-9 drifts by 3e-5 in mean speed over 300 s)")
+    parser.add_argument("--profile", metavar="CONFIG", help="profile the solves of one bundled config instead")
     args = parser.parse_args()
+    if args.profile:
+        profile(args.profile)
+        return
     repeats = 3 if args.quick else 10
     print(f"{'config':32s} {'build [s]':>10s} {'solve [ms]':>11s} {'march [s]':>10s} {'simulated [s]':>14s} {'ratio':>8s}")
     needed = None

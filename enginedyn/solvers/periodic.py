@@ -549,8 +549,9 @@ def steady_state_on_mesh(model: EngineModel, *, guess, parameters, intervals, de
         raise InputError(f"cycles {cycles!r}: an orbit over several cycles needs a guess over as many (an orbit)")
     solver = steady_solver(model, intervals, degree, tolerance, cycles=cycles)
     t0 = time.perf_counter()
-    # a cold start first solves roughly (a poor scaling of the guess cannot stall it at the
-    # rounding floor), then re-solves tightly, rescaled from that solution
+    # a cold start's first pass is rough for IPOPT (a poor scaling of the guess cannot stall it
+    # at the rounding floor); a solution is final only when converged tightly in a scaling near
+    # its own (Newton rescales at its refreshes, else the next pass does)
     if isinstance(guess, SimulationResult):
         starts = [lambda: (_history_profile(model, guess), 1e-4)]
     elif guess is not None:
@@ -587,7 +588,7 @@ def steady_state_on_mesh(model: EngineModel, *, guess, parameters, intervals, de
         n_pass += 1
         # a kink a distance d off its boundary costs a relative error ~ 8 d^2 in the mean speed
         settled = passes == 1 or new_mesh is None or n_pass >= passes
-        if settled and well_scaled(solver, sol):
+        if settled and (well_scaled(solver, sol) or n_pass > passes):
             break
         # the next pass starts from this solution resampled on the moved mesh, in its own scaling
         mesh, rough, min_twist_scale = (mesh if new_mesh is None else new_mesh), False, 1e-4
@@ -695,7 +696,8 @@ def near_scaling(solver: SteadySolver, y_nodes: np.ndarray, p_nlp: np.ndarray) -
                 and np.all(np.abs(offset - nlp.offset) <= 5e-2 * nlp.scale))
 
 
-def refitted(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray, follow_kinks: bool) -> tuple[np.ndarray, np.ndarray]:
+def refitted(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray, follow_kinks: bool
+             ) -> tuple[np.ndarray, np.ndarray]:
     """``(w, p_nlp)`` of the iterate ``w`` on the mesh through its kinks (with ``follow_kinks``,
     when a kink lies more than :data:`MESH_TOLERANCE` off its boundary: the polynomials
     resampled there) and in the scaling of its own node values (:meth:`SteadySolver.scaling`),
@@ -779,13 +781,14 @@ def newton_on_mesh(solver: SteadySolver, w: np.ndarray, p_nlp: np.ndarray, chord
                     chord, made = Chord.of(system, colloc.ny, nlp.scale, colloc.kinematic_states), system
                 # a step gaining less than tenfold, or chord steps at a rate that needs more than
                 # CHORD_STEPS further ones to the target, end the Jacobian (before convergence)
-                slow = gain > 0.1 or (chord_step and 0 < gain and math.log(target / new) < CHORD_STEPS * math.log(gain))
+                slow = gain > 0.1 or (chord_step and gain > 0 and math.log(target / new) < CHORD_STEPS * math.log(gain))
                 if system is not None or not slow or residual <= 100 * floor:
                     continue
             w, p_nlp = refitted(solver, w, p_nlp, follow_kinks)
             nlp = solver.layout.unpack(p_nlp)
             g, system = evaluate(w, True)
-            chord, made, residual, rate = Chord.of(system, colloc.ny, nlp.scale, colloc.kinematic_states), system, float(np.max(np.abs(g))), None
+            chord, made = Chord.of(system, colloc.ny, nlp.scale, colloc.kinematic_states), system
+            residual, rate = float(np.max(np.abs(g))), None
     except np.linalg.LinAlgError:
         residual, status = math.inf, "Newton: singular Jacobian"
     converged = residual <= 100 * floor

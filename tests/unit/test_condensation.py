@@ -20,8 +20,14 @@ import scipy.sparse.linalg as spla
 
 from enginedyn import build_model, load_config, steady_state
 from enginedyn.solvers import branch_tracer
-from enginedyn.solvers.condensation import (Condensation, interval_blocks, kinematic_states, monodromy, multipliers,
-                                           stage_inverses)
+from enginedyn.solvers.condensation import (
+    Condensation,
+    interval_blocks,
+    kinematic_states,
+    monodromy,
+    multipliers,
+    stage_inverses,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 P_EFF = "operating_point.mean_effective_pressure"

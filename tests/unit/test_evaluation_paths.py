@@ -17,7 +17,8 @@ def test_merged_outputs_equal_the_outputs_function(name):
     """One parameter vector for all states, or a column per state (a simulation's schedule)."""
     model = build_model(load_config(f"{name}.yaml"))
     rng = np.random.default_rng(7)
-    x = rng.uniform(0.5, 2.0, (model.nx, 5)) * np.concatenate([np.ones(model.nq), np.full(model.nx - model.nq, 300.0)])[:, None]
+    speeds = np.concatenate([np.ones(model.nq), np.full(model.nx - model.nq, 300.0)])  # angles [rad], speeds [rad/s]
+    x = rng.uniform(0.5, 2.0, (model.nx, 5)) * speeds[:, None]
     ps = np.repeat(model.p0[:, None], 5, axis=1) * rng.uniform(0.9, 1.1, (model.p0.size, 5))
     for p, columns in ((model.p0, np.repeat(model.p0[:, None], 5, axis=1)), (ps, ps)):
         ours = model.evaluate_outputs(x, p)
