@@ -80,6 +80,10 @@ LEVEL_PRIOR = 1e3  # prior standard deviation of a level around the config's [-]
 SHORT_PRIOR = 10.0  # that of a level whose firing the trace covers by less than MIN_OVERLAP [-]
 UNDETERMINED = 1.0  # a 95 % half-width above this times the value: the data do not determine the key
 MISFIRED = 0.5  # a level whose 95 % interval lies above this is a misfire
+# the largest mean level of a fit of an engine: a cylinder that misfires completely does no
+# indicated work in the ideal cycle (level 1) and a little negative work in a real one (pumping and
+# heat losses, up to about a tenth of its work when it fires); an ignition cut's fit scatters about 1
+MAX_MEAN_LEVEL = 1.2
 LOAD_MODELS = ("constant", "step")
 STEP_RAMP = MAX_WIDTH  # [rad] a fitted load step ramps linearly over this flywheel angle
 STEP_ANGLE_TOLERANCE = 1e-2  # [cycles] of Brent's search for a load step's angle (its 95 % interval: tenths of a cycle)
@@ -767,14 +771,15 @@ def check_load_step_start(start, load_model: str, clock: np.ndarray,
 
 def negative_work_warning(levels, load_torque: float) -> str | None:
     """A warning when the complete cycles' misfire levels ``levels`` (cycles x cylinders) average
-    above 1: the fitted cylinders then do negative indicated work on the whole, which no firing
-    engine does, so the fit (with its ``--fit`` keys) has found an optimum of the trace that is not
+    above ``MAX_MEAN_LEVEL``: the fitted cylinders then do negative indicated work on the whole, which
+    no engine does, so the fit (with its ``--fit`` keys) has found an optimum of the trace that is not
     an engine's, and :func:`identify_cycles` reports it as not converged; None otherwise."""
     levels = np.asarray(levels, dtype=float)
-    if levels.size == 0 or not float(np.mean(levels)) > 1.0:
+    if levels.size == 0 or not float(np.mean(levels)) > MAX_MEAN_LEVEL:
         return None
-    return (f"the mean misfire level is {float(np.mean(levels)):.3g} > 1: the fitted cylinders do negative indicated "
-            f"work (load torque {load_torque:.4g} N m), which no firing engine does; the fitted keys are probably wrong")
+    return (f"the mean misfire level is {float(np.mean(levels)):.3g} > {MAX_MEAN_LEVEL:g}: the fitted cylinders do "
+            f"negative indicated work (load torque {load_torque:.4g} N m), which no engine does; the fitted keys are "
+            "probably wrong")
 
 
 def identify_cycles(
