@@ -543,7 +543,7 @@ def _start(ft: FoldTracer, branch: Branch, fold: SpecialPoint, value2: float) ->
     """The fold re-solved at the branch's second parameter, by Newton's method on the fold system
     at fixed u2 from the branch point nearest the fold: its steady state from uniform rotation
     at its mean speed or, when that lands elsewhere, its orbit by tracing the branch again up to
-    it (:func:`_retraced`). A message when both fail."""
+    it (:func:`_retraced`), then solved again from the point found. A message when both fail."""
     if not branch.points:
         return "the branch has no points"
     values = np.array([p["value"] for p in branch.points])
@@ -574,7 +574,11 @@ def _start(ft: FoldTracer, branch: Branch, fold: SpecialPoint, value2: float) ->
     first = ft.at_value2(FoldPoint(w=pt.w, u=u, mesh=pt.mesh, b=b, c=c, colloc=colloc), u[1])
     if first is None:
         return f"the fold system did not converge from the branch point nearest the fold ({where})"
-    return first
+    # once more from there: from the branch point the passes may stop before the kinks settle (a
+    # Neimark-Sacker start of the low-damping soft coupling: 12 passes each 0.6-0.8 times the one
+    # before, the point 3.2 Pa off the settled one); from the point they settle in a few
+    again = ft.at_value2(first, first.u[1])
+    return first if again is None else again
 
 
 def steady_near(model: EngineModel, key: str, value: float, mean_speed: float) -> PeriodicOrbit | None:
