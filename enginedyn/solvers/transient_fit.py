@@ -773,7 +773,9 @@ def negative_work_warning(levels, load_torque: float) -> str | None:
     """A warning when the complete cycles' misfire levels ``levels`` (cycles x cylinders) average
     above ``MAX_MEAN_LEVEL``: the fitted cylinders then do negative indicated work on the whole, which
     no engine does, so the fit (with its ``--fit`` keys) has found an optimum of the trace that is not
-    an engine's, and :func:`identify_cycles` reports it as not converged; None otherwise."""
+    an engine's; None otherwise. (Not a failure: with keys free the levels' uncertainty along
+    the valley of the inertia and their uniform change can be large, and a fitted coast-down,
+    most of its levels at 1, may average 1.27.)"""
     levels = np.asarray(levels, dtype=float)
     if levels.size == 0 or not float(np.mean(levels)) > MAX_MEAN_LEVEL:
         return None
@@ -1241,9 +1243,8 @@ def identify_cycles(
         warnings.append(f"{wide} level(s) have 95 % intervals wider than {WIDE_INTERVAL}: the data cannot tell whether "
                         "those cylinders fired")
     implausible = negative_work_warning([c["misfire"] for c in cycles], float(key_values[0]))
-    if implausible:  # no engine's optimum: a failed identification, not an answer
+    if implausible:
         warnings.append(implausible)
-        converged, status = False, f"no firing engine's fit: {implausible}"
     beta_half = max(key_values[0] - key_low[0], key_high[0] - key_values[0])
     if not beta_half <= UNDETERMINED * max(abs(key_values[0]), 1e-300):
         warnings.append(f"the data hardly determine the load torque ({key_values[0]:.4g}, 95 % interval "
