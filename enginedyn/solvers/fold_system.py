@@ -151,30 +151,8 @@ class FoldSystem:
         return self._call("newton", self.newton, jacobian, rhs)[0]
 
     def correct(self, z: np.ndarray, frame: Frame, floor: float):
-        """Newton's method from z on ``frame``'s mesh: (z, the evaluation at z (with psi and the
-        Jacobian only if its last iteration refreshed them), iterations), or None when it does
-        not converge to max |residual| <= ``floor``. The Jacobian is kept while
-        the residual falls at least tenfold per iteration (chord steps)."""
-        ev = self.evaluate(z, frame)
-        jac = ev.jacobian
-        residual = float(np.max(np.abs(ev.residual)))
-        for iteration in range(NEWTON_MAX_ITER + 1):
-            if not math.isfinite(residual):
-                return None
-            if residual <= floor:
-                return z, ev, iteration
-            if iteration == NEWTON_MAX_ITER:
-                return None
-            z = z - self.solve(jac, ev.residual)
-            previous = residual
-            ev = self.evaluate(z, frame, with_jacobian=False)
-            residual = float(np.max(np.abs(ev.residual)))
-            # (no divergence test on the residual: g is small beside G, and the first step from
-            # a point off the fold raises G's residual while it moves onto the fold)
-            if residual > 0.1 * previous and residual > floor:  # slow: refresh the Jacobian
-                ev = self.evaluate(z, frame)
-                jac = ev.jacobian
-        return None
+        """Newton's method from z on ``frame``'s mesh (:func:`chord_newton`)."""
+        return chord_newton(lambda x, full=True: self.evaluate(x, frame, with_jacobian=full), self.solve, z, floor)
 
     def tangent(self, z: np.ndarray, frame: Frame) -> tuple[np.ndarray, np.ndarray]:
         """Unit tangent of the fold curve at z (arclength metric), oriented along the hyperplane
@@ -186,6 +164,35 @@ class FoldSystem:
         n, track = self.steady.colloc.n_unknowns, self.track
         norm = math.sqrt(frame.state_weight * float(x[:n][track] @ x[:n][track]) / track.size + float(x[n:] @ x[n:]))
         return x[:n] / norm, x[n:] / norm
+
+
+def chord_newton(evaluate, solve, z: np.ndarray, floor: float):
+    """Newton's method from z on an augmented system: (z, the evaluation at z (with psi and the
+    Jacobian only if its last iteration refreshed them), iterations), or None when it does not
+    converge to max |residual| <= ``floor`` in ``NEWTON_MAX_ITER`` iterations. ``evaluate(z,
+    full)`` gives the evaluation (with the Jacobian when ``full``), ``solve(jacobian, rhs)`` the
+    Newton step. The Jacobian is kept while the residual falls at least tenfold per iteration
+    (chord steps)."""
+    ev = evaluate(z)
+    jac = ev.jacobian
+    residual = float(np.max(np.abs(ev.residual)))
+    for iteration in range(NEWTON_MAX_ITER + 1):
+        if not math.isfinite(residual):
+            return None
+        if residual <= floor:
+            return z, ev, iteration
+        if iteration == NEWTON_MAX_ITER:
+            return None
+        z = z - solve(jac, ev.residual)
+        previous = residual
+        ev = evaluate(z, False)
+        residual = float(np.max(np.abs(ev.residual)))
+        # (no divergence test on the residual: g is small beside G, and the first step from
+        # a point off the fold raises G's residual while it moves onto the fold)
+        if residual > 0.1 * previous and residual > floor:  # slow: refresh the Jacobian
+            ev = evaluate(z)
+            jac = ev.jacobian
+    return None
 
 
 def fold_system(steady: SteadySolver, columns: tuple[int, int], flip: bool = False) -> FoldSystem:

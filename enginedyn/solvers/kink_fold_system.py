@@ -34,7 +34,7 @@ import numpy as np
 
 from .branch_system import tracked
 from .collocation import BufferedCall, SystemEvaluation
-from .fold_system import NEWTON_MAX_ITER, FoldEvaluation, Frame, sparse_solves
+from .fold_system import FoldEvaluation, Frame, chord_newton, sparse_solves
 from .mesh import PlacedKinks
 from .periodic import SteadySolver
 
@@ -146,28 +146,16 @@ class KinkFoldSystem:
             evaluation.quadratic = float(h_yb @ v[:n] + h_kappa @ v[n:]) / (float(np.linalg.norm(psi)) * float(v @ v))
         return evaluation
 
-    def correct(self, z: np.ndarray, frame: Frame, placed: PlacedKinks, floor: float):
-        """Newton's method from z: (z, the evaluation at z, iterations) or None (as
-        :meth:`.FoldSystem.correct`; every iterate's mesh must stay increasing)."""
-        ev = self.evaluate(z, frame, placed)
-        jac = ev.jacobian
-        residual = float(np.max(np.abs(ev.residual)))
+    def solve(self, placed: PlacedKinks, jacobian: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        """The Newton step on the layout of ``placed``'s kinks."""
         lay = self.layout(placed.index)
-        for iteration in range(NEWTON_MAX_ITER + 1):
-            if not math.isfinite(residual):
-                return None
-            if residual <= floor:
-                return z, ev, iteration
-            if iteration == NEWTON_MAX_ITER:
-                return None
-            z = z - self._call(("newton", lay.index.tobytes()), lay.newton, jac, ev.residual)[0]
-            previous = residual
-            ev = self.evaluate(z, frame, placed, with_jacobian=False)
-            residual = float(np.max(np.abs(ev.residual)))
-            if residual > 0.1 * previous and residual > floor:  # slow: refresh the Jacobian
-                ev = self.evaluate(z, frame, placed)
-                jac = ev.jacobian
-        return None
+        return self._call(("newton", lay.index.tobytes()), lay.newton, jacobian, rhs)[0]
+
+    def correct(self, z: np.ndarray, frame: Frame, placed: PlacedKinks, floor: float):
+        """Newton's method from z (:func:`.fold_system.chord_newton`; an iterate whose mesh is not
+        increasing has a NaN residual, and the correction fails)."""
+        return chord_newton(lambda x, full=True: self.evaluate(x, frame, placed, with_jacobian=full),
+                            lambda jac, rhs: self.solve(placed, jac, rhs), z, floor)
 
     def tangent(self, z: np.ndarray, frame: Frame, placed: PlacedKinks) -> tuple[np.ndarray, np.ndarray]:
         """Unit tangent (w and u parts; arclength metric) at z, oriented along the hyperplane
@@ -175,8 +163,7 @@ class KinkFoldSystem:
         ev = self.evaluate(z, frame, placed)
         rhs = np.zeros(z.size)
         rhs[-1] = 1.0
-        lay = self.layout(placed.index)
-        x = self._call(("newton", lay.index.tobytes()), lay.newton, ev.jacobian, rhs)[0]
+        x = self.solve(placed, ev.jacobian, rhs)
         n, d, track = self.steady.colloc.n_unknowns, placed.index.size, self.track
         norm = math.sqrt(frame.state_weight * float(x[:n][track] @ x[:n][track]) / track.size
                          + float(x[n + d:] @ x[n + d:]))
